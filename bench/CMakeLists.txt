@@ -1,0 +1,3 @@
+# Benchmarks: run by hand (`make bench`), never as timed unit tests.
+add_executable(bench_import ImportBench.cpp)
+target_link_libraries(bench_import PRIVATE motiontf_dicom)

@@ -1,0 +1,384 @@
+#include "DicomScanner.h"
+
+#include "DicomCodecs.h"
+#include "ImportError.h"
+#include "StudyLabel.h"
+
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dccodec.h>
+#include <dcmtk/dcmdata/dctk.h>
+#include <dcmtk/dcmdata/dcuid.h>
+#include <dcmtk/dcmdata/dcxfer.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace motiontf::dicom {
+namespace {
+
+// Elements longer than this are not loaded during the scan (pixel data,
+// large private blobs): headers only, so memory stays bounded for any file.
+constexpr Uint32 kScanMaxReadLength = 4096;
+constexpr int kMaxDimension = 16384;   // rows or columns
+constexpr long kMaxFrames = 100000;    // frames in one multi-frame file
+
+std::string str(DcmItem* item, const DcmTagKey& tag) {
+  OFString s;
+  if (item && item->findAndGetOFStringArray(tag, s).good()) {
+    std::string r = s.c_str();
+    while (!r.empty() && (r.back() == ' ' || r.back() == '\0')) r.pop_back();
+    return r;
+  }
+  return {};
+}
+
+std::optional<double> f64(DcmItem* item, const DcmTagKey& tag, unsigned long pos = 0) {
+  Float64 v;
+  if (item && item->findAndGetFloat64(tag, v, pos).good() && std::isfinite(v)) return v;
+  return std::nullopt;
+}
+
+std::optional<int> intValue(DcmItem* item, const DcmTagKey& tag) {
+  Sint32 v;
+  if (item && item->findAndGetSint32(tag, v).good()) return int(v);
+  // IS values written with decimals or spaces: parse the string.
+  std::string s = str(item, tag);
+  if (s.empty()) return std::nullopt;
+  try {
+    return int(std::stol(s));
+  } catch (...) {
+    return std::nullopt;
+  }
+}
+
+std::optional<int> u16(DcmItem* item, const DcmTagKey& tag) {
+  Uint16 v;
+  if (item && item->findAndGetUint16(tag, v).good()) return int(v);
+  return std::nullopt;
+}
+
+template <size_t N>
+std::optional<std::array<double, N>> vec(DcmItem* item, const DcmTagKey& tag) {
+  std::array<double, N> a{};
+  for (size_t i = 0; i < N; ++i) {
+    auto v = f64(item, tag, i);
+    if (!v) return std::nullopt;
+    a[i] = *v;
+  }
+  return a;
+}
+
+// The first item of a functional group sequence, per-frame first, then shared
+// (PS3.3 C.7.6.16: a group sits in one of the two).
+DcmItem* group(DcmItem* perFrame, DcmItem* shared, const DcmTagKey& seq) {
+  DcmItem* it = nullptr;
+  if (perFrame && perFrame->findAndGetSequenceItem(seq, it, 0).good() && it) return it;
+  if (shared && shared->findAndGetSequenceItem(seq, it, 0).good() && it) return it;
+  return nullptr;
+}
+
+std::string uidName(const std::string& uid) {
+  const char* n = dcmFindNameOfUID(uid.c_str(), nullptr);
+  return n ? n : uid;
+}
+
+std::string humanBytes(long double b) {
+  std::ostringstream o;
+  o.setf(std::ios::fixed);
+  o.precision(1);
+  if (b >= 1024.0L * 1024 * 1024 * 1024) o << double(b / (1024.0L * 1024 * 1024 * 1024)) << " TiB";
+  else if (b >= 1024.0L * 1024 * 1024) o << double(b / (1024.0L * 1024 * 1024)) << " GiB";
+  else o << double(b / (1024.0L * 1024)) << " MiB";
+  return o.str();
+}
+
+FileScan problem(const fs::path& p, std::string reason) {
+  FileScan f;
+  f.problem = FileProblem{p, std::move(reason)};
+  return f;
+}
+
+// The bytes at the start of the file: tells gzip, DICM preamble, empty files.
+std::string head(const fs::path& p, size_t n) {
+  std::ifstream in(p, std::ios::binary);
+  std::string s(n, '\0');
+  in.read(s.data(), std::streamsize(n));
+  s.resize(size_t(in.gcount()));
+  return s;
+}
+
+} // namespace
+
+FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
+  ensureDicomCodecsRegistered();
+  std::error_code ec;
+  const auto fileSize = fs::file_size(path, ec);
+  if (ec) return problem(path, "cannot be read (" + ec.message() + ").");
+  if (fileSize == 0) return problem(path, "is empty.");
+
+  const std::string h = head(path, 132);
+  const bool hasPreamble = h.size() == 132 && h.compare(128, 4, "DICM") == 0;
+  if (h.size() >= 2 && (unsigned char)h[0] == 0x1f && (unsigned char)h[1] == 0x8b)
+    return problem(path, "is gzip-compressed, not DICOM; decompress it first.");
+  if (!hasPreamble) {
+    // A bare data set (no preamble, no meta) starts with a group 0008 or
+    // 0002 tag in little endian; anything else is not DICOM (text, images).
+    auto at = [&](size_t k) { return k < h.size() ? (unsigned char)h[k] : 0xffu; };
+    const bool littleEndian = at(1) == 0x00 && (at(0) == 0x08 || at(0) == 0x02);
+    const bool bigEndian = at(0) == 0x00 && (at(1) == 0x08 || at(1) == 0x02);
+    if (!littleEndian && !bigEndian && at(1) == 0x08 && at(2) == 0x00)
+      return problem(path, "has a stray byte before its first DICOM element (a damaged data set without preamble); not read.");
+    if (!littleEndian && !bigEndian) return problem(path, "is not a DICOM file (no DICM marker at byte 128 and no DICOM data set at its start).");
+  }
+
+  DcmFileFormat ff;
+  OFCondition st = ff.loadFile(OFFilename(path.c_str()), EXS_Unknown, EGL_noChange, kScanMaxReadLength, ERM_autoDetect);
+  if (st == EC_StreamNotifyClient || st == EC_PrematureSequDelimitationItem || st == EC_ItemEnd)
+    return problem(path, std::string("is truncated or damaged: it ends before its last element is complete (DCMTK: ") + st.text() + ").");
+  if (st.bad()) return problem(path, std::string("is not a readable DICOM file (DCMTK: ") + st.text() + ").");
+  DcmDataset* ds = ff.getDataset();
+  DcmMetaInfo* meta = ff.getMetaInfo();
+
+  const std::string mediaClass = str(meta, DCM_MediaStorageSOPClassUID);
+  if (mediaClass == UID_MediaStorageDirectoryStorage || ds->tagExists(DCM_DirectoryRecordSequence)) {
+    FileScan f;
+    f.isDicomDir = true;
+    f.problem = FileProblem{path, "is a DICOMDIR (a directory index); skipped, the files it lists are scanned directly."};
+    return f;
+  }
+
+  ImageRecord base;
+  base.path = path;
+  base.sopClassUid = str(ds, DCM_SOPClassUID);
+  if (base.sopClassUid.empty()) base.sopClassUid = mediaClass;  // some real files keep it in the meta only
+  base.sopInstanceUid = str(ds, DCM_SOPInstanceUID);
+  if (base.sopInstanceUid.empty()) base.sopInstanceUid = str(meta, DCM_MediaStorageSOPInstanceUID);
+  base.studyInstanceUid = str(ds, DCM_StudyInstanceUID);
+  base.seriesInstanceUid = str(ds, DCM_SeriesInstanceUID);
+  base.seriesDescription = str(ds, DCM_SeriesDescription);
+  base.modality = str(ds, DCM_Modality);
+  base.seriesNumber = intValue(ds, DCM_SeriesNumber);
+  base.instanceNumber = intValue(ds, DCM_InstanceNumber);
+  base.cardiacNumberOfImages = intValue(ds, DCM_CardiacNumberOfImages);
+
+  DcmElement* pixel = nullptr;
+  if (ds->findAndGetElement(DCM_PixelData, pixel).bad() || !pixel) {
+    if (ds->tagExists(DCM_FloatPixelData) || ds->tagExists(DCM_DoubleFloatPixelData))
+      return problem(path, "holds floating-point pixel data, which a CMR cine does not use; not supported.");
+    const std::string cls = base.sopClassUid.empty() ? std::string("object of unknown SOP class") : uidName(base.sopClassUid);
+    return problem(path, "is a " + cls + " without Pixel Data (7FE0,0010), not an image.");
+  }
+
+  PixelFormat& pf = base.format;
+  pf.rows = u16(ds, DCM_Rows).value_or(0);
+  pf.columns = u16(ds, DCM_Columns).value_or(0);
+  pf.samplesPerPixel = u16(ds, DCM_SamplesPerPixel).value_or(1);
+  pf.bitsAllocated = u16(ds, DCM_BitsAllocated).value_or(0);
+  pf.bitsStored = u16(ds, DCM_BitsStored).value_or(pf.bitsAllocated);
+  pf.highBit = u16(ds, DCM_HighBit).value_or(pf.bitsStored - 1);
+  pf.pixelSigned = u16(ds, DCM_PixelRepresentation).value_or(0) == 1;
+  pf.photometric = str(ds, DCM_PhotometricInterpretation);
+  const long frames = intValue(ds, DCM_NumberOfFrames).value_or(1);
+
+  if (pf.rows <= 0 || pf.columns <= 0)
+    return problem(path, "has " + std::to_string(pf.rows) + " Rows and " + std::to_string(pf.columns) + " Columns; an image needs at least one of each.");
+  if (pf.rows > kMaxDimension || pf.columns > kMaxDimension || frames < 1 || frames > kMaxFrames)
+    return problem(path, "declares " + std::to_string(pf.columns) + " x " + std::to_string(pf.rows) + " pixels x " +
+                             std::to_string(frames) + " frames, outside what an MR image can be (at most " +
+                             std::to_string(kMaxDimension) + " pixels a side, " + std::to_string(kMaxFrames) + " frames).");
+  if (pf.bitsAllocated != 8 && pf.bitsAllocated != 16 && pf.bitsAllocated != 32)
+    return problem(path, "has Bits Allocated " + std::to_string(pf.bitsAllocated) + "; only 8, 16 and 32 are supported.");
+  if (pf.bitsStored < 1 || pf.bitsStored > pf.bitsAllocated)
+    return problem(path, "has Bits Stored " + std::to_string(pf.bitsStored) + " outside 1.." + std::to_string(pf.bitsAllocated) + ".");
+  pf.numberOfFrames = int(frames);
+
+  const long double frameBytes = (long double)pf.rows * pf.columns * pf.samplesPerPixel * (pf.bitsAllocated / 8);
+  const long double needed = frameBytes * frames;
+  if (needed * (4.0L / (pf.bitsAllocated / 8)) > (long double)limits.maxVoxelBytes)
+    return problem(path, "declares " + std::to_string(pf.columns) + " x " + std::to_string(pf.rows) + " x " + std::to_string(frames) +
+                             " frames (" + humanBytes(needed) + " of pixels), more than the import limit.");
+
+  DcmXfer xfer(ds->getOriginalXfer());
+  pf.transferSyntaxUid = xfer.getXferID();
+  pf.transferSyntaxName = xfer.getXferName();
+  pf.encapsulated = xfer.isEncapsulated();
+  if (pf.encapsulated) {
+    if (!DcmCodecList::canChangeCoding(ds->getOriginalXfer(), EXS_LittleEndianExplicit))
+      return problem(path, "uses the " + pf.transferSyntaxName + " transfer syntax, which this build's DCMTK cannot decode.");
+  } else {
+    const Uint32 len = pixel->getLength();
+    pf.pixelDataBytes = len;
+    if ((long double)len < needed)
+      return problem(path, "has " + std::to_string(len) + " bytes of Pixel Data where " + std::to_string(pf.columns) + " x " +
+                               std::to_string(pf.rows) + " x " + std::to_string(frames) + " frames of " +
+                               std::to_string(pf.bitsAllocated) + " bits need " + std::to_string((unsigned long long)needed) + ".");
+    // A truncated file may still declare the full length: the value must fit
+    // in the file (deflated files are smaller than their content).
+    if (ds->getOriginalXfer() != EXS_DeflatedLittleEndianExplicit && (long double)fileSize < needed)
+      return problem(path, "is truncated: its Pixel Data needs " + std::to_string((unsigned long long)needed) +
+                               " bytes but the file has only " + std::to_string(fileSize) + ".");
+  }
+
+  // Image-plane attributes: classic top-level tags, overridden per frame by
+  // the enhanced functional groups where present. Some classic files carry a
+  // stray one-item Per-frame Functional Groups Sequence (OsiriX exports of
+  // Sunnybrook do), so the groups are a per-field override, not a mode.
+  DcmItem* shared = nullptr;
+  if (ds->tagExists(DCM_SharedFunctionalGroupsSequence)) ds->findAndGetSequenceItem(DCM_SharedFunctionalGroupsSequence, shared, 0);
+  DcmSequenceOfItems* perFrameSeq = nullptr;
+  if (ds->tagExists(DCM_PerFrameFunctionalGroupsSequence)) ds->findAndGetSequence(DCM_PerFrameFunctionalGroupsSequence, perFrameSeq);
+  const unsigned long items = perFrameSeq ? perFrameSeq->card() : 0;
+  if (frames > 1 && items != 0 && items != (unsigned long)frames)
+    return problem(path, "is a multi-frame image with " + std::to_string(frames) + " frames but " + std::to_string(items) +
+                             " items in its Per-frame Functional Groups Sequence (5200,9230).");
+
+  ImageRecord classic = base;
+  classic.pixelSpacingMm = vec<2>(ds, DCM_PixelSpacing);
+  classic.orientation = vec<6>(ds, DCM_ImageOrientationPatient);
+  classic.positionMm = vec<3>(ds, DCM_ImagePositionPatient);
+  classic.sliceThicknessMm = f64(ds, DCM_SliceThickness);
+  classic.spacingBetweenSlicesMm = f64(ds, DCM_SpacingBetweenSlices);
+  classic.triggerTimeMs = f64(ds, DCM_TriggerTime);
+  if (!classic.triggerTimeMs) classic.triggerTimeMs = f64(ds, DCM_NominalCardiacTriggerDelayTime);
+  classic.rescaleSlope = f64(ds, DCM_RescaleSlope).value_or(1.0);
+  classic.rescaleIntercept = f64(ds, DCM_RescaleIntercept).value_or(0.0);
+  const auto frameTime = f64(ds, DCM_FrameTime);
+
+  FileScan out;
+  for (long f = 0; f < frames; ++f) {
+    ImageRecord r = classic;
+    r.frameIndex = int(f);
+    DcmItem* pfItem = items == (unsigned long)frames ? perFrameSeq->getItem(f) : nullptr;
+    bool frameTimed = false;
+    if (DcmItem* g = group(pfItem, shared, DCM_PixelMeasuresSequence)) {
+      if (auto v = vec<2>(g, DCM_PixelSpacing)) r.pixelSpacingMm = v;
+      if (auto v = f64(g, DCM_SliceThickness)) r.sliceThicknessMm = v;
+      if (auto v = f64(g, DCM_SpacingBetweenSlices)) r.spacingBetweenSlicesMm = v;
+    }
+    if (DcmItem* g = group(pfItem, shared, DCM_PlanePositionSequence))
+      if (auto v = vec<3>(g, DCM_ImagePositionPatient)) r.positionMm = v;
+    if (DcmItem* g = group(pfItem, shared, DCM_PlaneOrientationSequence))
+      if (auto v = vec<6>(g, DCM_ImageOrientationPatient)) r.orientation = v;
+    if (DcmItem* g = group(pfItem, shared, DCM_CardiacSynchronizationSequence))
+      if (auto v = f64(g, DCM_NominalCardiacTriggerDelayTime)) r.triggerTimeMs = v, frameTimed = true;
+    if (DcmItem* g = group(pfItem, shared, DCM_FrameContentSequence))
+      if (auto v = intValue(g, DCM_TemporalPositionIndex)) r.temporalPositionIndex = v, frameTimed = true;
+    if (DcmItem* g = group(pfItem, shared, DCM_PixelValueTransformationSequence)) {
+      if (auto v = f64(g, DCM_RescaleSlope)) r.rescaleSlope = *v;
+      if (auto v = f64(g, DCM_RescaleIntercept)) r.rescaleIntercept = *v;
+    }
+    if (frames > 1 && !frameTimed) {
+      // Classic multi-frame without per-frame timing (e.g. a single-slice cine
+      // in one file): frames are in time order, Frame Time (0018,1063) apart.
+      r.temporalPositionIndex = int(f + 1);
+      r.triggerTimeMs.reset();
+      if (frameTime) r.triggerTimeMs = classic.triggerTimeMs.value_or(0.0) + *frameTime * double(f);
+    }
+    out.images.push_back(std::move(r));
+  }
+  for (auto& r : out.images)
+    if (!(std::isfinite(r.rescaleSlope) && r.rescaleSlope != 0.0))
+      return problem(path, "has a Rescale Slope of 0 or not a number.");
+
+  // Identity strings are read only to keep them out of what we show.
+  const std::string name = str(ds, DCM_PatientName), id = str(ds, DCM_PatientID), dob = str(ds, DCM_PatientBirthDate);
+  for (auto& r : out.images) r.seriesDescription = withholdIdentity(r.seriesDescription, name, id, dob);
+  return out;
+}
+
+const SeriesScan* ScanResult::bestCine() const {
+  const SeriesScan* best = nullptr;
+  for (const auto& s : series) {
+    if (!s.layout.usable) continue;
+    if (!best || s.images.size() > best->images.size()) best = &s;
+  }
+  return best;
+}
+
+const SeriesScan* ScanResult::find(const std::string& key) const {
+  for (const auto& s : series)
+    if (s.seriesInstanceUid == key || (s.seriesNumber && std::to_string(*s.seriesNumber) == key)) return &s;
+  return nullptr;
+}
+
+ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions& options) {
+  ScanResult result;
+  result.root = root;
+  std::error_code ec;
+  std::vector<fs::path> files;
+  if (fs::is_regular_file(root, ec)) {
+    files.push_back(root);
+  } else if (fs::is_directory(root, ec)) {
+    // Symlinks are not followed (no cycles); unreadable folders are skipped.
+    for (auto it = fs::recursive_directory_iterator(root, fs::directory_options::skip_permission_denied, ec);
+         !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+      if (it->is_regular_file(ec)) files.push_back(it->path());
+      if (files.size() > options.maxFiles)
+        throw ImportError(root.string() + " holds more than " + std::to_string(options.maxFiles) + " files; scan a smaller folder.");
+    }
+  } else {
+    throw ImportError(root.string() + " is neither a folder nor a file that can be read.");
+  }
+  std::sort(files.begin(), files.end());
+
+  std::map<std::string, SeriesScan> bySeries;
+  std::map<std::string, fs::path> seenInstances;
+  for (size_t i = 0; i < files.size(); ++i) {
+    progress.checkCancelled();
+    if (i % 16 == 0) progress.report(double(i) / double(files.size()), "reading headers: file " + std::to_string(i + 1) + " of " + std::to_string(files.size()));
+    FileScan fsn = scanFile(files[i], options.limits);
+    ++result.filesExamined;
+    if (fsn.isDicomDir) {
+      result.skipped.push_back(*fsn.problem);
+      continue;
+    }
+    if (fsn.problem) {
+      result.problems.push_back(*fsn.problem);
+      continue;
+    }
+    const ImageRecord& r0 = fsn.images.front();
+    if (r0.seriesInstanceUid.empty()) {
+      result.problems.push_back({files[i], "has no Series Instance UID (0020,000E), so it cannot be grouped into a series."});
+      continue;
+    }
+    if (!r0.sopInstanceUid.empty()) {
+      auto [it, fresh] = seenInstances.emplace(r0.sopInstanceUid, files[i]);
+      if (!fresh) {
+        result.skipped.push_back({files[i], "is a second copy of " + it->second.string() + " (same SOP Instance UID); skipped."});
+        continue;
+      }
+    }
+    SeriesScan& s = bySeries[r0.seriesInstanceUid];
+    if (s.images.empty()) {
+      s.seriesInstanceUid = r0.seriesInstanceUid;
+      s.studyLabel = studyLabelFromUid(r0.studyInstanceUid.empty() ? r0.seriesInstanceUid : r0.studyInstanceUid);
+      s.description = r0.seriesDescription;
+      s.modality = r0.modality;
+      s.seriesNumber = r0.seriesNumber;
+      s.sopClassName = uidName(r0.sopClassUid);
+      s.transferSyntaxName = r0.format.transferSyntaxName;
+    }
+    const fs::path folder = files[i].parent_path();
+    if (std::find(s.folders.begin(), s.folders.end(), folder) == s.folders.end()) s.folders.push_back(folder);
+    ++s.fileCount;
+    for (auto& r : fsn.images) s.images.push_back(std::move(r));
+  }
+  progress.report(1.0, "analysing series");
+
+  for (auto& [uid, s] : bySeries) {
+    s.layout = analyseCine(s.images, options.limits);
+    result.series.push_back(std::move(s));
+  }
+  std::stable_sort(result.series.begin(), result.series.end(), [](const SeriesScan& a, const SeriesScan& b) {
+    return a.seriesNumber.value_or(1 << 30) < b.seriesNumber.value_or(1 << 30);
+  });
+  return result;
+}
+
+} // namespace motiontf::dicom

@@ -1,0 +1,58 @@
+#pragma once
+// Recursive folder scan with DCMTK: every file is read header-only, grouped by
+// Series Instance UID, and each series is analysed as a cine stack. Files that
+// cannot be used are named with their reason; nothing here throws for bad input.
+#include "CineLayout.h"
+#include "ImageRecord.h"
+#include "Progress.h"
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace motiontf::dicom {
+
+struct SeriesScan {
+  std::string seriesInstanceUid;
+  std::string studyLabel;          // pseudonym from the Study Instance UID (StudyLabel.h)
+  std::string description;         // Series Description, withheld if it repeats patient identity
+  std::string modality;
+  std::optional<int> seriesNumber;
+  std::string sopClassName;        // e.g. "MRImageStorage"
+  std::string transferSyntaxName;
+  std::vector<ImageRecord> images; // one per frame
+  std::vector<std::filesystem::path> folders; // distinct folders the series was found in
+  size_t fileCount = 0;
+  CineLayout layout;
+};
+
+struct ScanResult {
+  std::filesystem::path root;
+  size_t filesExamined = 0;
+  std::vector<SeriesScan> series;       // ordered by series number, then UID
+  std::vector<FileProblem> problems;    // files that are not usable images, with the reason
+  std::vector<FileProblem> skipped;     // files deliberately skipped (DICOMDIR, duplicates)
+
+  // The usable cine stack with the most images (ties: lowest series number), or nullptr.
+  const SeriesScan* bestCine() const;
+  const SeriesScan* find(const std::string& seriesUidOrNumber) const;
+};
+
+struct ScanOptions {
+  LayoutLimits limits;
+  size_t maxFiles = 200000;   // a folder tree larger than this is refused (bounded work)
+};
+
+// root may be a folder (scanned recursively) or one file.
+ScanResult scanPath(const std::filesystem::path& root, Progress& progress = Progress::none(), const ScanOptions& options = {});
+
+// Header of one file (exposed for tests): the records of its frames, or a problem.
+struct FileScan {
+  std::vector<ImageRecord> images;
+  std::optional<FileProblem> problem;
+  bool isDicomDir = false;
+};
+FileScan scanFile(const std::filesystem::path& file, const LayoutLimits& limits = {});
+
+} // namespace motiontf::dicom

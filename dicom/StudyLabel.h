@@ -1,0 +1,16 @@
+#pragma once
+#include <string>
+
+namespace motiontf::dicom {
+
+// Pseudonymous, stable label for a study, derived only from its Study
+// Instance UID (never from patient attributes): "ST-" + 8 base-32 characters
+// of a 64-bit FNV-1a hash. Stable across runs and machines.
+std::string studyLabelFromUid(const std::string& studyInstanceUid);
+
+// Returns text unless it contains any of the identity strings (patient
+// name components, ID, birth date), in which case "(withheld)".
+std::string withholdIdentity(const std::string& text, const std::string& patientName, const std::string& patientId,
+                             const std::string& birthDate);
+
+} // namespace motiontf::dicom

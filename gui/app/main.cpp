@@ -1,0 +1,33 @@
+// motiontf: the command-line entry points and (from issue 7) the standalone
+// window around the embeddable viewer.
+#include "Commands.h"
+
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+int main(int argc, char** argv) {
+  CLI::App app{"motiontf: motion-moderated volume rendering of 4D cardiac MRI"};
+  app.set_version_flag("--version", "motiontf 0.1.0");
+  app.require_subcommand(1);
+
+  motiontf::app::InfoArgs info;
+  auto* infoCmd = app.add_subcommand("info", "List the DICOM series under a folder (or one file) with their cine geometry");
+  infoCmd->add_option("path", info.path, "study folder or DICOM file")->required()->check(CLI::ExistingPath);
+  infoCmd->add_flag("--json", info.json, "print JSON instead of a table");
+  infoCmd->add_flag("--load", info.load, "also load the selected cine stack and describe the 4D image");
+  infoCmd->add_option("--series", info.series, "series UID or number to load (default: the best cine stack)");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    if (*infoCmd) return motiontf::app::runInfo(info);
+  } catch (const std::exception& e) {
+    std::cerr << "motiontf: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

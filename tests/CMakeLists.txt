@@ -1,0 +1,35 @@
+find_package(GTest REQUIRED)
+find_program(XVFB_RUN xvfb-run REQUIRED)
+find_program(DCM2NIIX dcm2niix)
+find_program(DCMDUMP dcmdump)
+
+add_library(motiontf_testsupport INTERFACE)
+target_include_directories(motiontf_testsupport INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_compile_definitions(motiontf_testsupport INTERFACE
+  MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}"
+  MOTIONTF_DCM2NIIX="${DCM2NIIX}"
+  MOTIONTF_DCMDUMP="${DCMDUMP}"
+  MOTIONTF_BINARY="$<TARGET_FILE:motiontf>")
+
+add_executable(dicom_tests
+  dicom/CineLayoutTest.cpp
+  dicom/ScannerTest.cpp
+  dicom/SyntheticSeriesTest.cpp
+  dicom/RealSeriesTest.cpp
+  dicom/OddFilesTest.cpp
+  dicom/Dcm2niixCrossCheckTest.cpp
+  dicom/CliTest.cpp
+  support/SyntheticSeries.cpp
+)
+target_link_libraries(dicom_tests PRIVATE motiontf_dicom motiontf_testsupport GTest::gtest_main
+  DCMTK::dcmdata DCMTK::ofstd nlohmann_json::nlohmann_json)
+add_dependencies(dicom_tests motiontf)
+include(GoogleTest)
+gtest_discover_tests(dicom_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# Widget tests need an X server: each runs under its own xvfb-run.
+set(CMAKE_AUTOMOC ON)
+add_executable(gui_series_table_test gui/SeriesTableModelTest.cpp support/SyntheticSeries.cpp)
+target_link_libraries(gui_series_table_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test DCMTK::dcmdata)
+add_test(NAME gui.SeriesTableModel COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_series_table_test>)
+set_tests_properties(gui.SeriesTableModel PROPERTIES TIMEOUT 120)

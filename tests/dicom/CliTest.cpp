@@ -1,0 +1,82 @@
+// `motiontf info` as a user runs it: table and JSON on real and synthetic
+// series, exit status and one-line messages on bad input, and no patient
+// identity anywhere in what it prints.
+#include "CineSeriesWriter.h"
+#include "SyntheticSeries.h"
+#include "TestData.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <fstream>
+#include <regex>
+
+using namespace motiontf;
+using namespace motiontf::test;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::pair<int, std::string> motiontfCli(const std::string& args, const fs::path& cwd = {}) {
+  std::string cmd = (cwd.empty() ? "" : "cd " + shellQuote(cwd.string()) + " && ") + shellQuote(MOTIONTF_BINARY) + " " + args + " 2>&1";
+  return runCommand(cmd);
+}
+
+std::string dumpValue(const fs::path& file, const char* tag) {
+  auto [rc, out] = runCommand(std::string(MOTIONTF_DCMDUMP) + " -q +P " + tag + " " + shellQuote(file.string()));
+  std::smatch m;
+  std::regex re(R"(\[([^\]]*)\])");
+  return std::regex_search(out, m, re) ? m[1].str() : std::string();
+}
+
+} // namespace
+
+TEST(Cli, InfoJsonOnRealSeriesGivesCountsAndNoIdentity) {
+  for (const char* id : {"SCD0000101", "SCD0000301"}) {
+    const fs::path dir = sunnybrook(id);
+    MOTIONTF_REQUIRE_PATH(dir);
+    // Run inside the folder: its name is the patient ID, and must not come from us.
+    auto [rc, out] = motiontfCli("info --json --load .", dir);
+    ASSERT_EQ(rc, 0) << out;
+    auto j = nlohmann::json::parse(out);
+    ASSERT_EQ(j["series"].size(), 1u);
+    EXPECT_EQ(j["series"][0]["slicePositions"], std::string(id) == "SCD0000101" ? 12 : 10);
+    EXPECT_EQ(j["series"][0]["phases"], 20);
+    EXPECT_EQ(j["loaded"]["size"]["phases"], 20);
+    const std::string name = dumpValue(dir / "1.dcm", "0010,0010");
+    const std::string pid = dumpValue(dir / "1.dcm", "0010,0020");
+    ASSERT_EQ(name, id);  // the trap: the patient name holds the study code
+    EXPECT_EQ(out.find(name), std::string::npos);
+    EXPECT_EQ(out.find(pid), std::string::npos);
+    auto [rc2, text] = motiontfCli("info --load .", dir);
+    ASSERT_EQ(rc2, 0) << text;
+    EXPECT_EQ(text.find(name), std::string::npos) << text;
+    EXPECT_NE(text.find("yes (selected)"), std::string::npos) << text;
+  }
+}
+
+TEST(Cli, SyntheticIdentityIsNotPrintedEvenInTheDescription) {
+  ScratchDir dir;
+  dicom::SeriesWriteOptions opt;
+  opt.seriesDescription = "cine for Synthetic";  // repeats the patient's given name
+  dicom::writeCineSeries(makeSyntheticCine(), dir.path, opt);
+  auto [rc, out] = motiontfCli("info --json " + shellQuote(dir.path.string()));
+  ASSERT_EQ(rc, 0) << out;
+  auto j = nlohmann::json::parse(out);
+  EXPECT_EQ(j["series"][0]["description"], "(withheld)");
+  EXPECT_EQ(out.find("Phantom"), std::string::npos);
+  EXPECT_EQ(out.find("SYNTHETIC"), std::string::npos);
+}
+
+TEST(Cli, NoCineGivesOneLineAndExitStatus2) {
+  ScratchDir dir;
+  std::ofstream(dir.path / "notes.dcm") << "not dicom";
+  auto [rc, out] = motiontfCli("info --load " + shellQuote(dir.path.string()));
+  EXPECT_EQ(rc, 2);
+  auto last = out.substr(out.rfind("motiontf: "));
+  EXPECT_EQ(std::count(last.begin(), last.end(), '\n'), 1) << last;
+  EXPECT_NE(last.find("holds no DICOM image series"), std::string::npos) << last;
+  auto [rc2, out2] = motiontfCli("info /no/such/folder");
+  EXPECT_NE(rc2, 0);
+  EXPECT_NE(out2.find("/no/such/folder"), std::string::npos) << out2;
+}
