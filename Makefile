@@ -1,0 +1,30 @@
+# Entry points for people and CI. Each target installs what is missing
+# (tools/install-deps.sh is idempotent), configures, builds, then acts.
+BUILD_DIR ?= build
+JOBS ?= $(shell nproc)
+GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
+STUDY ?= ../shared/data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101
+
+.PHONY: deps configure build run test bench clean
+
+deps:
+	./tools/install-deps.sh
+
+configure: deps
+	@if [ ! -f $(BUILD_DIR)/CMakeCache.txt ]; then cmake -S . -B $(BUILD_DIR) $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo; fi
+
+build: configure
+	cmake --build $(BUILD_DIR) -j $(JOBS)
+
+# The main job on the built-in default: list the study's series and load its cine stack.
+run: build
+	$(BUILD_DIR)/gui/motiontf info --load $(STUDY)
+
+test: build
+	cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)
+
+bench: build
+	./bench/run-benchmarks.sh $(BUILD_DIR)
+
+clean:
+	rm -rf $(BUILD_DIR)

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Runs every benchmark and prints Markdown for docs/BENCHMARKS.md, with the
+# machine it ran on. Usage: bench/run-benchmarks.sh [BUILD_DIR]
+set -euo pipefail
+BUILD=${1:-build}
+DATA=${MOTIONTF_SHARED_DATA:-$(dirname "$0")/../../shared/data}
+echo "Machine: $(lscpu | sed -n 's/^Model name:[[:space:]]*//p') ($(nproc) cores), $(free -g | awk '/Mem:/{print $2}') GiB RAM, $(uname -sr)"
+echo "Date: $(date -u +%Y-%m-%d)"
+echo
+echo "## DICOM import vs dcm2niix ($(dcm2niix -v 2>/dev/null | head -1 | tr -d '\n'))"
+echo
+SERIES=()
+for s in SCD0000101 SCD0000301; do
+  d="$DATA/sunnybrook_scd_sax/final_data/dicoms/$s"
+  [ -d "$d" ] && SERIES+=("$d")
+done
+if [ ${#SERIES[@]} -eq 0 ]; then echo "(real data not found under $DATA)"; else "$BUILD/bench/bench_import" --repeat 9 "${SERIES[@]}"; fi
