@@ -10,6 +10,7 @@
 #include <itkImage.h>
 
 #include <cmath>
+#include <fstream>
 
 using namespace motiontf;
 using namespace motiontf::dicom;
@@ -229,4 +230,29 @@ TEST(SyntheticSeries, ProgressReachesOne) {
   (void)loadCine(scan.series[0], p);
   EXPECT_TRUE(monotone);
   EXPECT_DOUBLE_EQ(last, 1.0);
+}
+
+TEST(SyntheticSeries, FilesWithoutPreambleAndInOtherTransferSyntaxes) {
+  ScratchDir dir;
+  Cine4D cine = makeSyntheticCine();
+  auto res = writeCineSeries(cine, dir.path);
+  // A third as bare data sets (no preamble, no meta), implicit VR; a third big endian.
+  for (size_t i = 0; i < res.files.size(); ++i) {
+    DcmFileFormat ff;
+    ASSERT_TRUE(ff.loadFile(OFFilename(res.files[i].c_str())).good());
+    if (i % 3 == 0) {
+      ASSERT_TRUE(ff.saveFile(OFFilename(res.files[i].c_str()), EXS_LittleEndianImplicit, EET_ExplicitLength, EGL_recalcGL, EPD_noChange,
+                              0, 0, EWM_dataset)
+                      .good());
+    } else if (i % 3 == 1) {
+      ASSERT_TRUE(ff.saveFile(OFFilename(res.files[i].c_str()), EXS_BigEndianExplicit).good());
+    }
+  }
+  std::ifstream in(res.files[0], std::ios::binary);
+  char head[4];
+  in.read(head, 4);
+  ASSERT_EQ(head[0], 0x08);  // starts with (0008,xxxx): no preamble
+  auto scan = scanPath(dir.path);
+  EXPECT_TRUE(scan.problems.empty()) << scan.problems[0].path << " " << scan.problems[0].reason;
+  expectSameCine(cine, loadCineFromPath(dir.path));
 }
