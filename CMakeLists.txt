@@ -32,6 +32,7 @@ set(MOTIONTF_SHARED_DATA "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH
     "Folder with the real DICOM test series (sunnybrook_scd_sax, pydicom_testfiles, ...)")
 
 # Libraries depend downward only: gui -> render -> processing -> dicom.
+add_subdirectory(resources)
 add_subdirectory(dicom)
 add_subdirectory(processing)
 add_subdirectory(render)

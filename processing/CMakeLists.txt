@@ -1,6 +1,12 @@
 # motiontf_processing: the paper's Build stage (OpenCL context and program
-# cache, pyramidal 3D Lucas-Kanade flow, attributes I/gI/mu/gmu) and the
-# scene-driven phantom. Sources arrive with issues 3 and 4; until then the
-# target only fixes the dependency chain processing -> dicom.
-add_library(motiontf_processing INTERFACE)
-target_link_libraries(motiontf_processing INTERFACE motiontf_dicom)
+# cache, pyramidal 3D Lucas-Kanade flow, attributes I/gI/mu/gmu; issue 4) and
+# the scene-driven phantom with known motion (phantom/).
+add_library(motiontf_processing
+  phantom/CardiacCycle.cpp
+  phantom/HeartModel.cpp
+  phantom/PhantomSimulator.cpp
+  phantom/PhantomWriter.cpp
+  phantom/Scene.cpp
+)
+target_include_directories(motiontf_processing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/phantom)
+target_link_libraries(motiontf_processing PUBLIC motiontf_dicom motiontf_resources PRIVATE nlohmann_json::nlohmann_json)

@@ -27,6 +27,13 @@ add_dependencies(dicom_tests motiontf)
 include(GoogleTest)
 gtest_discover_tests(dicom_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
+add_executable(processing_tests
+  processing/SceneTest.cpp
+  processing/PhantomTest.cpp
+)
+target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main)
+gtest_discover_tests(processing_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
 # Widget tests need an X server: each runs under its own xvfb-run.
 set(CMAKE_AUTOMOC ON)
 add_executable(gui_series_table_test gui/SeriesTableModelTest.cpp support/SyntheticSeries.cpp)

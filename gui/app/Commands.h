@@ -11,7 +11,13 @@ struct InfoArgs {
   std::string series;         // UID or number; default: the best cine stack
 };
 
-// Returns the process exit code: 0 fine, 2 input refused.
+struct PhantomArgs {
+  std::string scene;          // a scene file or a built-in scene name
+  std::filesystem::path out;
+};
+
+// Each returns the process exit code: 0 fine, 2 input refused.
 int runInfo(const InfoArgs& args);
+int runPhantom(const PhantomArgs& args);
 
 } // namespace motiontf::app

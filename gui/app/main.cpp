@@ -18,6 +18,11 @@ int main(int argc, char** argv) {
   infoCmd->add_flag("--load", info.load, "also load the selected cine stack and describe the 4D image");
   infoCmd->add_option("--series", info.series, "series UID or number to load (default: the best cine stack)");
 
+  motiontf::app::PhantomArgs phantom;
+  auto* phantomCmd = app.add_subcommand("phantom", "Simulate a beating-heart phantom with known motion and write it as a DICOM cine plus truth (.mha)");
+  phantomCmd->add_option("scene", phantom.scene, "scene JSON file, or a built-in scene: clean, noisy, strain-intensity, distractors, through-plane, hard")->required();
+  phantomCmd->add_option("--out", phantom.out, "output folder (must not exist or be empty)")->required();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -25,6 +30,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (*infoCmd) return motiontf::app::runInfo(info);
+    if (*phantomCmd) return motiontf::app::runPhantom(phantom);
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << "\n";
     return 1;

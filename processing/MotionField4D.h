@@ -1,0 +1,31 @@
+#pragma once
+// A dense 3D displacement field per cardiac phase, on the grid of a Cine4D.
+// Phase t holds, for every voxel centre of phase t, the displacement in mm
+// (patient LPS axes, as the image's physical space) that carries it to where
+// the same tissue is at phase t + 1; the last phase wraps to phase 0
+// (the cardiac cycle is periodic).
+#include "Cine4D.h"
+
+#include <array>
+#include <cstddef>
+#include <vector>
+
+namespace motiontf {
+
+struct MotionField4D {
+  CineGeometry geometry;       // size[3] = number of phases
+  std::vector<float> data;     // [t][z][y][x][component], component fastest
+
+  MotionField4D() = default;
+  explicit MotionField4D(const CineGeometry& g) : geometry(g), data(g.voxelsPerPhase() * g.size[3] * 3, 0.0f) {}
+
+  float* phase(std::size_t t) { return data.data() + t * geometry.voxelsPerPhase() * 3; }
+  const float* phase(std::size_t t) const { return data.data() + t * geometry.voxelsPerPhase() * 3; }
+  std::array<float, 3> at(std::size_t x, std::size_t y, std::size_t z, std::size_t t) const {
+    const auto& s = geometry.size;
+    const float* p = phase(t) + (((z * s[1] + y) * s[0]) + x) * 3;
+    return {p[0], p[1], p[2]};
+  }
+};
+
+} // namespace motiontf
