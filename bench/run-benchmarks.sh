@@ -15,3 +15,7 @@ for s in SCD0000101 SCD0000301; do
   [ -d "$d" ] && SERIES+=("$d")
 done
 if [ ${#SERIES[@]} -eq 0 ]; then echo "(real data not found under $DATA)"; else "$BUILD/bench/bench_import" --repeat 9 "${SERIES[@]}"; fi
+echo
+echo "## Phantom generation (256 x 256 x 12 x 25)"
+echo
+"$BUILD/bench/bench_phantom" 3

@@ -80,3 +80,28 @@ TEST(Cli, NoCineGivesOneLineAndExitStatus2) {
   EXPECT_NE(rc2, 0);
   EXPECT_NE(out2.find("/no/such/folder"), std::string::npos) << out2;
 }
+
+TEST(Cli, PhantomWritesSeriesAndTruthThatInfoReads) {
+  ScratchDir dir;
+  const fs::path scene = dir.path / "small.json";
+  std::ofstream(scene) << R"({"grid":{"size":[64,48,4],"spacingMm":[5,5,20],"phases":5},"effects":[{"type":"ricianNoise","snr":25}]})";
+  auto [rc, out] = motiontfCli("phantom " + shellQuote(scene.string()) + " --out " + shellQuote((dir.path / "ph").string()));
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("effect passes run: ricianNoise"), std::string::npos) << out;
+  EXPECT_TRUE(fs::exists(dir.path / "ph" / "truth" / "labels.mha"));
+  EXPECT_TRUE(fs::exists(dir.path / "ph" / "truth" / "displacement_t04.mha"));
+  auto [rc2, info] = motiontfCli("info --json " + shellQuote((dir.path / "ph" / "dicom").string()));
+  ASSERT_EQ(rc2, 0) << info;
+  auto j = nlohmann::json::parse(info);
+  EXPECT_EQ(j["series"][0]["slicePositions"], 4);
+  EXPECT_EQ(j["series"][0]["phases"], 5);
+  // Writing again over it is refused, and a bad scene names the key.
+  auto [rc3, again] = motiontfCli("phantom " + shellQuote(scene.string()) + " --out " + shellQuote((dir.path / "ph").string()));
+  EXPECT_NE(rc3, 0);
+  EXPECT_NE(again.find("not empty"), std::string::npos) << again;
+  std::ofstream(dir.path / "bad.json") << R"({"anatomy":{"leftVentricle":{"ejectionFraction":"high"}}})";
+  auto [rc4, bad] = motiontfCli("phantom " + shellQuote((dir.path / "bad.json").string()) + " --out " + shellQuote((dir.path / "x").string()));
+  EXPECT_EQ(rc4, 2);
+  EXPECT_NE(bad.find("'anatomy.leftVentricle.ejectionFraction' must be a number"), std::string::npos) << bad;
+  EXPECT_FALSE(fs::exists(dir.path / "x"));
+}
