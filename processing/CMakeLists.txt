@@ -1,12 +1,19 @@
 # motiontf_processing: the paper's Build stage (OpenCL context and program
 # cache, pyramidal 3D Lucas-Kanade flow, attributes I/gI/mu/gmu; issue 4) and
 # the scene-driven phantom with known motion (phantom/).
+find_package(OpenCL REQUIRED)
 add_library(motiontf_processing
+  opencl/OpenCLContext.cpp
+  flow/LucasKanade3D.cpp
+  flow/LucasKanade3DOpenCL.cpp
+  flow/LucasKanade3DReference.cpp
+  flow/MotionEstimation.cpp
   phantom/CardiacCycle.cpp
   phantom/HeartModel.cpp
   phantom/PhantomSimulator.cpp
   phantom/PhantomWriter.cpp
   phantom/Scene.cpp
 )
-target_include_directories(motiontf_processing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/phantom)
-target_link_libraries(motiontf_processing PUBLIC motiontf_dicom motiontf_resources PRIVATE nlohmann_json::nlohmann_json)
+target_include_directories(motiontf_processing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/phantom
+  ${CMAKE_CURRENT_SOURCE_DIR}/flow ${CMAKE_CURRENT_SOURCE_DIR}/opencl)
+target_link_libraries(motiontf_processing PUBLIC motiontf_dicom motiontf_resources OpenCL::OpenCL PRIVATE nlohmann_json::nlohmann_json)

@@ -18,6 +18,8 @@ PACKAGES=(
   # tests: GoogleTest, X server and Mesa for GUI/VTK tests, peers
   libgtest-dev libgmock-dev xvfb xauth libgl1-mesa-dri mesa-utils
   dcm2niix ffmpeg
+  # flow peers: ITK demons (FFT module links FFTW), OpenCV dense and sparse flow; plots
+  libfftw3-dev libopencv-dev python3-matplotlib
   python3-numpy python3-opencv
 )
 

@@ -1,0 +1,133 @@
+// Accuracy costs time: end-point error against phantom truth vs milliseconds
+// per phase pair, for a grid of our settings, the double-precision reference,
+// and the peers (ITK demons, OpenCV Farneback and DIS per slice), all on the
+// same volumes in the same run.
+//   flow_accuracy [--quick] [--csv FILE]
+#include "FlowPeers.h"
+#include "HeartModel.h"
+#include "MotionEstimation.h"
+#include "PhantomSimulator.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <string>
+#include <vector>
+
+using namespace motiontf;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Metrics {
+  double myoMedian, myoP95, myoInPlaneMedian, outsideMedian, outsideP95, staticMedian;
+};
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return NAN;
+  const size_t k = size_t(p * double(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + long(k), v.end());
+  return v[k];
+}
+
+Metrics measure(const std::vector<float>& est, const phantom::PhantomResult& ph, size_t t) {
+  const float* u = ph.displacement.phase(t);
+  const std::uint8_t* lab = ph.labelsOf(t);
+  std::vector<double> myo, myoXY, out, stat;
+  for (size_t i = 0; i < ph.labels.size() / ph.image.geometry().size[3]; ++i) {
+    const double ex = est[3 * i] - u[3 * i], ey = est[3 * i + 1] - u[3 * i + 1], ez = est[3 * i + 2] - u[3 * i + 2];
+    const double e = std::sqrt(ex * ex + ey * ey + ez * ez);
+    if (lab[i] == phantom::Myocardium) myo.push_back(e), myoXY.push_back(std::hypot(ex, ey));
+    else if (lab[i] != phantom::Background) out.push_back(e);
+    if (lab[i] == phantom::StaticTissue) stat.push_back(std::sqrt(double(est[3 * i]) * est[3 * i] + double(est[3 * i + 1]) * est[3 * i + 1] + double(est[3 * i + 2]) * est[3 * i + 2]));
+  }
+  return {percentile(myo, 0.5), percentile(myo, 0.95), percentile(myoXY, 0.5), percentile(out, 0.5), percentile(out, 0.95), percentile(stat, 0.5)};
+}
+
+struct Method {
+  std::string name, settings;
+  std::function<std::vector<float>(const flow::Volume&, const flow::Volume&)> run;
+  bool isDefault = false;
+};
+
+} // namespace
+
+int main(int argc, char** argv) {
+  bool quick = false;
+  std::string csvPath = "flow_accuracy.csv";
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--quick")) quick = true;
+    else if (!std::strcmp(argv[i], "--csv") && i + 1 < argc) csvPath = argv[++i];
+  }
+  std::vector<Method> methods;
+  const flow::FlowParams defaults;
+  auto ours = [&](flow::FlowParams p, const std::string& name) {
+    const bool isDef = p.key() == defaults.key();
+    char s[160];
+    std::snprintf(s, sizeof s, "levels=%d iterations=%d window=%dx%dx%d", p.levels, p.iterations, p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2]);
+    methods.push_back({name, s, [p](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, p, flow::Backend::OpenCL).displacementMm; }, isDef});
+  };
+  std::vector<std::array<int, 3>> windows = {{5, 5, 1}, {9, 9, 1}, {9, 9, 3}, {13, 13, 3}};
+  for (int levels : {1, 2, 3})
+    for (int iterations : {1, 3, 5})
+      for (const auto& w : windows) {
+        if (quick && !(iterations == 5)) continue;
+        flow::FlowParams p = defaults;
+        p.levels = levels, p.iterations = iterations, p.windowVoxels = w;
+        ours(p, "motiontf LK3D (OpenCL)");
+      }
+  if (std::none_of(methods.begin(), methods.end(), [](auto& m) { return m.isDefault; })) ours(defaults, "motiontf LK3D (OpenCL)");
+  methods.push_back({"motiontf LK3D reference (double)", "defaults", [&](const flow::Volume& a, const flow::Volume& b) {
+                       return flow::lucasKanade3D(a, b, defaults, flow::Backend::Reference).displacementMm;
+                     }});
+  methods.push_back({"ITK diffeomorphic demons", "single level, sigma 2 voxels, 30 iterations",
+                     [](const flow::Volume& a, const flow::Volume& b) { return bench::itkDiffeomorphicDemons(a, b, 30, 2.0); }});
+  methods.push_back({"OpenCV Farneback per slice", "pyr 0.5 x3, win 15, 3 it, poly 5/1.2",
+                     [](const flow::Volume& a, const flow::Volume& b) { return bench::opencvFarnebackPerSlice(a, b); }});
+  methods.push_back({"OpenCV DIS per slice", "PRESET_MEDIUM",
+                     [](const flow::Volume& a, const flow::Volume& b) { return bench::opencvDisPerSlice(a, b); }});
+
+  std::ofstream csv(csvPath);
+  csv << "scene,method,settings,default,ms_per_pair,myo_epe_median_mm,myo_epe_p95_mm,myo_inplane_median_mm,outside_epe_median_mm,outside_epe_p95_mm,static_median_speed_mm\n";
+  std::printf("OpenCL: %s\n", flow::backendDescription().c_str());
+  const std::vector<size_t> pairs = {4, 13};  // mid-systole and early filling, of 25 phases
+  for (const char* sceneName : {"clean", "noisy", "through-plane", "hard"}) {
+    const auto ph = phantom::simulatePhantom(phantom::loadScene(sceneName));
+    const auto scale = flow::robustScale(ph.image);
+    std::printf("\n## %s\n\n| method | settings | ms/pair | myo EPE median | myo EPE p95 | myo in-plane median | outside median | static median |v| |\n|---|---|---|---|---|---|---|---|\n", sceneName);
+    // Warm the OpenCL program cache so that no row pays the kernel build.
+    {
+      auto a = flow::phaseVolume(ph.image, 0, scale), b = flow::phaseVolume(ph.image, 1, scale);
+      (void)flow::lucasKanade3D(a, b, defaults, flow::Backend::OpenCL);
+    }
+    for (const auto& m : methods) {
+      double ms = 0;
+      Metrics sum{0, 0, 0, 0, 0, 0};
+      for (size_t t : pairs) {
+        auto a = flow::phaseVolume(ph.image, t, scale), b = flow::phaseVolume(ph.image, t + 1, scale);
+        auto t0 = Clock::now();
+        auto est = m.run(a, b);
+        ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        Metrics k = measure(est, ph, t);
+        sum.myoMedian += k.myoMedian, sum.myoP95 += k.myoP95, sum.myoInPlaneMedian += k.myoInPlaneMedian;
+        sum.outsideMedian += k.outsideMedian, sum.outsideP95 += k.outsideP95;
+        sum.staticMedian += std::isnan(k.staticMedian) ? 0 : k.staticMedian;
+      }
+      const double n = double(pairs.size());
+      const bool hasStatic = std::string(sceneName) == "hard";
+      std::printf("| %s%s | %s | %.0f | %.3f | %.3f | %.3f | %.3f | %s |\n", m.name.c_str(), m.isDefault ? " **default**" : "", m.settings.c_str(),
+                  ms / n, sum.myoMedian / n, sum.myoP95 / n, sum.myoInPlaneMedian / n, sum.outsideMedian / n,
+                  hasStatic ? std::to_string(sum.staticMedian / n).substr(0, 5).c_str() : "-");
+      std::fflush(stdout);
+      csv << sceneName << ",\"" << m.name << "\",\"" << m.settings << "\"," << (m.isDefault ? 1 : 0) << "," << ms / n << "," << sum.myoMedian / n
+          << "," << sum.myoP95 / n << "," << sum.myoInPlaneMedian / n << "," << sum.outsideMedian / n << "," << sum.outsideP95 / n << ","
+          << (hasStatic ? sum.staticMedian / n : NAN) << "\n";
+    }
+  }
+  std::printf("\nCSV written to %s\n", csvPath.c_str());
+  return 0;
+}

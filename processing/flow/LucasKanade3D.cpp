@@ -1,0 +1,77 @@
+#include "LucasKanade3D.h"
+
+#include "OpenCLContext.h"
+
+#include <cmath>
+#include <algorithm>
+#include <sstream>
+#include <stdexcept>
+
+namespace motiontf::flow {
+
+void FlowParams::validate() const {
+  auto bad = [](const std::string& what) { throw std::invalid_argument("flow parameter " + what); };
+  if (levels < 1 || levels > 8) bad("levels must be 1..8, got " + std::to_string(levels));
+  for (int d = 0; d < 3; ++d)
+    if (windowVoxels[size_t(d)] < 1 || windowVoxels[size_t(d)] > 31 || windowVoxels[size_t(d)] % 2 == 0)
+      bad("windowVoxels[" + std::to_string(d) + "] must be odd, 1..31, got " + std::to_string(windowVoxels[size_t(d)]));
+  for (int d = 0; d < 3; ++d)
+    if (fillWindowVoxels[size_t(d)] < 0 || fillWindowVoxels[size_t(d)] > 63 || (fillWindowVoxels[size_t(d)] && fillWindowVoxels[size_t(d)] % 2 == 0))
+      bad("fillWindowVoxels[" + std::to_string(d) + "] must be 0 or odd up to 63");
+  if (iterations < 1 || iterations > 50) bad("iterations must be 1..50, got " + std::to_string(iterations));
+  if (!(epsilonMm > 0 && epsilonMm < 10)) bad("epsilonMm must be in (0, 10)");
+  if (!(minEigenvalue > 0 && minEigenvalue < 1e3)) bad("minEigenvalue must be in (0, 1000)");
+  if (!(minEigenRatio >= 0 && minEigenRatio < 1)) bad("minEigenRatio must be in [0, 1)");
+}
+
+std::string FlowParams::key() const {
+  std::ostringstream o;
+  o.precision(17);
+  o << "lk3d-v1 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
+    << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " fill=" << fillWindowVoxels[0] << "x" << fillWindowVoxels[1] << "x"
+    << fillWindowVoxels[2];
+  return o.str();
+}
+
+std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, const std::array<double, 3>& spacing, int levels) {
+  std::vector<PyramidLevel> out;
+  out.push_back({size, spacing, {false, false, false}});
+  for (int l = 1; l < levels; ++l) {
+    PyramidLevel next = out.back();
+    const double finest = std::min({next.spacingMm[0], next.spacingMm[1], next.spacingMm[2]});
+    bool any = false;
+    for (int d = 0; d < 3; ++d) {
+      const bool halve = next.size[size_t(d)] >= 8 && next.spacingMm[size_t(d)] <= 1.01 * finest;
+      next.halved[size_t(d)] = halve;
+      if (halve) {
+        next.size[size_t(d)] = (next.size[size_t(d)] + 1) / 2;
+        next.spacingMm[size_t(d)] *= 2;
+        any = true;
+      }
+    }
+    if (!any) break;  // too small to go coarser
+    out.push_back(next);
+  }
+  return out;
+}
+
+std::size_t sanitise(std::vector<float>& v) {
+  std::size_t n = 0;
+  for (auto& x : v)
+    if (!std::isfinite(x)) x = 0.0f, ++n;
+  return n;
+}
+
+std::string backendDescription() {
+  if (auto* c = ocl::Context::shared())
+    return "OpenCL " + c->info().type + " device '" + c->info().name + "' (" + c->info().platform + ", " + c->info().version + ")";
+  return "CPU reference (" + ocl::Context::unavailableReason() + ")";
+}
+
+PairFlow lucasKanade3D(const Volume& I, const Volume& J, const FlowParams& params, Backend backend) {
+  if (backend == Backend::Reference || (backend == Backend::Auto && !ocl::Context::shared())) return lucasKanade3DReference(I, J, params);
+  return lucasKanade3DOpenCL(I, J, params);
+}
+
+} // namespace motiontf::flow

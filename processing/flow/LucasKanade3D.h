@@ -1,0 +1,72 @@
+#pragma once
+// Pyramidal iterative 3D Lucas-Kanade (Bouguet's formulation) in physical
+// units: the paper's Build stage (paper §5.3). Dense form: per voxel the
+// structure tensor G and the mismatch b are window sums of per-voxel terms,
+// so a level costs a few separable box filters instead of a window loop per
+// voxel. Two implementations of the same steps:
+//   LucasKanade3DOpenCL.cpp  + resources/kernels/lucas_kanade_3d.cl  (float; the default)
+//   LucasKanade3DReference.cpp                                        (double, plain loops; tests compare)
+#include <array>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace motiontf::flow {
+
+// One 3D volume on an axis-aligned grid (x fastest); spacing in mm.
+struct Volume {
+  std::array<std::size_t, 3> size{0, 0, 0};
+  std::array<double, 3> spacingMm{1, 1, 1};
+  std::vector<float> data;
+  std::size_t count() const { return size[0] * size[1] * size[2]; }
+};
+
+struct FlowParams {
+  int levels = 3;                            // pyramid levels (1 = single level)
+  std::array<int, 3> windowVoxels{13, 13, 3};// odd window per axis, at every level (in-plane ~18 mm at 1.4 mm)
+  int iterations = 5;                        // per level, at most (paper: 5)
+  double epsilonMm = 0.01;                   // a voxel stops once its update is below this
+  double minEigenvalue = 2e-4;               // per window voxel, (normalised intensity / mm)^2
+  double minEigenRatio = 0.01;                // an eigenvalue below this share of the largest is not solved
+  bool apertureNormalFlow = true;            // solve the observable directions of a rank-deficient G
+                                             // (false: Bouguet's rule, zero flow unless all three are)
+  std::array<int, 3> fillWindowVoxels{15, 15, 7}; // finest level: fill what the LK window cannot observe
+                                             // (z across thick slices) by normalised convolution over
+                                             // this window; 0 = off
+
+  void validate() const;                     // throws std::invalid_argument naming the field
+  std::string key() const;                   // canonical text, for caches
+};
+
+struct PairFlow {
+  std::vector<float> displacementMm;         // 3 per voxel (x, y, z), I(x) ~ J(x + v)
+  std::vector<float> confidence;             // per voxel in [0,1]; 0 where unsolved
+  std::size_t unsolved = 0;                  // voxels where no direction was observable
+  std::vector<std::string> warnings;         // e.g. non-finite input voxels replaced
+};
+
+// Pyramid geometry used by both implementations: z (or any axis) is halved
+// only while it keeps at least 4 samples and is not coarser than the finest
+// axis of that level (CMR slices are already 5-6x coarser than pixels).
+struct PyramidLevel {
+  std::array<std::size_t, 3> size;
+  std::array<double, 3> spacingMm;
+  std::array<bool, 3> halved;                // halved from the next finer level
+};
+std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, const std::array<double, 3>& spacingMm, int levels);
+
+enum class Backend { Auto, OpenCL, Reference };
+
+// I and J must have the same grid. Non-finite voxels are replaced by 0 with
+// a warning. Auto: OpenCL when a device is available, else the reference.
+PairFlow lucasKanade3D(const Volume& I, const Volume& J, const FlowParams& params, Backend backend = Backend::Auto);
+PairFlow lucasKanade3DReference(const Volume& I, const Volume& J, const FlowParams& params);
+PairFlow lucasKanade3DOpenCL(const Volume& I, const Volume& J, const FlowParams& params);
+
+// Name of what Auto runs on: the OpenCL device, or why the reference is used.
+std::string backendDescription();
+
+// Replaces NaN/Inf by 0; returns how many were replaced.
+std::size_t sanitise(std::vector<float>& v);
+
+} // namespace motiontf::flow

@@ -1,0 +1,179 @@
+// Host side of resources/kernels/lucas_kanade_3d.cl: the same steps as
+// LucasKanade3DReference.cpp, one kernel launch per step.
+#include "LucasKanade3D.h"
+
+#include "OpenCLContext.h"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace motiontf::flow {
+namespace {
+
+using ocl::Buffer;
+using ocl::Context;
+using ocl::Kernel;
+
+struct LevelBuffers {
+  PyramidLevel L;
+  std::size_t n;
+  Buffer I, J;
+};
+
+int i32(std::size_t v) { return int(v); }
+
+} // namespace
+
+PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParams& P) {
+  P.validate();
+  if (I0.size != J0.size || I0.data.size() != I0.count() || J0.data.size() != J0.count())
+    throw std::invalid_argument("lucasKanade3D: the two volumes must have the same grid");
+  Context* ctx = Context::shared();
+  if (!ctx) throw std::runtime_error("OpenCL is not available: " + Context::unavailableReason());
+  PairFlow out;
+  const std::size_t N = I0.count();
+  out.displacementMm.assign(3 * N, 0.0f);
+  out.confidence.assign(N, 0.0f);
+  if (N == 0) return out;
+  if (N > (std::size_t(1) << 30)) throw std::invalid_argument("lucasKanade3D: volume too large for 32-bit kernel indexing");
+
+  std::vector<float> a = I0.data, b = J0.data;
+  const std::size_t bad = sanitise(a) + sanitise(b);
+  if (bad) out.warnings.push_back(std::to_string(bad) + " non-finite input voxels (NaN or Inf) were replaced by 0 before computing flow.");
+
+  cl_program prog = ctx->program("kernels/lucas_kanade_3d.cl");
+  Kernel kSmooth(prog, "smooth_axis"), kSub(prog, "subsample"), kUp(prog, "upsample_flow"), kGrad(prog, "gradient_products"),
+      kBox(prog, "box_axis"), kSolve(prog, "solve_tensor"), kMis(prog, "mismatch"), kUpdate(prog, "update_flow"),
+      kProject(prog, "project_observable"), kFillW(prog, "fill_weights"), kFillA(prog, "fill_apply");
+
+  const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
+  std::vector<LevelBuffers> pyr;
+  pyr.push_back({levels[0], N, Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, a.data()), Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, b.data())});
+  for (std::size_t l = 1; l < levels.size(); ++l) {
+    const PyramidLevel& C = levels[l];
+    const PyramidLevel& F = levels[l - 1];
+    const std::size_t nf = pyr[l - 1].n, nc = C.size[0] * C.size[1] * C.size[2];
+    LevelBuffers lb{C, nc, Buffer(*ctx, nc * 4), Buffer(*ctx, nc * 4)};
+    for (int which = 0; which < 2; ++which) {
+      const Buffer& src = which ? pyr[l - 1].J : pyr[l - 1].I;
+      Buffer t0(*ctx, nf * 4), t1(*ctx, nf * 4);
+      const Buffer* cur = &src;
+      Buffer* bufs[2] = {&t0, &t1};
+      int k = 0;
+      for (int d = 0; d < 3; ++d) {
+        if (!C.halved[size_t(d)]) continue;
+        kSmooth.arg(0, cur->get()).arg(1, *bufs[k]).arg(2, i32(F.size[0])).arg(3, i32(F.size[1])).arg(4, i32(F.size[2])).arg(5, 1).arg(6, d);
+        kSmooth.run(*ctx, nf);
+        cur = bufs[k];
+        k ^= 1;
+      }
+      kSub.arg(0, cur->get()).arg(1, which ? lb.J : lb.I).arg(2, i32(F.size[0])).arg(3, i32(F.size[1]));
+      kSub.arg(4, i32(C.size[0])).arg(5, i32(C.size[1])).arg(6, i32(C.size[2]));
+      kSub.arg(7, int(C.halved[0])).arg(8, int(C.halved[1])).arg(9, int(C.halved[2]));
+      kSub.run(*ctx, nc);
+      ocl::check(clFinish(ctx->queue()), "clFinish");
+    }
+    pyr.push_back(std::move(lb));
+  }
+
+  const float tau = float(P.minEigenvalue * double(P.windowVoxels[0]) * P.windowVoxels[1] * P.windowVoxels[2]);
+  const float eps2 = float(P.epsilonMm * P.epsilonMm);
+  Buffer v(*ctx, pyr.back().n * 12);
+  {
+    std::vector<float> zeros(pyr.back().n * 3, 0.0f);
+    v.write(*ctx, zeros.data(), zeros.size() * 4);
+  }
+  Buffer conf0, none0;
+  auto boxFilterW = [&](Buffer& data, Buffer& tmp, const PyramidLevel& L, std::size_t n, int comps, const std::array<int, 3>& window) {
+    // Three passes (x, y, z); the result ends in `data`.
+    Buffer* src = &data;
+    Buffer* dst = &tmp;
+    for (int d = 0; d < 3; ++d) {
+      const int r = window[size_t(d)] / 2;
+      if (r == 0) continue;
+      kBox.arg(0, *src).arg(1, *dst).arg(2, i32(L.size[0])).arg(3, i32(L.size[1])).arg(4, i32(L.size[2])).arg(5, comps).arg(6, d).arg(7, r);
+      kBox.run(*ctx, n);
+      std::swap(src, dst);
+    }
+    if (src != &data) std::swap(data, tmp);
+  };
+  auto boxFilter = [&](Buffer& data, Buffer& tmp, const PyramidLevel& L, std::size_t n, int comps) {
+    boxFilterW(data, tmp, L, n, comps, P.windowVoxels);
+  };
+
+  for (long l = long(pyr.size()) - 1; l >= 0; --l) {
+    LevelBuffers& lb = pyr[size_t(l)];
+    const PyramidLevel& L = lb.L;
+    const std::size_t n = lb.n;
+    if (l < long(pyr.size()) - 1) {
+      const PyramidLevel& C = pyr[size_t(l) + 1].L;
+      Buffer fine(*ctx, n * 12);
+      kUp.arg(0, v).arg(1, fine).arg(2, i32(C.size[0])).arg(3, i32(C.size[1])).arg(4, i32(C.size[2]));
+      kUp.arg(5, i32(L.size[0])).arg(6, i32(L.size[1])).arg(7, i32(L.size[2]));
+      kUp.arg(8, int(C.halved[0])).arg(9, int(C.halved[1])).arg(10, int(C.halved[2]));
+      kUp.run(*ctx, n);
+      v = std::move(fine);
+    }
+    Buffer g(*ctx, n * 12), G(*ctx, n * 24), tmp(*ctx, n * 24);
+    kGrad.arg(0, lb.I).arg(1, g).arg(2, G).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2]));
+    kGrad.arg(6, float(L.spacingMm[0])).arg(7, float(L.spacingMm[1])).arg(8, float(L.spacingMm[2]));
+    kGrad.run(*ctx, n);
+    boxFilter(G, tmp, L, n, 6);
+    Buffer Ginv(*ctx, n * 24), conf(*ctx, n * 4), none(*ctx, n * 4);
+    kSolve.arg(0, G).arg(1, Ginv).arg(2, conf).arg(3, none).arg(4, i32(n)).arg(5, tau).arg(6, float(P.minEigenRatio)).arg(7, int(P.apertureNormalFlow));
+    kSolve.run(*ctx, n);
+
+    Buffer converged(*ctx, n), moving(*ctx, 4), mis(*ctx, n * 12), mtmp(*ctx, n * 12);
+    {
+      std::vector<unsigned char> zeros(n, 0);
+      converged.write(*ctx, zeros.data(), n);
+    }
+    const float lim[3] = {float(double(L.size[0]) * L.spacingMm[0]), float(double(L.size[1]) * L.spacingMm[1]),
+                          float(double(L.size[2]) * L.spacingMm[2])};
+    for (int it = 0; it < P.iterations; ++it) {
+      kMis.arg(0, lb.I).arg(1, lb.J).arg(2, g).arg(3, v).arg(4, mis).arg(5, i32(L.size[0])).arg(6, i32(L.size[1])).arg(7, i32(L.size[2]));
+      kMis.arg(8, float(L.spacingMm[0])).arg(9, float(L.spacingMm[1])).arg(10, float(L.spacingMm[2]));
+      kMis.run(*ctx, n);
+      boxFilter(mis, mtmp, L, n, 3);
+      const int zero = 0;
+      moving.write(*ctx, &zero, 4);
+      kUpdate.arg(0, G).arg(1, Ginv).arg(2, mis).arg(3, v).arg(4, converged).arg(5, moving).arg(6, i32(n)).arg(7, eps2);
+      kUpdate.arg(8, lim[0]).arg(9, lim[1]).arg(10, lim[2]);
+      kUpdate.run(*ctx, n);
+      int stillMoving = 0;
+      moving.read(*ctx, &stillMoving, 4);
+      if (stillMoving == 0) break;
+    }
+    if (l == 0) {
+      kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n));
+      kProject.run(*ctx, n);
+      if (P.fillWindowVoxels[0] + P.fillWindowVoxels[1] + P.fillWindowVoxels[2] > 0) {
+        Buffer local(*ctx, n * 24), sum(*ctx, n * 24);
+        kFillW.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, local).arg(4, i32(n));
+        kFillW.run(*ctx, n);
+        ocl::check(clEnqueueCopyBuffer(ctx->queue(), local.get(), sum.get(), 0, 0, n * 24, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
+        boxFilterW(sum, tmp, L, n, 6, P.fillWindowVoxels);
+        kFillA.arg(0, local).arg(1, sum).arg(2, v).arg(3, i32(n));
+        kFillA.run(*ctx, n);
+      }
+      conf0 = std::move(conf);
+      none0 = std::move(none);
+    }
+  }
+  std::vector<float> vh(3 * N), ch(N);
+  std::vector<int> nh(N);
+  v.read(*ctx, vh.data(), vh.size() * 4);
+  conf0.read(*ctx, ch.data(), N * 4);
+  none0.read(*ctx, nh.data(), N * 4);
+  for (std::size_t i = 0; i < N; ++i) {
+    if (nh[i]) {
+      ++out.unsolved;
+      continue;
+    }
+    for (int c = 0; c < 3; ++c) out.displacementMm[3 * i + size_t(c)] = std::isfinite(vh[3 * i + size_t(c)]) ? vh[3 * i + size_t(c)] : 0.0f;
+    out.confidence[i] = ch[i];
+  }
+  return out;
+}
+
+} // namespace motiontf::flow

@@ -1,0 +1,287 @@
+// The plain C++ twin of resources/kernels/lucas_kanade_3d.cl: the same steps
+// in double precision, written for clarity. Tests compare the two.
+#include "LucasKanade3D.h"
+
+#include "SymmetricEigen3.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace motiontf::flow {
+namespace {
+
+using Grid = std::array<std::size_t, 3>;
+
+struct Field {  // `comps` values per voxel
+  Grid size;
+  int comps;
+  std::vector<double> v;
+  Field(Grid s, int c) : size(s), comps(c), v(s[0] * s[1] * s[2] * size_t(c), 0.0) {}
+  double& at(std::size_t i, int c) { return v[i * size_t(comps) + size_t(c)]; }
+  double at(std::size_t i, int c) const { return v[i * size_t(comps) + size_t(c)]; }
+};
+
+std::size_t idx(const Grid& s, std::size_t x, std::size_t y, std::size_t z) { return (z * s[1] + y) * s[0] + x; }
+long clampl(long v, long lo, long hi) { return std::max(lo, std::min(hi, v)); }
+
+// [1 4 6 4 1]/16 along one axis, indices clamped at the borders.
+Field smoothAxis(const Field& in, int axis) {
+  static const double w[5] = {1 / 16.0, 4 / 16.0, 6 / 16.0, 4 / 16.0, 1 / 16.0};
+  Field out(in.size, in.comps);
+  const Grid& s = in.size;
+  for (std::size_t z = 0; z < s[2]; ++z)
+    for (std::size_t y = 0; y < s[1]; ++y)
+      for (std::size_t x = 0; x < s[0]; ++x) {
+        long p[3] = {long(x), long(y), long(z)};
+        for (int c = 0; c < in.comps; ++c) {
+          double acc = 0;
+          for (int k = -2; k <= 2; ++k) {
+            long q[3] = {p[0], p[1], p[2]};
+            q[axis] = clampl(q[axis] + k, 0, long(s[size_t(axis)]) - 1);
+            acc += w[k + 2] * in.at(idx(s, size_t(q[0]), size_t(q[1]), size_t(q[2])), c);
+          }
+          out.at(idx(s, x, y, z), c) = acc;
+        }
+      }
+  return out;
+}
+
+Field downsample(const Field& fine, const PyramidLevel& coarse) {
+  Field s = fine;
+  for (int d = 0; d < 3; ++d)
+    if (coarse.halved[size_t(d)]) s = smoothAxis(s, d);
+  Field out(coarse.size, fine.comps);
+  for (std::size_t z = 0; z < coarse.size[2]; ++z)
+    for (std::size_t y = 0; y < coarse.size[1]; ++y)
+      for (std::size_t x = 0; x < coarse.size[0]; ++x) {
+        const std::size_t fx = coarse.halved[0] ? 2 * x : x, fy = coarse.halved[1] ? 2 * y : y, fz = coarse.halved[2] ? 2 * z : z;
+        for (int c = 0; c < fine.comps; ++c) out.at(idx(coarse.size, x, y, z), c) = s.at(idx(fine.size, fx, fy, fz), c);
+      }
+  return out;
+}
+
+// Trilinear sample at a continuous index, clamped to the grid.
+double sampleAt(const Field& f, int c, double fx, double fy, double fz) {
+  const Grid& s = f.size;
+  double p[3] = {fx, fy, fz};
+  long i0[3];
+  double t[3];
+  for (int d = 0; d < 3; ++d) {
+    const double hi = double(s[size_t(d)] - 1);
+    p[d] = std::min(std::max(p[d], 0.0), hi);
+    i0[d] = std::min(long(std::floor(p[d])), long(s[size_t(d)]) - 1);
+    t[d] = p[d] - double(i0[d]);
+  }
+  double acc = 0;
+  for (int k = 0; k < 8; ++k) {
+    long q[3];
+    double w = 1;
+    for (int d = 0; d < 3; ++d) {
+      const int bit = (k >> d) & 1;
+      q[d] = std::min(i0[d] + bit, long(s[size_t(d)]) - 1);
+      w *= bit ? t[d] : 1 - t[d];
+    }
+    if (w != 0.0) acc += w * f.at(idx(s, size_t(q[0]), size_t(q[1]), size_t(q[2])), c);
+  }
+  return acc;
+}
+
+// Central differences in physical units; one-sided at borders; 0 across an axis of size 1.
+Field gradient(const Field& I, const std::array<double, 3>& h) {
+  const Grid& s = I.size;
+  Field g(s, 3);
+  for (std::size_t z = 0; z < s[2]; ++z)
+    for (std::size_t y = 0; y < s[1]; ++y)
+      for (std::size_t x = 0; x < s[0]; ++x) {
+        const std::size_t p[3] = {x, y, z};
+        for (int d = 0; d < 3; ++d) {
+          const std::size_t n = s[size_t(d)];
+          if (n == 1) continue;
+          std::size_t a[3] = {x, y, z}, b[3] = {x, y, z};
+          a[d] = p[d] == 0 ? 0 : p[d] - 1;
+          b[d] = p[d] + 1 == n ? n - 1 : p[d] + 1;
+          const double span = double(b[d] - a[d]) * h[size_t(d)];
+          g.at(idx(s, x, y, z), d) = (I.at(idx(s, b[0], b[1], b[2]), 0) - I.at(idx(s, a[0], a[1], a[2]), 0)) / span;
+        }
+      }
+  return g;
+}
+
+// Window sums: one axis at a time, neighbours outside the grid left out.
+Field boxSum(Field f, const std::array<int, 3>& window) {
+  const Grid& s = f.size;
+  for (int d = 0; d < 3; ++d) {
+    const long r = window[size_t(d)] / 2;
+    if (r == 0) continue;
+    Field out(s, f.comps);
+    for (std::size_t z = 0; z < s[2]; ++z)
+      for (std::size_t y = 0; y < s[1]; ++y)
+        for (std::size_t x = 0; x < s[0]; ++x) {
+          const long p[3] = {long(x), long(y), long(z)};
+          for (int c = 0; c < f.comps; ++c) {
+            double acc = 0;
+            for (long k = -r; k <= r; ++k) {
+              long q[3] = {p[0], p[1], p[2]};
+              q[d] += k;
+              if (q[d] < 0 || q[d] >= long(s[size_t(d)])) continue;
+              acc += f.at(idx(s, size_t(q[0]), size_t(q[1]), size_t(q[2])), c);
+            }
+            out.at(idx(s, x, y, z), c) = acc;
+          }
+        }
+    f = std::move(out);
+  }
+  return f;
+}
+
+} // namespace
+
+PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowParams& P) {
+  P.validate();
+  if (I0.size != J0.size || I0.data.size() != I0.count() || J0.data.size() != J0.count())
+    throw std::invalid_argument("lucasKanade3D: the two volumes must have the same grid");
+  PairFlow out;
+  const std::size_t N = I0.count();
+  out.displacementMm.assign(3 * N, 0.0f);
+  out.confidence.assign(N, 0.0f);
+  if (N == 0) return out;
+
+  std::vector<float> a = I0.data, b = J0.data;
+  const std::size_t bad = sanitise(a) + sanitise(b);
+  if (bad) out.warnings.push_back(std::to_string(bad) + " non-finite input voxels (NaN or Inf) were replaced by 0 before computing flow.");
+
+  const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
+  std::vector<Field> pi, pj;
+  pi.emplace_back(I0.size, 1);
+  pj.emplace_back(I0.size, 1);
+  for (std::size_t i = 0; i < N; ++i) pi[0].v[i] = a[i], pj[0].v[i] = b[i];
+  for (std::size_t l = 1; l < levels.size(); ++l) {
+    pi.push_back(downsample(pi[l - 1], levels[l]));
+    pj.push_back(downsample(pj[l - 1], levels[l]));
+  }
+
+  const double nWindow = double(P.windowVoxels[0]) * P.windowVoxels[1] * P.windowVoxels[2];
+  const double tau = P.minEigenvalue * nWindow;
+  Field v(levels.back().size, 3);
+  Field confidence(I0.size, 1);
+  std::vector<char> unsolved;
+  for (long l = long(levels.size()) - 1; l >= 0; --l) {
+    const PyramidLevel& L = levels[size_t(l)];
+    const Grid& s = L.size;
+    const std::size_t n = s[0] * s[1] * s[2];
+    if (l < long(levels.size()) - 1) {
+      // Flow is in mm: carried to the finer grid by interpolation, not scaled.
+      const PyramidLevel& C = levels[size_t(l) + 1];
+      Field fine(s, 3);
+      for (std::size_t z = 0; z < s[2]; ++z)
+        for (std::size_t y = 0; y < s[1]; ++y)
+          for (std::size_t x = 0; x < s[0]; ++x)
+            for (int c = 0; c < 3; ++c)
+              fine.at(idx(s, x, y, z), c) = sampleAt(v, c, C.halved[0] ? 0.5 * double(x) : double(x), C.halved[1] ? 0.5 * double(y) : double(y),
+                                                     C.halved[2] ? 0.5 * double(z) : double(z));
+      v = std::move(fine);
+    }
+    const Field g = gradient(pi[size_t(l)], L.spacingMm);
+    Field prod(s, 6);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double gx = g.at(i, 0), gy = g.at(i, 1), gz = g.at(i, 2);
+      prod.at(i, 0) = gx * gx, prod.at(i, 1) = gx * gy, prod.at(i, 2) = gx * gz;
+      prod.at(i, 3) = gy * gy, prod.at(i, 4) = gy * gz, prod.at(i, 5) = gz * gz;
+    }
+    const Field G = boxSum(std::move(prod), P.windowVoxels);
+    Field Ginv(s, 6);
+    Field conf(s, 1);
+    std::vector<char> none(n, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      const PseudoInverse3 pinv = pseudoInverse3(&G.v[i * 6], tau, P.minEigenRatio, P.apertureNormalFlow);
+      for (int c = 0; c < 6; ++c) Ginv.at(i, c) = pinv.inverse[c];
+      conf.at(i, 0) = pinv.confidence;
+      none[i] = pinv.solvedDirections == 0;
+    }
+    std::vector<char> converged(n, 0);
+    const double lim[3] = {double(float(double(s[0]) * L.spacingMm[0])), double(float(double(s[1]) * L.spacingMm[1])),
+                           double(float(double(s[2]) * L.spacingMm[2]))};
+    for (int it = 0; it < P.iterations; ++it) {
+      Field mis(s, 3);
+      for (std::size_t z = 0; z < s[2]; ++z)
+        for (std::size_t y = 0; y < s[1]; ++y)
+          for (std::size_t x = 0; x < s[0]; ++x) {
+            const std::size_t i = idx(s, x, y, z);
+            const double wj = sampleAt(pj[size_t(l)], 0, double(x) + v.at(i, 0) / L.spacingMm[0], double(y) + v.at(i, 1) / L.spacingMm[1],
+                                       double(z) + v.at(i, 2) / L.spacingMm[2]);
+            // Linearised at this voxel's own estimate (see the kernel's note).
+            const double d = pi[size_t(l)].at(i, 0) - wj + g.at(i, 0) * v.at(i, 0) + g.at(i, 1) * v.at(i, 1) + g.at(i, 2) * v.at(i, 2);
+            for (int c = 0; c < 3; ++c) mis.at(i, c) = d * g.at(i, c);
+          }
+      const Field bsum = boxSum(std::move(mis), P.windowVoxels);
+      std::size_t moving = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        if (converged[i]) continue;
+        const double* M = &Ginv.v[i * 6];
+        const double* S = &G.v[i * 6];
+        const double vx = v.at(i, 0), vy = v.at(i, 1), vz = v.at(i, 2);
+        const double bx = bsum.at(i, 0) - (S[0] * vx + S[1] * vy + S[2] * vz);
+        const double by = bsum.at(i, 1) - (S[1] * vx + S[3] * vy + S[4] * vz);
+        const double bz = bsum.at(i, 2) - (S[2] * vx + S[4] * vy + S[5] * vz);
+        const double dx = M[0] * bx + M[1] * by + M[2] * bz;
+        const double dy = M[1] * bx + M[3] * by + M[4] * bz;
+        const double dz = M[2] * bx + M[4] * by + M[5] * bz;
+        // Bounded by the grid's extent: a diverging voxel can never leave a NaN.
+        v.at(i, 0) = std::clamp(v.at(i, 0) + dx, -lim[0], lim[0]);
+        v.at(i, 1) = std::clamp(v.at(i, 1) + dy, -lim[1], lim[1]);
+        v.at(i, 2) = std::clamp(v.at(i, 2) + dz, -lim[2], lim[2]);
+        if (dx * dx + dy * dy + dz * dz < P.epsilonMm * P.epsilonMm) converged[i] = 1;
+        else ++moving;
+      }
+      if (moving == 0) break;
+    }
+    if (l == 0) {
+      // Keep only what this level observes: v <- G+ G v (see the kernel).
+      for (std::size_t i = 0; i < n; ++i) {
+        const double* S = &G.v[i * 6];
+        const double* M = &Ginv.v[i * 6];
+        const double vx = v.at(i, 0), vy = v.at(i, 1), vz = v.at(i, 2);
+        const double gx = S[0] * vx + S[1] * vy + S[2] * vz, gy = S[1] * vx + S[3] * vy + S[4] * vz, gz = S[2] * vx + S[4] * vy + S[5] * vz;
+        v.at(i, 0) = M[0] * gx + M[1] * gy + M[2] * gz;
+        v.at(i, 1) = M[1] * gx + M[3] * gy + M[4] * gz;
+        v.at(i, 2) = M[2] * gx + M[4] * gy + M[5] * gz;
+      }
+      if (P.fillWindowVoxels[0] + P.fillWindowVoxels[1] + P.fillWindowVoxels[2] > 0) {
+        // Normalised convolution of what the window could not see (see the kernel's note).
+        Field wv(s, 6);
+        for (std::size_t i = 0; i < n; ++i) {
+          const double* S = &G.v[i * 6];
+          const double* M = &Ginv.v[i * 6];
+          const double w[3] = {std::clamp(M[0] * S[0] + M[1] * S[1] + M[2] * S[2], 0.0, 1.0),
+                               std::clamp(M[1] * S[1] + M[3] * S[3] + M[4] * S[4], 0.0, 1.0),
+                               std::clamp(M[2] * S[2] + M[4] * S[4] + M[5] * S[5], 0.0, 1.0)};
+          for (int c = 0; c < 3; ++c) wv.at(i, c) = w[c], wv.at(i, 3 + c) = w[c] * v.at(i, c);
+        }
+        const Field sum = boxSum(wv, P.fillWindowVoxels);
+        for (std::size_t i = 0; i < n; ++i)
+          for (int c = 0; c < 3; ++c) {
+            const double ws = sum.at(i, c);
+            const double filled = ws > 1e-6 ? sum.at(i, 3 + c) / ws : 0.0;
+            v.at(i, c) = wv.at(i, 3 + c) + (1.0 - wv.at(i, c)) * filled;
+          }
+      }
+      confidence = conf;
+      unsolved = none;
+    }
+  }
+  for (std::size_t i = 0; i < N; ++i) {
+    if (unsolved[i]) {
+      ++out.unsolved;
+      continue;  // zero flow, confidence 0
+    }
+    for (int c = 0; c < 3; ++c) {
+      const double x = v.at(i, c);
+      out.displacementMm[3 * i + size_t(c)] = std::isfinite(x) ? float(x) : 0.0f;
+    }
+    out.confidence[i] = float(confidence.at(i, 0));
+  }
+  return out;
+}
+
+} // namespace motiontf::flow

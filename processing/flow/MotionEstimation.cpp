@@ -1,0 +1,81 @@
+#include "MotionEstimation.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+namespace motiontf::flow {
+
+IntensityScale robustScale(const Cine4D& cine) {
+  const auto& g = cine.geometry();
+  const std::size_t n = g.voxelsPerPhase() * g.size[3];
+  const std::size_t stride = std::max<std::size_t>(1, n >> 20);
+  std::vector<float> s;
+  s.reserve(n / stride + 1);
+  for (std::size_t i = 0; i < n; i += stride)
+    if (std::isfinite(cine.voxels()[i])) s.push_back(cine.voxels()[i]);
+  IntensityScale r;
+  if (s.empty()) return r;
+  auto pct = [&](double p) {
+    auto k = std::size_t(p * double(s.size() - 1));
+    std::nth_element(s.begin(), s.begin() + long(k), s.end());
+    return double(s[k]);
+  };
+  r.low = pct(0.01);
+  r.high = pct(0.99);
+  if (!(r.high > r.low)) {  // flat or mostly-constant study: fall back to the full range
+    auto [lo, hi] = std::minmax_element(s.begin(), s.end());
+    r.low = *lo;
+    r.high = *hi > *lo ? double(*hi) : r.low + 1.0;
+  }
+  return r;
+}
+
+Volume phaseVolume(const Cine4D& cine, std::size_t t, const IntensityScale& scale) {
+  const auto& g = cine.geometry();
+  Volume v;
+  v.size = {g.size[0], g.size[1], g.size[2]};
+  v.spacingMm = g.spacingMm;
+  v.data.resize(g.voxelsPerPhase());
+  const float* src = cine.phase(t);
+  const double inv = 1.0 / (scale.high - scale.low);
+  for (std::size_t i = 0; i < v.data.size(); ++i) v.data[i] = float((double(src[i]) - scale.low) * inv);  // NaN stays NaN: sanitised by the flow
+  return v;
+}
+
+MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progress& progress, Backend backend) {
+  params.validate();
+  const auto& g = cine.geometry();
+  const std::size_t nt = g.size[3], n = g.voxelsPerPhase();
+  MotionResult r;
+  r.field = MotionField4D(g);
+  r.backend = backend == Backend::Reference ? "CPU reference (requested)" : backendDescription();
+  const IntensityScale scale = robustScale(cine);
+  std::size_t nonFinite = 0;
+  for (std::size_t i = 0; i < n * nt; ++i) nonFinite += !std::isfinite(cine.voxels()[i]);
+  if (nonFinite) r.warnings.push_back(std::to_string(nonFinite) + " voxels of the study are NaN or Inf; they were treated as 0 for motion.");
+  auto t0 = std::chrono::steady_clock::now();
+  Volume cur = phaseVolume(cine, 0, scale);
+  for (std::size_t t = 0; t < nt; ++t) {
+    progress.checkCancelled();
+    progress.report(double(t) / double(nt), "motion: phase " + std::to_string(t + 1) + " of " + std::to_string(nt));
+    Volume next = phaseVolume(cine, (t + 1) % nt, scale);
+    PairFlow f = lucasKanade3D(cur, next, params, backend);
+    // Flow runs along the image axes; the field is kept in patient axes.
+    float* dst = r.field.phase(t);
+    const auto& D = g.direction;
+    for (std::size_t i = 0; i < n; ++i) {
+      const float a = f.displacementMm[3 * i], b = f.displacementMm[3 * i + 1], c = f.displacementMm[3 * i + 2];
+      for (int k = 0; k < 3; ++k)
+        dst[3 * i + size_t(k)] = float(D[size_t(k) * 3 + 0] * a + D[size_t(k) * 3 + 1] * b + D[size_t(k) * 3 + 2] * c);
+    }
+    r.confidence.push_back(std::move(f.confidence));
+    r.unsolved.push_back(f.unsolved);
+    cur = std::move(next);
+  }
+  r.secondsPerPair = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / double(nt);
+  progress.report(1.0, "motion done");
+  return r;
+}
+
+} // namespace motiontf::flow

@@ -1,0 +1,240 @@
+#include "OpenCLContext.h"
+
+#include "EmbeddedResources.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cstdlib>
+#include <vector>
+
+namespace motiontf::ocl {
+
+const char* errorName(cl_int c) {
+  switch (c) {
+#define E(x) \
+  case x: return #x;
+    E(CL_SUCCESS) E(CL_DEVICE_NOT_FOUND) E(CL_DEVICE_NOT_AVAILABLE) E(CL_COMPILER_NOT_AVAILABLE) E(CL_MEM_OBJECT_ALLOCATION_FAILURE)
+    E(CL_OUT_OF_RESOURCES) E(CL_OUT_OF_HOST_MEMORY) E(CL_BUILD_PROGRAM_FAILURE) E(CL_INVALID_VALUE) E(CL_INVALID_DEVICE)
+    E(CL_INVALID_CONTEXT) E(CL_INVALID_COMMAND_QUEUE) E(CL_INVALID_MEM_OBJECT) E(CL_INVALID_PROGRAM) E(CL_INVALID_PROGRAM_EXECUTABLE)
+    E(CL_INVALID_KERNEL_NAME) E(CL_INVALID_KERNEL) E(CL_INVALID_ARG_INDEX) E(CL_INVALID_ARG_VALUE) E(CL_INVALID_ARG_SIZE)
+    E(CL_INVALID_KERNEL_ARGS) E(CL_INVALID_WORK_GROUP_SIZE) E(CL_INVALID_WORK_ITEM_SIZE) E(CL_INVALID_GLOBAL_OFFSET)
+    E(CL_INVALID_BUFFER_SIZE) E(CL_INVALID_OPERATION) E(CL_INVALID_BINARY) E(CL_INVALID_BUILD_OPTIONS) case -1001: return "CL_PLATFORM_NOT_FOUND_KHR";
+#undef E
+    default: return "unknown OpenCL error";
+  }
+}
+
+OpenCLError::OpenCLError(const std::string& call, cl_int code)
+    : std::runtime_error("OpenCL call " + call + " failed: " + errorName(code) + " (" + std::to_string(code) + ")"), code_(code) {}
+
+void check(cl_int code, const char* call) {
+  if (code != CL_SUCCESS) throw OpenCLError(call, code);
+}
+
+namespace {
+
+std::string deviceString(cl_device_id d, cl_device_info what) {
+  size_t n = 0;
+  clGetDeviceInfo(d, what, 0, nullptr, &n);
+  std::string s(n, '\0');
+  clGetDeviceInfo(d, what, n, s.data(), nullptr);
+  while (!s.empty() && s.back() == '\0') s.pop_back();
+  return s;
+}
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  return s;
+}
+
+std::mutex& sharedMutex() {
+  static std::mutex m;
+  return m;
+}
+std::string& reason() {
+  static std::string r;
+  return r;
+}
+
+} // namespace
+
+Context* Context::shared() {
+  static std::unique_ptr<Context> instance;
+  static bool tried = false;
+  std::lock_guard lock(sharedMutex());
+  if (tried) return instance.get();
+  tried = true;
+  const char* env = std::getenv("MOTIONTF_OPENCL_DEVICE");
+  const std::string want = env ? lower(env) : "";
+  if (want == "none" || want == "reference") {
+    reason() = "OpenCL is disabled by MOTIONTF_OPENCL_DEVICE=" + want + "; the CPU reference path is used.";
+    return nullptr;
+  }
+  cl_uint np = 0;
+  if (clGetPlatformIDs(0, nullptr, &np) != CL_SUCCESS || np == 0) {
+    reason() = "no OpenCL platform is installed (install pocl-opencl-icd or a GPU driver); the CPU reference path is used.";
+    return nullptr;
+  }
+  std::vector<cl_platform_id> platforms(np);
+  clGetPlatformIDs(np, platforms.data(), nullptr);
+  struct Candidate {
+    cl_platform_id platform;
+    cl_device_id device;
+    cl_device_type type;
+    std::string name;
+  };
+  std::vector<Candidate> all;
+  for (auto p : platforms) {
+    cl_uint nd = 0;
+    if (clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, 0, nullptr, &nd) != CL_SUCCESS || nd == 0) continue;
+    std::vector<cl_device_id> devs(nd);
+    clGetDeviceIDs(p, CL_DEVICE_TYPE_ALL, nd, devs.data(), nullptr);
+    for (auto d : devs) {
+      cl_device_type t = 0;
+      clGetDeviceInfo(d, CL_DEVICE_TYPE, sizeof t, &t, nullptr);
+      cl_bool avail = CL_FALSE;
+      clGetDeviceInfo(d, CL_DEVICE_AVAILABLE, sizeof avail, &avail, nullptr);
+      if (avail) all.push_back({p, d, t, deviceString(d, CL_DEVICE_NAME)});
+    }
+  }
+  if (all.empty()) {
+    reason() = "OpenCL platforms exist but none has an available device; the CPU reference path is used.";
+    return nullptr;
+  }
+  const Candidate* pick = nullptr;
+  if (want.empty() || want == "gpu") {
+    for (auto& c : all)
+      if (c.type & CL_DEVICE_TYPE_GPU) { pick = &c; break; }
+    if (!pick && want == "gpu") {
+      reason() = "MOTIONTF_OPENCL_DEVICE=gpu but no OpenCL GPU is available; the CPU reference path is used.";
+      return nullptr;
+    }
+  }
+  if (!pick && (want.empty() || want == "cpu"))
+    for (auto& c : all)
+      if (c.type & CL_DEVICE_TYPE_CPU) { pick = &c; break; }
+  if (!pick && !want.empty() && want != "cpu")
+    for (auto& c : all)
+      if (lower(c.name).find(want) != std::string::npos) { pick = &c; break; }
+  if (!pick && want.empty()) pick = &all.front();
+  if (!pick) {
+    reason() = "no OpenCL device matches MOTIONTF_OPENCL_DEVICE=" + want + "; the CPU reference path is used.";
+    return nullptr;
+  }
+
+  auto ctx = std::unique_ptr<Context>(new Context());
+  ctx->device_ = pick->device;
+  cl_int err = CL_SUCCESS;
+  cl_context_properties props[] = {CL_CONTEXT_PLATFORM, cl_context_properties(pick->platform), 0};
+  ctx->context_ = clCreateContext(props, 1, &pick->device, nullptr, nullptr, &err);
+  if (err != CL_SUCCESS) {
+    reason() = std::string("clCreateContext failed: ") + errorName(err) + "; the CPU reference path is used.";
+    return nullptr;
+  }
+  ctx->queue_ = clCreateCommandQueue(ctx->context_, pick->device, 0, &err);
+  if (err != CL_SUCCESS) {
+    reason() = std::string("clCreateCommandQueue failed: ") + errorName(err) + "; the CPU reference path is used.";
+    return nullptr;
+  }
+  DeviceInfo& i = ctx->info_;
+  {
+    size_t n = 0;
+    clGetPlatformInfo(pick->platform, CL_PLATFORM_NAME, 0, nullptr, &n);
+    i.platform.assign(n, '\0');
+    clGetPlatformInfo(pick->platform, CL_PLATFORM_NAME, n, i.platform.data(), nullptr);
+    while (!i.platform.empty() && i.platform.back() == '\0') i.platform.pop_back();
+  }
+  i.name = pick->name;
+  i.vendor = deviceString(pick->device, CL_DEVICE_VENDOR);
+  i.version = deviceString(pick->device, CL_DEVICE_VERSION);
+  i.driver = deviceString(pick->device, CL_DRIVER_VERSION);
+  i.type = (pick->type & CL_DEVICE_TYPE_GPU) ? "GPU" : (pick->type & CL_DEVICE_TYPE_CPU) ? "CPU" : "accelerator";
+  cl_ulong mem = 0;
+  clGetDeviceInfo(pick->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof mem, &mem, nullptr);
+  i.globalMemoryBytes = size_t(mem);
+  cl_uint cu = 0;
+  clGetDeviceInfo(pick->device, CL_DEVICE_MAX_COMPUTE_UNITS, sizeof cu, &cu, nullptr);
+  i.computeUnits = cu;
+  i.doublePrecision = deviceString(pick->device, CL_DEVICE_EXTENSIONS).find("cl_khr_fp64") != std::string::npos;
+  instance = std::move(ctx);
+  return instance.get();
+}
+
+std::string Context::unavailableReason() {
+  std::lock_guard lock(sharedMutex());
+  return reason();
+}
+
+Context::~Context() {
+  for (auto& [k, p] : programs_) clReleaseProgram(p);
+  if (queue_) clReleaseCommandQueue(queue_);
+  if (context_) clReleaseContext(context_);
+}
+
+cl_program Context::program(const std::string& resource, const std::string& options) {
+  std::lock_guard lock(mutex_);
+  const std::string key = resource + "\n" + options;
+  if (auto it = programs_.find(key); it != programs_.end()) return it->second;
+  auto src = resources::find(resource);
+  if (!src) throw std::runtime_error("no embedded OpenCL source named " + resource);
+  const char* text = src->c_str();
+  const size_t len = src->size();
+  cl_int err = CL_SUCCESS;
+  cl_program p = clCreateProgramWithSource(context_, 1, &text, &len, &err);
+  check(err, "clCreateProgramWithSource");
+  // Strict IEEE maths: results must not change with the device's fast paths,
+  // and the reference comparison stays meaningful.
+  const std::string opts = "-cl-std=CL1.2 " + options;
+  err = clBuildProgram(p, 1, &device_, opts.c_str(), nullptr, nullptr);
+  if (err != CL_SUCCESS) {
+    size_t n = 0;
+    clGetProgramBuildInfo(p, device_, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
+    std::string log(n, '\0');
+    clGetProgramBuildInfo(p, device_, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
+    clReleaseProgram(p);
+    throw std::runtime_error("building " + resource + " failed (" + errorName(err) + "): " + log);
+  }
+  programs_[key] = p;
+  return p;
+}
+
+Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host) : bytes_(bytes) {
+  cl_int err = CL_SUCCESS;
+  if (host) flags |= CL_MEM_COPY_HOST_PTR;
+  mem_ = clCreateBuffer(ctx.context(), flags, std::max<size_t>(bytes, 4), const_cast<void*>(host), &err);
+  check(err, "clCreateBuffer");
+}
+Buffer::~Buffer() {
+  if (mem_) clReleaseMemObject(mem_);
+}
+Buffer& Buffer::operator=(Buffer&& o) noexcept {
+  if (this != &o) {
+    if (mem_) clReleaseMemObject(mem_);
+    mem_ = o.mem_;
+    bytes_ = o.bytes_;
+    o.mem_ = nullptr;
+  }
+  return *this;
+}
+void Buffer::write(Context& ctx, const void* src, size_t bytes, size_t offset) {
+  check(clEnqueueWriteBuffer(ctx.queue(), mem_, CL_TRUE, offset, bytes, src, 0, nullptr, nullptr), "clEnqueueWriteBuffer");
+}
+void Buffer::read(Context& ctx, void* dst, size_t bytes, size_t offset) const {
+  check(clEnqueueReadBuffer(ctx.queue(), mem_, CL_TRUE, offset, bytes, dst, 0, nullptr, nullptr), "clEnqueueReadBuffer");
+}
+
+Kernel::Kernel(cl_program program, const char* name) : name_(std::string("clSetKernelArg(") + name + ")") {
+  cl_int err = CL_SUCCESS;
+  kernel_ = clCreateKernel(program, name, &err);
+  check(err, (std::string("clCreateKernel(") + name + ")").c_str());
+}
+Kernel::~Kernel() {
+  if (kernel_) clReleaseKernel(kernel_);
+}
+void Kernel::run(Context& ctx, size_t n) {
+  if (n == 0) return;
+  check(clEnqueueNDRangeKernel(ctx.queue(), kernel_, 1, nullptr, &n, nullptr, 0, nullptr, nullptr),
+        ("clEnqueueNDRangeKernel(" + name_.substr(15)).c_str());
+}
+
+} // namespace motiontf::ocl

@@ -1,0 +1,109 @@
+#pragma once
+// The project's one OpenCL context: device choice (a GPU if there is one,
+// else PoCL's CPU device; MOTIONTF_OPENCL_DEVICE overrides), embedded kernel
+// sources compiled once per process, and every OpenCL error turned into an
+// exception naming the call and the error.
+#define CL_TARGET_OPENCL_VERSION 120
+#include <CL/cl.h>
+
+#include <cstddef>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+
+namespace motiontf::ocl {
+
+class OpenCLError : public std::runtime_error {
+public:
+  OpenCLError(const std::string& call, cl_int code);
+  cl_int code() const { return code_; }
+
+private:
+  cl_int code_;
+};
+
+const char* errorName(cl_int code);
+// Throws OpenCLError("call", code) unless code is CL_SUCCESS.
+void check(cl_int code, const char* call);
+
+struct DeviceInfo {
+  std::string platform, name, vendor, version, driver;
+  std::string type;         // "GPU", "CPU", "accelerator"
+  std::size_t globalMemoryBytes = 0;
+  unsigned computeUnits = 0;
+  bool doublePrecision = false;
+};
+
+class Context {
+public:
+  // The process-wide context, created on first use. Returns nullptr when no
+  // OpenCL platform or device is usable (or MOTIONTF_OPENCL_DEVICE=none);
+  // unavailableReason() then says why in one sentence.
+  static Context* shared();
+  static std::string unavailableReason();
+
+  cl_context context() const { return context_; }
+  cl_command_queue queue() const { return queue_; }
+  cl_device_id device() const { return device_; }
+  const DeviceInfo& info() const { return info_; }
+
+  // The program built from an embedded source ("kernels/lucas_kanade_3d.cl")
+  // with the given options; built once per (source, options) and cached.
+  cl_program program(const std::string& resource, const std::string& options = "");
+
+  ~Context();
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+private:
+  Context() = default;
+  cl_context context_ = nullptr;
+  cl_command_queue queue_ = nullptr;
+  cl_device_id device_ = nullptr;
+  DeviceInfo info_;
+  std::mutex mutex_;
+  std::map<std::string, cl_program> programs_;
+};
+
+// RAII buffer.
+class Buffer {
+public:
+  Buffer() = default;
+  Buffer(Context& ctx, std::size_t bytes, cl_mem_flags flags = CL_MEM_READ_WRITE, const void* hostData = nullptr);
+  ~Buffer();
+  Buffer(Buffer&& o) noexcept : mem_(o.mem_), bytes_(o.bytes_) { o.mem_ = nullptr; }
+  Buffer& operator=(Buffer&& o) noexcept;
+  Buffer(const Buffer&) = delete;
+  cl_mem get() const { return mem_; }
+  std::size_t bytes() const { return bytes_; }
+  void write(Context& ctx, const void* src, std::size_t bytes, std::size_t offset = 0);
+  void read(Context& ctx, void* dst, std::size_t bytes, std::size_t offset = 0) const;
+
+private:
+  cl_mem mem_ = nullptr;
+  std::size_t bytes_ = 0;
+};
+
+// RAII kernel with typed arguments.
+class Kernel {
+public:
+  Kernel(cl_program program, const char* name);
+  ~Kernel();
+  Kernel(const Kernel&) = delete;
+  template <typename T>
+  Kernel& arg(cl_uint index, const T& value) {
+    check(clSetKernelArg(kernel_, index, sizeof(T), &value), name_.c_str());
+    return *this;
+  }
+  Kernel& arg(cl_uint index, const Buffer& b) { return arg(index, b.get()); }
+  // Enqueues over a 1D range of `n` work items (local size chosen by the runtime).
+  void run(Context& ctx, std::size_t n);
+
+private:
+  cl_kernel kernel_ = nullptr;
+  std::string name_;
+};
+
+} // namespace motiontf::ocl

@@ -1,0 +1,226 @@
+// Pyramidal iterative 3D Lucas-Kanade, dense form (paper §5.3).
+// Twin of processing/flow/LucasKanade3DReference.cpp: the same steps, in
+// float (the tensor solve in double where the device has cl_khr_fp64).
+// Every kernel works on one voxel per work item; sums run in a fixed order,
+// so results are bit-identical between runs.
+
+#ifdef cl_khr_fp64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double real;
+#else
+typedef float real;
+#endif
+
+inline int idx3(int x, int y, int z, int nx, int ny) { return (z * ny + y) * nx + x; }
+
+// [1 4 6 4 1]/16 along `axis`, clamped: comps values per voxel.
+__kernel void smooth_axis(__global const float* in, __global float* out, int nx, int ny, int nz, int comps, int axis) {
+  const int i = get_global_id(0);
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  const float w[5] = {1.0f / 16, 4.0f / 16, 6.0f / 16, 4.0f / 16, 1.0f / 16};
+  const int n = axis == 0 ? nx : axis == 1 ? ny : nz;
+  const int p = axis == 0 ? x : axis == 1 ? y : z;
+  for (int c = 0; c < comps; ++c) {
+    float acc = 0.0f;
+    for (int k = -2; k <= 2; ++k) {
+      int q = clamp(p + k, 0, n - 1);
+      int j = axis == 0 ? idx3(q, y, z, nx, ny) : axis == 1 ? idx3(x, q, z, nx, ny) : idx3(x, y, q, nx, ny);
+      acc += w[k + 2] * in[j * comps + c];
+    }
+    out[i * comps + c] = acc;
+  }
+}
+
+__kernel void subsample(__global const float* fine, __global float* coarse, int fnx, int fny, int cnx, int cny, int cnz, int hx, int hy, int hz) {
+  const int i = get_global_id(0);
+  if (i >= cnx * cny * cnz) return;
+  const int x = i % cnx, y = (i / cnx) % cny, z = i / (cnx * cny);
+  coarse[i] = fine[idx3(hx ? 2 * x : x, hy ? 2 * y : y, hz ? 2 * z : z, fnx, fny)];
+}
+
+// Trilinear sample at a continuous index, clamped to the grid.
+inline float sample_at(__global const float* f, int comps, int c, float px, float py, float pz, int nx, int ny, int nz) {
+  px = clamp(px, 0.0f, (float)(nx - 1));
+  py = clamp(py, 0.0f, (float)(ny - 1));
+  pz = clamp(pz, 0.0f, (float)(nz - 1));
+  const int x0 = min((int)floor(px), nx - 1), y0 = min((int)floor(py), ny - 1), z0 = min((int)floor(pz), nz - 1);
+  const float tx = px - x0, ty = py - y0, tz = pz - z0;
+  const int x1 = min(x0 + 1, nx - 1), y1 = min(y0 + 1, ny - 1), z1 = min(z0 + 1, nz - 1);
+  float acc = 0.0f;
+  acc += (1 - tx) * (1 - ty) * (1 - tz) * f[idx3(x0, y0, z0, nx, ny) * comps + c];
+  acc += tx * (1 - ty) * (1 - tz) * f[idx3(x1, y0, z0, nx, ny) * comps + c];
+  acc += (1 - tx) * ty * (1 - tz) * f[idx3(x0, y1, z0, nx, ny) * comps + c];
+  acc += tx * ty * (1 - tz) * f[idx3(x1, y1, z0, nx, ny) * comps + c];
+  acc += (1 - tx) * (1 - ty) * tz * f[idx3(x0, y0, z1, nx, ny) * comps + c];
+  acc += tx * (1 - ty) * tz * f[idx3(x1, y0, z1, nx, ny) * comps + c];
+  acc += (1 - tx) * ty * tz * f[idx3(x0, y1, z1, nx, ny) * comps + c];
+  acc += tx * ty * tz * f[idx3(x1, y1, z1, nx, ny) * comps + c];
+  return acc;
+}
+
+// Flow is in mm: carried to the finer grid by interpolation, not scaled.
+__kernel void upsample_flow(__global const float* coarse, __global float* fine, int cnx, int cny, int cnz, int fnx, int fny, int fnz, int hx, int hy, int hz) {
+  const int i = get_global_id(0);
+  if (i >= fnx * fny * fnz) return;
+  const int x = i % fnx, y = (i / fnx) % fny, z = i / (fnx * fny);
+  const float px = hx ? 0.5f * x : (float)x, py = hy ? 0.5f * y : (float)y, pz = hz ? 0.5f * z : (float)z;
+  for (int c = 0; c < 3; ++c) fine[3 * i + c] = sample_at(coarse, 3, c, px, py, pz, cnx, cny, cnz);
+}
+
+// Central differences in mm; one-sided at borders; 0 across an axis of size 1.
+// Also writes the six structure tensor products.
+__kernel void gradient_products(__global const float* I, __global float* g, __global float* prod, int nx, int ny, int nz, float hx, float hy, float hz) {
+  const int i = get_global_id(0);
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  float gx = 0.0f, gy = 0.0f, gz = 0.0f;
+  if (nx > 1) { int a = max(x - 1, 0), b = min(x + 1, nx - 1); gx = (I[idx3(b, y, z, nx, ny)] - I[idx3(a, y, z, nx, ny)]) / ((b - a) * hx); }
+  if (ny > 1) { int a = max(y - 1, 0), b = min(y + 1, ny - 1); gy = (I[idx3(x, b, z, nx, ny)] - I[idx3(x, a, z, nx, ny)]) / ((b - a) * hy); }
+  if (nz > 1) { int a = max(z - 1, 0), b = min(z + 1, nz - 1); gz = (I[idx3(x, y, b, nx, ny)] - I[idx3(x, y, a, nx, ny)]) / ((b - a) * hz); }
+  g[3 * i] = gx; g[3 * i + 1] = gy; g[3 * i + 2] = gz;
+  prod[6 * i] = gx * gx; prod[6 * i + 1] = gx * gy; prod[6 * i + 2] = gx * gz;
+  prod[6 * i + 3] = gy * gy; prod[6 * i + 4] = gy * gz; prod[6 * i + 5] = gz * gz;
+}
+
+// Window sum along one axis, neighbours outside the grid left out.
+__kernel void box_axis(__global const float* in, __global float* out, int nx, int ny, int nz, int comps, int axis, int r) {
+  const int i = get_global_id(0);
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  const int n = axis == 0 ? nx : axis == 1 ? ny : nz;
+  const int p = axis == 0 ? x : axis == 1 ? y : z;
+  const int lo = max(p - r, 0), hi = min(p + r, n - 1);
+  for (int c = 0; c < comps; ++c) {
+    float acc = 0.0f;
+    for (int q = lo; q <= hi; ++q) {
+      int j = axis == 0 ? idx3(q, y, z, nx, ny) : axis == 1 ? idx3(x, q, z, nx, ny) : idx3(x, y, q, nx, ny);
+      acc += in[j * comps + c];
+    }
+    out[i * comps + c] = acc;
+  }
+}
+
+// G+ by cyclic Jacobi (6 sweeps), as SymmetricEigen3.h.
+__kernel void solve_tensor(__global const float* G, __global float* Ginv, __global float* conf, __global int* none, int n, float tauAbs, float ratio, int aperture) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  real a[3][3], V[3][3];
+  a[0][0] = G[6 * i]; a[0][1] = a[1][0] = G[6 * i + 1]; a[0][2] = a[2][0] = G[6 * i + 2];
+  a[1][1] = G[6 * i + 3]; a[1][2] = a[2][1] = G[6 * i + 4]; a[2][2] = G[6 * i + 5];
+  for (int r = 0; r < 3; ++r) for (int c = 0; c < 3; ++c) V[r][c] = r == c ? 1 : 0;
+  for (int sweep = 0; sweep < 6; ++sweep)
+    for (int p = 0; p < 2; ++p)
+      for (int q = p + 1; q < 3; ++q) {
+        const real apq = a[p][q];
+        if (fabs(apq) <= (real)1e-30 * (fabs(a[p][p]) + fabs(a[q][q])) || apq == 0) continue;
+        const real theta = (a[q][q] - a[p][p]) / (2 * apq);
+        const real t = (theta >= 0 ? (real)1 : (real)-1) / (fabs(theta) + sqrt(theta * theta + 1));
+        const real c = 1 / sqrt(t * t + 1), s = t * c;
+        for (int k = 0; k < 3; ++k) { const real akp = a[k][p], akq = a[k][q]; a[k][p] = c * akp - s * akq; a[k][q] = s * akp + c * akq; }
+        for (int k = 0; k < 3; ++k) { const real apk = a[p][k], aqk = a[q][k]; a[p][k] = c * apk - s * aqk; a[q][k] = s * apk + c * aqk; }
+        for (int k = 0; k < 3; ++k) { const real vkp = V[k][p], vkq = V[k][q]; V[k][p] = c * vkp - s * vkq; V[k][q] = s * vkp + c * vkq; }
+      }
+  const real lmax = fmax(a[0][0], fmax(a[1][1], a[2][2]));
+  const real tau = fmax((real)tauAbs, (real)ratio * lmax);
+  int solved = 0;
+  real smallest = 0;
+  for (int e = 0; e < 3; ++e) {
+    const real l = a[e][e];
+    if (!(l > tau)) continue;
+    if (solved == 0 || l < smallest) smallest = l;
+    ++solved;
+  }
+  real inv[6] = {0, 0, 0, 0, 0, 0};
+  const int use = (solved > 0 && (aperture || solved == 3));
+  if (use)
+    for (int e = 0; e < 3; ++e) {
+      const real l = a[e][e];
+      if (!(l > tau)) continue;
+      const real x = V[0][e], y = V[1][e], z = V[2][e];
+      inv[0] += x * x / l; inv[1] += x * y / l; inv[2] += x * z / l;
+      inv[3] += y * y / l; inv[4] += y * z / l; inv[5] += z * z / l;
+    }
+  for (int c = 0; c < 6; ++c) Ginv[6 * i + c] = (float)inv[c];
+  conf[i] = use ? (float)((solved / (real)3) * smallest / (smallest + tau)) : 0.0f;
+  none[i] = use ? 0 : 1;
+}
+
+// Each voxel's constraint linearised at its own estimate v(q):
+// grad I(q) . w = delta(q) + grad I(q) . v(q), delta = I(q) - J(q + v(q)).
+// m = grad I (delta + grad I . v); its window sum b gives the window's least
+// squares solution w = G+ b, consistent when v varies across the window.
+__kernel void mismatch(__global const float* I, __global const float* J, __global const float* g, __global const float* v, __global float* mis,
+                       int nx, int ny, int nz, float hx, float hy, float hz) {
+  const int i = get_global_id(0);
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  const float wj = sample_at(J, 1, 0, x + v[3 * i] / hx, y + v[3 * i + 1] / hy, z + v[3 * i + 2] / hz, nx, ny, nz);
+  const float d = I[i] - wj + g[3 * i] * v[3 * i] + g[3 * i + 1] * v[3 * i + 1] + g[3 * i + 2] * v[3 * i + 2];
+  mis[3 * i] = d * g[3 * i]; mis[3 * i + 1] = d * g[3 * i + 1]; mis[3 * i + 2] = d * g[3 * i + 2];
+}
+
+// v += G+ (b - G v) for voxels still moving (directions G cannot see keep
+// their value); counts those that moved by epsilon or more.
+__kernel void update_flow(__global const float* G, __global const float* Ginv, __global const float* b, __global float* v, __global uchar* converged,
+                          __global int* moving, int n, float eps2, float limx, float limy, float limz) {
+  const int i = get_global_id(0);
+  if (i >= n || converged[i]) return;
+  __global const float* M = Ginv + 6 * i;
+  __global const float* S = G + 6 * i;
+  const float vx = v[3 * i], vy = v[3 * i + 1], vz = v[3 * i + 2];
+  const float bx = b[3 * i] - (S[0] * vx + S[1] * vy + S[2] * vz);
+  const float by = b[3 * i + 1] - (S[1] * vx + S[3] * vy + S[4] * vz);
+  const float bz = b[3 * i + 2] - (S[2] * vx + S[4] * vy + S[5] * vz);
+  const float dx = M[0] * bx + M[1] * by + M[2] * bz;
+  const float dy = M[1] * bx + M[3] * by + M[4] * bz;
+  const float dz = M[2] * bx + M[4] * by + M[5] * bz;
+  v[3 * i] = clamp(v[3 * i] + dx, -limx, limx);
+  v[3 * i + 1] = clamp(v[3 * i + 1] + dy, -limy, limy);
+  v[3 * i + 2] = clamp(v[3 * i + 2] + dz, -limz, limz);
+  if (dx * dx + dy * dy + dz * dz < eps2) converged[i] = 1;
+  else atomic_inc(moving);
+}
+
+// Finest level only: v <- G+ G v, the part of the flow the data can see.
+// Directions a coarser level guessed but this level cannot observe (z across
+// thick slices, along an edge) are dropped rather than kept unchecked.
+__kernel void project_observable(__global const float* G, __global const float* Ginv, __global float* v, int n) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  __global const float* S = G + 6 * i;
+  __global const float* M = Ginv + 6 * i;
+  const float vx = v[3 * i], vy = v[3 * i + 1], vz = v[3 * i + 2];
+  const float gx = S[0] * vx + S[1] * vy + S[2] * vz;
+  const float gy = S[1] * vx + S[3] * vy + S[4] * vz;
+  const float gz = S[2] * vx + S[4] * vy + S[5] * vz;
+  v[3 * i] = M[0] * gx + M[1] * gy + M[2] * gz;
+  v[3 * i + 1] = M[1] * gx + M[3] * gy + M[4] * gz;
+  v[3 * i + 2] = M[2] * gx + M[4] * gy + M[5] * gz;
+}
+
+// Normalised convolution (Knutsson & Westin) for what the window could not
+// observe: w = diag(G+ G) says how well each component is seen (1 fully, 0
+// not at all). fill_weights writes (w_c, w_c v_c); after box sums,
+// fill_apply sets v_c <- w_c v_c + (1 - w_c) sum(w v)_c / sum(w)_c.
+__kernel void fill_weights(__global const float* G, __global const float* Ginv, __global const float* v, __global float* wv, int n) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  __global const float* S = G + 6 * i;
+  __global const float* M = Ginv + 6 * i;
+  const float wx = clamp(M[0] * S[0] + M[1] * S[1] + M[2] * S[2], 0.0f, 1.0f);
+  const float wy = clamp(M[1] * S[1] + M[3] * S[3] + M[4] * S[4], 0.0f, 1.0f);
+  const float wz = clamp(M[2] * S[2] + M[4] * S[4] + M[5] * S[5], 0.0f, 1.0f);
+  wv[6 * i] = wx; wv[6 * i + 1] = wy; wv[6 * i + 2] = wz;
+  wv[6 * i + 3] = wx * v[3 * i]; wv[6 * i + 4] = wy * v[3 * i + 1]; wv[6 * i + 5] = wz * v[3 * i + 2];
+}
+
+__kernel void fill_apply(__global const float* wvLocal, __global const float* wvSum, __global float* v, int n) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  for (int c = 0; c < 3; ++c) {
+    const float w = wvLocal[6 * i + c], ws = wvSum[6 * i + c];
+    const float filled = ws > 1e-6f ? wvSum[6 * i + 3 + c] / ws : 0.0f;
+    v[3 * i + c] = wvLocal[6 * i + 3 + c] + (1.0f - w) * filled;
+  }
+}
