@@ -5,6 +5,7 @@
 #include "OpenCLContext.h"
 
 #include <cmath>
+#include <cstdlib>
 #include <stdexcept>
 
 namespace motiontf::flow {
@@ -43,7 +44,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
 
   cl_program prog = ctx->program("kernels/lucas_kanade_3d.cl");
   Kernel kSmooth(prog, "smooth_axis"), kSub(prog, "subsample"), kUp(prog, "upsample_flow"), kGrad(prog, "gradient_products"),
-      kBox(prog, "box_axis"), kSolve(prog, "solve_tensor"), kMis(prog, "mismatch"), kUpdate(prog, "update_flow"),
+      kBoxX3(prog, "box_x3"), kBoxY3(prog, "box_y3"), kBoxZ3(prog, "box_z3"), kBoxX6(prog, "box_x6"), kBoxY6(prog, "box_y6"), kBoxZ6(prog, "box_z6"), kSolve(prog, "solve_tensor"), kMis(prog, "mismatch"), kUpdate(prog, "update_flow"),
       kProject(prog, "project_observable"), kFillW(prog, "fill_weights"), kFillA(prog, "fill_apply");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
@@ -91,8 +92,9 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     for (int d = 0; d < 3; ++d) {
       const int r = window[size_t(d)] / 2;
       if (r == 0) continue;
-      kBox.arg(0, *src).arg(1, *dst).arg(2, i32(L.size[0])).arg(3, i32(L.size[1])).arg(4, i32(L.size[2])).arg(5, comps).arg(6, d).arg(7, r);
-      kBox.run(*ctx, n);
+      Kernel& k = comps == 3 ? (d == 0 ? kBoxX3 : d == 1 ? kBoxY3 : kBoxZ3) : (d == 0 ? kBoxX6 : d == 1 ? kBoxY6 : kBoxZ6);
+      k.arg(0, *src).arg(1, *dst).arg(2, i32(L.size[0])).arg(3, i32(L.size[1])).arg(4, i32(L.size[2])).arg(5, r);
+      k.run(*ctx, n);
       std::swap(src, dst);
     }
     if (src != &data) std::swap(data, tmp);

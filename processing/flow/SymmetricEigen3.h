@@ -1,8 +1,8 @@
 #pragma once
 // Eigen-decomposition of the 3x3 structure tensor and its (pseudo-)inverse,
 // as the kernel does it (resources/kernels/lucas_kanade_3d.cl, solve_tensor):
-// cyclic Jacobi, a fixed number of sweeps so the work is the same for every
-// voxel, then G+ = sum over eigenvalues above tau of e e^T / lambda.
+// cyclic Jacobi (at most 6 sweeps, stopping once off-diagonal terms vanish),
+// then G+ = sum over eigenvalues above tau of e e^T / lambda.
 #include <cmath>
 
 namespace motiontf::flow {
@@ -18,7 +18,10 @@ inline constexpr int kJacobiSweeps = 6;
 inline PseudoInverse3 pseudoInverse3(const double* g, double tauAbs, double ratio, bool aperture) {
   double a[3][3] = {{g[0], g[1], g[2]}, {g[1], g[3], g[4]}, {g[2], g[4], g[5]}};
   double V[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
-  for (int sweep = 0; sweep < kJacobiSweeps; ++sweep)
+  for (int sweep = 0; sweep < kJacobiSweeps; ++sweep) {
+    const double off = std::fabs(a[0][1]) + std::fabs(a[0][2]) + std::fabs(a[1][2]);
+    const double diag = std::fabs(a[0][0]) + std::fabs(a[1][1]) + std::fabs(a[2][2]);
+    if (off <= 1e-12 * diag || off == 0) break;  // diagonal to working precision
     for (int p = 0; p < 2; ++p)
       for (int q = p + 1; q < 3; ++q) {
         const double apq = a[p][q];
@@ -42,6 +45,7 @@ inline PseudoInverse3 pseudoInverse3(const double* g, double tauAbs, double rati
           V[k][q] = s * vkp + c * vkq;
         }
       }
+  }
   PseudoInverse3 r{{0, 0, 0, 0, 0, 0}, 0, 0};
   // A direction is observable when its eigenvalue passes the absolute floor
   // and is not negligible beside the strongest one (conditioning).

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 #include <cstdlib>
 #include <vector>
 
@@ -131,7 +132,8 @@ Context* Context::shared() {
     reason() = std::string("clCreateContext failed: ") + errorName(err) + "; the CPU reference path is used.";
     return nullptr;
   }
-  ctx->queue_ = clCreateCommandQueue(ctx->context_, pick->device, 0, &err);
+  ctx->profile_ = std::getenv("MOTIONTF_OPENCL_PROFILE") != nullptr;
+  ctx->queue_ = clCreateCommandQueue(ctx->context_, pick->device, ctx->profile_ ? CL_QUEUE_PROFILING_ENABLE : 0, &err);
   if (err != CL_SUCCESS) {
     reason() = std::string("clCreateCommandQueue failed: ") + errorName(err) + "; the CPU reference path is used.";
     return nullptr;
@@ -166,6 +168,8 @@ std::string Context::unavailableReason() {
 }
 
 Context::~Context() {
+  if (profile_)
+    for (const auto& [k, ms] : kernelMs_) std::fprintf(stderr, "opencl profile: %-28s %9.1f ms\n", k.c_str(), ms);
   for (auto& [k, p] : programs_) clReleaseProgram(p);
   if (queue_) clReleaseCommandQueue(queue_);
   if (context_) clReleaseContext(context_);
@@ -233,8 +237,17 @@ Kernel::~Kernel() {
 }
 void Kernel::run(Context& ctx, size_t n) {
   if (n == 0) return;
-  check(clEnqueueNDRangeKernel(ctx.queue(), kernel_, 1, nullptr, &n, nullptr, 0, nullptr, nullptr),
+  cl_event ev = nullptr;
+  check(clEnqueueNDRangeKernel(ctx.queue(), kernel_, 1, nullptr, &n, nullptr, 0, nullptr, ctx.profiling() ? &ev : nullptr),
         ("clEnqueueNDRangeKernel(" + name_.substr(15)).c_str());
+  if (ev) {
+    clWaitForEvents(1, &ev);
+    cl_ulong a = 0, b = 0;
+    clGetEventProfilingInfo(ev, CL_PROFILING_COMMAND_START, sizeof a, &a, nullptr);
+    clGetEventProfilingInfo(ev, CL_PROFILING_COMMAND_END, sizeof b, &b, nullptr);
+    clReleaseEvent(ev);
+    ctx.addKernelTime(name_.substr(15), double(b - a) * 1e-6);
+  }
 }
 
 } // namespace motiontf::ocl

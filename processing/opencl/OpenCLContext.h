@@ -53,6 +53,13 @@ public:
   // with the given options; built once per (source, options) and cached.
   cl_program program(const std::string& resource, const std::string& options = "");
 
+  // MOTIONTF_OPENCL_PROFILE=1: kernel times summed per kernel, printed at exit.
+  bool profiling() const { return profile_; }
+  void addKernelTime(const std::string& kernel, double ms) {
+    std::lock_guard lock(mutex_);
+    kernelMs_[kernel] += ms;
+  }
+
   ~Context();
   Context(const Context&) = delete;
   Context& operator=(const Context&) = delete;
@@ -65,6 +72,8 @@ private:
   DeviceInfo info_;
   std::mutex mutex_;
   std::map<std::string, cl_program> programs_;
+  bool profile_ = false;
+  std::map<std::string, double> kernelMs_;
 };
 
 // RAII buffer.

@@ -83,23 +83,27 @@ __kernel void gradient_products(__global const float* I, __global float* g, __gl
   prod[6 * i + 3] = gy * gy; prod[6 * i + 4] = gy * gz; prod[6 * i + 5] = gz * gz;
 }
 
-// Window sum along one axis, neighbours outside the grid left out.
-__kernel void box_axis(__global const float* in, __global float* out, int nx, int ny, int nz, int comps, int axis, int r) {
-  const int i = get_global_id(0);
-  if (i >= nx * ny * nz) return;
-  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
-  const int n = axis == 0 ? nx : axis == 1 ? ny : nz;
-  const int p = axis == 0 ? x : axis == 1 ? y : z;
-  const int lo = max(p - r, 0), hi = min(p + r, n - 1);
-  for (int c = 0; c < comps; ++c) {
-    float acc = 0.0f;
-    for (int q = lo; q <= hi; ++q) {
-      int j = axis == 0 ? idx3(q, y, z, nx, ny) : axis == 1 ? idx3(x, q, z, nx, ny) : idx3(x, y, q, nx, ny);
-      acc += in[j * comps + c];
-    }
-    out[i * comps + c] = acc;
+// Window sum along one axis, neighbours outside the grid left out. One
+// kernel per (axis, components) so that the loops have constant bounds.
+#define BOX_KERNEL(NAME, AXIS, COMPS)                                                                  \
+  __kernel void NAME(__global const float* in, __global float* out, int nx, int ny, int nz, int r) {  \
+    const int i = get_global_id(0);                                                                  \
+    if (i >= nx * ny * nz) return;                                                                   \
+    const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);                                      \
+    const int n = AXIS == 0 ? nx : AXIS == 1 ? ny : nz;                                              \
+    const int p = AXIS == 0 ? x : AXIS == 1 ? y : z;                                                 \
+    const int stride = AXIS == 0 ? 1 : AXIS == 1 ? nx : nx * ny;                                     \
+    const int lo = max(p - r, 0), hi = min(p + r, n - 1);                                            \
+    float acc[COMPS];                                                                                \
+    for (int c = 0; c < COMPS; ++c) acc[c] = 0.0f;                                                   \
+    for (int q = lo; q <= hi; ++q) {                                                                 \
+      const int j = i + (q - p) * stride;                                                            \
+      for (int c = 0; c < COMPS; ++c) acc[c] += in[j * COMPS + c];                                   \
+    }                                                                                                \
+    for (int c = 0; c < COMPS; ++c) out[i * COMPS + c] = acc[c];                                     \
   }
-}
+BOX_KERNEL(box_x3, 0, 3) BOX_KERNEL(box_y3, 1, 3) BOX_KERNEL(box_z3, 2, 3)
+BOX_KERNEL(box_x6, 0, 6) BOX_KERNEL(box_y6, 1, 6) BOX_KERNEL(box_z6, 2, 6)
 
 // G+ by cyclic Jacobi (6 sweeps), as SymmetricEigen3.h.
 __kernel void solve_tensor(__global const float* G, __global float* Ginv, __global float* conf, __global int* none, int n, float tauAbs, float ratio, int aperture) {
@@ -109,18 +113,28 @@ __kernel void solve_tensor(__global const float* G, __global float* Ginv, __glob
   a[0][0] = G[6 * i]; a[0][1] = a[1][0] = G[6 * i + 1]; a[0][2] = a[2][0] = G[6 * i + 2];
   a[1][1] = G[6 * i + 3]; a[1][2] = a[2][1] = G[6 * i + 4]; a[2][2] = G[6 * i + 5];
   for (int r = 0; r < 3; ++r) for (int c = 0; c < 3; ++c) V[r][c] = r == c ? 1 : 0;
-  for (int sweep = 0; sweep < 6; ++sweep)
-    for (int p = 0; p < 2; ++p)
-      for (int q = p + 1; q < 3; ++q) {
-        const real apq = a[p][q];
-        if (fabs(apq) <= (real)1e-30 * (fabs(a[p][p]) + fabs(a[q][q])) || apq == 0) continue;
-        const real theta = (a[q][q] - a[p][p]) / (2 * apq);
-        const real t = (theta >= 0 ? (real)1 : (real)-1) / (fabs(theta) + sqrt(theta * theta + 1));
-        const real c = 1 / sqrt(t * t + 1), s = t * c;
-        for (int k = 0; k < 3; ++k) { const real akp = a[k][p], akq = a[k][q]; a[k][p] = c * akp - s * akq; a[k][q] = s * akp + c * akq; }
-        for (int k = 0; k < 3; ++k) { const real apk = a[p][k], aqk = a[q][k]; a[p][k] = c * apk - s * aqk; a[q][k] = s * apk + c * aqk; }
-        for (int k = 0; k < 3; ++k) { const real vkp = V[k][p], vkq = V[k][q]; V[k][p] = c * vkp - s * vkq; V[k][q] = s * vkp + c * vkq; }
-      }
+  // Rotations written out for each (p, q) so that every index is a constant
+  // and the matrices stay in registers.
+#define JACOBI_ROTATE(P, Q)                                                                          \
+  {                                                                                                  \
+    const real apq = a[P][Q];                                                                        \
+    if (!(fabs(apq) <= (real)1e-30 * (fabs(a[P][P]) + fabs(a[Q][Q])) || apq == 0)) {                 \
+      const real theta = (a[Q][Q] - a[P][P]) / (2 * apq);                                            \
+      const real t = (theta >= 0 ? (real)1 : (real)-1) / (fabs(theta) + sqrt(theta * theta + 1));    \
+      const real c = 1 / sqrt(t * t + 1), s = t * c;                                                 \
+      for (int k = 0; k < 3; ++k) { const real akp = a[k][P], akq = a[k][Q]; a[k][P] = c * akp - s * akq; a[k][Q] = s * akp + c * akq; } \
+      for (int k = 0; k < 3; ++k) { const real apk = a[P][k], aqk = a[Q][k]; a[P][k] = c * apk - s * aqk; a[Q][k] = s * apk + c * aqk; } \
+      for (int k = 0; k < 3; ++k) { const real vkp = V[k][P], vkq = V[k][Q]; V[k][P] = c * vkp - s * vkq; V[k][Q] = s * vkp + c * vkq; } \
+    }                                                                                                \
+  }
+  for (int sweep = 0; sweep < 6; ++sweep) {
+    const real off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
+    const real diag = fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2]);
+    if (off <= (real)1e-12 * diag || off == 0) break;  // diagonal to working precision (same rule as the reference)
+    JACOBI_ROTATE(0, 1)
+    JACOBI_ROTATE(0, 2)
+    JACOBI_ROTATE(1, 2)
+  }
   const real lmax = fmax(a[0][0], fmax(a[1][1], a[2][2]));
   const real tau = fmax((real)tauAbs, (real)ratio * lmax);
   int solved = 0;
