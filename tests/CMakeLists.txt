@@ -30,6 +30,7 @@ gtest_discover_tests(dicom_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 add_executable(processing_tests
   processing/SceneTest.cpp
   processing/PhantomTest.cpp
+  processing/LucasKanade3DTest.cpp
 )
 target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main)
 gtest_discover_tests(processing_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

@@ -56,6 +56,18 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
   return out;
 }
 
+FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& P) {
+  FlowBounds b{};
+  for (int d = 0; d < 3; ++d) {
+    const double half = std::max(1, P.windowVoxels[size_t(d)] / 2);
+    b.stepMm[size_t(d)] = double(float(half * levels[level].spacingMm[size_t(d)]));
+    double reach = 0;
+    for (std::size_t l = level; l < levels.size(); ++l) reach += half * levels[l].spacingMm[size_t(d)];
+    b.reachMm[size_t(d)] = double(float(reach));
+  }
+  return b;
+}
+
 std::size_t sanitise(std::vector<float>& v) {
   std::size_t n = 0;
   for (auto& x : v)

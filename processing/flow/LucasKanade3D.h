@@ -30,7 +30,7 @@ struct FlowParams {
   double minEigenRatio = 0.01;                // an eigenvalue below this share of the largest is not solved
   bool apertureNormalFlow = true;            // solve the observable directions of a rank-deficient G
                                              // (false: Bouguet's rule, zero flow unless all three are)
-  std::array<int, 3> fillWindowVoxels{15, 15, 7}; // finest level: fill what the LK window cannot observe
+  std::array<int, 3> fillWindowVoxels{0, 0, 0};   // finest level: fill what the LK window cannot observe
                                              // (z across thick slices) by normalised convolution over
                                              // this window; 0 = off
 
@@ -54,6 +54,15 @@ struct PyramidLevel {
   std::array<bool, 3> halved;                // halved from the next finer level
 };
 std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, const std::array<double, 3>& spacingMm, int levels);
+
+// Bounds both implementations apply at a level: one update moves at most
+// the window's half-width (what the step was measured over), and the total
+// at most what the pyramid can reach (the coarsest half-window, in mm, plus
+// the same at each finer level).
+struct FlowBounds {
+  std::array<double, 3> stepMm, reachMm;
+};
+FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& params);
 
 enum class Backend { Auto, OpenCL, Reference };
 

@@ -130,8 +130,9 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       std::vector<unsigned char> zeros(n, 0);
       converged.write(*ctx, zeros.data(), n);
     }
-    const float lim[3] = {float(double(L.size[0]) * L.spacingMm[0]), float(double(L.size[1]) * L.spacingMm[1]),
-                          float(double(L.size[2]) * L.spacingMm[2])};
+    const auto bounds = flowBounds(levels, size_t(l), P);
+    const float lim[3] = {float(bounds.reachMm[0]), float(bounds.reachMm[1]), float(bounds.reachMm[2])};
+    const float step[3] = {float(bounds.stepMm[0]), float(bounds.stepMm[1]), float(bounds.stepMm[2])};
     for (int it = 0; it < P.iterations; ++it) {
       kMis.arg(0, lb.I).arg(1, lb.J).arg(2, g).arg(3, v).arg(4, mis).arg(5, i32(L.size[0])).arg(6, i32(L.size[1])).arg(7, i32(L.size[2]));
       kMis.arg(8, float(L.spacingMm[0])).arg(9, float(L.spacingMm[1])).arg(10, float(L.spacingMm[2]));
@@ -140,7 +141,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       const int zero = 0;
       moving.write(*ctx, &zero, 4);
       kUpdate.arg(0, G).arg(1, Ginv).arg(2, mis).arg(3, v).arg(4, converged).arg(5, moving).arg(6, i32(n)).arg(7, eps2);
-      kUpdate.arg(8, lim[0]).arg(9, lim[1]).arg(10, lim[2]);
+      kUpdate.arg(8, lim[0]).arg(9, lim[1]).arg(10, lim[2]).arg(11, step[0]).arg(12, step[1]).arg(13, step[2]);
       kUpdate.run(*ctx, n);
       int stillMoving = 0;
       moving.read(*ctx, &stillMoving, 4);

@@ -200,8 +200,9 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       none[i] = pinv.solvedDirections == 0;
     }
     std::vector<char> converged(n, 0);
-    const double lim[3] = {double(float(double(s[0]) * L.spacingMm[0])), double(float(double(s[1]) * L.spacingMm[1])),
-                           double(float(double(s[2]) * L.spacingMm[2]))};
+    const auto bounds = flowBounds(levels, size_t(l), P);
+    const double* lim = bounds.reachMm.data();
+    const double* step = bounds.stepMm.data();
     for (int it = 0; it < P.iterations; ++it) {
       Field mis(s, 3);
       for (std::size_t z = 0; z < s[2]; ++z)
@@ -224,10 +225,10 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
         const double bx = bsum.at(i, 0) - (S[0] * vx + S[1] * vy + S[2] * vz);
         const double by = bsum.at(i, 1) - (S[1] * vx + S[3] * vy + S[4] * vz);
         const double bz = bsum.at(i, 2) - (S[2] * vx + S[4] * vy + S[5] * vz);
-        const double dx = M[0] * bx + M[1] * by + M[2] * bz;
-        const double dy = M[1] * bx + M[3] * by + M[4] * bz;
-        const double dz = M[2] * bx + M[4] * by + M[5] * bz;
-        // Bounded by the grid's extent: a diverging voxel can never leave a NaN.
+        const double dx = std::clamp(M[0] * bx + M[1] * by + M[2] * bz, -step[0], step[0]);
+        const double dy = std::clamp(M[1] * bx + M[3] * by + M[4] * bz, -step[1], step[1]);
+        const double dz = std::clamp(M[2] * bx + M[4] * by + M[5] * bz, -step[2], step[2]);
+        // Bounded (flowBounds): a diverging voxel can never run away or leave a NaN.
         v.at(i, 0) = std::clamp(v.at(i, 0) + dx, -lim[0], lim[0]);
         v.at(i, 1) = std::clamp(v.at(i, 1) + dy, -lim[1], lim[1]);
         v.at(i, 2) = std::clamp(v.at(i, 2) + dz, -lim[2], lim[2]);

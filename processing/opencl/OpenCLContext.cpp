@@ -157,6 +157,9 @@ Context* Context::shared() {
   cl_uint cu = 0;
   clGetDeviceInfo(pick->device, CL_DEVICE_MAX_COMPUTE_UNITS, sizeof cu, &cu, nullptr);
   i.computeUnits = cu;
+  size_t wg = 0;
+  clGetDeviceInfo(pick->device, CL_DEVICE_MAX_WORK_GROUP_SIZE, sizeof wg, &wg, nullptr);
+  ctx->workGroupSize_ = std::max<size_t>(1, std::min<size_t>(64, wg));
   i.doublePrecision = deviceString(pick->device, CL_DEVICE_EXTENSIONS).find("cl_khr_fp64") != std::string::npos;
   instance = std::move(ctx);
   return instance.get();
@@ -238,7 +241,12 @@ Kernel::~Kernel() {
 void Kernel::run(Context& ctx, size_t n) {
   if (n == 0) return;
   cl_event ev = nullptr;
-  check(clEnqueueNDRangeKernel(ctx.queue(), kernel_, 1, nullptr, &n, nullptr, 0, nullptr, ctx.profiling() ? &ev : nullptr),
+  // A fixed work-group size (kernels check their index against n): runtimes
+  // such as PoCL compile a kernel once per local size, and one left to the
+  // runtime changes with every volume size.
+  const size_t local = ctx.workGroupSize();
+  const size_t global = (n + local - 1) / local * local;
+  check(clEnqueueNDRangeKernel(ctx.queue(), kernel_, 1, nullptr, &global, &local, 0, nullptr, ctx.profiling() ? &ev : nullptr),
         ("clEnqueueNDRangeKernel(" + name_.substr(15)).c_str());
   if (ev) {
     clWaitForEvents(1, &ev);

@@ -48,6 +48,7 @@ public:
   cl_command_queue queue() const { return queue_; }
   cl_device_id device() const { return device_; }
   const DeviceInfo& info() const { return info_; }
+  std::size_t workGroupSize() const { return workGroupSize_; }
 
   // The program built from an embedded source ("kernels/lucas_kanade_3d.cl")
   // with the given options; built once per (source, options) and cached.
@@ -73,6 +74,7 @@ private:
   std::mutex mutex_;
   std::map<std::string, cl_program> programs_;
   bool profile_ = false;
+  std::size_t workGroupSize_ = 64;
   std::map<std::string, double> kernelMs_;
 };
 

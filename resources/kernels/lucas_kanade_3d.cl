@@ -177,7 +177,8 @@ __kernel void mismatch(__global const float* I, __global const float* J, __globa
 // v += G+ (b - G v) for voxels still moving (directions G cannot see keep
 // their value); counts those that moved by epsilon or more.
 __kernel void update_flow(__global const float* G, __global const float* Ginv, __global const float* b, __global float* v, __global uchar* converged,
-                          __global int* moving, int n, float eps2, float limx, float limy, float limz) {
+                          __global int* moving, int n, float eps2, float limx, float limy, float limz,
+                          float stepx, float stepy, float stepz) {
   const int i = get_global_id(0);
   if (i >= n || converged[i]) return;
   __global const float* M = Ginv + 6 * i;
@@ -186,9 +187,10 @@ __kernel void update_flow(__global const float* G, __global const float* Ginv, _
   const float bx = b[3 * i] - (S[0] * vx + S[1] * vy + S[2] * vz);
   const float by = b[3 * i + 1] - (S[1] * vx + S[3] * vy + S[4] * vz);
   const float bz = b[3 * i + 2] - (S[2] * vx + S[4] * vy + S[5] * vz);
-  const float dx = M[0] * bx + M[1] * by + M[2] * bz;
-  const float dy = M[1] * bx + M[3] * by + M[4] * bz;
-  const float dz = M[2] * bx + M[4] * by + M[5] * bz;
+  // One step cannot be trusted beyond the window it was measured in.
+  const float dx = clamp(M[0] * bx + M[1] * by + M[2] * bz, -stepx, stepx);
+  const float dy = clamp(M[1] * bx + M[3] * by + M[4] * bz, -stepy, stepy);
+  const float dz = clamp(M[2] * bx + M[4] * by + M[5] * bz, -stepz, stepz);
   v[3 * i] = clamp(v[3 * i] + dx, -limx, limx);
   v[3 * i + 1] = clamp(v[3 * i + 1] + dy, -limy, limy);
   v[3 * i + 2] = clamp(v[3 * i + 2] + dz, -limz, limz);

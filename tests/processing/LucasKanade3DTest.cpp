@@ -1,0 +1,341 @@
+// The OpenCL flow against its double-precision reference, and the hard
+// cases: singular systems, noise, aperture, scale, NaN input, thin volumes,
+// large and sub-voxel motion, rotation, determinism.
+#include "LucasKanade3D.h"
+#include "MotionEstimation.h"
+#include "OpenCLContext.h"
+#include "PhantomSimulator.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <random>
+
+using namespace motiontf;
+using namespace motiontf::flow;
+
+namespace {
+
+using Fn = std::function<double(double, double, double)>;
+
+Volume makeVolume(std::array<size_t, 3> size, std::array<double, 3> spacing, const Fn& f) {
+  Volume v;
+  v.size = size;
+  v.spacingMm = spacing;
+  for (size_t z = 0; z < size[2]; ++z)
+    for (size_t y = 0; y < size[1]; ++y)
+      for (size_t x = 0; x < size[0]; ++x) v.data.push_back(float(f(double(x) * spacing[0], double(y) * spacing[1], double(z) * spacing[2])));
+  return v;
+}
+
+// Smooth texture with structure along every axis at the window's scale
+// (wavelengths 6-9 mm: a 7-voxel window sees curvature, not a ramp).
+double texture(double x, double y, double z) {
+  return 0.5 + 0.15 * std::sin(x * 0.9 + 0.3 * y) + 0.15 * std::cos(y * 0.8 - 0.5 * z) + 0.15 * std::sin(z * 1.1 + 0.4 * x) +
+         0.1 * std::sin(x * 0.7) * std::cos(y * 1.0 + 0.2 * z);
+}
+
+// Gaussian blobs at fixed pseudo-random places: texture at every pyramid scale.
+double blobs(double x, double y, double z) {
+  static const auto centres = [] {
+    std::vector<std::array<double, 4>> c;
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> u(0, 1);
+    for (int i = 0; i < 120; ++i) c.push_back({u(rng) * 64, u(rng) * 64, u(rng) * 32, 2.0 + 3.0 * u(rng)});
+    return c;
+  }();
+  double v = 0;
+  for (const auto& c : centres) {
+    const double d2 = (x - c[0]) * (x - c[0]) + (y - c[1]) * (y - c[1]) + (z - c[2]) * (z - c[2]);
+    v += std::exp(-d2 / (2 * c[3] * c[3]));
+  }
+  return v;
+}
+
+bool haveOpenCL() { return ocl::Context::shared() != nullptr; }
+
+std::vector<Backend> backends() {
+  std::vector<Backend> b{Backend::Reference};
+  if (haveOpenCL()) b.push_back(Backend::OpenCL);
+  return b;
+}
+
+const char* name(Backend b) { return b == Backend::OpenCL ? "OpenCL" : "reference"; }
+
+void expectFinite(const PairFlow& f) {
+  for (float x : f.displacementMm) ASSERT_TRUE(std::isfinite(x));
+  for (float c : f.confidence) ASSERT_TRUE(std::isfinite(c) && c >= 0 && c <= 1);
+}
+
+// Median end-point error over an interior box (borders clamp), in mm.
+double medianError(const PairFlow& f, const Volume& v, const std::function<std::array<double, 3>(double, double, double)>& truth, size_t margin) {
+  std::vector<double> e;
+  const size_t mz = std::min(margin, v.size[2] / 4);
+  for (size_t z = mz; z < v.size[2] - mz; ++z)
+    for (size_t y = margin; y < v.size[1] - margin; ++y)
+      for (size_t x = margin; x < v.size[0] - margin; ++x) {
+        const size_t i = (z * v.size[1] + y) * v.size[0] + x;
+        const auto t = truth(double(x) * v.spacingMm[0], double(y) * v.spacingMm[1], double(z) * v.spacingMm[2]);
+        e.push_back(std::hypot(f.displacementMm[3 * i] - t[0], f.displacementMm[3 * i + 1] - t[1], f.displacementMm[3 * i + 2] - t[2]));
+      }
+  if (e.empty()) ADD_FAILURE() << "empty interior";
+  if (e.empty()) return 1e9;
+  std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
+  return e[e.size() / 2];
+}
+
+FlowParams small() {
+  FlowParams p;
+  p.windowVoxels = {7, 7, 7};
+  p.fillWindowVoxels = {0, 0, 0};
+  return p;
+}
+
+} // namespace
+
+TEST(LucasKanade3D, PyramidKeepsThinAxes) {
+  auto L = pyramidLevels({256, 256, 12}, {1.4, 1.4, 8.0}, 3);
+  ASSERT_EQ(L.size(), 3u);
+  EXPECT_EQ(L[2].size, (std::array<size_t, 3>{64, 64, 12}));  // z is never halved: 8 mm is already coarse
+  EXPECT_DOUBLE_EQ(L[2].spacingMm[0], 5.6);
+  auto iso = pyramidLevels({40, 40, 40}, {1, 1, 1}, 3);
+  EXPECT_EQ(iso[2].size, (std::array<size_t, 3>{10, 10, 10}));
+  auto thin = pyramidLevels({64, 64, 6}, {1, 1, 1}, 3);
+  EXPECT_EQ(thin[1].size[2], 6u);  // halving would leave fewer than 4 slices
+}
+
+TEST(LucasKanade3D, SubVoxelTranslationIsRecovered) {
+  const double dx = 0.3, dy = -0.2, dz = 0.1;  // voxels (spacing 1 mm)
+  auto I = makeVolume({32, 32, 24}, {1, 1, 1}, texture);
+  auto J = makeVolume({32, 32, 24}, {1, 1, 1}, [&](double x, double y, double z) { return texture(x - dx, y - dy, z - dz); });
+  for (Backend b : backends()) {
+    auto f = lucasKanade3D(I, J, small(), b);
+    expectFinite(f);
+    EXPECT_LT(medianError(f, I, [&](double, double, double) { return std::array<double, 3>{dx, dy, dz}; }, 6), 0.05) << name(b);
+  }
+}
+
+TEST(LucasKanade3D, MotionLargerThanTheWindowNeedsThePyramid) {
+  const double d = 8.0;  // mm = voxels, far beyond a 5-voxel window's reach
+  auto I = makeVolume({64, 64, 32}, {1, 1, 1}, blobs);
+  auto J = makeVolume({64, 64, 32}, {1, 1, 1}, [&](double x, double y, double z) { return blobs(x - d, y, z); });
+  auto truth = [&](double, double, double) { return std::array<double, 3>{d, 0, 0}; };
+  FlowParams p = small();
+  p.windowVoxels = {5, 5, 5};
+  for (Backend b : backends()) {
+    p.levels = 1;
+    const double single = medianError(lucasKanade3D(I, J, p, b), I, truth, 12);
+    p.levels = 4;
+    p.iterations = 8;
+    auto f = lucasKanade3D(I, J, p, b);
+    expectFinite(f);
+    const double pyramid = medianError(f, I, truth, 12);
+    EXPECT_GT(single, 1.0) << name(b);
+    EXPECT_LT(pyramid, 0.1) << name(b) << " (single level: " << single << ")";
+  }
+}
+
+TEST(LucasKanade3D, RotationIsRecovered) {
+  const double th = 3.0 * M_PI / 180, cx = 20, cy = 20;
+  auto I = makeVolume({40, 40, 16}, {1, 1, 1}, texture);
+  // Tissue at p in I is at R(p - c) + c in J: J(q) = I(R^-1 (q - c) + c).
+  auto J = makeVolume({40, 40, 16}, {1, 1, 1}, [&](double x, double y, double z) {
+    const double u = x - cx, v = y - cy;
+    return texture(cx + std::cos(th) * u + std::sin(th) * v, cy - std::sin(th) * u + std::cos(th) * v, z);
+  });
+  auto truth = [&](double x, double y, double) {
+    const double u = x - cx, v = y - cy;
+    return std::array<double, 3>{std::cos(th) * u - std::sin(th) * v - u, std::sin(th) * u + std::cos(th) * v - v, 0};
+  };
+  for (Backend b : backends()) {
+    auto f = lucasKanade3D(I, J, small(), b);
+    expectFinite(f);
+    EXPECT_LT(medianError(f, I, truth, 8), 0.1) << name(b);  // |v| up to ~0.6 mm at the box edge
+  }
+}
+
+TEST(LucasKanade3D, FlatAndZeroImagesGiveZeroFlowAndNoConfidence) {
+  for (double level : {0.0, 0.7}) {
+    auto I = makeVolume({20, 18, 6}, {1.4, 1.4, 8}, [&](double, double, double) { return level; });
+    for (Backend b : backends()) {
+      auto f = lucasKanade3D(I, I, FlowParams{}, b);
+      expectFinite(f);
+      EXPECT_EQ(f.unsolved, I.count()) << name(b);
+      for (float x : f.displacementMm) ASSERT_EQ(x, 0.0f);
+      for (float c : f.confidence) ASSERT_EQ(c, 0.0f);
+    }
+  }
+}
+
+TEST(LucasKanade3D, PureNoiseStaysFiniteAndBounded) {
+  std::mt19937 rng(5);
+  std::normal_distribution<float> n(0.5f, 0.2f);
+  Volume I, J;
+  I.size = J.size = {33, 31, 7};
+  I.spacingMm = J.spacingMm = {1.4, 1.4, 8};
+  for (size_t i = 0; i < I.count(); ++i) I.data.push_back(n(rng)), J.data.push_back(n(rng));
+  for (Backend b : backends()) {
+    auto f = lucasKanade3D(I, J, FlowParams{}, b);
+    expectFinite(f);
+    for (size_t i = 0; i < I.count(); ++i) {
+      ASSERT_LE(std::abs(f.displacementMm[3 * i]), 33 * 1.4 + 1e-3);
+      ASSERT_LE(std::abs(f.displacementMm[3 * i + 2]), 7 * 8 + 1e-3);
+    }
+  }
+}
+
+TEST(LucasKanade3D, SingleEdgeGivesNormalFlowOnly) {
+  // A step along x moved by 0.4 mm: only the x component is observable.
+  auto edge = [](double x) { return 0.5 + 0.5 * std::tanh((x - 16) / 1.5); };
+  auto I = makeVolume({32, 24, 8}, {1, 1, 1}, [&](double x, double, double) { return edge(x); });
+  auto J = makeVolume({32, 24, 8}, {1, 1, 1}, [&](double x, double, double) { return edge(x - 0.4); });
+  for (Backend b : backends()) {
+    FlowParams p = small();
+    auto f = lucasKanade3D(I, J, p, b);
+    expectFinite(f);
+    const size_t i = (4 * 24 + 12) * 32 + 16;
+    EXPECT_NEAR(f.displacementMm[3 * i], 0.4, 0.03) << name(b);
+    EXPECT_NEAR(f.displacementMm[3 * i + 1], 0.0, 1e-6) << name(b);
+    EXPECT_NEAR(f.displacementMm[3 * i + 2], 0.0, 1e-6) << name(b);
+    EXPECT_GT(f.confidence[i], 0.0f);
+    EXPECT_LT(f.confidence[i], 0.34f);  // one direction of three
+    // Bouguet's rule instead: the whole window is singular, so no flow.
+    p.apertureNormalFlow = false;
+    auto z = lucasKanade3D(I, J, p, b);
+    EXPECT_EQ(z.displacementMm[3 * i], 0.0f) << name(b);
+    EXPECT_EQ(z.confidence[i], 0.0f);
+  }
+}
+
+TEST(LucasKanade3D, NonFiniteInputIsSanitisedWithAWarning) {
+  auto I = makeVolume({24, 24, 6}, {1, 1, 2}, texture);
+  auto J = makeVolume({24, 24, 6}, {1, 1, 2}, [](double x, double y, double z) { return texture(x - 0.3, y, z); });
+  I.data[100] = NAN;
+  J.data[200] = INFINITY;
+  J.data[201] = -INFINITY;
+  for (Backend b : backends()) {
+    auto f = lucasKanade3D(I, J, small(), b);
+    expectFinite(f);
+    ASSERT_EQ(f.warnings.size(), 1u);
+    EXPECT_NE(f.warnings[0].find("3 non-finite input voxels"), std::string::npos) << f.warnings[0];
+  }
+}
+
+TEST(LucasKanade3D, ThinOddAndTinyVolumes) {
+  for (auto size : {std::array<size_t, 3>{37, 23, 1}, std::array<size_t, 3>{37, 23, 2}, std::array<size_t, 3>{13, 7, 5},
+                    std::array<size_t, 3>{1, 1, 1}, std::array<size_t, 3>{3, 1, 2}}) {
+    auto I = makeVolume(size, {1, 1, 1}, texture);
+    auto J = makeVolume(size, {1, 1, 1}, [](double x, double y, double z) { return texture(x - 0.25, y + 0.15, z); });
+    for (Backend b : backends()) {
+      auto f = lucasKanade3D(I, J, FlowParams{}, b);
+      expectFinite(f);
+      if (size[2] == 1)
+        for (size_t i = 0; i < I.count(); ++i) ASSERT_EQ(f.displacementMm[3 * i + 2], 0.0f);  // nothing to see along z
+      if (size[0] == 37) {  // a real in-plane image: the translation comes back in-plane
+        const size_t i = (0 * 23 + 11) * 37 + 18;
+        EXPECT_NEAR(f.displacementMm[3 * i], 0.25, 0.05) << name(b) << " nz=" << size[2];
+        EXPECT_NEAR(f.displacementMm[3 * i + 1], -0.15, 0.05) << name(b) << " nz=" << size[2];
+      }
+    }
+  }
+}
+
+TEST(LucasKanade3D, RunsAreBitIdentical) {
+  auto I = makeVolume({40, 36, 10}, {1.4, 1.4, 8}, texture);
+  auto J = makeVolume({40, 36, 10}, {1.4, 1.4, 8}, [](double x, double y, double z) { return texture(x - 0.7, y + 0.3, z - 0.5); });
+  for (Backend b : backends()) {
+    auto a = lucasKanade3D(I, J, FlowParams{}, b), c = lucasKanade3D(I, J, FlowParams{}, b);
+    EXPECT_EQ(std::memcmp(a.displacementMm.data(), c.displacementMm.data(), a.displacementMm.size() * 4), 0) << name(b);
+    EXPECT_EQ(std::memcmp(a.confidence.data(), c.confidence.data(), a.confidence.size() * 4), 0) << name(b);
+  }
+}
+
+TEST(LucasKanade3D, IntensityScaleDoesNotChangeStudyMotion) {
+  phantom::Scene s = phantom::parseScene(R"({"grid":{"size":[64,64,6],"spacingMm":[2.8,2.8,8],"phases":3},"effects":[{"type":"ricianNoise","snr":30}]})", "s.json");
+  const auto ph = phantom::simulatePhantom(s);
+  const auto base = estimateMotion(ph.image, FlowParams{});
+  for (float k : {1e-6f, 1e6f}) {
+    Cine4D scaled = ph.image;
+    const size_t n = scaled.geometry().voxelsPerPhase() * 3;
+    for (size_t i = 0; i < n; ++i) scaled.voxels()[i] *= k;
+    const auto m = estimateMotion(scaled, FlowParams{});
+    double worst = 0;
+    for (size_t i = 0; i < m.field.data.size(); ++i) worst = std::max(worst, double(std::abs(m.field.data[i] - base.field.data[i])));
+    EXPECT_LT(worst, 1e-3) << "scale " << k;  // float rounding of the normalisation only
+  }
+}
+
+TEST(LucasKanade3D, StudyMotionIsCyclicAndCancellable) {
+  phantom::Scene s = phantom::parseScene(R"({"grid":{"size":[96,96,8],"spacingMm":[2.0,2.0,8],"phases":10}})", "s.json");
+  const auto ph = phantom::simulatePhantom(s);
+  std::vector<std::string> seen;
+  Progress p([&](double, const std::string& what) { seen.push_back(what); });
+  const auto m = estimateMotion(ph.image, FlowParams{}, p);
+  EXPECT_EQ(m.field.geometry.size[3], 10u);
+  EXPECT_EQ(m.unsolved.size(), 10u);
+  EXPECT_NE(std::find(seen.begin(), seen.end(), "motion: phase 10 of 10"), seen.end());
+  // Per pair: mean myocardial end-point error against the truth, and the
+  // error of a zero field. The last field carries phase 9 onto phase 0 (the
+  // cycle is periodic) and must be as good as the others.
+  std::vector<double> err, zero;
+  const size_t n = ph.image.geometry().voxelsPerPhase();
+  for (size_t t = 0; t < 10; ++t) {
+    double e = 0, z = 0;
+    size_t k = 0;
+    for (size_t i = 0; i < n; ++i)
+      if (ph.labelsOf(t)[i] == 2) {
+        const float* u = ph.displacement.phase(t) + 3 * i;
+        const float* v = m.field.phase(t) + 3 * i;
+        e += std::hypot(u[0] - v[0], u[1] - v[1], u[2] - v[2]);
+        z += std::hypot(u[0], u[1], u[2]);
+        ++k;
+      }
+    err.push_back(e / double(k));
+    zero.push_back(z / double(k));
+  }
+  double others = 0;
+  for (size_t t = 0; t < 9; ++t) others += err[t] / 9;
+  EXPECT_LT(err[9], 0.85 * zero[9]) << "wrap-around pair";
+  EXPECT_LT(err[9], 1.5 * others) << "wrap-around pair vs the rest";
+  // And it is exactly the flow of phase 9 onto phase 0.
+  const auto scale = robustScale(ph.image);
+  const auto wrap = lucasKanade3D(phaseVolume(ph.image, 9, scale), phaseVolume(ph.image, 0, scale), FlowParams{});
+  EXPECT_EQ(std::memcmp(wrap.displacementMm.data(), m.field.phase(9), n * 12), 0);
+  Progress cancel;
+  cancel.cancel();
+  EXPECT_THROW(estimateMotion(ph.image, FlowParams{}, cancel), Cancelled);
+}
+
+class OpenCLMatchesReference : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(OpenCLMatchesReference, OnPhantomScene) {
+  if (!haveOpenCL()) GTEST_SKIP() << "no OpenCL device: " << ocl::Context::unavailableReason();
+  const auto ph = phantom::simulatePhantom(phantom::loadScene(GetParam()));
+  const auto scale = robustScale(ph.image);
+  const auto I = phaseVolume(ph.image, 4, scale), J = phaseVolume(ph.image, 5, scale);
+  const auto a = lucasKanade3D(I, J, FlowParams{}, Backend::OpenCL);
+  const auto b = lucasKanade3D(I, J, FlowParams{}, Backend::Reference);
+  std::vector<double> d;
+  for (size_t i = 0; i < I.count(); ++i)
+    d.push_back(std::hypot(a.displacementMm[3 * i] - b.displacementMm[3 * i], a.displacementMm[3 * i + 1] - b.displacementMm[3 * i + 1],
+                           a.displacementMm[3 * i + 2] - b.displacementMm[3 * i + 2]));
+  std::sort(d.begin(), d.end());
+  const double p999 = d[size_t(0.999 * double(d.size() - 1))];
+  // Float kernels against double loops: the same steps, rounding apart. A
+  // voxel whose eigenvalue sits at the threshold may flip, hence the 99.9th
+  // percentile rather than the maximum.
+  EXPECT_LT(p999, 0.01) << GetParam() << ": max " << d.back();
+  EXPECT_LT(double(std::max(a.unsolved, b.unsolved) - std::min(a.unsolved, b.unsolved)), 1e-3 * double(I.count()));
+  std::printf("%s: OpenCL vs reference |dv| median %.2e, 99.9%% %.2e, max %.2e mm\n", GetParam().c_str(), d[d.size() / 2], p999, d.back());
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, OpenCLMatchesReference,
+                         ::testing::Values("clean", "noisy", "strain-intensity", "distractors", "through-plane", "hard"),
+                         [](const auto& info) {
+                           std::string s = info.param;
+                           for (auto& c : s)
+                             if (c == '-') c = '_';
+                           return s;
+                         });
