@@ -8,6 +8,9 @@ add_library(motiontf_processing
   flow/LucasKanade3DOpenCL.cpp
   flow/LucasKanade3DReference.cpp
   flow/MotionEstimation.cpp
+  flow/MotionCache.cpp
+  flow/MotionTask.cpp
+  attributes/Attributes.cpp
   phantom/CardiacCycle.cpp
   phantom/HeartModel.cpp
   phantom/PhantomSimulator.cpp
@@ -15,5 +18,5 @@ add_library(motiontf_processing
   phantom/Scene.cpp
 )
 target_include_directories(motiontf_processing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/phantom
-  ${CMAKE_CURRENT_SOURCE_DIR}/flow ${CMAKE_CURRENT_SOURCE_DIR}/opencl)
+  ${CMAKE_CURRENT_SOURCE_DIR}/flow ${CMAKE_CURRENT_SOURCE_DIR}/opencl ${CMAKE_CURRENT_SOURCE_DIR}/attributes)
 target_link_libraries(motiontf_processing PUBLIC motiontf_dicom motiontf_resources OpenCL::OpenCL PRIVATE nlohmann_json::nlohmann_json)

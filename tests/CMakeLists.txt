@@ -31,8 +31,12 @@ add_executable(processing_tests
   processing/SceneTest.cpp
   processing/PhantomTest.cpp
   processing/LucasKanade3DTest.cpp
+  processing/AttributesAndCacheTest.cpp
+  processing/PyrLKCrossCheckTest.cpp
 )
-target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc video)
+target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main ${OpenCV_LIBS})
+target_include_directories(processing_tests PRIVATE ${OpenCV_INCLUDE_DIRS})
 gtest_discover_tests(processing_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 # Widget tests need an X server: each runs under its own xvfb-run.

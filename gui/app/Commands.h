@@ -1,4 +1,5 @@
 #pragma once
+#include <array>
 #include <filesystem>
 #include <string>
 
@@ -16,8 +17,18 @@ struct PhantomArgs {
   std::filesystem::path out;
 };
 
+struct FlowArgs {
+  std::string input;          // a study folder, a scene file or a built-in scene name
+  std::filesystem::path out;
+  int levels = 3, iterations = 5;
+  std::array<int, 3> window{13, 13, 3};
+  bool reference = false, noCache = false;
+};
+
 // Each returns the process exit code: 0 fine, 2 input refused.
 int runInfo(const InfoArgs& args);
 int runPhantom(const PhantomArgs& args);
+int runFlow(const FlowArgs& args);
+int runDevice();
 
 } // namespace motiontf::app

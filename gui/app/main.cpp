@@ -13,7 +13,9 @@ int main(int argc, char** argv) {
 
   motiontf::app::InfoArgs info;
   auto* infoCmd = app.add_subcommand("info", "List the DICOM series under a folder (or one file) with their cine geometry");
-  infoCmd->add_option("path", info.path, "study folder or DICOM file")->required()->check(CLI::ExistingPath);
+  bool device = false;
+  infoCmd->add_option("path", info.path, "study folder or DICOM file")->check(CLI::ExistingPath);
+  infoCmd->add_flag("--device", device, "print the OpenCL device that computes motion (or why the CPU reference is used)");
   infoCmd->add_flag("--json", info.json, "print JSON instead of a table");
   infoCmd->add_flag("--load", info.load, "also load the selected cine stack and describe the 4D image");
   infoCmd->add_option("--series", info.series, "series UID or number to load (default: the best cine stack)");
@@ -23,13 +25,32 @@ int main(int argc, char** argv) {
   phantomCmd->add_option("scene", phantom.scene, "scene JSON file, or a built-in scene: clean, noisy, strain-intensity, distractors, through-plane, hard")->required();
   phantomCmd->add_option("--out", phantom.out, "output folder (must not exist or be empty)")->required();
 
+  motiontf::app::FlowArgs flow;
+  auto* flowCmd = app.add_subcommand("flow", "Compute 3D motion between consecutive phases and write it as MetaImage (.mha) files");
+  flowCmd->add_option("input", flow.input, "study folder, scene file or built-in scene name")->required();
+  flowCmd->add_option("--out", flow.out, "output folder (must not exist or be empty)")->required();
+  flowCmd->add_option("--levels", flow.levels, "pyramid levels")->capture_default_str();
+  flowCmd->add_option("--iterations", flow.iterations, "iterations per level")->capture_default_str();
+  flowCmd->add_option("--window", flow.window, "window in voxels per axis (x y z, odd)");
+  flowCmd->add_flag("--reference", flow.reference, "use the double-precision CPU reference (implies --no-cache)");
+  flowCmd->add_flag("--no-cache", flow.noCache, "neither read nor write the motion cache");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
   try {
+    if (*infoCmd && device) return motiontf::app::runDevice();
+    if (*infoCmd && info.path.empty()) {
+      std::cerr << "motiontf info: give a study folder or file, or --device\n";
+      return 2;
+    }
     if (*infoCmd) return motiontf::app::runInfo(info);
+    if (*flowCmd) {
+      if (flow.reference) flow.noCache = true;
+      return motiontf::app::runFlow(flow);
+    }
     if (*phantomCmd) return motiontf::app::runPhantom(phantom);
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << "\n";

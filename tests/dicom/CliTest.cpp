@@ -105,3 +105,25 @@ TEST(Cli, PhantomWritesSeriesAndTruthThatInfoReads) {
   EXPECT_NE(bad.find("'anatomy.leftVentricle.ejectionFraction' must be a number"), std::string::npos) << bad;
   EXPECT_FALSE(fs::exists(dir.path / "x"));
 }
+
+TEST(Cli, FlowOnASceneWritesFieldsAndComparesWithTruth) {
+  ScratchDir dir;
+  const fs::path scene = dir.path / "small.json";
+  std::ofstream(scene) << R"({"grid":{"size":[64,64,6],"spacingMm":[2.8,2.8,8],"phases":4}})";
+  const std::string env = "MOTIONTF_CACHE_DIR=" + shellQuote((dir.path / "cache").string()) + " ";
+  auto [rc, out] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " flow " + shellQuote(scene.string()) + " --out " +
+                              shellQuote((dir.path / "flow").string()) + " 2>&1");
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_TRUE(fs::exists(dir.path / "flow" / "displacement_t03.mha"));
+  EXPECT_NE(out.find("myocardium end-point error median"), std::string::npos) << out;
+  auto [rc2, again] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " flow " + shellQuote(scene.string()) + " --out " +
+                                 shellQuote((dir.path / "flow2").string()) + " 2>&1");
+  ASSERT_EQ(rc2, 0) << again;
+  EXPECT_NE(again.find("from the cache"), std::string::npos) << again;
+  auto [rc3, bad] = motiontfCli("flow " + shellQuote(scene.string()) + " --window 4 4 3 --out " + shellQuote((dir.path / "x").string()));
+  EXPECT_EQ(rc3, 2);
+  EXPECT_NE(bad.find("windowVoxels[0] must be odd"), std::string::npos) << bad;
+  auto [rc4, dev] = motiontfCli("info --device");
+  EXPECT_EQ(rc4, 0);
+  EXPECT_TRUE(dev.find("OpenCL device:") != std::string::npos || dev.find("OpenCL: none.") != std::string::npos) << dev;
+}

@@ -1,0 +1,133 @@
+#include "Commands.h"
+
+#include "CineLoader.h"
+#include "HeartModel.h"
+#include "LucasKanade3D.h"
+#include "MotionCache.h"
+#include "OpenCLContext.h"
+#include "PhantomSimulator.h"
+
+#include <itkImage.h>
+#include <itkImageFileWriter.h>
+#include <itkVector.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <random>
+
+namespace fs = std::filesystem;
+
+namespace motiontf::app {
+namespace {
+
+void writeField(const MotionField4D& f, std::size_t t, const fs::path& path) {
+  using VecImage = itk::Image<itk::Vector<float, 3>, 3>;
+  auto img = VecImage::New();
+  VecImage::SizeType size;
+  VecImage::SpacingType sp;
+  VecImage::PointType origin;
+  VecImage::DirectionType dir;
+  const auto& g = f.geometry;
+  for (unsigned d = 0; d < 3; ++d) {
+    size[d] = g.size[d];
+    sp[d] = g.spacingMm[d];
+    origin[d] = g.originMm[d];
+    for (unsigned e = 0; e < 3; ++e) dir(d, e) = g.direction[d * 3 + e];
+  }
+  img->SetRegions(VecImage::RegionType(size));
+  img->SetSpacing(sp);
+  img->SetOrigin(origin);
+  img->SetDirection(dir);
+  img->Allocate();
+  const float* src = f.phase(t);
+  for (std::size_t i = 0; i < g.voxelsPerPhase(); ++i)
+    for (unsigned k = 0; k < 3; ++k) img->GetBufferPointer()[i][k] = src[3 * i + k];
+  auto w = itk::ImageFileWriter<VecImage>::New();
+  w->SetInput(img);
+  w->SetFileName(path.string());
+  w->SetUseCompression(true);
+  w->Update();
+}
+
+} // namespace
+
+int runDevice() {
+  if (auto* c = ocl::Context::shared()) {
+    const auto& i = c->info();
+    std::printf("OpenCL device: %s (%s)\n  platform: %s\n  version: %s, driver %s\n  compute units: %u, global memory: %.1f GiB, double precision: %s\n",
+                i.name.c_str(), i.type.c_str(), i.platform.c_str(), i.version.c_str(), i.driver.c_str(), i.computeUnits,
+                double(i.globalMemoryBytes) / (1024.0 * 1024 * 1024), i.doublePrecision ? "yes" : "no");
+  } else {
+    std::printf("OpenCL: none. %s\n", ocl::Context::unavailableReason().c_str());
+  }
+  return 0;
+}
+
+int runFlow(const FlowArgs& a) {
+  try {
+    flow::FlowParams p;
+    p.levels = a.levels;
+    p.iterations = a.iterations;
+    p.windowVoxels = a.window;
+    p.validate();
+    Cine4D cine;
+    std::optional<phantom::PhantomResult> truth;
+    std::error_code ec;
+    if (fs::is_directory(a.input, ec)) {
+      cine = dicom::loadCineFromPath(a.input);
+    } else {
+      truth = phantom::simulatePhantom(phantom::loadScene(a.input));
+      cine = truth->image;
+    }
+    if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
+    Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
+    bool fromCache = false;
+    flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)
+                                     : flow::cachedMotion(cine, p, progress, &fromCache);
+    std::fprintf(stderr, "\n");
+    std::random_device rd;
+    const fs::path tmp = a.out.string() + ".partial-" + std::to_string(rd());
+    fs::create_directories(tmp);
+    const auto nt = m.field.geometry.size[3];
+    for (std::size_t t = 0; t < nt; ++t) {
+      char name[64];
+      std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
+      writeField(m.field, t, tmp / name);
+    }
+    if (fs::exists(a.out, ec)) fs::remove(a.out, ec);
+    fs::rename(tmp, a.out);
+    std::printf("Motion of %zu phases (%s, %.2f s per phase pair%s) written to %s\n", nt, m.backend.c_str(), m.secondsPerPair,
+                fromCache ? ", from the cache" : "", a.out.c_str());
+    std::size_t unsolved = 0;
+    for (auto u : m.unsolved) unsolved += u;
+    std::printf("  unsolved voxels: %.1f%% (flat or featureless: zero flow, confidence 0)\n",
+                100.0 * double(unsolved) / double(cine.geometry().voxelsPerPhase() * nt));
+    for (const auto& w : m.warnings) std::printf("  note: %s\n", w.c_str());
+    if (truth) {
+      std::vector<double> e;
+      for (std::size_t t = 0; t < nt; ++t)
+        for (std::size_t i = 0; i < cine.geometry().voxelsPerPhase(); ++i)
+          if (truth->labelsOf(t)[i] == phantom::Myocardium) {
+            const float* u = truth->displacement.phase(t) + 3 * i;
+            const float* v = m.field.phase(t) + 3 * i;
+            e.push_back(std::hypot(u[0] - v[0], u[1] - v[1], u[2] - v[2]));
+          }
+      std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
+      std::printf("  against the phantom's truth: myocardium end-point error median %.3f mm\n", e[e.size() / 2]);
+    }
+    return 0;
+  } catch (const dicom::ImportError& e) {
+    std::cerr << "motiontf: " << e.what() << "\n";
+    return 2;
+  } catch (const phantom::SceneError& e) {
+    std::cerr << "motiontf: " << e.what() << "\n";
+    return 2;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "motiontf: " << e.what() << "\n";
+    return 2;
+  }
+}
+
+} // namespace motiontf::app

@@ -1,0 +1,102 @@
+#include "Attributes.h"
+
+#include "MotionEstimation.h"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace motiontf {
+
+const char* attributeName(Attribute a) {
+  switch (a) {
+    case Attribute::I: return "I";
+    case Attribute::gI: return "gI";
+    case Attribute::mu: return "mu";
+    case Attribute::gmu: return "gmu";
+  }
+  return "?";
+}
+
+Attributes::Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion)
+    : cine_(cine), motionProvider_(std::move(motion)) {
+  const auto s = flow::robustScale(cine);
+  low_ = s.low;
+  high_ = s.high;
+}
+
+const MotionField4D& Attributes::motion() {
+  if (!motionField_) {
+    if (!motionProvider_) throw std::logic_error("mu/gmu asked for, but no motion source was given");
+    motionField_ = &motionProvider_();
+  }
+  return *motionField_;
+}
+
+std::vector<float> Attributes::gradientMagnitude(const std::vector<float>& v) const {
+  const auto& g = cine_.geometry();
+  const std::size_t nx = g.size[0], ny = g.size[1], nz = g.size[2];
+  std::vector<float> out(v.size(), 0.0f);
+  auto at = [&](std::size_t x, std::size_t y, std::size_t z) { return double(v[(z * ny + y) * nx + x]); };
+  for (std::size_t z = 0; z < nz; ++z)
+    for (std::size_t y = 0; y < ny; ++y)
+      for (std::size_t x = 0; x < nx; ++x) {
+        double s = 0;
+        const std::size_t p[3] = {x, y, z}, n[3] = {nx, ny, nz};
+        for (int d = 0; d < 3; ++d) {
+          if (n[d] == 1) continue;
+          std::size_t a[3] = {x, y, z}, b[3] = {x, y, z};
+          a[d] = p[d] ? p[d] - 1 : 0;
+          b[d] = p[d] + 1 < n[d] ? p[d] + 1 : n[d] - 1;
+          const double gd = (at(b[0], b[1], b[2]) - at(a[0], a[1], a[2])) / (double(b[d] - a[d]) * g.spacingMm[size_t(d)]);
+          s += gd * gd;
+        }
+        out[(z * ny + y) * nx + x] = float(std::sqrt(s));
+      }
+  return out;
+}
+
+const std::vector<float>& Attributes::get(Attribute a, std::size_t phase) {
+  const auto& g = cine_.geometry();
+  if (phase >= g.size[3]) throw std::out_of_range("phase " + std::to_string(phase) + " of " + std::to_string(g.size[3]));
+  {
+    std::lock_guard lock(mutex_);
+    auto it = cache_.find({int(a), phase});
+    if (it != cache_.end()) return it->second;
+  }
+  std::vector<float> v;
+  const std::size_t n = g.voxelsPerPhase();
+  switch (a) {
+    case Attribute::I: {
+      v.resize(n);
+      const float* src = cine_.phase(phase);
+      const double inv = 1.0 / (high_ - low_);
+      for (std::size_t i = 0; i < n; ++i) {
+        const double x = std::isfinite(src[i]) ? (double(src[i]) - low_) * inv : 0.0;
+        v[i] = float(std::min(1.0, std::max(0.0, x)));
+      }
+      break;
+    }
+    case Attribute::gI: v = gradientMagnitude(get(Attribute::I, phase)); break;
+    case Attribute::mu: {
+      const float* u = motion().phase(phase);
+      v.resize(n);
+      for (std::size_t i = 0; i < n; ++i) v[i] = std::sqrt(u[3 * i] * u[3 * i] + u[3 * i + 1] * u[3 * i + 1] + u[3 * i + 2] * u[3 * i + 2]);
+      break;
+    }
+    case Attribute::gmu: v = gradientMagnitude(get(Attribute::mu, phase)); break;
+  }
+  std::lock_guard lock(mutex_);
+  return cache_.emplace(std::make_pair(int(a), phase), std::move(v)).first->second;
+}
+
+bool Attributes::isComputed(Attribute a, std::size_t phase) const {
+  std::lock_guard lock(mutex_);
+  return cache_.count({int(a), phase}) > 0;
+}
+
+std::size_t Attributes::computedCount() const {
+  std::lock_guard lock(mutex_);
+  return cache_.size();
+}
+
+} // namespace motiontf

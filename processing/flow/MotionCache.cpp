@@ -1,0 +1,103 @@
+#include "MotionCache.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <cstdlib>
+#include <fstream>
+#include <random>
+
+namespace fs = std::filesystem;
+
+namespace motiontf::flow {
+namespace {
+
+std::string hex64(const std::string& s) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
+  return b;
+}
+
+constexpr int kFormat = 1;
+
+nlohmann::json geometryJson(const CineGeometry& g) {
+  return {{"size", g.size}, {"spacingMm", g.spacingMm}, {"originMm", g.originMm}, {"direction", g.direction}};
+}
+
+} // namespace
+
+fs::path motionCacheRoot() {
+  if (const char* d = std::getenv("MOTIONTF_CACHE_DIR"); d && *d) return fs::path(d);
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return fs::path(x) / "motiontf";
+  if (const char* h = std::getenv("HOME"); h && *h) return fs::path(h) / ".cache" / "motiontf";
+  return fs::temp_directory_path() / "motiontf-cache";
+}
+
+MotionCache::MotionCache(fs::path root) : root_(std::move(root)) {}
+
+fs::path MotionCache::entry(const std::string& uid, const FlowParams& p) const {
+  return root_ / "motion" / (hex64(uid) + "-" + hex64(p.key()));
+}
+
+std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowParams& p) const {
+  const fs::path e = entry(cine.seriesInstanceUid, p);
+  std::ifstream meta(e / "meta.json");
+  if (!meta) return std::nullopt;
+  try {
+    nlohmann::json j = nlohmann::json::parse(meta);
+    if (j.at("format") != kFormat || j.at("params") != p.key() || j.at("geometry") != geometryJson(cine.geometry())) return std::nullopt;
+    MotionResult r;
+    r.field = MotionField4D(cine.geometry());
+    std::ifstream bin(e / "field.f32", std::ios::binary);
+    bin.read(reinterpret_cast<char*>(r.field.data.data()), std::streamsize(r.field.data.size() * sizeof(float)));
+    if (bin.gcount() != std::streamsize(r.field.data.size() * sizeof(float))) return std::nullopt;
+    for (float x : r.field.data)
+      if (!std::isfinite(x)) return std::nullopt;
+    r.unsolved = j.at("unsolved").get<std::vector<std::size_t>>();
+    r.warnings = j.at("warnings").get<std::vector<std::string>>();
+    r.backend = j.at("backend").get<std::string>() + " (cached)";
+    r.secondsPerPair = j.at("secondsPerPair").get<double>();
+    return r;
+  } catch (...) {
+    return std::nullopt;  // a damaged entry is recomputed, not an error
+  }
+}
+
+void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionResult& r) const {
+  const fs::path e = entry(cine.seriesInstanceUid, p);
+  std::random_device rd;
+  const fs::path tmp = e.string() + ".partial-" + std::to_string(rd());
+  std::error_code ec;
+  fs::create_directories(tmp, ec);
+  if (ec) return;  // a cache that cannot be written is only slower
+  {
+    std::ofstream bin(tmp / "field.f32", std::ios::binary);
+    bin.write(reinterpret_cast<const char*>(r.field.data.data()), std::streamsize(r.field.data.size() * sizeof(float)));
+    nlohmann::json j{{"format", kFormat}, {"params", p.key()}, {"geometry", geometryJson(cine.geometry())}, {"unsolved", r.unsolved},
+                     {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair}};
+    std::ofstream(tmp / "meta.json") << j.dump(1);
+    if (!bin) {
+      fs::remove_all(tmp, ec);
+      return;
+    }
+  }
+  fs::remove_all(e, ec);
+  fs::rename(tmp, e, ec);
+  if (ec) fs::remove_all(tmp, ec);
+}
+
+MotionResult cachedMotion(const Cine4D& cine, const FlowParams& params, Progress& progress, bool* fromCache, const MotionCache& cache) {
+  if (auto r = cache.load(cine, params)) {
+    if (fromCache) *fromCache = true;
+    progress.report(1.0, "motion from cache");
+    return std::move(*r);
+  }
+  if (fromCache) *fromCache = false;
+  MotionResult r = estimateMotion(cine, params, progress);
+  cache.store(cine, params, r);
+  return r;
+}
+
+} // namespace motiontf::flow

@@ -1,0 +1,32 @@
+#include "MotionTask.h"
+
+#include <chrono>
+
+namespace motiontf::flow {
+
+MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache)
+    : progress_([this](double f, const std::string& what) {
+        fraction_.store(f);
+        std::lock_guard lock(mutex_);
+        status_ = what;
+      }) {
+  future_ = std::async(std::launch::async, [this, &cine, params, cache]() { return cachedMotion(cine, params, progress_, &fromCache_, cache); });
+}
+
+MotionTask::~MotionTask() {
+  if (future_.valid()) {
+    progress_.cancel();
+    future_.wait();
+  }
+}
+
+std::string MotionTask::status() const {
+  std::lock_guard lock(mutex_);
+  return status_;
+}
+
+bool MotionTask::done() const { return future_.wait_for(std::chrono::seconds(0)) == std::future_status::ready; }
+
+MotionResult MotionTask::result() { return future_.get(); }
+
+} // namespace motiontf::flow

@@ -1,0 +1,36 @@
+#pragma once
+// Study motion in a background thread: progress (fraction, "phase i of n")
+// can be polled, and cancel() stops it at the next phase.
+#include "MotionCache.h"
+
+#include <atomic>
+#include <future>
+#include <mutex>
+#include <string>
+
+namespace motiontf::flow {
+
+class MotionTask {
+public:
+  MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache = MotionCache());
+  ~MotionTask();  // cancels and waits
+  MotionTask(const MotionTask&) = delete;
+
+  double fraction() const { return fraction_.load(); }
+  std::string status() const;
+  void cancel() { progress_.cancel(); }
+  bool done() const;
+  // Waits; rethrows Cancelled or the error that stopped it.
+  MotionResult result();
+  bool fromCache() const { return fromCache_; }
+
+private:
+  Progress progress_;
+  std::atomic<double> fraction_{0};
+  mutable std::mutex mutex_;
+  std::string status_ = "waiting";
+  bool fromCache_ = false;
+  std::future<MotionResult> future_;
+};
+
+} // namespace motiontf::flow

@@ -1,0 +1,121 @@
+// Lazy attributes (only what is asked is computed; I never triggers motion),
+// the motion cache (reused, keyed by series and parameters, no identity in
+// it) and the background task (progress, cancel).
+#include "Attributes.h"
+#include "MotionTask.h"
+#include "PhantomSimulator.h"
+#include "TestData.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+using namespace motiontf;
+using namespace motiontf::flow;
+namespace fs = std::filesystem;
+
+namespace {
+Cine4D smallStudy(int phases = 4) {
+  auto s = phantom::parseScene(R"({"grid":{"size":[64,64,6],"spacingMm":[2.8,2.8,8],"phases":)" + std::to_string(phases) + "}}", "s.json");
+  return phantom::simulatePhantom(s).image;
+}
+} // namespace
+
+TEST(Attributes, IntensityAloneNeverComputesMotion) {
+  Cine4D c = smallStudy();
+  int motionCalls = 0;
+  MotionField4D field;
+  Attributes a(c, [&]() -> const MotionField4D& {
+    ++motionCalls;
+    field = estimateMotion(c, FlowParams{}).field;
+    return field;
+  });
+  const auto& I = a.get(Attribute::I, 1);
+  const auto& gI = a.get(Attribute::gI, 1);
+  EXPECT_EQ(motionCalls, 0);
+  EXPECT_FALSE(a.motionRequested());
+  EXPECT_EQ(a.computedCount(), 2u);
+  EXPECT_FALSE(a.isComputed(Attribute::I, 0));
+  for (float v : I) ASSERT_TRUE(v >= 0 && v <= 1);
+  EXPECT_GT(*std::max_element(gI.begin(), gI.end()), 0.0f);
+  const auto& mu = a.get(Attribute::mu, 1);
+  (void)a.get(Attribute::gmu, 2);
+  (void)a.get(Attribute::mu, 3);
+  EXPECT_EQ(motionCalls, 1);  // once, however many phases ask
+  // mu is |v| of the field, voxel by voxel.
+  const float* v = field.phase(1);
+  for (size_t i = 0; i < mu.size(); i += 97) ASSERT_FLOAT_EQ(mu[i], std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]));
+  EXPECT_EQ(&a.get(Attribute::mu, 1), &mu);  // cached, not recomputed
+}
+
+TEST(Attributes, GradientIsInPhysicalUnits) {
+  CineGeometry g;
+  g.size = {16, 12, 5, 2};
+  g.spacingMm = {0.5, 2.0, 8.0};
+  Cine4D c(g);
+  // I = x (mm) / 7.5 along x: |grad I| = 1/7.5 per mm after normalisation.
+  for (size_t t = 0; t < 2; ++t)
+    for (size_t z = 0; z < 5; ++z)
+      for (size_t y = 0; y < 12; ++y)
+        for (size_t x = 0; x < 16; ++x) c.phase(t)[(z * 12 + y) * 16 + x] = float(x);
+  Attributes a(c, nullptr);
+  const auto& gI = a.get(Attribute::gI, 0);
+  const double range = a.intensityHigh() - a.intensityLow();  // percentiles of 0..15
+  EXPECT_NEAR(gI[(2 * 12 + 6) * 16 + 8], 1.0 / range / 0.5, 1e-5);
+  EXPECT_THROW(a.get(Attribute::mu, 0), std::logic_error);
+}
+
+TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
+  test::ScratchDir dir;
+  MotionCache cache(dir.path);
+  Cine4D c = smallStudy();
+  c.seriesInstanceUid = "1.2.3.4.5.6.7";
+  bool hit = true;
+  const auto first = cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_FALSE(hit);
+  const auto second = cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_TRUE(hit);
+  EXPECT_EQ(first.field.data, second.field.data);
+  // Other parameters are another entry.
+  FlowParams other;
+  other.levels = 2;
+  (void)cachedMotion(c, other, Progress::none(), &hit, cache);
+  EXPECT_FALSE(hit);
+  // Nothing in the cache names the series.
+  for (const auto& e : fs::recursive_directory_iterator(dir.path)) {
+    EXPECT_EQ(e.path().string().find("1.2.3.4.5.6.7"), std::string::npos);
+    if (e.path().extension() == ".json") {
+      std::ifstream in(e.path());
+      std::string text((std::istreambuf_iterator<char>(in)), {});
+      EXPECT_EQ(text.find("1.2.3.4.5.6.7"), std::string::npos);
+    }
+  }
+  // A damaged entry is recomputed, never trusted.
+  std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "field.f32", std::ios::trunc) << "junk";
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_FALSE(hit);
+}
+
+TEST(MotionTask, ReportsProgressAndCanBeCancelled) {
+  test::ScratchDir dir;
+  Cine4D c = smallStudy(8);
+  c.seriesInstanceUid = "task-test";
+  {
+    MotionTask task(c, FlowParams{}, MotionCache(dir.path));
+    auto r = task.result();
+    EXPECT_EQ(r.field.geometry.size[3], 8u);
+    EXPECT_DOUBLE_EQ(task.fraction(), 1.0);
+  }
+  {
+    MotionTask again(c, FlowParams{}, MotionCache(dir.path));
+    (void)again.result();
+    EXPECT_TRUE(again.fromCache());
+  }
+  Cine4D d = smallStudy(8);
+  d.seriesInstanceUid = "task-cancel";
+  MotionTask task(d, FlowParams{}, MotionCache(dir.path));
+  task.cancel();
+  EXPECT_THROW(task.result(), Cancelled);
+  EXPECT_FALSE(fs::exists(MotionCache(dir.path).entry("task-cancel", FlowParams{})));
+}
