@@ -3,10 +3,6 @@ add_executable(bench_import ImportBench.cpp)
 target_link_libraries(bench_import PRIVATE motiontf_dicom)
 add_executable(bench_phantom PhantomBench.cpp)
 target_link_libraries(bench_phantom PRIVATE motiontf_processing)
-add_executable(flow_dev FlowDev.cpp)
-target_link_libraries(flow_dev PRIVATE motiontf_processing)
-add_executable(flow_dev2 FlowDev2.cpp)
-target_link_libraries(flow_dev2 PRIVATE motiontf_processing)
 
 # Flow accuracy vs time, beside ITK demons and OpenCV.
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKPDEDeformableRegistration ITKDisplacementField)

@@ -19,3 +19,8 @@ echo
 echo "## Phantom generation (256 x 256 x 12 x 25)"
 echo
 "$BUILD/bench/bench_phantom" 3
+echo
+echo "## Flow accuracy vs time (OpenCL: $("$BUILD/gui/motiontf" info --device | head -1))"
+echo
+"$BUILD/bench/flow_accuracy" --csv docs/flow/flow_accuracy.csv
+/usr/bin/python3 bench/plot_flow_accuracy.py docs/flow/flow_accuracy.csv docs/flow/flow_accuracy.png

@@ -20,7 +20,7 @@ struct PhantomArgs {
 struct FlowArgs {
   std::string input;          // a study folder, a scene file or a built-in scene name
   std::filesystem::path out;
-  int levels = 3, iterations = 5;
+  int levels = 2, iterations = 1;            // FlowParams defaults
   std::array<int, 3> window{13, 13, 3};
   bool reference = false, noCache = false;
 };

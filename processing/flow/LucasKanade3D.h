@@ -22,9 +22,11 @@ struct Volume {
 };
 
 struct FlowParams {
-  int levels = 3;                            // pyramid levels (1 = single level)
+  // Defaults chosen by bench/flow_accuracy (docs/BENCHMARKS.md): on the
+  // accuracy-vs-time Pareto front over the phantom scenes.
+  int levels = 2;                            // pyramid levels (1 = single level)
   std::array<int, 3> windowVoxels{13, 13, 3};// odd window per axis, at every level (in-plane ~18 mm at 1.4 mm)
-  int iterations = 5;                        // per level, at most (paper: 5)
+  int iterations = 1;                        // per level, at most (paper: 5; more measured no better here)
   double epsilonMm = 0.01;                   // a voxel stops once its update is below this
   double minEigenvalue = 2e-4;               // per window voxel, (normalised intensity / mm)^2
   double minEigenRatio = 0.01;                // an eigenvalue below this share of the largest is not solved

@@ -79,7 +79,7 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   EXPECT_EQ(first.field.data, second.field.data);
   // Other parameters are another entry.
   FlowParams other;
-  other.levels = 2;
+  other.levels = 3;
   (void)cachedMotion(c, other, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
   // Nothing in the cache names the series.
