@@ -16,9 +16,17 @@ configure: deps
 build: configure
 	cmake --build $(BUILD_DIR) -j $(JOBS)
 
-# The main job on the built-in default: list the study's series and load its cine stack.
+# The main job on the built-in default: list the study's series and load its
+# cine stack (the real Sunnybrook series; without ../shared/data, the
+# built-in phantom scene written as DICOM), then compute its motion.
 run: build
-	$(BUILD_DIR)/gui/motiontf info --load $(STUDY)
+	@if [ -d "$(STUDY)" ]; then \
+	  $(BUILD_DIR)/gui/motiontf info --load $(STUDY); \
+	else \
+	  rm -rf $(BUILD_DIR)/demo-phantom && $(BUILD_DIR)/gui/motiontf phantom clean --out $(BUILD_DIR)/demo-phantom && \
+	  $(BUILD_DIR)/gui/motiontf info --load $(BUILD_DIR)/demo-phantom/dicom; \
+	fi
+	rm -rf $(BUILD_DIR)/demo-motion && $(BUILD_DIR)/gui/motiontf flow $(if $(wildcard $(STUDY)),$(STUDY),clean) --out $(BUILD_DIR)/demo-motion
 
 test: build
 	cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)
