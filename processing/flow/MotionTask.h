@@ -12,6 +12,7 @@ namespace motiontf::flow {
 
 class MotionTask {
 public:
+  // `cine` is read by the task thread: it must outlive the task.
   MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache = MotionCache());
   ~MotionTask();  // cancels and waits
   MotionTask(const MotionTask&) = delete;
