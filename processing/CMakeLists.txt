@@ -3,6 +3,7 @@
 # the scene-driven phantom with known motion (phantom/).
 find_package(OpenCL REQUIRED)
 add_library(motiontf_processing
+  MotionFieldIO.cpp
   opencl/OpenCLContext.cpp
   flow/LucasKanade3D.cpp
   flow/LucasKanade3DOpenCL.cpp

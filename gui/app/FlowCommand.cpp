@@ -4,12 +4,10 @@
 #include "HeartModel.h"
 #include "LucasKanade3D.h"
 #include "MotionCache.h"
+#include "MotionFieldIO.h"
 #include "OpenCLContext.h"
 #include "PhantomSimulator.h"
 
-#include <itkImage.h>
-#include <itkImageFileWriter.h>
-#include <itkVector.h>
 
 #include <algorithm>
 #include <cmath>
@@ -20,39 +18,6 @@
 namespace fs = std::filesystem;
 
 namespace motiontf::app {
-namespace {
-
-void writeField(const MotionField4D& f, std::size_t t, const fs::path& path) {
-  using VecImage = itk::Image<itk::Vector<float, 3>, 3>;
-  auto img = VecImage::New();
-  VecImage::SizeType size;
-  VecImage::SpacingType sp;
-  VecImage::PointType origin;
-  VecImage::DirectionType dir;
-  const auto& g = f.geometry;
-  for (unsigned d = 0; d < 3; ++d) {
-    size[d] = g.size[d];
-    sp[d] = g.spacingMm[d];
-    origin[d] = g.originMm[d];
-    for (unsigned e = 0; e < 3; ++e) dir(d, e) = g.direction[d * 3 + e];
-  }
-  img->SetRegions(VecImage::RegionType(size));
-  img->SetSpacing(sp);
-  img->SetOrigin(origin);
-  img->SetDirection(dir);
-  img->Allocate();
-  const float* src = f.phase(t);
-  for (std::size_t i = 0; i < g.voxelsPerPhase(); ++i)
-    for (unsigned k = 0; k < 3; ++k) img->GetBufferPointer()[i][k] = src[3 * i + k];
-  auto w = itk::ImageFileWriter<VecImage>::New();
-  w->SetInput(img);
-  w->SetFileName(path.string());
-  w->SetUseCompression(true);
-  w->Update();
-}
-
-} // namespace
-
 int runDevice() {
   if (auto* c = ocl::Context::shared()) {
     const auto& i = c->info();
@@ -94,7 +59,7 @@ int runFlow(const FlowArgs& a) {
     for (std::size_t t = 0; t < nt; ++t) {
       char name[64];
       std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
-      writeField(m.field, t, tmp / name);
+      writeDisplacementMha(m.field, t, tmp / name);
     }
     if (fs::exists(a.out, ec)) fs::remove(a.out, ec);
     fs::rename(tmp, a.out);

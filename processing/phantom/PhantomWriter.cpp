@@ -1,10 +1,10 @@
 #include "PhantomWriter.h"
 
 #include "CineSeriesWriter.h"
+#include "MotionFieldIO.h"
 
 #include <itkImage.h>
 #include <itkImageFileWriter.h>
-#include <itkVector.h>
 #include <nlohmann/json.hpp>
 
 #include <fstream>
@@ -56,7 +56,7 @@ void writePhantom(const PhantomResult& ph, const fs::path& outDir, Progress& pro
   try {
     fs::create_directories(tmp / "truth");
     const CineGeometry& g = ph.image.geometry();
-    const size_t nt = g.size[3], n = g.voxelsPerPhase();
+    const size_t nt = g.size[3];
 
     dicom::SeriesWriteOptions opt;
     opt.seriesDescription = "motiontf phantom " + ph.scene.name;
@@ -65,17 +65,10 @@ void writePhantom(const PhantomResult& ph, const fs::path& outDir, Progress& pro
     dicom::writeCineSeries(ph.image, tmp / "dicom", opt);
     progress.checkCancelled();
 
-    using VecImage = itk::Image<itk::Vector<float, 3>, 3>;
     for (size_t t = 0; t < nt; ++t) {
-      auto img = VecImage::New();
-      setGeometry<VecImage, 3>(img.GetPointer(), g, nt);
-      const float* src = ph.displacement.phase(t);
-      auto* dst = img->GetBufferPointer();
-      for (size_t i = 0; i < n; ++i)
-        for (unsigned k = 0; k < 3; ++k) dst[i][k] = src[3 * i + k];
       char name[64];
       std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
-      write(img.GetPointer(), tmp / "truth" / name);
+      writeDisplacementMha(ph.displacement, t, tmp / "truth" / name);
       progress.report(0.2 + 0.7 * double(t + 1) / double(nt), "writing truth");
       progress.checkCancelled();
     }
