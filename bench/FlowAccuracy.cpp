@@ -2,7 +2,7 @@
 // per phase pair, for a grid of our settings, the double-precision reference,
 // and the peers (ITK demons, OpenCV Farneback and DIS per slice), all on the
 // same volumes in the same run.
-//   flow_accuracy [--quick] [--csv FILE]
+//   flow_accuracy [--quick] [--csv FILE] [--scene NAME ...]
 #include "FlowPeers.h"
 #include "HeartModel.h"
 #include "MotionEstimation.h"
@@ -59,16 +59,20 @@ struct Method {
 int main(int argc, char** argv) {
   bool quick = false;
   std::string csvPath = "flow_accuracy.csv";
+  std::vector<std::string> scenes;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--quick")) quick = true;
     else if (!std::strcmp(argv[i], "--csv") && i + 1 < argc) csvPath = argv[++i];
+    else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) scenes.push_back(argv[++i]);
   }
+  if (scenes.empty()) scenes = {"clean", "noisy", "through-plane", "hard"};
   std::vector<Method> methods;
   const flow::FlowParams defaults;
   auto ours = [&](flow::FlowParams p, const std::string& name) {
     const bool isDef = p.key() == defaults.key();
-    char s[160];
-    std::snprintf(s, sizeof s, "levels=%d iterations=%d window=%dx%dx%d", p.levels, p.iterations, p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2]);
+    char s[200];
+    std::snprintf(s, sizeof s, "levels=%d iterations=%d window=%dx%dx%d smoothness=%g sweeps=%d", p.levels, p.iterations, p.windowVoxels[0],
+                  p.windowVoxels[1], p.windowVoxels[2], p.smoothness, p.smoothSweeps);
     methods.push_back({name, s, [p](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, p, flow::Backend::OpenCL).displacementMm; }, isDef});
   };
   std::vector<std::array<int, 3>> windows = {{5, 5, 1}, {9, 9, 1}, {9, 9, 3}, {13, 13, 3}};
@@ -80,6 +84,14 @@ int main(int argc, char** argv) {
         p.levels = levels, p.iterations = iterations, p.windowVoxels = w;
         ours(p, "motiontf LK3D (OpenCL)");
       }
+  // The combined local-global term: plain Lucas-Kanade (0) and its weight and sweeps.
+  for (double smooth : {0.0, 3e-4, 1e-3, 3e-3, 1e-2})
+    for (int sweeps : {3, 6, 10}) {
+      if ((smooth == 0 && sweeps != 3) || (quick && sweeps != 6 && smooth != 0)) continue;
+      flow::FlowParams p = defaults;
+      p.smoothness = smooth, p.smoothSweeps = smooth > 0 ? sweeps : 0;
+      if (p.key() != defaults.key()) ours(p, "motiontf LK3D (OpenCL)");
+    }
   if (std::none_of(methods.begin(), methods.end(), [](auto& m) { return m.isDefault; })) ours(defaults, "motiontf LK3D (OpenCL)");
   methods.push_back({"motiontf LK3D reference (double)", "defaults", [&](const flow::Volume& a, const flow::Volume& b) {
                        return flow::lucasKanade3D(a, b, defaults, flow::Backend::Reference).displacementMm;
@@ -95,7 +107,8 @@ int main(int argc, char** argv) {
   csv << "scene,method,settings,default,ms_per_pair,myo_epe_median_mm,myo_epe_p95_mm,myo_inplane_median_mm,outside_epe_median_mm,outside_epe_p95_mm,static_median_speed_mm\n";
   std::printf("OpenCL: %s\n", flow::backendDescription().c_str());
   const std::vector<size_t> pairs = {4, 13};  // mid-systole and early filling, of 25 phases
-  for (const char* sceneName : {"clean", "noisy", "through-plane", "hard"}) {
+  for (const std::string& sceneStr : scenes) {
+    const char* sceneName = sceneStr.c_str();
     const auto ph = phantom::simulatePhantom(phantom::loadScene(sceneName));
     const auto scale = flow::robustScale(ph.image);
     std::printf("\n## %s\n\n| method | settings | ms/pair | myo EPE median | myo EPE p95 | myo in-plane median | outside median | static median |v| |\n|---|---|---|---|---|---|---|---|\n", sceneName);

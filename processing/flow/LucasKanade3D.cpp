@@ -15,9 +15,8 @@ void FlowParams::validate() const {
   for (int d = 0; d < 3; ++d)
     if (windowVoxels[size_t(d)] < 1 || windowVoxels[size_t(d)] > 31 || windowVoxels[size_t(d)] % 2 == 0)
       bad("windowVoxels[" + std::to_string(d) + "] must be odd, 1..31, got " + std::to_string(windowVoxels[size_t(d)]));
-  for (int d = 0; d < 3; ++d)
-    if (fillWindowVoxels[size_t(d)] < 0 || fillWindowVoxels[size_t(d)] > 63 || (fillWindowVoxels[size_t(d)] && fillWindowVoxels[size_t(d)] % 2 == 0))
-      bad("fillWindowVoxels[" + std::to_string(d) + "] must be 0 or odd up to 63");
+  if (!(smoothness >= 0 && smoothness < 1e3)) bad("smoothness must be in [0, 1000)");
+  if (smoothSweeps < 0 || smoothSweeps > 1000) bad("smoothSweeps must be 0..1000, got " + std::to_string(smoothSweeps));
   if (iterations < 1 || iterations > 50) bad("iterations must be 1..50, got " + std::to_string(iterations));
   if (!(epsilonMm > 0 && epsilonMm < 10)) bad("epsilonMm must be in (0, 10)");
   if (!(minEigenvalue > 0 && minEigenvalue < 1e3)) bad("minEigenvalue must be in (0, 1000)");
@@ -27,10 +26,9 @@ void FlowParams::validate() const {
 std::string FlowParams::key() const {
   std::ostringstream o;
   o.precision(17);
-  o << "lk3d-v1 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
+  o << "lk3d-v2 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " fill=" << fillWindowVoxels[0] << "x" << fillWindowVoxels[1] << "x"
-    << fillWindowVoxels[2];
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps;
   return o.str();
 }
 

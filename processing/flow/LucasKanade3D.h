@@ -32,9 +32,11 @@ struct FlowParams {
   double minEigenRatio = 0.01;                // an eigenvalue below this share of the largest is not solved
   bool apertureNormalFlow = true;            // solve the observable directions of a rank-deficient G
                                              // (false: Bouguet's rule, zero flow unless all three are)
-  std::array<int, 3> fillWindowVoxels{0, 0, 0};   // finest level: fill what the LK window cannot observe
-                                             // (z across thick slices) by normalised convolution over
-                                             // this window; 0 = off
+  double smoothness = 1e-3;                  // combined local-global: weight of |grad v|^2 against the window's
+                                             // data term, per window voxel in the units of minEigenvalue; it carries
+                                             // motion into directions a window cannot observe (z across thick
+                                             // slices). 0 = plain Lucas-Kanade (then unobserved directions are 0)
+  int smoothSweeps = 6;                      // red-black SOR sweeps per level when smoothness > 0
 
   void validate() const;                     // throws std::invalid_argument naming the field
   std::string key() const;                   // canonical text, for caches
@@ -73,6 +75,9 @@ enum class Backend { Auto, OpenCL, Reference };
 PairFlow lucasKanade3D(const Volume& I, const Volume& J, const FlowParams& params, Backend backend = Backend::Auto);
 PairFlow lucasKanade3DReference(const Volume& I, const Volume& J, const FlowParams& params);
 PairFlow lucasKanade3DOpenCL(const Volume& I, const Volume& J, const FlowParams& params);
+
+// Over-relaxation of the smoothness sweeps, shared by both implementations.
+constexpr double kSorOmega = 1.8;
 
 // Name of what Auto runs on: the OpenCL device, or why the reference is used.
 std::string backendDescription();

@@ -45,7 +45,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
   cl_program prog = ctx->program("kernels/lucas_kanade_3d.cl");
   Kernel kSmooth(prog, "smooth_axis"), kSub(prog, "subsample"), kUp(prog, "upsample_flow"), kGrad(prog, "gradient_products"),
       kBoxX3(prog, "box_x3"), kBoxY3(prog, "box_y3"), kBoxZ3(prog, "box_z3"), kBoxX6(prog, "box_x6"), kBoxY6(prog, "box_y6"), kBoxZ6(prog, "box_z6"), kSolve(prog, "solve_tensor"), kMis(prog, "mismatch"), kUpdate(prog, "update_flow"),
-      kProject(prog, "project_observable"), kFillW(prog, "fill_weights"), kFillA(prog, "fill_apply");
+      kProject(prog, "project_observable"), kReg(prog, "regularise_rb");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
   std::vector<LevelBuffers> pyr;
@@ -147,17 +147,22 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       moving.read(*ctx, &stillMoving, 4);
       if (stillMoving == 0) break;
     }
+    const bool regularise = P.smoothness > 0 && P.smoothSweeps > 0;
+    if (regularise) {
+      Buffer vd(*ctx, n * 12);
+      ocl::check(clEnqueueCopyBuffer(ctx->queue(), v.get(), vd.get(), 0, 0, n * 12, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
+      const float alpha = float(P.smoothness * double(P.windowVoxels[0]) * P.windowVoxels[1] * P.windowVoxels[2]);
+      for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
+        for (int parity = 0; parity < 2; ++parity) {
+          kReg.arg(0, G).arg(1, vd).arg(2, v).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2])).arg(6, parity);
+          kReg.arg(7, alpha).arg(8, float(kSorOmega)).arg(9, lim[0]).arg(10, lim[1]).arg(11, lim[2]);
+          kReg.run(*ctx, n);
+        }
+    }
     if (l == 0) {
-      kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n));
-      kProject.run(*ctx, n);
-      if (P.fillWindowVoxels[0] + P.fillWindowVoxels[1] + P.fillWindowVoxels[2] > 0) {
-        Buffer local(*ctx, n * 24), sum(*ctx, n * 24);
-        kFillW.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, local).arg(4, i32(n));
-        kFillW.run(*ctx, n);
-        ocl::check(clEnqueueCopyBuffer(ctx->queue(), local.get(), sum.get(), 0, 0, n * 24, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
-        boxFilterW(sum, tmp, L, n, 6, P.fillWindowVoxels);
-        kFillA.arg(0, local).arg(1, sum).arg(2, v).arg(3, i32(n));
-        kFillA.run(*ctx, n);
+      if (!regularise) {
+        kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n));
+        kProject.run(*ctx, n);
       }
       conf0 = std::move(conf);
       none0 = std::move(none);

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 namespace motiontf::flow {
@@ -135,6 +136,17 @@ Field boxSum(Field f, const std::array<int, 3>& window) {
   return f;
 }
 
+// Solves the symmetric 3x3 system A u = r (A = a00 a01 a02 a11 a12 a22) by
+// its adjugate; none when A is not positive definite.
+std::optional<std::array<double, 3>> solveSpd3(const double* A, const double* r) {
+  const double c00 = A[3] * A[5] - A[4] * A[4], c01 = A[2] * A[4] - A[1] * A[5], c02 = A[1] * A[4] - A[2] * A[3];
+  const double c11 = A[0] * A[5] - A[2] * A[2], c12 = A[1] * A[2] - A[0] * A[4], c22 = A[0] * A[3] - A[1] * A[1];
+  const double det = A[0] * c00 + A[1] * c01 + A[2] * c02;
+  if (!(det > 0)) return std::nullopt;
+  return std::array<double, 3>{(c00 * r[0] + c01 * r[1] + c02 * r[2]) / det, (c01 * r[0] + c11 * r[1] + c12 * r[2]) / det,
+                               (c02 * r[0] + c12 * r[1] + c22 * r[2]) / det};
+}
+
 } // namespace
 
 PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowParams& P) {
@@ -237,35 +249,55 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       }
       if (moving == 0) break;
     }
+    const bool regularise = P.smoothness > 0 && P.smoothSweeps > 0;
+    if (regularise) {
+      // Combined local-global, red-black SOR (see the kernel regularise_rb).
+      const Field vd = v;
+      const double alpha = P.smoothness * nWindow;
+      for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
+        for (std::size_t parity = 0; parity < 2; ++parity)
+          for (std::size_t z = 0; z < s[2]; ++z)
+            for (std::size_t y = 0; y < s[1]; ++y)
+              for (std::size_t x = (y + z + parity) % 2; x < s[0]; x += 2) {
+                const std::size_t i = idx(s, x, y, z);
+                double sum[3] = {0, 0, 0};
+                int cnt = 0;
+                auto add = [&](std::size_t j) {
+                  for (int c = 0; c < 3; ++c) sum[c] += v.at(j, c);
+                  ++cnt;
+                };
+                if (x > 0) add(i - 1);
+                if (x + 1 < s[0]) add(i + 1);
+                if (y > 0) add(i - s[0]);
+                if (y + 1 < s[1]) add(i + s[0]);
+                if (z > 0) add(i - s[0] * s[1]);
+                if (z + 1 < s[2]) add(i + s[0] * s[1]);
+                if (cnt == 0) continue;
+                // (G + alpha cnt) u = G vd + alpha sum
+                double A[6];
+                for (int c = 0; c < 6; ++c) A[c] = G.at(i, c);
+                A[0] += alpha * cnt, A[3] += alpha * cnt, A[5] += alpha * cnt;
+                const double* S = &G.v[i * 6];
+                const double r[3] = {S[0] * vd.at(i, 0) + S[1] * vd.at(i, 1) + S[2] * vd.at(i, 2) + alpha * sum[0],
+                                     S[1] * vd.at(i, 0) + S[3] * vd.at(i, 1) + S[4] * vd.at(i, 2) + alpha * sum[1],
+                                     S[2] * vd.at(i, 0) + S[4] * vd.at(i, 1) + S[5] * vd.at(i, 2) + alpha * sum[2]};
+                const auto sol = solveSpd3(A, r);
+                if (!sol) continue;
+                for (int c = 0; c < 3; ++c) v.at(i, c) = std::clamp(v.at(i, c) + kSorOmega * ((*sol)[size_t(c)] - v.at(i, c)), -lim[c], lim[c]);
+              }
+    }
     if (l == 0) {
-      // Keep only what this level observes: v <- G+ G v (see the kernel).
-      for (std::size_t i = 0; i < n; ++i) {
-        const double* S = &G.v[i * 6];
-        const double* M = &Ginv.v[i * 6];
-        const double vx = v.at(i, 0), vy = v.at(i, 1), vz = v.at(i, 2);
-        const double gx = S[0] * vx + S[1] * vy + S[2] * vz, gy = S[1] * vx + S[3] * vy + S[4] * vz, gz = S[2] * vx + S[4] * vy + S[5] * vz;
-        v.at(i, 0) = M[0] * gx + M[1] * gy + M[2] * gz;
-        v.at(i, 1) = M[1] * gx + M[3] * gy + M[4] * gz;
-        v.at(i, 2) = M[2] * gx + M[4] * gy + M[5] * gz;
-      }
-      if (P.fillWindowVoxels[0] + P.fillWindowVoxels[1] + P.fillWindowVoxels[2] > 0) {
-        // Normalised convolution of what the window could not see (see the kernel's note).
-        Field wv(s, 6);
+      if (!regularise) {
+        // Keep only what this level observes: v <- G+ G v (see the kernel).
         for (std::size_t i = 0; i < n; ++i) {
           const double* S = &G.v[i * 6];
           const double* M = &Ginv.v[i * 6];
-          const double w[3] = {std::clamp(M[0] * S[0] + M[1] * S[1] + M[2] * S[2], 0.0, 1.0),
-                               std::clamp(M[1] * S[1] + M[3] * S[3] + M[4] * S[4], 0.0, 1.0),
-                               std::clamp(M[2] * S[2] + M[4] * S[4] + M[5] * S[5], 0.0, 1.0)};
-          for (int c = 0; c < 3; ++c) wv.at(i, c) = w[c], wv.at(i, 3 + c) = w[c] * v.at(i, c);
+          const double vx = v.at(i, 0), vy = v.at(i, 1), vz = v.at(i, 2);
+          const double gx = S[0] * vx + S[1] * vy + S[2] * vz, gy = S[1] * vx + S[3] * vy + S[4] * vz, gz = S[2] * vx + S[4] * vy + S[5] * vz;
+          v.at(i, 0) = M[0] * gx + M[1] * gy + M[2] * gz;
+          v.at(i, 1) = M[1] * gx + M[3] * gy + M[4] * gz;
+          v.at(i, 2) = M[2] * gx + M[4] * gy + M[5] * gz;
         }
-        const Field sum = boxSum(wv, P.fillWindowVoxels);
-        for (std::size_t i = 0; i < n; ++i)
-          for (int c = 0; c < 3; ++c) {
-            const double ws = sum.at(i, c);
-            const double filled = ws > 1e-6 ? sum.at(i, 3 + c) / ws : 0.0;
-            v.at(i, c) = wv.at(i, 3 + c) + (1.0 - wv.at(i, c)) * filled;
-          }
       }
       confidence = conf;
       unsolved = none;

@@ -215,28 +215,46 @@ __kernel void project_observable(__global const float* G, __global const float* 
   v[3 * i + 2] = M[2] * gx + M[4] * gy + M[5] * gz;
 }
 
-// Normalised convolution (Knutsson & Westin) for what the window could not
-// observe: w = diag(G+ G) says how well each component is seen (1 fully, 0
-// not at all). fill_weights writes (w_c, w_c v_c); after box sums,
-// fill_apply sets v_c <- w_c v_c + (1 - w_c) sum(w v)_c / sum(w)_c.
-__kernel void fill_weights(__global const float* G, __global const float* Ginv, __global const float* v, __global float* wv, int n) {
+// Combined local-global flow (Bruhn, Weickert & Schnorr 2005), one red-black
+// SOR half-sweep: minimises sum (v - vd)' G (v - vd) + alpha sum |v_i - v_j|^2
+// over the 6-neighbour voxel graph, where vd is the level's Lucas-Kanade
+// estimate and G its window tensor. Where the window sees a direction, G
+// holds v there; where it does not (z in the mid-ventricle, along an edge),
+// the neighbours carry it in. Voxels of one parity read only the other
+// parity, so the in-place update is race-free and deterministic.
+__kernel void regularise_rb(__global const float* G, __global const float* vd, __global float* v, int nx, int ny, int nz, int parity,
+                            float alpha, float omega, float limx, float limy, float limz) {
   const int i = get_global_id(0);
-  if (i >= n) return;
-  __global const float* S = G + 6 * i;
-  __global const float* M = Ginv + 6 * i;
-  const float wx = clamp(M[0] * S[0] + M[1] * S[1] + M[2] * S[2], 0.0f, 1.0f);
-  const float wy = clamp(M[1] * S[1] + M[3] * S[3] + M[4] * S[4], 0.0f, 1.0f);
-  const float wz = clamp(M[2] * S[2] + M[4] * S[4] + M[5] * S[5], 0.0f, 1.0f);
-  wv[6 * i] = wx; wv[6 * i + 1] = wy; wv[6 * i + 2] = wz;
-  wv[6 * i + 3] = wx * v[3 * i]; wv[6 * i + 4] = wy * v[3 * i + 1]; wv[6 * i + 5] = wz * v[3 * i + 2];
-}
-
-__kernel void fill_apply(__global const float* wvLocal, __global const float* wvSum, __global float* v, int n) {
-  const int i = get_global_id(0);
-  if (i >= n) return;
-  for (int c = 0; c < 3; ++c) {
-    const float w = wvLocal[6 * i + c], ws = wvSum[6 * i + c];
-    const float filled = ws > 1e-6f ? wvSum[6 * i + 3 + c] / ws : 0.0f;
-    v[3 * i + c] = wvLocal[6 * i + 3 + c] + (1.0f - w) * filled;
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  if (((x + y + z) & 1) != parity) return;
+  real s[3] = {0, 0, 0};
+  int cnt = 0;
+  const int nb[6] = {x > 0 ? i - 1 : -1, x + 1 < nx ? i + 1 : -1, y > 0 ? i - nx : -1, y + 1 < ny ? i + nx : -1,
+                     z > 0 ? i - nx * ny : -1, z + 1 < nz ? i + nx * ny : -1};
+  for (int k = 0; k < 6; ++k) {
+    if (nb[k] < 0) continue;
+    s[0] += v[3 * nb[k]]; s[1] += v[3 * nb[k] + 1]; s[2] += v[3 * nb[k] + 2];
+    ++cnt;
   }
+  if (cnt == 0) return;
+  __global const float* S = G + 6 * i;
+  const real a = (real)alpha * cnt;
+  const real m00 = S[0] + a, m01 = S[1], m02 = S[2], m11 = S[3] + a, m12 = S[4], m22 = S[5] + a;
+  const real dx = vd[3 * i], dy = vd[3 * i + 1], dz = vd[3 * i + 2];
+  const real r0 = S[0] * dx + S[1] * dy + S[2] * dz + (real)alpha * s[0];
+  const real r1 = S[1] * dx + S[3] * dy + S[4] * dz + (real)alpha * s[1];
+  const real r2 = S[2] * dx + S[4] * dy + S[5] * dz + (real)alpha * s[2];
+  // Symmetric positive definite (G >= 0 plus a > 0): the adjugate solve is safe.
+  const real c00 = m11 * m22 - m12 * m12, c01 = m02 * m12 - m01 * m22, c02 = m01 * m12 - m02 * m11;
+  const real c11 = m00 * m22 - m02 * m02, c12 = m01 * m02 - m00 * m12, c22 = m00 * m11 - m01 * m01;
+  const real det = m00 * c00 + m01 * c01 + m02 * c02;
+  if (!(det > 0)) return;
+  const real u0 = (c00 * r0 + c01 * r1 + c02 * r2) / det;
+  const real u1 = (c01 * r0 + c11 * r1 + c12 * r2) / det;
+  const real u2 = (c02 * r0 + c12 * r1 + c22 * r2) / det;
+  const real w = omega;
+  v[3 * i] = (float)clamp(v[3 * i] + w * (u0 - v[3 * i]), (real)-limx, (real)limx);
+  v[3 * i + 1] = (float)clamp(v[3 * i + 1] + w * (u1 - v[3 * i + 1]), (real)-limy, (real)limy);
+  v[3 * i + 2] = (float)clamp(v[3 * i + 2] + w * (u2 - v[3 * i + 2]), (real)-limz, (real)limz);
 }

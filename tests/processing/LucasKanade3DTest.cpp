@@ -89,7 +89,6 @@ double medianError(const PairFlow& f, const Volume& v, const std::function<std::
 FlowParams small() {
   FlowParams p;
   p.windowVoxels = {7, 7, 7};
-  p.fillWindowVoxels = {0, 0, 0};
   return p;
 }
 
@@ -206,6 +205,37 @@ TEST(LucasKanade3D, SingleEdgeGivesNormalFlowOnly) {
     auto z = lucasKanade3D(I, J, p, b);
     EXPECT_EQ(z.displacementMm[3 * i], 0.0f) << name(b);
     EXPECT_EQ(z.confidence[i], 0.0f);
+  }
+}
+
+TEST(LucasKanade3D, SmoothnessCarriesThroughPlaneMotionIntoSlicesThatCannotSeeIt) {
+  // As in a mid-ventricle: slices 4-7 do not change along z, so a window
+  // there cannot observe the 2 mm through-plane shift that the slices
+  // above and below show. Plain LK leaves z at 0 there; the combined
+  // local-global term carries it in from the observable slices.
+  auto along = [](double z) { return 0.03 * (std::min(z, 28.0) + std::max(z - 60.0, 0.0)); };
+  auto f = [&](double x, double y, double z) { return 0.5 + 0.2 * std::sin(x * 0.5 + 0.2 * y) * std::cos(y * 0.45) + along(z); };
+  const double dz = 2.0;
+  auto I = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, f);
+  auto J = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, [&](double x, double y, double z) { return f(x, y, z - dz); });
+  auto midZError = [&](const PairFlow& r) {
+    std::vector<double> e;
+    for (size_t z = 4; z < 8; ++z)
+      for (size_t y = 12; y < 36; ++y)
+        for (size_t x = 12; x < 36; ++x) e.push_back(std::abs(r.displacementMm[3 * ((z * 48 + y) * 48 + x) + 2] - dz));
+    std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
+    return e[e.size() / 2];
+  };
+  for (Backend b : backends()) {
+    FlowParams local;
+    local.smoothness = 0;
+    const double plain = midZError(lucasKanade3D(I, J, local, b));
+    auto r = lucasKanade3D(I, J, FlowParams{}, b);
+    expectFinite(r);
+    const double regularised = midZError(r);
+    EXPECT_GT(plain, 1.5) << name(b);           // unobservable: nearly the whole shift is missed
+    EXPECT_LT(regularised, 0.25) << name(b);
+    std::printf("%s: mid-slice z error plain %.3f mm, with smoothness %.3f mm\n", name(b), plain, regularised);
   }
 }
 
