@@ -22,6 +22,8 @@ struct FlowArgs {
   std::filesystem::path out;
   int levels = 2, iterations = 1;            // FlowParams defaults
   std::array<int, 3> window{13, 13, 3};
+  double smoothness = 1e-3;
+  int sweeps = 6;
   bool reference = false, noCache = false;
 };
 

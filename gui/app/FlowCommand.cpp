@@ -36,6 +36,8 @@ int runFlow(const FlowArgs& a) {
     p.levels = a.levels;
     p.iterations = a.iterations;
     p.windowVoxels = a.window;
+    p.smoothness = a.smoothness;
+    p.smoothSweeps = a.sweeps;
     p.validate();
     Cine4D cine;
     std::optional<phantom::PhantomResult> truth;

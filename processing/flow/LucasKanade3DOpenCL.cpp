@@ -156,7 +156,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
         for (int parity = 0; parity < 2; ++parity) {
           kReg.arg(0, G).arg(1, vd).arg(2, v).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2])).arg(6, parity);
           kReg.arg(7, alpha).arg(8, float(kSorOmega)).arg(9, lim[0]).arg(10, lim[1]).arg(11, lim[2]);
-          kReg.run(*ctx, n);
+          kReg.run(*ctx, (L.size[0] + 1) / 2 * L.size[1] * L.size[2]);
         }
     }
     if (l == 0) {

@@ -179,13 +179,17 @@ Context::~Context() {
 }
 
 cl_program Context::program(const std::string& resource, const std::string& options) {
-  std::lock_guard lock(mutex_);
-  const std::string key = resource + "\n" + options;
-  if (auto it = programs_.find(key); it != programs_.end()) return it->second;
   auto src = resources::find(resource);
   if (!src) throw std::runtime_error("no embedded OpenCL source named " + resource);
-  const char* text = src->c_str();
-  const size_t len = src->size();
+  return programFromSource(resource, *src, options);
+}
+
+cl_program Context::programFromSource(const std::string& name, const std::string& source, const std::string& options) {
+  std::lock_guard lock(mutex_);
+  const std::string key = name + "\n" + options + "\n" + source;
+  if (auto it = programs_.find(key); it != programs_.end()) return it->second;
+  const char* text = source.c_str();
+  const size_t len = source.size();
   cl_int err = CL_SUCCESS;
   cl_program p = clCreateProgramWithSource(context_, 1, &text, &len, &err);
   check(err, "clCreateProgramWithSource");
@@ -199,7 +203,7 @@ cl_program Context::program(const std::string& resource, const std::string& opti
     std::string log(n, '\0');
     clGetProgramBuildInfo(p, device_, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
     clReleaseProgram(p);
-    throw std::runtime_error("building " + resource + " failed (" + errorName(err) + "): " + log);
+    throw std::runtime_error("building " + name + " failed (" + errorName(err) + "): " + log);
   }
   programs_[key] = p;
   return p;

@@ -53,6 +53,9 @@ public:
   // The program built from an embedded source ("kernels/lucas_kanade_3d.cl")
   // with the given options; built once per (source, options) and cached.
   cl_program program(const std::string& resource, const std::string& options = "");
+  // A program from generated source (the ray caster compiles each transfer
+  // function design into its kernel); cached by name, source and options.
+  cl_program programFromSource(const std::string& name, const std::string& source, const std::string& options = "");
 
   // MOTIONTF_OPENCL_PROFILE=1: kernel times summed per kernel, printed at exit.
   bool profiling() const { return profile_; }

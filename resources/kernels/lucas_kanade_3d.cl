@@ -221,20 +221,24 @@ __kernel void project_observable(__global const float* G, __global const float* 
 // estimate and G its window tensor. Where the window sees a direction, G
 // holds v there; where it does not (z in the mid-ventricle, along an edge),
 // the neighbours carry it in. Voxels of one parity read only the other
-// parity, so the in-place update is race-free and deterministic.
+// parity, so the in-place update is race-free and deterministic. One work
+// item per voxel of the given parity: ceil(nx/2) * ny * nz items.
 __kernel void regularise_rb(__global const float* G, __global const float* vd, __global float* v, int nx, int ny, int nz, int parity,
                             float alpha, float omega, float limx, float limy, float limz) {
-  const int i = get_global_id(0);
-  if (i >= nx * ny * nz) return;
-  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
-  if (((x + y + z) & 1) != parity) return;
+  const int hx = (nx + 1) / 2;
+  const int k = get_global_id(0);
+  if (k >= hx * ny * nz) return;
+  const int y = (k / hx) % ny, z = k / (hx * ny);
+  const int x = 2 * (k % hx) + ((y + z + parity) & 1);
+  if (x >= nx) return;
+  const int i = idx3(x, y, z, nx, ny);
   real s[3] = {0, 0, 0};
   int cnt = 0;
   const int nb[6] = {x > 0 ? i - 1 : -1, x + 1 < nx ? i + 1 : -1, y > 0 ? i - nx : -1, y + 1 < ny ? i + nx : -1,
                      z > 0 ? i - nx * ny : -1, z + 1 < nz ? i + nx * ny : -1};
-  for (int k = 0; k < 6; ++k) {
-    if (nb[k] < 0) continue;
-    s[0] += v[3 * nb[k]]; s[1] += v[3 * nb[k] + 1]; s[2] += v[3 * nb[k] + 2];
+  for (int m = 0; m < 6; ++m) {
+    if (nb[m] < 0) continue;
+    s[0] += v[3 * nb[m]]; s[1] += v[3 * nb[m] + 1]; s[2] += v[3 * nb[m] + 2];
     ++cnt;
   }
   if (cnt == 0) return;

@@ -356,7 +356,7 @@ TEST_P(OpenCLMatchesReference, OnPhantomScene) {
   // Float kernels against double loops: the same steps, rounding apart. A
   // voxel whose eigenvalue sits at the threshold may flip, hence the 99.9th
   // percentile rather than the maximum.
-  EXPECT_LT(p999, 0.01) << GetParam() << ": max " << d.back();
+  EXPECT_LT(p999, 1e-3) << GetParam() << ": max " << d.back();
   EXPECT_LT(double(std::max(a.unsolved, b.unsolved) - std::min(a.unsolved, b.unsolved)), 1e-3 * double(I.count()));
   std::printf("%s: OpenCL vs reference |dv| median %.2e, 99.9%% %.2e, max %.2e mm\n", GetParam().c_str(), d[d.size() / 2], p999, d.back());
 }
