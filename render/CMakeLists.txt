@@ -1,4 +1,12 @@
-# motiontf_render: the paper's Raycast and Compose stages, TF designs, export.
-# Sources arrive with issues 5 and 6; the target fixes render -> processing.
-add_library(motiontf_render INTERFACE)
-target_link_libraries(motiontf_render INTERFACE motiontf_processing)
+# motiontf_render: the paper's Raycast stage (raycast/) and its TF designs
+# (tf/); Compose arrives with issue 6. No Qt, no VTK: it runs headless.
+add_library(motiontf_render
+  tf/Expression.cpp
+  tf/TfDesign.cpp
+  raycast/RayCaster.cpp
+  raycast/RayCasterReference.cpp
+  raycast/RayCasterOpenCL.cpp
+  raycast/FrameVolumes.cpp
+)
+target_include_directories(motiontf_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tf ${CMAKE_CURRENT_SOURCE_DIR}/raycast)
+target_link_libraries(motiontf_render PUBLIC motiontf_processing PRIVATE motiontf_resources nlohmann_json::nlohmann_json)

@@ -45,3 +45,10 @@ add_executable(gui_series_table_test gui/SeriesTableModelTest.cpp support/Synthe
 target_link_libraries(gui_series_table_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test DCMTK::dcmdata)
 add_test(NAME gui.SeriesTableModel COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_series_table_test>)
 set_tests_properties(gui.SeriesTableModel PROPERTIES TIMEOUT 120)
+
+add_executable(render_tests
+  render/TfDesignTest.cpp
+  render/RayCasterTest.cpp
+)
+target_link_libraries(render_tests PRIVATE motiontf_render motiontf_testsupport GTest::gtest_main)
+gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

@@ -1,5 +1,7 @@
 #include "OpenCLContext.h"
 
+#include <cstring>
+
 #include "EmbeddedResources.h"
 
 #include <algorithm>
@@ -211,6 +213,12 @@ cl_program Context::programFromSource(const std::string& name, const std::string
 
 Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host) : bytes_(bytes) {
   cl_int err = CL_SUCCESS;
+  // Never a zero-size buffer; a tiny host copy is padded, not over-read.
+  unsigned char pad[4] = {0, 0, 0, 0};
+  if (host && bytes < 4) {
+    std::memcpy(pad, host, bytes);
+    host = pad;
+  }
   if (host) flags |= CL_MEM_COPY_HOST_PTR;
   mem_ = clCreateBuffer(ctx.context(), flags, std::max<size_t>(bytes, 4), const_cast<void*>(host), &err);
   check(err, "clCreateBuffer");

@@ -1,0 +1,220 @@
+// What both ray casters share: settings and input checks, cameras, the
+// frame's matrices and the empty-space block table, PSNR.
+#include "RayCaster.h"
+
+#include "RaySetup.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace motiontf::render {
+
+void RenderSettings::validate() const {
+  auto bad = [](const std::string& w) { throw std::invalid_argument("render setting " + w); };
+  if (!(stepFraction >= 0.01 && stepFraction <= 4)) bad("stepFraction must be in [0.01, 4]");
+  if (!(opacityUnitMm > 0 && opacityUnitMm < 1e4)) bad("opacityUnitMm must be positive");
+  if (!(earlyTermination > 0 && earlyTermination <= 1)) bad("earlyTermination must be in (0, 1]");
+}
+
+void checkInputs(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s) {
+  s.validate();
+  const auto& g = in.grid;
+  for (int d = 0; d < 3; ++d) {
+    if (g.size[size_t(d)] < 1) throw std::invalid_argument("the volume is empty (a size of 0 along an axis)");
+    if (!(g.spacingMm[size_t(d)] > 0 && std::isfinite(g.spacingMm[size_t(d)]))) throw std::invalid_argument("the volume's spacing must be positive and finite");
+  }
+  if (cam.width < 1 || cam.height < 1 || cam.width > 16384 || cam.height > 16384)
+    throw std::invalid_argument("the output must be 1 to 16384 pixels per side, got " + std::to_string(cam.width) + " x " + std::to_string(cam.height));
+  if (design.opacity.isColour()) throw std::invalid_argument("the design '" + design.name + "' has a colour (lut) as its opacity; opacity must be a number");
+  const std::size_t n = g.count();
+  unsigned need = design.attributes();
+  if (s.shading) need |= tf::UsesI;
+  const char* names[4] = {"I", "gI", "mu", "gmu"};
+  for (int a = 0; a < 4; ++a) {
+    if (!(need & (1u << a))) continue;
+    if (in.attributes[size_t(a)].empty()) {
+      if (a >= 2)
+        throw std::invalid_argument("the design '" + design.name + "' reads " + names[a] + ", but no motion was computed for this study; compute the flow first");
+      throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + names[a] + ", which was not supplied");
+    }
+    if (in.attributes[size_t(a)].size() != n)
+      throw std::invalid_argument(std::string("attribute ") + names[a] + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
+                                  std::to_string(n) + " voxels");
+  }
+  if (!in.displacementMm.empty() && in.displacementMm.size() != 3 * n)
+    throw std::invalid_argument("the displacement field has " + std::to_string(in.displacementMm.size()) + " values for " + std::to_string(n) + " voxels");
+  if (!in.labels.empty() && in.labels.size() != n)
+    throw std::invalid_argument("the label volume has " + std::to_string(in.labels.size()) + " values for " + std::to_string(n) + " voxels");
+}
+
+namespace {
+
+std::array<double, 3> centreOf(const VolumeGrid& g, double& radius) {
+  std::array<double, 3> c{};
+  double half[3];
+  for (int d = 0; d < 3; ++d) half[d] = 0.5 * double(g.size[size_t(d)] > 1 ? g.size[size_t(d)] - 1 : 1) * g.spacingMm[size_t(d)];
+  for (int r = 0; r < 3; ++r) {
+    c[size_t(r)] = g.originMm[size_t(r)];
+    for (int d = 0; d < 3; ++d) c[size_t(r)] += g.direction[size_t(3 * r + d)] * (g.size[size_t(d)] > 1 ? half[d] : 0.0);
+  }
+  radius = std::sqrt(half[0] * half[0] + half[1] * half[1] + half[2] * half[2]);
+  return c;
+}
+
+} // namespace
+
+Camera orbitCamera(const VolumeGrid& grid, int width, int height, double azimuthDeg, double elevationDeg, bool perspective) {
+  double R = 1;
+  const auto c = centreOf(grid, R);
+  R = std::max(R, 1e-3);
+  const double az = azimuthDeg * M_PI / 180, el = elevationDeg * M_PI / 180;
+  const double dir[3] = {std::cos(el) * std::sin(az), -std::cos(el) * std::cos(az), std::sin(el)};  // from centre to eye
+  const double fovy = 30 * M_PI / 180;
+  const double dist = perspective ? 1.05 * R / std::sin(fovy / 2) : 3 * R;
+  const double eye[3] = {c[0] + dist * dir[0], c[1] + dist * dir[1], c[2] + dist * dir[2]};
+  // Look-at: forward f = -dir; up from world z unless nearly parallel.
+  double up[3] = {0, 0, 1};
+  if (std::abs(dir[2]) > 0.99) up[0] = 0, up[1] = 1, up[2] = 0;
+  const double f[3] = {-dir[0], -dir[1], -dir[2]};
+  double s[3] = {f[1] * up[2] - f[2] * up[1], f[2] * up[0] - f[0] * up[2], f[0] * up[1] - f[1] * up[0]};
+  const double sl = std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+  for (double& v : s) v /= sl;
+  const double u[3] = {s[1] * f[2] - s[2] * f[1], s[2] * f[0] - s[0] * f[2], s[0] * f[1] - s[1] * f[0]};
+  Camera cam;
+  cam.width = width, cam.height = height;
+  cam.view = {s[0], s[1], s[2], -(s[0] * eye[0] + s[1] * eye[1] + s[2] * eye[2]),
+              u[0], u[1], u[2], -(u[0] * eye[0] + u[1] * eye[1] + u[2] * eye[2]),
+              -f[0], -f[1], -f[2], (f[0] * eye[0] + f[1] * eye[1] + f[2] * eye[2]),
+              0, 0, 0, 1};
+  const double aspect = double(width) / double(std::max(height, 1));
+  const double nearP = std::max(dist - 1.1 * R, 0.01 * dist), farP = dist + 1.1 * R;
+  if (perspective) {
+    const double t = 1 / std::tan(fovy / 2);
+    cam.projection = {t / aspect, 0, 0, 0, 0, t, 0, 0, 0, 0, (farP + nearP) / (nearP - farP), 2 * farP * nearP / (nearP - farP), 0, 0, -1, 0};
+  } else {
+    const double h = 1.05 * R;
+    cam.projection = {1 / (aspect * h), 0, 0, 0, 0, 1 / h, 0, 0, 0, 0, -2 / (farP - nearP), -(farP + nearP) / (farP - nearP), 0, 0, 0, 1};
+  }
+  return cam;
+}
+
+double psnrRgb(const std::vector<float>& a, const std::vector<float>& b) {
+  if (a.size() != b.size() || a.size() % 4) throw std::invalid_argument("psnrRgb: buffers differ in size");
+  double se = 0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < a.size(); i += 4)
+    for (int c = 0; c < 3; ++c) {
+      const double d = double(std::clamp(a[i + size_t(c)], 0.0f, 1.0f)) - double(std::clamp(b[i + size_t(c)], 0.0f, 1.0f));
+      se += d * d, ++n;
+    }
+  if (n == 0 || se == 0) return 99;
+  return std::min(99.0, 10 * std::log10(double(n) / se));
+}
+
+namespace detail {
+
+std::array<double, 16> multiply(const std::array<double, 16>& a, const std::array<double, 16>& b) {
+  std::array<double, 16> r{};
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j)
+      for (int k = 0; k < 4; ++k) r[size_t(4 * i + j)] += a[size_t(4 * i + k)] * b[size_t(4 * k + j)];
+  return r;
+}
+
+std::array<double, 16> inverse(const std::array<double, 16>& m) {
+  // Gauss-Jordan with partial pivoting.
+  double a[4][8];
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 8; ++j) a[i][j] = j < 4 ? m[size_t(4 * i + j)] : (j - 4 == i ? 1.0 : 0.0);
+  for (int c = 0; c < 4; ++c) {
+    int p = c;
+    for (int r = c + 1; r < 4; ++r)
+      if (std::abs(a[r][c]) > std::abs(a[p][c])) p = r;
+    if (!(std::abs(a[p][c]) > 1e-300)) throw std::invalid_argument("the camera's view-projection matrix is singular");
+    if (p != c)
+      for (int j = 0; j < 8; ++j) std::swap(a[p][j], a[c][j]);
+    const double inv = 1 / a[c][c];
+    for (int j = 0; j < 8; ++j) a[c][j] *= inv;
+    for (int r = 0; r < 4; ++r) {
+      if (r == c) continue;
+      const double k = a[r][c];
+      for (int j = 0; j < 8; ++j) a[r][j] -= k * a[c][j];
+    }
+  }
+  std::array<double, 16> r{};
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) r[size_t(4 * i + j)] = a[i][j + 4];
+  return r;
+}
+
+RaySetup makeRaySetup(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s) {
+  RaySetup r;
+  setupCamera(r, cam);
+  setupVolume(r, design, in, s);
+  return r;
+}
+
+void setupCamera(RaySetup& r, const Camera& cam) {
+  r.PV = multiply(cam.projection, cam.view);
+  r.invPV = inverse(r.PV);
+}
+
+void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s) {
+  const auto& g = in.grid;
+  for (int d = 0; d < 3; ++d) {
+    double off = 0;
+    for (int k = 0; k < 3; ++k) {
+      r.worldToIndex[size_t(4 * d + k)] = g.direction[size_t(3 * k + d)] / g.spacingMm[size_t(d)];
+      off += g.direction[size_t(3 * k + d)] * g.originMm[size_t(k)];
+    }
+    r.worldToIndex[size_t(4 * d + 3)] = -off / g.spacingMm[size_t(d)];
+    const bool thin = g.size[size_t(d)] == 1;  // one slice: sample a slab one voxel thick
+    r.boxLo[size_t(d)] = thin ? -0.5 : 0.0;
+    r.boxHi[size_t(d)] = thin ? 0.5 : double(g.size[size_t(d)] - 1);
+  }
+  r.stepMm = s.stepFraction * std::min({g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]});
+  for (int d = 0; d < 3; ++d) r.blocks[size_t(d)] = int((g.size[size_t(d)] + size_t(kBlock[size_t(d)]) - 1) / size_t(kBlock[size_t(d)]));
+  const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
+  r.occupied.assign(nb, 1);
+  if (!s.emptySpaceSkipping) return;
+  // Per block, the range of every attribute the design reads over the voxels
+  // its samples interpolate from; the opacity interval over those ranges
+  // bounds every sample's opacity (trilinear values stay within the corners).
+  const unsigned uses = design.opacity.attributes();
+  std::vector<std::array<tf::Interval, 4>> ranges(nb);
+  for (auto& b : ranges)
+    for (auto& iv : b) iv = {1e30, -1e30};
+  const auto& sz = g.size;
+  for (std::size_t z = 0; z < sz[2]; ++z)
+    for (std::size_t y = 0; y < sz[1]; ++y)
+      for (std::size_t x = 0; x < sz[0]; ++x) {
+        const std::size_t i = (z * sz[1] + y) * sz[0] + x;
+        // A voxel feeds the block it is in and, on a block's upper face, the block below it.
+        const std::size_t bx0 = x / size_t(kBlock[0]), by0 = y / size_t(kBlock[1]), bz0 = z / size_t(kBlock[2]);
+        const std::size_t bx1 = (x % size_t(kBlock[0]) == 0 && x > 0) ? bx0 - 1 : bx0;
+        const std::size_t by1 = (y % size_t(kBlock[1]) == 0 && y > 0) ? by0 - 1 : by0;
+        const std::size_t bz1 = (z % size_t(kBlock[2]) == 0 && z > 0) ? bz0 - 1 : bz0;
+        for (std::size_t bz = bz1; bz <= bz0; ++bz)
+          for (std::size_t by = by1; by <= by0; ++by)
+            for (std::size_t bx = bx1; bx <= bx0; ++bx) {
+              auto& b = ranges[(bz * size_t(r.blocks[1]) + by) * size_t(r.blocks[0]) + bx];
+              for (int a = 0; a < 4; ++a) {
+                if (!(uses & (1u << a))) continue;
+                const double v = in.attributes[size_t(a)][i];
+                b[size_t(a)].lo = std::min(b[size_t(a)].lo, v);
+                b[size_t(a)].hi = std::max(b[size_t(a)].hi, v);
+              }
+            }
+      }
+  for (std::size_t b = 0; b < nb; ++b) {
+    auto iv = ranges[b];
+    for (int a = 0; a < 4; ++a)
+      if (!(uses & (1u << a))) iv[size_t(a)] = {0, 0};
+    const tf::Interval o = design.opacity.rangeOver(iv);
+    r.occupied[b] = design.curve.maxOver(o.lo, o.hi) > 0 ? 1 : 0;
+  }
+}
+
+} // namespace detail
+} // namespace motiontf::render

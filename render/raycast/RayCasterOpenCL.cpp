@@ -1,0 +1,171 @@
+// Host side of resources/kernels/raycast.cl: the design's expressions are
+// compiled into the kernel source (cached per design by the context), only
+// the attribute volumes the design names are uploaded, and the block table
+// comes from the same host code the reference uses.
+#include "RayCasterOpenCL.h"
+
+#include "EmbeddedResources.h"
+#include "OpenCLContext.h"
+#include "RaySetup.h"
+
+#include <cstring>
+#include <stdexcept>
+
+namespace motiontf::render {
+
+using ocl::Buffer;
+using ocl::Context;
+using ocl::Kernel;
+
+std::string raycastKernelSource(const tf::TfDesign& d) {
+  auto tmpl = resources::find("kernels/raycast.cl");
+  if (!tmpl) throw std::runtime_error("no embedded kernels/raycast.cl");
+  const unsigned u = d.attributes();
+  std::string gen;
+  gen += "#define USES_I " + std::to_string((u & tf::UsesI) ? 1 : 0) + "\n";
+  gen += "#define USES_GI " + std::to_string((u & tf::UsesGI) ? 1 : 0) + "\n";
+  gen += "#define USES_MU " + std::to_string((u & tf::UsesMu) ? 1 : 0) + "\n";
+  gen += "#define USES_GMU " + std::to_string((u & tf::UsesGMu) ? 1 : 0) + "\n";
+  gen += "// opacity: " + d.opacity.text() + "\n";
+  gen += "inline float tf_opacity(float a_I, float a_gI, float a_mu, float a_gmu) { return " + d.opacity.toOpenCL("LUT") + "; }\n";
+  gen += "// colour: " + d.colour.text() + "\n";
+  gen += "inline float3 tf_colour(float a_I, float a_gI, float a_mu, float a_gmu, __global const float* cmap, int ncmap) {\n";
+  gen += "#define LUT(x) cmap_at(cmap, ncmap, (x))\n";
+  if (d.colour.isColour()) gen += "  return clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f);\n";
+  else gen += "  return LUT(clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f));\n";
+  gen += "#undef LUT\n}\n";
+  std::string src = *tmpl;
+  const auto at = src.find("@DESIGN@");
+  if (at == std::string::npos) throw std::runtime_error("kernels/raycast.cl has no @DESIGN@ marker");
+  src.replace(at, 8, gen);
+  return src;
+}
+
+struct OpenCLRayCaster::State {
+  Context* ctx = nullptr;
+  tf::TfDesign design;
+  RenderSettings settings;
+  VolumeGrid grid;
+  detail::RaySetup setup;
+  cl_program program = nullptr;
+  Buffer attr[4], pre, disp, labels, occupied, curve, cmap, dummy;
+  bool hasMotion = false, hasLabels = false, ready = false;
+  std::uint8_t heartLabel = 1;
+};
+
+OpenCLRayCaster::OpenCLRayCaster() : st_(std::make_unique<State>()) {
+  st_->ctx = Context::shared();
+  if (!st_->ctx) throw std::runtime_error("OpenCL is not available: " + Context::unavailableReason());
+  st_->dummy = Buffer(*st_->ctx, 16);
+}
+
+OpenCLRayCaster::~OpenCLRayCaster() = default;
+
+void OpenCLRayCaster::setInputs(const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s) {
+  Camera probe;
+  probe.width = probe.height = 1;
+  checkInputs(design, in, probe, s);
+  State& S = *st_;
+  Context& ctx = *S.ctx;
+  if (in.grid.count() > (std::size_t(1) << 28)) throw std::invalid_argument("the volume is too large for the ray caster (over 2^28 voxels)");
+  S.ready = false;
+  S.design = design;
+  S.settings = s;
+  S.grid = in.grid;
+  detail::setupVolume(S.setup, design, in, s);
+  S.program = ctx.programFromSource("raycast:" + design.opacity.text() + "|" + design.colour.text(), raycastKernelSource(design));
+  unsigned uses = design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u);
+  const std::size_t n = in.grid.count();
+  for (int a = 0; a < 4; ++a)
+    S.attr[a] = (uses & (1u << a)) ? Buffer(ctx, n * 4, CL_MEM_READ_ONLY, in.attributes[size_t(a)].data()) : Buffer();
+  S.hasMotion = !in.displacementMm.empty();
+  S.disp = S.hasMotion ? Buffer(ctx, n * 12, CL_MEM_READ_ONLY, in.displacementMm.data()) : Buffer();
+  S.hasLabels = !in.labels.empty();
+  S.labels = S.hasLabels ? Buffer(ctx, n, CL_MEM_READ_ONLY, in.labels.data()) : Buffer();
+  S.heartLabel = in.heartLabel;
+  S.occupied = Buffer(ctx, S.setup.occupied.size(), CL_MEM_READ_ONLY, S.setup.occupied.data());
+  std::vector<float> cv, cm;
+  for (const auto& p : design.curve.points()) cv.push_back(float(p.first)), cv.push_back(float(p.second));
+  for (const auto& p : design.colourMap.points())
+    for (double v : p) cm.push_back(float(v));
+  S.curve = Buffer(ctx, cv.size() * 4, CL_MEM_READ_ONLY, cv.data());
+  S.cmap = Buffer(ctx, cm.size() * 4, CL_MEM_READ_ONLY, cm.data());
+  auto orDummy = [&](const Buffer& b) -> const Buffer& { return b.get() ? b : S.dummy; };
+  if (s.classification == Classification::Pre) {
+    std::vector<int> q(19, 0);
+    q[0] = int(in.grid.size[0]), q[1] = int(in.grid.size[1]), q[2] = int(in.grid.size[2]);
+    q[14] = int(design.curve.points().size()), q[15] = int(design.colourMap.points().size());
+    Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
+    S.pre = Buffer(ctx, n * 16);
+    Kernel k(S.program, "classify");
+    k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
+    k.arg(4, S.curve).arg(5, S.cmap).arg(6, Q).arg(7, S.pre);
+    k.run(ctx, n);
+    ocl::check(clFinish(ctx.queue()), "clFinish");
+  } else {
+    S.pre = Buffer();
+  }
+  S.ready = true;
+}
+
+FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
+  State& S = *st_;
+  if (!S.ready) throw std::logic_error("OpenCLRayCaster::render before setInputs");
+  if (cam.width < 1 || cam.height < 1 || cam.width > 16384 || cam.height > 16384)
+    throw std::invalid_argument("the output must be 1 to 16384 pixels per side, got " + std::to_string(cam.width) + " x " + std::to_string(cam.height));
+  Context& ctx = *S.ctx;
+  detail::setupCamera(S.setup, cam);
+  const auto& R = S.setup;
+  const auto& g = S.grid;
+  std::vector<float> p(65, 0.0f);
+  for (int i = 0; i < 16; ++i) p[size_t(i)] = float(R.invPV[size_t(i)]), p[size_t(16 + i)] = float(R.PV[size_t(i)]);
+  for (int i = 0; i < 12; ++i) p[size_t(32 + i)] = float(R.worldToIndex[size_t(i)]);
+  for (int d = 0; d < 3; ++d) p[size_t(44 + d)] = float(R.boxLo[size_t(d)]), p[size_t(47 + d)] = float(R.boxHi[size_t(d)]);
+  p[50] = float(R.stepMm);
+  p[51] = float(R.stepMm / S.settings.opacityUnitMm);
+  p[52] = float(S.settings.earlyTermination);
+  for (int d = 0; d < 3; ++d) p[size_t(53 + d)] = float(g.spacingMm[size_t(d)]);
+  for (int i = 0; i < 9; ++i) p[size_t(56 + i)] = float(g.direction[size_t(i)]);
+  std::vector<int> q(19, 0);
+  q[0] = int(g.size[0]), q[1] = int(g.size[1]), q[2] = int(g.size[2]), q[3] = cam.width, q[4] = cam.height;
+  q[5] = R.blocks[0], q[6] = R.blocks[1], q[7] = R.blocks[2];
+  q[8] = S.settings.classification == Classification::Pre ? 1 : 0;
+  q[9] = S.settings.shading ? 1 : 0;
+  q[10] = S.settings.emptySpaceSkipping ? 1 : 0;
+  q[11] = S.hasMotion ? 1 : 0;
+  q[12] = S.hasLabels ? 1 : 0;
+  q[13] = S.heartLabel;
+  q[14] = int(S.design.curve.points().size()), q[15] = int(S.design.colourMap.points().size());
+  q[16] = detail::kBlock[0], q[17] = detail::kBlock[1], q[18] = detail::kBlock[2];
+  Buffer P(ctx, p.size() * 4, CL_MEM_READ_ONLY, p.data()), Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
+  const std::size_t npix = std::size_t(cam.width) * std::size_t(cam.height);
+  Buffer colour(ctx, npix * 16), motion(ctx, npix * 8), lab(ctx, S.hasLabels ? npix * 4 : 4);
+  auto orDummy = [&](const Buffer& b) -> const Buffer& { return b.get() ? b : S.dummy; };
+  Kernel k(S.program, "raycast");
+  k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
+  k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.occupied).arg(8, S.curve).arg(9, S.cmap);
+  k.arg(10, P).arg(11, Q).arg(12, colour).arg(13, motion).arg(14, lab);
+  k.run(ctx, npix);
+  FrameBuffers fb;
+  fb.width = cam.width, fb.height = cam.height;
+  fb.colour.resize(npix * 4);
+  fb.motion.resize(npix * 2);
+  colour.read(ctx, fb.colour.data(), npix * 16);
+  motion.read(ctx, fb.motion.data(), npix * 8);
+  fb.opacity.resize(npix);
+  for (std::size_t i = 0; i < npix; ++i) fb.opacity[i] = fb.colour[4 * i + 3];
+  if (S.hasLabels) {
+    fb.labelOpacity.resize(npix);
+    lab.read(ctx, fb.labelOpacity.data(), npix * 4);
+  }
+  return fb;
+}
+
+FrameBuffers raycastOpenCL(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s) {
+  checkInputs(design, in, cam, s);
+  OpenCLRayCaster rc;
+  rc.setInputs(design, in, s);
+  return rc.render(cam);
+}
+
+} // namespace motiontf::render

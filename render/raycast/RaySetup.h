@@ -1,0 +1,34 @@
+#pragma once
+// Shared by both ray casters (internal): the frame's matrices, the volume's
+// index box, and the empty-space block table. Computed once per frame on the
+// host in double, so both implementations skip exactly the same blocks.
+#include "RayCaster.h"
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace motiontf::render::detail {
+
+constexpr std::array<int, 3> kBlock{8, 8, 2};   // voxels per empty-space block
+
+struct RaySetup {
+  std::array<double, 16> invPV;     // clip -> world
+  std::array<double, 16> PV;        // world -> clip
+  std::array<double, 12> worldToIndex;  // 3x4 row-major: index = M (p, 1)
+  std::array<double, 3> boxLo, boxHi;   // index-space box sampled
+  double stepMm = 1;
+  std::array<int, 3> blocks{1, 1, 1};   // block counts per axis
+  std::vector<std::uint8_t> occupied;   // per block: 1 if any sample there can have opacity > 0
+};
+
+// Both parts; or the volume part once per inputs and the camera part per frame.
+RaySetup makeRaySetup(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s);
+void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s);
+void setupCamera(RaySetup& r, const Camera& cam);
+
+// Row-major 4x4 helpers.
+std::array<double, 16> multiply(const std::array<double, 16>& a, const std::array<double, 16>& b);
+std::array<double, 16> inverse(const std::array<double, 16>& m);  // throws if singular
+
+} // namespace motiontf::render::detail

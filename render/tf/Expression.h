@@ -1,0 +1,84 @@
+#pragma once
+// The transfer-function language (paper §4): an expression over the four
+// attributes I, gI, mu, gmu (each normalised to [0,1] per study), numbers,
+// + - * /, min, max, clamp, pow, and lut(x) for the colour map.
+//
+//   opacity  mu*I          colour  lut(I)          colour  mu*lut(I)
+//
+// A parsed expression knows which attributes it reads, its range over all
+// inputs (interval arithmetic), and turns itself into C++ evaluation (the
+// reference caster) or OpenCL C (the generated ray-casting kernel). Anything
+// that could produce Inf or NaN for some input in [0,1] is refused when it is
+// parsed, with the character it happens at.
+#include <array>
+#include <cstddef>
+#include <functional>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+namespace motiontf::tf {
+
+enum AttributeBit : unsigned { UsesI = 1, UsesGI = 2, UsesMu = 4, UsesGMu = 8 };
+
+// A refused expression: `position` is the 0-based character the message is
+// about; what() reads "character N: ...".
+class ExpressionError : public std::invalid_argument {
+public:
+  ExpressionError(std::size_t position, const std::string& message);
+  std::size_t position() const { return position_; }
+  const std::string& detail() const { return detail_; }
+
+private:
+  std::size_t position_;
+  std::string detail_;
+};
+
+struct Interval {
+  double lo = 0, hi = 0;
+};
+
+// The values the expression reads at one sample, each in [0,1].
+struct AttributeSample {
+  double I = 0, gI = 0, mu = 0, gmu = 0;
+};
+
+using Rgb = std::array<double, 3>;
+
+struct Node;
+
+class Expression {
+public:
+  // Throws ExpressionError. An empty or all-blank text is refused.
+  static Expression parse(const std::string& text);
+
+  const std::string& text() const { return text_; }
+  bool isColour() const;              // contains lut(...) at the top: RGB-valued
+  unsigned attributes() const;        // AttributeBit mask of what it reads
+  // Range over every input in [0,1] (per component for a colour).
+  Interval range() const;
+  // Range when each attribute lies in the given interval (block skipping).
+  Interval rangeOver(const std::array<Interval, 4>& inputs) const;
+
+  // Scalar value; for a colour expression, its mean of R, G, B.
+  double evaluate(const AttributeSample& s, const std::function<Rgb(double)>* lut = nullptr) const;
+  // RGB value: a scalar expression s gives lut(s); a colour one is itself.
+  Rgb evaluateColour(const AttributeSample& s, const std::function<Rgb(double)>& lut) const;
+
+  // OpenCL C: a float expression (scalar) or float3 (colour), reading
+  // variables a_I, a_gI, a_mu, a_gmu and calling `lutName(x)` for lut.
+  std::string toOpenCL(const std::string& lutName) const;
+
+  Expression(const Expression&);
+  Expression& operator=(const Expression&);
+  Expression(Expression&&) noexcept;
+  Expression& operator=(Expression&&) noexcept;
+  ~Expression();
+
+private:
+  Expression() = default;
+  std::string text_;
+  std::shared_ptr<const Node> root_;
+};
+
+} // namespace motiontf::tf

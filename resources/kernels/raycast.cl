@@ -1,0 +1,213 @@
+// The Raycast stage (paper §5.1): front-to-back under-operator compositing
+// of a TF design, writing the colour buffer (premultiplied RGBA) and the
+// motion buffer (composited 3D motion projected to pixels per frame).
+// Twin of render/raycast/RayCasterReference.cpp: the same steps in float.
+// The host prepends the design (RayCasterOpenCL.cpp): USES_I/GI/MU/GMU,
+// tf_opacity(a_I, a_gI, a_mu, a_gmu) and tf_colour(..., cmap, ncmap).
+//
+// P (floats): 0 invPV[16], 16 PV[16], 32 worldToIndex[12], 44 boxLo[3],
+// 47 boxHi[3], 50 stepMm, 51 opacity exponent (step / unit), 52 early
+// termination, 53 spacing[3], 56 direction[9] (row-major).
+// Q (ints): 0 nx, 1 ny, 2 nz, 3 width, 4 height, 5..7 blocks per axis,
+// 8 pre-classified, 9 shading, 10 skipping, 11 has motion, 12 has labels,
+// 13 heart label, 14 curve points, 15 colour map points, 16..18 block size.
+
+inline float unit_clamp(float v) { return fmin(fmax(v, 0.0f), 1.0f); }  // NaN -> 0
+
+inline float curve_at(__global const float* cv, int n, float x) {
+  x = unit_clamp(x);
+  if (x <= cv[0]) return cv[1];
+  for (int i = 1; i < n; ++i)
+    if (x <= cv[2 * i]) {
+      const float x0 = cv[2 * i - 2], a0 = cv[2 * i - 1], x1 = cv[2 * i], a1 = cv[2 * i + 1];
+      return a0 + (x - x0) / (x1 - x0) * (a1 - a0);
+    }
+  return cv[2 * n - 1];
+}
+
+inline float3 cmap_at(__global const float* cm, int n, float x) {
+  x = unit_clamp(x);
+  if (x <= cm[0]) return (float3)(cm[1], cm[2], cm[3]);
+  for (int i = 1; i < n; ++i)
+    if (x <= cm[4 * i]) {
+      const float t = (x - cm[4 * i - 4]) / (cm[4 * i] - cm[4 * i - 4]);
+      const float3 a = (float3)(cm[4 * i - 3], cm[4 * i - 2], cm[4 * i - 1]);
+      const float3 b = (float3)(cm[4 * i + 1], cm[4 * i + 2], cm[4 * i + 3]);
+      return a + t * (b - a);
+    }
+  return (float3)(cm[4 * n - 3], cm[4 * n - 2], cm[4 * n - 1]);
+}
+
+@DESIGN@
+
+// Trilinear sample of comps values per voxel at continuous index p (clamped).
+inline void sample_n(__global const float* v, int comps, int nx, int ny, int nz, float3 p, float* out) {
+  const float qx = clamp(p.x, 0.0f, (float)(nx - 1)), qy = clamp(p.y, 0.0f, (float)(ny - 1)), qz = clamp(p.z, 0.0f, (float)(nz - 1));
+  const int x0 = min((int)floor(qx), nx - 1), y0 = min((int)floor(qy), ny - 1), z0 = min((int)floor(qz), nz - 1);
+  const float tx = qx - x0, ty = qy - y0, tz = qz - z0;
+  for (int c = 0; c < comps; ++c) out[c] = 0.0f;
+  for (int k = 0; k < 8; ++k) {
+    const int bx = k & 1, by = (k >> 1) & 1, bz = (k >> 2) & 1;
+    const float w = (bx ? tx : 1.0f - tx) * (by ? ty : 1.0f - ty) * (bz ? tz : 1.0f - tz);
+    if (w == 0.0f) continue;
+    const int i = (min(z0 + bz, nz - 1) * ny + min(y0 + by, ny - 1)) * nx + min(x0 + bx, nx - 1);
+    for (int c = 0; c < comps; ++c) out[c] += w * v[i * comps + c];
+  }
+}
+
+inline float sample1(__global const float* v, int nx, int ny, int nz, float3 p) {
+  float r;
+  sample_n(v, 1, nx, ny, nz, p, &r);
+  return r;
+}
+
+inline float4 xform(__global const float* m, float4 p) {
+  return (float4)(m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3] * p.w, m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7] * p.w,
+                  m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11] * p.w, m[12] * p.x + m[13] * p.y + m[14] * p.z + m[15] * p.w);
+}
+
+inline int slab(float3 o, float3 d, float3 lo, float3 hi, float* t0, float* t1) {
+  float a = -INFINITY, b = INFINITY;
+  const float oo[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z}, ll[3] = {lo.x, lo.y, lo.z}, hh[3] = {hi.x, hi.y, hi.z};
+  for (int k = 0; k < 3; ++k) {
+    if (fabs(dd[k]) < 1e-30f) {
+      if (oo[k] < ll[k] || oo[k] > hh[k]) return 0;
+      continue;
+    }
+    float u = (ll[k] - oo[k]) / dd[k], v = (hh[k] - oo[k]) / dd[k];
+    if (u > v) { const float s = u; u = v; v = s; }
+    a = fmax(a, u), b = fmin(b, v);
+  }
+  *t0 = a, *t1 = b;
+  return a <= b;
+}
+
+// Pre-classification: the design per voxel, premultiplied RGBA.
+__kernel void classify(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
+                       __global const float* curve, __global const float* cmap, __global const int* Q, __global float* out) {
+  const int i = get_global_id(0);
+  if (i >= Q[0] * Q[1] * Q[2]) return;
+  const float a_I = USES_I ? unit_clamp(vI[i]) : 0.0f, a_gI = USES_GI ? unit_clamp(vGI[i]) : 0.0f;
+  const float a_mu = USES_MU ? unit_clamp(vMu[i]) : 0.0f, a_gmu = USES_GMU ? unit_clamp(vGMu[i]) : 0.0f;
+  const float alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu));
+  float3 c = (float3)(0.0f);
+  if (alpha > 0.0f) c = tf_colour(a_I, a_gI, a_mu, a_gmu, cmap, Q[15]);
+  out[4 * i] = c.x * alpha; out[4 * i + 1] = c.y * alpha; out[4 * i + 2] = c.z * alpha; out[4 * i + 3] = alpha;
+}
+
+__kernel void raycast(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
+                      __global const float* pre, __global const float* disp, __global const uchar* labels, __global const uchar* occupied,
+                      __global const float* curve, __global const float* cmap, __global const float* P, __global const int* Q,
+                      __global float* colour, __global float* motion, __global float* labelOpacity) {
+  const int W = Q[3], H = Q[4];
+  const int pix = get_global_id(0);
+  if (pix >= W * H) return;
+  const int px = pix % W, py = pix / W;
+  const int nx = Q[0], ny = Q[1], nz = Q[2];
+  colour[4 * pix] = 0.0f; colour[4 * pix + 1] = 0.0f; colour[4 * pix + 2] = 0.0f; colour[4 * pix + 3] = 0.0f;
+  motion[2 * pix] = 0.0f; motion[2 * pix + 1] = 0.0f;
+  if (Q[12]) labelOpacity[pix] = 0.0f;
+  const float ndx = 2.0f * (px + 0.5f) / W - 1.0f, ndy = 2.0f * (py + 0.5f) / H - 1.0f;
+  const float4 n4 = xform(P, (float4)(ndx, ndy, -1.0f, 1.0f)), f4 = xform(P, (float4)(ndx, ndy, 1.0f, 1.0f));
+  const float3 nearW = n4.xyz / n4.w, farW = f4.xyz / f4.w;
+  const float3 segW = farW - nearW;
+  const float L = length(segW);
+  if (!(L > 0.0f)) return;
+  __global const float* M = P + 32;
+  const float3 o = (float3)(M[0] * nearW.x + M[1] * nearW.y + M[2] * nearW.z + M[3], M[4] * nearW.x + M[5] * nearW.y + M[6] * nearW.z + M[7],
+                            M[8] * nearW.x + M[9] * nearW.y + M[10] * nearW.z + M[11]);
+  const float3 d = (float3)(M[0] * segW.x + M[1] * segW.y + M[2] * segW.z, M[4] * segW.x + M[5] * segW.y + M[6] * segW.z,
+                            M[8] * segW.x + M[9] * segW.y + M[10] * segW.z);
+  float t0, t1;
+  if (!slab(o, d, (float3)(P[44], P[45], P[46]), (float3)(P[47], P[48], P[49]), &t0, &t1)) return;
+  t0 = fmax(t0, 0.0f), t1 = fmin(t1, 1.0f);
+  if (t0 > t1) return;
+  const float dt = P[50] / L, expo = P[51], early = P[52];
+  const float3 light = -segW / L;
+  const int B0 = Q[16], B1 = Q[17], B2 = Q[18];
+  float T = 1.0f, Wsum = 0.0f, Lab = 0.0f;
+  float3 C = (float3)(0.0f), M3 = (float3)(0.0f), P3 = (float3)(0.0f);
+  const int steps = (int)floor((t1 - t0) / dt) + 1;
+  for (int k = 0; k < steps; ++k) {
+    const float t = t0 + k * dt;
+    const float3 p = o + t * d;
+    if (Q[10]) {
+      const int bx = clamp((int)floor(clamp(p.x, 0.0f, (float)(nx - 1)) / B0), 0, Q[5] - 1);
+      const int by = clamp((int)floor(clamp(p.y, 0.0f, (float)(ny - 1)) / B1), 0, Q[6] - 1);
+      const int bz = clamp((int)floor(clamp(p.z, 0.0f, (float)(nz - 1)) / B2), 0, Q[7] - 1);
+      if (!occupied[(bz * Q[6] + by) * Q[5] + bx]) {
+        float u0, u1;
+        if (slab(o, d, (float3)(bx * B0, by * B1, bz * B2), (float3)((bx + 1) * B0, (by + 1) * B1, (bz + 1) * B2), &u0, &u1)) {
+          const int next = (int)ceil((u1 - t0) / dt - 1e-3f);
+          if (next > k + 1) k = next - 1;
+        }
+        continue;
+      }
+    }
+    float alpha;
+    float3 rgb;
+    if (Q[8]) {
+      float c4[4];
+      sample_n(pre, 4, nx, ny, nz, p, c4);
+      alpha = c4[3];
+      if (!(alpha > 0.0f)) continue;
+      rgb = (float3)(c4[0], c4[1], c4[2]) / alpha;
+    } else {
+      const float a_I = USES_I ? unit_clamp(sample1(vI, nx, ny, nz, p)) : 0.0f;
+      const float a_gI = USES_GI ? unit_clamp(sample1(vGI, nx, ny, nz, p)) : 0.0f;
+      const float a_mu = USES_MU ? unit_clamp(sample1(vMu, nx, ny, nz, p)) : 0.0f;
+      const float a_gmu = USES_GMU ? unit_clamp(sample1(vGMu, nx, ny, nz, p)) : 0.0f;
+      alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu));
+      if (!(alpha > 0.0f)) continue;
+      rgb = tf_colour(a_I, a_gI, a_mu, a_gmu, cmap, Q[15]);
+    }
+    if (Q[9]) {
+      const float pp[3] = {p.x, p.y, p.z};
+      const int nn[3] = {nx, ny, nz};
+      float gi[3];
+      for (int a = 0; a < 3; ++a) {
+        float pa[3] = {pp[0], pp[1], pp[2]}, pb[3] = {pp[0], pp[1], pp[2]};
+        pa[a] = fmin(pp[a] + 1.0f, (float)(nn[a] - 1));
+        pb[a] = fmax(pp[a] - 1.0f, 0.0f);
+        const float va = sample1(vI, nx, ny, nz, (float3)(pa[0], pa[1], pa[2])), vb = sample1(vI, nx, ny, nz, (float3)(pb[0], pb[1], pb[2]));
+        const float span = (pa[a] - pb[a]) * P[53 + a];
+        gi[a] = span > 0.0f ? (va - vb) / span : 0.0f;
+      }
+      __global const float* Dm = P + 56;
+      const float3 gw = (float3)(Dm[0] * gi[0] + Dm[1] * gi[1] + Dm[2] * gi[2], Dm[3] * gi[0] + Dm[4] * gi[1] + Dm[5] * gi[2],
+                                 Dm[6] * gi[0] + Dm[7] * gi[1] + Dm[8] * gi[2]);
+      const float gl = length(gw);
+      if (gl > 1e-6f) {
+        const float diff = fabs(dot(gw, light) / gl);
+        const float spec = pow(diff, 20.0f);
+        rgb = fmin((float3)(1.0f), rgb * (0.3f + 0.7f * diff) + 0.2f * spec);
+      }
+    }
+    const float as = 1.0f - pow(1.0f - fmin(alpha, 1.0f), expo);
+    const float w = T * as;
+    C += w * rgb;
+    if (Q[11]) {
+      float v[3];
+      sample_n(disp, 3, nx, ny, nz, p, v);
+      M3 += w * (float3)(isfinite(v[0]) ? v[0] : 0.0f, isfinite(v[1]) ? v[1] : 0.0f, isfinite(v[2]) ? v[2] : 0.0f);
+    }
+    P3 += w * (nearW + t * segW);
+    Wsum += w;
+    if (Q[12]) {
+      const int qx = clamp((int)rint(p.x), 0, nx - 1), qy = clamp((int)rint(p.y), 0, ny - 1), qz = clamp((int)rint(p.z), 0, nz - 1);
+      if (labels[(qz * ny + qy) * nx + qx] == Q[13]) Lab += w;
+    }
+    T *= 1.0f - as;
+    if (1.0f - T >= early) break;
+  }
+  colour[4 * pix] = C.x; colour[4 * pix + 1] = C.y; colour[4 * pix + 2] = C.z; colour[4 * pix + 3] = 1.0f - T;
+  if (Q[12]) labelOpacity[pix] = Lab;
+  if (Wsum > 1e-6f && Q[11]) {
+    const float3 pm = P3 / Wsum, pn = pm + M3 / Wsum;
+    const float4 ca = xform(P + 16, (float4)(pm, 1.0f)), cb = xform(P + 16, (float4)(pn, 1.0f));
+    if (ca.w > 1e-12f && cb.w > 1e-12f) {
+      const float mx = (cb.x / cb.w - ca.x / ca.w) * 0.5f * W, my = (cb.y / cb.w - ca.y / ca.w) * 0.5f * H;
+      if (isfinite(mx) && isfinite(my)) { motion[2 * pix] = mx; motion[2 * pix + 1] = my; }
+    }
+  }
+}

@@ -1,0 +1,212 @@
+#include "OpenCLContext.h"
+#include "PhantomSimulator.h"
+#include "RayCaster.h"
+#include "RayCasterOpenCL.h"
+#include "RenderTestSupport.h"
+#include "Scene.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+
+using namespace motiontf;
+using namespace motiontf::render;
+using motiontf::test::FrameVolumes;
+
+namespace {
+
+bool haveOpenCL() { return ocl::Context::shared() != nullptr; }
+
+tf::TfDesign design(const std::string& colour, const std::string& opacity, const std::string& map = "rainbow",
+                    std::vector<std::pair<double, double>> curve = {{0, 0}, {0.1, 0}, {1, 0.6}}) {
+  tf::TfDesign d;
+  d.name = opacity;
+  d.colour = tf::Expression::parse(colour);
+  d.opacity = tf::Expression::parse(opacity);
+  d.colourMap = tf::colourMap(map);
+  d.curve = tf::OpacityCurve(curve);
+  return d;
+}
+
+void expectFinite(const FrameBuffers& f) {
+  for (float v : f.colour) ASSERT_TRUE(std::isfinite(v) && v >= 0.0f && v <= 1.0001f);
+  for (float v : f.motion) ASSERT_TRUE(std::isfinite(v));
+}
+
+const FrameVolumes& phantomFrame() {
+  static const FrameVolumes f = motiontf::test::phantomFrameVolumes(
+      R"({"grid":{"size":[96,96,10],"spacingMm":[2.8,2.8,8],"phases":6},"anatomy":{"leftVentricle":{},"distractors":[{"kind":"chestWall","intensity":780},{"kind":"liver","intensity":260}]}})", 1);
+  return f;
+}
+
+} // namespace
+
+TEST(RayCaster, OpenCLMatchesTheReference) {
+  if (!haveOpenCL()) GTEST_SKIP() << ocl::Context::unavailableReason();
+  const FrameVolumes& f = phantomFrame();
+  struct Case {
+    const char* colour;
+    const char* opacity;
+    Classification cls;
+    bool shading, perspective;
+    double az, el;
+  };
+  const Case cases[] = {{"lut(I)", "I", Classification::Post, false, true, 30, 20},     {"lut(I)", "mu*I", Classification::Post, false, true, 120, -10},
+                        {"mu*lut(I)", "gmu", Classification::Post, true, false, 200, 40}, {"lut(mu)", "mu", Classification::Pre, false, true, 300, 15},
+                        {"lut(I)", "gI", Classification::Pre, true, true, 10, 70}};
+  for (const Case& c : cases) {
+    const auto d = design(c.colour, c.opacity);
+    RenderSettings s;
+    s.classification = c.cls;
+    s.shading = c.shading;
+    const Camera cam = orbitCamera(f.grid, 96, 80, c.az, c.el, c.perspective);
+    const FrameBuffers a = raycastReference(d, f.inputs(), cam, s), b = raycastOpenCL(d, f.inputs(), cam, s);
+    expectFinite(b);
+    if (const char* dump = std::getenv("MOTIONTF_TEST_DUMP")) {
+      motiontf::test::writePpm(std::string(dump) + "/ref-" + c.opacity + ".ppm", a);
+      motiontf::test::writePpm(std::string(dump) + "/ocl-" + c.opacity + ".ppm", b);
+    }
+    double covered = 0;
+    for (float o : a.opacity) covered += o > 0.01f;
+    EXPECT_GT(covered, 0.01 * 96 * 80) << c.opacity << ": the image must show something";
+    const double p = psnrRgb(a.colour, b.colour);
+    EXPECT_GE(p, 45.0) << c.colour << " / " << c.opacity;
+    double md = 0;
+    for (size_t i = 0; i < a.motion.size(); ++i) md = std::max(md, double(std::abs(a.motion[i] - b.motion[i])));
+    EXPECT_LT(md, 0.05) << c.opacity << ": motion buffers differ by " << md << " px";
+    std::printf("%s / %s: OpenCL vs reference PSNR %.1f dB, max motion difference %.2e px\n", c.colour, c.opacity, p, md);
+  }
+}
+
+TEST(RayCaster, EmptySpaceSkippingDoesNotChangeTheImage) {
+  const FrameVolumes& f = phantomFrame();
+  const auto d = design("lut(I)", "mu*I");
+  RenderSettings on, off;
+  off.emptySpaceSkipping = false;
+  const Camera cam = orbitCamera(f.grid, 64, 64, 40, 25);
+  auto a = raycastReference(d, f.inputs(), cam, on), b = raycastReference(d, f.inputs(), cam, off);
+  EXPECT_EQ(std::memcmp(a.colour.data(), b.colour.data(), a.colour.size() * 4), 0);
+  if (!haveOpenCL()) return;
+  auto c = raycastOpenCL(d, f.inputs(), cam, on), e = raycastOpenCL(d, f.inputs(), cam, off), c2 = raycastOpenCL(d, f.inputs(), cam, on);
+  EXPECT_EQ(std::memcmp(c.colour.data(), e.colour.data(), c.colour.size() * 4), 0);
+  EXPECT_EQ(std::memcmp(c.colour.data(), c2.colour.data(), c.colour.size() * 4), 0) << "two runs must give identical bytes";
+  EXPECT_EQ(std::memcmp(c.motion.data(), c2.motion.data(), c.motion.size() * 4), 0);
+}
+
+TEST(RayCaster, MotionBufferProjectsAKnownTranslation) {
+  // A blob moving by a known vector: the motion buffer must say where it
+  // goes on screen, checked against the blob's own displacement in the two
+  // rendered frames (opacity centroids) for several camera poses.
+  const std::array<double, 3> v{2.4, -1.6, 3.0};  // mm per frame
+  const auto frame0 = motiontf::test::blobVolumes({0, 0, 0}, v);
+  const auto frame1 = motiontf::test::blobVolumes(v, v);
+  const auto d = design("lut(I)", "I", "greyscale", {{0, 0}, {0.2, 0}, {1, 0.9}});
+  RenderSettings s;
+  s.stepFraction = 0.25;
+  for (const auto& pose : std::vector<std::array<double, 3>>{{0, 0, 1}, {35, 20, 1}, {110, -30, 1}, {250, 60, 0}, {180, 5, 0}}) {
+    const Camera cam = orbitCamera(frame0.grid, 160, 120, pose[0], pose[1], pose[2] > 0);
+    for (int backend = 0; backend < (haveOpenCL() ? 2 : 1); ++backend) {
+      auto run = [&](const FrameVolumes& f) { return backend ? raycastOpenCL(d, f.inputs(), cam, s) : raycastReference(d, f.inputs(), cam, s); };
+      const FrameBuffers a = run(frame0), b = run(frame1);
+      double sa = 0, sb = 0, ax = 0, ay = 0, bx = 0, by = 0, mx = 0, my = 0;
+      for (int y = 0; y < cam.height; ++y)
+        for (int x = 0; x < cam.width; ++x) {
+          const size_t i = size_t(y * cam.width + x);
+          const double oa = a.opacity[i], ob = b.opacity[i];
+          sa += oa, ax += oa * x, ay += oa * y, sb += ob, bx += ob * x, by += ob * y;
+          mx += oa * a.motion[2 * i], my += oa * a.motion[2 * i + 1];
+        }
+      ASSERT_GT(sa, 10.0);
+      const double seenX = bx / sb - ax / sa, seenY = by / sb - ay / sa;
+      const double bufX = mx / sa, bufY = my / sa;
+      EXPECT_NEAR(bufX, seenX, 0.25) << "pose " << pose[0] << "," << pose[1] << (backend ? " OpenCL" : " reference");
+      EXPECT_NEAR(bufY, seenY, 0.25) << "pose " << pose[0] << "," << pose[1] << (backend ? " OpenCL" : " reference");
+      EXPECT_GT(std::hypot(seenX, seenY), 1.0) << "the pose must show the motion";
+    }
+  }
+}
+
+TEST(RayCaster, HardCases) {
+  const FrameVolumes& f = phantomFrame();
+  auto both = [&](const tf::TfDesign& d, const RenderInputs& in, const Camera& cam, const RenderSettings& s, auto check) {
+    check(raycastReference(d, in, cam, s));
+    if (haveOpenCL()) check(raycastOpenCL(d, in, cam, s));
+  };
+  RenderSettings s;
+  const Camera cam = orbitCamera(f.grid, 48, 40, 30, 20);
+  // All-zero opacity: black, transparent, no NaN.
+  both(design("lut(I)", "I", "rainbow", {{0, 0}, {1, 0}}), f.inputs(), cam, s, [](const FrameBuffers& b) {
+    expectFinite(b);
+    for (float v : b.colour) ASSERT_EQ(v, 0.0f);
+  });
+  // Opacity 1 everywhere: the first sample wins, its colour exactly.
+  {
+    auto d = design("0.25", "1", "greyscale", {{0, 1}, {1, 1}});
+    s.emptySpaceSkipping = true;
+    both(d, f.inputs(), cam, s, [](const FrameBuffers& b) {
+      expectFinite(b);
+      size_t hit = 0;
+      for (size_t i = 0; i < b.opacity.size(); ++i)
+        if (b.opacity[i] > 0) {
+          ++hit;
+          ASSERT_FLOAT_EQ(b.opacity[i], 1.0f);
+          ASSERT_NEAR(b.colour[4 * i], 0.25f, 1e-6);
+        }
+      ASSERT_GT(hit, 100u);
+    });
+  }
+  // Camera inside the volume, looking outward: renders, finite.
+  {
+    Camera inside = cam;
+    const auto& g = f.grid;
+    double c[3];
+    for (int r = 0; r < 3; ++r) {
+      c[r] = g.originMm[size_t(r)];
+      for (int d = 0; d < 3; ++d) c[r] += g.direction[size_t(3 * r + d)] * 0.5 * double(g.size[size_t(d)] - 1) * g.spacingMm[size_t(d)];
+    }
+    inside.view = {1, 0, 0, -c[0], 0, 0, 1, -c[2], 0, -1, 0, c[1], 0, 0, 0, 1};  // eye at the centre, looking along +y
+    const double n = 1, fa = 1000, t = 1 / std::tan(0.5);                           // 57 degree field, near plane 1 mm
+    inside.projection = {t * 40 / 48, 0, 0, 0, 0, t, 0, 0, 0, 0, (fa + n) / (n - fa), 2 * fa * n / (n - fa), 0, 0, -1, 0};
+    both(design("lut(I)", "I"), f.inputs(), inside, s, [](const FrameBuffers& b) {
+      expectFinite(b);
+      double sum = 0;
+      for (float o : b.opacity) sum += o;
+      ASSERT_GT(sum, 1.0);
+    });
+  }
+  // 1 x 1 and 4096 x 16 outputs.
+  for (auto [w, h] : {std::pair{1, 1}, std::pair{4096, 16}}) {
+    Camera c = orbitCamera(f.grid, w, h, 30, 20);
+    both(design("lut(I)", "mu*I"), f.inputs(), c, s, [&](const FrameBuffers& b) {
+      expectFinite(b);
+      ASSERT_EQ(b.colour.size(), size_t(w) * size_t(h) * 4);
+    });
+  }
+  // nz = 1: one slice renders as a slab one voxel thick.
+  {
+    const auto thin = motiontf::test::sliceOf(f, 5);
+    Camera c = orbitCamera(thin.grid, 64, 64, 0, 89);
+    both(design("lut(I)", "I"), thin.inputs(), c, s, [](const FrameBuffers& b) {
+      expectFinite(b);
+      double sum = 0;
+      for (float o : b.opacity) sum += o;
+      ASSERT_GT(sum, 1.0);
+    });
+  }
+  // A design that reads mu when no motion was computed is refused in one sentence.
+  {
+    RenderInputs noMotion = f.inputs();
+    noMotion.attributes[2] = {};
+    noMotion.attributes[3] = {};
+    try {
+      (void)raycastReference(design("lut(I)", "mu*I"), noMotion, cam, s);
+      ADD_FAILURE() << "accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("reads mu, but no motion was computed"), std::string::npos) << e.what();
+    }
+    if (haveOpenCL()) EXPECT_THROW((void)raycastOpenCL(design("lut(I)", "gmu"), noMotion, cam, s), std::invalid_argument);
+    // Intensity-only designs still render without motion.
+    EXPECT_NO_THROW((void)raycastReference(design("lut(I)", "gI"), noMotion, cam, s));
+  }
+}
