@@ -52,3 +52,14 @@ add_executable(render_tests
 )
 target_link_libraries(render_tests PRIVATE motiontf_render motiontf_testsupport GTest::gtest_main)
 gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# Against VTK's volume mappers: needs GL, so the whole binary runs under xvfb-run.
+find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel RenderingCore RenderingOpenGL2 RenderingVolume RenderingVolumeOpenGL2)
+add_library(motiontf_vtkpeer STATIC support/VtkPeer.cpp)
+target_link_libraries(motiontf_vtkpeer PUBLIC motiontf_render ${VTK_LIBRARIES})
+target_include_directories(motiontf_vtkpeer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+vtk_module_autoinit(TARGETS motiontf_vtkpeer MODULES ${VTK_LIBRARIES})
+add_executable(render_vtk_tests render/VtkComparisonTest.cpp)
+target_link_libraries(render_vtk_tests PRIVATE motiontf_vtkpeer motiontf_testsupport GTest::gtest_main)
+add_test(NAME render.VtkComparison COMMAND ${XVFB_RUN} -a $<TARGET_FILE:render_vtk_tests>)
+set_tests_properties(render.VtkComparison PROPERTIES TIMEOUT 600)
