@@ -7,7 +7,13 @@ target_link_libraries(bench_phantom PRIVATE motiontf_processing)
 # Flow accuracy vs time, beside ITK demons and OpenCV.
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKPDEDeformableRegistration ITKDisplacementField)
 include(${ITK_USE_FILE})
-find_package(OpenCV REQUIRED COMPONENTS core imgproc video)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc video imgcodecs)
 add_executable(flow_accuracy FlowAccuracy.cpp FlowPeers.cpp)
 target_link_libraries(flow_accuracy PRIVATE motiontf_processing ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(flow_accuracy PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+# Ray casting vs VTK's mappers, and heart visibility (run under xvfb-run).
+# The VTK peer lives in tests/support (shared with the comparison test).
+add_executable(render_bench RenderBench.cpp)
+target_link_libraries(render_bench PRIVATE motiontf_vtkpeer ${OpenCV_LIBS})
+target_include_directories(render_bench PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -177,6 +177,8 @@ void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in
   for (int d = 0; d < 3; ++d) r.blocks[size_t(d)] = int((g.size[size_t(d)] + size_t(kBlock[size_t(d)]) - 1) / size_t(kBlock[size_t(d)]));
   const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
   r.occupied.assign(nb, 1);
+  r.anyOccupied = true;
+  r.occupiedLo = r.boxLo, r.occupiedHi = r.boxHi;
   if (!s.emptySpaceSkipping) return;
   // Per block, the range of every attribute the design reads over the voxels
   // its samples interpolate from; the opacity interval over those ranges
@@ -213,6 +215,20 @@ void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in
       if (!(uses & (1u << a))) iv[size_t(a)] = {0, 0};
     const tf::Interval o = design.opacity.rangeOver(iv);
     r.occupied[b] = design.curve.maxOver(o.lo, o.hi) > 0 ? 1 : 0;
+  }
+  // The box around every occupied block: a ray marches only where it crosses it.
+  int lo[3] = {r.blocks[0], r.blocks[1], r.blocks[2]}, hi[3] = {-1, -1, -1};
+  for (int bz = 0; bz < r.blocks[2]; ++bz)
+    for (int by = 0; by < r.blocks[1]; ++by)
+      for (int bx = 0; bx < r.blocks[0]; ++bx)
+        if (r.occupied[size_t((bz * r.blocks[1] + by) * r.blocks[0] + bx)]) {
+          const int b[3] = {bx, by, bz};
+          for (int d = 0; d < 3; ++d) lo[d] = std::min(lo[d], b[d]), hi[d] = std::max(hi[d], b[d]);
+        }
+  r.anyOccupied = hi[0] >= 0;
+  for (int d = 0; d < 3; ++d) {
+    r.occupiedLo[size_t(d)] = std::max(r.boxLo[size_t(d)], double(lo[d] * kBlock[size_t(d)]));
+    r.occupiedHi[size_t(d)] = std::min(r.boxHi[size_t(d)], double((hi[d] + 1) * kBlock[size_t(d)]));
   }
 }
 

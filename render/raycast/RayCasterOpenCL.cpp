@@ -117,7 +117,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   detail::setupCamera(S.setup, cam);
   const auto& R = S.setup;
   const auto& g = S.grid;
-  std::vector<float> p(65, 0.0f);
+  std::vector<float> p(71, 0.0f);
   for (int i = 0; i < 16; ++i) p[size_t(i)] = float(R.invPV[size_t(i)]), p[size_t(16 + i)] = float(R.PV[size_t(i)]);
   for (int i = 0; i < 12; ++i) p[size_t(32 + i)] = float(R.worldToIndex[size_t(i)]);
   for (int d = 0; d < 3; ++d) p[size_t(44 + d)] = float(R.boxLo[size_t(d)]), p[size_t(47 + d)] = float(R.boxHi[size_t(d)]);
@@ -126,7 +126,8 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   p[52] = float(S.settings.earlyTermination);
   for (int d = 0; d < 3; ++d) p[size_t(53 + d)] = float(g.spacingMm[size_t(d)]);
   for (int i = 0; i < 9; ++i) p[size_t(56 + i)] = float(g.direction[size_t(i)]);
-  std::vector<int> q(19, 0);
+  for (int d = 0; d < 3; ++d) p[size_t(65 + d)] = float(R.occupiedLo[size_t(d)]), p[size_t(68 + d)] = float(R.occupiedHi[size_t(d)]);
+  std::vector<int> q(20, 0);
   q[0] = int(g.size[0]), q[1] = int(g.size[1]), q[2] = int(g.size[2]), q[3] = cam.width, q[4] = cam.height;
   q[5] = R.blocks[0], q[6] = R.blocks[1], q[7] = R.blocks[2];
   q[8] = S.settings.classification == Classification::Pre ? 1 : 0;
@@ -137,6 +138,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   q[13] = S.heartLabel;
   q[14] = int(S.design.curve.points().size()), q[15] = int(S.design.colourMap.points().size());
   q[16] = detail::kBlock[0], q[17] = detail::kBlock[1], q[18] = detail::kBlock[2];
+  q[19] = R.anyOccupied ? 1 : 0;
   Buffer P(ctx, p.size() * 4, CL_MEM_READ_ONLY, p.data()), Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
   const std::size_t npix = std::size_t(cam.width) * std::size_t(cam.height);
   Buffer colour(ctx, npix * 16), motion(ctx, npix * 8), lab(ctx, S.hasLabels ? npix * 4 : 4);

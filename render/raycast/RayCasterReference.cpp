@@ -131,8 +131,17 @@ FrameBuffers raycastReference(const tf::TfDesign& D, const RenderInputs& in, con
       const double expo = R.stepMm / s.opacityUnitMm;
       const V3 light{-segW[0] / L, -segW[1] / L, -segW[2] / L};
       double T = 1, C[3] = {0, 0, 0}, M3[3] = {0, 0, 0}, P3[3] = {0, 0, 0}, Wsum = 0, Lab = 0;
-      const long steps = long(std::floor((t1 - t0) / dt)) + 1;
-      for (long k = 0; k < steps; ++k) {
+      long steps = long(std::floor((t1 - t0) / dt)) + 1, first = 0;
+      if (s.emptySpaceSkipping) {
+        // March only across the occupied box, on the same sample positions.
+        double u0, u1;
+        if (!R.anyOccupied || !slab(o, d, R.occupiedLo, R.occupiedHi, u0, u1)) steps = 0;
+        else {
+          first = std::max(0l, long(std::ceil((u0 - t0) / dt - 1e-3)));
+          steps = std::min(steps, long(std::floor((u1 - t0) / dt + 1e-3)) + 1);
+        }
+      }
+      for (long k = first; k < steps; ++k) {
         const double t = t0 + double(k) * dt;
         const V3 p{o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]};
         if (s.emptySpaceSkipping) {

@@ -20,6 +20,8 @@ struct RaySetup {
   double stepMm = 1;
   std::array<int, 3> blocks{1, 1, 1};   // block counts per axis
   std::vector<std::uint8_t> occupied;   // per block: 1 if any sample there can have opacity > 0
+  bool anyOccupied = true;
+  std::array<double, 3> occupiedLo, occupiedHi;  // index-space box of the occupied blocks (rays march only there)
 };
 
 // Both parts; or the volume part once per inputs and the camera part per frame.

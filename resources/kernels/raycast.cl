@@ -7,10 +7,12 @@
 //
 // P (floats): 0 invPV[16], 16 PV[16], 32 worldToIndex[12], 44 boxLo[3],
 // 47 boxHi[3], 50 stepMm, 51 opacity exponent (step / unit), 52 early
-// termination, 53 spacing[3], 56 direction[9] (row-major).
+// termination, 53 spacing[3], 56 direction[9] (row-major), 65 occupied box
+// lo[3], 68 hi[3].
 // Q (ints): 0 nx, 1 ny, 2 nz, 3 width, 4 height, 5..7 blocks per axis,
 // 8 pre-classified, 9 shading, 10 skipping, 11 has motion, 12 has labels,
-// 13 heart label, 14 curve points, 15 colour map points, 16..18 block size.
+// 13 heart label, 14 curve points, 15 colour map points, 16..18 block size,
+// 19 any block occupied.
 
 inline float unit_clamp(float v) { return fmin(fmax(v, 0.0f), 1.0f); }  // NaN -> 0
 
@@ -55,10 +57,36 @@ inline void sample_n(__global const float* v, int comps, int nx, int ny, int nz,
   }
 }
 
-inline float sample1(__global const float* v, int nx, int ny, int nz, float3 p) {
-  float r;
-  sample_n(v, 1, nx, ny, nz, p, &r);
+// The 8 corners and weights of a trilinear sample, set up once per sample
+// point and gathered from every volume read there.
+typedef struct { int i[8]; float w[8]; } Corners;
+
+inline Corners corners_at(int nx, int ny, int nz, float3 p) {
+  Corners c;
+  const float qx = clamp(p.x, 0.0f, (float)(nx - 1)), qy = clamp(p.y, 0.0f, (float)(ny - 1)), qz = clamp(p.z, 0.0f, (float)(nz - 1));
+  const int x0 = min((int)floor(qx), nx - 1), y0 = min((int)floor(qy), ny - 1), z0 = min((int)floor(qz), nz - 1);
+  const float tx = qx - x0, ty = qy - y0, tz = qz - z0;
+  const int x1 = min(x0 + 1, nx - 1), y1 = min(y0 + 1, ny - 1), z1 = min(z0 + 1, nz - 1);
+  const int r00 = (z0 * ny + y0) * nx, r01 = (z0 * ny + y1) * nx, r10 = (z1 * ny + y0) * nx, r11 = (z1 * ny + y1) * nx;
+  c.i[0] = r00 + x0; c.i[1] = r00 + x1; c.i[2] = r01 + x0; c.i[3] = r01 + x1;
+  c.i[4] = r10 + x0; c.i[5] = r10 + x1; c.i[6] = r11 + x0; c.i[7] = r11 + x1;
+  const float ux = 1.0f - tx, uy = 1.0f - ty, uz = 1.0f - tz;
+  c.w[0] = ux * uy * uz; c.w[1] = tx * uy * uz; c.w[2] = ux * ty * uz; c.w[3] = tx * ty * uz;
+  c.w[4] = ux * uy * tz; c.w[5] = tx * uy * tz; c.w[6] = ux * ty * tz; c.w[7] = tx * ty * tz;
+  return c;
+}
+
+// The same sum order as sample_n: corners 0..7, skipping zero weights.
+inline float gather1(__global const float* v, const Corners* c) {
+  float r = 0.0f;
+  for (int k = 0; k < 8; ++k)
+    if (c->w[k] != 0.0f) r += c->w[k] * v[c->i[k]];
   return r;
+}
+
+inline float sample1(__global const float* v, int nx, int ny, int nz, float3 p) {
+  const Corners c = corners_at(nx, ny, nz, p);
+  return gather1(v, &c);
 }
 
 inline float4 xform(__global const float* m, float4 p) {
@@ -127,11 +155,21 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
   const int B0 = Q[16], B1 = Q[17], B2 = Q[18];
   float T = 1.0f, Wsum = 0.0f, Lab = 0.0f;
   float3 C = (float3)(0.0f), M3 = (float3)(0.0f), P3 = (float3)(0.0f);
-  const int steps = (int)floor((t1 - t0) / dt) + 1;
-  for (int k = 0; k < steps; ++k) {
+  int steps = (int)floor((t1 - t0) / dt) + 1, first = 0;
+  if (Q[10]) {
+    // March only across the occupied box, on the same sample positions.
+    float u0, u1;
+    if (!Q[19] || !slab(o, d, (float3)(P[65], P[66], P[67]), (float3)(P[68], P[69], P[70]), &u0, &u1)) steps = 0;
+    else {
+      first = max(0, (int)ceil((u0 - t0) / dt - 1e-3f));
+      steps = min(steps, (int)floor((u1 - t0) / dt + 1e-3f) + 1);
+    }
+  }
+  int inBlockUntil = -1;  // samples before this index lie in a block known to be occupied
+  for (int k = first; k < steps; ++k) {
     const float t = t0 + k * dt;
     const float3 p = o + t * d;
-    if (Q[10]) {
+    if (Q[10] && k >= inBlockUntil) {
       const int bx = clamp((int)floor(clamp(p.x, 0.0f, (float)(nx - 1)) / B0), 0, Q[5] - 1);
       const int by = clamp((int)floor(clamp(p.y, 0.0f, (float)(ny - 1)) / B1), 0, Q[6] - 1);
       const int bz = clamp((int)floor(clamp(p.z, 0.0f, (float)(nz - 1)) / B2), 0, Q[7] - 1);
@@ -143,6 +181,11 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
         }
         continue;
       }
+      float u0, u1;  // occupied: no lookups until the ray leaves this block
+      if (slab(o, d, (float3)(bx * B0, by * B1, bz * B2), (float3)((bx + 1) * B0, (by + 1) * B1, (bz + 1) * B2), &u0, &u1))
+        inBlockUntil = (int)floor((u1 - t0) / dt);
+      else
+        inBlockUntil = k + 1;
     }
     float alpha;
     float3 rgb;
@@ -153,10 +196,11 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
       if (!(alpha > 0.0f)) continue;
       rgb = (float3)(c4[0], c4[1], c4[2]) / alpha;
     } else {
-      const float a_I = USES_I ? unit_clamp(sample1(vI, nx, ny, nz, p)) : 0.0f;
-      const float a_gI = USES_GI ? unit_clamp(sample1(vGI, nx, ny, nz, p)) : 0.0f;
-      const float a_mu = USES_MU ? unit_clamp(sample1(vMu, nx, ny, nz, p)) : 0.0f;
-      const float a_gmu = USES_GMU ? unit_clamp(sample1(vGMu, nx, ny, nz, p)) : 0.0f;
+      const Corners cr = corners_at(nx, ny, nz, p);
+      const float a_I = USES_I ? unit_clamp(gather1(vI, &cr)) : 0.0f;
+      const float a_gI = USES_GI ? unit_clamp(gather1(vGI, &cr)) : 0.0f;
+      const float a_mu = USES_MU ? unit_clamp(gather1(vMu, &cr)) : 0.0f;
+      const float a_gmu = USES_GMU ? unit_clamp(gather1(vGMu, &cr)) : 0.0f;
       alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu));
       if (!(alpha > 0.0f)) continue;
       rgb = tf_colour(a_I, a_gI, a_mu, a_gmu, cmap, Q[15]);

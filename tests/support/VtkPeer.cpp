@@ -116,6 +116,15 @@ render::Camera VtkVolumeRenderer::setOrbit(double azimuthDeg, double elevationDe
   return out;
 }
 
+void VtkVolumeRenderer::setSampleDistance(double mm) {
+  if (auto* fp = vtkFixedPointVolumeRayCastMapper::SafeDownCast(impl_->mapper)) {
+    fp->SetSampleDistance(float(mm));
+    fp->SetInteractiveSampleDistance(float(mm));
+  } else if (auto* gpu = vtkGPUVolumeRayCastMapper::SafeDownCast(impl_->mapper)) {
+    gpu->SetSampleDistance(float(mm));
+  }
+}
+
 std::vector<float> VtkVolumeRenderer::render() {
   Impl& m = *impl_;
   const auto t0 = std::chrono::steady_clock::now();

@@ -25,6 +25,7 @@ public:
   render::Camera setOrbit(double azimuthDeg, double elevationDeg);
   // Renders and returns premultiplied RGBA over black (rows bottom-up, alpha 1 where drawn).
   std::vector<float> render();
+  void setSampleDistance(double mm);
   double lastRenderMs() const { return lastMs_; }
 
 private:

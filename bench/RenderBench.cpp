@@ -1,0 +1,194 @@
+// Ray casting: accuracy costs time, beside VTK's volume mappers in the same
+// run and on the same volume and camera; and heart visibility of the
+// paper's designs on the phantoms with static distractors.
+//   render_bench [--quick] [--out DIR]     (run under xvfb-run: VTK needs GL)
+#include "Attributes.h"
+#include "FrameVolumes.h"
+#include "HeartModel.h"
+#include "MotionEstimation.h"
+#include "OpenCLContext.h"
+#include "PhantomSimulator.h"
+#include "RayCaster.h"
+#include "RayCasterOpenCL.h"
+#include "Scene.h"
+#include "VtkPeer.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+using namespace motiontf;
+using namespace motiontf::render;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+cv::Mat toImage(const std::vector<float>& rgba, int w, int h) {
+  cv::Mat m(h, w, CV_8UC3);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int c = 0; c < 3; ++c)
+        m.at<cv::Vec3b>(h - 1 - y, x)[2 - c] = cv::saturate_cast<uchar>(255.0f * std::clamp(rgba[4 * size_t(y * w + x) + size_t(c)], 0.0f, 1.0f));
+  return m;
+}
+
+struct Study {
+  phantom::PhantomResult ph;
+  flow::MotionResult motion;
+};
+
+Study makeStudy(const std::string& scene) {
+  Study s{phantom::simulatePhantom(phantom::loadScene(scene)), {}};
+  s.motion = flow::estimateMotion(s.ph.image, flow::FlowParams{});
+  return s;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+  bool quick = false;
+  std::filesystem::path out = "docs/render";
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--quick")) quick = true;
+    else if (!std::strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
+  }
+  std::filesystem::create_directories(out);
+  if (!ocl::Context::shared()) {
+    std::printf("no OpenCL device: %s\n", ocl::Context::unavailableReason().c_str());
+    return 1;
+  }
+  std::printf("OpenCL: %s (%s)\n", ocl::Context::shared()->info().name.c_str(), ocl::Context::shared()->info().version.c_str());
+  const int repeats = quick ? 3 : 7;
+
+  // ---- Part 1: ms per frame vs PSNR against a fine-step rendering.
+  {
+    Study st = makeStudy("distractors");
+    const auto& g = st.ph.image.geometry();
+    Attributes attrs(st.ph.image, [&]() -> const MotionField4D& { return st.motion.field; });
+    const auto scales = studyScales(attrs, g.size[3], 15u);
+    const std::size_t phase = 4;
+    const FrameVolumes fv = frameVolumes(attrs, g, phase, 15u, scales, &st.motion.field);
+    RenderInputs in = fv.inputs();
+    in.grid.direction = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // as VTK renders it
+    const tf::TfDesign intensity = tf::preset("fig3a-intensity"), motionDesign = tf::preset("fig8c-motion-times-intensity");
+    std::ofstream csv(out / "render_timing.csv");
+    csv << "size,renderer,design,classification,step_fraction,ms_per_frame,psnr_db\n";
+    std::printf("\n## Ray casting: ms per frame vs PSNR (distractors phantom %zux%zux%zu, phase %zu, pose 30/25)\n\n", g.size[0], g.size[1], g.size[2], phase);
+    std::printf("| size | renderer | design | classification | step (x min spacing) | ms/frame (median of %d) | PSNR vs fine step (dB) |\n|---|---|---|---|---|---|---|\n", repeats);
+    const double minSpacing = std::min({g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]});
+    for (int size : {256, 512}) {
+      test::VtkVolumeRenderer fp(in.grid, fv.attributes[0], intensity, test::VtkMapper::FixedPoint, 0.5 * minSpacing, size, size);
+      const Camera cam = fp.setOrbit(30, 25);
+      // The fine-step references: our OpenCL caster at 1/20 of the smallest
+      // spacing (it matches the double reference to >= 45 dB, tests).
+      RenderSettings fine;
+      fine.stepFraction = 0.05;
+      const auto fineI = raycastOpenCL(intensity, in, cam, fine), fineM = raycastOpenCL(motionDesign, in, cam, fine);
+      if (size == 512) {
+        cv::imwrite((out / "timing-fine-intensity.png").string(), toImage(fineI.colour, size, size));
+        cv::imwrite((out / "timing-fine-mu-times-I.png").string(), toImage(fineM.colour, size, size));
+      }
+      auto row = [&](const std::string& renderer, const std::string& design, const std::string& cls, double stepF, double ms, double psnr) {
+        std::printf("| %d² | %s | %s | %s | %.2f | %.1f | %.1f |\n", size, renderer.c_str(), design.c_str(), cls.c_str(), stepF, ms, psnr);
+        std::fflush(stdout);
+        csv << size << "," << renderer << "," << design << "," << cls << "," << stepF << "," << ms << "," << psnr << "\n";
+      };
+      test::VtkVolumeRenderer gpu(in.grid, fv.attributes[0], intensity, test::VtkMapper::Gpu, 0.5 * minSpacing, size, size);
+      (void)gpu.setOrbit(30, 25);
+      for (auto mapper : {test::VtkMapper::FixedPoint, test::VtkMapper::Gpu})
+        for (double stepF : {0.25, 0.5, 1.0, 1.5, 2.0}) {
+          test::VtkVolumeRenderer& vtk = mapper == test::VtkMapper::FixedPoint ? fp : gpu;
+          vtk.setSampleDistance(stepF * minSpacing);
+          std::vector<double> ms;
+          std::vector<float> img;
+          for (int r = 0; r < repeats + 1; ++r) {
+            img = vtk.render();
+            if (r) ms.push_back(vtk.lastRenderMs());  // the first render builds the mapper's tables
+          }
+          row(mapper == test::VtkMapper::FixedPoint ? "vtkFixedPointVolumeRayCastMapper" : "vtkGPUVolumeRayCastMapper (Mesa llvmpipe)", "I", "post", stepF,
+              median(ms), psnrRgb(img, fineI.colour));
+        }
+      for (const auto* d : {&intensity, &motionDesign})
+        for (auto cls : {Classification::Post, Classification::Pre})
+          for (double stepF : {0.25, 0.5, 1.0, 1.5, 2.0}) {
+            RenderSettings s;
+            s.stepFraction = stepF;
+            s.classification = cls;
+            OpenCLRayCaster rc;
+            rc.setInputs(*d, in, s);
+            FrameBuffers fb;
+            std::vector<double> ms;
+            for (int r = 0; r < repeats + 1; ++r) {
+              const auto t0 = Clock::now();
+              fb = rc.render(cam);
+              if (r) ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+            }
+            row("motiontf OpenCL (colour + motion buffers)", d->opacity.text(), cls == Classification::Post ? "post" : "pre", stepF, median(ms),
+                psnrRgb(fb.colour, d == &intensity ? fineI.colour : fineM.colour));
+          }
+    }
+  }
+
+  // ---- Part 2: heart visibility: the share of composited opacity from myocardium.
+  {
+    std::ofstream csv(out / "heart_visibility.csv");
+    csv << "scene,design,opacity,pose_azimuth,pose_elevation,myocardium_share,covered_pixels\n";
+    std::printf("\n## Heart visibility: share of composited opacity from myocardium voxels\n\n");
+    std::printf("| scene | design (preset) | opacity | share, pose 0/20 | share, pose 90/20 | share, pose 200/-20 | mean |\n|---|---|---|---|---|---|---|\n");
+    const std::vector<std::string> presets = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity", "fig11-motion-gradient"};
+    for (const std::string scene : {"distractors", "strain-intensity"}) {
+      Study st = makeStudy(scene);
+      const auto& g = st.ph.image.geometry();
+      Attributes attrs(st.ph.image, [&]() -> const MotionField4D& { return st.motion.field; });
+      const auto scales = studyScales(attrs, g.size[3], 15u);
+      const std::size_t phase = 4;
+      FrameVolumes fv = frameVolumes(attrs, g, phase, 15u, scales, &st.motion.field);
+      fv.labels.assign(st.ph.labelsOf(phase), st.ph.labelsOf(phase) + g.voxelsPerPhase());
+      fv.heartLabel = phantom::Myocardium;
+      std::vector<cv::Mat> tiles;
+      for (const auto& name : presets) {
+        const tf::TfDesign d = tf::preset(name);
+        RenderSettings s;
+        OpenCLRayCaster rc;
+        rc.setInputs(d, fv.inputs(), s);
+        double shares[3];
+        int k = 0;
+        for (auto [az, el] : {std::pair{0.0, 20.0}, std::pair{90.0, 20.0}, std::pair{200.0, -20.0}}) {
+          const Camera cam = orbitCamera(fv.grid, 384, 384, az, el);
+          const FrameBuffers fb = rc.render(cam);
+          double total = 0, heart = 0;
+          std::size_t covered = 0;
+          for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], heart += fb.labelOpacity[i], covered += fb.opacity[i] > 0.01f;
+          shares[k++] = total > 0 ? heart / total : 0;
+          csv << scene << "," << name << "," << d.opacity.text() << "," << az << "," << el << "," << shares[k - 1] << "," << covered << "\n";
+          if (az == 0.0) {
+            cv::Mat img = toImage(fb.colour, fb.width, fb.height);
+            cv::putText(img, d.opacity.text(), {8, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.7, {255, 255, 255}, 2);
+            cv::imwrite((out / ("visibility-" + scene + "-" + name + ".png")).string(), img);
+            tiles.push_back(img);
+          }
+        }
+        std::printf("| %s | %s | `%s` | %.3f | %.3f | %.3f | %.3f |\n", scene.c_str(), name.c_str(), d.opacity.text().c_str(), shares[0], shares[1], shares[2],
+                    (shares[0] + shares[1] + shares[2]) / 3);
+        std::fflush(stdout);
+      }
+      cv::Mat row;
+      cv::hconcat(tiles, row);
+      cv::resize(row, row, {}, 0.5, 0.5, cv::INTER_AREA);
+      cv::imwrite((out / ("visibility-" + scene + ".png")).string(), row);
+    }
+  }
+  std::printf("\nCSV and images written to %s\n", out.string().c_str());
+  return 0;
+}
