@@ -1,7 +1,7 @@
 // Ray casting: accuracy costs time, beside VTK's volume mappers in the same
 // run and on the same volume and camera; and heart visibility of the
 // paper's designs on the phantoms with static distractors.
-//   render_bench [--quick] [--out DIR]     (run under xvfb-run: VTK needs GL)
+//   render_bench [--quick] [--out DIR] [--only timing|visibility]   (under xvfb-run: VTK needs GL)
 #include "Attributes.h"
 #include "FrameVolumes.h"
 #include "HeartModel.h"
@@ -58,10 +58,12 @@ Study makeStudy(const std::string& scene) {
 
 int main(int argc, char** argv) {
   bool quick = false;
+  std::string only;  // "timing" or "visibility"; empty: both
   std::filesystem::path out = "docs/render";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--quick")) quick = true;
     else if (!std::strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
+    else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) only = argv[++i];
   }
   std::filesystem::create_directories(out);
   if (!ocl::Context::shared()) {
@@ -72,7 +74,7 @@ int main(int argc, char** argv) {
   const int repeats = quick ? 3 : 7;
 
   // ---- Part 1: ms per frame vs PSNR against a fine-step rendering.
-  {
+  if (only.empty() || only == "timing") {
     Study st = makeStudy("distractors");
     const auto& g = st.ph.image.geometry();
     Attributes attrs(st.ph.image, [&]() -> const MotionField4D& { return st.motion.field; });
@@ -141,12 +143,14 @@ int main(int argc, char** argv) {
   }
 
   // ---- Part 2: heart visibility: the share of composited opacity from myocardium.
-  {
+  if (only.empty() || only == "visibility") {
     std::ofstream csv(out / "heart_visibility.csv");
-    csv << "scene,design,opacity,pose_azimuth,pose_elevation,myocardium_share,covered_pixels\n";
-    std::printf("\n## Heart visibility: share of composited opacity from myocardium voxels\n\n");
-    std::printf("| scene | design (preset) | opacity | share, pose 0/20 | share, pose 90/20 | share, pose 200/-20 | mean |\n|---|---|---|---|---|---|---|\n");
+    csv << "scene,design,opacity,pose_azimuth,pose_elevation,myocardium_share,blood_pool_share,static_tissue_share,background_share\n";
+    std::printf("\n## Heart visibility: share of composited opacity by the label of the voxel it came from\n\n");
+    std::printf("| scene | design (preset) | opacity | myocardium, pose 0/20 | pose 90/20 | pose 200/-20 | myocardium mean | blood pool mean | static tissue mean | background mean |\n"
+                "|---|---|---|---|---|---|---|---|---|---|\n");
     const std::vector<std::string> presets = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity", "fig11-motion-gradient"};
+    const std::vector<std::pair<double, double>> poses = {{0.0, 20.0}, {90.0, 20.0}, {200.0, -20.0}};
     for (const std::string scene : {"distractors", "strain-intensity"}) {
       Study st = makeStudy(scene);
       const auto& g = st.ph.image.geometry();
@@ -155,32 +159,37 @@ int main(int argc, char** argv) {
       const std::size_t phase = 4;
       FrameVolumes fv = frameVolumes(attrs, g, phase, 15u, scales, &st.motion.field);
       fv.labels.assign(st.ph.labelsOf(phase), st.ph.labelsOf(phase) + g.voxelsPerPhase());
-      fv.heartLabel = phantom::Myocardium;
       std::vector<cv::Mat> tiles;
       for (const auto& name : presets) {
         const tf::TfDesign d = tf::preset(name);
         RenderSettings s;
-        OpenCLRayCaster rc;
-        rc.setInputs(d, fv.inputs(), s);
-        double shares[3];
-        int k = 0;
-        for (auto [az, el] : {std::pair{0.0, 20.0}, std::pair{90.0, 20.0}, std::pair{200.0, -20.0}}) {
-          const Camera cam = orbitCamera(fv.grid, 384, 384, az, el);
-          const FrameBuffers fb = rc.render(cam);
-          double total = 0, heart = 0;
-          std::size_t covered = 0;
-          for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], heart += fb.labelOpacity[i], covered += fb.opacity[i] > 0.01f;
-          shares[k++] = total > 0 ? heart / total : 0;
-          csv << scene << "," << name << "," << d.opacity.text() << "," << az << "," << el << "," << shares[k - 1] << "," << covered << "\n";
-          if (az == 0.0) {
-            cv::Mat img = toImage(fb.colour, fb.width, fb.height);
-            cv::putText(img, d.opacity.text(), {8, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.7, {255, 255, 255}, 2);
-            cv::imwrite((out / ("visibility-" + scene + "-" + name + ".png")).string(), img);
-            tiles.push_back(img);
+        // share[label][pose]
+        double share[4][3] = {};
+        for (std::uint8_t label : {phantom::Background, phantom::StaticTissue, phantom::Myocardium, phantom::BloodPool}) {
+          fv.heartLabel = label;
+          OpenCLRayCaster rc;
+          rc.setInputs(d, fv.inputs(), s);
+          for (std::size_t k = 0; k < poses.size(); ++k) {
+            const Camera cam = orbitCamera(fv.grid, 384, 384, poses[k].first, poses[k].second);
+            const FrameBuffers fb = rc.render(cam);
+            double total = 0, part = 0;
+            for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], part += fb.labelOpacity[i];
+            share[label][k] = total > 0 ? part / total : 0;
+            if (label == phantom::Myocardium && k == 0) {
+              cv::Mat img = toImage(fb.colour, fb.width, fb.height);
+              cv::putText(img, d.opacity.text(), {8, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.7, {255, 255, 255}, 2);
+              cv::imwrite((out / ("visibility-" + scene + "-" + name + ".png")).string(), img);
+              tiles.push_back(img);
+            }
           }
         }
-        std::printf("| %s | %s | `%s` | %.3f | %.3f | %.3f | %.3f |\n", scene.c_str(), name.c_str(), d.opacity.text().c_str(), shares[0], shares[1], shares[2],
-                    (shares[0] + shares[1] + shares[2]) / 3);
+        auto mean = [&](int l) { return (share[l][0] + share[l][1] + share[l][2]) / 3; };
+        for (std::size_t k = 0; k < poses.size(); ++k)
+          csv << scene << "," << name << "," << d.opacity.text() << "," << poses[k].first << "," << poses[k].second << "," << share[phantom::Myocardium][k] << ","
+              << share[phantom::BloodPool][k] << "," << share[phantom::StaticTissue][k] << "," << share[phantom::Background][k] << "\n";
+        std::printf("| %s | %s | `%s` | %.3f | %.3f | %.3f | **%.3f** | %.3f | %.3f | %.3f |\n", scene.c_str(), name.c_str(), d.opacity.text().c_str(),
+                    share[phantom::Myocardium][0], share[phantom::Myocardium][1], share[phantom::Myocardium][2], mean(phantom::Myocardium),
+                    mean(phantom::BloodPool), mean(phantom::StaticTissue), mean(phantom::Background));
         std::fflush(stdout);
       }
       cv::Mat row;

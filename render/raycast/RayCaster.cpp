@@ -70,10 +70,7 @@ Camera orbitCamera(const VolumeGrid& grid, int width, int height, double azimuth
   R = std::max(R, 1e-3);
   const double az = azimuthDeg * M_PI / 180, el = elevationDeg * M_PI / 180;
   const double dir[3] = {std::cos(el) * std::sin(az), -std::cos(el) * std::cos(az), std::sin(el)};  // from centre to eye
-  const double fovy = 30 * M_PI / 180;
-  const double dist = perspective ? 1.05 * R / std::sin(fovy / 2) : 3 * R;
-  const double eye[3] = {c[0] + dist * dir[0], c[1] + dist * dir[1], c[2] + dist * dir[2]};
-  // Look-at: forward f = -dir; up from world z unless nearly parallel.
+  // Camera axes: forward f = -dir, right s, up u (world z unless nearly parallel).
   double up[3] = {0, 0, 1};
   if (std::abs(dir[2]) > 0.99) up[0] = 0, up[1] = 1, up[2] = 0;
   const double f[3] = {-dir[0], -dir[1], -dir[2]};
@@ -81,20 +78,40 @@ Camera orbitCamera(const VolumeGrid& grid, int width, int height, double azimuth
   const double sl = std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
   for (double& v : s) v /= sl;
   const double u[3] = {s[1] * f[2] - s[2] * f[1], s[2] * f[0] - s[0] * f[2], s[0] * f[1] - s[1] * f[0]};
+  const double aspect = double(width) / double(std::max(height, 1));
+  const double fovy = 30 * M_PI / 180, ty = std::tan(fovy / 2), tx = ty * aspect;
+  // Fit the grid's 8 corners (not its bounding sphere: CMR stacks are flat).
+  double dist = 0, halfH = 0, depth = 0;
+  for (int k = 0; k < 8; ++k) {
+    double p[3];
+    for (int r = 0; r < 3; ++r) {
+      p[r] = grid.originMm[size_t(r)] - c[size_t(r)];
+      for (int d = 0; d < 3; ++d) {
+        const double ext = grid.size[size_t(d)] > 1 ? double(grid.size[size_t(d)] - 1) * grid.spacingMm[size_t(d)] : 0.0;
+        p[r] += grid.direction[size_t(3 * r + d)] * (((k >> d) & 1) ? ext : 0.0);
+      }
+    }
+    const double xc = p[0] * s[0] + p[1] * s[1] + p[2] * s[2], yc = p[0] * u[0] + p[1] * u[1] + p[2] * u[2];
+    const double zc = p[0] * dir[0] + p[1] * dir[1] + p[2] * dir[2];  // towards the eye
+    dist = std::max({dist, zc + std::abs(xc) / tx, zc + std::abs(yc) / ty});
+    halfH = std::max({halfH, std::abs(yc), std::abs(xc) / aspect});
+    depth = std::max(depth, std::abs(zc));
+  }
+  dist = perspective ? std::max(1.08 * dist, 1.5 * R) : 3 * R;
+  halfH = std::max(1.05 * halfH, 1e-3);
+  const double eye[3] = {c[0] + dist * dir[0], c[1] + dist * dir[1], c[2] + dist * dir[2]};
   Camera cam;
   cam.width = width, cam.height = height;
   cam.view = {s[0], s[1], s[2], -(s[0] * eye[0] + s[1] * eye[1] + s[2] * eye[2]),
               u[0], u[1], u[2], -(u[0] * eye[0] + u[1] * eye[1] + u[2] * eye[2]),
               -f[0], -f[1], -f[2], (f[0] * eye[0] + f[1] * eye[1] + f[2] * eye[2]),
               0, 0, 0, 1};
-  const double aspect = double(width) / double(std::max(height, 1));
-  const double nearP = std::max(dist - 1.1 * R, 0.01 * dist), farP = dist + 1.1 * R;
+  const double nearP = std::max(dist - 1.1 * std::max(depth, 1e-3), 0.01 * dist), farP = dist + 1.1 * std::max(depth, 1e-3) + 1;
   if (perspective) {
-    const double t = 1 / std::tan(fovy / 2);
+    const double t = 1 / ty;
     cam.projection = {t / aspect, 0, 0, 0, 0, t, 0, 0, 0, 0, (farP + nearP) / (nearP - farP), 2 * farP * nearP / (nearP - farP), 0, 0, -1, 0};
   } else {
-    const double h = 1.05 * R;
-    cam.projection = {1 / (aspect * h), 0, 0, 0, 0, 1 / h, 0, 0, 0, 0, -2 / (farP - nearP), -(farP + nearP) / (farP - nearP), 0, 0, 0, 1};
+    cam.projection = {1 / (aspect * halfH), 0, 0, 0, 0, 1 / halfH, 0, 0, 0, 0, -2 / (farP - nearP), -(farP + nearP) / (farP - nearP), 0, 0, 0, 1};
   }
   return cam;
 }

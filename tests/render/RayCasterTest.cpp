@@ -123,6 +123,8 @@ TEST(RayCaster, MotionBufferProjectsAKnownTranslation) {
       EXPECT_NEAR(bufX, seenX, 0.25) << "pose " << pose[0] << "," << pose[1] << (backend ? " OpenCL" : " reference");
       EXPECT_NEAR(bufY, seenY, 0.25) << "pose " << pose[0] << "," << pose[1] << (backend ? " OpenCL" : " reference");
       EXPECT_GT(std::hypot(seenX, seenY), 1.0) << "the pose must show the motion";
+      std::printf("pose %.0f/%.0f %s %s: motion buffer (%.3f, %.3f) px, blob moved (%.3f, %.3f) px\n", pose[0], pose[1],
+                  pose[2] > 0 ? "perspective" : "parallel", backend ? "OpenCL" : "reference", bufX, bufY, seenX, seenY);
     }
   }
 }
