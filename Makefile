@@ -27,6 +27,8 @@ run: build
 	  $(BUILD_DIR)/gui/motiontf info --load $(BUILD_DIR)/demo-phantom/dicom; \
 	fi
 	rm -rf $(BUILD_DIR)/demo-motion && $(BUILD_DIR)/gui/motiontf flow $(if $(wildcard $(STUDY)),$(STUDY),clean) --out $(BUILD_DIR)/demo-motion
+	$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig3a-intensity --out $(BUILD_DIR)/demo-intensity.png
+	$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig8c-motion-times-intensity --out $(BUILD_DIR)/demo-mu-times-I.png
 
 test: build
 	cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)

@@ -24,3 +24,7 @@ echo "## Flow accuracy vs time (OpenCL: $("$BUILD/gui/motiontf" info --device | 
 echo
 "$BUILD/bench/flow_accuracy" --csv docs/flow/flow_accuracy.csv
 /usr/bin/python3 bench/plot_flow_accuracy.py docs/flow/flow_accuracy.csv docs/flow/flow_accuracy.png
+echo
+echo "## Ray casting vs VTK and heart visibility"
+echo
+xvfb-run -a "$BUILD/bench/render_bench" --out docs/render

@@ -49,8 +49,12 @@ set_tests_properties(gui.SeriesTableModel PROPERTIES TIMEOUT 120)
 add_executable(render_tests
   render/TfDesignTest.cpp
   render/RayCasterTest.cpp
+  render/RenderCliTest.cpp
 )
-target_link_libraries(render_tests PRIVATE motiontf_render motiontf_testsupport GTest::gtest_main)
+find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
+target_link_libraries(render_tests PRIVATE motiontf_render motiontf_testsupport GTest::gtest_main ${OpenCV_LIBS})
+target_include_directories(render_tests PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_dependencies(render_tests motiontf)
 gtest_discover_tests(render_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 # Against VTK's volume mappers: needs GL, so the whole binary runs under xvfb-run.

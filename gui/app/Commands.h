@@ -27,9 +27,20 @@ struct FlowArgs {
   bool reference = false, noCache = false;
 };
 
+struct RenderArgs {
+  std::string input;               // a study folder, a scene file or a built-in scene name
+  std::string design = "fig8c-motion-times-intensity";  // a preset name or a design .json
+  std::filesystem::path out, motionOut;
+  std::size_t phase = 0;
+  int width = 512, height = 512;
+  double azimuth = 30, elevation = 25, step = 0.5;
+  bool parallel = false, pre = false, shading = false, reference = false;
+};
+
 // Each returns the process exit code: 0 fine, 2 input refused.
 int runInfo(const InfoArgs& args);
 int runPhantom(const PhantomArgs& args);
+int runRender(const RenderArgs& args);
 int runFlow(const FlowArgs& args);
 int runDevice();
 

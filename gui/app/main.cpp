@@ -37,6 +37,26 @@ int main(int argc, char** argv) {
   flowCmd->add_flag("--reference", flow.reference, "use the double-precision CPU reference (implies --no-cache)");
   flowCmd->add_flag("--no-cache", flow.noCache, "neither read nor write the motion cache");
 
+  motiontf::app::RenderArgs render;
+  auto* renderCmd = app.add_subcommand("render", "Ray-cast one phase with a transfer-function design and write it as PNG");
+  renderCmd->add_option("input", render.input, "study folder, scene file or built-in scene name")->required();
+  renderCmd->add_option("--out", render.out, "the PNG to write")->required();
+  renderCmd->add_option("--design", render.design, "a preset name (see resources/presets) or a design .json")->capture_default_str();
+  renderCmd->add_option("--phase", render.phase, "cardiac phase (0-based)")->capture_default_str();
+  renderCmd->add_option("--size", [&render](const CLI::results_t& r) {
+    if (r.size() != 2) return false;
+    render.width = std::stoi(r[0]), render.height = std::stoi(r[1]);
+    return true;
+  }, "width and height in pixels (default 512 512)")->expected(2);
+  renderCmd->add_option("--azimuth", render.azimuth, "camera azimuth in degrees")->capture_default_str();
+  renderCmd->add_option("--elevation", render.elevation, "camera elevation in degrees")->capture_default_str();
+  renderCmd->add_option("--step", render.step, "ray step as a fraction of the smallest voxel spacing")->capture_default_str();
+  renderCmd->add_flag("--parallel", render.parallel, "parallel instead of perspective projection");
+  renderCmd->add_flag("--pre", render.pre, "pre-classification (the default is post-classification)");
+  renderCmd->add_flag("--shading", render.shading, "gradient-based Phong shading on I");
+  renderCmd->add_flag("--reference", render.reference, "use the double-precision CPU reference caster");
+  renderCmd->add_option("--motion-out", render.motionOut, "also write the motion buffer (pixels per frame) as .mha");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -54,6 +74,7 @@ int main(int argc, char** argv) {
       return motiontf::app::runFlow(flow);
     }
     if (*phantomCmd) return motiontf::app::runPhantom(phantom);
+    if (*renderCmd) return motiontf::app::runRender(render);
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << "\n";
     return 1;

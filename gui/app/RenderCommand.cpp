@@ -1,0 +1,135 @@
+// motiontf render: one frame of a TF design, written as PNG (and the motion
+// buffer as a two-component float .mha when asked). Flow is computed, through
+// the cache, only when the design reads mu or gmu.
+#include "Commands.h"
+
+#include "Attributes.h"
+#include "CineLoader.h"
+#include "FrameVolumes.h"
+#include "HeartModel.h"
+#include "MotionCache.h"
+#include "OpenCLContext.h"
+#include "PhantomSimulator.h"
+#include "RayCaster.h"
+#include "RayCasterOpenCL.h"
+
+#include <QImage>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <optional>
+#include <random>
+
+namespace fs = std::filesystem;
+
+namespace motiontf::app {
+
+namespace {
+
+tf::TfDesign designFrom(const std::string& name) {
+  std::error_code ec;
+  if (fs::is_regular_file(name, ec)) return tf::loadDesign(name);
+  const auto presets = tf::presetNames();
+  if (std::find(presets.begin(), presets.end(), name) != presets.end()) return tf::preset(name);
+  std::string list;
+  for (const auto& p : presets) list += (list.empty() ? "" : ", ") + p;
+  throw std::invalid_argument("'" + name + "' is neither a design file nor a preset (presets: " + list + ")");
+}
+
+// Atomic: written beside the target, then renamed.
+void writeAtomically(const fs::path& target, const std::function<bool(const fs::path&)>& write) {
+  std::random_device rd;
+  const fs::path tmp = target.string() + ".partial-" + std::to_string(rd());
+  if (!write(tmp)) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw std::runtime_error(target.string() + ": could not be written");
+  }
+  fs::rename(tmp, target);
+}
+
+} // namespace
+
+int runRender(const RenderArgs& a) {
+  try {
+    const tf::TfDesign design = designFrom(a.design);
+    render::RenderSettings s;
+    s.stepFraction = a.step;
+    s.classification = a.pre ? render::Classification::Pre : render::Classification::Post;
+    s.shading = a.shading;
+    s.validate();
+    if (a.width < 1 || a.height < 1 || a.width > 16384 || a.height > 16384) throw std::invalid_argument("--size must be 1 to 16384 pixels per side");
+    if (a.out.extension() != ".png") throw std::invalid_argument(a.out.string() + ": the image is written as PNG; name it *.png");
+    Cine4D cine;
+    std::optional<phantom::PhantomResult> truth;
+    std::error_code ec;
+    if (fs::is_directory(a.input, ec)) cine = dicom::loadCineFromPath(a.input);
+    else {
+      truth = phantom::simulatePhantom(phantom::loadScene(a.input));
+      cine = truth->image;
+    }
+    const auto& g = cine.geometry();
+    if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
+    std::optional<flow::MotionResult> motion;
+    Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
+    if (design.usesMotion() || !a.motionOut.empty()) {
+      bool cached = false;
+      motion = flow::cachedMotion(cine, flow::FlowParams{}, progress, &cached);
+      std::fprintf(stderr, "\n%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
+    }
+    Attributes attrs(cine, [&]() -> const MotionField4D& { return motion->field; });
+    unsigned uses = design.attributes() | (a.shading ? unsigned(tf::UsesI) : 0u);
+    const auto scales = render::studyScales(attrs, g.size[3], uses);
+    render::FrameVolumes fv = render::frameVolumes(attrs, g, a.phase, uses, scales, motion ? &motion->field : nullptr);
+    if (truth) {
+      fv.labels.assign(truth->labelsOf(a.phase), truth->labelsOf(a.phase) + g.voxelsPerPhase());
+      fv.heartLabel = phantom::Myocardium;
+    }
+    const render::Camera cam = render::orbitCamera(fv.grid, a.width, a.height, a.azimuth, a.elevation, !a.parallel);
+    const auto t0 = std::chrono::steady_clock::now();
+    render::FrameBuffers fb = (a.reference || !ocl::Context::shared()) ? render::raycastReference(design, fv.inputs(), cam, s)
+                                                                        : render::raycastOpenCL(design, fv.inputs(), cam, s);
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    QImage img(a.width, a.height, QImage::Format_RGB888);
+    for (int y = 0; y < a.height; ++y)
+      for (int x = 0; x < a.width; ++x) {
+        const float* c = &fb.colour[4 * size_t((a.height - 1 - y) * a.width + x)];
+        auto byte = [](float v) { return int(std::lround(255.0f * std::clamp(v, 0.0f, 1.0f))); };
+        img.setPixel(x, y, qRgb(byte(c[0]), byte(c[1]), byte(c[2])));
+      }
+    writeAtomically(a.out, [&](const fs::path& p) { return img.save(QString::fromStdString(p.string()), "PNG"); });
+    std::printf("Rendered '%s' (colour %s, opacity %s, %s map) at phase %zu, %dx%d, in %.0f ms (%s): %s\n", design.name.c_str(), design.colour.text().c_str(),
+                design.opacity.text().c_str(), design.colourMap.name().c_str(), a.phase, a.width, a.height, ms,
+                (a.reference || !ocl::Context::shared()) ? "double-precision reference" : ocl::Context::shared()->info().name.c_str(), a.out.c_str());
+    if (!a.motionOut.empty()) {
+      // Two float components per pixel (pixels per frame), MetaImage.
+      writeAtomically(a.motionOut, [&](const fs::path& p) {
+        std::ofstream o(p, std::ios::binary);
+        o << "ObjectType = Image\nNDims = 2\nDimSize = " << a.width << " " << a.height
+          << "\nElementNumberOfChannels = 2\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n";
+        o.write(reinterpret_cast<const char*>(fb.motion.data()), std::streamsize(fb.motion.size() * sizeof(float)));
+        return bool(o.flush());
+      });
+      std::printf("  motion buffer (pixels per frame, rows bottom-up): %s\n", a.motionOut.c_str());
+    }
+    if (truth) {
+      double total = 0, heart = 0;
+      for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], heart += fb.labelOpacity[i];
+      std::printf("  heart visibility: %.1f%% of the composited opacity comes from myocardium\n", total > 0 ? 100 * heart / total : 0.0);
+    }
+    return 0;
+  } catch (const dicom::ImportError& e) {
+    std::cerr << "motiontf: " << e.what() << "\n";
+    return 2;
+  } catch (const phantom::SceneError& e) {
+    std::cerr << "motiontf: " << e.what() << "\n";
+    return 2;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "motiontf: " << e.what() << "\n";
+    return 2;
+  }
+}
+
+} // namespace motiontf::app

@@ -1,0 +1,49 @@
+// motiontf render end to end: a scene in, a PNG out, read back by OpenCV
+// (a reader no one here wrote); the motion buffer as MetaImage; bad input
+// refused in one sentence with exit status 2 and no file left behind.
+#include "TestData.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include <fstream>
+
+using namespace motiontf::test;
+
+TEST(RenderCli, WritesAPngOfADesignAndItsMotionBuffer) {
+  ScratchDir dir;
+  const auto scene = dir.path / "small.json";
+  std::ofstream(scene) << R"({"version":1,"grid":{"size":[96,96,10],"spacingMm":[2.8,2.8,8],"phases":5},"anatomy":{"leftVentricle":{}}})";
+  const std::string env = "MOTIONTF_CACHE_DIR=" + shellQuote((dir.path / "cache").string()) + " ";
+  const auto png = dir.path / "frame.png", mha = dir.path / "motion.mha";
+  auto [rc, out] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " render " + shellQuote(scene.string()) + " --phase 1 --size 200 120 --out " +
+                              shellQuote(png.string()) + " --motion-out " + shellQuote(mha.string()) + " 2>/dev/null");
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("opacity mu*I"), std::string::npos) << out;
+  EXPECT_NE(out.find("heart visibility"), std::string::npos) << out;
+  const cv::Mat img = cv::imread(png.string(), cv::IMREAD_COLOR);
+  ASSERT_FALSE(img.empty());
+  EXPECT_EQ(img.cols, 200);
+  EXPECT_EQ(img.rows, 120);
+  EXPECT_GT(cv::countNonZero(img.reshape(1)), 100) << "the heart must be drawn";
+  std::ifstream m(mha, std::ios::binary);
+  std::string header((std::istreambuf_iterator<char>(m)), {});
+  EXPECT_NE(header.find("DimSize = 200 120"), std::string::npos);
+  EXPECT_NE(header.find("ElementNumberOfChannels = 2"), std::string::npos);
+  const auto body = header.size() - header.find("ElementDataFile = LOCAL\n") - std::string("ElementDataFile = LOCAL\n").size();
+  EXPECT_EQ(body, 200u * 120u * 2u * 4u);
+
+  // Bad input: one sentence, exit status 2, nothing written.
+  const auto bad = dir.path / "bad.png";
+  auto [rc2, out2] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " render " + shellQuote(scene.string()) + " --design 'no-such' --out " +
+                                shellQuote(bad.string()) + " 2>&1");
+  EXPECT_EQ(rc2, 2);
+  EXPECT_NE(out2.find("neither a design file nor a preset"), std::string::npos) << out2;
+  const auto design = dir.path / "d.json";
+  std::ofstream(design) << R"({"version":1,"opacity":"I / mu"})";
+  auto [rc3, out3] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " render " + shellQuote(scene.string()) + " --design " + shellQuote(design.string()) +
+                                " --out " + shellQuote(bad.string()) + " 2>&1");
+  EXPECT_EQ(rc3, 2);
+  EXPECT_NE(out3.find("character 5: division by a value that can be 0"), std::string::npos) << out3;
+  EXPECT_FALSE(std::filesystem::exists(bad));
+}
