@@ -261,8 +261,9 @@ TEST(LucasKanade3D, ThinOddAndTinyVolumes) {
     for (Backend b : backends()) {
       auto f = lucasKanade3D(I, J, FlowParams{}, b);
       expectFinite(f);
-      if (size[2] == 1)
+      if (size[2] == 1) {
         for (size_t i = 0; i < I.count(); ++i) ASSERT_EQ(f.displacementMm[3 * i + 2], 0.0f);  // nothing to see along z
+      }
       if (size[0] == 37) {  // a real in-plane image: the translation comes back in-plane
         const size_t i = (0 * 23 + 11) * 37 + 18;
         EXPECT_NEAR(f.displacementMm[3 * i], 0.25, 0.05) << name(b) << " nz=" << size[2];

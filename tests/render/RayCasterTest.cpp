@@ -207,7 +207,9 @@ TEST(RayCaster, HardCases) {
     } catch (const std::invalid_argument& e) {
       EXPECT_NE(std::string(e.what()).find("reads mu, but no motion was computed"), std::string::npos) << e.what();
     }
-    if (haveOpenCL()) EXPECT_THROW((void)raycastOpenCL(design("lut(I)", "gmu"), noMotion, cam, s), std::invalid_argument);
+    if (haveOpenCL()) {
+      EXPECT_THROW((void)raycastOpenCL(design("lut(I)", "gmu"), noMotion, cam, s), std::invalid_argument);
+    }
     // Intensity-only designs still render without motion.
     EXPECT_NO_THROW((void)raycastReference(design("lut(I)", "gI"), noMotion, cam, s));
   }
