@@ -1,5 +1,5 @@
 # motiontf_render: the paper's Raycast stage (raycast/) and its TF designs
-# (tf/); Compose arrives with issue 6. No Qt, no VTK: it runs headless.
+# (tf/), and the Compose stage (compose/). No Qt, no VTK: it runs headless.
 add_library(motiontf_render
   tf/Expression.cpp
   tf/TfDesign.cpp
@@ -7,6 +7,8 @@ add_library(motiontf_render
   raycast/RayCasterReference.cpp
   raycast/RayCasterOpenCL.cpp
   raycast/FrameVolumes.cpp
+  compose/ComposeReference.cpp
+  compose/ComposeOpenCL.cpp
 )
-target_include_directories(motiontf_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tf ${CMAKE_CURRENT_SOURCE_DIR}/raycast)
+target_include_directories(motiontf_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tf ${CMAKE_CURRENT_SOURCE_DIR}/raycast ${CMAKE_CURRENT_SOURCE_DIR}/compose)
 target_link_libraries(motiontf_render PUBLIC motiontf_processing PRIVATE motiontf_resources nlohmann_json::nlohmann_json)

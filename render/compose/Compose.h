@@ -1,0 +1,92 @@
+#pragma once
+// The Compose stage (paper §5.2, Algorithm 1): a fixed-size queue of the
+// last n {colour, motion} buffer pairs; per frame the reverse motion buffer
+// (each pixel's motion vector, negated, stored where it lands; collisions
+// averaged; holes filled by Epanechnikov kernel density estimation) and the
+// motion chain that follows the reverse vectors back through the queue,
+// blending the past colour buffers with weights that favour recent frames.
+// Two implementations of the same steps:
+//   ComposeOpenCL.cpp + resources/kernels/compose.cl   (the default)
+//   ComposeReference.cpp                                (plain loops; tests compare)
+// Buffers are rows bottom-up, as the ray caster writes them.
+#include "RayCaster.h"
+
+#include <cstdint>
+#include <deque>
+#include <string>
+#include <vector>
+
+namespace motiontf::render {
+
+struct ComposeSettings {
+  int history = 4;                   // n: buffer pairs in the queue (paper: 4), 1..16
+  std::vector<double> weights;       // omega_0 (newest) .. omega_{n-1}; empty: 0.5^i, normalised
+  double kdeRadiusPx = 0;            // Epanechnikov window radius; 0: from the largest vector seen
+  bool chain = true;                 // false: the composed frame is the raw colour buffer
+  void validate() const;             // throws std::invalid_argument naming the field
+};
+
+// The weights for k queued frames (k <= history), renormalised to sum 1.
+std::vector<double> chainWeights(const ComposeSettings& s, std::size_t k);
+
+// What must not change between queued frames; any change resets the queue.
+struct FrameKey {
+  std::string study, design, camera;  // identity texts (e.g. the design's key())
+  std::size_t phase = 0, phases = 1;  // a frame follows the last when phase == last + 1 (mod phases)
+};
+
+// The reverse buffer of one motion buffer (2 floats per pixel, pixels per
+// frame): at p + v the vector -v. Landing pixels are rounded; sums are kept
+// in 64-bit fixed point (1/256 px) so the result is independent of order.
+// Holes are filled from neighbours within `radiusPx` (0: from the largest
+// vector), weighted by the Epanechnikov kernel; no neighbour: 0. Non-finite
+// vectors and vectors that leave the image are dropped.
+struct ReverseBuffer {
+  std::vector<float> r;              // 2 per pixel
+  std::vector<std::uint8_t> filled;  // 1 where at least one vector landed
+  double radiusPx = 0;               // the window used
+};
+ReverseBuffer reverseMotionReference(const std::vector<float>& motion, int width, int height, double radiusPx);
+
+// Algorithm 1 over frames (newest first) and their reverse buffers
+// (reverse[i] is built from frames[i]'s motion and lives in frame i-1's
+// pixels; reverse[0] is unused). Premultiplied RGBA out. A chain step that
+// leaves the image ends the chain; the weights are renormalised over the
+// steps taken.
+std::vector<float> motionChainReference(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
+                                        const std::vector<double>& weights);
+
+// The queue and the composition, OpenCL or reference.
+class Composer {
+public:
+  enum class Backend { Auto, OpenCL, Reference };
+  explicit Composer(ComposeSettings s = {}, Backend backend = Backend::Auto);
+  ~Composer();
+  Composer(const Composer&) = delete;
+  Composer& operator=(const Composer&) = delete;
+
+  // Queues the frame (resetting first when its key breaks the sequence)
+  // and returns the composed RGBA.
+  std::vector<float> push(FrameBuffers frame, const FrameKey& key);
+  void reset();
+  std::size_t queued() const { return frames_.size(); }
+  std::size_t resets() const { return resets_; }
+  const ComposeSettings& settings() const { return settings_; }
+  bool usesOpenCL() const { return openCL_; }
+
+private:
+  ComposeSettings settings_;
+  bool openCL_ = false;
+  std::deque<FrameBuffers> frames_;          // newest first
+  std::deque<ReverseBuffer> reverse_;        // reverse_[i] from frames_[i].motion
+  FrameKey last_;
+  bool haveLast_ = false;
+  std::size_t resets_ = 0;
+};
+
+// OpenCL twins (used by Composer; exposed for tests).
+ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, int height, double radiusPx);
+std::vector<float> motionChainOpenCL(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
+                                     const std::vector<double>& weights);
+
+} // namespace motiontf::render
