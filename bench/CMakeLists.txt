@@ -17,3 +17,7 @@ target_include_directories(flow_accuracy PRIVATE ${OpenCV_INCLUDE_DIRS})
 add_executable(render_bench RenderBench.cpp)
 target_link_libraries(render_bench PRIVATE motiontf_vtkpeer ${OpenCV_LIBS})
 target_include_directories(render_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+# Temporal coherence of the chain of flow (flicker vs history length).
+add_executable(compose_bench ComposeBench.cpp)
+target_link_libraries(compose_bench PRIVATE motiontf_render)

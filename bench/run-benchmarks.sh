@@ -28,3 +28,8 @@ echo
 echo "## Ray casting vs VTK and heart visibility"
 echo
 xvfb-run -a "$BUILD/bench/render_bench" --out docs/render
+echo
+echo "## Temporal coherence (chain of flow)"
+echo
+"$BUILD/bench/compose_bench" --out docs/compose
+/usr/bin/python3 bench/plot_flicker.py docs/compose/flicker.csv docs/compose/flicker.png
