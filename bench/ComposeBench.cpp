@@ -153,6 +153,17 @@ int main(int argc, char** argv) {
       rcTruth.setInputs(design, fv.inputs(), {});
       truth[t] = rcTruth.render(cam);
     }
+    {
+      // How far the covered pixels truly move on screen per frame.
+      std::vector<double> m;
+      for (std::size_t t = 0; t < T; ++t)
+        for (std::size_t p = 0; p < truth[t].opacity.size(); ++p)
+          if (truth[t].opacity[p] > 0.05f) m.push_back(std::hypot(truth[t].motion[2 * p], truth[t].motion[2 * p + 1]));
+      std::sort(m.begin(), m.end());
+      if (!m.empty())
+        std::printf("| `%s` | (true screen motion of covered pixels: median %.2f px, 90th percentile %.2f px per frame) | | | | | |\n",
+                    design.opacity.text().c_str(), m[m.size() / 2], m[size_t(0.9 * double(m.size() - 1))]);
+    }
     std::vector<ReverseBuffer> trueReverse(T);  // from frame t's true motion: lives in frame t+1's pixels
     for (std::size_t t = 0; t < T; ++t) trueReverse[t] = reverseMotionOpenCL(truth[t].motion, size, size, 0);
     double offFlicker = 0;
