@@ -30,7 +30,9 @@ struct FlowArgs {
 struct RenderArgs {
   std::string input;               // a study folder, a scene file or a built-in scene name
   std::string design = "fig8c-motion-times-intensity";  // a preset name or a design .json
-  std::filesystem::path out, motionOut;
+  std::filesystem::path out, motionOut, cineOut;   // cineOut: a folder of composed PNGs, one per phase
+  int history = 4;
+  bool noChain = false;
   std::size_t phase = 0;
   int width = 512, height = 512;
   double azimuth = 30, elevation = 25, step = 0.5;

@@ -5,6 +5,7 @@
 
 #include "Attributes.h"
 #include "CineLoader.h"
+#include "Compose.h"
 #include "FrameVolumes.h"
 #include "HeartModel.h"
 #include "MotionCache.h"
@@ -50,6 +51,17 @@ void writeAtomically(const fs::path& target, const std::function<bool(const fs::
   fs::rename(tmp, target);
 }
 
+QImage toImage(const std::vector<float>& rgba, int w, int h) {
+  QImage img(w, h, QImage::Format_RGB888);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const float* c = &rgba[4 * size_t((h - 1 - y) * w + x)];
+      auto byte = [](float v) { return int(std::lround(255.0f * std::clamp(v, 0.0f, 1.0f))); };
+      img.setPixel(x, y, qRgb(byte(c[0]), byte(c[1]), byte(c[2])));
+    }
+  return img;
+}
+
 } // namespace
 
 int runRender(const RenderArgs& a) {
@@ -61,7 +73,15 @@ int runRender(const RenderArgs& a) {
     s.shading = a.shading;
     s.validate();
     if (a.width < 1 || a.height < 1 || a.width > 16384 || a.height > 16384) throw std::invalid_argument("--size must be 1 to 16384 pixels per side");
-    if (a.out.extension() != ".png") throw std::invalid_argument(a.out.string() + ": the image is written as PNG; name it *.png");
+    if (a.out.empty() == a.cineOut.empty()) throw std::invalid_argument("give either --out FRAME.png or --cine FOLDER");
+    if (!a.out.empty() && a.out.extension() != ".png") throw std::invalid_argument(a.out.string() + ": the image is written as PNG; name it *.png");
+    std::error_code ec0;
+    if (!a.cineOut.empty() && fs::exists(a.cineOut, ec0) && !fs::is_empty(a.cineOut, ec0))
+      throw std::invalid_argument(a.cineOut.string() + " already exists and is not empty; choose a new folder");
+    render::ComposeSettings cs;
+    cs.history = a.history;
+    cs.chain = !a.noChain;
+    cs.validate();
     Cine4D cine;
     std::optional<phantom::PhantomResult> truth;
     std::error_code ec;
@@ -74,7 +94,7 @@ int runRender(const RenderArgs& a) {
     if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
     std::optional<flow::MotionResult> motion;
     Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
-    if (design.usesMotion() || !a.motionOut.empty()) {
+    if (design.usesMotion() || !a.motionOut.empty() || (!a.cineOut.empty() && cs.chain)) {
       bool cached = false;
       motion = flow::cachedMotion(cine, flow::FlowParams{}, progress, &cached);
       std::fprintf(stderr, "\n%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
@@ -88,17 +108,49 @@ int runRender(const RenderArgs& a) {
       fv.heartLabel = phantom::Myocardium;
     }
     const render::Camera cam = render::orbitCamera(fv.grid, a.width, a.height, a.azimuth, a.elevation, !a.parallel);
+    if (!a.cineOut.empty()) {
+      // The whole cycle through the composer; the last n-1 phases play first
+      // (the cycle is periodic), so phase 0 already has its full history.
+      cs.kdeRadiusPx = render::kdeRadiusForFlowWindow(cam, fv.grid, flow::FlowParams{}.windowVoxels);
+      render::Composer composer(cs);
+      const std::size_t T = g.size[3], pre = std::min<std::size_t>(T - 1, std::size_t(cs.history - 1));
+      std::random_device rd;
+      const fs::path tmp = a.cineOut.string() + ".partial-" + std::to_string(rd());
+      fs::create_directories(tmp);
+      std::optional<render::OpenCLRayCaster> rc;
+      if (!a.reference && ocl::Context::shared()) rc.emplace();
+      double ms = 0;
+      for (std::size_t k = 0; k < pre + T; ++k) {
+        const std::size_t t = (k + T - pre) % T;
+        const render::FrameVolumes f = render::frameVolumes(attrs, g, t, uses, scales, motion ? &motion->field : nullptr);
+        const auto c0 = std::chrono::steady_clock::now();
+        render::FrameBuffers fb;
+        if (rc) {
+          rc->setInputs(design, f.inputs(), s);
+          fb = rc->render(cam);
+        } else {
+          fb = render::raycastReference(design, f.inputs(), cam, s);
+        }
+        const std::vector<float> composed = composer.push(std::move(fb), {cine.seriesInstanceUid, design.key(), "orbit", t, T});
+        ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
+        if (k < pre) continue;
+        char name[32];
+        std::snprintf(name, sizeof name, "phase_%03zu.png", t);
+        if (!toImage(composed, a.width, a.height).save(QString::fromStdString((tmp / name).string()), "PNG")) {
+          fs::remove_all(tmp, ec0);
+          throw std::runtime_error((tmp / name).string() + ": could not be written");
+        }
+      }
+      fs::rename(tmp, a.cineOut);
+      std::printf("Rendered the cycle of '%s' (%zu phases, %dx%d, chain of flow %s, history %d, KDE window %.1f px) in %.0f ms per frame: %s\n", design.name.c_str(),
+                  T, a.width, a.height, cs.chain ? "on" : "off", cs.history, cs.kdeRadiusPx, ms / double(pre + T), a.cineOut.c_str());
+      return 0;
+    }
     const auto t0 = std::chrono::steady_clock::now();
     render::FrameBuffers fb = (a.reference || !ocl::Context::shared()) ? render::raycastReference(design, fv.inputs(), cam, s)
                                                                         : render::raycastOpenCL(design, fv.inputs(), cam, s);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    QImage img(a.width, a.height, QImage::Format_RGB888);
-    for (int y = 0; y < a.height; ++y)
-      for (int x = 0; x < a.width; ++x) {
-        const float* c = &fb.colour[4 * size_t((a.height - 1 - y) * a.width + x)];
-        auto byte = [](float v) { return int(std::lround(255.0f * std::clamp(v, 0.0f, 1.0f))); };
-        img.setPixel(x, y, qRgb(byte(c[0]), byte(c[1]), byte(c[2])));
-      }
+    const QImage img = toImage(fb.colour, a.width, a.height);
     writeAtomically(a.out, [&](const fs::path& p) { return img.save(QString::fromStdString(p.string()), "PNG"); });
     std::printf("Rendered '%s' (colour %s, opacity %s, %s map) at phase %zu, %dx%d, in %.0f ms (%s): %s\n", design.name.c_str(), design.colour.text().c_str(),
                 design.opacity.text().c_str(), design.colourMap.name().c_str(), a.phase, a.width, a.height, ms,

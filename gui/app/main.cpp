@@ -40,7 +40,10 @@ int main(int argc, char** argv) {
   motiontf::app::RenderArgs render;
   auto* renderCmd = app.add_subcommand("render", "Ray-cast one phase with a transfer-function design and write it as PNG");
   renderCmd->add_option("input", render.input, "study folder, scene file or built-in scene name")->required();
-  renderCmd->add_option("--out", render.out, "the PNG to write")->required();
+  renderCmd->add_option("--out", render.out, "the PNG to write (one phase)");
+  renderCmd->add_option("--cine", render.cineOut, "instead: a folder to write the whole cycle into, composed through the chain of flow");
+  renderCmd->add_option("--history", render.history, "chain of flow: frames in the queue (1-16)")->capture_default_str();
+  renderCmd->add_flag("--no-chain", render.noChain, "write the raw colour buffers, not the composed frames");
   renderCmd->add_option("--design", render.design, "a preset name (see resources/presets) or a design .json")->capture_default_str();
   renderCmd->add_option("--phase", render.phase, "cardiac phase (0-based)")->capture_default_str();
   renderCmd->add_option("--size", [&render](const CLI::results_t& r) {

@@ -56,6 +56,11 @@ ReverseBuffer reverseMotionReference(const std::vector<float>& motion, int width
 std::vector<float> motionChainReference(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
                                         const std::vector<double>& weights);
 
+// The KDE window for motion that comes from our flow (paper §5.2.1: "the
+// optical flow window size"): the in-plane half-window projected to pixels
+// at the grid's centre, clamped to [1, 32].
+double kdeRadiusForFlowWindow(const Camera& cam, const VolumeGrid& grid, const std::array<int, 3>& windowVoxels);
+
 // The queue and the composition, OpenCL or reference.
 class Composer {
 public:

@@ -253,3 +253,16 @@ TEST(MotionChain, OpenCLMatchesReferenceAndRunsAreBitIdentical) {
   expectFinite(b);
   std::printf("OpenCL vs reference: reverse buffers within %.2e px, composed colour within %.2e\n", maxDiff, chainDiff);
 }
+
+TEST(ReverseBuffer, KdeWindowFromTheFlowWindowScalesWithTheView) {
+  VolumeGrid g;
+  g.size = {256, 256, 12};
+  g.spacingMm = {1.4, 1.4, 8};
+  // Parallel view straight down z: the 13-voxel window (18.2 mm) across a
+  // field of view of 1.05 x the grid's 357 mm side.
+  const Camera a = orbitCamera(g, 256, 256, 0, 90, false), b = orbitCamera(g, 512, 512, 0, 90, false);
+  const double ra = kdeRadiusForFlowWindow(a, g, {13, 13, 3}), rb = kdeRadiusForFlowWindow(b, g, {13, 13, 3});
+  const double pxPerMm = 256.0 / (1.05 * 255 * 1.4);
+  EXPECT_NEAR(ra, 0.5 * 13 * 1.4 * pxPerMm, 0.05);
+  EXPECT_NEAR(rb, 2 * ra, 1e-9);
+}

@@ -47,3 +47,31 @@ TEST(RenderCli, WritesAPngOfADesignAndItsMotionBuffer) {
   EXPECT_NE(out3.find("character 5: division by a value that can be 0"), std::string::npos) << out3;
   EXPECT_FALSE(std::filesystem::exists(bad));
 }
+
+TEST(RenderCli, WritesTheComposedCycle) {
+  ScratchDir dir;
+  const auto scene = dir.path / "small.json";
+  std::ofstream(scene) << R"({"version":1,"grid":{"size":[96,96,10],"spacingMm":[2.8,2.8,8],"phases":5},"anatomy":{"leftVentricle":{}},"effects":[{"type":"ricianNoise","snr":20}]})";
+  const std::string env = "MOTIONTF_CACHE_DIR=" + shellQuote((dir.path / "cache").string()) + " ";
+  const std::string base = env + shellQuote(MOTIONTF_BINARY) + " render " + shellQuote(scene.string()) + " --design fig3a-intensity --size 80 64 ";
+  auto [rc, out] = runCommand(base + "--cine " + shellQuote((dir.path / "chain").string()) + " 2>/dev/null");
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("chain of flow on, history 4"), std::string::npos) << out;
+  auto [rc2, out2] = runCommand(base + "--no-chain --cine " + shellQuote((dir.path / "raw").string()) + " 2>/dev/null");
+  ASSERT_EQ(rc2, 0) << out2;
+  double differ = 0;
+  for (int t = 0; t < 5; ++t) {
+    char name[32];
+    std::snprintf(name, sizeof name, "phase_%03d.png", t);
+    const cv::Mat a = cv::imread((dir.path / "chain" / name).string()), b = cv::imread((dir.path / "raw" / name).string());
+    ASSERT_FALSE(a.empty()) << name;
+    ASSERT_FALSE(b.empty()) << name;
+    ASSERT_EQ(a.cols, 80);
+    ASSERT_EQ(a.rows, 64);
+    differ += cv::norm(a, b, cv::NORM_L1);
+  }
+  EXPECT_GT(differ, 0.0) << "the composed cycle must differ from the raw colour buffers on a noisy study";
+  auto [rc3, out3] = runCommand(base + "--cine " + shellQuote((dir.path / "x").string()) + " --out " + shellQuote((dir.path / "y.png").string()) + " 2>&1");
+  EXPECT_EQ(rc3, 2);
+  EXPECT_NE(out3.find("either --out"), std::string::npos) << out3;
+}
