@@ -8,5 +8,5 @@ add_library(motiontf_gui
 target_include_directories(motiontf_gui PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets)
 
-add_executable(motiontf app/main.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp)
+add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp)
 target_link_libraries(motiontf PRIVATE motiontf_gui CLI11::CLI11)

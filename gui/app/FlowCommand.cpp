@@ -1,5 +1,7 @@
 #include "Commands.h"
 
+#include "CommandSupport.h"
+
 #include "CineLoader.h"
 #include "HeartModel.h"
 #include "LucasKanade3D.h"
@@ -31,7 +33,7 @@ int runDevice() {
 }
 
 int runFlow(const FlowArgs& a) {
-  try {
+  return refusingBadInput([&]() -> int {
     flow::FlowParams p;
     p.levels = a.levels;
     p.iterations = a.iterations;
@@ -39,15 +41,8 @@ int runFlow(const FlowArgs& a) {
     p.smoothness = a.smoothness;
     p.smoothSweeps = a.sweeps;
     p.validate();
-    Cine4D cine;
-    std::optional<phantom::PhantomResult> truth;
+    auto [cine, truth] = loadStudyOrScene(a.input);
     std::error_code ec;
-    if (fs::is_directory(a.input, ec)) {
-      cine = dicom::loadCineFromPath(a.input);
-    } else {
-      truth = phantom::simulatePhantom(phantom::loadScene(a.input));
-      cine = truth->image;
-    }
     if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
     Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
     bool fromCache = false;
@@ -85,16 +80,7 @@ int runFlow(const FlowArgs& a) {
       std::printf("  against the phantom's truth: myocardium end-point error median %.3f mm\n", e[e.size() / 2]);
     }
     return 0;
-  } catch (const dicom::ImportError& e) {
-    std::cerr << "motiontf: " << e.what() << "\n";
-    return 2;
-  } catch (const phantom::SceneError& e) {
-    std::cerr << "motiontf: " << e.what() << "\n";
-    return 2;
-  } catch (const std::invalid_argument& e) {
-    std::cerr << "motiontf: " << e.what() << "\n";
-    return 2;
-  }
+  });
 }
 
 } // namespace motiontf::app

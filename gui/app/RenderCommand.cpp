@@ -3,6 +3,8 @@
 // the cache, only when the design reads mu or gmu.
 #include "Commands.h"
 
+#include "CommandSupport.h"
+
 #include "Attributes.h"
 #include "CineLoader.h"
 #include "Compose.h"
@@ -65,7 +67,7 @@ QImage toImage(const std::vector<float>& rgba, int w, int h) {
 } // namespace
 
 int runRender(const RenderArgs& a) {
-  try {
+  return refusingBadInput([&]() -> int {
     const tf::TfDesign design = designFrom(a.design);
     render::RenderSettings s;
     s.stepFraction = a.step;
@@ -82,14 +84,7 @@ int runRender(const RenderArgs& a) {
     cs.history = a.history;
     cs.chain = !a.noChain;
     cs.validate();
-    Cine4D cine;
-    std::optional<phantom::PhantomResult> truth;
-    std::error_code ec;
-    if (fs::is_directory(a.input, ec)) cine = dicom::loadCineFromPath(a.input);
-    else {
-      truth = phantom::simulatePhantom(phantom::loadScene(a.input));
-      cine = truth->image;
-    }
+    auto [cine, truth] = loadStudyOrScene(a.input);
     const auto& g = cine.geometry();
     if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
     std::optional<flow::MotionResult> motion;
@@ -172,16 +167,7 @@ int runRender(const RenderArgs& a) {
       std::printf("  heart visibility: %.1f%% of the composited opacity comes from myocardium\n", total > 0 ? 100 * heart / total : 0.0);
     }
     return 0;
-  } catch (const dicom::ImportError& e) {
-    std::cerr << "motiontf: " << e.what() << "\n";
-    return 2;
-  } catch (const phantom::SceneError& e) {
-    std::cerr << "motiontf: " << e.what() << "\n";
-    return 2;
-  } catch (const std::invalid_argument& e) {
-    std::cerr << "motiontf: " << e.what() << "\n";
-    return 2;
-  }
+  });
 }
 
 } // namespace motiontf::app

@@ -1,5 +1,8 @@
 #pragma once
 // Shared by both compose implementations (internal).
+#include "Compose.h"
+
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -12,8 +15,21 @@ constexpr double kMaxKdeRadius = 32;        // px
 std::int64_t toFixed(float v);
 std::int64_t floorDiv(std::int64_t a, std::int64_t b);
 bool landable(float vx, float vy);
+
+// Where pixel (x, y)'s vector lands, in fixed point: false when it is
+// non-finite, too long, or leaves the image.
+struct Landing {
+  std::int64_t fx, fy;     // the vector in 1/256 px
+  std::size_t pixel;       // landing pixel index
+};
+bool land(const std::vector<float>& motion, int width, int height, int x, int y, Landing& out);
+
 // The KDE window: the given radius, or the largest landing vector (at least 1 px).
 double kdeRadius(const std::vector<float>& motion, int width, int height, double radiusPx);
+
+// A zeroed reverse buffer for the motion buffer's size (checked), its KDE window chosen.
+ReverseBuffer emptyReverse(const std::vector<float>& motion, int width, int height, double radiusPx);
+
 // The device can run compose.cl (64-bit integer atomics).
 bool openCLComposeAvailable();
 

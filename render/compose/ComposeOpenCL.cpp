@@ -38,14 +38,9 @@ Context& composeContext() {
 } // namespace
 
 ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, int height, double radiusPx) {
-  if (width < 0 || height < 0 || motion.size() != std::size_t(width) * std::size_t(height) * 2)
-    throw std::invalid_argument("reverseMotion: the motion buffer must hold 2 values per pixel");
+  ReverseBuffer out = detail::emptyReverse(motion, width, height, radiusPx);
   const std::size_t N = std::size_t(width) * std::size_t(height);
-  ReverseBuffer out;
-  out.r.assign(2 * N, 0.0f);
-  out.filled.assign(N, 0);
   if (N == 0) return out;
-  out.radiusPx = detail::kdeRadius(motion, width, height, radiusPx);
   Context& ctx = composeContext();
   cl_program prog = ctx.program("kernels/compose.cl");
   Kernel kClear(prog, "clear_reverse"), kScatter(prog, "scatter_reverse"), kAvg(prog, "average_reverse"), kFill(prog, "fill_holes");

@@ -43,22 +43,38 @@ std::int64_t toFixed(float v) { return std::llround(double(v) * kFixedScale); }
 // floor(a / b) for b > 0.
 std::int64_t floorDiv(std::int64_t a, std::int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
+bool land(const std::vector<float>& motion, int width, int height, int x, int y, Landing& out) {
+  const std::size_t i = std::size_t(y) * std::size_t(width) + std::size_t(x);
+  const float vx = motion[2 * i], vy = motion[2 * i + 1];
+  if (!landable(vx, vy)) return false;
+  out.fx = toFixed(vx), out.fy = toFixed(vy);
+  const std::int64_t lx = x + floorDiv(out.fx + kFixedScale / 2, kFixedScale), ly = y + floorDiv(out.fy + kFixedScale / 2, kFixedScale);
+  if (lx < 0 || ly < 0 || lx >= width || ly >= height) return false;
+  out.pixel = std::size_t(ly) * std::size_t(width) + std::size_t(lx);
+  return true;
+}
+
 double kdeRadius(const std::vector<float>& motion, int width, int height, double radiusPx) {
   if (radiusPx > 0) return std::min(radiusPx, kMaxKdeRadius);
   // The largest vector that lands inside the image (the paper's rule for motion of unknown origin).
   std::int64_t best = 0;
+  Landing l;
   for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x) {
-      const std::size_t i = std::size_t(y) * std::size_t(width) + std::size_t(x);
-      const float vx = motion[2 * i], vy = motion[2 * i + 1];
-      if (!landable(vx, vy)) continue;
-      const std::int64_t fx = toFixed(vx), fy = toFixed(vy);
-      const std::int64_t lx = x + floorDiv(fx + kFixedScale / 2, kFixedScale), ly = y + floorDiv(fy + kFixedScale / 2, kFixedScale);
-      if (lx < 0 || ly < 0 || lx >= width || ly >= height) continue;
-      best = std::max(best, fx * fx + fy * fy);
-    }
+    for (int x = 0; x < width; ++x)
+      if (land(motion, width, height, x, y, l)) best = std::max(best, l.fx * l.fx + l.fy * l.fy);
   const double len = std::sqrt(double(best)) / double(kFixedScale);
   return std::clamp(std::ceil(len), 1.0, kMaxKdeRadius);
+}
+
+ReverseBuffer emptyReverse(const std::vector<float>& motion, int width, int height, double radiusPx) {
+  if (width < 0 || height < 0 || motion.size() != std::size_t(width) * std::size_t(height) * 2)
+    throw std::invalid_argument("reverseMotion: the motion buffer must hold 2 values per pixel");
+  const std::size_t N = std::size_t(width) * std::size_t(height);
+  ReverseBuffer out;
+  out.r.assign(2 * N, 0.0f);
+  out.filled.assign(N, 0);
+  if (N) out.radiusPx = kdeRadius(motion, width, height, radiusPx);
+  return out;
 }
 
 bool landable(float vx, float vy) { return std::isfinite(vx) && std::isfinite(vy) && std::abs(vx) < kMaxVectorPx && std::abs(vy) < kMaxVectorPx; }
@@ -67,28 +83,18 @@ bool landable(float vx, float vy) { return std::isfinite(vx) && std::isfinite(vy
 
 ReverseBuffer reverseMotionReference(const std::vector<float>& motion, int width, int height, double radiusPx) {
   using namespace detail;
-  if (width < 0 || height < 0 || motion.size() != std::size_t(width) * std::size_t(height) * 2)
-    throw std::invalid_argument("reverseMotion: the motion buffer must hold 2 values per pixel");
+  ReverseBuffer out = emptyReverse(motion, width, height, radiusPx);
   const std::size_t N = std::size_t(width) * std::size_t(height);
-  ReverseBuffer out;
-  out.r.assign(2 * N, 0.0f);
-  out.filled.assign(N, 0);
   if (N == 0) return out;
-  out.radiusPx = kdeRadius(motion, width, height, radiusPx);
   std::vector<std::int64_t> sum(2 * N, 0);
   std::vector<std::int32_t> count(N, 0);
+  Landing L;
   for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x) {
-      const std::size_t i = std::size_t(y) * std::size_t(width) + std::size_t(x);
-      const float vx = motion[2 * i], vy = motion[2 * i + 1];
-      if (!landable(vx, vy)) continue;
-      const std::int64_t fx = toFixed(vx), fy = toFixed(vy);
-      const std::int64_t lx = x + floorDiv(fx + kFixedScale / 2, kFixedScale), ly = y + floorDiv(fy + kFixedScale / 2, kFixedScale);
-      if (lx < 0 || ly < 0 || lx >= width || ly >= height) continue;
-      const std::size_t l = std::size_t(ly) * std::size_t(width) + std::size_t(lx);
-      sum[2 * l] -= fx, sum[2 * l + 1] -= fy;
-      ++count[l];
-    }
+    for (int x = 0; x < width; ++x)
+      if (land(motion, width, height, x, y, L)) {
+        sum[2 * L.pixel] -= L.fx, sum[2 * L.pixel + 1] -= L.fy;
+        ++count[L.pixel];
+      }
   std::vector<float> avg(2 * N, 0.0f);
   for (std::size_t l = 0; l < N; ++l)
     if (count[l]) {
