@@ -113,6 +113,18 @@ TEST(ReverseBuffer, HostileInputStaysFinite) {
     expectFinite(r.r);
     EXPECT_THROW(rev(std::vector<float>(3), 2, 2, 0), std::invalid_argument);
   }
+  // Zero-size frames and NaN motion through the whole queue.
+  for (auto backend : {Composer::Backend::Reference, Composer::Backend::OpenCL}) {
+    if (backend == Composer::Backend::OpenCL && !haveCL()) continue;
+    Composer empty({}, backend);
+    for (size_t t = 0; t < 3; ++t) EXPECT_TRUE(empty.push(FrameBuffers{}, {"s", "d", "c", t, 25}).empty());
+    Composer nan({}, backend);
+    for (size_t t = 0; t < 5; ++t) {
+      FrameBuffers f = frame(20, 10, [](int x, int, int) { return float(x) / 20; }, NAN, INFINITY);
+      if (t % 2) std::fill(f.motion.begin(), f.motion.end(), 3e38f);
+      expectFinite(nan.push(f, {"s", "d", "c", t, 25}));
+    }
+  }
 }
 
 TEST(MotionChain, WeightsSumToOneInEveryQueueState) {
