@@ -1,12 +1,18 @@
 # motiontf_gui: the embeddable viewer widgets (Qt); motiontf: the application
 # and command-line entry points. gui -> render -> processing -> dicom.
 set(CMAKE_AUTOMOC ON)
+find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel FiltersSources GUISupportQt InteractionStyle RenderingCore
+  RenderingOpenGL2 RenderingFreeType RenderingVolume RenderingVolumeOpenGL2)
 add_library(motiontf_gui
   SeriesTableModel.cpp
   SeriesTableModel.h
+  StudyInput.cpp
+  StudyViewer.cpp
+  StudyViewer.h
 )
 target_include_directories(motiontf_gui PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets)
+target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets PRIVATE ${VTK_LIBRARIES})
+vtk_module_autoinit(TARGETS motiontf_gui MODULES ${VTK_LIBRARIES})
 
 add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp)
 target_link_libraries(motiontf PRIVATE motiontf_gui CLI11::CLI11)

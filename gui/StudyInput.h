@@ -1,0 +1,21 @@
+#pragma once
+// Reading what a user names: a study folder (DICOM), or a phantom scene
+// (file or built-in name) simulated with its truth. Shared by the viewer and
+// the command-line tools.
+#include "Cine4D.h"
+#include "PhantomSimulator.h"
+#include "Progress.h"
+
+#include <optional>
+#include <string>
+
+namespace motiontf::gui {
+
+struct LoadedInput {
+  Cine4D cine;
+  std::optional<phantom::PhantomResult> truth;  // for a scene: its known motion and labels
+};
+// Throws dicom::ImportError, phantom::SceneError (one sentence each) or Cancelled.
+LoadedInput loadStudyOrScene(const std::string& input, Progress& progress = Progress::none());
+
+} // namespace motiontf::gui

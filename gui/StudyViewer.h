@@ -1,0 +1,78 @@
+#pragma once
+// The study viewer a host workstation embeds (issue 7, first slice): one
+// widget that takes a study folder, a phantom scene or a loaded Cine4D and
+// brings its own viewport (QVTKOpenGLNativeWidget: VTK's camera and
+// interaction drive our ray caster, whose composed frame VTK shows), TF
+// editor (preset, colour and opacity expressions with inline validation; the
+// last valid design stays rendered) and cine playback. Loading and flow run
+// in the background with progress and Cancel; the window never waits on them.
+// VTK and ITK headers stay in StudyViewer.cpp.
+#include <QString>
+#include <QWidget>
+
+#include <memory>
+
+class QImage;
+
+namespace motiontf {
+class Cine4D;
+namespace tf {
+struct TfDesign;
+}
+} // namespace motiontf
+
+namespace motiontf::gui {
+
+class StudyViewer : public QWidget {
+  Q_OBJECT
+public:
+  explicit StudyViewer(QWidget* parent = nullptr);
+  ~StudyViewer() override;
+
+  // A study folder, a scene file or a built-in scene name: loaded in the
+  // background; studyLoaded() or loadFailed(sentence) follows.
+  void openStudy(const QString& pathOrScene);
+  void setStudy(std::shared_ptr<const Cine4D> cine);
+  bool hasStudy() const;
+
+  // Validates and, when valid, renders; returns the error ("" when valid).
+  QString setOpacityExpression(const QString& text);
+  QString setColourExpression(const QString& text);
+  bool setPreset(const QString& name);
+  QString designName() const;
+  QString designError() const;  // the inline message shown, "" when the design is valid
+
+  int phase() const;
+  int phaseCount() const;
+  void setPhase(int phase);
+  void play();
+  void pause();
+  bool isPlaying() const;
+  void setFramesPerSecond(double fps);
+  void setChainOfFlow(bool on);
+
+  // The last composed frame shown (RGB, top row first); null before the first.
+  QImage currentFrame() const;
+  // Busy with loading or motion (progress shown).
+  bool isBusy() const;
+  void cancelWork();
+
+signals:
+  void studyLoaded();
+  void loadFailed(const QString& sentence);
+  void phaseChanged(int phase);
+  void frameRendered();
+  void motionReady();
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> d_;
+  void buildUi();
+  void requestRender();
+  void cameraMoved();
+  void renderNow();
+  void startMotionIfNeeded();
+  void applyDesign(const tf::TfDesign& design);
+};
+
+} // namespace motiontf::gui

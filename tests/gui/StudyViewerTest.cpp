@@ -1,0 +1,124 @@
+// The study viewer driven as a person would, embedded in a bare QMainWindow
+// the way a host workstation embeds it, under Xvfb: open a study, wait for
+// the load, press play and see the phase change, edit the opacity expression
+// and see the pixels change, type an invalid one and see the error while the
+// image stays, open a folder with no cine and get one clear sentence.
+#include "StudyViewer.h"
+#include "TestData.h"
+
+#include <QLabel>
+#include <QLineEdit>
+#include <QMainWindow>
+#include <QPushButton>
+#include <QSignalSpy>
+#include <QSurfaceFormat>
+#include <QVTKOpenGLNativeWidget.h>
+#include <QtTest/QtTest>
+
+#include <fstream>
+
+using motiontf::gui::StudyViewer;
+
+class StudyViewerTest : public QObject {
+  Q_OBJECT
+  QMainWindow host;
+  StudyViewer* viewer = nullptr;
+
+  void screenshot(const QString& name) {
+    const QString dir = qEnvironmentVariable("MOTIONTF_SCREENSHOTS");
+    if (!dir.isEmpty()) host.grab().save(dir + "/" + name + ".png");
+  }
+
+private slots:
+  void initTestCase() {
+    viewer = new StudyViewer;
+    host.setCentralWidget(viewer);
+    host.resize(1000, 600);
+    host.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&host));
+  }
+
+  void opensAStudyInTheBackground() {
+    QSignalSpy loaded(viewer, &StudyViewer::studyLoaded);
+    viewer->openStudy("clean");  // the built-in phantom scene
+    QVERIFY(viewer->isBusy());
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame().isNull(), 30000);
+    QCOMPARE(viewer->phaseCount(), 25);
+    // The volume is on screen: the viewport's own pixels (not our buffer) are lit.
+    QTest::qWait(300);
+    auto* view = viewer->findChild<QVTKOpenGLNativeWidget*>();
+    QVERIFY(view);
+    const QImage shown = view->grabFramebuffer(), ours = viewer->currentFrame();
+    QCOMPARE(shown.size(), ours.size());
+    int lit = 0, litShown = 0;
+    for (int y = 0; y < ours.height(); ++y)
+      for (int x = 0; x < ours.width(); ++x)
+        if (qGray(ours.pixel(x, y)) > 20) ++lit, litShown += qGray(shown.pixel(x, y)) > 10;
+    QVERIFY2(lit > 500, qPrintable(QString("our frame has only %1 lit pixels").arg(lit)));
+    QVERIFY2(litShown > 0.9 * lit, qPrintable(QString("%1 of %2 lit pixels reach the screen").arg(litShown).arg(lit)));
+    screenshot("viewer-phantom-intensity");
+  }
+
+  void playAdvancesThePhase() {
+    auto* play = viewer->findChild<QPushButton*>("play");
+    QVERIFY(play);
+    const int before = viewer->phase();
+    QTest::mouseClick(play, Qt::LeftButton);
+    QVERIFY(viewer->isPlaying());
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->phase() != before, 10000);
+    QTest::mouseClick(play, Qt::LeftButton);
+    QVERIFY(!viewer->isPlaying());
+  }
+
+  void editingTheOpacityChangesThePixels() {
+    auto* edit = viewer->findChild<QLineEdit*>("opacityExpression");
+    QVERIFY(edit);
+    QTRY_VERIFY(!viewer->currentFrame().isNull());
+    QTest::qWait(200);
+    const QImage before = viewer->currentFrame();
+    edit->setFocus();
+    QTest::keyClicks(edit, " * 0.3");
+    QCOMPARE(edit->text(), QString("I * 0.3"));
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame() != before, 10000);
+    QVERIFY(viewer->designError().isEmpty());
+  }
+
+  void anInvalidExpressionShowsTheErrorAndTheImageStays() {
+    auto* edit = viewer->findChild<QLineEdit*>("opacityExpression");
+    auto* error = viewer->findChild<QLabel*>("designError");
+    QTest::qWait(200);
+    const QImage before = viewer->currentFrame();
+    QTest::keyClicks(edit, " / mu");  // "I * 0.3 / mu": a divisor that can be 0
+    QVERIFY(error->text().contains("division by a value that can be 0"));
+    QVERIFY(error->text().contains("character"));
+    QTest::qWait(300);
+    QCOMPARE(viewer->currentFrame(), before);
+    QTest::keyClicks(edit, "foo");  // still invalid: unknown name
+    QVERIFY(error->text().contains("unknown name 'mufoo'"));
+    QCOMPARE(viewer->currentFrame(), before);
+  }
+
+  void aFolderWithNoCineIsRefusedInOneSentence() {
+    motiontf::test::ScratchDir dir;
+    std::ofstream(dir.path / "notes.txt") << "not DICOM";
+    StudyViewer other;
+    other.resize(400, 300);
+    other.show();
+    QSignalSpy failed(&other, &StudyViewer::loadFailed);
+    other.openStudy(QString::fromStdString(dir.path.string()));
+    QTRY_VERIFY_WITH_TIMEOUT(failed.count() == 1, 30000);
+    const QString sentence = failed.at(0).at(0).toString();
+    QVERIFY2(sentence.contains("no DICOM") || sentence.contains("No DICOM") || sentence.contains("cine"), qPrintable(sentence));
+    QVERIFY(!other.hasStudy());
+  }
+};
+
+int main(int argc, char** argv) {
+  QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
+  QApplication app(argc, argv);
+  StudyViewerTest t;
+  return QTest::qExec(&t, argc, argv);
+}
+
+#include "StudyViewerTest.moc"
