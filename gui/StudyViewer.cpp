@@ -14,6 +14,7 @@
 
 #include <QComboBox>
 #include <QFormLayout>
+#include <QGridLayout>
 #include <QHBoxLayout>
 #include <QImage>
 #include <QLabel>
@@ -25,6 +26,7 @@
 #include <QVBoxLayout>
 #include <QVTKOpenGLNativeWidget.h>
 
+#include <vtkCallbackCommand.h>
 #include <vtkCamera.h>
 #include <vtkGenericOpenGLRenderWindow.h>
 #include <vtkImageActor.h>
@@ -49,23 +51,41 @@
 
 namespace motiontf::gui {
 
+// One viewport: its own design, camera, composer and VTK window. Layer 0
+// shows our composed frame; layer 1 holds the camera the user moves, the
+// volume outline and the text overlay.
+struct Viewport {
+  tf::TfDesign design;
+  std::unique_ptr<render::OpenCLRayCaster> caster;
+  std::unique_ptr<render::Composer> composer;
+  QImage frame;
+  QVTKOpenGLNativeWidget* view = nullptr;
+  vtkNew<vtkGenericOpenGLRenderWindow> window;
+  vtkNew<vtkRenderer> background, scene;
+  vtkNew<vtkImageData> imageData;
+  vtkNew<vtkImageActor> image;
+  vtkNew<vtkTextActor> overlay;
+  vtkNew<vtkActor> outline;
+  vtkNew<vtkOutlineSource> outlineSource;
+  unsigned long observer = 0;
+};
+
 struct StudyViewer::Impl {
   // Study and what is derived from it.
   std::shared_ptr<const Cine4D> cine;
   std::unique_ptr<Attributes> attrs;
   std::optional<flow::MotionResult> motion;
   std::unique_ptr<flow::MotionTask> motionTask;
-  tf::TfDesign design = tf::preset("fig10-standard-dvr");
   QString error;
   render::AttributeScales scales;
   unsigned scalesCover = 0;  // attributes the scales were computed for
-  std::unique_ptr<render::OpenCLRayCaster> caster;
-  std::unique_ptr<render::Composer> composer;
   render::ComposeSettings composeSettings;
   int phase = 0;
-  QImage frame;
+  std::vector<std::unique_ptr<Viewport>> viewports;
+  int visible = 1, active = 0;
+  bool linked = true;
   bool renderPending = false;
-  bool rendering = false;   // camera changes made while rendering are ours, not the user's
+  bool rendering = false;   // camera changes made while rendering or linking are ours, not the user's
   // Background loading.
   std::shared_ptr<Progress> loadProgress;
   std::future<LoadedInput> loading;
@@ -75,6 +95,7 @@ struct StudyViewer::Impl {
   QTimer* playTimer = nullptr;
   // Widgets.
   QComboBox* presets = nullptr;
+  QComboBox* layout = nullptr;
   QLineEdit* colourEdit = nullptr;
   QLineEdit* opacityEdit = nullptr;
   QLabel* errorLabel = nullptr;
@@ -84,15 +105,8 @@ struct StudyViewer::Impl {
   QProgressBar* progress = nullptr;
   QPushButton* cancel = nullptr;
   QLabel* status = nullptr;
-  QVTKOpenGLNativeWidget* view = nullptr;
-  // VTK: layer 0 shows our composed frame; layer 1 holds the camera the user moves.
-  vtkNew<vtkGenericOpenGLRenderWindow> window;
-  vtkNew<vtkRenderer> background, scene;
-  vtkNew<vtkImageData> imageData;
-  vtkNew<vtkImageActor> image;
-  vtkNew<vtkTextActor> overlay;
-  vtkNew<vtkActor> outline;
-  vtkNew<vtkOutlineSource> outlineSource;
+  QGridLayout* grid = nullptr;
+  Viewport& current() { return *viewports[size_t(active)]; }
 };
 
 StudyViewer::StudyViewer(QWidget* parent) : QWidget(parent), d_(std::make_unique<Impl>()) {
@@ -108,11 +122,14 @@ void StudyViewer::buildUi() {
   Impl& d = *d_;
   auto* controls = new QWidget(this);
   auto* form = new QFormLayout(controls);
+  d.layout = new QComboBox(controls);
+  d.layout->setObjectName("layout");
+  d.layout->addItems({tr("1 viewport"), tr("2 side by side"), tr("2 x 2")});
   d.presets = new QComboBox(controls);
   for (const auto& n : tf::presetNames()) d.presets->addItem(QString::fromStdString(n));
-  d.presets->setCurrentText(QString::fromStdString(d.design.name));
-  d.colourEdit = new QLineEdit(QString::fromStdString(d.design.colour.text()), controls);
-  d.opacityEdit = new QLineEdit(QString::fromStdString(d.design.opacity.text()), controls);
+  d.presets->setCurrentText("fig10-standard-dvr");
+  d.colourEdit = new QLineEdit("lut(I)", controls);
+  d.opacityEdit = new QLineEdit("I", controls);
   d.errorLabel = new QLabel(controls);
   d.errorLabel->setStyleSheet("color: #c0392b");
   d.errorLabel->setWordWrap(true);
@@ -133,6 +150,7 @@ void StudyViewer::buildUi() {
   d.playButton->setObjectName("play");
   d.slider->setObjectName("phaseSlider");
   d.status->setObjectName("status");
+  form->addRow(tr("Layout"), d.layout);
   form->addRow(tr("Preset"), d.presets);
   form->addRow(tr("Colour"), d.colourEdit);
   form->addRow(tr("Opacity"), d.opacityEdit);
@@ -143,38 +161,58 @@ void StudyViewer::buildUi() {
   form->addRow(d.status);
   controls->setFixedWidth(340);  // messages wrap inside; the viewport never jumps
 
-  d.view = new QVTKOpenGLNativeWidget(this);
-  d.view->setRenderWindow(d.window);
-  d.window->SetNumberOfLayers(2);
-  d.background->SetLayer(0);
-  d.background->SetBackground(0, 0, 0);
-  d.background->InteractiveOff();
-  d.scene->SetLayer(1);
-  d.scene->SetPreserveColorBuffer(1);  // draw the outline and text over our frame
-  d.window->AddRenderer(d.background);
-  d.window->AddRenderer(d.scene);
-  d.imageData->SetDimensions(1, 1, 1);
-  d.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
-  d.image->GetMapper()->SetInputData(d.imageData);
-  d.background->AddActor(d.image);
-  vtkNew<vtkPolyDataMapper> om;
-  om->SetInputConnection(d.outlineSource->GetOutputPort());
-  d.outline->SetMapper(om);
-  d.outline->GetProperty()->SetColor(0.35, 0.35, 0.35);
-  d.outline->SetVisibility(false);
-  d.scene->AddActor(d.outline);
-  d.overlay->GetTextProperty()->SetFontSize(14);
-  d.overlay->GetTextProperty()->SetColor(1, 1, 1);
-  d.overlay->SetPosition(8, 8);
-  d.scene->AddActor2D(d.overlay);
-  vtkNew<vtkInteractorStyleTrackballCamera> style;
-  d.window->GetInteractor()->SetInteractorStyle(style);
-  // Our frame follows VTK's camera: re-render whenever it moves.
-  d.scene->GetActiveCamera()->AddObserver(vtkCommand::ModifiedEvent, this, &StudyViewer::cameraMoved);
+  auto* viewArea = new QWidget(this);
+  d.grid = new QGridLayout(viewArea);
+  d.grid->setContentsMargins(0, 0, 0, 0);
+  d.grid->setSpacing(2);
+  for (int i = 0; i < 4; ++i) {
+    auto vp = std::make_unique<Viewport>();
+    Viewport& v = *vp;
+    v.design = tf::preset("fig10-standard-dvr");
+    v.view = new QVTKOpenGLNativeWidget(viewArea);
+    v.view->setObjectName(QString("viewport%1").arg(i));
+    v.view->setRenderWindow(v.window);
+    v.window->SetNumberOfLayers(2);
+    v.background->SetLayer(0);
+    v.background->SetBackground(0, 0, 0);
+    v.background->InteractiveOff();
+    v.scene->SetLayer(1);
+    v.scene->SetPreserveColorBuffer(1);  // draw the outline and text over our frame
+    v.window->AddRenderer(v.background);
+    v.window->AddRenderer(v.scene);
+    v.imageData->SetDimensions(1, 1, 1);
+    v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
+    v.image->GetMapper()->SetInputData(v.imageData);
+    v.background->AddActor(v.image);
+    vtkNew<vtkPolyDataMapper> om;
+    om->SetInputConnection(v.outlineSource->GetOutputPort());
+    v.outline->SetMapper(om);
+    v.outline->GetProperty()->SetColor(0.35, 0.35, 0.35);
+    v.outline->SetVisibility(false);
+    v.scene->AddActor(v.outline);
+    v.overlay->GetTextProperty()->SetFontSize(12);
+    v.overlay->GetTextProperty()->SetColor(1, 1, 1);
+    v.overlay->SetPosition(8, 8);
+    v.scene->AddActor2D(v.overlay);
+    vtkNew<vtkInteractorStyleTrackballCamera> style;
+    v.window->GetInteractor()->SetInteractorStyle(style);
+    // Our frame follows VTK's camera: re-render whenever it moves.
+    auto cb = vtkSmartPointer<vtkCallbackCommand>::New();
+    cb->SetClientData(new std::pair<StudyViewer*, int>(this, i));
+    cb->SetCallback([](vtkObject*, unsigned long, void* client, void*) {
+      auto* who = static_cast<std::pair<StudyViewer*, int>*>(client);
+      who->first->cameraMoved(who->second);
+    });
+    cb->SetClientDataDeleteCallback([](void* client) { delete static_cast<std::pair<StudyViewer*, int>*>(client); });
+    v.observer = v.scene->GetActiveCamera()->AddObserver(vtkCommand::ModifiedEvent, cb);
+    d.grid->addWidget(v.view, i / 2, i % 2);
+    d.viewports.push_back(std::move(vp));
+  }
+  layoutViewports();
 
   auto* layout = new QHBoxLayout(this);
   layout->addWidget(controls);
-  layout->addWidget(d.view, 1);
+  layout->addWidget(viewArea, 1);
 
   d.poll = new QTimer(this);
   d.poll->setInterval(50);
@@ -183,6 +221,7 @@ void StudyViewer::buildUi() {
   connect(d.playTimer, &QTimer::timeout, this, [this] { setPhase((phase() + 1) % std::max(1, phaseCount())); });
   connect(d.playButton, &QPushButton::clicked, this, [this] { isPlaying() ? pause() : play(); });
   connect(d.slider, &QSlider::valueChanged, this, [this](int v) { setPhase(v); });
+  connect(d.layout, QOverload<int>::of(&QComboBox::activated), this, [this](int k) { setViewportCount(k == 0 ? 1 : k == 1 ? 2 : 4); });
   connect(d.presets, &QComboBox::textActivated, this, [this](const QString& n) { setPreset(n); });
   connect(d.opacityEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setOpacityExpression(t); });
   connect(d.colourEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setColourExpression(t); });
@@ -270,7 +309,6 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
   });
   d.scalesCover = 0;
   d.phase = 0;
-  d.composer = std::make_unique<render::Composer>(d.composeSettings);
   const auto& g = d.cine->geometry();
   d.slider->blockSignals(true);
   d.slider->setRange(0, int(g.size[3]) - 1);
@@ -286,9 +324,15 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
       for (int a = 0; a < 3; ++a) p += grid.direction[size_t(3 * r + a)] * (((k >> a) & 1) ? double(grid.size[size_t(a)] - 1) * grid.spacingMm[size_t(a)] : 0.0);
       lo[r] = std::min(lo[r], p), hi[r] = std::max(hi[r], p);
     }
-  d.outlineSource->SetBounds(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
-  d.outline->SetVisibility(true);
-  d.scene->ResetCamera(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
+  d.rendering = true;
+  for (auto& vp : d.viewports) {
+    vp->composer = std::make_unique<render::Composer>(d.composeSettings);
+    vp->frame = QImage();
+    vp->outlineSource->SetBounds(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
+    vp->outline->SetVisibility(true);
+    vp->scene->ResetCamera(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
+  }
+  d.rendering = false;
   startMotionIfNeeded();
   requestRender();
 }
@@ -296,7 +340,7 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
 bool StudyViewer::hasStudy() const { return d_->cine != nullptr; }
 
 QString StudyViewer::setOpacityExpression(const QString& text) {
-  tf::TfDesign next = d_->design;
+  tf::TfDesign next = d_->current().design;
   try {
     next.opacity = tf::Expression::parse(text.toStdString());
     if (next.opacity.isColour()) throw tf::ExpressionError(0, "opacity must be a number; lut(...) gives a colour");
@@ -312,7 +356,7 @@ QString StudyViewer::setOpacityExpression(const QString& text) {
 }
 
 QString StudyViewer::setColourExpression(const QString& text) {
-  tf::TfDesign next = d_->design;
+  tf::TfDesign next = d_->current().design;
   try {
     next.colour = tf::Expression::parse(text.toStdString());
   } catch (const tf::ExpressionError& e) {
@@ -326,13 +370,17 @@ QString StudyViewer::setColourExpression(const QString& text) {
   return {};
 }
 
-bool StudyViewer::setPreset(const QString& name) {
+bool StudyViewer::setPreset(const QString& name) { return setViewportPreset(d_->active, name); }
+
+bool StudyViewer::setViewportPreset(int i, const QString& name) {
+  if (i < 0 || i >= 4) return false;
   try {
     const tf::TfDesign p = tf::preset(name.toStdString());
-    d_->presets->setCurrentText(name);
-    d_->colourEdit->setText(QString::fromStdString(p.colour.text()));
-    d_->opacityEdit->setText(QString::fromStdString(p.opacity.text()));
+    const int keep = d_->active;
+    d_->active = i;
     applyDesign(p);
+    d_->active = keep;
+    if (i == d_->active) setActiveViewport(i);  // refresh the editor
     return true;
   } catch (const std::invalid_argument& e) {
     d_->error = QString::fromUtf8(e.what());
@@ -343,24 +391,66 @@ bool StudyViewer::setPreset(const QString& name) {
 
 void StudyViewer::applyDesign(const tf::TfDesign& design) {
   Impl& d = *d_;
-  d.design = design;
+  Viewport& v = d.current();
+  v.design = design;
   d.error.clear();
   d.errorLabel->clear();
-  if (d.composer) d.composer->reset();
+  if (v.composer) v.composer->reset();
   startMotionIfNeeded();
   requestRender();
 }
 
-QString StudyViewer::designName() const { return QString::fromStdString(d_->design.name); }
+QString StudyViewer::designName() const { return QString::fromStdString(d_->viewports[size_t(d_->active)]->design.name); }
+QString StudyViewer::viewportDesignName(int i) const { return QString::fromStdString(d_->viewports[size_t(std::clamp(i, 0, 3))]->design.name); }
 QString StudyViewer::designError() const { return d_->error; }
 int StudyViewer::phase() const { return d_->phase; }
 int StudyViewer::phaseCount() const { return d_->cine ? int(d_->cine->geometry().size[3]) : 0; }
+
+void StudyViewer::setViewportCount(int n) {
+  d_->visible = n >= 4 ? 4 : n >= 2 ? 2 : 1;
+  d_->layout->setCurrentIndex(d_->visible == 1 ? 0 : d_->visible == 2 ? 1 : 2);
+  if (d_->active >= d_->visible) setActiveViewport(0);
+  layoutViewports();
+  requestRender();
+}
+
+int StudyViewer::viewportCount() const { return d_->visible; }
+
+void StudyViewer::layoutViewports() {
+  for (int i = 0; i < 4; ++i) d_->viewports[size_t(i)]->view->setVisible(i < d_->visible);
+}
+
+void StudyViewer::setActiveViewport(int i) {
+  Impl& d = *d_;
+  d.active = std::clamp(i, 0, d.visible - 1);
+  const tf::TfDesign& des = d.current().design;
+  d.presets->setCurrentText(QString::fromStdString(des.name));
+  d.colourEdit->setText(QString::fromStdString(des.colour.text()));
+  d.opacityEdit->setText(QString::fromStdString(des.opacity.text()));
+  d.error.clear();
+  d.errorLabel->clear();
+}
+
+int StudyViewer::activeViewport() const { return d_->active; }
+void StudyViewer::setCamerasLinked(bool linked) { d_->linked = linked; }
+
+void StudyViewer::rotateViewport(int i, double degrees) {
+  Viewport& v = *d_->viewports[size_t(std::clamp(i, 0, 3))];
+  v.scene->GetActiveCamera()->Azimuth(degrees);  // fires ModifiedEvent: cameraMoved links and re-renders
+  v.scene->GetActiveCamera()->OrthogonalizeViewUp();
+}
+
+std::array<double, 3> StudyViewer::cameraPosition(int i) const {
+  std::array<double, 3> p{};
+  d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->GetActiveCamera()->GetPosition(p.data());
+  return p;
+}
 
 void StudyViewer::setPhase(int p) {
   Impl& d = *d_;
   if (!d.cine) return;
   p = std::clamp(p, 0, phaseCount() - 1);
-  if (p == d.phase && d.frame.isNull() == false) return;
+  if (p == d.phase && !d.viewports[0]->frame.isNull()) return;
   d.phase = p;
   d.slider->blockSignals(true);
   d.slider->setValue(p);
@@ -382,11 +472,12 @@ bool StudyViewer::isPlaying() const { return d_->playTimer->isActive(); }
 void StudyViewer::setFramesPerSecond(double fps) { d_->playTimer->setInterval(int(1000.0 / std::clamp(fps, 0.5, 60.0))); }
 void StudyViewer::setChainOfFlow(bool on) {
   d_->composeSettings.chain = on;
-  if (d_->cine) d_->composer = std::make_unique<render::Composer>(d_->composeSettings);
+  if (d_->cine)
+    for (auto& vp : d_->viewports) vp->composer = std::make_unique<render::Composer>(d_->composeSettings);
   requestRender();
 }
 
-QImage StudyViewer::currentFrame() const { return d_->frame; }
+QImage StudyViewer::currentFrame(int i) const { return d_->viewports[size_t(i < 0 ? d_->active : std::clamp(i, 0, 3))]->frame; }
 bool StudyViewer::isBusy() const { return d_->loading.valid() || d_->motionTask != nullptr; }
 
 void StudyViewer::cancelWork() {
@@ -396,16 +487,30 @@ void StudyViewer::cancelWork() {
 
 void StudyViewer::startMotionIfNeeded() {
   Impl& d = *d_;
-  if (!d.cine || d.motion || d.motionTask || !d.design.usesMotion()) return;
+  if (!d.cine || d.motion || d.motionTask) return;
+  bool needed = false;
+  for (int i = 0; i < d.visible; ++i) needed = needed || d.viewports[size_t(i)]->design.usesMotion();
+  if (!needed) return;
   d.motionTask = std::make_unique<flow::MotionTask>(*d.cine, flow::FlowParams{});
   d.progress->setValue(0);
   d.progress->setVisible(true), d.cancel->setVisible(true);
   d.poll->start();
 }
 
-void StudyViewer::cameraMoved() {
-  if (d_->rendering) return;
-  if (d_->composer) d_->composer->reset();
+void StudyViewer::cameraMoved(int i) {
+  Impl& d = *d_;
+  if (d.rendering) return;
+  d.viewports[size_t(i)]->composer ? d.viewports[size_t(i)]->composer->reset() : void();
+  if (d.linked) {
+    d.rendering = true;  // our copies are not user moves
+    vtkCamera* from = d.viewports[size_t(i)]->scene->GetActiveCamera();
+    for (int k = 0; k < 4; ++k)
+      if (k != i) {
+        d.viewports[size_t(k)]->scene->GetActiveCamera()->DeepCopy(from);
+        if (d.viewports[size_t(k)]->composer) d.viewports[size_t(k)]->composer->reset();
+      }
+    d.rendering = false;
+  }
   requestRender();
 }
 
@@ -419,49 +524,60 @@ void StudyViewer::renderNow() {
   Impl& d = *d_;
   d.renderPending = false;
   if (!d.cine || !isVisible()) return;
+  startMotionIfNeeded();
+  for (int i = 0; i < d.visible; ++i) renderViewport(i);
+  const auto& g = d.cine->geometry();
+  const double t = d.cine->triggerTimesMs.size() > size_t(d.phase) ? d.cine->triggerTimesMs[size_t(d.phase)] : 0.0;
+  d.phaseLabel->setText(tr("%1   phase %2 / %3   %4 ms").arg(QString::fromStdString(d.cine->studyLabel)).arg(d.phase + 1).arg(g.size[3]).arg(t, 0, 'f', 0));
+  emit frameRendered();
+}
+
+void StudyViewer::renderViewport(int i) {
+  Impl& d = *d_;
+  Viewport& v = *d.viewports[size_t(i)];
   d.rendering = true;
   struct Done {
     bool& flag;
     ~Done() { flag = false; }
   } done{d.rendering};
   const auto& g = d.cine->geometry();
-  if (d.design.usesMotion() && !d.motion) {
-    d.overlay->SetInput("computing motion...");
-    d.window->Render();
+  if (v.design.usesMotion() && !d.motion) {
+    v.overlay->SetInput((v.design.name + ": computing motion...").c_str());
+    v.window->Render();
     return;
   }
-  const unsigned uses = d.design.attributes();
+  const unsigned uses = v.design.attributes();
   if ((d.scalesCover & uses) != uses) {
     d.scales = render::studyScales(*d.attrs, g.size[3], uses | d.scalesCover);
     d.scalesCover |= uses;
   }
-  const int* sz = d.window->GetSize();
+  const int* sz = v.window->GetSize();
   const int w = std::max(1, sz[0]), h = std::max(1, sz[1]);
-  vtkCamera* cam = d.scene->GetActiveCamera();
-  d.scene->ResetCameraClippingRange();
+  vtkCamera* cam = v.scene->GetActiveCamera();
+  v.scene->ResetCameraClippingRange();
   render::Camera c;
   c.width = w, c.height = h;
   vtkMatrix4x4* view = cam->GetViewTransformMatrix();
   vtkMatrix4x4* proj = cam->GetProjectionTransformMatrix(double(w) / h, -1, 1);
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j) c.view[size_t(4 * i + j)] = view->GetElement(i, j), c.projection[size_t(4 * i + j)] = proj->GetElement(i, j);
+  for (int r = 0; r < 4; ++r)
+    for (int k = 0; k < 4; ++k) c.view[size_t(4 * r + k)] = view->GetElement(r, k), c.projection[size_t(4 * r + k)] = proj->GetElement(r, k);
   const render::FrameVolumes fv = render::frameVolumes(*d.attrs, g, size_t(d.phase), uses, d.scales, d.motion ? &d.motion->field : nullptr);
   render::FrameBuffers fb;
   render::RenderSettings s;
   if (ocl::Context::shared()) {
-    if (!d.caster) d.caster = std::make_unique<render::OpenCLRayCaster>();
-    d.caster->setInputs(d.design, fv.inputs(), s);
-    fb = d.caster->render(c);
+    if (!v.caster) v.caster = std::make_unique<render::OpenCLRayCaster>();
+    v.caster->setInputs(v.design, fv.inputs(), s);
+    fb = v.caster->render(c);
   } else {
-    fb = render::raycastReference(d.design, fv.inputs(), c, s);
+    fb = render::raycastReference(v.design, fv.inputs(), c, s);
   }
   std::string camKey;
-  for (double v : c.view) camKey += std::to_string(v) + ",";
-  const std::vector<float> composed = d.composer->push(std::move(fb), {d.cine->seriesInstanceUid, d.design.key(), camKey, size_t(d.phase), g.size[3]});
+  for (double x : c.view) camKey += std::to_string(x) + ",";
+  const std::vector<float> composed = v.composer->push(std::move(fb), {d.cine->seriesInstanceUid, v.design.key(), camKey, size_t(d.phase), g.size[3]});
   // Show it: VTK image (rows bottom-up, as ours) in the background layer.
-  d.imageData->SetDimensions(w, h, 1);
-  d.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
-  auto* px = static_cast<unsigned char*>(d.imageData->GetScalarPointer());
+  v.imageData->SetDimensions(w, h, 1);
+  v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
+  auto* px = static_cast<unsigned char*>(v.imageData->GetScalarPointer());
   QImage img(w, h, QImage::Format_RGB888);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
@@ -471,22 +587,25 @@ void StudyViewer::renderNow() {
       std::memcpy(px + 3 * size_t(y * w + x), rgb, 3);
       img.setPixel(x, h - 1 - y, qRgb(rgb[0], rgb[1], rgb[2]));
     }
-  d.imageData->Modified();
-  d.frame = img;
-  d.background->ResetCamera();
-  vtkCamera* bc = d.background->GetActiveCamera();
+  v.imageData->Modified();
+  v.frame = img;
+  v.background->ResetCamera();
+  vtkCamera* bc = v.background->GetActiveCamera();
   bc->ParallelProjectionOn();
   bc->SetFocalPoint(0.5 * (w - 1), 0.5 * (h - 1), 0);
   bc->SetPosition(0.5 * (w - 1), 0.5 * (h - 1), 1000);
   bc->SetViewUp(0, 1, 0);
   bc->SetParallelScale(0.5 * h);
-  d.background->ResetCameraClippingRange();
+  v.background->ResetCameraClippingRange();
   const double t = d.cine->triggerTimesMs.size() > size_t(d.phase) ? d.cine->triggerTimesMs[size_t(d.phase)] : 0.0;
-  const QString text = tr("%1   phase %2 / %3   %4 ms   %5").arg(QString::fromStdString(d.cine->studyLabel)).arg(d.phase + 1).arg(g.size[3]).arg(t, 0, 'f', 0).arg(QString::fromStdString(d.design.name));
-  d.overlay->SetInput(text.toUtf8().constData());
-  d.phaseLabel->setText(text);
-  d.window->Render();
-  emit frameRendered();
+  const QString text = tr("%1\nopacity %2\nphase %3 / %4   %5 ms   %6")
+                           .arg(QString::fromStdString(v.design.name), QString::fromStdString(v.design.opacity.text()))
+                           .arg(d.phase + 1)
+                           .arg(g.size[3])
+                           .arg(t, 0, 'f', 0)
+                           .arg(QString::fromStdString(d.cine->studyLabel));
+  v.overlay->SetInput(text.toUtf8().constData());
+  v.window->Render();
 }
 
 } // namespace motiontf::gui

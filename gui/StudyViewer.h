@@ -10,6 +10,7 @@
 #include <QString>
 #include <QWidget>
 
+#include <array>
 #include <memory>
 
 class QImage;
@@ -51,8 +52,23 @@ public:
   void setFramesPerSecond(double fps);
   void setChainOfFlow(bool on);
 
-  // The last composed frame shown (RGB, top row first); null before the first.
-  QImage currentFrame() const;
+  // Side by side: 1, 2 or 4 viewports on the same study and phase, each with
+  // its own design; the TF editor edits the active one. Cameras are linked
+  // unless unlinked: moving one moves the others.
+  void setViewportCount(int n);
+  int viewportCount() const;
+  void setActiveViewport(int i);
+  int activeViewport() const;
+  bool setViewportPreset(int i, const QString& preset);
+  QString viewportDesignName(int i) const;
+  void setCamerasLinked(bool linked);
+  // Turns viewport i's camera about the view up axis, as a drag would.
+  void rotateViewport(int i, double degrees);
+  // Viewport i's camera position (world mm).
+  std::array<double, 3> cameraPosition(int i) const;
+
+  // The last composed frame shown in viewport i (RGB, top row first); null before the first.
+  QImage currentFrame(int viewport = -1) const;
   // Busy with loading or motion (progress shown).
   bool isBusy() const;
   void cancelWork();
@@ -69,8 +85,10 @@ private:
   std::unique_ptr<Impl> d_;
   void buildUi();
   void requestRender();
-  void cameraMoved();
+  void cameraMoved(int viewport);
   void renderNow();
+  void renderViewport(int i);
+  void layoutViewports();
   void startMotionIfNeeded();
   void applyDesign(const tf::TfDesign& design);
 };

@@ -73,5 +73,6 @@ add_executable(gui_study_viewer_test gui/StudyViewerTest.cpp)
 target_link_libraries(gui_study_viewer_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS gui_study_viewer_test MODULES ${VTK_LIBRARIES})
 add_test(NAME gui.StudyViewer COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_study_viewer_test>)
-set_tests_properties(gui.StudyViewer PROPERTIES TIMEOUT 300 ENVIRONMENT "MOTIONTF_SCREENSHOTS=${CMAKE_BINARY_DIR}/screenshots")
+set_tests_properties(gui.StudyViewer PROPERTIES TIMEOUT 300
+  ENVIRONMENT "MOTIONTF_SCREENSHOTS=${CMAKE_BINARY_DIR}/screenshots;MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/screenshots)

@@ -99,6 +99,38 @@ private slots:
     QCOMPARE(viewer->currentFrame(), before);
   }
 
+  void twoByTwoComparesDesignsAndCamerasFollow() {
+    viewer->setViewportCount(4);
+    QCOMPARE(viewer->viewportCount(), 4);
+    const char* presets[4] = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity"};
+    for (int i = 0; i < 4; ++i) QVERIFY(viewer->setViewportPreset(i, presets[i]));
+    QSignalSpy motion(viewer, &StudyViewer::motionReady);
+    QTRY_VERIFY_WITH_TIMEOUT(motion.count() == 1, 120000);  // mu needs the flow: computed in the background
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame(3).isNull(), 30000);
+    QTest::qWait(300);
+    QImage before[4];
+    for (int i = 0; i < 4; ++i) {
+      before[i] = viewer->currentFrame(i);
+      QVERIFY(!before[i].isNull());
+    }
+    QVERIFY(before[0] != before[3]);  // different designs, different pictures
+    screenshot("viewer-phantom-2x2");
+    viewer->rotateViewport(1, 40);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != before[0], 10000);
+    for (int i = 0; i < 4; ++i) {
+      const auto a = viewer->cameraPosition(1), b = viewer->cameraPosition(i);
+      for (int k = 0; k < 3; ++k) QVERIFY(std::abs(a[size_t(k)] - b[size_t(k)]) < 1e-6);  // linked: all follow
+    }
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(2) != before[2], 10000);
+    viewer->setCamerasLinked(false);
+    const auto still = viewer->cameraPosition(0);
+    viewer->rotateViewport(3, 30);
+    const auto now = viewer->cameraPosition(0);
+    for (int k = 0; k < 3; ++k) QVERIFY(std::abs(still[size_t(k)] - now[size_t(k)]) < 1e-9);  // unlinked: the others stay
+    viewer->setCamerasLinked(true);
+    screenshot("viewer-phantom-2x2-rotated");
+  }
+
   void aFolderWithNoCineIsRefusedInOneSentence() {
     motiontf::test::ScratchDir dir;
     std::ofstream(dir.path / "notes.txt") << "not DICOM";
