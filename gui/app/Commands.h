@@ -39,10 +39,19 @@ struct RenderArgs {
   bool parallel = false, pre = false, shading = false, reference = false;
 };
 
+struct WindowArgs {
+  std::string study;                 // a folder or scene to open
+  bool demo = false;
+  std::filesystem::path demoImage;   // without a display: where the demo comparison goes
+  int quitAfterMs = 0;               // for scripted runs: close after this long
+  std::string screenshot;            // ... saving the window here first
+};
+
 // Each returns the process exit code: 0 fine, 2 input refused.
 int runInfo(const InfoArgs& args);
 int runPhantom(const PhantomArgs& args);
 int runRender(const RenderArgs& args);
+int runWindow(const WindowArgs& args);
 int runFlow(const FlowArgs& args);
 int runDevice();
 

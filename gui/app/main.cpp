@@ -1,5 +1,5 @@
-// motiontf: the command-line entry points and (from issue 7) the standalone
-// window around the embeddable viewer.
+// motiontf: the command-line entry points and the standalone window around
+// the embeddable viewer (`motiontf`, `motiontf DIR`, `motiontf --demo`).
 #include "Commands.h"
 
 #include <CLI/CLI.hpp>
@@ -9,7 +9,14 @@
 int main(int argc, char** argv) {
   CLI::App app{"motiontf: motion-moderated volume rendering of 4D cardiac MRI"};
   app.set_version_flag("--version", "motiontf 0.1.0");
-  app.require_subcommand(1);
+  app.require_subcommand(0, 1);
+  motiontf::app::WindowArgs window;
+  app.add_option("study", window.study, "open this study folder or phantom scene in the window");
+  app.add_flag("--demo", window.demo, "open the built-in phantom with a 2 x 2 comparison of I, gI, mu, mu*I, playing "
+                                      "(without a display: render that comparison to an image)");
+  app.add_option("--demo-image", window.demoImage, "without a display: where --demo writes its image (default motiontf-demo.png)");
+  app.add_option("--quit-after-ms", window.quitAfterMs, "close the window after this many milliseconds (scripted runs)");
+  app.add_option("--screenshot", window.screenshot, "with --quit-after-ms: save the window to this PNG first");
 
   motiontf::app::InfoArgs info;
   auto* infoCmd = app.add_subcommand("info", "List the DICOM series under a folder (or one file) with their cine geometry");
@@ -78,6 +85,7 @@ int main(int argc, char** argv) {
     }
     if (*phantomCmd) return motiontf::app::runPhantom(phantom);
     if (*renderCmd) return motiontf::app::runRender(render);
+    return motiontf::app::runWindow(window);
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << "\n";
     return 1;

@@ -1,0 +1,179 @@
+// The standalone window: a thin QMainWindow around the embeddable
+// StudyViewer (File > Open, drag and drop, `motiontf DIR`), and `--demo`,
+// which opens the built-in phantom with a 2 x 2 comparison of I, gI, mu and
+// mu*I, playing. Without a display the demo says so in one line and renders
+// the same comparison to an image file instead.
+#include "Commands.h"
+
+#include "Attributes.h"
+#include "FrameVolumes.h"
+#include "MotionCache.h"
+#include "OpenCLContext.h"
+#include "RayCasterOpenCL.h"
+#include "StudyInput.h"
+#include "StudyViewer.h"
+#include "TfDesign.h"
+
+#include <QApplication>
+#include <QDragEnterEvent>
+#include <QFileDialog>
+#include <QGuiApplication>
+#include <QImage>
+#include <QMainWindow>
+#include <QMenuBar>
+#include <QMimeData>
+#include <QPainter>
+#include <QStatusBar>
+#include <QSurfaceFormat>
+#include <QTimer>
+#include <QVTKOpenGLNativeWidget.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+
+#include <unistd.h>
+
+namespace motiontf::app {
+
+namespace {
+
+const char* kDemoScene = "distractors";
+const char* kDemoPresets[4] = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity"};
+
+class Window : public QMainWindow {
+public:
+  Window() {
+    viewer_ = new gui::StudyViewer(this);
+    setCentralWidget(viewer_);
+    setAcceptDrops(true);
+    setWindowTitle("motiontf");
+    auto* file = menuBar()->addMenu(tr("&File"));
+    file->addAction(tr("&Open study folder…"), this, [this] {
+      const QString dir = QFileDialog::getExistingDirectory(this, tr("Open a study folder"));
+      if (!dir.isEmpty()) open(dir);
+    }, QKeySequence::Open);
+    file->addAction(tr("Open &phantom scene…"), this, [this] {
+      const QString f = QFileDialog::getOpenFileName(this, tr("Open a phantom scene"), {}, tr("Scenes (*.json)"));
+      if (!f.isEmpty()) open(f);
+    });
+    file->addSeparator();
+    file->addAction(tr("&Quit"), this, &QWidget::close, QKeySequence::Quit);
+    connect(viewer_, &gui::StudyViewer::loadFailed, this, [this](const QString& s) { statusBar()->showMessage(s); });
+    connect(viewer_, &gui::StudyViewer::studyLoaded, this, [this] { statusBar()->showMessage(tr("Study loaded."), 4000); });
+    resize(1280, 800);
+  }
+  gui::StudyViewer* viewer() { return viewer_; }
+  void open(const QString& what) {
+    statusBar()->showMessage(tr("Loading…"));
+    viewer_->openStudy(what);
+  }
+
+protected:
+  void dragEnterEvent(QDragEnterEvent* e) override {
+    if (e->mimeData()->hasUrls()) e->acceptProposedAction();
+  }
+  void dropEvent(QDropEvent* e) override {
+    const auto urls = e->mimeData()->urls();
+    if (!urls.isEmpty() && urls.first().isLocalFile()) open(urls.first().toLocalFile());
+  }
+
+private:
+  gui::StudyViewer* viewer_ = nullptr;
+};
+
+bool haveDisplay() {
+  const char* d = std::getenv("DISPLAY");
+  const char* w = std::getenv("WAYLAND_DISPLAY");
+  return (d && *d) || (w && *w);
+}
+
+// The demo's comparison without a window: our ray caster (no GL needed), four
+// tiles with their design written on them.
+int renderDemoHeadless(const std::filesystem::path& out) {
+  qputenv("QT_QPA_PLATFORM", "offscreen");
+  if (qEnvironmentVariableIsEmpty("XDG_RUNTIME_DIR")) {  // Qt warns without one; a private folder will do
+    const auto dir = std::filesystem::temp_directory_path() / ("motiontf-runtime-" + std::to_string(getuid()));
+    std::filesystem::create_directories(dir);
+    std::filesystem::permissions(dir, std::filesystem::perms::owner_all, std::filesystem::perm_options::replace);
+    qputenv("XDG_RUNTIME_DIR", dir.string().c_str());
+  }
+  int argc = 1;
+  char arg0[] = "motiontf";
+  char* argv[] = {arg0, nullptr};
+  QGuiApplication app(argc, argv);
+  gui::LoadedInput in = gui::loadStudyOrScene(kDemoScene);
+  const auto& g = in.cine.geometry();
+  const auto motion = flow::cachedMotion(in.cine, flow::FlowParams{});
+  Attributes attrs(in.cine, [&]() -> const MotionField4D& { return motion.field; });
+  const auto scales = render::studyScales(attrs, g.size[3], 15u);
+  const std::size_t phase = 4;
+  const render::FrameVolumes fv = render::frameVolumes(attrs, g, phase, 15u, scales, &motion.field);
+  const int tile = 480;
+  QImage sheet(2 * tile, 2 * tile, QImage::Format_RGB888);
+  sheet.fill(Qt::black);
+  QPainter paint(&sheet);
+  paint.setPen(Qt::white);
+  for (int i = 0; i < 4; ++i) {
+    const tf::TfDesign d = tf::preset(kDemoPresets[i]);
+    const render::Camera cam = render::orbitCamera(fv.grid, tile, tile, 0, 20);
+    const render::FrameBuffers fb = ocl::Context::shared() ? render::raycastOpenCL(d, fv.inputs(), cam, {}) : render::raycastReference(d, fv.inputs(), cam, {});
+    QImage img(tile, tile, QImage::Format_RGB888);
+    for (int y = 0; y < tile; ++y)
+      for (int x = 0; x < tile; ++x) {
+        const float* c = &fb.colour[4 * size_t((tile - 1 - y) * tile + x)];
+        auto byte = [](float v) { return int(std::lround(255.0f * std::clamp(v, 0.0f, 1.0f))); };
+        img.setPixel(x, y, qRgb(byte(c[0]), byte(c[1]), byte(c[2])));
+      }
+    paint.drawImage((i % 2) * tile, (i / 2) * tile, img);
+    paint.drawText((i % 2) * tile + 10, (i / 2) * tile + 20, QString("%1   opacity %2").arg(kDemoPresets[i]).arg(QString::fromStdString(d.opacity.text())));
+  }
+  paint.end();
+  const std::filesystem::path tmp = out.string() + ".partial.png";
+  if (!sheet.save(QString::fromStdString(tmp.string()), "PNG")) {
+    std::fprintf(stderr, "motiontf: %s could not be written\n", out.c_str());
+    return 1;
+  }
+  std::filesystem::rename(tmp, out);
+  std::printf("No display: rendered the demo comparison (I, gI, mu, mu*I on the '%s' phantom, phase %zu) headlessly to %s\n", kDemoScene, phase,
+              std::filesystem::absolute(out).c_str());
+  return 0;
+}
+
+} // namespace
+
+int runWindow(const WindowArgs& a) {
+  if (!haveDisplay()) {
+    if (!a.demo) {
+      std::fprintf(stderr, "motiontf: no display (DISPLAY is not set); the window cannot open. Use the command-line tools (motiontf --help), or --demo to render the demo comparison to an image.\n");
+      return 2;
+    }
+    const std::filesystem::path out = a.demoImage.empty() ? std::filesystem::path("motiontf-demo.png") : a.demoImage;
+    return renderDemoHeadless(out);
+  }
+  QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
+  int argc = 1;
+  char arg0[] = "motiontf";
+  char* argv[] = {arg0, nullptr};
+  QApplication app(argc, argv);
+  Window w;
+  w.show();
+  if (a.demo) {
+    gui::StudyViewer* v = w.viewer();
+    v->setViewportCount(4);
+    for (int i = 0; i < 4; ++i) v->setViewportPreset(i, kDemoPresets[i]);
+    QObject::connect(v, &gui::StudyViewer::studyLoaded, v, [v] { v->play(); });
+    w.open(kDemoScene);
+  } else if (!a.study.empty()) {
+    w.open(QString::fromStdString(a.study));
+  }
+  if (a.quitAfterMs > 0) QTimer::singleShot(a.quitAfterMs, &app, [&] {
+      if (!a.screenshot.empty()) w.grab().save(QString::fromStdString(a.screenshot));
+      app.quit();
+    });
+  return app.exec();
+}
+
+} // namespace motiontf::app
