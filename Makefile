@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 STUDY ?= ../shared/data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101
 
-.PHONY: deps configure build run test bench clean
+.PHONY: cli deps configure build run test bench clean
 
 deps:
 	./tools/install-deps.sh
@@ -20,6 +20,10 @@ build: configure
 # cine stack (the real Sunnybrook series; without ../shared/data, the
 # built-in phantom scene written as DICOM), then compute its motion.
 run: build
+	$(BUILD_DIR)/gui/motiontf --demo --demo-image $(BUILD_DIR)/motiontf-demo.png
+
+# The command-line pipeline on a study (or the built-in phantom): list, load, motion, two renders, a composed cine.
+cli: build
 	@if [ -d "$(STUDY)" ]; then \
 	  $(BUILD_DIR)/gui/motiontf info --load $(STUDY); \
 	else \
@@ -29,6 +33,7 @@ run: build
 	rm -rf $(BUILD_DIR)/demo-motion && $(BUILD_DIR)/gui/motiontf flow $(if $(wildcard $(STUDY)),$(STUDY),clean) --out $(BUILD_DIR)/demo-motion
 	$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig3a-intensity --out $(BUILD_DIR)/demo-intensity.png
 	$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig8c-motion-times-intensity --out $(BUILD_DIR)/demo-mu-times-I.png
+	rm -rf $(BUILD_DIR)/demo-cine && $(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --design fig8c-motion-times-intensity --size 384 384 --cine $(BUILD_DIR)/demo-cine
 
 test: build
 	cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)

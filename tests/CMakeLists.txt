@@ -76,3 +76,5 @@ add_test(NAME gui.StudyViewer COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24"
 set_tests_properties(gui.StudyViewer PROPERTIES TIMEOUT 300
   ENVIRONMENT "MOTIONTF_SCREENSHOTS=${CMAKE_BINARY_DIR}/screenshots;MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/screenshots)
+add_test(NAME gui.Demo COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/gui/demo_test.sh $<TARGET_FILE:motiontf> ${CMAKE_BINARY_DIR}/screenshots)
+set_tests_properties(gui.Demo PROPERTIES TIMEOUT 300)
