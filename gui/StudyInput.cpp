@@ -1,6 +1,7 @@
 #include "StudyInput.h"
 
 #include "CineLoader.h"
+#include "ImportError.h"
 #include "Scene.h"
 
 #include <filesystem>
@@ -11,7 +12,10 @@ LoadedInput loadStudyOrScene(const std::string& input, Progress& progress) {
   LoadedInput in;
   std::error_code ec;
   if (std::filesystem::is_directory(input, ec)) {
-    in.cine = dicom::loadCineFromPath(input, {}, progress);
+    in.scan = dicom::scanPath(input, progress);
+    const dicom::SeriesScan* best = in.scan->bestCine();
+    if (!best) throw dicom::ImportError(dicom::explainNoCine(*in.scan));
+    in.cine = dicom::loadCine(*best, progress);
   } else {
     progress.report(0, "simulating the phantom");
     in.truth = phantom::simulatePhantom(phantom::loadScene(input));

@@ -3,6 +3,7 @@
 // (file or built-in name) simulated with its truth. Shared by the viewer and
 // the command-line tools.
 #include "Cine4D.h"
+#include "DicomScanner.h"
 #include "PhantomSimulator.h"
 #include "Progress.h"
 
@@ -14,6 +15,7 @@ namespace motiontf::gui {
 struct LoadedInput {
   Cine4D cine;
   std::optional<phantom::PhantomResult> truth;  // for a scene: its known motion and labels
+  std::optional<dicom::ScanResult> scan;        // for a folder: every series found
 };
 // Throws dicom::ImportError, phantom::SceneError (one sentence each) or Cancelled.
 LoadedInput loadStudyOrScene(const std::string& input, Progress& progress = Progress::none());

@@ -9,10 +9,15 @@
 #include "RayCaster.h"
 #include "RayCasterOpenCL.h"
 #include "Scene.h"
+#include "SeriesTableModel.h"
 #include "StudyInput.h"
 #include "TfDesign.h"
 
 #include <QComboBox>
+#include <QDoubleSpinBox>
+#include <QHeaderView>
+#include <QKeyEvent>
+#include <QTableView>
 #include <QFormLayout>
 #include <QGridLayout>
 #include <QHBoxLayout>
@@ -106,6 +111,9 @@ struct StudyViewer::Impl {
   QPushButton* cancel = nullptr;
   QLabel* status = nullptr;
   QGridLayout* grid = nullptr;
+  QDoubleSpinBox* fps = nullptr;
+  SeriesTableModel* seriesModel = nullptr;
+  QTableView* seriesTable = nullptr;
   Viewport& current() { return *viewports[size_t(active)]; }
 };
 
@@ -137,6 +145,7 @@ void StudyViewer::buildUi() {
   d.slider = new QSlider(Qt::Horizontal, controls);
   d.slider->setEnabled(false);
   d.phaseLabel = new QLabel(tr("no study"), controls);
+  d.phaseLabel->setWordWrap(true);
   d.progress = new QProgressBar(controls);
   d.progress->setVisible(false);
   d.cancel = new QPushButton(tr("Cancel"), controls);
@@ -155,10 +164,24 @@ void StudyViewer::buildUi() {
   form->addRow(tr("Colour"), d.colourEdit);
   form->addRow(tr("Opacity"), d.opacityEdit);
   form->addRow(d.errorLabel);
+  d.fps = new QDoubleSpinBox(controls);
+  d.fps->setObjectName("fps");
+  d.fps->setRange(0.5, 60);
+  d.fps->setValue(10);
+  d.fps->setSuffix(tr(" frames/s"));
+  d.seriesModel = new SeriesTableModel(this);
+  d.seriesTable = new QTableView(controls);
+  d.seriesTable->setObjectName("series");
+  d.seriesTable->setModel(d.seriesModel);
+  d.seriesTable->setSelectionBehavior(QAbstractItemView::SelectRows);
+  d.seriesTable->horizontalHeader()->setSectionResizeMode(QHeaderView::ResizeToContents);
+  d.seriesTable->setVisible(false);
   form->addRow(d.playButton, d.slider);
+  form->addRow(tr("Speed"), d.fps);
   form->addRow(d.phaseLabel);
   form->addRow(d.progress, d.cancel);
   form->addRow(d.status);
+  form->addRow(d.seriesTable);
   controls->setFixedWidth(340);  // messages wrap inside; the viewport never jumps
 
   auto* viewArea = new QWidget(this);
@@ -226,6 +249,8 @@ void StudyViewer::buildUi() {
   connect(d.opacityEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setOpacityExpression(t); });
   connect(d.colourEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setColourExpression(t); });
   connect(d.cancel, &QPushButton::clicked, this, [this] { cancelWork(); });
+  connect(d.fps, QOverload<double>::of(&QDoubleSpinBox::valueChanged), this, [this](double v) { setFramesPerSecond(v); });
+  setFocusPolicy(Qt::StrongFocus);  // keys: see keyPressEvent
   connect(d.poll, &QTimer::timeout, this, [this] {
     Impl& d = *d_;
     if (d.loading.valid()) {
@@ -238,6 +263,13 @@ void StudyViewer::buildUi() {
         try {
           LoadedInput in = d.loading.get();
           auto cine = std::make_shared<Cine4D>(std::move(in.cine));
+          if (in.scan) {
+            d.seriesModel->setScan(std::move(*in.scan));
+            d.seriesTable->setVisible(true);
+            d.seriesTable->selectRow(d.seriesModel->selectedRow());
+          } else {
+            d.seriesTable->setVisible(false);
+          }
           d.progress->setVisible(false), d.cancel->setVisible(false);
           setStudy(cine);
           emit studyLoaded();
@@ -469,7 +501,10 @@ void StudyViewer::pause() {
   d_->playButton->setText(tr("Play"));
 }
 bool StudyViewer::isPlaying() const { return d_->playTimer->isActive(); }
-void StudyViewer::setFramesPerSecond(double fps) { d_->playTimer->setInterval(int(1000.0 / std::clamp(fps, 0.5, 60.0))); }
+void StudyViewer::setFramesPerSecond(double fps) {
+  d_->playTimer->setInterval(int(1000.0 / std::clamp(fps, 0.5, 60.0)));
+  if (d_->fps && std::abs(d_->fps->value() - fps) > 1e-9) d_->fps->setValue(fps);
+}
 void StudyViewer::setChainOfFlow(bool on) {
   d_->composeSettings.chain = on;
   if (d_->cine)
@@ -495,6 +530,17 @@ void StudyViewer::startMotionIfNeeded() {
   d.progress->setValue(0);
   d.progress->setVisible(true), d.cancel->setVisible(true);
   d.poll->start();
+}
+
+void StudyViewer::keyPressEvent(QKeyEvent* e) {
+  // Space plays or pauses, the arrows step one phase (the cycle wraps). Keys
+  // typed into the expression editors never reach here.
+  const int n = phaseCount();
+  if (e->key() == Qt::Key_Space) isPlaying() ? pause() : play();
+  else if (e->key() == Qt::Key_Right && n) setPhase((phase() + 1) % n);
+  else if (e->key() == Qt::Key_Left && n) setPhase((phase() + n - 1) % n);
+  else return QWidget::keyPressEvent(e);
+  e->accept();
 }
 
 void StudyViewer::cameraMoved(int i) {
@@ -528,7 +574,9 @@ void StudyViewer::renderNow() {
   for (int i = 0; i < d.visible; ++i) renderViewport(i);
   const auto& g = d.cine->geometry();
   const double t = d.cine->triggerTimesMs.size() > size_t(d.phase) ? d.cine->triggerTimesMs[size_t(d.phase)] : 0.0;
-  d.phaseLabel->setText(tr("%1   phase %2 / %3   %4 ms").arg(QString::fromStdString(d.cine->studyLabel)).arg(d.phase + 1).arg(g.size[3]).arg(t, 0, 'f', 0));
+  QString rate;
+  if (d.cine->rrIntervalMs > 0) rate = tr("   heart rate %1 bpm").arg(60000.0 / d.cine->rrIntervalMs, 0, 'f', 0);
+  d.phaseLabel->setText(tr("%1   phase %2 / %3   %4 ms%5").arg(QString::fromStdString(d.cine->studyLabel)).arg(d.phase + 1).arg(g.size[3]).arg(t, 0, 'f', 0).arg(rate));
   emit frameRendered();
 }
 

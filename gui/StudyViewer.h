@@ -14,6 +14,7 @@
 #include <memory>
 
 class QImage;
+class QKeyEvent;
 
 namespace motiontf {
 class Cine4D;
@@ -79,6 +80,9 @@ signals:
   void phaseChanged(int phase);
   void frameRendered();
   void motionReady();
+
+protected:
+  void keyPressEvent(QKeyEvent* e) override;
 
 private:
   struct Impl;

@@ -41,7 +41,7 @@ int runFlow(const FlowArgs& a) {
     p.smoothness = a.smoothness;
     p.smoothSweeps = a.sweeps;
     p.validate();
-    auto [cine, truth] = loadStudyOrScene(a.input);
+    auto [cine, truth, scan] = loadStudyOrScene(a.input);
     std::error_code ec;
     if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
     Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });

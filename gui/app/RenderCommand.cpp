@@ -84,7 +84,7 @@ int runRender(const RenderArgs& a) {
     cs.history = a.history;
     cs.chain = !a.noChain;
     cs.validate();
-    auto [cine, truth] = loadStudyOrScene(a.input);
+    auto [cine, truth, scan] = loadStudyOrScene(a.input);
     const auto& g = cine.geometry();
     if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
     std::optional<flow::MotionResult> motion;

@@ -12,9 +12,11 @@
 #include <QPushButton>
 #include <QSignalSpy>
 #include <QSurfaceFormat>
+#include <QTableView>
 #include <QVTKOpenGLNativeWidget.h>
 #include <QtTest/QtTest>
 
+#include <filesystem>
 #include <fstream>
 
 using motiontf::gui::StudyViewer;
@@ -129,6 +131,36 @@ private slots:
     for (int k = 0; k < 3; ++k) QVERIFY(std::abs(still[size_t(k)] - now[size_t(k)]) < 1e-9);  // unlinked: the others stay
     viewer->setCamerasLinked(true);
     screenshot("viewer-phantom-2x2-rotated");
+  }
+
+  void opensARealSeriesWithItsTableAndNoIdentity() {
+    const auto dir = motiontf::test::sunnybrook("SCD0000101");
+    if (!std::filesystem::exists(dir)) QSKIP("real data not found under ../shared/data");
+    StudyViewer real;
+    real.resize(1000, 600);
+    real.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&real));
+    QSignalSpy loaded(&real, &StudyViewer::studyLoaded);
+    real.openStudy(QString::fromStdString(dir.string()));
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000);
+    QCOMPARE(real.phaseCount(), 20);
+    QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame().isNull(), 30000);
+    auto* table = real.findChild<QTableView*>("series");
+    QVERIFY(table && table->isVisible());
+    QVERIFY(table->model()->rowCount() >= 1);
+    // The folder name is the patient ID: it must not appear anywhere on screen.
+    QStringList shown;
+    for (auto* l : real.findChildren<QLabel*>()) shown << l->text();
+    for (int r = 0; r < table->model()->rowCount(); ++r)
+      for (int c = 0; c < table->model()->columnCount(); ++c) shown << table->model()->index(r, c).data().toString();
+    for (const QString& t : shown) QVERIFY2(!t.contains("SCD0000101"), qPrintable(t));
+    QVERIFY(shown.join(" ").contains("bpm"));  // the real heart rate from the trigger times
+    QTest::keyClick(&real, Qt::Key_Right);
+    QCOMPARE(real.phase(), 1);
+    QTest::keyClick(&real, Qt::Key_Left);
+    QTest::keyClick(&real, Qt::Key_Left);
+    QCOMPARE(real.phase(), 19);  // wraps
+    if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) real.grab().save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101.png");
   }
 
   void aFolderWithNoCineIsRefusedInOneSentence() {
