@@ -1,8 +1,8 @@
 # motiontf_gui: the embeddable viewer widgets (Qt); motiontf: the application
 # and command-line entry points. gui -> render -> processing -> dicom.
 set(CMAKE_AUTOMOC ON)
-find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel FiltersSources GUISupportQt InteractionStyle RenderingCore
-  RenderingOpenGL2 RenderingFreeType RenderingVolume RenderingVolumeOpenGL2)
+find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel FiltersSources GUISupportQt InteractionStyle InteractionWidgets
+  RenderingAnnotation RenderingCore RenderingOpenGL2 RenderingFreeType RenderingVolume RenderingVolumeOpenGL2)
 add_library(motiontf_gui
   SeriesTableModel.cpp
   SeriesTableModel.h

@@ -13,6 +13,7 @@
 #include "StudyInput.h"
 #include "TfDesign.h"
 
+#include <QCheckBox>
 #include <QComboBox>
 #include <QDoubleSpinBox>
 #include <QHeaderView>
@@ -31,7 +32,18 @@
 #include <QVBoxLayout>
 #include <QVTKOpenGLNativeWidget.h>
 
+#include <vtkAnnotatedCubeActor.h>
 #include <vtkCallbackCommand.h>
+#include <vtkColorTransferFunction.h>
+#include <vtkFloatArray.h>
+#include <vtkLegendScaleActor.h>
+#include <vtkOrientationMarkerWidget.h>
+#include <vtkPiecewiseFunction.h>
+#include <vtkPointData.h>
+#include <vtkScalarBarActor.h>
+#include <vtkSmartVolumeMapper.h>
+#include <vtkVolume.h>
+#include <vtkVolumeProperty.h>
 #include <vtkCamera.h>
 #include <vtkGenericOpenGLRenderWindow.h>
 #include <vtkImageActor.h>
@@ -73,6 +85,18 @@ struct Viewport {
   vtkNew<vtkActor> outline;
   vtkNew<vtkOutlineSource> outlineSource;
   unsigned long observer = 0;
+  // Overlays: colour bar of the design's map, scale bar in mm, orientation (patient LPS).
+  vtkNew<vtkScalarBarActor> colourBar;
+  vtkNew<vtkColorTransferFunction> colourBarMap;
+  vtkNew<vtkLegendScaleActor> scaleBar;
+  vtkNew<vtkOrientationMarkerWidget> orientation;
+  // The standard DVR view by VTK's own volume mapper (paper Fig. 10, top).
+  bool standardDvr = false;
+  vtkNew<vtkImageData> dvrImage;
+  vtkNew<vtkSmartVolumeMapper> dvrMapper;
+  vtkNew<vtkVolume> dvrVolume;
+  vtkNew<vtkVolumeProperty> dvrProperty;
+  std::vector<float> dvrData;
 };
 
 struct StudyViewer::Impl {
@@ -112,6 +136,7 @@ struct StudyViewer::Impl {
   QLabel* status = nullptr;
   QGridLayout* grid = nullptr;
   QDoubleSpinBox* fps = nullptr;
+  QCheckBox* dvrToggle = nullptr;
   SeriesTableModel* seriesModel = nullptr;
   QTableView* seriesTable = nullptr;
   Viewport& current() { return *viewports[size_t(active)]; }
@@ -178,6 +203,9 @@ void StudyViewer::buildUi() {
   d.seriesTable->setVisible(false);
   form->addRow(d.playButton, d.slider);
   form->addRow(tr("Speed"), d.fps);
+  d.dvrToggle = new QCheckBox(tr("Standard DVR (VTK's volume mapper)"), controls);
+  d.dvrToggle->setObjectName("standardDvr");
+  form->addRow(d.dvrToggle);
   form->addRow(d.phaseLabel);
   form->addRow(d.progress, d.cancel);
   form->addRow(d.status);
@@ -217,6 +245,33 @@ void StudyViewer::buildUi() {
     v.overlay->GetTextProperty()->SetColor(1, 1, 1);
     v.overlay->SetPosition(8, 8);
     v.scene->AddActor2D(v.overlay);
+    v.colourBar->SetLookupTable(v.colourBarMap);
+    v.colourBar->SetNumberOfLabels(3);
+    v.colourBar->SetMaximumWidthInPixels(60);
+    v.colourBar->SetPosition(0.88, 0.1);
+    v.colourBar->SetWidth(0.1), v.colourBar->SetHeight(0.5);
+    v.colourBar->GetLabelTextProperty()->SetFontSize(10);
+    v.colourBar->GetTitleTextProperty()->SetFontSize(11);
+    v.colourBar->SetVisibility(false);
+    v.scene->AddActor2D(v.colourBar);
+    v.scaleBar->AllAxesOff();
+    v.scaleBar->LegendVisibilityOn();  // the mm scale bar along the bottom
+    v.scaleBar->SetVisibility(false);
+    v.scene->AddViewProp(v.scaleBar);
+    vtkNew<vtkAnnotatedCubeActor> cube;  // patient LPS: +x left, +y posterior, +z superior
+    cube->SetXPlusFaceText("L"), cube->SetXMinusFaceText("R");
+    cube->SetYPlusFaceText("P"), cube->SetYMinusFaceText("A");
+    cube->SetZPlusFaceText("S"), cube->SetZMinusFaceText("I");
+    cube->SetFaceTextScale(0.6);
+    v.orientation->SetOrientationMarker(cube);
+    v.orientation->SetInteractor(v.window->GetInteractor());
+    v.orientation->SetViewport(0.0, 0.78, 0.18, 1.0);
+    v.orientation->SetCurrentRenderer(v.scene);
+    v.dvrVolume->SetMapper(v.dvrMapper);
+    v.dvrVolume->SetProperty(v.dvrProperty);
+    v.dvrVolume->SetVisibility(false);
+    v.dvrMapper->SetRequestedRenderModeToGPU();
+    v.scene->AddVolume(v.dvrVolume);
     vtkNew<vtkInteractorStyleTrackballCamera> style;
     v.window->GetInteractor()->SetInteractorStyle(style);
     // Our frame follows VTK's camera: re-render whenever it moves.
@@ -249,6 +304,7 @@ void StudyViewer::buildUi() {
   connect(d.opacityEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setOpacityExpression(t); });
   connect(d.colourEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setColourExpression(t); });
   connect(d.cancel, &QPushButton::clicked, this, [this] { cancelWork(); });
+  connect(d.dvrToggle, &QCheckBox::toggled, this, [this](bool on) { setStandardDvr(activeViewport(), on); });
   connect(d.fps, QOverload<double>::of(&QDoubleSpinBox::valueChanged), this, [this](double v) { setFramesPerSecond(v); });
   setFocusPolicy(Qt::StrongFocus);  // keys: see keyPressEvent
   connect(d.poll, &QTimer::timeout, this, [this] {
@@ -363,6 +419,17 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
     vp->outlineSource->SetBounds(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
     vp->outline->SetVisibility(true);
     vp->scene->ResetCamera(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
+    vp->colourBar->SetVisibility(true);
+    vp->scaleBar->SetVisibility(true);
+    vp->orientation->SetEnabled(1);
+    vp->orientation->InteractiveOff();
+    // VTK's own mapper renders in world space through the volume's matrix.
+    vtkNew<vtkMatrix4x4> m;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) m->SetElement(r, c, grid.direction[size_t(3 * r + c)]);
+      m->SetElement(r, 3, grid.originMm[size_t(r)]);
+    }
+    vp->dvrVolume->SetUserMatrix(m);
   }
   d.rendering = false;
   startMotionIfNeeded();
@@ -459,11 +526,24 @@ void StudyViewer::setActiveViewport(int i) {
   d.presets->setCurrentText(QString::fromStdString(des.name));
   d.colourEdit->setText(QString::fromStdString(des.colour.text()));
   d.opacityEdit->setText(QString::fromStdString(des.opacity.text()));
+  if (d.dvrToggle) {
+    d.dvrToggle->blockSignals(true);
+    d.dvrToggle->setChecked(d.current().standardDvr);
+    d.dvrToggle->blockSignals(false);
+  }
   d.error.clear();
   d.errorLabel->clear();
 }
 
 int StudyViewer::activeViewport() const { return d_->active; }
+
+void StudyViewer::setStandardDvr(int i, bool on) {
+  d_->viewports[size_t(std::clamp(i, 0, 3))]->standardDvr = on;
+  if (d_->dvrToggle && i == d_->active) d_->dvrToggle->setChecked(on);
+  requestRender();
+}
+
+bool StudyViewer::standardDvr(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->standardDvr; }
 void StudyViewer::setCamerasLinked(bool linked) { d_->linked = linked; }
 
 void StudyViewer::rotateViewport(int i, double degrees) {
@@ -594,6 +674,43 @@ void StudyViewer::renderViewport(int i) {
     v.window->Render();
     return;
   }
+  // Colour bar: the design's map over [0,1], titled with what drives colour.
+  v.colourBarMap->RemoveAllPoints();
+  for (const auto& p : v.design.colourMap.points()) v.colourBarMap->AddRGBPoint(p[0], p[1], p[2], p[3]);
+  v.colourBar->SetTitle(v.design.colour.text().c_str());
+  if (v.standardDvr) {
+    // Intensity through the design's map and curve, by vtkSmartVolumeMapper.
+    const auto& I = d.attrs->get(Attribute::I, size_t(d.phase));
+    v.dvrData.assign(I.begin(), I.end());
+    v.dvrImage->SetDimensions(int(g.size[0]), int(g.size[1]), int(g.size[2]));
+    v.dvrImage->SetSpacing(g.spacingMm.data());
+    v.dvrImage->SetOrigin(0, 0, 0);
+    vtkNew<vtkFloatArray> arr;
+    arr->SetArray(v.dvrData.data(), vtkIdType(v.dvrData.size()), 1);
+    v.dvrImage->GetPointData()->SetScalars(arr);
+    v.dvrMapper->SetInputData(v.dvrImage);
+    vtkNew<vtkColorTransferFunction> ctf;
+    for (const auto& p : v.design.colourMap.points()) ctf->AddRGBPoint(p[0], p[1], p[2], p[3]);
+    vtkNew<vtkPiecewiseFunction> otf;
+    for (const auto& p : v.design.curve.points()) otf->AddPoint(p.first, p.second);
+    v.dvrProperty->SetColor(ctf);
+    v.dvrProperty->SetScalarOpacity(otf);
+    v.dvrProperty->SetInterpolationTypeToLinear();
+    v.dvrProperty->SetScalarOpacityUnitDistance(1.0);
+    v.dvrVolume->SetVisibility(true);
+    v.image->SetVisibility(false);
+    v.overlay->SetInput(tr("standard DVR (VTK vtkSmartVolumeMapper)\nintensity through the %1 map\nphase %2 / %3")
+                            .arg(QString::fromStdString(v.design.colourMap.name()))
+                            .arg(d.phase + 1)
+                            .arg(g.size[3])
+                            .toUtf8()
+                            .constData());
+    v.scene->ResetCameraClippingRange();
+    v.window->Render();
+    return;
+  }
+  v.dvrVolume->SetVisibility(false);
+  v.image->SetVisibility(true);
   const unsigned uses = v.design.attributes();
   if ((d.scalesCover & uses) != uses) {
     d.scales = render::studyScales(*d.attrs, g.size[3], uses | d.scalesCover);

@@ -63,6 +63,10 @@ public:
   bool setViewportPreset(int i, const QString& preset);
   QString viewportDesignName(int i) const;
   void setCamerasLinked(bool linked);
+  // Viewport i shows the standard DVR of intensity by VTK's own volume mapper
+  // (the design's colour map and curve), instead of our composed frame.
+  void setStandardDvr(int i, bool on);
+  bool standardDvr(int i) const;
   // Turns viewport i's camera about the view up axis, as a drag would.
   void rotateViewport(int i, double degrees);
   // Viewport i's camera position (world mm).

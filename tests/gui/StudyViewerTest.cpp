@@ -133,6 +133,25 @@ private slots:
     screenshot("viewer-phantom-2x2-rotated");
   }
 
+  void standardDvrShowsVtksOwnVolumeRendering() {
+    viewer->setViewportCount(1);
+    QVERIFY(viewer->setViewportPreset(0, "fig10-standard-dvr"));
+    QTest::qWait(500);
+    auto* view = viewer->findChild<QVTKOpenGLNativeWidget*>("viewport0");
+    const QImage ours = view->grabFramebuffer();
+    viewer->setStandardDvr(0, true);
+    QTest::qWait(800);
+    const QImage vtk = view->grabFramebuffer();
+    QVERIFY(vtk != ours);
+    int lit = 0;
+    for (int y = 0; y < vtk.height(); y += 2)
+      for (int x = 0; x < vtk.width(); x += 2) lit += qGray(vtk.pixel(x, y)) > 40;
+    QVERIFY2(lit > 300, qPrintable(QString("VTK's rendering lit only %1 samples").arg(lit)));
+    screenshot("viewer-phantom-standard-dvr");
+    viewer->setStandardDvr(0, false);
+    QVERIFY(!viewer->standardDvr(0));
+  }
+
   void opensARealSeriesWithItsTableAndNoIdentity() {
     const auto dir = motiontf::test::sunnybrook("SCD0000101");
     if (!std::filesystem::exists(dir)) QSKIP("real data not found under ../shared/data");
