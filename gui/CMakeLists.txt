@@ -6,6 +6,8 @@ find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel FiltersSources G
 add_library(motiontf_gui
   SeriesTableModel.cpp
   SeriesTableModel.h
+  OpacityCurveEditor.cpp
+  OpacityCurveEditor.h
   StudyInput.cpp
   StudyViewer.cpp
   StudyViewer.h

@@ -4,6 +4,7 @@
 #include "Compose.h"
 #include "FrameVolumes.h"
 #include "ImportError.h"
+#include "OpacityCurveEditor.h"
 #include "MotionTask.h"
 #include "OpenCLContext.h"
 #include "RayCaster.h"
@@ -16,6 +17,7 @@
 #include <QCheckBox>
 #include <QComboBox>
 #include <QDoubleSpinBox>
+#include <QFileDialog>
 #include <QHeaderView>
 #include <QKeyEvent>
 #include <QTableView>
@@ -97,6 +99,7 @@ struct Viewport {
   vtkNew<vtkVolume> dvrVolume;
   vtkNew<vtkVolumeProperty> dvrProperty;
   std::vector<float> dvrData;
+  std::vector<tf::TfDesign> undo, redo;  // design edits of this viewport
 };
 
 struct StudyViewer::Impl {
@@ -137,6 +140,10 @@ struct StudyViewer::Impl {
   QGridLayout* grid = nullptr;
   QDoubleSpinBox* fps = nullptr;
   QCheckBox* dvrToggle = nullptr;
+  QComboBox* colourMap = nullptr;
+  OpacityCurveEditor* curve = nullptr;
+  QPushButton* undoButton = nullptr;
+  QPushButton* redoButton = nullptr;
   SeriesTableModel* seriesModel = nullptr;
   QTableView* seriesTable = nullptr;
   Viewport& current() { return *viewports[size_t(active)]; }
@@ -189,6 +196,37 @@ void StudyViewer::buildUi() {
   form->addRow(tr("Colour"), d.colourEdit);
   form->addRow(tr("Opacity"), d.opacityEdit);
   form->addRow(d.errorLabel);
+  d.colourMap = new QComboBox(controls);
+  d.colourMap->setObjectName("colourMap");
+  for (const auto& n : tf::colourMapNames()) d.colourMap->addItem(QString::fromStdString(n));
+  form->addRow(tr("Colour map"), d.colourMap);
+  d.curve = new OpacityCurveEditor(controls);
+  d.curve->setObjectName("opacityCurve");
+  d.curve->setToolTip(tr("Opacity against the opacity expression's value, over its histogram: click adds a point, drag moves it, right-click deletes it"));
+  form->addRow(d.curve);
+  auto* edits = new QWidget(controls);
+  auto* editsRow = new QHBoxLayout(edits);
+  editsRow->setContentsMargins(0, 0, 0, 0);
+  d.undoButton = new QPushButton(tr("Undo"), edits);
+  d.undoButton->setObjectName("undo");
+  d.redoButton = new QPushButton(tr("Redo"), edits);
+  d.redoButton->setObjectName("redo");
+  auto* save = new QPushButton(tr("Save…"), edits);
+  auto* load = new QPushButton(tr("Load…"), edits);
+  for (auto* b : {d.undoButton, d.redoButton, save, load}) editsRow->addWidget(b);
+  form->addRow(edits);
+  connect(d.colourMap, &QComboBox::textActivated, this, [this](const QString& n) { setColourMap(n); });
+  connect(d.curve, &OpacityCurveEditor::curveChanged, this, [this](const OpacityCurveEditor::Points& p) { setOpacityCurve(p); });
+  connect(d.undoButton, &QPushButton::clicked, this, [this] { undo(); });
+  connect(d.redoButton, &QPushButton::clicked, this, [this] { redo(); });
+  connect(save, &QPushButton::clicked, this, [this] {
+    const QString f = QFileDialog::getSaveFileName(this, tr("Save the design"), {}, tr("Designs (*.json)"));
+    if (!f.isEmpty()) saveDesign(f);
+  });
+  connect(load, &QPushButton::clicked, this, [this] {
+    const QString f = QFileDialog::getOpenFileName(this, tr("Load a design"), {}, tr("Designs (*.json)"));
+    if (!f.isEmpty()) loadDesign(f);
+  });
   d.fps = new QDoubleSpinBox(controls);
   d.fps->setObjectName("fps");
   d.fps->setRange(0.5, 60);
@@ -347,6 +385,7 @@ void StudyViewer::buildUi() {
           d.status->setText(tr("Motion ready (%1).").arg(d.motionTask->fromCache() ? tr("from the cache") : tr("computed and cached")));
           d.motionTask.reset();
           d.progress->setVisible(false), d.cancel->setVisible(false);
+          updateHistogram();
           emit motionReady();
           requestRender();
         } catch (const Cancelled&) {
@@ -433,6 +472,7 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
   }
   d.rendering = false;
   startMotionIfNeeded();
+  refreshEditor();
   requestRender();
 }
 
@@ -479,7 +519,7 @@ bool StudyViewer::setViewportPreset(int i, const QString& name) {
     d_->active = i;
     applyDesign(p);
     d_->active = keep;
-    if (i == d_->active) setActiveViewport(i);  // refresh the editor
+    if (i == d_->active) refreshEditor();
     return true;
   } catch (const std::invalid_argument& e) {
     d_->error = QString::fromUtf8(e.what());
@@ -488,15 +528,146 @@ bool StudyViewer::setViewportPreset(int i, const QString& name) {
   }
 }
 
-void StudyViewer::applyDesign(const tf::TfDesign& design) {
+void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   Impl& d = *d_;
   Viewport& v = d.current();
+  if (record && design.key() != v.design.key()) {
+    v.undo.push_back(v.design);
+    if (v.undo.size() > 100) v.undo.erase(v.undo.begin());
+    v.redo.clear();
+  }
+  const bool opacityChanged = design.opacity.text() != v.design.opacity.text();
   v.design = design;
+  if (d.undoButton) d.undoButton->setEnabled(!v.undo.empty()), d.redoButton->setEnabled(!v.redo.empty());
+  if (opacityChanged) updateHistogram();
   d.error.clear();
   d.errorLabel->clear();
   if (v.composer) v.composer->reset();
   startMotionIfNeeded();
   requestRender();
+}
+
+void StudyViewer::refreshEditor() {
+  Impl& d = *d_;
+  const Viewport& v = d.current();
+  d.presets->setCurrentText(QString::fromStdString(v.design.name));
+  d.colourEdit->setText(QString::fromStdString(v.design.colour.text()));
+  d.opacityEdit->setText(QString::fromStdString(v.design.opacity.text()));
+  d.colourMap->setCurrentText(QString::fromStdString(v.design.colourMap.name()));
+  d.curve->setCurve(v.design.curve.points());
+  d.undoButton->setEnabled(!v.undo.empty());
+  d.redoButton->setEnabled(!v.redo.empty());
+  if (d.dvrToggle) {
+    d.dvrToggle->blockSignals(true);
+    d.dvrToggle->setChecked(v.standardDvr);
+    d.dvrToggle->blockSignals(false);
+  }
+  updateHistogram();
+}
+
+void StudyViewer::updateHistogram() {
+  Impl& d = *d_;
+  const tf::TfDesign& des = d.current().design;
+  if (!d.cine || !d.attrs || (des.usesMotion() && !d.motion)) {
+    d.curve->setHistogram({});
+    return;
+  }
+  const auto& g = d.cine->geometry();
+  const unsigned uses = des.opacity.attributes();
+  if ((d.scalesCover & uses) != uses) {
+    d.scales = render::studyScales(*d.attrs, g.size[3], uses | d.scalesCover);
+    d.scalesCover |= uses;
+  }
+  const render::FrameVolumes fv = render::frameVolumes(*d.attrs, g, size_t(d.phase), uses, d.scales);
+  std::vector<double> bins(64, 0.0);
+  for (std::size_t i = 0; i < g.voxelsPerPhase(); i += 3) {
+    tf::AttributeSample a;
+    if (uses & tf::UsesI) a.I = fv.attributes[0][i];
+    if (uses & tf::UsesGI) a.gI = fv.attributes[1][i];
+    if (uses & tf::UsesMu) a.mu = fv.attributes[2][i];
+    if (uses & tf::UsesGMu) a.gmu = fv.attributes[3][i];
+    const double v = std::clamp(des.opacity.evaluate(a), 0.0, 1.0);
+    bins[std::min<std::size_t>(63, std::size_t(v * 64))] += 1;
+  }
+  d.curve->setHistogram(bins);
+}
+
+bool StudyViewer::setColourMap(const QString& name) {
+  tf::TfDesign next = d_->current().design;
+  try {
+    next.colourMap = tf::colourMap(name.toStdString());
+  } catch (const std::invalid_argument& e) {
+    d_->error = QString::fromUtf8(e.what());
+    d_->errorLabel->setText(d_->error);
+    return false;
+  }
+  next.name = "custom";
+  d_->colourMap->setCurrentText(name);
+  applyDesign(next);
+  return true;
+}
+
+void StudyViewer::setOpacityCurve(const std::vector<std::pair<double, double>>& points) {
+  tf::TfDesign next = d_->current().design;
+  try {
+    next.curve = tf::OpacityCurve(points);
+  } catch (const std::invalid_argument& e) {
+    d_->error = QString::fromUtf8(e.what());
+    d_->errorLabel->setText(d_->error);
+    return;
+  }
+  next.name = "custom";
+  if (d_->curve->curve() != points) d_->curve->setCurve(points);
+  applyDesign(next);
+}
+
+std::vector<std::pair<double, double>> StudyViewer::opacityCurve() const { return d_->viewports[size_t(d_->active)]->design.curve.points(); }
+
+void StudyViewer::undo() {
+  Viewport& v = d_->current();
+  if (v.undo.empty()) return;
+  v.redo.push_back(v.design);
+  const tf::TfDesign back = v.undo.back();
+  v.undo.pop_back();
+  applyDesign(back, false);
+  refreshEditor();
+}
+
+void StudyViewer::redo() {
+  Viewport& v = d_->current();
+  if (v.redo.empty()) return;
+  v.undo.push_back(v.design);
+  const tf::TfDesign again = v.redo.back();
+  v.redo.pop_back();
+  applyDesign(again, false);
+  refreshEditor();
+}
+
+bool StudyViewer::canUndo() const { return !d_->viewports[size_t(d_->active)]->undo.empty(); }
+bool StudyViewer::canRedo() const { return !d_->viewports[size_t(d_->active)]->redo.empty(); }
+
+QString StudyViewer::saveDesign(const QString& path) {
+  try {
+    tf::saveDesign(d_->current().design, path.toStdString());
+    d_->status->setText(tr("Design saved."));
+    return {};
+  } catch (const std::exception& e) {
+    d_->error = QString::fromUtf8(e.what());
+    d_->errorLabel->setText(d_->error);
+    return d_->error;
+  }
+}
+
+QString StudyViewer::loadDesign(const QString& path) {
+  try {
+    applyDesign(tf::loadDesign(path.toStdString()));
+    refreshEditor();
+    return {};
+  } catch (const std::exception& e) {
+    d_->error = QString::fromUtf8(e.what());
+    d_->errorLabel->setText(d_->error);
+    return d_->error;
+  }
 }
 
 QString StudyViewer::designName() const { return QString::fromStdString(d_->viewports[size_t(d_->active)]->design.name); }
@@ -522,17 +693,9 @@ void StudyViewer::layoutViewports() {
 void StudyViewer::setActiveViewport(int i) {
   Impl& d = *d_;
   d.active = std::clamp(i, 0, d.visible - 1);
-  const tf::TfDesign& des = d.current().design;
-  d.presets->setCurrentText(QString::fromStdString(des.name));
-  d.colourEdit->setText(QString::fromStdString(des.colour.text()));
-  d.opacityEdit->setText(QString::fromStdString(des.opacity.text()));
-  if (d.dvrToggle) {
-    d.dvrToggle->blockSignals(true);
-    d.dvrToggle->setChecked(d.current().standardDvr);
-    d.dvrToggle->blockSignals(false);
-  }
   d.error.clear();
   d.errorLabel->clear();
+  refreshEditor();
 }
 
 int StudyViewer::activeViewport() const { return d_->active; }

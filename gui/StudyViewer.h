@@ -12,6 +12,8 @@
 
 #include <array>
 #include <memory>
+#include <utility>
+#include <vector>
 
 class QImage;
 class QKeyEvent;
@@ -42,6 +44,17 @@ public:
   QString setColourExpression(const QString& text);
   bool setPreset(const QString& name);
   QString designName() const;
+  bool setColourMap(const QString& name);
+  void setOpacityCurve(const std::vector<std::pair<double, double>>& points);
+  std::vector<std::pair<double, double>> opacityCurve() const;
+  // Design edits of the active viewport can be undone and redone.
+  void undo();
+  void redo();
+  bool canUndo() const;
+  bool canRedo() const;
+  // Design files (JSON, versioned): "" on success, else the sentence shown.
+  QString saveDesign(const QString& path);
+  QString loadDesign(const QString& path);
   QString designError() const;  // the inline message shown, "" when the design is valid
 
   int phase() const;
@@ -98,7 +111,9 @@ private:
   void renderViewport(int i);
   void layoutViewports();
   void startMotionIfNeeded();
-  void applyDesign(const tf::TfDesign& design);
+  void applyDesign(const tf::TfDesign& design, bool record = true);
+  void refreshEditor();
+  void updateHistogram();
 };
 
 } // namespace motiontf::gui

@@ -3,10 +3,13 @@
 // the load, press play and see the phase change, edit the opacity expression
 // and see the pixels change, type an invalid one and see the error while the
 // image stays, open a folder with no cine and get one clear sentence.
+#include "OpacityCurveEditor.h"
 #include "StudyViewer.h"
 #include "TestData.h"
 
+#include <QApplication>
 #include <QLabel>
+#include <QMouseEvent>
 #include <QLineEdit>
 #include <QMainWindow>
 #include <QPushButton>
@@ -150,6 +153,53 @@ private slots:
     screenshot("viewer-phantom-standard-dvr");
     viewer->setStandardDvr(0, false);
     QVERIFY(!viewer->standardDvr(0));
+  }
+
+  void curveEditorColourMapUndoAndDesignFiles() {
+    viewer->setViewportCount(1);
+    viewer->setActiveViewport(0);
+    QVERIFY(viewer->setViewportPreset(0, "fig3a-intensity"));
+    QTest::qWait(300);
+    const QImage start = viewer->currentFrame(0);
+    auto* curve = viewer->findChild<motiontf::gui::OpacityCurveEditor*>("opacityCurve");
+    QVERIFY(curve && curve->isVisible());
+    const size_t n = curve->curve().size();
+    // Click adds a point at (0.6, 0.9): the ramp gets a bump, more opacity, other pixels.
+    QTest::mouseClick(curve, Qt::LeftButton, {}, curve->toWidget(0.6, 0.9).toPoint());
+    QCOMPARE(curve->curve().size(), n + 1);
+    QCOMPARE(viewer->opacityCurve().size(), n + 1);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000);
+    // Drag it down, then delete it with a right click.
+    const QPoint at = curve->toWidget(0.6, 0.9).toPoint(), to = curve->toWidget(0.6, 0.2).toPoint();
+    QTest::mousePress(curve, Qt::LeftButton, {}, at);
+    QMouseEvent move(QEvent::MouseMove, to, Qt::LeftButton, Qt::LeftButton, Qt::NoModifier);
+    QApplication::sendEvent(curve, &move);
+    QTest::mouseRelease(curve, Qt::LeftButton, {}, to);
+    bool found = false;
+    for (const auto& p : viewer->opacityCurve()) found = found || (std::abs(p.first - 0.6) < 0.02 && std::abs(p.second - 0.2) < 0.03);
+    QVERIFY(found);
+    QTest::mouseClick(curve, Qt::RightButton, {}, curve->toWidget(0.6, 0.2).toPoint());
+    QCOMPARE(viewer->opacityCurve().size(), n);
+    // A colour map changes the pixels; undo walks back to the very first image.
+    QVERIFY(viewer->setColourMap("viridis"));
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000);
+    while (viewer->canUndo() && viewer->designName() != "fig3a-intensity") viewer->undo();
+    QTest::qWait(300);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) == start, 10000);
+    QVERIFY(viewer->canRedo());
+    viewer->redo();
+    QVERIFY(viewer->opacityCurve().size() == n + 1);
+    // Save and load a design file; a broken one is refused in one sentence.
+    motiontf::test::ScratchDir dir;
+    const QString file = QString::fromStdString((dir.path / "mine.json").string());
+    QVERIFY(viewer->saveDesign(file).isEmpty());
+    QVERIFY(viewer->setViewportPreset(0, "fig10-standard-dvr"));
+    QVERIFY(viewer->loadDesign(file).isEmpty());
+    QCOMPARE(viewer->opacityCurve().size(), n + 1);
+    std::ofstream(dir.path / "bad.json") << R"({"version":1,"opacity":"I / gI"})";
+    const QString bad = viewer->loadDesign(QString::fromStdString((dir.path / "bad.json").string()));
+    QVERIFY2(bad.contains("division by a value that can be 0"), qPrintable(bad));
+    screenshot("viewer-curve-editor");
   }
 
   void opensARealSeriesWithItsTableAndNoIdentity() {
