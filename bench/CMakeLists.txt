@@ -21,3 +21,9 @@ target_include_directories(render_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
 # Temporal coherence of the chain of flow (flicker vs history length).
 add_executable(compose_bench ComposeBench.cpp)
 target_link_libraries(compose_bench PRIVATE motiontf_render)
+
+# Interaction latency of the viewer widget (run under xvfb-run).
+find_package(VTK REQUIRED COMPONENTS GUISupportQt RenderingOpenGL2 InteractionStyle RenderingFreeType)
+add_executable(viewer_latency ViewerLatencyBench.cpp)
+target_link_libraries(viewer_latency PRIVATE motiontf_gui Qt5::Test ${VTK_LIBRARIES})
+vtk_module_autoinit(TARGETS viewer_latency MODULES ${VTK_LIBRARIES})

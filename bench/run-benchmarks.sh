@@ -33,3 +33,7 @@ echo "## Temporal coherence (chain of flow)"
 echo
 "$BUILD/bench/compose_bench" --out docs/compose
 /usr/bin/python3 bench/plot_flicker.py docs/compose/flicker.csv docs/compose/flicker.png
+echo
+echo "## Viewer: TF edit to updated frame (512 x 512 viewport)"
+echo
+xvfb-run -a -s "-screen 0 1600x1000x24" "$BUILD/bench/viewer_latency" --edits 24
