@@ -14,6 +14,8 @@
 #include "StudyInput.h"
 #include "TfDesign.h"
 
+#include <nlohmann/json.hpp>
+
 #include <QCheckBox>
 #include <QComboBox>
 #include <QDoubleSpinBox>
@@ -64,6 +66,8 @@
 #include <vtkTextProperty.h>
 
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <future>
 #include <mutex>
 #include <optional>
@@ -147,6 +151,8 @@ struct StudyViewer::Impl {
   SeriesTableModel* seriesModel = nullptr;
   QTableView* seriesTable = nullptr;
   Viewport& current() { return *viewports[size_t(active)]; }
+  std::string source;                 // what openStudy was given (for sessions)
+  std::optional<nlohmann::json> pendingSession;  // applied once the study has loaded
 };
 
 StudyViewer::StudyViewer(QWidget* parent) : QWidget(parent), d_(std::make_unique<Impl>()) {
@@ -244,6 +250,17 @@ void StudyViewer::buildUi() {
   d.dvrToggle = new QCheckBox(tr("Standard DVR (VTK's volume mapper)"), controls);
   d.dvrToggle->setObjectName("standardDvr");
   form->addRow(d.dvrToggle);
+  auto* views = new QWidget(controls);
+  auto* viewsRow = new QHBoxLayout(views);
+  viewsRow->setContentsMargins(0, 0, 0, 0);
+  auto* sax = new QPushButton(tr("Short axis"), views);
+  auto* lax = new QPushButton(tr("Long axis"), views);
+  auto* reset = new QPushButton(tr("Reset"), views);
+  for (auto* b : {sax, lax, reset}) viewsRow->addWidget(b);
+  form->addRow(views);
+  connect(sax, &QPushButton::clicked, this, [this] { setStandardView(View::ShortAxis); });
+  connect(lax, &QPushButton::clicked, this, [this] { setStandardView(View::LongAxis); });
+  connect(reset, &QPushButton::clicked, this, [this] { setStandardView(View::Reset); });
   form->addRow(d.phaseLabel);
   form->addRow(d.progress, d.cancel);
   form->addRow(d.status);
@@ -366,6 +383,29 @@ void StudyViewer::buildUi() {
           }
           d.progress->setVisible(false), d.cancel->setVisible(false);
           setStudy(cine);
+          if (d.pendingSession) {
+            const nlohmann::json j = *d.pendingSession;
+            d.pendingSession.reset();
+            setViewportCount(j.value("viewports", 1));
+            setCamerasLinked(j.value("camerasLinked", true));
+            int i = 0;
+            for (const auto& v : j.at("views")) {
+              Viewport& vp = *d.viewports[size_t(i)];
+              vp.design = tf::parseDesign(v.at("design").dump(), "session");
+              vp.standardDvr = v.value("standardDvr", false);
+              vtkCamera* c = vp.scene->GetActiveCamera();
+              d.rendering = true;
+              c->SetPosition(v.at("camera").at("position").get<std::array<double, 3>>().data());
+              c->SetFocalPoint(v.at("camera").at("focalPoint").get<std::array<double, 3>>().data());
+              c->SetViewUp(v.at("camera").at("viewUp").get<std::array<double, 3>>().data());
+              c->SetViewAngle(v.at("camera").at("viewAngle").get<double>());
+              d.rendering = false;
+              if (++i == 4) break;
+            }
+            setActiveViewport(0);
+            setPhase(j.value("phase", 0));
+            startMotionIfNeeded();
+          }
           emit studyLoaded();
         } catch (const Cancelled&) {
           d.status->setText(tr("Loading cancelled."));
@@ -417,6 +457,7 @@ void StudyViewer::openStudy(const QString& pathOrScene) {
   });
   auto progress = d.loadProgress;
   const std::string input = pathOrScene.toStdString();
+  d.source = input;
   d.loading = std::async(std::launch::async, [input, progress] { return loadStudyOrScene(input, *progress); });
   d.progress->setValue(0);
   d.progress->setVisible(true), d.cancel->setVisible(true);
@@ -713,6 +754,82 @@ void StudyViewer::rotateViewport(int i, double degrees) {
   Viewport& v = *d_->viewports[size_t(std::clamp(i, 0, 3))];
   v.scene->GetActiveCamera()->Azimuth(degrees);  // fires ModifiedEvent: cameraMoved links and re-renders
   v.scene->GetActiveCamera()->OrthogonalizeViewUp();
+}
+
+void StudyViewer::setStandardView(View which) {
+  Impl& d = *d_;
+  if (!d.cine) return;
+  const auto& g = d.cine->geometry();
+  const render::VolumeGrid grid = render::gridOf(g);
+  auto axis = [&](int a) { return std::array<double, 3>{grid.direction[size_t(a)], grid.direction[size_t(3 + a)], grid.direction[size_t(6 + a)]}; };
+  const auto rowAxis = axis(0), colAxis = axis(1), normal = axis(2);
+  double centre[3];
+  for (int r = 0; r < 3; ++r) {
+    centre[r] = grid.originMm[size_t(r)];
+    for (int a = 0; a < 3; ++a) centre[r] += grid.direction[size_t(3 * r + a)] * 0.5 * double(grid.size[size_t(a)] - 1) * grid.spacingMm[size_t(a)];
+  }
+  vtkCamera* c = d.current().scene->GetActiveCamera();
+  const double dist = c->GetDistance();
+  std::array<double, 3> look{}, up{};
+  if (which == View::ShortAxis) look = normal, up = {-colAxis[0], -colAxis[1], -colAxis[2]};  // rows down, as the scanner shows them
+  else if (which == View::LongAxis) look = rowAxis, up = normal;
+  else {
+    d.current().scene->ResetCamera();
+    return;
+  }
+  c->SetFocalPoint(centre);
+  c->SetPosition(centre[0] - dist * look[0], centre[1] - dist * look[1], centre[2] - dist * look[2]);
+  c->SetViewUp(up.data());  // the camera's ModifiedEvent links the others and re-renders
+}
+
+std::array<double, 3> StudyViewer::viewDirection(int i) const {
+  std::array<double, 3> v{};
+  d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->GetActiveCamera()->GetDirectionOfProjection(v.data());
+  return v;
+}
+
+QString StudyViewer::saveSession(const QString& path) const {
+  const Impl& d = *d_;
+  nlohmann::json j;
+  j["version"] = 1;
+  j["study"] = d.source;
+  j["viewports"] = d.visible;
+  j["camerasLinked"] = d.linked;
+  j["phase"] = d.phase;
+  j["views"] = nlohmann::json::array();
+  for (const auto& vp : d.viewports) {
+    vtkCamera* c = vp->scene->GetActiveCamera();
+    std::array<double, 3> pos{}, focal{}, up{};
+    c->GetPosition(pos.data()), c->GetFocalPoint(focal.data()), c->GetViewUp(up.data());
+    j["views"].push_back({{"design", nlohmann::json::parse(tf::designToJson(vp->design))},
+                          {"standardDvr", vp->standardDvr},
+                          {"camera", {{"position", pos}, {"focalPoint", focal}, {"viewUp", up}, {"viewAngle", c->GetViewAngle()}}}});
+  }
+  const std::string tmp = path.toStdString() + ".partial";
+  {
+    std::ofstream out(tmp);
+    out << j.dump(2) << "\n";
+    if (!out.flush()) return tr("%1: cannot be written").arg(path);
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path.toStdString(), ec);
+  return ec ? tr("%1: cannot be written (%2)").arg(path, QString::fromStdString(ec.message())) : QString();
+}
+
+QString StudyViewer::restoreSession(const QString& path) {
+  std::ifstream in(path.toStdString());
+  if (!in) return tr("%1: cannot be read").arg(path);
+  try {
+    nlohmann::json j = nlohmann::json::parse(in);
+    if (j.value("version", 0) != 1) return tr("%1: not a motiontf session (version 1)").arg(path);
+    for (const auto& v : j.at("views")) (void)tf::parseDesign(v.at("design").dump(), path.toStdString());  // refuse before changing anything
+    const std::string study = j.at("study").get<std::string>();
+    openStudy(QString::fromStdString(study));
+    d_->pendingSession = j;
+    return {};
+  } catch (const std::exception& e) {
+    return tr("%1: %2").arg(path, QString::fromUtf8(e.what()));
+  }
 }
 
 std::array<double, 3> StudyViewer::cameraPosition(int i) const {

@@ -82,6 +82,19 @@ public:
   bool standardDvr(int i) const;
   // Turns viewport i's camera about the view up axis, as a drag would.
   void rotateViewport(int i, double degrees);
+  // Standard anatomical views from the DICOM orientation, for the active
+  // viewport (linked ones follow): looking along the slice normal (short
+  // axis for a short-axis stack), or across the slices with the normal up.
+  enum class View { ShortAxis, LongAxis, Reset };
+  void setStandardView(View v);
+  // Viewport i's direction of projection (unit, world).
+  std::array<double, 3> viewDirection(int i) const;
+
+  // Sessions: the open study, each viewport's design, the layout, cameras and
+  // phase, as JSON. Restoring reopens the study in the background.
+  QString saveSession(const QString& path) const;
+  QString restoreSession(const QString& path);
+
   // Viewport i's camera position (world mm).
   std::array<double, 3> cameraPosition(int i) const;
 

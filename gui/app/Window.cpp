@@ -60,6 +60,19 @@ public:
       if (!f.isEmpty()) open(f);
     });
     file->addSeparator();
+    file->addAction(tr("Save &session…"), this, [this] {
+      const QString f = QFileDialog::getSaveFileName(this, tr("Save the session"), {}, tr("Sessions (*.json)"));
+      if (f.isEmpty()) return;
+      const QString err = viewer_->saveSession(f);
+      statusBar()->showMessage(err.isEmpty() ? tr("Session saved.") : err);
+    });
+    file->addAction(tr("&Restore session…"), this, [this] {
+      const QString f = QFileDialog::getOpenFileName(this, tr("Restore a session"), {}, tr("Sessions (*.json)"));
+      if (f.isEmpty()) return;
+      const QString err = viewer_->restoreSession(f);
+      if (!err.isEmpty()) statusBar()->showMessage(err);
+    });
+    file->addSeparator();
     file->addAction(tr("&Quit"), this, &QWidget::close, QKeySequence::Quit);
     connect(viewer_, &gui::StudyViewer::loadFailed, this, [this](const QString& s) { statusBar()->showMessage(s); });
     connect(viewer_, &gui::StudyViewer::studyLoaded, this, [this] { statusBar()->showMessage(tr("Study loaded."), 4000); });

@@ -202,6 +202,44 @@ private slots:
     screenshot("viewer-curve-editor");
   }
 
+  void standardViewsAndSessions() {
+    viewer->setViewportCount(2);
+    viewer->setCamerasLinked(true);
+    viewer->setActiveViewport(0);
+    viewer->setStandardView(StudyViewer::View::ShortAxis);  // the phantom's slices are axial: normal = +z
+    auto d0 = viewer->viewDirection(0), d1 = viewer->viewDirection(1);
+    QVERIFY(std::abs(d0[2]) > 0.999);
+    QVERIFY(std::abs(d1[2]) > 0.999);  // linked
+    viewer->setStandardView(StudyViewer::View::LongAxis);
+    QVERIFY(std::abs(viewer->viewDirection(0)[0]) > 0.999);
+    // A session restores study, layout, designs, cameras and phase.
+    QVERIFY(viewer->setViewportPreset(0, "fig3a-intensity"));
+    QVERIFY(viewer->setViewportPreset(1, "fig8c-motion-times-intensity"));
+    viewer->rotateViewport(0, 25);
+    viewer->setPhase(3);
+    const auto pos = viewer->cameraPosition(1);
+    motiontf::test::ScratchDir dir;
+    const QString file = QString::fromStdString((dir.path / "session.json").string());
+    QVERIFY(viewer->saveSession(file).isEmpty());
+    viewer->setViewportCount(1);
+    QVERIFY(viewer->setViewportPreset(0, "fig10-standard-dvr"));
+    viewer->setPhase(0);
+    viewer->setStandardView(StudyViewer::View::Reset);
+    QSignalSpy loaded(viewer, &StudyViewer::studyLoaded);
+    QVERIFY(viewer->restoreSession(file).isEmpty());
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000);
+    QCOMPARE(viewer->viewportCount(), 2);
+    QCOMPARE(viewer->viewportDesignName(0), QString("fig3a-intensity"));
+    QCOMPARE(viewer->viewportDesignName(1), QString("fig8c-motion-times-intensity"));
+    QCOMPARE(viewer->phase(), 3);
+    const auto back = viewer->cameraPosition(1);
+    for (int k = 0; k < 3; ++k) QVERIFY(std::abs(back[size_t(k)] - pos[size_t(k)]) < 1e-6);
+    std::ofstream(dir.path / "broken.json") << R"({"version":1,"study":"clean","views":[{"design":{"version":1,"opacity":"I / mu"}}]})";
+    const QString bad = viewer->restoreSession(QString::fromStdString((dir.path / "broken.json").string()));
+    QVERIFY2(bad.contains("division by a value that can be 0"), qPrintable(bad));
+    QCOMPARE(viewer->viewportCount(), 2);  // refused before anything changed
+  }
+
   void opensARealSeriesWithItsTableAndNoIdentity() {
     const auto dir = motiontf::test::sunnybrook("SCD0000101");
     if (!std::filesystem::exists(dir)) QSKIP("real data not found under ../shared/data");
