@@ -268,6 +268,18 @@ private slots:
     QTest::keyClick(&real, Qt::Key_Left);
     QCOMPARE(real.phase(), 19);  // wraps
     if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) real.grab().save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101.png");
+    // Beside the plain intensity DVR, the motion-moderated design on the same beat.
+    real.resize(1300, 600);
+    real.setViewportCount(2);
+    QVERIFY(real.setViewportPreset(0, "fig3a-intensity"));
+    QVERIFY(real.setViewportPreset(1, "fig8c-motion-times-intensity"));
+    QSignalSpy motion(&real, &StudyViewer::motionReady);
+    QTRY_VERIFY_WITH_TIMEOUT(motion.count() == 1, 180000);
+    real.setPhase(6);
+    QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame(1).isNull(), 30000);
+    QTest::qWait(500);
+    QVERIFY(real.currentFrame(0) != real.currentFrame(1));
+    if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) real.grab().save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101-I-vs-muI.png");
   }
 
   void aFolderWithNoCineIsRefusedInOneSentence() {
