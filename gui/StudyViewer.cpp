@@ -104,6 +104,7 @@ struct Viewport {
   vtkNew<vtkVolumeProperty> dvrProperty;
   std::vector<float> dvrData;
   std::vector<tf::TfDesign> undo, redo;  // design edits of this viewport
+  int phaseOffset = 0;                    // when phases are unlinked
 };
 
 struct StudyViewer::Impl {
@@ -120,6 +121,9 @@ struct StudyViewer::Impl {
   std::vector<std::unique_ptr<Viewport>> viewports;
   int visible = 1, active = 0;
   bool linked = true;
+  bool phasesLinked = true;
+  QCheckBox* linkCameras = nullptr;
+  QCheckBox* linkPhases = nullptr;
   bool renderPending = false;
   bool rendering = false;   // camera changes made while rendering or linking are ours, not the user's
   // Background loading.
@@ -250,6 +254,15 @@ void StudyViewer::buildUi() {
   d.dvrToggle = new QCheckBox(tr("Standard DVR (VTK's volume mapper)"), controls);
   d.dvrToggle->setObjectName("standardDvr");
   form->addRow(d.dvrToggle);
+  d.linkCameras = new QCheckBox(tr("Link cameras"), controls);
+  d.linkCameras->setObjectName("linkCameras");
+  d.linkCameras->setChecked(true);
+  d.linkPhases = new QCheckBox(tr("Link phases"), controls);
+  d.linkPhases->setObjectName("linkPhases");
+  d.linkPhases->setChecked(true);
+  form->addRow(d.linkCameras, d.linkPhases);
+  connect(d.linkCameras, &QCheckBox::toggled, this, [this](bool on) { setCamerasLinked(on); });
+  connect(d.linkPhases, &QCheckBox::toggled, this, [this](bool on) { setPhasesLinked(on); });
   auto* views = new QWidget(controls);
   auto* viewsRow = new QHBoxLayout(views);
   viewsRow->setContentsMargins(0, 0, 0, 0);
@@ -748,7 +761,23 @@ void StudyViewer::setStandardDvr(int i, bool on) {
 }
 
 bool StudyViewer::standardDvr(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->standardDvr; }
-void StudyViewer::setCamerasLinked(bool linked) { d_->linked = linked; }
+void StudyViewer::setCamerasLinked(bool linked) {
+  d_->linked = linked;
+  if (d_->linkCameras && d_->linkCameras->isChecked() != linked) d_->linkCameras->setChecked(linked);
+}
+
+void StudyViewer::setPhasesLinked(bool linked) {
+  d_->phasesLinked = linked;
+  if (d_->linkPhases && d_->linkPhases->isChecked() != linked) d_->linkPhases->setChecked(linked);
+  if (linked)
+    for (auto& vp : d_->viewports) vp->phaseOffset = 0;
+  requestRender();
+}
+
+int StudyViewer::viewportPhase(int i) const {
+  const int n = std::max(1, phaseCount());
+  return ((d_->phase + d_->viewports[size_t(std::clamp(i, 0, 3))]->phaseOffset) % n + n) % n;
+}
 
 void StudyViewer::rotateViewport(int i, double degrees) {
   Viewport& v = *d_->viewports[size_t(std::clamp(i, 0, 3))];
@@ -896,9 +925,16 @@ void StudyViewer::keyPressEvent(QKeyEvent* e) {
   // Space plays or pauses, the arrows step one phase (the cycle wraps). Keys
   // typed into the expression editors never reach here.
   const int n = phaseCount();
+  auto step = [&](int by) {
+    if (!n) return;
+    if (d_->phasesLinked) return setPhase((phase() + by + n) % n);
+    d_->current().phaseOffset = (d_->current().phaseOffset + by + n) % n;  // only the active viewport moves
+    if (d_->current().composer) d_->current().composer->reset();
+    requestRender();
+  };
   if (e->key() == Qt::Key_Space) isPlaying() ? pause() : play();
-  else if (e->key() == Qt::Key_Right && n) setPhase((phase() + 1) % n);
-  else if (e->key() == Qt::Key_Left && n) setPhase((phase() + n - 1) % n);
+  else if (e->key() == Qt::Key_Right) step(1);
+  else if (e->key() == Qt::Key_Left) step(-1);
   else return QWidget::keyPressEvent(e);
   e->accept();
 }
@@ -949,6 +985,7 @@ void StudyViewer::renderViewport(int i) {
     ~Done() { flag = false; }
   } done{d.rendering};
   const auto& g = d.cine->geometry();
+  const int vphase = viewportPhase(i);
   if (v.design.usesMotion() && !d.motion) {
     v.overlay->SetInput((v.design.name + ": computing motion...").c_str());
     v.window->Render();
@@ -960,7 +997,7 @@ void StudyViewer::renderViewport(int i) {
   v.colourBar->SetTitle(v.design.colour.text().c_str());
   if (v.standardDvr) {
     // Intensity through the design's map and curve, by vtkSmartVolumeMapper.
-    const auto& I = d.attrs->get(Attribute::I, size_t(d.phase));
+    const auto& I = d.attrs->get(Attribute::I, size_t(vphase));
     v.dvrData.assign(I.begin(), I.end());
     v.dvrImage->SetDimensions(int(g.size[0]), int(g.size[1]), int(g.size[2]));
     v.dvrImage->SetSpacing(g.spacingMm.data());
@@ -981,7 +1018,7 @@ void StudyViewer::renderViewport(int i) {
     v.image->SetVisibility(false);
     v.overlay->SetInput(tr("standard DVR (VTK vtkSmartVolumeMapper)\nintensity through the %1 map\nphase %2 / %3")
                             .arg(QString::fromStdString(v.design.colourMap.name()))
-                            .arg(d.phase + 1)
+                            .arg(vphase + 1)
                             .arg(g.size[3])
                             .toUtf8()
                             .constData());
@@ -1006,7 +1043,7 @@ void StudyViewer::renderViewport(int i) {
   vtkMatrix4x4* proj = cam->GetProjectionTransformMatrix(double(w) / h, -1, 1);
   for (int r = 0; r < 4; ++r)
     for (int k = 0; k < 4; ++k) c.view[size_t(4 * r + k)] = view->GetElement(r, k), c.projection[size_t(4 * r + k)] = proj->GetElement(r, k);
-  const render::FrameVolumes fv = render::frameVolumes(*d.attrs, g, size_t(d.phase), uses, d.scales, d.motion ? &d.motion->field : nullptr);
+  const render::FrameVolumes fv = render::frameVolumes(*d.attrs, g, size_t(vphase), uses, d.scales, d.motion ? &d.motion->field : nullptr);
   render::FrameBuffers fb;
   render::RenderSettings s;
   if (ocl::Context::shared()) {
@@ -1018,7 +1055,7 @@ void StudyViewer::renderViewport(int i) {
   }
   std::string camKey;
   for (double x : c.view) camKey += std::to_string(x) + ",";
-  const std::vector<float> composed = v.composer->push(std::move(fb), {d.cine->seriesInstanceUid, v.design.key(), camKey, size_t(d.phase), g.size[3]});
+  const std::vector<float> composed = v.composer->push(std::move(fb), {d.cine->seriesInstanceUid, v.design.key(), camKey, size_t(vphase), g.size[3]});
   // Show it: VTK image (rows bottom-up, as ours) in the background layer.
   v.imageData->SetDimensions(w, h, 1);
   v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
@@ -1042,10 +1079,10 @@ void StudyViewer::renderViewport(int i) {
   bc->SetViewUp(0, 1, 0);
   bc->SetParallelScale(0.5 * h);
   v.background->ResetCameraClippingRange();
-  const double t = d.cine->triggerTimesMs.size() > size_t(d.phase) ? d.cine->triggerTimesMs[size_t(d.phase)] : 0.0;
+  const double t = d.cine->triggerTimesMs.size() > size_t(vphase) ? d.cine->triggerTimesMs[size_t(vphase)] : 0.0;
   const QString text = tr("%1\nopacity %2\nphase %3 / %4   %5 ms   %6")
                            .arg(QString::fromStdString(v.design.name), QString::fromStdString(v.design.opacity.text()))
-                           .arg(d.phase + 1)
+                           .arg(vphase + 1)
                            .arg(g.size[3])
                            .arg(t, 0, 'f', 0)
                            .arg(QString::fromStdString(d.cine->studyLabel));

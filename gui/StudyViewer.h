@@ -76,6 +76,11 @@ public:
   bool setViewportPreset(int i, const QString& preset);
   QString viewportDesignName(int i) const;
   void setCamerasLinked(bool linked);
+  // Phase linked (the default): every viewport shows the same phase. Unlinked:
+  // stepping moves only the active viewport (to compare, say, end-diastole
+  // with end-systole); playback advances all, keeping their offsets.
+  void setPhasesLinked(bool linked);
+  int viewportPhase(int i) const;
   // Viewport i shows the standard DVR of intensity by VTK's own volume mapper
   // (the design's colour map and curve), instead of our composed frame.
   void setStandardDvr(int i, bool on);

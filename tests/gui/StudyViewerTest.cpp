@@ -234,6 +234,15 @@ private slots:
     QCOMPARE(viewer->phase(), 3);
     const auto back = viewer->cameraPosition(1);
     for (int k = 0; k < 3; ++k) QVERIFY(std::abs(back[size_t(k)] - pos[size_t(k)]) < 1e-6);
+    // Phases unlinked: stepping moves only the active viewport.
+    viewer->setPhasesLinked(false);
+    viewer->setActiveViewport(1);
+    for (int k = 0; k < 3; ++k) QTest::keyClick(viewer, Qt::Key_Right);
+    QCOMPARE(viewer->viewportPhase(0), 3);
+    QCOMPARE(viewer->viewportPhase(1), 6);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(1).isNull() == false, 10000);
+    viewer->setPhasesLinked(true);
+    QCOMPARE(viewer->viewportPhase(1), 3);
     std::ofstream(dir.path / "broken.json") << R"({"version":1,"study":"clean","views":[{"design":{"version":1,"opacity":"I / mu"}}]})";
     const QString bad = viewer->restoreSession(QString::fromStdString((dir.path / "broken.json").string()));
     QVERIFY2(bad.contains("division by a value that can be 0"), qPrintable(bad));
