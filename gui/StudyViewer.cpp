@@ -122,6 +122,8 @@ struct StudyViewer::Impl {
   int visible = 1, active = 0;
   bool linked = true;
   bool phasesLinked = true;
+  bool interactive = false;   // the camera is moving: render at half resolution, refine when it stops
+  QTimer* refine = nullptr;
   QCheckBox* linkCameras = nullptr;
   QCheckBox* linkPhases = nullptr;
   bool renderPending = false;
@@ -360,6 +362,13 @@ void StudyViewer::buildUi() {
   layout->addWidget(controls);
   layout->addWidget(viewArea, 1);
 
+  d.refine = new QTimer(this);
+  d.refine->setSingleShot(true);
+  d.refine->setInterval(250);
+  connect(d.refine, &QTimer::timeout, this, [this] {
+    d_->interactive = false;
+    requestRender();
+  });
   d.poll = new QTimer(this);
   d.poll->setInterval(50);
   d.playTimer = new QTimer(this);
@@ -942,6 +951,8 @@ void StudyViewer::keyPressEvent(QKeyEvent* e) {
 void StudyViewer::cameraMoved(int i) {
   Impl& d = *d_;
   if (d.rendering) return;
+  d.interactive = true;
+  d.refine->start();
   d.viewports[size_t(i)]->composer ? d.viewports[size_t(i)]->composer->reset() : void();
   if (d.linked) {
     d.rendering = true;  // our copies are not user moves
@@ -1034,7 +1045,8 @@ void StudyViewer::renderViewport(int i) {
     d.scalesCover |= uses;
   }
   const int* sz = v.window->GetSize();
-  const int w = std::max(1, sz[0]), h = std::max(1, sz[1]);
+  const int fullW = std::max(1, sz[0]), fullH = std::max(1, sz[1]);
+  const int w = d.interactive ? std::max(1, fullW / 2) : fullW, h = d.interactive ? std::max(1, fullH / 2) : fullH;
   vtkCamera* cam = v.scene->GetActiveCamera();
   v.scene->ResetCameraClippingRange();
   render::Camera c;
@@ -1058,6 +1070,7 @@ void StudyViewer::renderViewport(int i) {
   const std::vector<float> composed = v.composer->push(std::move(fb), {d.cine->seriesInstanceUid, v.design.key(), camKey, size_t(vphase), g.size[3]});
   // Show it: VTK image (rows bottom-up, as ours) in the background layer.
   v.imageData->SetDimensions(w, h, 1);
+  v.imageData->SetSpacing(double(fullW) / w, double(fullH) / h, 1);  // a half-resolution frame fills the viewport too
   v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
   auto* px = static_cast<unsigned char*>(v.imageData->GetScalarPointer());
   QImage img(w, h, QImage::Format_RGB888);
@@ -1074,10 +1087,11 @@ void StudyViewer::renderViewport(int i) {
   v.background->ResetCamera();
   vtkCamera* bc = v.background->GetActiveCamera();
   bc->ParallelProjectionOn();
-  bc->SetFocalPoint(0.5 * (w - 1), 0.5 * (h - 1), 0);
-  bc->SetPosition(0.5 * (w - 1), 0.5 * (h - 1), 1000);
+  const double sx = double(fullW) / w, sy = double(fullH) / h;
+  bc->SetFocalPoint(0.5 * (w - 1) * sx, 0.5 * (h - 1) * sy, 0);
+  bc->SetPosition(0.5 * (w - 1) * sx, 0.5 * (h - 1) * sy, 1000);
   bc->SetViewUp(0, 1, 0);
-  bc->SetParallelScale(0.5 * h);
+  bc->SetParallelScale(0.5 * h * sy);
   v.background->ResetCameraClippingRange();
   const double t = d.cine->triggerTimesMs.size() > size_t(vphase) ? d.cine->triggerTimesMs[size_t(vphase)] : 0.0;
   const QString text = tr("%1\nopacity %2\nphase %3 / %4   %5 ms   %6")

@@ -122,6 +122,8 @@ private slots:
     screenshot("viewer-phantom-2x2");
     viewer->rotateViewport(1, 40);
     QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != before[0], 10000);
+    // While the camera moves the frame is rendered at half resolution, then refined.
+    QTRY_COMPARE_WITH_TIMEOUT(viewer->currentFrame(0).size(), before[0].size(), 10000);
     for (int i = 0; i < 4; ++i) {
       const auto a = viewer->cameraPosition(1), b = viewer->cameraPosition(i);
       for (int k = 0; k < 3; ++k) QVERIFY(std::abs(a[size_t(k)] - b[size_t(k)]) < 1e-6);  // linked: all follow
