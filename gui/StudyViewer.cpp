@@ -68,11 +68,18 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <atomic>
 #include <future>
 #include <mutex>
 #include <optional>
 
 namespace motiontf::gui {
+
+struct StudyViewer::FrameResult {
+  std::vector<float> composed;
+  int w = 0, h = 0, fullW = 0, fullH = 0, phase = 0;
+  tf::TfDesign design;
+};
 
 // One viewport: its own design, camera, composer and VTK window. Layer 0
 // shows our composed frame; layer 1 holds the camera the user moves, the
@@ -105,6 +112,11 @@ struct Viewport {
   std::vector<float> dvrData;
   std::vector<tf::TfDesign> undo, redo;  // design edits of this viewport
   int phaseOffset = 0;                    // when phases are unlinked
+  // Ray casting and composing run off the GUI thread, one frame in flight
+  // per viewport; the caster and composer belong to that work while it runs.
+  std::future<StudyViewer::FrameResult> inFlight;
+  bool dirty = false;                     // asked again while one was in flight
+  std::atomic<bool> resetComposer{false}; // the sequence broke: the worker resets first
 };
 
 struct StudyViewer::Impl {
@@ -116,6 +128,12 @@ struct StudyViewer::Impl {
   QString error;
   render::AttributeScales scales;
   unsigned scalesCover = 0;  // attributes the scales were computed for
+  std::mutex scalesMutex;    // the render workers extend the scales
+  QTimer* renderPoll = nullptr;
+  void waitForRenders() {
+    for (auto& vp : viewports)
+      if (vp->inFlight.valid()) vp->inFlight.wait();
+  }
   render::ComposeSettings composeSettings;
   int phase = 0;
   std::vector<std::unique_ptr<Viewport>> viewports;
@@ -166,6 +184,7 @@ StudyViewer::StudyViewer(QWidget* parent) : QWidget(parent), d_(std::make_unique
 }
 
 StudyViewer::~StudyViewer() {
+  d_->waitForRenders();
   cancelWork();
   if (d_->loading.valid()) d_->loading.wait();
 }
@@ -362,6 +381,32 @@ void StudyViewer::buildUi() {
   layout->addWidget(controls);
   layout->addWidget(viewArea, 1);
 
+  d.renderPoll = new QTimer(this);
+  d.renderPoll->setInterval(8);
+  connect(d.renderPoll, &QTimer::timeout, this, [this] {
+    bool busy = false, shown = false;
+    for (int i = 0; i < 4; ++i) {
+      Viewport& v = *d_->viewports[size_t(i)];
+      if (!v.inFlight.valid()) continue;
+      if (v.inFlight.wait_for(std::chrono::seconds(0)) != std::future_status::ready) {
+        busy = true;
+        continue;
+      }
+      try {
+        showResult(i, v.inFlight.get());
+        shown = true;
+      } catch (const std::exception& e) {
+        d_->status->setText(QString::fromUtf8(e.what()));
+      }
+      if (v.dirty) {
+        v.dirty = false;
+        renderViewport(i);
+        busy = busy || v.inFlight.valid();
+      }
+    }
+    if (!busy) d_->renderPoll->stop();
+    if (shown) emit frameRendered();
+  });
   d.refine = new QTimer(this);
   d.refine->setSingleShot(true);
   d.refine->setInterval(250);
@@ -490,6 +535,7 @@ void StudyViewer::openStudy(const QString& pathOrScene) {
 void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
   Impl& d = *d_;
   pause();
+  d.waitForRenders();  // the workers read the study being replaced
   d.motionTask.reset();
   d.motion.reset();
   d.cine = std::move(cine);
@@ -605,7 +651,7 @@ void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   if (opacityChanged) updateHistogram();
   d.error.clear();
   d.errorLabel->clear();
-  if (v.composer) v.composer->reset();
+  v.resetComposer = true;
   startMotionIfNeeded();
   requestRender();
 }
@@ -904,6 +950,7 @@ void StudyViewer::setFramesPerSecond(double fps) {
   if (d_->fps && std::abs(d_->fps->value() - fps) > 1e-9) d_->fps->setValue(fps);
 }
 void StudyViewer::setChainOfFlow(bool on) {
+  d_->waitForRenders();
   d_->composeSettings.chain = on;
   if (d_->cine)
     for (auto& vp : d_->viewports) vp->composer = std::make_unique<render::Composer>(d_->composeSettings);
@@ -938,7 +985,7 @@ void StudyViewer::keyPressEvent(QKeyEvent* e) {
     if (!n) return;
     if (d_->phasesLinked) return setPhase((phase() + by + n) % n);
     d_->current().phaseOffset = (d_->current().phaseOffset + by + n) % n;  // only the active viewport moves
-    if (d_->current().composer) d_->current().composer->reset();
+    d_->current().resetComposer = true;
     requestRender();
   };
   if (e->key() == Qt::Key_Space) isPlaying() ? pause() : play();
@@ -953,14 +1000,14 @@ void StudyViewer::cameraMoved(int i) {
   if (d.rendering) return;
   d.interactive = true;
   d.refine->start();
-  d.viewports[size_t(i)]->composer ? d.viewports[size_t(i)]->composer->reset() : void();
+  d.viewports[size_t(i)]->resetComposer = true;
   if (d.linked) {
     d.rendering = true;  // our copies are not user moves
     vtkCamera* from = d.viewports[size_t(i)]->scene->GetActiveCamera();
     for (int k = 0; k < 4; ++k)
       if (k != i) {
         d.viewports[size_t(k)]->scene->GetActiveCamera()->DeepCopy(from);
-        if (d.viewports[size_t(k)]->composer) d.viewports[size_t(k)]->composer->reset();
+        d.viewports[size_t(k)]->resetComposer = true;
       }
     d.rendering = false;
   }
@@ -984,7 +1031,6 @@ void StudyViewer::renderNow() {
   QString rate;
   if (d.cine->rrIntervalMs > 0) rate = tr("   heart rate %1 bpm").arg(60000.0 / d.cine->rrIntervalMs, 0, 'f', 0);
   d.phaseLabel->setText(tr("%1   phase %2 / %3   %4 ms%5").arg(QString::fromStdString(d.cine->studyLabel)).arg(d.phase + 1).arg(g.size[3]).arg(t, 0, 'f', 0).arg(rate));
-  emit frameRendered();
 }
 
 void StudyViewer::renderViewport(int i) {
@@ -1039,10 +1085,9 @@ void StudyViewer::renderViewport(int i) {
   }
   v.dvrVolume->SetVisibility(false);
   v.image->SetVisibility(true);
-  const unsigned uses = v.design.attributes();
-  if ((d.scalesCover & uses) != uses) {
-    d.scales = render::studyScales(*d.attrs, g.size[3], uses | d.scalesCover);
-    d.scalesCover |= uses;
+  if (v.inFlight.valid()) {  // one at a time: render again when it lands
+    v.dirty = true;
+    return;
   }
   const int* sz = v.window->GetSize();
   const int fullW = std::max(1, sz[0]), fullH = std::max(1, sz[1]);
@@ -1055,19 +1100,53 @@ void StudyViewer::renderViewport(int i) {
   vtkMatrix4x4* proj = cam->GetProjectionTransformMatrix(double(w) / h, -1, 1);
   for (int r = 0; r < 4; ++r)
     for (int k = 0; k < 4; ++k) c.view[size_t(4 * r + k)] = view->GetElement(r, k), c.projection[size_t(4 * r + k)] = proj->GetElement(r, k);
-  const render::FrameVolumes fv = render::frameVolumes(*d.attrs, g, size_t(vphase), uses, d.scales, d.motion ? &d.motion->field : nullptr);
-  render::FrameBuffers fb;
-  render::RenderSettings s;
-  if (ocl::Context::shared()) {
-    if (!v.caster) v.caster = std::make_unique<render::OpenCLRayCaster>();
-    v.caster->setInputs(v.design, fv.inputs(), s);
-    fb = v.caster->render(c);
-  } else {
-    fb = render::raycastReference(v.design, fv.inputs(), c, s);
-  }
-  std::string camKey;
-  for (double x : c.view) camKey += std::to_string(x) + ",";
-  const std::vector<float> composed = v.composer->push(std::move(fb), {d.cine->seriesInstanceUid, v.design.key(), camKey, size_t(vphase), g.size[3]});
+  const MotionField4D* motion = d.motion ? &d.motion->field : nullptr;
+  const std::string uid = d.cine->seriesInstanceUid;
+  Impl* impl = &d;
+  Viewport* vp = &v;
+  v.inFlight = std::async(std::launch::async, [impl, vp, design = v.design, c, g, vphase, motion, uid, w, h, fullW, fullH]() {
+    const unsigned uses = design.attributes();
+    render::AttributeScales scales;
+    {
+      std::lock_guard lock(impl->scalesMutex);
+      if ((impl->scalesCover & uses) != uses) {
+        impl->scales = render::studyScales(*impl->attrs, g.size[3], uses | impl->scalesCover);
+        impl->scalesCover |= uses;
+      }
+      scales = impl->scales;
+    }
+    const render::FrameVolumes fv = render::frameVolumes(*impl->attrs, g, size_t(vphase), uses, scales, motion);
+    render::FrameBuffers fb;
+    render::RenderSettings s;
+    if (ocl::Context::shared()) {
+      if (!vp->caster) vp->caster = std::make_unique<render::OpenCLRayCaster>();
+      vp->caster->setInputs(design, fv.inputs(), s);
+      fb = vp->caster->render(c);
+    } else {
+      fb = render::raycastReference(design, fv.inputs(), c, s);
+    }
+    if (vp->resetComposer.exchange(false)) vp->composer->reset();
+    std::string camKey;
+    for (double x : c.view) camKey += std::to_string(x) + ",";
+    StudyViewer::FrameResult r;
+    r.composed = vp->composer->push(std::move(fb), {uid, design.key(), camKey, size_t(vphase), g.size[3]});
+    r.w = w, r.h = h, r.fullW = fullW, r.fullH = fullH, r.phase = vphase, r.design = design;
+    return r;
+  });
+  d.renderPoll->start();
+}
+
+void StudyViewer::showResult(int i, FrameResult r) {
+  Impl& d = *d_;
+  Viewport& v = *d.viewports[size_t(i)];
+  const auto& g = d.cine->geometry();
+  const int w = r.w, h = r.h, fullW = r.fullW, fullH = r.fullH, vphase = r.phase;
+  const std::vector<float>& composed = r.composed;
+  d.rendering = true;
+  struct Done {
+    bool& flag;
+    ~Done() { flag = false; }
+  } done{d.rendering};
   // Show it: VTK image (rows bottom-up, as ours) in the background layer.
   v.imageData->SetDimensions(w, h, 1);
   v.imageData->SetSpacing(double(fullW) / w, double(fullH) / h, 1);  // a half-resolution frame fills the viewport too
@@ -1095,7 +1174,7 @@ void StudyViewer::renderViewport(int i) {
   v.background->ResetCameraClippingRange();
   const double t = d.cine->triggerTimesMs.size() > size_t(vphase) ? d.cine->triggerTimesMs[size_t(vphase)] : 0.0;
   const QString text = tr("%1\nopacity %2\nphase %3 / %4   %5 ms   %6")
-                           .arg(QString::fromStdString(v.design.name), QString::fromStdString(v.design.opacity.text()))
+                           .arg(QString::fromStdString(r.design.name), QString::fromStdString(r.design.opacity.text()))
                            .arg(vphase + 1)
                            .arg(g.size[3])
                            .arg(t, 0, 'f', 0)

@@ -30,6 +30,7 @@ namespace motiontf::gui {
 class StudyViewer : public QWidget {
   Q_OBJECT
 public:
+  struct FrameResult;  // one composed frame coming back from the render worker (internal)
   explicit StudyViewer(QWidget* parent = nullptr);
   ~StudyViewer() override;
 
@@ -127,6 +128,7 @@ private:
   void cameraMoved(int viewport);
   void renderNow();
   void renderViewport(int i);
+  void showResult(int i, FrameResult r);
   void layoutViewports();
   void startMotionIfNeeded();
   void applyDesign(const tf::TfDesign& design, bool record = true);
