@@ -31,6 +31,7 @@
 #include <QLineEdit>
 #include <QProgressBar>
 #include <QPushButton>
+#include <QScrollArea>
 #include <QSlider>
 #include <QTimer>
 #include <QVBoxLayout>
@@ -378,7 +379,14 @@ void StudyViewer::buildUi() {
   layoutViewports();
 
   auto* layout = new QHBoxLayout(this);
-  layout->addWidget(controls);
+  // The controls scroll when the window is short; their width is fixed so the viewports never jump.
+  auto* scroll = new QScrollArea(this);
+  scroll->setWidget(controls);
+  scroll->setWidgetResizable(true);
+  scroll->setFrameShape(QFrame::NoFrame);
+  scroll->setHorizontalScrollBarPolicy(Qt::ScrollBarAlwaysOff);
+  scroll->setFixedWidth(controls->width() + 16);
+  layout->addWidget(scroll);
   layout->addWidget(viewArea, 1);
 
   d.renderPoll = new QTimer(this);
@@ -648,7 +656,7 @@ void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   const bool opacityChanged = design.opacity.text() != v.design.opacity.text();
   v.design = design;
   if (d.undoButton) d.undoButton->setEnabled(!v.undo.empty()), d.redoButton->setEnabled(!v.redo.empty());
-  if (opacityChanged) updateHistogram();
+  if (opacityChanged) QTimer::singleShot(0, this, [this] { updateHistogram(); });  // after the render request: the frame comes first
   d.error.clear();
   d.errorLabel->clear();
   v.resetComposer = true;
