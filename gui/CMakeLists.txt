@@ -6,6 +6,8 @@ find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel FiltersSources G
 add_library(motiontf_gui
   SeriesTableModel.cpp
   SeriesTableModel.h
+  RecentStudies.cpp
+  RecentStudies.h
   OpacityCurveEditor.cpp
   OpacityCurveEditor.h
   StudyInput.cpp

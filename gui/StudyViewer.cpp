@@ -345,7 +345,9 @@ void StudyViewer::buildUi() {
     v.colourBar->SetVisibility(false);
     v.scene->AddActor2D(v.colourBar);
     v.scaleBar->AllAxesOff();
-    v.scaleBar->LegendVisibilityOn();  // the mm scale bar along the bottom
+    v.scaleBar->BottomAxisVisibilityOn();  // a ruler along the bottom, labelled in mm (world distance)
+    v.scaleBar->SetLabelModeToDistance();
+    v.scaleBar->LegendVisibilityOff();
     v.scaleBar->SetVisibility(false);
     v.scene->AddViewProp(v.scaleBar);
     vtkNew<vtkAnnotatedCubeActor> cube;  // patient LPS: +x left, +y posterior, +z superior
@@ -594,6 +596,8 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
 }
 
 bool StudyViewer::hasStudy() const { return d_->cine != nullptr; }
+QString StudyViewer::studyLabel() const { return d_->cine ? QString::fromStdString(d_->cine->studyLabel) : QString(); }
+QString StudyViewer::studySource() const { return QString::fromStdString(d_->source); }
 
 QString StudyViewer::setOpacityExpression(const QString& text) {
   tf::TfDesign next = d_->current().design;
@@ -966,6 +970,13 @@ void StudyViewer::setChainOfFlow(bool on) {
 }
 
 QImage StudyViewer::currentFrame(int i) const { return d_->viewports[size_t(i < 0 ? d_->active : std::clamp(i, 0, 3))]->frame; }
+bool StudyViewer::isRendering() const {
+  if (d_->renderPending) return true;
+  for (const auto& vp : d_->viewports)
+    if (vp->inFlight.valid() || vp->dirty) return true;
+  return false;
+}
+
 bool StudyViewer::isBusy() const { return d_->loading.valid() || d_->motionTask != nullptr; }
 
 void StudyViewer::cancelWork() {

@@ -39,6 +39,8 @@ public:
   void openStudy(const QString& pathOrScene);
   void setStudy(std::shared_ptr<const Cine4D> cine);
   bool hasStudy() const;
+  QString studyLabel() const;   // pseudonymous, safe to show
+  QString studySource() const;  // what was opened (a path: may hold identity, never shown)
 
   // Validates and, when valid, renders; returns the error ("" when valid).
   QString setOpacityExpression(const QString& text);
@@ -106,6 +108,8 @@ public:
 
   // The last composed frame shown in viewport i (RGB, top row first); null before the first.
   QImage currentFrame(int viewport = -1) const;
+  // A frame is being made or waits to be made.
+  bool isRendering() const;
   // Busy with loading or motion (progress shown).
   bool isBusy() const;
   void cancelWork();

@@ -78,3 +78,6 @@ set_tests_properties(gui.StudyViewer PROPERTIES TIMEOUT 300
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/screenshots)
 add_test(NAME gui.Demo COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/gui/demo_test.sh $<TARGET_FILE:motiontf> ${CMAKE_BINARY_DIR}/screenshots)
 set_tests_properties(gui.Demo PROPERTIES TIMEOUT 300)
+add_executable(gui_recent_studies_test gui/RecentStudiesTest.cpp)
+target_link_libraries(gui_recent_studies_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test)
+add_test(NAME gui.RecentStudies COMMAND gui_recent_studies_test)

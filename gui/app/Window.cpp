@@ -9,6 +9,7 @@
 #include "FrameVolumes.h"
 #include "MotionCache.h"
 #include "OpenCLContext.h"
+#include "RecentStudies.h"
 #include "RayCasterOpenCL.h"
 #include "StudyInput.h"
 #include "StudyViewer.h"
@@ -20,7 +21,9 @@
 #include <QGuiApplication>
 #include <QImage>
 #include <QMainWindow>
+#include <QMenu>
 #include <QMenuBar>
+#include <QSettings>
 #include <QMimeData>
 #include <QPainter>
 #include <QStatusBar>
@@ -59,6 +62,8 @@ public:
       const QString f = QFileDialog::getOpenFileName(this, tr("Open a phantom scene"), {}, tr("Scenes (*.json)"));
       if (!f.isEmpty()) open(f);
     });
+    recentMenu_ = file->addMenu(tr("Open &recent"));
+    rebuildRecent();
     file->addSeparator();
     file->addAction(tr("Save &session…"), this, [this] {
       const QString f = QFileDialog::getSaveFileName(this, tr("Save the session"), {}, tr("Sessions (*.json)"));
@@ -75,7 +80,14 @@ public:
     file->addSeparator();
     file->addAction(tr("&Quit"), this, &QWidget::close, QKeySequence::Quit);
     connect(viewer_, &gui::StudyViewer::loadFailed, this, [this](const QString& s) { statusBar()->showMessage(s); });
-    connect(viewer_, &gui::StudyViewer::studyLoaded, this, [this] { statusBar()->showMessage(tr("Study loaded."), 4000); });
+    connect(viewer_, &gui::StudyViewer::studyLoaded, this, [this] {
+      statusBar()->showMessage(tr("Study loaded."), 4000);
+      setWindowTitle("motiontf — " + viewer_->studyLabel());  // the pseudonym, never the folder
+      if (!viewer_->studySource().isEmpty()) {
+        gui::RecentStudies(settings_).add(viewer_->studyLabel(), viewer_->studySource());
+        rebuildRecent();
+      }
+    });
     resize(1280, 800);
   }
   gui::StudyViewer* viewer() { return viewer_; }
@@ -94,7 +106,18 @@ protected:
   }
 
 private:
+  void rebuildRecent() {
+    recentMenu_->clear();
+    const auto entries = gui::RecentStudies(settings_).entries();
+    for (const auto& e : entries) {
+      const QString source = e.source;
+      recentMenu_->addAction(e.label.isEmpty() ? tr("(unlabelled study)") : e.label, this, [this, source] { open(source); });
+    }
+    recentMenu_->setEnabled(!entries.empty());
+  }
   gui::StudyViewer* viewer_ = nullptr;
+  QSettings settings_{"motiontf", "motiontf"};
+  QMenu* recentMenu_ = nullptr;
 };
 
 bool haveDisplay() {

@@ -92,12 +92,13 @@ private slots:
   void anInvalidExpressionShowsTheErrorAndTheImageStays() {
     auto* edit = viewer->findChild<QLineEdit*>("opacityExpression");
     auto* error = viewer->findChild<QLabel*>("designError");
-    QTest::qWait(200);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);  // the last valid design's frame has landed
     const QImage before = viewer->currentFrame();
     QTest::keyClicks(edit, " / mu");  // "I * 0.3 / mu": a divisor that can be 0
     QVERIFY(error->text().contains("division by a value that can be 0"));
     QVERIFY(error->text().contains("character"));
-    QTest::qWait(300);
+    // (The first key, a space, left a valid "I * 0.3 " that renders the same picture.)
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);
     QCOMPARE(viewer->currentFrame(), before);
     QTest::keyClicks(edit, "foo");  // still invalid: unknown name
     QVERIFY(error->text().contains("unknown name 'mufoo'"));
@@ -113,6 +114,7 @@ private slots:
     QTRY_VERIFY_WITH_TIMEOUT(motion.count() == 1, 120000);  // mu needs the flow: computed in the background
     QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame(3).isNull(), 30000);
     QTest::qWait(300);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 20000);
     QImage before[4];
     for (int i = 0; i < 4; ++i) {
       before[i] = viewer->currentFrame(i);
@@ -162,6 +164,7 @@ private slots:
     viewer->setActiveViewport(0);
     QVERIFY(viewer->setViewportPreset(0, "fig3a-intensity"));
     QTest::qWait(300);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);
     const QImage start = viewer->currentFrame(0);
     auto* curve = viewer->findChild<motiontf::gui::OpacityCurveEditor*>("opacityCurve");
     QVERIFY(curve && curve->isVisible());
@@ -187,6 +190,7 @@ private slots:
     QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000);
     while (viewer->canUndo() && viewer->designName() != "fig3a-intensity") viewer->undo();
     QTest::qWait(300);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);
     QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) == start, 10000);
     QVERIFY(viewer->canRedo());
     viewer->redo();
