@@ -22,7 +22,8 @@ build: configure
 run: build
 	$(BUILD_DIR)/gui/motiontf --demo --demo-image $(BUILD_DIR)/motiontf-demo.png
 
-# The command-line pipeline on a study (or the built-in phantom): list, load, motion, two renders, a composed cine.
+# The command-line pipeline on a study (or the built-in phantom): list, load, motion, two renders, a composed
+# cine. Recipes are not echoed: a study folder name can be a patient ID.
 cli: build
 	@if [ -d "$(STUDY)" ]; then \
 	  $(BUILD_DIR)/gui/motiontf info --load $(STUDY); \
@@ -30,10 +31,10 @@ cli: build
 	  rm -rf $(BUILD_DIR)/demo-phantom && $(BUILD_DIR)/gui/motiontf phantom clean --out $(BUILD_DIR)/demo-phantom && \
 	  $(BUILD_DIR)/gui/motiontf info --load $(BUILD_DIR)/demo-phantom/dicom; \
 	fi
-	rm -rf $(BUILD_DIR)/demo-motion && $(BUILD_DIR)/gui/motiontf flow $(if $(wildcard $(STUDY)),$(STUDY),clean) --out $(BUILD_DIR)/demo-motion
-	$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig3a-intensity --out $(BUILD_DIR)/demo-intensity.png
-	$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig8c-motion-times-intensity --out $(BUILD_DIR)/demo-mu-times-I.png
-	rm -rf $(BUILD_DIR)/demo-cine && $(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --design fig8c-motion-times-intensity --size 384 384 --cine $(BUILD_DIR)/demo-cine
+	@rm -rf $(BUILD_DIR)/demo-motion && $(BUILD_DIR)/gui/motiontf flow $(if $(wildcard $(STUDY)),$(STUDY),clean) --out $(BUILD_DIR)/demo-motion
+	@$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig3a-intensity --out $(BUILD_DIR)/demo-intensity.png
+	@$(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --phase 4 --design fig8c-motion-times-intensity --out $(BUILD_DIR)/demo-mu-times-I.png
+	@rm -rf $(BUILD_DIR)/demo-cine && $(BUILD_DIR)/gui/motiontf render $(if $(wildcard $(STUDY)),$(STUDY),clean) --design fig8c-motion-times-intensity --size 384 384 --cine $(BUILD_DIR)/demo-cine
 
 test: build
 	cd $(BUILD_DIR) && ctest --output-on-failure -j $(JOBS)
