@@ -8,6 +8,8 @@ add_library(motiontf_gui
   SeriesTableModel.h
   RecentStudies.cpp
   RecentStudies.h
+  FrameImage.cpp
+  FrameImage.h
   OpacityCurveEditor.cpp
   OpacityCurveEditor.h
   StudyInput.cpp

@@ -3,6 +3,7 @@
 #include "Attributes.h"
 #include "Compose.h"
 #include "FrameVolumes.h"
+#include "FrameImage.h"
 #include "ImportError.h"
 #include "OpacityCurveEditor.h"
 #include "MotionTask.h"
@@ -523,7 +524,6 @@ void StudyViewer::openStudy(const QString& pathOrScene) {
   Impl& d = *d_;
   cancelWork();
   if (d.loading.valid()) d.loading.wait();
-  d.loadProgress = std::make_shared<Progress>();
   d.loadStatus = std::make_shared<std::pair<double, std::string>>(0.0, "opening");
   d.loadMutex = std::make_shared<std::mutex>();
   auto status = d.loadStatus;
@@ -599,36 +599,26 @@ bool StudyViewer::hasStudy() const { return d_->cine != nullptr; }
 QString StudyViewer::studyLabel() const { return d_->cine ? QString::fromStdString(d_->cine->studyLabel) : QString(); }
 QString StudyViewer::studySource() const { return QString::fromStdString(d_->source); }
 
-QString StudyViewer::setOpacityExpression(const QString& text) {
+QString StudyViewer::editExpression(const QString& text, bool opacity) {
   tf::TfDesign next = d_->current().design;
+  QLineEdit* edit = opacity ? d_->opacityEdit : d_->colourEdit;
   try {
-    next.opacity = tf::Expression::parse(text.toStdString());
-    if (next.opacity.isColour()) throw tf::ExpressionError(0, "opacity must be a number; lut(...) gives a colour");
+    tf::Expression e = tf::Expression::parse(text.toStdString());
+    if (opacity && e.isColour()) throw tf::ExpressionError(0, "opacity must be a number; lut(...) gives a colour");
+    (opacity ? next.opacity : next.colour) = std::move(e);
   } catch (const tf::ExpressionError& e) {
-    d_->error = tr("Opacity: %1").arg(QString::fromUtf8(e.what()));
+    d_->error = (opacity ? tr("Opacity: %1") : tr("Colour: %1")).arg(QString::fromUtf8(e.what()));
     d_->errorLabel->setText(d_->error);
     return d_->error;
   }
   next.name = "custom";
-  if (d_->opacityEdit->text() != text) d_->opacityEdit->setText(text);
+  if (edit->text() != text) edit->setText(text);
   applyDesign(next);
   return {};
 }
 
-QString StudyViewer::setColourExpression(const QString& text) {
-  tf::TfDesign next = d_->current().design;
-  try {
-    next.colour = tf::Expression::parse(text.toStdString());
-  } catch (const tf::ExpressionError& e) {
-    d_->error = tr("Colour: %1").arg(QString::fromUtf8(e.what()));
-    d_->errorLabel->setText(d_->error);
-    return d_->error;
-  }
-  next.name = "custom";
-  if (d_->colourEdit->text() != text) d_->colourEdit->setText(text);
-  applyDesign(next);
-  return {};
-}
+QString StudyViewer::setOpacityExpression(const QString& text) { return editExpression(text, true); }
+QString StudyViewer::setColourExpression(const QString& text) { return editExpression(text, false); }
 
 bool StudyViewer::setPreset(const QString& name) { return setViewportPreset(d_->active, name); }
 
@@ -1171,17 +1161,9 @@ void StudyViewer::showResult(int i, FrameResult r) {
   v.imageData->SetSpacing(double(fullW) / w, double(fullH) / h, 1);  // a half-resolution frame fills the viewport too
   v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
   auto* px = static_cast<unsigned char*>(v.imageData->GetScalarPointer());
-  QImage img(w, h, QImage::Format_RGB888);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      const float* q = &composed[4 * size_t(y * w + x)];
-      unsigned char rgb[3];
-      for (int k = 0; k < 3; ++k) rgb[k] = static_cast<unsigned char>(std::lround(255.0f * std::clamp(q[k], 0.0f, 1.0f)));
-      std::memcpy(px + 3 * size_t(y * w + x), rgb, 3);
-      img.setPixel(x, h - 1 - y, qRgb(rgb[0], rgb[1], rgb[2]));
-    }
+  v.frame = frameToImage(composed, w, h);
+  for (int y = 0; y < h; ++y) std::memcpy(px + 3 * size_t(y) * size_t(w), v.frame.constScanLine(h - 1 - y), 3 * size_t(w));  // VTK rows bottom-up
   v.imageData->Modified();
-  v.frame = img;
   v.background->ResetCamera();
   vtkCamera* bc = v.background->GetActiveCamera();
   bc->ParallelProjectionOn();

@@ -136,6 +136,7 @@ private:
   void layoutViewports();
   void startMotionIfNeeded();
   void applyDesign(const tf::TfDesign& design, bool record = true);
+  QString editExpression(const QString& text, bool opacity);
   void refreshEditor();
   void updateHistogram();
 };

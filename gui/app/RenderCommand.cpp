@@ -8,6 +8,7 @@
 #include "Attributes.h"
 #include "CineLoader.h"
 #include "Compose.h"
+#include "FrameImage.h"
 #include "FrameVolumes.h"
 #include "HeartModel.h"
 #include "MotionCache.h"
@@ -51,17 +52,6 @@ void writeAtomically(const fs::path& target, const std::function<bool(const fs::
     throw std::runtime_error(target.string() + ": could not be written");
   }
   fs::rename(tmp, target);
-}
-
-QImage toImage(const std::vector<float>& rgba, int w, int h) {
-  QImage img(w, h, QImage::Format_RGB888);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      const float* c = &rgba[4 * size_t((h - 1 - y) * w + x)];
-      auto byte = [](float v) { return int(std::lround(255.0f * std::clamp(v, 0.0f, 1.0f))); };
-      img.setPixel(x, y, qRgb(byte(c[0]), byte(c[1]), byte(c[2])));
-    }
-  return img;
 }
 
 } // namespace
@@ -131,7 +121,7 @@ int runRender(const RenderArgs& a) {
         if (k < pre) continue;
         char name[32];
         std::snprintf(name, sizeof name, "phase_%03zu.png", t);
-        if (!toImage(composed, a.width, a.height).save(QString::fromStdString((tmp / name).string()), "PNG")) {
+        if (!gui::frameToImage(composed, a.width, a.height).save(QString::fromStdString((tmp / name).string()), "PNG")) {
           fs::remove_all(tmp, ec0);
           throw std::runtime_error((tmp / name).string() + ": could not be written");
         }
@@ -145,7 +135,7 @@ int runRender(const RenderArgs& a) {
     render::FrameBuffers fb = (a.reference || !ocl::Context::shared()) ? render::raycastReference(design, fv.inputs(), cam, s)
                                                                         : render::raycastOpenCL(design, fv.inputs(), cam, s);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    const QImage img = toImage(fb.colour, a.width, a.height);
+    const QImage img = gui::frameToImage(fb.colour, a.width, a.height);
     writeAtomically(a.out, [&](const fs::path& p) { return img.save(QString::fromStdString(p.string()), "PNG"); });
     std::printf("Rendered '%s' (colour %s, opacity %s, %s map) at phase %zu, %dx%d, in %.0f ms (%s): %s\n", design.name.c_str(), design.colour.text().c_str(),
                 design.opacity.text().c_str(), design.colourMap.name().c_str(), a.phase, a.width, a.height, ms,

@@ -6,6 +6,7 @@
 #include "Commands.h"
 
 #include "Attributes.h"
+#include "FrameImage.h"
 #include "FrameVolumes.h"
 #include "MotionCache.h"
 #include "OpenCLContext.h"
@@ -156,14 +157,7 @@ int renderDemoHeadless(const std::filesystem::path& out) {
     const tf::TfDesign d = tf::preset(kDemoPresets[i]);
     const render::Camera cam = render::orbitCamera(fv.grid, tile, tile, 0, 20);
     const render::FrameBuffers fb = ocl::Context::shared() ? render::raycastOpenCL(d, fv.inputs(), cam, {}) : render::raycastReference(d, fv.inputs(), cam, {});
-    QImage img(tile, tile, QImage::Format_RGB888);
-    for (int y = 0; y < tile; ++y)
-      for (int x = 0; x < tile; ++x) {
-        const float* c = &fb.colour[4 * size_t((tile - 1 - y) * tile + x)];
-        auto byte = [](float v) { return int(std::lround(255.0f * std::clamp(v, 0.0f, 1.0f))); };
-        img.setPixel(x, y, qRgb(byte(c[0]), byte(c[1]), byte(c[2])));
-      }
-    paint.drawImage((i % 2) * tile, (i / 2) * tile, img);
+    paint.drawImage((i % 2) * tile, (i / 2) * tile, gui::frameToImage(fb.colour, tile, tile));
     paint.drawText((i % 2) * tile + 10, (i / 2) * tile + 20, QString("%1   opacity %2").arg(kDemoPresets[i]).arg(QString::fromStdString(d.opacity.text())));
   }
   paint.end();
