@@ -27,3 +27,12 @@ find_package(VTK REQUIRED COMPONENTS GUISupportQt RenderingOpenGL2 InteractionSt
 add_executable(viewer_latency ViewerLatencyBench.cpp)
 target_link_libraries(viewer_latency PRIVATE motiontf_gui Qt5::Test ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS viewer_latency MODULES ${VTK_LIBRARIES})
+
+# Motion on real hearts: expert contours carried through the chain of fields, beside the same peers.
+add_library(motiontf_contours STATIC SunnybrookContours.cpp)
+target_link_libraries(motiontf_contours PUBLIC motiontf_dicom)
+target_include_directories(motiontf_contours PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+add_executable(contour_bench ContourBench.cpp FlowPeers.cpp)
+target_link_libraries(contour_bench PRIVATE motiontf_contours motiontf_processing ${ITK_LIBRARIES} ${OpenCV_LIBS})
+target_include_directories(contour_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_compile_definitions(contour_bench PRIVATE MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")

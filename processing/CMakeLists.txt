@@ -10,6 +10,7 @@ add_library(motiontf_processing
   flow/LucasKanade3DReference.cpp
   flow/MotionEstimation.cpp
   flow/MotionCache.cpp
+  flow/MotionEvidence.cpp
   flow/MotionTask.cpp
   attributes/Attributes.cpp
   phantom/CardiacCycle.cpp

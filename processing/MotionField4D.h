@@ -15,10 +15,15 @@ namespace motiontf {
 struct MotionField4D {
   CineGeometry geometry;       // size[3] = number of phases
   std::vector<float> data;     // [t][z][y][x][component], component fastest
+  // [t][z][y][x] in [0, 1]: the evidence that the voxel is tissue that moved
+  // as its displacement says (flow/MotionEvidence.h). Empty: not computed,
+  // every voxel counts fully.
+  std::vector<float> evidence;
 
   MotionField4D() = default;
   explicit MotionField4D(const CineGeometry& g) : geometry(g), data(g.voxelsPerPhase() * g.size[3] * 3, 0.0f) {}
 
+  const float* evidenceOf(std::size_t t) const { return evidence.empty() ? nullptr : evidence.data() + t * geometry.voxelsPerPhase(); }
   float* phase(std::size_t t) { return data.data() + t * geometry.voxelsPerPhase() * 3; }
   const float* phase(std::size_t t) const { return data.data() + t * geometry.voxelsPerPhase() * 3; }
   std::array<float, 3> at(std::size_t x, std::size_t y, std::size_t z, std::size_t t) const {

@@ -2,6 +2,7 @@
 
 #include "MotionEstimation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -17,8 +18,24 @@ const char* attributeName(Attribute a) {
   return "?";
 }
 
+std::vector<double> phaseStepScale(const Cine4D& cine) {
+  const std::size_t nt = cine.geometry().size[3];
+  std::vector<double> scale(nt, 1.0);
+  const auto& T = cine.triggerTimesMs;
+  if (!cine.triggerTimesFromHeader || T.size() != nt || nt < 2 || !(cine.rrIntervalMs > 0)) return scale;
+  std::vector<double> step(nt);
+  for (std::size_t t = 0; t + 1 < nt; ++t) step[t] = T[t + 1] - T[t];
+  step[nt - 1] = cine.rrIntervalMs - T[nt - 1] + T[0];
+  for (double s : step)
+    if (!(s > 0) || !std::isfinite(s)) return scale;
+  std::vector<double> sorted = step;
+  std::nth_element(sorted.begin(), sorted.begin() + long(nt / 2), sorted.end());
+  for (std::size_t t = 0; t < nt; ++t) scale[t] = sorted[nt / 2] / step[t];
+  return scale;
+}
+
 Attributes::Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion)
-    : cine_(cine), motionProvider_(std::move(motion)) {
+    : cine_(cine), motionProvider_(std::move(motion)), stepScale_(phaseStepScale(cine)) {
   const auto s = flow::robustScale(cine);
   low_ = s.low;
   high_ = s.high;
@@ -78,9 +95,15 @@ const std::vector<float>& Attributes::get(Attribute a, std::size_t phase) {
     }
     case Attribute::gI: v = gradientMagnitude(get(Attribute::I, phase)); break;
     case Attribute::mu: {
-      const float* u = motion().phase(phase);
+      const MotionField4D& m = motion();
+      const float* u = m.phase(phase);
+      const float* e = m.evidenceOf(phase);
+      const double k = stepScale_[phase];
       v.resize(n);
-      for (std::size_t i = 0; i < n; ++i) v[i] = std::sqrt(u[3 * i] * u[3 * i] + u[3 * i + 1] * u[3 * i + 1] + u[3 * i + 2] * u[3 * i + 2]);
+      for (std::size_t i = 0; i < n; ++i) {
+        const double speed = std::sqrt(double(u[3 * i]) * u[3 * i] + double(u[3 * i + 1]) * u[3 * i + 1] + double(u[3 * i + 2]) * u[3 * i + 2]);
+        v[i] = float(speed * k * (e ? double(e[i]) : 1.0));
+      }
       break;
     }
     case Attribute::gmu: v = gradientMagnitude(get(Attribute::mu, phase)); break;

@@ -1,8 +1,12 @@
 #pragma once
 // The transfer function's inputs per phase (paper §4): I (intensity
 // normalised to [0,1] per study with robust percentiles), gI = |grad I|,
-// mu = |v| (mm per phase) and gmu = |grad mu|, gradients by central
-// differences in physical units. Computed lazily: only what a consumer asks
+// mu and gmu = |grad mu|, gradients by central differences in physical units.
+// mu = |v| * evidence * (typical phase step / this phase's step): mm per
+// typical phase step, counted only where the voxel is tissue that moved as
+// its flow says (flow/MotionEvidence.h), and with the time each phase pair
+// spans taken from the trigger times and the R-R interval, so that the pair
+// across the gating gap (last phase to the first) is no spike. Computed lazily: only what a consumer asks
 // for is computed, once per phase; asking for I or gI never computes motion.
 #include "Cine4D.h"
 #include "MotionField4D.h"
@@ -16,6 +20,11 @@ namespace motiontf {
 
 enum class Attribute { I, gI, mu, gmu };
 const char* attributeName(Attribute a);
+
+// Per phase t: (median phase step) / (time from phase t to t + 1), the last
+// step running to the next R wave. All 1 when the trigger times or the R-R
+// interval are unknown or inconsistent.
+std::vector<double> phaseStepScale(const Cine4D& cine);
 
 class Attributes {
 public:
@@ -38,6 +47,7 @@ private:
   std::function<const MotionField4D&()> motionProvider_;
   const MotionField4D* motionField_ = nullptr;
   double low_ = 0, high_ = 1;
+  std::vector<double> stepScale_;
   mutable std::mutex mutex_;
   std::map<std::pair<int, std::size_t>, std::vector<float>> cache_;
 };

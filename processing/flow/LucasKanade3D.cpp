@@ -20,6 +20,8 @@ void FlowParams::validate() const {
   if (iterations < 1 || iterations > 50) bad("iterations must be 1..50, got " + std::to_string(iterations));
   if (!(epsilonMm > 0 && epsilonMm < 10)) bad("epsilonMm must be in (0, 10)");
   if (!(minEigenvalue > 0 && minEigenvalue < 1e3)) bad("minEigenvalue must be in (0, 1000)");
+  if (finestWindowZ < 0 || finestWindowZ > 31 || (finestWindowZ > 0 && finestWindowZ % 2 == 0))
+    bad("finestWindowZ must be 0 or odd, 1..31, got " + std::to_string(finestWindowZ));
   if (!(minEigenRatio >= 0 && minEigenRatio < 1)) bad("minEigenRatio must be in [0, 1)");
 }
 
@@ -28,8 +30,26 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v2 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
   return o.str();
+}
+
+FlowParams FlowParams::previousDefault() {
+  FlowParams p;
+  p.levels = 2;
+  p.windowVoxels = {13, 13, 3};
+  p.iterations = 1;
+  p.smoothness = 1e-3;
+  p.smoothSweeps = 6;
+  p.finestWindowZ = 0;
+  p.motionEvidence = false;
+  return p;
+}
+
+std::array<int, 3> FlowParams::windowAt(std::size_t level) const {
+  std::array<int, 3> w = windowVoxels;
+  if (level == 0 && finestWindowZ > 0) w[2] = finestWindowZ;
+  return w;
 }
 
 std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, const std::array<double, 3>& spacing, int levels) {
@@ -57,7 +77,7 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& P) {
   FlowBounds b{};
   for (int d = 0; d < 3; ++d) {
-    const double half = std::max(1, P.windowVoxels[size_t(d)] / 2);
+    const double half = std::max(1, P.windowAt(level)[size_t(d)] / 2);
     b.stepMm[size_t(d)] = double(float(half * levels[level].spacingMm[size_t(d)]));
     double reach = 0;
     for (std::size_t l = level; l < levels.size(); ++l) reach += half * levels[l].spacingMm[size_t(d)];

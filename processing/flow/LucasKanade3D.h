@@ -37,6 +37,16 @@ struct FlowParams {
                                              // motion into directions a window cannot observe (z across thick
                                              // slices). 0 = plain Lucas-Kanade (then unobserved directions are 0)
   int smoothSweeps = 6;                      // red-black SOR sweeps per level when smoothness > 0
+  int finestWindowZ = 0;                     // window extent along z at the finest level (odd; 0 = windowVoxels[2]).
+                                             // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
+                                             // anatomy 20-30 mm apart, so the finest level may look in-plane only
+  bool motionEvidence = true;                // estimateMotion also weighs every voxel by the evidence that it
+                                             // moved as its flow says (MotionEvidence.h): what mu is made of
+
+  // The defaults before real-heart contours judged them (kept for the benchmarks' side-by-side rows).
+  static FlowParams previousDefault();
+  // The window used at pyramid level `level` (0 = finest).
+  std::array<int, 3> windowAt(std::size_t level) const;
 
   void validate() const;                     // throws std::invalid_argument naming the field
   std::string key() const;                   // canonical text, for caches

@@ -77,7 +77,6 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     pyr.push_back(std::move(lb));
   }
 
-  const float tau = float(P.minEigenvalue * double(P.windowVoxels[0]) * P.windowVoxels[1] * P.windowVoxels[2]);
   const float eps2 = float(P.epsilonMm * P.epsilonMm);
   Buffer v(*ctx, pyr.back().n * 12);
   {
@@ -99,14 +98,15 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     }
     if (src != &data) std::swap(data, tmp);
   };
-  auto boxFilter = [&](Buffer& data, Buffer& tmp, const PyramidLevel& L, std::size_t n, int comps) {
-    boxFilterW(data, tmp, L, n, comps, P.windowVoxels);
-  };
 
   for (long l = long(pyr.size()) - 1; l >= 0; --l) {
     LevelBuffers& lb = pyr[size_t(l)];
     const PyramidLevel& L = lb.L;
     const std::size_t n = lb.n;
+    const std::array<int, 3> window = P.windowAt(size_t(l));
+    const double nWindow = double(window[0]) * window[1] * window[2];
+    const float tau = float(P.minEigenvalue * nWindow);  // thresholds are per window voxel
+    auto boxFilter = [&](Buffer& data, Buffer& tmp, const PyramidLevel& Lv, std::size_t nv, int comps) { boxFilterW(data, tmp, Lv, nv, comps, window); };
     if (l < long(pyr.size()) - 1) {
       const PyramidLevel& C = pyr[size_t(l) + 1].L;
       Buffer fine(*ctx, n * 12);
@@ -151,7 +151,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     if (regularise) {
       Buffer vd(*ctx, n * 12);
       ocl::check(clEnqueueCopyBuffer(ctx->queue(), v.get(), vd.get(), 0, 0, n * 12, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
-      const float alpha = float(P.smoothness * double(P.windowVoxels[0]) * P.windowVoxels[1] * P.windowVoxels[2]);
+      const float alpha = float(P.smoothness * nWindow);
       for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
         for (int parity = 0; parity < 2; ++parity) {
           kReg.arg(0, G).arg(1, vd).arg(2, v).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2])).arg(6, parity);

@@ -173,8 +173,6 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
     pj.push_back(downsample(pj[l - 1], levels[l]));
   }
 
-  const double nWindow = double(P.windowVoxels[0]) * P.windowVoxels[1] * P.windowVoxels[2];
-  const double tau = P.minEigenvalue * nWindow;
   Field v(levels.back().size, 3);
   Field confidence(I0.size, 1);
   std::vector<char> unsolved;
@@ -182,6 +180,9 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
     const PyramidLevel& L = levels[size_t(l)];
     const Grid& s = L.size;
     const std::size_t n = s[0] * s[1] * s[2];
+    const std::array<int, 3> window = P.windowAt(size_t(l));
+    const double nWindow = double(window[0]) * window[1] * window[2];
+    const double tau = P.minEigenvalue * nWindow;  // thresholds are per window voxel
     if (l < long(levels.size()) - 1) {
       // Flow is in mm: carried to the finer grid by interpolation, not scaled.
       const PyramidLevel& C = levels[size_t(l) + 1];
@@ -201,7 +202,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       prod.at(i, 0) = gx * gx, prod.at(i, 1) = gx * gy, prod.at(i, 2) = gx * gz;
       prod.at(i, 3) = gy * gy, prod.at(i, 4) = gy * gz, prod.at(i, 5) = gz * gz;
     }
-    const Field G = boxSum(std::move(prod), P.windowVoxels);
+    const Field G = boxSum(std::move(prod), window);
     Field Ginv(s, 6);
     Field conf(s, 1);
     std::vector<char> none(n, 0);
@@ -227,7 +228,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
             const double d = pi[size_t(l)].at(i, 0) - wj + g.at(i, 0) * v.at(i, 0) + g.at(i, 1) * v.at(i, 1) + g.at(i, 2) * v.at(i, 2);
             for (int c = 0; c < 3; ++c) mis.at(i, c) = d * g.at(i, c);
           }
-      const Field bsum = boxSum(std::move(mis), P.windowVoxels);
+      const Field bsum = boxSum(std::move(mis), window);
       std::size_t moving = 0;
       for (std::size_t i = 0; i < n; ++i) {
         if (converged[i]) continue;

@@ -20,7 +20,7 @@ std::string hex64(const std::string& s) {
   return b;
 }
 
-constexpr int kFormat = 1;
+constexpr int kFormat = 2;  // 2: the evidence beside the field
 
 nlohmann::json geometryJson(const CineGeometry& g) {
   return {{"size", g.size}, {"spacingMm", g.spacingMm}, {"originMm", g.originMm}, {"direction", g.direction}};
@@ -55,6 +55,14 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
     if (bin.gcount() != std::streamsize(r.field.data.size() * sizeof(float))) return std::nullopt;
     for (float x : r.field.data)
       if (!std::isfinite(x)) return std::nullopt;
+    if (j.at("evidence").get<bool>()) {
+      r.field.evidence.assign(cine.geometry().voxelsPerPhase() * cine.geometry().size[3], 0.0f);
+      std::ifstream ev(e / "evidence.f32", std::ios::binary);
+      ev.read(reinterpret_cast<char*>(r.field.evidence.data()), std::streamsize(r.field.evidence.size() * sizeof(float)));
+      if (ev.gcount() != std::streamsize(r.field.evidence.size() * sizeof(float))) return std::nullopt;
+      for (float x : r.field.evidence)
+        if (!(x >= 0 && x <= 1)) return std::nullopt;
+    }
     r.unsolved = j.at("unsolved").get<std::vector<std::size_t>>();
     r.warnings = j.at("warnings").get<std::vector<std::string>>();
     r.backend = j.at("backend").get<std::string>() + " (cached)";
@@ -75,7 +83,15 @@ void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionRes
   {
     std::ofstream bin(tmp / "field.f32", std::ios::binary);
     bin.write(reinterpret_cast<const char*>(r.field.data.data()), std::streamsize(r.field.data.size() * sizeof(float)));
-    nlohmann::json j{{"format", kFormat}, {"params", p.key()}, {"geometry", geometryJson(cine.geometry())}, {"unsolved", r.unsolved},
+    if (!r.field.evidence.empty()) {
+      std::ofstream ev(tmp / "evidence.f32", std::ios::binary);
+      ev.write(reinterpret_cast<const char*>(r.field.evidence.data()), std::streamsize(r.field.evidence.size() * sizeof(float)));
+      if (!ev) {
+        fs::remove_all(tmp, ec);
+        return;
+      }
+    }
+    nlohmann::json j{{"format", kFormat}, {"params", p.key()}, {"evidence", !r.field.evidence.empty()}, {"geometry", geometryJson(cine.geometry())}, {"unsolved", r.unsolved},
                      {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair}};
     std::ofstream(tmp / "meta.json") << j.dump(1);
     if (!bin) {

@@ -1,5 +1,7 @@
 #include "MotionEstimation.h"
 
+#include "MotionEvidence.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -54,6 +56,16 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
   std::size_t nonFinite = 0;
   for (std::size_t i = 0; i < n * nt; ++i) nonFinite += !std::isfinite(cine.voxels()[i]);
   if (nonFinite) r.warnings.push_back(std::to_string(nonFinite) + " voxels of the study are NaN or Inf; they were treated as 0 for motion.");
+  // The noise model in the units of the flow volumes.
+  NoiseEstimate noise;
+  if (params.motionEvidence) {
+    const NoiseEstimate raw = estimateNoise(cine);
+    const double span = scale.high - scale.low;
+    noise.sigma = raw.sigma / span;
+    noise.tissueLow = (raw.tissueLow - scale.low) / span;
+    noise.tissueHigh = (raw.tissueHigh - scale.low) / span;
+    r.field.evidence.assign(n * nt, 0.0f);
+  }
   auto t0 = std::chrono::steady_clock::now();
   Volume cur = phaseVolume(cine, 0, scale);
   for (std::size_t t = 0; t < nt; ++t) {
@@ -68,6 +80,10 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
       const float a = f.displacementMm[3 * i], b = f.displacementMm[3 * i + 1], c = f.displacementMm[3 * i + 2];
       for (int k = 0; k < 3; ++k)
         dst[3 * i + size_t(k)] = float(D[size_t(k) * 3 + 0] * a + D[size_t(k) * 3 + 1] * b + D[size_t(k) * 3 + 2] * c);
+    }
+    if (params.motionEvidence) {
+      const auto e = motionEvidence(cur, next, f.displacementMm, noise);
+      std::copy(e.begin(), e.end(), r.field.evidence.begin() + long(t * n));
     }
     r.confidence.push_back(std::move(f.confidence));
     r.unsolved.push_back(f.unsolved);

@@ -22,7 +22,12 @@ AttributeScales studyScales(Attributes& attributes, std::size_t phases, unsigned
     std::vector<float> sample;
     for (std::size_t t = 0; t < phases; ++t) {
       const auto& v = attributes.get(which[a], t);
-      for (std::size_t i = 0; i < v.size(); i += 7) sample.push_back(v[i]);  // a fixed subsample: deterministic
+      // A fixed subsample: deterministic. Motion counts only where there is
+      // some (mu is 0 off tissue): a percentile over the background would
+      // let empty space set the scale.
+      const bool motionOnly = which[a] == Attribute::mu || which[a] == Attribute::gmu;
+      for (std::size_t i = 0; i < v.size(); i += 7)
+        if (!motionOnly || v[i] > 0) sample.push_back(v[i]);
     }
     if (sample.empty()) continue;
     const std::size_t k = std::size_t(0.99 * double(sample.size() - 1));

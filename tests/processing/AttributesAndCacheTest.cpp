@@ -43,9 +43,17 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
   (void)a.get(Attribute::gmu, 2);
   (void)a.get(Attribute::mu, 3);
   EXPECT_EQ(motionCalls, 1);  // once, however many phases ask
-  // mu is |v| of the field, voxel by voxel.
+  // mu is |v| of the field times its evidence and the phase's time step, voxel by voxel.
   const float* v = field.phase(1);
-  for (size_t i = 0; i < mu.size(); i += 97) ASSERT_FLOAT_EQ(mu[i], std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]));
+  const float* e = field.evidenceOf(1);
+  ASSERT_NE(e, nullptr);
+  const double k = phaseStepScale(c)[1];
+  std::size_t moving = 0;
+  for (size_t i = 0; i < mu.size(); i += 97) {
+    ASSERT_NEAR(mu[i], k * e[i] * std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]), 1e-5);
+    moving += mu[i] > 0;
+  }
+  EXPECT_GT(moving, 0u);
   EXPECT_EQ(&a.get(Attribute::mu, 1), &mu);  // cached, not recomputed
 }
 

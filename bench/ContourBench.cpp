@@ -1,0 +1,239 @@
+// Motion on real hearts: the Sunnybrook expert endocardial contours carried
+// through the chain of per-phase fields (end-diastole to end-systole, and
+// end-systole round to end-diastole) against the expert contour of the target
+// phase; the mass concentration of I, gI and mu inside the epicardium; and
+// the closure of the chain once round the cycle. Ours beside no motion,
+// OpenCV Farneback and DIS per slice and ITK diffeomorphic demons, in one run.
+//   contour_bench [--data FINAL_DATA] [--patient ID ...] [--no-demons] [--csv FILE]
+//                 [--ours "NAME:levels=2,window=13x13x1,smoothness=0,sweeps=6,iterations=1,evidence=0"]
+#include "Attributes.h"
+#include "FlowPeers.h"
+#include "MotionEstimation.h"
+#include "MotionEvidence.h"
+#include "SunnybrookContours.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+using namespace motiontf;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return NAN;
+  const size_t k = size_t(p * double(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + long(k), v.end());
+  return v[k];
+}
+
+double mean(const std::vector<double>& v) {
+  double s = 0;
+  for (double x : v) s += x;
+  return v.empty() ? NAN : s / double(v.size());
+}
+
+struct Estimate {
+  MotionField4D field;  // LPS, with evidence when the method gives it
+  double msPerPair = 0;
+};
+
+struct Method {
+  std::string name, settings;
+  std::function<Estimate(const Cine4D&)> run;
+};
+
+// A peer's per-pair field (image axes, mm) as a study field in LPS.
+Estimate perPair(const Cine4D& cine, const std::function<std::vector<float>(const flow::Volume&, const flow::Volume&)>& fn) {
+  const auto& g = cine.geometry();
+  const auto scale = flow::robustScale(cine);
+  Estimate e;
+  e.field = MotionField4D(g);
+  const std::size_t n = g.voxelsPerPhase();
+  double ms = 0;
+  for (std::size_t t = 0; t < g.size[3]; ++t) {
+    const auto a = flow::phaseVolume(cine, t, scale), b = flow::phaseVolume(cine, (t + 1) % g.size[3], scale);
+    const auto t0 = Clock::now();
+    const auto f = fn(a, b);
+    ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    float* dst = e.field.phase(t);
+    const auto& D = g.direction;
+    for (std::size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k)
+        dst[3 * i + size_t(k)] = float(D[size_t(k) * 3] * f[3 * i] + D[size_t(k) * 3 + 1] * f[3 * i + 1] + D[size_t(k) * 3 + 2] * f[3 * i + 2]);
+  }
+  e.msPerPair = ms / double(g.size[3]);
+  return e;
+}
+
+flow::FlowParams parseParams(const std::string& spec, std::string& name) {
+  flow::FlowParams p;
+  const auto colon = spec.find(':');
+  name = colon == std::string::npos ? spec : spec.substr(0, colon);
+  std::stringstream ss(colon == std::string::npos ? "" : spec.substr(colon + 1));
+  std::string kv;
+  while (std::getline(ss, kv, ',')) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos) continue;
+    const std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
+    if (k == "levels") p.levels = std::stoi(v);
+    else if (k == "iterations") p.iterations = std::stoi(v);
+    else if (k == "smoothness") p.smoothness = std::stod(v);
+    else if (k == "sweeps") p.smoothSweeps = std::stoi(v);
+    else if (k == "minEigenvalue") p.minEigenvalue = std::stod(v);
+    else if (k == "evidence") p.motionEvidence = std::stoi(v) != 0;
+    else if (k == "window") std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]);
+    else if (k == "finestWindowZ") p.finestWindowZ = std::stoi(v);
+    else throw std::invalid_argument("unknown flow setting " + k);
+  }
+  p.validate();
+  return p;
+}
+
+std::string describe(const flow::FlowParams& p) {
+  char s[256];
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d finest z %d iterations=%d smoothness=%g sweeps=%d evidence=%d", p.levels,
+                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.iterations, p.smoothness, p.smoothSweeps,
+                int(p.motionEvidence));
+  return s;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+  std::string data = MOTIONTF_SHARED_DATA "/sunnybrook_scd_sax/final_data";
+  std::vector<std::string> patients, ours;
+  bool demons = true;
+  std::string csvPath = "contour_propagation.csv";
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--data") && i + 1 < argc) data = argv[++i];
+    else if (!std::strcmp(argv[i], "--patient") && i + 1 < argc) patients.push_back(argv[++i]);
+    else if (!std::strcmp(argv[i], "--ours") && i + 1 < argc) ours.push_back(argv[++i]);
+    else if (!std::strcmp(argv[i], "--no-demons")) demons = false;
+    else if (!std::strcmp(argv[i], "--csv") && i + 1 < argc) csvPath = argv[++i];
+    else {
+      std::fprintf(stderr, "contour_bench: unknown argument %s\n", argv[i]);
+      return 2;
+    }
+  }
+  if (patients.empty()) patients = {"SCD0000101", "SCD0000301"};
+
+  std::vector<Method> methods;
+  methods.push_back({"no motion", "-", [](const Cine4D& c) { Estimate e; e.field = MotionField4D(c.geometry()); return e; }});
+  auto addOurs = [&](const std::string& name, const flow::FlowParams& p) {
+    methods.push_back({name, describe(p), [p](const Cine4D& c) {
+                         const auto r = flow::estimateMotion(c, p, Progress::none(), flow::Backend::OpenCL);
+                         return Estimate{r.field, r.secondsPerPair * 1000};
+                       }});
+  };
+  addOurs("motiontf **default**", flow::FlowParams{});
+  addOurs("motiontf previous default", flow::FlowParams::previousDefault());
+  for (const auto& spec : ours) {
+    std::string name;
+    const auto p = parseParams(spec, name);
+    addOurs(name, p);
+  }
+  methods.push_back({"OpenCV Farneback per slice", "pyr 0.5 x3, win 15, 3 it, poly 5/1.2",
+                     [](const Cine4D& c) { return perPair(c, bench::opencvFarnebackPerSlice); }});
+  methods.push_back({"OpenCV DIS per slice", "PRESET_MEDIUM", [](const Cine4D& c) { return perPair(c, bench::opencvDisPerSlice); }});
+  if (demons)
+    methods.push_back({"ITK diffeomorphic demons", "single level, sigma 2 voxels, 30 iterations", [](const Cine4D& c) {
+                         return perPair(c, [](const flow::Volume& a, const flow::Volume& b) { return bench::itkDiffeomorphicDemons(a, b, 30, 2.0); });
+                       }});
+
+  std::ofstream csv(csvPath);
+  csv << "patient,method,settings,ms_per_pair,systole_mean_mm,systole_hausdorff_mm,systole_dice,diastole_mean_mm,diastole_hausdorff_mm,diastole_dice,"
+         "mean_mm,base_mean_mm,mid_mean_mm,apex_mean_mm,mu_concentration,closure_myo_median_mm,closure_myo_p95_mm,closure_tissue_median_mm,closure_tissue_p95_mm\n";
+  std::printf("OpenCL: %s\n", flow::backendDescription().c_str());
+  std::map<std::string, std::vector<double>> meanOverPatients;
+  for (const auto& patient : patients) {
+    bench::ContouredStudy study;
+    try {
+      study = bench::loadContouredStudy(data, patient);
+    } catch (const std::exception& e) {
+      std::printf("\n(%s skipped: %s)\n", patient.c_str(), e.what());
+      continue;
+    }
+    const auto& g = study.cine.geometry();
+    std::printf("\n## %s: %zu x %zu x %zu x %zu, %.3f x %.3f x %.2f mm, %zu contoured slices\n\n", patient.c_str(), g.size[0], g.size[1], g.size[2],
+                g.size[3], g.spacingMm[0], g.spacingMm[1], g.spacingMm[2], study.slices.size());
+    for (const auto& s : study.slices)
+      std::printf("- slice %zu (%s): ED phase %zu, ES phase %zu, outer %s\n", s.slice, s.region.c_str(), s.edPhase, s.esPhase,
+                  s.outer.empty() ? "none" : ("at phase " + std::to_string(s.outerPhase)).c_str());
+    // Tissue voxels for closure: above the study's noise floor at the first outer-contour phase.
+    const std::size_t closurePhase = [&] {
+      for (const auto& s : study.slices)
+        if (!s.outer.empty()) return s.outerPhase;
+      return std::size_t(0);
+    }();
+    const double floor = flow::noiseFloor(study.cine);
+    std::vector<std::size_t> tissue;
+    {
+      const float* v = study.cine.phase(closurePhase);
+      for (std::size_t i = 0; i < g.voxelsPerPhase(); i += 3)
+        if (v[i] > floor) tissue.push_back(i);
+    }
+    const auto myo = bench::myocardiumVoxels(study);
+    std::printf("\nnoise floor %.1f (raw units), %zu tissue voxels sampled for closure, %zu myocardium voxels\n", floor, tissue.size(), myo.size());
+
+    // I and gI concentrations do not depend on the motion.
+    Attributes still(study.cine, nullptr);
+    auto concentration = [&](Attributes& a, Attribute which) {
+      std::vector<double> c;
+      for (const auto& s : study.slices)
+        if (!s.outer.empty()) c.push_back(bench::massConcentration(a.get(which, s.outerPhase), g, s.slice, s.outer));
+      return mean(c);
+    };
+    const double cI = concentration(still, Attribute::I), cGI = concentration(still, Attribute::gI);
+
+    std::printf("\n| method | ms/pair | systole mean / HD / Dice | diastole mean / HD / Dice | **mean** | base | mid | apex | mu concentration | closure myo median / p95 | closure tissue median / p95 |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for (const auto& m : methods) {
+      Estimate est = m.run(study.cine);
+      const auto fields = bench::imageAxisFields(est.field.data, g);
+      std::vector<double> sysM, sysH, sysD, diaM, diaH, diaD;
+      std::map<std::string, std::vector<double>> byRegion;
+      for (const auto& s : study.slices) {
+        const auto es = bench::compareContours(bench::propagate(bench::onSlice(s.edInner, s.slice), s.edPhase, s.esPhase, fields, g), s.esInner, g);
+        const auto ed = bench::compareContours(bench::propagate(bench::onSlice(s.esInner, s.slice), s.esPhase, s.edPhase, fields, g), s.edInner, g);
+        sysM.push_back(es.meanMm), sysH.push_back(es.hausdorffMm), sysD.push_back(es.dice);
+        diaM.push_back(ed.meanMm), diaH.push_back(ed.hausdorffMm), diaD.push_back(ed.dice);
+        byRegion[s.region].push_back(es.meanMm), byRegion[s.region].push_back(ed.meanMm);
+      }
+      const double all = (mean(sysM) + mean(diaM)) / 2;
+      meanOverPatients[m.name].push_back(all);
+      const MotionField4D* fieldPtr = &est.field;
+      Attributes attrs(study.cine, [fieldPtr]() -> const MotionField4D& { return *fieldPtr; });
+      const double cMu = m.name == "no motion" ? NAN : concentration(attrs, Attribute::mu);
+      const auto cm = bench::cycleClosureMm(myo, closurePhase, fields, g);
+      const auto ct = bench::cycleClosureMm(tissue, closurePhase, fields, g);
+      std::printf("| %s | %.0f | %.2f / %.2f / %.3f | %.2f / %.2f / %.3f | **%.2f** | %.2f | %.2f | %.2f | %.2f | %.2f / %.2f | %.2f / %.2f |\n", m.name.c_str(),
+                  est.msPerPair, mean(sysM), mean(sysH), mean(sysD), mean(diaM), mean(diaH), mean(diaD), all, mean(byRegion["base"]),
+                  mean(byRegion["mid"]), mean(byRegion["apex"]), cMu, percentile(cm, 0.5), percentile(cm, 0.95), percentile(ct, 0.5),
+                  percentile(ct, 0.95));
+      std::fflush(stdout);
+      csv << patient << ",\"" << m.name << "\",\"" << m.settings << "\"," << est.msPerPair << "," << mean(sysM) << "," << mean(sysH) << "," << mean(sysD)
+          << "," << mean(diaM) << "," << mean(diaH) << "," << mean(diaD) << "," << all << "," << mean(byRegion["base"]) << "," << mean(byRegion["mid"])
+          << "," << mean(byRegion["apex"]) << "," << cMu << "," << percentile(cm, 0.5) << "," << percentile(cm, 0.95) << "," << percentile(ct, 0.5)
+          << "," << percentile(ct, 0.95) << "\n";
+    }
+    std::printf("\nMass concentration inside the epicardium (1 = uniform): I %.2f, gI %.2f (mu per method above)\n", cI, cGI);
+    csv << patient << ",\"I\",\"-\",,,,,,,,,,,," << cI << ",,,,\n" << patient << ",\"gI\",\"-\",,,,,,,,,,,," << cGI << ",,,,\n";
+  }
+  std::printf("\n## Mean contour distance over the patients\n\n| method | mean (mm) |\n|---|---|\n");
+  for (const auto& m : methods)
+    if (meanOverPatients.count(m.name)) std::printf("| %s | %.3f |\n", m.name.c_str(), mean(meanOverPatients[m.name]));
+  std::printf("\nSettings:\n");
+  for (const auto& m : methods) std::printf("- %s: %s\n", m.name.c_str(), m.settings.c_str());
+  std::printf("\nCSV written to %s\n", csvPath.c_str());
+  return 0;
+}

@@ -1,0 +1,284 @@
+#include "SunnybrookContours.h"
+
+#include "CineLoader.h"
+#include "DicomScanner.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <regex>
+#include <sstream>
+#include <stdexcept>
+
+namespace fs = std::filesystem;
+
+namespace motiontf::bench {
+namespace {
+
+Polygon readContour(const fs::path& file) {
+  std::ifstream in(file);
+  Polygon p;
+  double x, y;
+  while (in >> x >> y) p.push_back({x, y});
+  if (p.size() < 3) throw std::runtime_error(file.string() + " holds fewer than three contour points.");
+  return p;
+}
+
+std::string originalId(const fs::path& finalData, const std::string& patient) {
+  std::ifstream in(finalData / "link.csv");
+  if (!in) throw std::runtime_error((finalData / "link.csv").string() + " cannot be read.");
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto comma = line.find(',');
+    if (comma != std::string::npos && line.substr(0, comma) == patient) {
+      std::string id = line.substr(comma + 1);
+      while (!id.empty() && (id.back() == '\r' || id.back() == ' ')) id.pop_back();
+      return id;
+    }
+  }
+  throw std::runtime_error((finalData / "link.csv").string() + " does not list " + patient + ".");
+}
+
+// Distance from a point to a closed polygon's boundary.
+double distanceToPolygon(const Point2& q, const Polygon& p) {
+  double best = 1e300;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const Point2& a = p[i];
+    const Point2& b = p[(i + 1) % p.size()];
+    const double dx = b[0] - a[0], dy = b[1] - a[1];
+    const double l2 = dx * dx + dy * dy;
+    double t = l2 > 0 ? ((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / l2 : 0;
+    t = std::clamp(t, 0.0, 1.0);
+    best = std::min(best, std::hypot(q[0] - a[0] - t * dx, q[1] - a[1] - t * dy));
+  }
+  return best;
+}
+
+std::array<float, 3> sampleField(const std::vector<float>& f, const CineGeometry& g, const Point3& p) {
+  long i0[3];
+  double t[3];
+  for (int d = 0; d < 3; ++d) {
+    const double hi = double(g.size[size_t(d)] - 1);
+    const double c = std::clamp(p[size_t(d)], 0.0, hi);
+    i0[d] = std::min(long(std::floor(c)), long(g.size[size_t(d)]) - 1);
+    t[d] = c - double(i0[d]);
+  }
+  std::array<float, 3> out{0, 0, 0};
+  for (int k = 0; k < 8; ++k) {
+    double w = 1;
+    long q[3];
+    for (int d = 0; d < 3; ++d) {
+      const int bit = (k >> d) & 1;
+      q[d] = std::min(i0[d] + bit, long(g.size[size_t(d)]) - 1);
+      w *= bit ? t[d] : 1 - t[d];
+    }
+    if (w == 0) continue;
+    const std::size_t i = (std::size_t(q[2]) * g.size[1] + std::size_t(q[1])) * g.size[0] + std::size_t(q[0]);
+    for (int c = 0; c < 3; ++c) out[size_t(c)] += float(w * f[3 * i + size_t(c)]);
+  }
+  return out;
+}
+
+} // namespace
+
+ContouredStudy loadContouredStudy(const fs::path& finalData, const std::string& patient) {
+  const fs::path dicoms = finalData / "dicoms" / patient;
+  const fs::path contours = finalData / "contourfiles" / originalId(finalData, patient);
+  if (!fs::is_directory(dicoms)) throw std::runtime_error(dicoms.string() + " is not a folder.");
+  if (!fs::is_directory(contours)) throw std::runtime_error(contours.string() + " is not a folder.");
+  const dicom::ScanResult scan = dicom::scanPath(dicoms);
+  const dicom::SeriesScan* series = scan.bestCine();
+  if (!series) throw std::runtime_error(dicoms.string() + ": " + dicom::explainNoCine(scan));
+  ContouredStudy s;
+  s.patient = patient;
+  s.cine = dicom::loadCine(*series);
+  // Image number (the file name n.dcm) -> (slice position, phase).
+  std::map<int, std::pair<std::size_t, std::size_t>> where;
+  const auto& L = series->layout;
+  for (std::size_t z = 0; z < L.recordIndex.size(); ++z)
+    for (std::size_t t = 0; t < L.recordIndex[z].size(); ++t) {
+      const fs::path& file = series->images[size_t(L.recordIndex[z][t])].path;
+      try {
+        where[std::stoi(file.stem().string())] = {z, t};
+      } catch (...) {
+      }
+    }
+  struct Drawn { std::size_t phase; Polygon p; };
+  std::map<std::size_t, std::vector<Drawn>> inner, outer;
+  const std::regex name(R"(IM-\d+-(\d+)-([io])contour-manual\.txt)");
+  for (const char* sub : {"i-contours", "o-contours"}) {
+    if (!fs::is_directory(contours / sub)) continue;
+    for (const auto& e : fs::directory_iterator(contours / sub)) {
+      std::smatch m;
+      const std::string fn = e.path().filename().string();
+      if (!std::regex_match(fn, m, name)) continue;
+      const int image = std::stoi(m[1].str());
+      auto it = where.find(image);
+      if (it == where.end()) throw std::runtime_error(e.path().string() + " names image " + std::to_string(image) + ", which the series does not hold.");
+      (m[2].str() == "i" ? inner : outer)[it->second.first].push_back({it->second.second, readContour(e.path())});
+    }
+  }
+  for (auto& [z, list] : inner) {
+    if (list.size() != 2) continue;  // a pair is needed to judge motion
+    ContouredSlice c;
+    c.slice = z;
+    const bool firstLarger = polygonAreaPx(list[0].p) >= polygonAreaPx(list[1].p);
+    const Drawn& ed = firstLarger ? list[0] : list[1];
+    const Drawn& es = firstLarger ? list[1] : list[0];
+    c.edPhase = ed.phase, c.esPhase = es.phase, c.edInner = ed.p, c.esInner = es.p;
+    if (auto o = outer.find(z); o != outer.end() && !o->second.empty()) c.outer = o->second.front().p, c.outerPhase = o->second.front().phase;
+    s.slices.push_back(std::move(c));
+  }
+  std::sort(s.slices.begin(), s.slices.end(), [](auto& a, auto& b) { return a.slice < b.slice; });
+  if (s.slices.empty()) throw std::runtime_error(contours.string() + " holds no slice with both an end-diastolic and an end-systolic inner contour.");
+  // Base, mid, apex: thirds of the contoured slices; the base is the end with the larger cavity.
+  const std::size_t n = s.slices.size();
+  const bool baseFirst = polygonAreaPx(s.slices.front().edInner) >= polygonAreaPx(s.slices.back().edInner);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t fromBase = baseFirst ? i : n - 1 - i;
+    s.slices[i].region = fromBase * 3 < n ? "base" : fromBase * 3 < 2 * n ? "mid" : "apex";
+  }
+  return s;
+}
+
+PhaseFields imageAxisFields(const std::vector<float>& lps, const CineGeometry& g) {
+  const std::size_t n = g.voxelsPerPhase();
+  PhaseFields f(g.size[3], std::vector<float>(3 * n));
+  const auto& D = g.direction;  // columns are the image axes in LPS: image = D^T lps
+  for (std::size_t t = 0; t < g.size[3]; ++t)
+    for (std::size_t i = 0; i < n; ++i) {
+      const float* u = &lps[(t * n + i) * 3];
+      for (int a = 0; a < 3; ++a)
+        f[t][3 * i + size_t(a)] = float(D[0 * 3 + size_t(a)] * u[0] + D[1 * 3 + size_t(a)] * u[1] + D[2 * 3 + size_t(a)] * u[2]);
+    }
+  return f;
+}
+
+std::vector<Point3> propagate(std::vector<Point3> pts, std::size_t from, std::size_t to, const PhaseFields& fields, const CineGeometry& g) {
+  const std::size_t nt = g.size[3];
+  for (std::size_t t = from; t != to; t = (t + 1) % nt)
+    for (auto& p : pts) {
+      const auto u = sampleField(fields[t], g, p);
+      for (int d = 0; d < 3; ++d) p[size_t(d)] += double(u[size_t(d)]) / g.spacingMm[size_t(d)];
+    }
+  return pts;
+}
+
+std::vector<Point3> onSlice(const Polygon& p, std::size_t slice) {
+  std::vector<Point3> out;
+  for (const auto& q : p) out.push_back({q[0], q[1], double(slice)});
+  return out;
+}
+
+double polygonAreaPx(const Polygon& p) {
+  double a = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const auto& u = p[i];
+    const auto& v = p[(i + 1) % p.size()];
+    a += u[0] * v[1] - v[0] * u[1];
+  }
+  return std::abs(a) / 2;
+}
+
+bool insidePolygon(const Polygon& p, double x, double y) {
+  bool in = false;
+  for (std::size_t i = 0, j = p.size() - 1; i < p.size(); j = i++)
+    if ((p[i][1] > y) != (p[j][1] > y) && x < (p[j][0] - p[i][0]) * (y - p[i][1]) / (p[j][1] - p[i][1]) + p[i][0]) in = !in;
+  return in;
+}
+
+ContourError compareContours(const std::vector<Point3>& carried, const Polygon& expert, const CineGeometry& g) {
+  // In mm in the image plane (pixel spacing may differ between the two axes).
+  const double sx = g.spacingMm[0], sy = g.spacingMm[1];
+  Polygon a, b;
+  for (const auto& p : carried) a.push_back({p[0] * sx, p[1] * sy});
+  for (const auto& p : expert) b.push_back({p[0] * sx, p[1] * sy});
+  ContourError e;
+  double sum = 0, hd = 0;
+  for (const auto& q : a) {
+    const double d = distanceToPolygon(q, b);
+    sum += d, hd = std::max(hd, d);
+  }
+  for (const auto& q : b) {
+    const double d = distanceToPolygon(q, a);
+    sum += d, hd = std::max(hd, d);
+  }
+  e.meanMm = sum / double(a.size() + b.size());
+  e.hausdorffMm = hd;
+  // Dice on a 0.1 mm raster of the joint bounding box.
+  double lo[2] = {1e300, 1e300}, hi[2] = {-1e300, -1e300};
+  for (const auto* poly : {&a, &b})
+    for (const auto& q : *poly)
+      for (int d = 0; d < 2; ++d) lo[d] = std::min(lo[d], q[size_t(d)]), hi[d] = std::max(hi[d], q[size_t(d)]);
+  const double step = 0.1;
+  std::size_t ia = 0, ib = 0, both = 0;
+  for (double y = lo[1] + step / 2; y < hi[1]; y += step)
+    for (double x = lo[0] + step / 2; x < hi[0]; x += step) {
+      const bool pa = insidePolygon(a, x, y), pb = insidePolygon(b, x, y);
+      ia += pa, ib += pb, both += pa && pb;
+    }
+  e.dice = ia + ib ? 2.0 * double(both) / double(ia + ib) : 0;
+  return e;
+}
+
+double massConcentration(const std::vector<float>& v, const CineGeometry& g, std::size_t slice, const Polygon& outer) {
+  const std::size_t nx = g.size[0], ny = g.size[1];
+  double inMass = 0, allMass = 0;
+  std::size_t inArea = 0;
+  for (std::size_t y = 0; y < ny; ++y)
+    for (std::size_t x = 0; x < nx; ++x) {
+      const double m = std::max(0.0f, std::isfinite(v[(slice * ny + y) * nx + x]) ? v[(slice * ny + y) * nx + x] : 0.0f);
+      allMass += m;
+      if (insidePolygon(outer, double(x), double(y))) inMass += m, ++inArea;
+    }
+  if (allMass <= 0 || inArea == 0) return 0;
+  return (inMass / allMass) / (double(inArea) / double(nx * ny));
+}
+
+std::vector<double> cycleClosureMm(const std::vector<std::size_t>& starts, std::size_t from, const PhaseFields& fields, const CineGeometry& g) {
+  const std::size_t nx = g.size[0], ny = g.size[1], nt = g.size[3];
+  std::vector<Point3> pts;
+  for (std::size_t i : starts) pts.push_back({double(i % nx), double((i / nx) % ny), double(i / (nx * ny))});
+  std::vector<Point3> end = pts;
+  for (std::size_t k = 0; k < nt; ++k)
+    for (auto& p : end) {
+      const auto u = sampleField(fields[(from + k) % nt], g, p);
+      for (int d = 0; d < 3; ++d) p[size_t(d)] += double(u[size_t(d)]) / g.spacingMm[size_t(d)];
+    }
+  std::vector<double> out(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    double s = 0;
+    for (int d = 0; d < 3; ++d) s += std::pow((end[i][size_t(d)] - pts[i][size_t(d)]) * g.spacingMm[size_t(d)], 2);
+    out[i] = std::sqrt(s);
+  }
+  return out;
+}
+
+std::vector<std::size_t> myocardiumVoxels(const ContouredStudy& s) {
+  const auto& g = s.cine.geometry();
+  std::vector<std::size_t> out;
+  for (const auto& c : s.slices) {
+    if (c.outer.empty()) continue;
+    const Polygon& endo = c.outerPhase == c.esPhase ? c.esInner : c.edInner;
+    for (std::size_t y = 0; y < g.size[1]; ++y)
+      for (std::size_t x = 0; x < g.size[0]; ++x)
+        if (insidePolygon(c.outer, double(x), double(y)) && !insidePolygon(endo, double(x), double(y)))
+          out.push_back((c.slice * g.size[1] + y) * g.size[0] + x);
+  }
+  return out;
+}
+
+std::vector<std::uint8_t> epicardiumLabels(const ContouredStudy& s, std::size_t phase) {
+  const auto& g = s.cine.geometry();
+  std::vector<std::uint8_t> lab(g.voxelsPerPhase(), 0);
+  for (const auto& c : s.slices) {
+    if (c.outer.empty() || c.outerPhase != phase) continue;
+    for (std::size_t y = 0; y < g.size[1]; ++y)
+      for (std::size_t x = 0; x < g.size[0]; ++x)
+        if (insidePolygon(c.outer, double(x), double(y))) lab[(c.slice * g.size[1] + y) * g.size[0] + x] = 1;
+  }
+  return lab;
+}
+
+} // namespace motiontf::bench

@@ -1,0 +1,116 @@
+#include "MotionEvidence.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace motiontf::flow {
+namespace {
+
+double sampleTrilinear(const Volume& f, double px, double py, double pz) {
+  const double p[3] = {px, py, pz};
+  long i0[3];
+  double t[3];
+  for (int d = 0; d < 3; ++d) {
+    const double c = std::clamp(p[d], 0.0, double(f.size[size_t(d)] - 1));
+    i0[d] = std::min(long(std::floor(c)), long(f.size[size_t(d)]) - 1);
+    t[d] = c - double(i0[d]);
+  }
+  double acc = 0;
+  for (int k = 0; k < 8; ++k) {
+    double w = 1;
+    long q[3];
+    for (int d = 0; d < 3; ++d) {
+      const int bit = (k >> d) & 1;
+      q[d] = std::min(i0[d] + bit, long(f.size[size_t(d)]) - 1);
+      w *= bit ? t[d] : 1 - t[d];
+    }
+    if (w != 0) acc += w * double(f.data[(std::size_t(q[2]) * f.size[1] + std::size_t(q[1])) * f.size[0] + std::size_t(q[0])]);
+  }
+  return acc;
+}
+
+} // namespace
+
+NoiseEstimate estimateNoise(const Cine4D& cine) {
+  const auto& g = cine.geometry();
+  const std::size_t n = g.voxelsPerPhase() * g.size[3];
+  const std::size_t stride = std::max<std::size_t>(1, n >> 20);
+  std::vector<float> s;
+  for (std::size_t i = 0; i < n; i += stride) {
+    const float x = cine.voxels()[i];
+    if (std::isfinite(x) && x > 0) s.push_back(x);
+  }
+  NoiseEstimate e;
+  if (s.empty()) return e;
+  std::sort(s.begin(), s.end());
+  const double p99 = s[std::size_t(0.99 * double(s.size() - 1))];
+  const double median = s[s.size() / 2];
+  // Histogram of the lower half: the background's Rayleigh mode is its first peak.
+  constexpr int kBins = 128;
+  std::vector<double> h(kBins, 0);
+  const double width = median / kBins;
+  double sigma = 0;
+  if (width > 0) {
+    for (float x : s) {
+      if (x >= median) break;
+      h[std::min<std::size_t>(kBins - 1, std::size_t(double(x) / width))] += 1;
+    }
+    std::vector<double> sm(kBins, 0);  // [1 4 6 4 1]/16: one spurious bin is not a mode
+    for (int b = 0; b < kBins; ++b)
+      for (int k = -2; k <= 2; ++k) sm[size_t(b)] += (k == 0 ? 6 : std::abs(k) == 1 ? 4 : 1) / 16.0 * h[size_t(std::clamp(b + k, 0, kBins - 1))];
+    for (int b = 0; b < kBins; ++b) {
+      const bool peak = (b == 0 || sm[size_t(b)] >= sm[size_t(b - 1)]) && (b + 1 == kBins || sm[size_t(b)] > sm[size_t(b + 1)]);
+      if (peak && sm[size_t(b)] > 0) {
+        sigma = (b + 0.5) * width;
+        break;
+      }
+    }
+  }
+  e.sigma = std::max(sigma, 1e-3 * p99);
+  e.tissueLow = 2 * e.sigma;
+  e.tissueHigh = 4 * e.sigma;
+  return e;
+}
+
+double noiseFloor(const Cine4D& cine) { return 3 * estimateNoise(cine).sigma; }
+
+std::vector<float> motionEvidence(const Volume& I, const Volume& J, const std::vector<float>& v, const NoiseEstimate& noise) {
+  const std::size_t nx = I.size[0], ny = I.size[1], nz = I.size[2], n = I.count();
+  std::vector<float> out(n, 0.0f);
+  if (n == 0 || J.count() != n || v.size() != 3 * n) return out;
+  std::vector<double> r0(n), rv(n);
+  for (std::size_t z = 0; z < nz; ++z)
+    for (std::size_t y = 0; y < ny; ++y)
+      for (std::size_t x = 0; x < nx; ++x) {
+        const std::size_t i = (z * ny + y) * nx + x;
+        const double a = std::isfinite(I.data[i]) ? I.data[i] : 0.0;
+        const double b = std::isfinite(J.data[i]) ? J.data[i] : 0.0;
+        const double w = sampleTrilinear(J, double(x) + v[3 * i] / I.spacingMm[0], double(y) + v[3 * i + 1] / I.spacingMm[1],
+                                         double(z) + v[3 * i + 2] / I.spacingMm[2]);
+        r0[i] = (a - b) * (a - b);
+        rv[i] = std::isfinite(w) ? (a - w) * (a - w) : r0[i];
+      }
+  const double s2 = 2 * noise.sigma * noise.sigma;
+  const double ramp = noise.tissueHigh - noise.tissueLow;
+  for (std::size_t z = 0; z < nz; ++z)
+    for (std::size_t y = 0; y < ny; ++y)
+      for (std::size_t x = 0; x < nx; ++x) {
+        const std::size_t i = (z * ny + y) * nx + x;
+        const double a = std::isfinite(I.data[i]) ? I.data[i] : 0.0;
+        const double tissue = ramp > 0 ? std::clamp((a - noise.tissueLow) / ramp, 0.0, 1.0) : (a > noise.tissueLow ? 1.0 : 0.0);
+        if (tissue == 0) continue;
+        double e0 = 0, ev = 0;
+        for (long dy = -1; dy <= 1; ++dy)
+          for (long dx = -1; dx <= 1; ++dx) {
+            const long qx = long(x) + dx, qy = long(y) + dy;
+            if (qx < 0 || qy < 0 || qx >= long(nx) || qy >= long(ny)) continue;
+            const std::size_t j = (z * ny + std::size_t(qy)) * nx + std::size_t(qx);
+            e0 += r0[j], ev += rv[j];
+          }
+        const double explained = std::clamp((e0 - ev) / (e0 + 9 * s2 + 1e-30), 0.0, 1.0);
+        out[i] = float(tissue * explained);
+      }
+  return out;
+}
+
+} // namespace motiontf::flow

@@ -1,0 +1,44 @@
+#pragma once
+// What mu is made of besides |v|: per voxel, the evidence that the voxel is
+// tissue and moved the way its flow says. Window flow gives every voxel its
+// window's motion, so the heart's motion spreads a half-window into empty
+// space and into static tissue beside it; the evidence stops mu at the wall.
+//   tissue:    magnitude MR noise is Rician, Rayleigh where there is no
+//              signal (Sijbers et al. 1998). Its scale sigma is the mode of
+//              the background; voxels below 2 sigma count as background,
+//              above 4 sigma as tissue, linearly in between.
+//   explained: the share of the voxel's own brightness change that its
+//              displacement explains, (r0^2 - rv^2) / (r0^2 + 2 sigma^2),
+//              clamped to [0, 1], where r0 = I(x) - J(x) and
+//              rv = I(x) - J(x + v), each summed as energy over the 3 x 3
+//              in-plane neighbourhood. Static tissue (r0 ~ rv ~ noise), a
+//              featureless region (r0 ~ 0) and a voxel carried along by a
+//              neighbour's motion (rv >= r0) get ~0.
+// evidence = tissue * explained. Plain C++ for both flow backends: it reads
+// the finished flow, one sample per voxel.
+#include "Cine4D.h"
+#include "LucasKanade3D.h"
+
+#include <vector>
+
+namespace motiontf::flow {
+
+struct NoiseEstimate {
+  double sigma = 0;       // Rician noise scale (raw units)
+  double tissueLow = 0;   // below this a voxel is background (2 sigma)
+  double tissueHigh = 0;  // above this it is tissue (4 sigma)
+};
+
+// From the histogram of the whole study (at most 2^20 evenly strided
+// samples). Exact zeros are left out (zero-filled regions carry no noise).
+// Never below 1/1000 of the study's 99th percentile, so that a noise-free
+// phantom still has a floor.
+NoiseEstimate estimateNoise(const Cine4D& cine);
+// The middle of the tissue ramp (3 sigma): raw units.
+double noiseFloor(const Cine4D& cine);
+
+// I, J: one phase pair (any common intensity units, those of `noise`);
+// v: 3 per voxel, mm along the image axes. Returns one weight per voxel in [0, 1].
+std::vector<float> motionEvidence(const Volume& I, const Volume& J, const std::vector<float>& v, const NoiseEstimate& noise);
+
+} // namespace motiontf::flow

@@ -1,0 +1,162 @@
+// What mu is made of: the noise floor of a magnitude study (against a
+// phantom whose Rician sigma is known), no halo of motion round a moving
+// structure in empty space (both flow implementations), and phase steps from
+// the trigger times so that the pair across the gating gap is no spike.
+#include "Attributes.h"
+#include "MotionEstimation.h"
+#include "MotionEvidence.h"
+#include "OpenCLContext.h"
+#include "PhantomSimulator.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+using namespace motiontf;
+using namespace motiontf::flow;
+
+namespace {
+
+// A ring (annulus in every slice) of radius growing from phase to phase, in
+// an empty (zero) background, 1.4 mm pixels and 8 mm slices like CMR.
+Cine4D movingRing(std::size_t phases, double r0, double growthPx, double thicknessPx) {
+  CineGeometry g;
+  g.size = {64, 64, 6, phases};
+  g.spacingMm = {1.4, 1.4, 8.0};
+  Cine4D c(g);
+  for (std::size_t t = 0; t < phases; ++t) {
+    const double r = r0 + growthPx * double(t < phases / 2 ? t : phases - t);
+    float* v = c.phase(t);
+    for (std::size_t z = 0; z < 6; ++z)
+      for (std::size_t y = 0; y < 64; ++y)
+        for (std::size_t x = 0; x < 64; ++x) {
+          const double d = std::hypot(double(x) - 31.5, double(y) - 31.5);
+          // A soft-edged band with some texture along it, so that the flow is well posed.
+          const double band = std::clamp(thicknessPx / 2 + 0.5 - std::abs(d - r), 0.0, 1.0);
+          const double ang = std::atan2(double(y) - 31.5, double(x) - 31.5);
+          v[(z * 64 + y) * 64 + x] = float(band * (600 + 150 * std::sin(5 * ang)));
+        }
+  }
+  return c;
+}
+
+std::vector<Backend> backends() {
+  std::vector<Backend> b{Backend::Reference};
+  if (ocl::Context::shared()) b.push_back(Backend::OpenCL);
+  return b;
+}
+
+} // namespace
+
+TEST(MotionEvidence, NoiseScaleOfARicianPhantomIsItsSigma) {
+  // Background Rayleigh with sigma 40: its mode is sigma.
+  const auto s = phantom::parseScene(R"({"grid":{"size":[160,160,6],"phases":4},"effects":[{"type":"ricianNoise","sigma":40}]})", "noise.json");
+  const auto ph = phantom::simulatePhantom(s);
+  const NoiseEstimate e = estimateNoise(ph.image);
+  EXPECT_NEAR(e.sigma, 40.0, 6.0);
+  EXPECT_DOUBLE_EQ(e.tissueLow, 2 * e.sigma);
+  EXPECT_DOUBLE_EQ(e.tissueHigh, 4 * e.sigma);
+  // Ten times the noise: ten times the scale.
+  const auto s10 = phantom::parseScene(R"({"grid":{"size":[160,160,6],"phases":4},"effects":[{"type":"ricianNoise","sigma":400}]})", "noise.json");
+  EXPECT_NEAR(estimateNoise(phantom::simulatePhantom(s10).image).sigma, 400.0, 60.0);
+}
+
+TEST(MotionEvidence, NoiseFreeStudyStillHasAFloor) {
+  const Cine4D c = movingRing(4, 14, 1, 5);
+  const NoiseEstimate e = estimateNoise(c);
+  EXPECT_GT(e.sigma, 0.0);
+  EXPECT_LT(e.tissueHigh, 50.0);  // far below the ring's 450..750
+}
+
+TEST(MotionEvidence, MovingRingInEmptySpaceHasNoHalo) {
+  const Cine4D c = movingRing(6, 13, 1.5, 5);
+  for (Backend b : backends()) {
+    SCOPED_TRACE(b == Backend::OpenCL ? "OpenCL" : "reference");
+    for (bool evidence : {true, false}) {
+      FlowParams p;
+      p.motionEvidence = evidence;
+      const auto r = estimateMotion(c, p, Progress::none(), b);
+      Attributes a(c, [&]() -> const MotionField4D& { return r.field; });
+      const auto& mu = a.get(Attribute::mu, 1);  // the ring grows from phase 1 to 2
+      const double rIn = 13 + 1.5, half = 2.5;
+      std::vector<double> ring, outside;
+      for (std::size_t z = 1; z + 1 < 6; ++z)
+        for (std::size_t y = 0; y < 64; ++y)
+          for (std::size_t x = 0; x < 64; ++x) {
+            const double d = std::hypot(double(x) - 31.5, double(y) - 31.5);
+            const double m = mu[(z * 64 + y) * 64 + x];
+            if (std::abs(d - rIn) < half) ring.push_back(m);
+            // One voxel outside the band (either side), in empty space.
+            if ((d > rIn + half + 0.5 && d < rIn + half + 1.5) || (d < rIn - half - 0.5 && d > rIn - half - 1.5)) outside.push_back(m);
+          }
+      ASSERT_GT(ring.size(), 100u);
+      ASSERT_GT(outside.size(), 100u);
+      // Motion is evident where the ring's own voxels change (its trailing
+      // rim), not in its uniform middle: the 90th percentile of the band.
+      std::sort(ring.begin(), ring.end());
+      const double ringHigh = ring[ring.size() * 9 / 10];
+      const double outsideMax = *std::max_element(outside.begin(), outside.end());
+      double outsideMean = 0;
+      for (double m : outside) outsideMean += m;
+      outsideMean /= double(outside.size());
+      if (evidence) {
+        EXPECT_GT(ringHigh, 1.0) << "the ring moves about 1.5 px = 2.1 mm per phase";
+        EXPECT_EQ(outsideMax, 0.0) << "mu must stop at the ring";
+      } else {
+        // Without the evidence the window's motion spreads into empty space: what the test guards against.
+        EXPECT_GT(outsideMean, 0.3 * ringHigh);
+      }
+    }
+  }
+}
+
+TEST(MotionEvidence, StaticTissueBesideMotionGetsNoMu) {
+  // A static textured block beside the moving ring: flow windows reach it,
+  // but its own voxels do not change, so its evidence stays ~0.
+  Cine4D c = movingRing(6, 11, 1.5, 5);
+  const auto& g = c.geometry();
+  for (std::size_t t = 0; t < 6; ++t)
+    for (std::size_t z = 0; z < 6; ++z)
+      for (std::size_t y = 26; y < 38; ++y)
+        for (std::size_t x = 50; x < 62; ++x) c.phase(t)[(z * 64 + y) * 64 + x] = float(500 + 120 * std::sin(0.9 * double(x)) * std::cos(0.7 * double(y)));
+  const auto r = estimateMotion(c, FlowParams{}, Progress::none(), Backend::Reference);
+  Attributes a(c, [&]() -> const MotionField4D& { return r.field; });
+  const auto& mu = a.get(Attribute::mu, 1);
+  double blockMax = 0;
+  std::vector<double> ring;
+  for (std::size_t z = 1; z + 1 < 6; ++z)
+    for (std::size_t y = 0; y < 64; ++y)
+      for (std::size_t x = 0; x < 64; ++x) {
+        const double m = mu[(z * 64 + y) * 64 + x];
+        if (x >= 52 && x < 60 && y >= 28 && y < 36) blockMax = std::max(blockMax, m);
+        const double d = std::hypot(double(x) - 31.5, double(y) - 31.5);
+        if (std::abs(d - 12.5) < 2.5) ring.push_back(m);
+      }
+  (void)g;
+  std::sort(ring.begin(), ring.end());
+  EXPECT_GT(ring[ring.size() * 9 / 10], 1.0);
+  EXPECT_LT(blockMax, 0.1 * ring[ring.size() * 9 / 10]);
+}
+
+TEST(MotionEvidence, PhaseStepsComeFromTriggerTimesAndTheRRInterval) {
+  Cine4D c = movingRing(10, 13, 0, 5);
+  c.triggerTimesFromHeader = true;
+  for (int t = 0; t < 10; ++t) c.triggerTimesMs.push_back(20 + 50.0 * t);  // 20 .. 470 ms
+  c.rrIntervalMs = 700;                                                       // gating gap: 470 -> 720 ms
+  const auto k = phaseStepScale(c);
+  ASSERT_EQ(k.size(), 10u);
+  for (int t = 0; t < 9; ++t) EXPECT_DOUBLE_EQ(k[size_t(t)], 1.0);
+  EXPECT_DOUBLE_EQ(k[9], 50.0 / 250.0);
+  // mu of the wrap pair is its displacement over 250 ms in mm per 50 ms.
+  MotionField4D f(c.geometry());
+  for (std::size_t t = 0; t < 10; ++t) f.phase(t)[0] = t == 9 ? 5.0f : 1.0f;
+  Attributes a(c, [&]() -> const MotionField4D& { return f; });
+  EXPECT_FLOAT_EQ(a.get(Attribute::mu, 3)[0], 1.0f);
+  EXPECT_FLOAT_EQ(a.get(Attribute::mu, 9)[0], 1.0f);
+  // Unknown or inconsistent timing: all steps count the same.
+  c.rrIntervalMs = 0;
+  for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
+  c.rrIntervalMs = 400;  // shorter than the last trigger time
+  for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
+}
