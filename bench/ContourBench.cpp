@@ -10,6 +10,7 @@
 #include "FlowPeers.h"
 #include "MotionEstimation.h"
 #include "MotionEvidence.h"
+#include "FlowSettings.h"
 #include "SunnybrookContours.h"
 
 #include <algorithm>
@@ -75,38 +76,6 @@ Estimate perPair(const Cine4D& cine, const std::function<std::vector<float>(cons
   return e;
 }
 
-flow::FlowParams parseParams(const std::string& spec, std::string& name) {
-  flow::FlowParams p;
-  const auto colon = spec.find(':');
-  name = colon == std::string::npos ? spec : spec.substr(0, colon);
-  std::stringstream ss(colon == std::string::npos ? "" : spec.substr(colon + 1));
-  std::string kv;
-  while (std::getline(ss, kv, ',')) {
-    const auto eq = kv.find('=');
-    if (eq == std::string::npos) continue;
-    const std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
-    if (k == "levels") p.levels = std::stoi(v);
-    else if (k == "iterations") p.iterations = std::stoi(v);
-    else if (k == "smoothness") p.smoothness = std::stod(v);
-    else if (k == "sweeps") p.smoothSweeps = std::stoi(v);
-    else if (k == "minEigenvalue") p.minEigenvalue = std::stod(v);
-    else if (k == "evidence") p.motionEvidence = std::stoi(v) != 0;
-    else if (k == "window") std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]);
-    else if (k == "finestWindowZ") p.finestWindowZ = std::stoi(v);
-    else throw std::invalid_argument("unknown flow setting " + k);
-  }
-  p.validate();
-  return p;
-}
-
-std::string describe(const flow::FlowParams& p) {
-  char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d finest z %d iterations=%d smoothness=%g sweeps=%d evidence=%d", p.levels,
-                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.iterations, p.smoothness, p.smoothSweeps,
-                int(p.motionEvidence));
-  return s;
-}
-
 } // namespace
 
 int main(int argc, char** argv) {
@@ -129,9 +98,19 @@ int main(int argc, char** argv) {
 
   std::vector<Method> methods;
   methods.push_back({"no motion", "-", [](const Cine4D& c) { Estimate e; e.field = MotionField4D(c.geometry()); return e; }});
+  bool inPlaneOnly = false;
   auto addOurs = [&](const std::string& name, const flow::FlowParams& p) {
-    methods.push_back({name, describe(p), [p](const Cine4D& c) {
-                         const auto r = flow::estimateMotion(c, p, Progress::none(), flow::Backend::OpenCL);
+    const bool planar = inPlaneOnly;
+    methods.push_back({name, bench::describeFlowSettings(p) + (planar ? " (through-plane component dropped)" : ""), [p, planar](const Cine4D& c) {
+                         auto r = flow::estimateMotion(c, p, Progress::none(), flow::Backend::OpenCL);
+                         if (planar) {
+                           const auto& D = c.geometry().direction;
+                           for (std::size_t i = 0; i < r.field.data.size(); i += 3) {
+                             float* u = &r.field.data[i];
+                             const double along = D[2] * u[0] + D[5] * u[1] + D[8] * u[2];  // the slice normal is the third column
+                             for (int k = 0; k < 3; ++k) u[k] -= float(along * D[size_t(k) * 3 + 2]);
+                           }
+                         }
                          return Estimate{r.field, r.secondsPerPair * 1000};
                        }});
   };
@@ -139,7 +118,7 @@ int main(int argc, char** argv) {
   addOurs("motiontf previous default", flow::FlowParams::previousDefault());
   for (const auto& spec : ours) {
     std::string name;
-    const auto p = parseParams(spec, name);
+    const auto p = bench::parseFlowSettings(spec, name, &inPlaneOnly);
     addOurs(name, p);
   }
   methods.push_back({"OpenCV Farneback per slice", "pyr 0.5 x3, win 15, 3 it, poly 5/1.2",

@@ -30,7 +30,7 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v2 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
   return o.str();
 }
 
@@ -43,6 +43,7 @@ FlowParams FlowParams::previousDefault() {
   p.smoothSweeps = 6;
   p.finestWindowZ = 0;
   p.motionEvidence = false;
+  p.smoothFinestLevel = true;
   return p;
 }
 

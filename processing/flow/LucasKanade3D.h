@@ -37,6 +37,8 @@ struct FlowParams {
                                              // motion into directions a window cannot observe (z across thick
                                              // slices). 0 = plain Lucas-Kanade (then unobserved directions are 0)
   int smoothSweeps = 6;                      // red-black SOR sweeps per level when smoothness > 0
+  bool smoothFinestLevel = true;             // the sweeps run at the finest level too (false: coarser levels only;
+                                             // the finest level then adds what it observes to their estimate)
   int finestWindowZ = 0;                     // window extent along z at the finest level (odd; 0 = windowVoxels[2]).
                                              // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
                                              // anatomy 20-30 mm apart, so the finest level may look in-plane only

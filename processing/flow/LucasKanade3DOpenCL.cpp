@@ -147,7 +147,8 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       moving.read(*ctx, &stillMoving, 4);
       if (stillMoving == 0) break;
     }
-    const bool regularise = P.smoothness > 0 && P.smoothSweeps > 0;
+    const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
+    const bool regularise = smoothing && (l > 0 || P.smoothFinestLevel || levels.size() == 1);
     if (regularise) {
       Buffer vd(*ctx, n * 12);
       ocl::check(clEnqueueCopyBuffer(ctx->queue(), v.get(), vd.get(), 0, 0, n * 12, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
@@ -160,7 +161,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
         }
     }
     if (l == 0) {
-      if (!regularise) {
+      if (!smoothing) {
         kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n));
         kProject.run(*ctx, n);
       }

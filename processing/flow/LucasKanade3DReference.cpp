@@ -250,7 +250,8 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       }
       if (moving == 0) break;
     }
-    const bool regularise = P.smoothness > 0 && P.smoothSweeps > 0;
+    const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
+    const bool regularise = smoothing && (l > 0 || P.smoothFinestLevel || levels.size() == 1);
     if (regularise) {
       // Combined local-global, red-black SOR (see the kernel regularise_rb).
       const Field vd = v;
@@ -288,7 +289,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
               }
     }
     if (l == 0) {
-      if (!regularise) {
+      if (!smoothing) {
         // Keep only what this level observes: v <- G+ G v (see the kernel).
         for (std::size_t i = 0; i < n; ++i) {
           const double* S = &G.v[i * 6];

@@ -6,6 +6,9 @@
 namespace motiontf::flow {
 namespace {
 
+// 9 voxels times the 0.99 quantile of chi^2 with 9 degrees of freedom over 9 (21.67 / 9).
+constexpr double kChangeThreshold = 9 * 21.666 / 9;
+
 double sampleTrilinear(const Volume& f, double px, double py, double pz) {
   const double p[3] = {px, py, pz};
   long i0[3];
@@ -31,20 +34,19 @@ double sampleTrilinear(const Volume& f, double px, double py, double pz) {
 
 } // namespace
 
-NoiseEstimate estimateNoise(const Cine4D& cine) {
-  const auto& g = cine.geometry();
-  const std::size_t n = g.voxelsPerPhase() * g.size[3];
-  const std::size_t stride = std::max<std::size_t>(1, n >> 20);
-  std::vector<float> s;
-  for (std::size_t i = 0; i < n; i += stride) {
-    const float x = cine.voxels()[i];
-    if (std::isfinite(x) && x > 0) s.push_back(x);
-  }
+namespace {
+
+NoiseEstimate noiseOfSamples(std::vector<float> s) {
   NoiseEstimate e;
   if (s.empty()) return e;
   std::sort(s.begin(), s.end());
-  const double p99 = s[std::size_t(0.99 * double(s.size() - 1))];
-  const double median = s[s.size() / 2];
+  const double zero = std::min(0.0, double(s.front()));
+  // What the array sets to its lowest value (zero-filled regions) carries no noise.
+  const float lowest = s.front();
+  s.erase(s.begin(), std::upper_bound(s.begin(), s.end(), lowest));
+  if (s.empty()) return e;
+  const double p99 = s[std::size_t(0.99 * double(s.size() - 1))] - zero;
+  const double median = s[s.size() / 2] - zero;
   // Histogram of the lower half: the background's Rayleigh mode is its first peak.
   constexpr int kBins = 128;
   std::vector<double> h(kBins, 0);
@@ -52,8 +54,9 @@ NoiseEstimate estimateNoise(const Cine4D& cine) {
   double sigma = 0;
   if (width > 0) {
     for (float x : s) {
-      if (x >= median) break;
-      h[std::min<std::size_t>(kBins - 1, std::size_t(double(x) / width))] += 1;
+      const double d = double(x) - zero;
+      if (d >= median) break;
+      h[std::min<std::size_t>(kBins - 1, std::size_t(std::max(0.0, d) / width))] += 1;
     }
     std::vector<double> sm(kBins, 0);  // [1 4 6 4 1]/16: one spurious bin is not a mode
     for (int b = 0; b < kBins; ++b)
@@ -66,13 +69,32 @@ NoiseEstimate estimateNoise(const Cine4D& cine) {
       }
     }
   }
+  e.zero = zero;
   e.sigma = std::max(sigma, 1e-3 * p99);
-  e.tissueLow = 2 * e.sigma;
-  e.tissueHigh = 4 * e.sigma;
+  e.tissueLow = zero + 2 * e.sigma;
+  e.tissueHigh = zero + 4 * e.sigma;
   return e;
 }
 
-double noiseFloor(const Cine4D& cine) { return 3 * estimateNoise(cine).sigma; }
+} // namespace
+
+NoiseEstimate estimateNoise(const float* values, std::size_t n) {
+  const std::size_t stride = std::max<std::size_t>(1, n >> 20);
+  std::vector<float> s;
+  for (std::size_t i = 0; i < n; i += stride)
+    if (std::isfinite(values[i])) s.push_back(values[i]);
+  return noiseOfSamples(std::move(s));
+}
+
+NoiseEstimate estimateNoise(const Cine4D& cine) {
+  const auto& g = cine.geometry();
+  return estimateNoise(cine.voxels(), g.voxelsPerPhase() * g.size[3]);
+}
+
+double noiseFloor(const Cine4D& cine) {
+  const NoiseEstimate e = estimateNoise(cine);
+  return e.zero + 3 * e.sigma;
+}
 
 std::vector<float> motionEvidence(const Volume& I, const Volume& J, const std::vector<float>& v, const NoiseEstimate& noise) {
   const std::size_t nx = I.size[0], ny = I.size[1], nz = I.size[2], n = I.count();
@@ -107,8 +129,12 @@ std::vector<float> motionEvidence(const Volume& I, const Volume& J, const std::v
             const std::size_t j = (z * ny + std::size_t(qy)) * nx + std::size_t(qx);
             e0 += r0[j], ev += rv[j];
           }
-        const double explained = std::clamp((e0 - ev) / (e0 + 9 * s2 + 1e-30), 0.0, 1.0);
-        out[i] = float(tissue * explained);
+        // Change detection: over 9 voxels, pure noise gives e0 ~ 2 sigma^2 chi^2_9,
+        // below 9 * 2.41 * 2 sigma^2 with probability 0.99. Below that the
+        // voxel shows no change to explain; the evidence ramps in up to twice it.
+        const double significant = std::clamp((e0 - kChangeThreshold * s2) / (kChangeThreshold * s2 + 1e-30), 0.0, 1.0);
+        const double explained = e0 > 0 ? std::clamp((e0 - ev) / e0, 0.0, 1.0) : 0.0;
+        out[i] = float(tissue * significant * explained);
       }
   return out;
 }

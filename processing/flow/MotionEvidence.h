@@ -7,14 +7,17 @@
 //              signal (Sijbers et al. 1998). Its scale sigma is the mode of
 //              the background; voxels below 2 sigma count as background,
 //              above 4 sigma as tissue, linearly in between.
-//   explained: the share of the voxel's own brightness change that its
-//              displacement explains, (r0^2 - rv^2) / (r0^2 + 2 sigma^2),
-//              clamped to [0, 1], where r0 = I(x) - J(x) and
-//              rv = I(x) - J(x + v), each summed as energy over the 3 x 3
-//              in-plane neighbourhood. Static tissue (r0 ~ rv ~ noise), a
+//   changed:   change detection against that noise: the frame difference
+//              r0 = I(x) - J(x), as energy over the 3 x 3 in-plane
+//              neighbourhood, must exceed what noise alone reaches with
+//              probability 0.01 (2 sigma^2 times the chi^2_9 quantile);
+//              the weight ramps from 0 there to 1 at twice it.
+//   explained: the share of that change the displacement explains,
+//              (r0^2 - rv^2) / r0^2 clamped to [0, 1], rv = I(x) - J(x + v)
+//              summed the same way. Static tissue (r0 ~ rv ~ noise), a
 //              featureless region (r0 ~ 0) and a voxel carried along by a
 //              neighbour's motion (rv >= r0) get ~0.
-// evidence = tissue * explained. Plain C++ for both flow backends: it reads
+// evidence = tissue * changed * explained. Plain C++ for both flow backends: it reads
 // the finished flow, one sample per voxel.
 #include "Cine4D.h"
 #include "LucasKanade3D.h"
@@ -25,8 +28,9 @@ namespace motiontf::flow {
 
 struct NoiseEstimate {
   double sigma = 0;       // Rician noise scale (raw units)
-  double tissueLow = 0;   // below this a voxel is background (2 sigma)
-  double tissueHigh = 0;  // above this it is tissue (4 sigma)
+  double zero = 0;        // the intensity of no signal
+  double tissueLow = 0;   // below this a voxel is background (zero + 2 sigma)
+  double tissueHigh = 0;  // above this it is tissue (zero + 4 sigma)
 };
 
 // From the histogram of the whole study (at most 2^20 evenly strided
@@ -34,6 +38,9 @@ struct NoiseEstimate {
 // Never below 1/1000 of the study's 99th percentile, so that a noise-free
 // phantom still has a floor.
 NoiseEstimate estimateNoise(const Cine4D& cine);
+// The same on any array (one volume, in its own units): the background's
+// zero level is the array's minimum, which is left out like zeros above.
+NoiseEstimate estimateNoise(const float* values, std::size_t count);
 // The middle of the tissue ramp (3 sigma): raw units.
 double noiseFloor(const Cine4D& cine);
 

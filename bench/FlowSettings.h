@@ -1,0 +1,53 @@
+#pragma once
+// Flow settings named on a benchmark's command line, so that a candidate can
+// be measured beside the defaults in the same run:
+//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,evidence=1"
+// Keys not given keep the defaults. `inplane=1` (where the caller passes
+// `inPlaneOnly`) asks it to drop the through-plane component afterwards.
+#include "LucasKanade3D.h"
+
+#include <cstdio>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace motiontf::bench {
+
+inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& name, bool* inPlaneOnly = nullptr) {
+  if (inPlaneOnly) *inPlaneOnly = false;
+  flow::FlowParams p;
+  const auto colon = spec.find(':');
+  name = colon == std::string::npos ? spec : spec.substr(0, colon);
+  std::stringstream ss(colon == std::string::npos ? "" : spec.substr(colon + 1));
+  std::string kv;
+  while (std::getline(ss, kv, ',')) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos) throw std::invalid_argument("flow setting '" + kv + "' is not key=value");
+    const std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
+    if (k == "levels") p.levels = std::stoi(v);
+    else if (k == "iterations") p.iterations = std::stoi(v);
+    else if (k == "smoothness") p.smoothness = std::stod(v);
+    else if (k == "sweeps") p.smoothSweeps = std::stoi(v);
+    else if (k == "minEigenvalue") p.minEigenvalue = std::stod(v);
+    else if (k == "evidence") p.motionEvidence = std::stoi(v) != 0;
+    else if (k == "window") {
+      if (std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]) != 3)
+        throw std::invalid_argument("window must be XxYxZ, got " + v);
+    } else if (k == "smoothFinest") p.smoothFinestLevel = std::stoi(v) != 0;
+    else if (k == "finestWindowZ") p.finestWindowZ = std::stoi(v);
+    else if (k == "inplane" && inPlaneOnly) *inPlaneOnly = std::stoi(v) != 0;
+    else throw std::invalid_argument("unknown flow setting " + k);
+  }
+  p.validate();
+  return p;
+}
+
+inline std::string describeFlowSettings(const flow::FlowParams& p) {
+  char s[256];
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) evidence=%d", p.levels,
+                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.windowAt(0)[2], p.iterations, p.smoothness, p.smoothSweeps,
+                p.smoothFinestLevel ? "too" : "not", int(p.motionEvidence));
+  return s;
+}
+
+} // namespace motiontf::bench
