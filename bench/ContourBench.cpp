@@ -162,7 +162,11 @@ int main(int argc, char** argv) {
         if (v[i] > floor) tissue.push_back(i);
     }
     const auto myo = bench::myocardiumVoxels(study);
-    std::printf("\nnoise floor %.1f (raw units), %zu tissue voxels sampled for closure, %zu myocardium voxels\n", floor, tissue.size(), myo.size());
+    const auto noise = flow::estimateNoise(study.cine);
+    const auto scale = flow::robustScale(study.cine);
+    const double sn = noise.sigma / (scale.high - scale.low);
+    std::printf("\nnoise sigma %.2f raw = %.4f of the normalised range (gradient noise variance per in-plane axis %.2e /mm^2); noise floor %.1f; %zu tissue voxels sampled for closure, %zu myocardium voxels\n",
+                noise.sigma, sn, sn * sn / (2 * g.spacingMm[0] * g.spacingMm[0]), floor, tissue.size(), myo.size());
 
     // I and gI concentrations do not depend on the motion.
     Attributes still(study.cine, nullptr);

@@ -33,7 +33,8 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     else if (k == "window") {
       if (std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]) != 3)
         throw std::invalid_argument("window must be XxYxZ, got " + v);
-    } else if (k == "smoothFinest") p.smoothFinestLevel = std::stoi(v) != 0;
+    } else if (k == "symmetric") p.symmetricGradient = std::stoi(v) != 0;
+    else if (k == "smoothFinest") p.smoothFinestLevel = std::stoi(v) != 0;
     else if (k == "finestWindowZ") p.finestWindowZ = std::stoi(v);
     else if (k == "inplane" && inPlaneOnly) *inPlaneOnly = std::stoi(v) != 0;
     else throw std::invalid_argument("unknown flow setting " + k);
@@ -44,9 +45,9 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) evidence=%d", p.levels,
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, evidence=%d", p.levels,
                 p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.windowAt(0)[2], p.iterations, p.smoothness, p.smoothSweeps,
-                p.smoothFinestLevel ? "too" : "not", int(p.motionEvidence));
+                p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", int(p.motionEvidence));
   return s;
 }
 

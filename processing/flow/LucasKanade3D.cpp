@@ -30,7 +30,7 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v2 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
   return o.str();
 }
 
@@ -44,6 +44,7 @@ FlowParams FlowParams::previousDefault() {
   p.finestWindowZ = 0;
   p.motionEvidence = false;
   p.smoothFinestLevel = true;
+  p.symmetricGradient = false;
   return p;
 }
 

@@ -37,6 +37,9 @@ struct FlowParams {
                                              // motion into directions a window cannot observe (z across thick
                                              // slices). 0 = plain Lucas-Kanade (then unobserved directions are 0)
   int smoothSweeps = 6;                      // red-black SOR sweeps per level when smoothness > 0
+  bool symmetricGradient = false;            // each iteration linearises with (grad I(x) + grad J(x + v)) / 2 and
+                                             // re-solves the window tensor (efficient second-order minimisation):
+                                             // less bias for motion of a pixel or more per phase
   bool smoothFinestLevel = true;             // the sweeps run at the finest level too (false: coarser levels only;
                                              // the finest level then adds what it observes to their estimate)
   int finestWindowZ = 0;                     // window extent along z at the finest level (odd; 0 = windowVoxels[2]).

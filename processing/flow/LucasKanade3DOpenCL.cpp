@@ -45,7 +45,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
   cl_program prog = ctx->program("kernels/lucas_kanade_3d.cl");
   Kernel kSmooth(prog, "smooth_axis"), kSub(prog, "subsample"), kUp(prog, "upsample_flow"), kGrad(prog, "gradient_products"),
       kBoxX3(prog, "box_x3"), kBoxY3(prog, "box_y3"), kBoxZ3(prog, "box_z3"), kBoxX6(prog, "box_x6"), kBoxY6(prog, "box_y6"), kBoxZ6(prog, "box_z6"), kSolve(prog, "solve_tensor"), kMis(prog, "mismatch"), kUpdate(prog, "update_flow"),
-      kProject(prog, "project_observable"), kReg(prog, "regularise_rb");
+      kProject(prog, "project_observable"), kReg(prog, "regularise_rb"), kSym(prog, "symmetric_products");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
   std::vector<LevelBuffers> pyr;
@@ -93,7 +93,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       if (r == 0) continue;
       Kernel& k = comps == 3 ? (d == 0 ? kBoxX3 : d == 1 ? kBoxY3 : kBoxZ3) : (d == 0 ? kBoxX6 : d == 1 ? kBoxY6 : kBoxZ6);
       k.arg(0, *src).arg(1, *dst).arg(2, i32(L.size[0])).arg(3, i32(L.size[1])).arg(4, i32(L.size[2])).arg(5, r);
-      k.run(*ctx, n);
+      k.run(*ctx, n / L.size[size_t(d)]);  // one work item per grid line along d
       std::swap(src, dst);
     }
     if (src != &data) std::swap(data, tmp);
@@ -133,10 +133,26 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     const auto bounds = flowBounds(levels, size_t(l), P);
     const float lim[3] = {float(bounds.reachMm[0]), float(bounds.reachMm[1]), float(bounds.reachMm[2])};
     const float step[3] = {float(bounds.stepMm[0]), float(bounds.stepMm[1]), float(bounds.stepMm[2])};
+    Buffer gJ;
+    if (P.symmetricGradient) {
+      gJ = Buffer(*ctx, n * 12);
+      kGrad.arg(0, lb.J).arg(1, gJ).arg(2, tmp).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2]));
+      kGrad.arg(6, float(L.spacingMm[0])).arg(7, float(L.spacingMm[1])).arg(8, float(L.spacingMm[2]));
+      kGrad.run(*ctx, n);
+    }
     for (int it = 0; it < P.iterations; ++it) {
+      if (P.symmetricGradient) {
+        kSym.arg(0, lb.I).arg(1, lb.J).arg(2, g).arg(3, gJ).arg(4, v).arg(5, G).arg(6, mis).arg(7, i32(L.size[0])).arg(8, i32(L.size[1])).arg(9, i32(L.size[2]));
+        kSym.arg(10, float(L.spacingMm[0])).arg(11, float(L.spacingMm[1])).arg(12, float(L.spacingMm[2]));
+        kSym.run(*ctx, n);
+        boxFilter(G, tmp, L, n, 6);
+        kSolve.arg(0, G).arg(1, Ginv).arg(2, conf).arg(3, none).arg(4, i32(n)).arg(5, tau).arg(6, float(P.minEigenRatio)).arg(7, int(P.apertureNormalFlow));
+        kSolve.run(*ctx, n);
+      } else {
       kMis.arg(0, lb.I).arg(1, lb.J).arg(2, g).arg(3, v).arg(4, mis).arg(5, i32(L.size[0])).arg(6, i32(L.size[1])).arg(7, i32(L.size[2]));
       kMis.arg(8, float(L.spacingMm[0])).arg(9, float(L.spacingMm[1])).arg(10, float(L.spacingMm[2]));
       kMis.run(*ctx, n);
+      }
       boxFilter(mis, mtmp, L, n, 3);
       const int zero = 0;
       moving.write(*ctx, &zero, 4);

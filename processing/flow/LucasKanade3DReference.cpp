@@ -202,22 +202,46 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       prod.at(i, 0) = gx * gx, prod.at(i, 1) = gx * gy, prod.at(i, 2) = gx * gz;
       prod.at(i, 3) = gy * gy, prod.at(i, 4) = gy * gz, prod.at(i, 5) = gz * gz;
     }
-    const Field G = boxSum(std::move(prod), window);
+    Field G = boxSum(std::move(prod), window);
     Field Ginv(s, 6);
     Field conf(s, 1);
     std::vector<char> none(n, 0);
-    for (std::size_t i = 0; i < n; ++i) {
-      const PseudoInverse3 pinv = pseudoInverse3(&G.v[i * 6], tau, P.minEigenRatio, P.apertureNormalFlow);
-      for (int c = 0; c < 6; ++c) Ginv.at(i, c) = pinv.inverse[c];
-      conf.at(i, 0) = pinv.confidence;
-      none[i] = pinv.solvedDirections == 0;
-    }
+    auto solveAll = [&] {
+      for (std::size_t i = 0; i < n; ++i) {
+        const PseudoInverse3 pinv = pseudoInverse3(&G.v[i * 6], tau, P.minEigenRatio, P.apertureNormalFlow);
+        for (int c = 0; c < 6; ++c) Ginv.at(i, c) = pinv.inverse[c];
+        conf.at(i, 0) = pinv.confidence;
+        none[i] = pinv.solvedDirections == 0;
+      }
+    };
+    solveAll();
+    const Field gJ = P.symmetricGradient ? gradient(pj[size_t(l)], L.spacingMm) : Field(Grid{0, 0, 0}, 3);
     std::vector<char> converged(n, 0);
     const auto bounds = flowBounds(levels, size_t(l), P);
     const double* lim = bounds.reachMm.data();
     const double* step = bounds.stepMm.data();
     for (int it = 0; it < P.iterations; ++it) {
       Field mis(s, 3);
+      if (P.symmetricGradient) {
+        // Symmetric gradient: the tensor is rebuilt at the current estimate (see the kernel symmetric_products).
+        Field sp(s, 6);
+        for (std::size_t z = 0; z < s[2]; ++z)
+          for (std::size_t y = 0; y < s[1]; ++y)
+            for (std::size_t x = 0; x < s[0]; ++x) {
+              const std::size_t i = idx(s, x, y, z);
+              const double px = double(x) + v.at(i, 0) / L.spacingMm[0], py = double(y) + v.at(i, 1) / L.spacingMm[1],
+                           pz = double(z) + v.at(i, 2) / L.spacingMm[2];
+              const double wj = sampleAt(pj[size_t(l)], 0, px, py, pz);
+              double gs[3];
+              for (int c = 0; c < 3; ++c) gs[c] = 0.5 * (g.at(i, c) + sampleAt(gJ, c, px, py, pz));
+              const double d = pi[size_t(l)].at(i, 0) - wj + gs[0] * v.at(i, 0) + gs[1] * v.at(i, 1) + gs[2] * v.at(i, 2);
+              sp.at(i, 0) = gs[0] * gs[0], sp.at(i, 1) = gs[0] * gs[1], sp.at(i, 2) = gs[0] * gs[2];
+              sp.at(i, 3) = gs[1] * gs[1], sp.at(i, 4) = gs[1] * gs[2], sp.at(i, 5) = gs[2] * gs[2];
+              for (int c = 0; c < 3; ++c) mis.at(i, c) = d * gs[c];
+            }
+        G = boxSum(std::move(sp), window);
+        solveAll();
+      } else
       for (std::size_t z = 0; z < s[2]; ++z)
         for (std::size_t y = 0; y < s[1]; ++y)
           for (std::size_t x = 0; x < s[0]; ++x) {

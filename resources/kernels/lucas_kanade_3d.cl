@@ -83,81 +83,125 @@ __kernel void gradient_products(__global const float* I, __global float* g, __gl
   prod[6 * i + 3] = gy * gy; prod[6 * i + 4] = gy * gz; prod[6 * i + 5] = gz * gz;
 }
 
-// Window sum along one axis, neighbours outside the grid left out. One
-// kernel per (axis, components) so that the loops have constant bounds.
+// Window sum along one axis, neighbours outside the grid left out, as a
+// running sum: one work item per grid line, O(1) per voxel whatever the
+// window (accumulated in double where the device has it, so that adding and
+// removing along a line leaves no drift). One kernel per (axis, components)
+// so that the loops have constant bounds. Work items: the number of lines,
+// ny*nz (x), nx*nz (y) or nx*ny (z).
 #define BOX_KERNEL(NAME, AXIS, COMPS)                                                                  \
   __kernel void NAME(__global const float* in, __global float* out, int nx, int ny, int nz, int r) {  \
-    const int i = get_global_id(0);                                                                  \
-    if (i >= nx * ny * nz) return;                                                                   \
-    const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);                                      \
-    const int n = AXIS == 0 ? nx : AXIS == 1 ? ny : nz;                                              \
-    const int p = AXIS == 0 ? x : AXIS == 1 ? y : z;                                                 \
-    const int stride = AXIS == 0 ? 1 : AXIS == 1 ? nx : nx * ny;                                     \
-    const int lo = max(p - r, 0), hi = min(p + r, n - 1);                                            \
-    float acc[COMPS];                                                                                \
-    for (int c = 0; c < COMPS; ++c) acc[c] = 0.0f;                                                   \
-    for (int q = lo; q <= hi; ++q) {                                                                 \
-      const int j = i + (q - p) * stride;                                                            \
-      for (int c = 0; c < COMPS; ++c) acc[c] += in[j * COMPS + c];                                   \
+    const int k = get_global_id(0);                                                                  \
+    int base, stride, n;                                                                             \
+    if (AXIS == 0) { if (k >= ny * nz) return; base = k * nx; stride = 1; n = nx; }                  \
+    else if (AXIS == 1) { if (k >= nx * nz) return; base = (k / nx) * nx * ny + k % nx; stride = nx; n = ny; } \
+    else { if (k >= nx * ny) return; base = k; stride = nx * ny; n = nz; }                           \
+    real acc[COMPS];                                                                                 \
+    for (int c = 0; c < COMPS; ++c) acc[c] = 0;                                                      \
+    for (int q = 0; q <= min(r, n - 1); ++q)                                                         \
+      for (int c = 0; c < COMPS; ++c) acc[c] += in[(base + q * stride) * COMPS + c];                 \
+    for (int p = 0; p < n; ++p) {                                                                    \
+      for (int c = 0; c < COMPS; ++c) out[(base + p * stride) * COMPS + c] = (float)acc[c];          \
+      if (p + r + 1 < n)                                                                             \
+        for (int c = 0; c < COMPS; ++c) acc[c] += in[(base + (p + r + 1) * stride) * COMPS + c];     \
+      if (p - r >= 0)                                                                                \
+        for (int c = 0; c < COMPS; ++c) acc[c] -= in[(base + (p - r) * stride) * COMPS + c];         \
     }                                                                                                \
-    for (int c = 0; c < COMPS; ++c) out[i * COMPS + c] = acc[c];                                     \
   }
 BOX_KERNEL(box_x3, 0, 3) BOX_KERNEL(box_y3, 1, 3) BOX_KERNEL(box_z3, 2, 3)
 BOX_KERNEL(box_x6, 0, 6) BOX_KERNEL(box_y6, 1, 6) BOX_KERNEL(box_z6, 2, 6)
 
-// G+ by cyclic Jacobi (6 sweeps), as SymmetricEigen3.h.
+// G+ in closed form, as processing/flow/SymmetricEigen3.h (see there).
+inline int eigenvector3(const real* g, real lambda, real* e) {
+  const real r0[3] = {g[0] - lambda, g[1], g[2]}, r1[3] = {g[1], g[3] - lambda, g[4]}, r2[3] = {g[2], g[4], g[5] - lambda};
+  const real c0[3] = {r0[1] * r1[2] - r0[2] * r1[1], r0[2] * r1[0] - r0[0] * r1[2], r0[0] * r1[1] - r0[1] * r1[0]};
+  const real c1[3] = {r0[1] * r2[2] - r0[2] * r2[1], r0[2] * r2[0] - r0[0] * r2[2], r0[0] * r2[1] - r0[1] * r2[0]};
+  const real c2[3] = {r1[1] * r2[2] - r1[2] * r2[1], r1[2] * r2[0] - r1[0] * r2[2], r1[0] * r2[1] - r1[1] * r2[0]};
+  const real n0 = c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2];
+  const real n1 = c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2];
+  const real n2 = c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2];
+  real best = 0;
+  if (n0 > best) { best = n0; e[0] = c0[0]; e[1] = c0[1]; e[2] = c0[2]; }
+  if (n1 > best) { best = n1; e[0] = c1[0]; e[1] = c1[1]; e[2] = c1[2]; }
+  if (n2 > best) { best = n2; e[0] = c2[0]; e[1] = c2[1]; e[2] = c2[2]; }
+  if (!(best > 0)) return 0;
+  const real s = 1 / sqrt(best);
+  e[0] *= s; e[1] *= s; e[2] *= s;
+  return 1;
+}
+
+inline int inverse3(const real* A, real* out) {
+  const real c00 = A[3] * A[5] - A[4] * A[4], c01 = A[2] * A[4] - A[1] * A[5], c02 = A[1] * A[4] - A[2] * A[3];
+  const real c11 = A[0] * A[5] - A[2] * A[2], c12 = A[1] * A[2] - A[0] * A[4], c22 = A[0] * A[3] - A[1] * A[1];
+  const real det = A[0] * c00 + A[1] * c01 + A[2] * c02;
+  if (!(det > 0)) return 0;
+  out[0] = c00 / det; out[1] = c01 / det; out[2] = c02 / det; out[3] = c11 / det; out[4] = c12 / det; out[5] = c22 / det;
+  return 1;
+}
+
 __kernel void solve_tensor(__global const float* G, __global float* Ginv, __global float* conf, __global int* none, int n, float tauAbs, float ratio, int aperture) {
   const int i = get_global_id(0);
   if (i >= n) return;
-  real a[3][3], V[3][3];
-  a[0][0] = G[6 * i]; a[0][1] = a[1][0] = G[6 * i + 1]; a[0][2] = a[2][0] = G[6 * i + 2];
-  a[1][1] = G[6 * i + 3]; a[1][2] = a[2][1] = G[6 * i + 4]; a[2][2] = G[6 * i + 5];
-  for (int r = 0; r < 3; ++r) for (int c = 0; c < 3; ++c) V[r][c] = r == c ? 1 : 0;
-  // Rotations written out for each (p, q) so that every index is a constant
-  // and the matrices stay in registers.
-#define JACOBI_ROTATE(P, Q)                                                                          \
-  {                                                                                                  \
-    const real apq = a[P][Q];                                                                        \
-    if (!(fabs(apq) <= (real)1e-30 * (fabs(a[P][P]) + fabs(a[Q][Q])) || apq == 0)) {                 \
-      const real theta = (a[Q][Q] - a[P][P]) / (2 * apq);                                            \
-      const real t = (theta >= 0 ? (real)1 : (real)-1) / (fabs(theta) + sqrt(theta * theta + 1));    \
-      const real c = 1 / sqrt(t * t + 1), s = t * c;                                                 \
-      for (int k = 0; k < 3; ++k) { const real akp = a[k][P], akq = a[k][Q]; a[k][P] = c * akp - s * akq; a[k][Q] = s * akp + c * akq; } \
-      for (int k = 0; k < 3; ++k) { const real apk = a[P][k], aqk = a[Q][k]; a[P][k] = c * apk - s * aqk; a[Q][k] = s * apk + c * aqk; } \
-      for (int k = 0; k < 3; ++k) { const real vkp = V[k][P], vkq = V[k][Q]; V[k][P] = c * vkp - s * vkq; V[k][Q] = s * vkp + c * vkq; } \
-    }                                                                                                \
-  }
-  for (int sweep = 0; sweep < 6; ++sweep) {
-    const real off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
-    const real diag = fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2]);
-    if (off <= (real)1e-12 * diag || off == 0) break;  // diagonal to working precision (same rule as the reference)
-    JACOBI_ROTATE(0, 1)
-    JACOBI_ROTATE(0, 2)
-    JACOBI_ROTATE(1, 2)
-  }
-  const real lmax = fmax(a[0][0], fmax(a[1][1], a[2][2]));
-  const real tau = fmax((real)tauAbs, (real)ratio * lmax);
-  int solved = 0;
-  real smallest = 0;
-  for (int e = 0; e < 3; ++e) {
-    const real l = a[e][e];
-    if (!(l > tau)) continue;
-    if (solved == 0 || l < smallest) smallest = l;
-    ++solved;
-  }
+  real g[6];
+  for (int c = 0; c < 6; ++c) g[c] = G[6 * i + c];
   real inv[6] = {0, 0, 0, 0, 0, 0};
-  const int use = (solved > 0 && (aperture || solved == 3));
-  if (use)
-    for (int e = 0; e < 3; ++e) {
-      const real l = a[e][e];
-      if (!(l > tau)) continue;
-      const real x = V[0][e], y = V[1][e], z = V[2][e];
-      inv[0] += x * x / l; inv[1] += x * y / l; inv[2] += x * z / l;
-      inv[3] += y * y / l; inv[4] += y * z / l; inv[5] += z * z / l;
+  int solved = 0;
+  real smallest = 0, tau = tauAbs;
+  // No eigenvalue exceeds the trace: below the floor nothing is solvable
+  // (most of a study is empty space).
+  if (g[0] + g[3] + g[5] > (real)tauAbs) {
+    // Eigenvalues, descending (trigonometric method).
+    real l0, l1, l2;
+    const real p1 = g[1] * g[1] + g[2] * g[2] + g[4] * g[4];
+    const real q = (g[0] + g[3] + g[5]) / 3;
+    const real b0 = g[0] - q, b1 = g[3] - q, b2 = g[5] - q;
+    const real p2 = b0 * b0 + b1 * b1 + b2 * b2 + 2 * p1;
+    if (!(p2 > 0)) {
+      l0 = l1 = l2 = q;
+    } else {
+      const real p = sqrt(p2 / 6);
+      const real det = b0 * (b1 * b2 - g[4] * g[4]) - g[1] * (g[1] * b2 - g[4] * g[2]) + g[2] * (g[1] * g[4] - b1 * g[2]);
+      const real r = fmin((real)1, fmax((real)-1, det / (2 * p * p * p)));
+      const real phi = acos(r) / 3;
+      l0 = q + 2 * p * cos(phi);
+      l2 = q + 2 * p * cos(phi + (real)2.0943951023931957);
+      l1 = 3 * q - l0 - l2;
     }
+    tau = fmax((real)tauAbs, (real)ratio * l0);
+    solved = (l0 > tau) + (l1 > tau) + (l2 > tau);
+    real e[3];
+    int ok = solved > 0 && (aperture || solved == 3);
+    if (ok && solved == 3) {
+      ok = inverse3(g, inv);
+    } else if (ok && solved == 2) {
+      ok = eigenvector3(g, l2, e);
+      if (ok) {
+        const real k = l0 - l2;
+        const real M[6] = {g[0] + k * e[0] * e[0], g[1] + k * e[0] * e[1], g[2] + k * e[0] * e[2],
+                           g[3] + k * e[1] * e[1], g[4] + k * e[1] * e[2], g[5] + k * e[2] * e[2]};
+        ok = inverse3(M, inv);
+        if (ok) {
+          inv[0] -= e[0] * e[0] / l0; inv[1] -= e[0] * e[1] / l0; inv[2] -= e[0] * e[2] / l0;
+          inv[3] -= e[1] * e[1] / l0; inv[4] -= e[1] * e[2] / l0; inv[5] -= e[2] * e[2] / l0;
+        }
+      }
+    } else if (ok) {
+      ok = eigenvector3(g, l0, e);
+      if (ok) {
+        inv[0] = e[0] * e[0] / l0; inv[1] = e[0] * e[1] / l0; inv[2] = e[0] * e[2] / l0;
+        inv[3] = e[1] * e[1] / l0; inv[4] = e[1] * e[2] / l0; inv[5] = e[2] * e[2] / l0;
+      }
+    }
+    if (!ok) {
+      solved = 0;
+      for (int c = 0; c < 6; ++c) inv[c] = 0;
+    } else {
+      smallest = solved == 3 ? l2 : solved == 2 ? l1 : l0;
+    }
+  }
   for (int c = 0; c < 6; ++c) Ginv[6 * i + c] = (float)inv[c];
-  conf[i] = use ? (float)((solved / (real)3) * smallest / (smallest + tau)) : 0.0f;
-  none[i] = use ? 0 : 1;
+  conf[i] = solved ? (float)((solved / (real)3) * smallest / (smallest + tau)) : 0.0f;
+  none[i] = solved ? 0 : 1;
 }
 
 // Each voxel's constraint linearised at its own estimate v(q):
@@ -172,6 +216,26 @@ __kernel void mismatch(__global const float* I, __global const float* J, __globa
   const float wj = sample_at(J, 1, 0, x + v[3 * i] / hx, y + v[3 * i + 1] / hy, z + v[3 * i + 2] / hz, nx, ny, nz);
   const float d = I[i] - wj + g[3 * i] * v[3 * i] + g[3 * i + 1] * v[3 * i + 1] + g[3 * i + 2] * v[3 * i + 2];
   mis[3 * i] = d * g[3 * i]; mis[3 * i + 1] = d * g[3 * i + 1]; mis[3 * i + 2] = d * g[3 * i + 2];
+}
+
+// The symmetric form of the two kernels above: the gradient is the mean of
+// grad I(q) and grad J(q + v(q)), so the window tensor is rebuilt each
+// iteration: writes its six products and the mismatch terms.
+__kernel void symmetric_products(__global const float* I, __global const float* J, __global const float* gI, __global const float* gJ,
+                                 __global const float* v, __global float* prod, __global float* mis, int nx, int ny, int nz,
+                                 float hx, float hy, float hz) {
+  const int i = get_global_id(0);
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  const float px = x + v[3 * i] / hx, py = y + v[3 * i + 1] / hy, pz = z + v[3 * i + 2] / hz;
+  const float wj = sample_at(J, 1, 0, px, py, pz, nx, ny, nz);
+  const float gx = 0.5f * (gI[3 * i] + sample_at(gJ, 3, 0, px, py, pz, nx, ny, nz));
+  const float gy = 0.5f * (gI[3 * i + 1] + sample_at(gJ, 3, 1, px, py, pz, nx, ny, nz));
+  const float gz = 0.5f * (gI[3 * i + 2] + sample_at(gJ, 3, 2, px, py, pz, nx, ny, nz));
+  const float d = I[i] - wj + gx * v[3 * i] + gy * v[3 * i + 1] + gz * v[3 * i + 2];
+  prod[6 * i] = gx * gx; prod[6 * i + 1] = gx * gy; prod[6 * i + 2] = gx * gz;
+  prod[6 * i + 3] = gy * gy; prod[6 * i + 4] = gy * gz; prod[6 * i + 5] = gz * gz;
+  mis[3 * i] = d * gx; mis[3 * i + 1] = d * gy; mis[3 * i + 2] = d * gz;
 }
 
 // v += G+ (b - G v) for voxels still moving (directions G cannot see keep
