@@ -2,10 +2,14 @@
 // per phase pair, for a grid of our settings, the double-precision reference,
 // and the peers (ITK demons, OpenCV Farneback and DIS per slice), all on the
 // same volumes in the same run.
-//   flow_accuracy [--quick] [--csv FILE] [--scene NAME ...]
+//   flow_accuracy [--quick | --essentials] [--csv FILE] [--scene NAME ...] [--ours "NAME:key=value,..." ...]
+// --essentials: the default, the previous default, the --ours rows, the
+// reference and the peers, without the grid of settings.
 #include "FlowPeers.h"
+#include "FlowSettings.h"
 #include "HeartModel.h"
 #include "MotionEstimation.h"
+#include "MotionEvidence.h"
 #include "PhantomSimulator.h"
 
 #include <algorithm>
@@ -57,11 +61,13 @@ struct Method {
 } // namespace
 
 int main(int argc, char** argv) {
-  bool quick = false;
+  bool quick = false, essentials = false;
   std::string csvPath = "flow_accuracy.csv";
-  std::vector<std::string> scenes;
+  std::vector<std::string> scenes, extra;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--quick")) quick = true;
+    else if (!std::strcmp(argv[i], "--essentials")) essentials = true;
+    else if (!std::strcmp(argv[i], "--ours") && i + 1 < argc) extra.push_back(argv[++i]);
     else if (!std::strcmp(argv[i], "--csv") && i + 1 < argc) csvPath = argv[++i];
     else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) scenes.push_back(argv[++i]);
   }
@@ -70,12 +76,10 @@ int main(int argc, char** argv) {
   const flow::FlowParams defaults;
   auto ours = [&](flow::FlowParams p, const std::string& name) {
     const bool isDef = p.key() == defaults.key();
-    char s[200];
-    std::snprintf(s, sizeof s, "levels=%d iterations=%d window=%dx%dx%d smoothness=%g sweeps=%d", p.levels, p.iterations, p.windowVoxels[0],
-                  p.windowVoxels[1], p.windowVoxels[2], p.smoothness, p.smoothSweeps);
-    methods.push_back({name, s, [p](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, p, flow::Backend::OpenCL).displacementMm; }, isDef});
+    methods.push_back({name, bench::describeFlowSettings(p), [p](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, p, flow::Backend::OpenCL).displacementMm; }, isDef});
   };
   std::vector<std::array<int, 3>> windows = {{5, 5, 1}, {9, 9, 1}, {9, 9, 3}, {13, 13, 3}};
+  if (essentials) windows.clear();
   for (int levels : {1, 2, 3})
     for (int iterations : {1, 3, 5})
       for (const auto& w : windows) {
@@ -87,12 +91,18 @@ int main(int argc, char** argv) {
   // The combined local-global term: plain Lucas-Kanade (0) and its weight and sweeps.
   for (double smooth : {0.0, 3e-4, 1e-3, 3e-3, 1e-2})
     for (int sweeps : {3, 6, 10}) {
+      if (essentials) continue;
       if ((smooth == 0 && sweeps != 3) || (quick && sweeps != 6 && smooth != 0)) continue;
       flow::FlowParams p = defaults;
       p.smoothness = smooth, p.smoothSweeps = smooth > 0 ? sweeps : 0;
       if (p.key() != defaults.key()) ours(p, "motiontf LK3D (OpenCL)");
     }
   if (std::none_of(methods.begin(), methods.end(), [](auto& m) { return m.isDefault; })) ours(defaults, "motiontf LK3D (OpenCL)");
+  ours(flow::FlowParams::previousDefault(), "motiontf LK3D previous default (OpenCL)");
+  for (const auto& spec : extra) {
+    std::string name;
+    ours(bench::parseFlowSettings(spec, name), name);
+  }
   methods.push_back({"motiontf LK3D reference (double)", "defaults", [&](const flow::Volume& a, const flow::Volume& b) {
                        return flow::lucasKanade3D(a, b, defaults, flow::Backend::Reference).displacementMm;
                      }});
@@ -111,6 +121,12 @@ int main(int argc, char** argv) {
     const char* sceneName = sceneStr.c_str();
     const auto ph = phantom::simulatePhantom(phantom::loadScene(sceneName));
     const auto scale = flow::robustScale(ph.image);
+    {
+      const auto v = flow::phaseVolume(ph.image, 0, scale);
+      const double sigma = flow::estimateNoise(v.data.data(), v.data.size()).sigma;
+      std::printf("\n(%s: Rician noise %.4f of the normalised range, gradient noise energy per in-plane axis %.2e /mm^2)\n", sceneName, sigma,
+                  sigma * sigma / (2 * v.spacingMm[0] * v.spacingMm[0]));
+    }
     std::printf("\n## %s\n\n| method | settings | ms/pair | myo EPE median | myo EPE p95 | myo in-plane median | outside median | static median |v| |\n|---|---|---|---|---|---|---|---|\n", sceneName);
     // Warm the OpenCL program cache so that no row pays the kernel build.
     {

@@ -28,7 +28,7 @@ void FlowParams::validate() const {
 std::string FlowParams::key() const {
   std::ostringstream o;
   o.precision(17);
-  o << "lk3d-v2 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
+  o << "lk3d-v3 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
     << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
   return o.str();
@@ -39,12 +39,13 @@ FlowParams FlowParams::previousDefault() {
   p.levels = 2;
   p.windowVoxels = {13, 13, 3};
   p.iterations = 1;
+  p.minEigenvalue = 2e-4;
   p.smoothness = 1e-3;
   p.smoothSweeps = 6;
-  p.finestWindowZ = 0;
-  p.motionEvidence = false;
   p.smoothFinestLevel = true;
   p.symmetricGradient = false;
+  p.finestWindowZ = 0;
+  p.motionEvidence = false;
   return p;
 }
 

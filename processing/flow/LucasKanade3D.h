@@ -22,13 +22,16 @@ struct Volume {
 };
 
 struct FlowParams {
-  // Defaults chosen by bench/flow_accuracy (docs/BENCHMARKS.md): on the
-  // accuracy-vs-time Pareto front over the phantom scenes.
+  // Defaults chosen on real hearts (bench/contour_bench: Sunnybrook expert
+  // contours carried through the fields) while keeping the phantom bars of
+  // bench/flow_accuracy (docs/BENCHMARKS.md).
   int levels = 2;                            // pyramid levels (1 = single level)
-  std::array<int, 3> windowVoxels{13, 13, 3};// odd window per axis, at every level (in-plane ~18 mm at 1.4 mm)
-  int iterations = 1;                        // per level, at most (paper: 5; more measured no better here)
+  std::array<int, 3> windowVoxels{13, 13, 3};// odd window per axis (in-plane ~18 mm at 1.4 mm); see finestWindowZ
+  int iterations = 3;                        // per level, at most (paper: 5)
   double epsilonMm = 0.01;                   // a voxel stops once its update is below this
-  double minEigenvalue = 2e-4;               // per window voxel, (normalised intensity / mm)^2
+  double minEigenvalue = 1e-4;               // per window voxel, (normalised intensity / mm)^2: intensities are
+                                             // normalised to the study's 1st-99th percentiles, so this is a share
+                                             // of the study's contrast, the same for every study
   double minEigenRatio = 0.01;                // an eigenvalue below this share of the largest is not solved
   bool apertureNormalFlow = true;            // solve the observable directions of a rank-deficient G
                                              // (false: Bouguet's rule, zero flow unless all three are)
@@ -37,14 +40,15 @@ struct FlowParams {
                                              // motion into directions a window cannot observe (z across thick
                                              // slices). 0 = plain Lucas-Kanade (then unobserved directions are 0)
   int smoothSweeps = 6;                      // red-black SOR sweeps per level when smoothness > 0
-  bool symmetricGradient = false;            // each iteration linearises with (grad I(x) + grad J(x + v)) / 2 and
+  bool smoothFinestLevel = false;            // the sweeps run at the finest level too (false: coarser levels only;
+                                             // the finest level then adds what it observes to their estimate, so
+                                             // the wall's motion is not averaged with its static neighbours')
+  bool symmetricGradient = true;             // each iteration linearises with (grad I(x) + grad J(x + v)) / 2 and
                                              // re-solves the window tensor (efficient second-order minimisation):
                                              // less bias for motion of a pixel or more per phase
-  bool smoothFinestLevel = true;             // the sweeps run at the finest level too (false: coarser levels only;
-                                             // the finest level then adds what it observes to their estimate)
-  int finestWindowZ = 0;                     // window extent along z at the finest level (odd; 0 = windowVoxels[2]).
+  int finestWindowZ = 1;                     // window extent along z at the finest level (odd; 0 = windowVoxels[2]).
                                              // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
-                                             // anatomy 20-30 mm apart, so the finest level may look in-plane only
+                                             // anatomy 20-30 mm apart, so the finest level looks in-plane
   bool motionEvidence = true;                // estimateMotion also weighs every voxel by the evidence that it
                                              // moved as its flow says (MotionEvidence.h): what mu is made of
 

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <string>
 
 namespace motiontf::flow {
 
@@ -81,13 +83,35 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
       for (int k = 0; k < 3; ++k)
         dst[3 * i + size_t(k)] = float(D[size_t(k) * 3 + 0] * a + D[size_t(k) * 3 + 1] * b + D[size_t(k) * 3 + 2] * c);
     }
-    if (params.motionEvidence) {
-      const auto e = motionEvidence(cur, next, f.displacementMm, noise);
-      std::copy(e.begin(), e.end(), r.field.evidence.begin() + long(t * n));
-    }
     r.confidence.push_back(std::move(f.confidence));
     r.unsolved.push_back(f.unsolved);
     cur = std::move(next);
+  }
+  if (params.motionEvidence) {
+    // Per phase t, from both pairs that meet there: t -> t+1 (its own flow)
+    // and t -> t-1 (the previous pair's flow reversed). A moving boundary
+    // changes the voxels ahead of it in the first and those behind it in the
+    // second, so together they mark where the boundary is at t.
+    const auto& D = g.direction;
+    auto imageAxes = [&](std::size_t t, double sign) {
+      std::vector<float> v(3 * n);
+      const float* u = r.field.phase(t);
+      for (std::size_t i = 0; i < n; ++i)
+        for (int a = 0; a < 3; ++a)
+          v[3 * i + size_t(a)] = float(sign * (D[size_t(a)] * u[3 * i] + D[3 + size_t(a)] * u[3 * i + 1] + D[6 + size_t(a)] * u[3 * i + 2]));
+      return v;
+    };
+    const char* mode = std::getenv("MOTIONTF_EVIDENCE");
+    const std::string m = mode ? mode : "mean";
+    for (std::size_t t = 0; t < nt; ++t) {
+      progress.checkCancelled();
+      const Volume here = phaseVolume(cine, t, scale), ahead = phaseVolume(cine, (t + 1) % nt, scale), behind = phaseVolume(cine, (t + nt - 1) % nt, scale);
+      const auto fwd = motionEvidence(here, ahead, imageAxes(t, 1), noise);
+      const auto bwd = motionEvidence(here, behind, imageAxes((t + nt - 1) % nt, -1), noise);
+      float* e = r.field.evidence.data() + t * n;
+      for (std::size_t i = 0; i < n; ++i)
+        e[i] = m == "fwd" ? fwd[i] : m == "bwd" ? bwd[i] : m == "geo" ? std::sqrt(fwd[i] * bwd[i]) : m == "min" ? std::min(fwd[i], bwd[i]) : m == "max" ? std::max(fwd[i], bwd[i]) : 0.5f * (fwd[i] + bwd[i]);
+    }
   }
   r.secondsPerPair = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / double(nt);
   progress.report(1.0, "motion done");

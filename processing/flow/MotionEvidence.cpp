@@ -43,16 +43,20 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
   const double zero = std::min(0.0, double(s.front()));
   // What the array sets to its lowest value (zero-filled regions) carries no noise.
   const float lowest = s.front();
+  const std::size_t all = s.size();
   s.erase(s.begin(), std::upper_bound(s.begin(), s.end(), lowest));
   if (s.empty()) return e;
+  // A background that is mostly one exact value is noise-free (synthetic, or
+  // zero-filled): there is no Rayleigh mode to find, only the floor below.
+  const bool noiseFree = double(all - s.size()) >= 0.2 * double(all);
   const double p99 = s[std::size_t(0.99 * double(s.size() - 1))] - zero;
   const double median = s[s.size() / 2] - zero;
-  // Histogram of the lower half: the background's Rayleigh mode is its first peak.
+  // Histogram of the lower half: the background's Rayleigh mode is its peak.
   constexpr int kBins = 128;
   std::vector<double> h(kBins, 0);
   const double width = median / kBins;
   double sigma = 0;
-  if (width > 0) {
+  if (width > 0 && !noiseFree) {
     for (float x : s) {
       const double d = double(x) - zero;
       if (d >= median) break;
@@ -61,13 +65,13 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
     std::vector<double> sm(kBins, 0);  // [1 4 6 4 1]/16: one spurious bin is not a mode
     for (int b = 0; b < kBins; ++b)
       for (int k = -2; k <= 2; ++k) sm[size_t(b)] += (k == 0 ? 6 : std::abs(k) == 1 ? 4 : 1) / 16.0 * h[size_t(std::clamp(b + k, 0, kBins - 1))];
-    for (int b = 0; b < kBins; ++b) {
-      const bool peak = (b == 0 || sm[size_t(b)] >= sm[size_t(b - 1)]) && (b + 1 == kBins || sm[size_t(b)] > sm[size_t(b + 1)]);
-      if (peak && sm[size_t(b)] > 0) {
-        sigma = (b + 0.5) * width;
-        break;
-      }
-    }
+    // The highest bin: in a magnitude image the background is the commonest
+    // intensity below the median (a first local maximum would be a counting
+    // fluctuation where the Rayleigh density starts at zero).
+    int best = 0;
+    for (int b = 1; b < kBins; ++b)
+      if (sm[size_t(b)] > sm[size_t(best)]) best = b;
+    if (sm[size_t(best)] > 0) sigma = (best + 0.5) * width;
   }
   e.zero = zero;
   e.sigma = std::max(sigma, 1e-3 * p99);

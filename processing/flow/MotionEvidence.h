@@ -5,7 +5,7 @@
 // space and into static tissue beside it; the evidence stops mu at the wall.
 //   tissue:    magnitude MR noise is Rician, Rayleigh where there is no
 //              signal (Sijbers et al. 1998). Its scale sigma is the mode of
-//              the background; voxels below 2 sigma count as background,
+//              the background (the histogram's peak below the median); voxels below 2 sigma count as background,
 //              above 4 sigma as tissue, linearly in between.
 //   changed:   change detection against that noise: the frame difference
 //              r0 = I(x) - J(x), as energy over the 3 x 3 in-plane
@@ -34,7 +34,9 @@ struct NoiseEstimate {
 };
 
 // From the histogram of the whole study (at most 2^20 evenly strided
-// samples). Exact zeros are left out (zero-filled regions carry no noise).
+// samples). Exact zeros are left out (zero-filled regions carry no noise);
+// when they are a fifth of the study or more, the background is noise-free
+// and sigma is the floor.
 // Never below 1/1000 of the study's 99th percentile, so that a noise-free
 // phantom still has a floor.
 NoiseEstimate estimateNoise(const Cine4D& cine);
