@@ -1,5 +1,6 @@
 #include "LucasKanade3D.h"
 
+#include "MotionEvidence.h"
 #include "OpenCLContext.h"
 
 #include <cmath>
@@ -16,6 +17,8 @@ void FlowParams::validate() const {
     if (windowVoxels[size_t(d)] < 1 || windowVoxels[size_t(d)] > 31 || windowVoxels[size_t(d)] % 2 == 0)
       bad("windowVoxels[" + std::to_string(d) + "] must be odd, 1..31, got " + std::to_string(windowVoxels[size_t(d)]));
   if (!(smoothness >= 0 && smoothness < 1e3)) bad("smoothness must be in [0, 1000)");
+  if (!(minEigenNoise >= 0 && minEigenNoise < 1e6)) bad("minEigenNoise must be in [0, 1e6)");
+  if (!(finestNoiseSmoothness < 1e6)) bad("finestNoiseSmoothness must be below 1e6");
   if (smoothSweeps < 0 || smoothSweeps > 1000) bad("smoothSweeps must be 0..1000, got " + std::to_string(smoothSweeps));
   if (iterations < 1 || iterations > 50) bad("iterations must be 1..50, got " + std::to_string(iterations));
   if (!(epsilonMm > 0 && epsilonMm < 10)) bad("epsilonMm must be in (0, 10)");
@@ -30,7 +33,7 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v3 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " minEigenNoise=" << minEigenNoise << " finestNoiseSmoothness=" << finestNoiseSmoothness << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
   return o.str();
 }
 
@@ -42,11 +45,31 @@ FlowParams FlowParams::previousDefault() {
   p.minEigenvalue = 2e-4;
   p.smoothness = 1e-3;
   p.smoothSweeps = 6;
-  p.smoothFinestLevel = true;
+  p.finestNoiseSmoothness = -1;
+  p.minEigenNoise = 0;
   p.symmetricGradient = false;
   p.finestWindowZ = 0;
   p.motionEvidence = false;
   return p;
+}
+
+std::vector<LevelNoise> levelNoise(const Volume& I, const std::vector<PyramidLevel>& levels, const FlowParams& P) {
+  const double sigma = estimateNoise(I.data.data(), I.data.size()).sigma;
+  std::vector<LevelNoise> out;
+  double variance = sigma * sigma;
+  for (std::size_t l = 0; l < levels.size(); ++l) {
+    // [1 4 6 4 1]/16 keeps sum w^2 = 70/256 of the variance along each halved axis.
+    for (int d = 0; d < 3; ++d)
+      if (levels[l].halved[size_t(d)]) variance *= 70.0 / 256.0;
+    const double h = std::min(levels[l].spacingMm[0], levels[l].spacingMm[1]);
+    LevelNoise n;
+    n.gradientEnergy = variance / (2 * h * h);
+    n.minEigenvalue = std::max(P.minEigenvalue, P.minEigenNoise * n.gradientEnergy);
+    n.smoothness = P.smoothSweeps <= 0 ? 0 : (l > 0 || P.finestNoiseSmoothness < 0) ? P.smoothness : P.finestNoiseSmoothness * n.gradientEnergy;
+    n.smoothnessZ = P.smoothSweeps <= 0 ? 0 : P.smoothness;
+    out.push_back(n);
+  }
+  return out;
 }
 
 std::array<int, 3> FlowParams::windowAt(std::size_t level) const {

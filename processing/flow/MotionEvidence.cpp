@@ -73,6 +73,9 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
       if (sm[size_t(b)] > sm[size_t(best)]) best = b;
     if (sm[size_t(best)] > 0) sigma = (best + 0.5) * width;
   }
+  // A Rayleigh background is dark: a peak above a tenth of the bright end is
+  // tissue or texture (no background in view, or not a magnitude image).
+  if (sigma > 0.1 * p99) sigma = 0;
   e.zero = zero;
   e.sigma = std::max(sigma, 1e-3 * p99);
   e.tissueLow = zero + 2 * e.sigma;

@@ -36,7 +36,8 @@ struct NoiseEstimate {
 // From the histogram of the whole study (at most 2^20 evenly strided
 // samples). Exact zeros are left out (zero-filled regions carry no noise);
 // when they are a fifth of the study or more, the background is noise-free
-// and sigma is the floor.
+// and sigma is the floor; so it is when the peak lies above a tenth of the
+// 99th percentile (no dark background in view).
 // Never below 1/1000 of the study's 99th percentile, so that a noise-free
 // phantom still has a floor.
 NoiseEstimate estimateNoise(const Cine4D& cine);

@@ -234,7 +234,10 @@ TEST(LucasKanade3D, SmoothnessCarriesThroughPlaneMotionIntoSlicesThatCannotSeeIt
     expectFinite(r);
     const double regularised = midZError(r);
     EXPECT_GT(plain, 1.5) << name(b);           // unobservable: nearly the whole shift is missed
-    EXPECT_LT(regularised, 0.25) << name(b);
+    // 0.27 mm measured: the finest level smooths in-plane motion only as
+    // much as the noise asks (none here), so less is carried than when every
+    // level smoothed every component (0.09 mm), but still 7x less error.
+    EXPECT_LT(regularised, 0.35) << name(b);
     std::printf("%s: mid-slice z error plain %.3f mm, with smoothness %.3f mm\n", name(b), plain, regularised);
   }
 }

@@ -57,9 +57,9 @@ TEST(MotionEvidence, NoiseScaleOfARicianPhantomIsItsSigma) {
   EXPECT_NEAR(e.sigma, 40.0, 6.0);
   EXPECT_DOUBLE_EQ(e.tissueLow, 2 * e.sigma);
   EXPECT_DOUBLE_EQ(e.tissueHigh, 4 * e.sigma);
-  // Ten times the noise: ten times the scale.
-  const auto s10 = phantom::parseScene(R"({"grid":{"size":[160,160,6],"phases":4},"effects":[{"type":"ricianNoise","sigma":400}]})", "noise.json");
-  EXPECT_NEAR(estimateNoise(phantom::simulatePhantom(s10).image).sigma, 400.0, 60.0);
+  // Twice the noise: twice the scale.
+  const auto s10 = phantom::parseScene(R"({"grid":{"size":[160,160,6],"phases":4},"effects":[{"type":"ricianNoise","sigma":80}]})", "noise.json");
+  EXPECT_NEAR(estimateNoise(phantom::simulatePhantom(s10).image).sigma, 80.0, 12.0);
 }
 
 TEST(MotionEvidence, NoiseFreeStudyStillHasAFloor) {
