@@ -1,6 +1,5 @@
 #include "LucasKanade3D.h"
 
-#include "MotionEvidence.h"
 #include "OpenCLContext.h"
 
 #include <cmath>
@@ -17,8 +16,6 @@ void FlowParams::validate() const {
     if (windowVoxels[size_t(d)] < 1 || windowVoxels[size_t(d)] > 31 || windowVoxels[size_t(d)] % 2 == 0)
       bad("windowVoxels[" + std::to_string(d) + "] must be odd, 1..31, got " + std::to_string(windowVoxels[size_t(d)]));
   if (!(smoothness >= 0 && smoothness < 1e3)) bad("smoothness must be in [0, 1000)");
-  if (!(minEigenNoise >= 0 && minEigenNoise < 1e6)) bad("minEigenNoise must be in [0, 1e6)");
-  if (!(finestNoiseSmoothness < 1e6)) bad("finestNoiseSmoothness must be below 1e6");
   if (smoothSweeps < 0 || smoothSweeps > 1000) bad("smoothSweeps must be 0..1000, got " + std::to_string(smoothSweeps));
   if (iterations < 1 || iterations > 50) bad("iterations must be 1..50, got " + std::to_string(iterations));
   if (!(epsilonMm > 0 && epsilonMm < 10)) bad("epsilonMm must be in (0, 10)");
@@ -33,7 +30,7 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v3 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " minEigenNoise=" << minEigenNoise << " finestNoiseSmoothness=" << finestNoiseSmoothness << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
   return o.str();
 }
 
@@ -45,36 +42,16 @@ FlowParams FlowParams::previousDefault() {
   p.minEigenvalue = 2e-4;
   p.smoothness = 1e-3;
   p.smoothSweeps = 6;
-  p.finestNoiseSmoothness = -1;
-  p.minEigenNoise = 0;
+  p.smoothFinestLevel = true;
   p.symmetricGradient = false;
   p.finestWindowZ = 0;
   p.motionEvidence = false;
   return p;
 }
 
-std::vector<LevelNoise> levelNoise(const Volume& I, const std::vector<PyramidLevel>& levels, const FlowParams& P) {
-  const double sigma = estimateNoise(I.data.data(), I.data.size()).sigma;
-  std::vector<LevelNoise> out;
-  double variance = sigma * sigma;
-  for (std::size_t l = 0; l < levels.size(); ++l) {
-    // [1 4 6 4 1]/16 keeps sum w^2 = 70/256 of the variance along each halved axis.
-    for (int d = 0; d < 3; ++d)
-      if (levels[l].halved[size_t(d)]) variance *= 70.0 / 256.0;
-    const double h = std::min(levels[l].spacingMm[0], levels[l].spacingMm[1]);
-    LevelNoise n;
-    n.gradientEnergy = variance / (2 * h * h);
-    n.minEigenvalue = std::max(P.minEigenvalue, P.minEigenNoise * n.gradientEnergy);
-    n.smoothness = P.smoothSweeps <= 0 ? 0 : (l > 0 || P.finestNoiseSmoothness < 0) ? P.smoothness : P.finestNoiseSmoothness * n.gradientEnergy;
-    n.smoothnessZ = P.smoothSweeps <= 0 ? 0 : P.smoothness;
-    out.push_back(n);
-  }
-  return out;
-}
-
-std::array<int, 3> FlowParams::windowAt(std::size_t level) const {
+std::array<int, 3> FlowParams::windowAt(std::size_t level, const std::array<double, 3>& h) const {
   std::array<int, 3> w = windowVoxels;
-  if (level == 0 && finestWindowZ > 0) w[2] = finestWindowZ;
+  if (level == 0 && finestWindowZ > 0 && h[2] >= 2 * std::min(h[0], h[1])) w[2] = finestWindowZ;
   return w;
 }
 
@@ -103,7 +80,7 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& P) {
   FlowBounds b{};
   for (int d = 0; d < 3; ++d) {
-    const double half = std::max(1, P.windowAt(level)[size_t(d)] / 2);
+    const double half = std::max(1, P.windowAt(level, levels[level].spacingMm)[size_t(d)] / 2);
     b.stepMm[size_t(d)] = double(float(half * levels[level].spacingMm[size_t(d)]));
     double reach = 0;
     for (std::size_t l = level; l < levels.size(); ++l) reach += half * levels[l].spacingMm[size_t(d)];

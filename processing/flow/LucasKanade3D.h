@@ -32,9 +32,6 @@ struct FlowParams {
   double minEigenvalue = 1e-4;               // per window voxel, (normalised intensity / mm)^2: intensities are
                                              // normalised to the study's 1st-99th percentiles, so this is a share
                                              // of the study's contrast, the same for every study
-  double minEigenNoise = 3;                  // ... and above this many times the gradient energy that the pair's
-                                             // noise alone gives per window voxel (sigma^2 / (2 h^2), MotionEvidence.h):
-                                             // a direction is solved only where structure outweighs noise
   double minEigenRatio = 0.01;                // an eigenvalue below this share of the largest is not solved
   bool apertureNormalFlow = true;            // solve the observable directions of a rank-deficient G
                                              // (false: Bouguet's rule, zero flow unless all three are)
@@ -43,26 +40,24 @@ struct FlowParams {
                                              // motion into directions a window cannot observe (z across thick
                                              // slices). 0 = plain Lucas-Kanade (then unobserved directions are 0)
   int smoothSweeps = 6;                      // red-black SOR sweeps per level when smoothness > 0
-  double finestNoiseSmoothness = 1.5;        // at the finest level, in-plane motion is smoothed with a weight of this
-                                             // times the pair's gradient noise energy sigma^2 / (2 h^2) (sigma: the
-                                             // Rician scale of I, MotionEvidence.h): a prior as strong as the noise, so
-                                             // a clean study keeps its wall motion sharp and a noisy one holds static
-                                             // tissue still. Through-plane motion, which in-plane structure hardly
-                                             // shows, keeps `smoothness` there. < 0: `smoothness` for all, as on the
-                                             // coarser levels
+  bool smoothFinestLevel = false;            // the sweeps run at the finest level too (false: coarser levels only;
+                                             // the finest level then adds what it observes to their estimate, so
+                                             // the wall's motion is not averaged with its static neighbours')
   bool symmetricGradient = true;             // each iteration linearises with (grad I(x) + grad J(x + v)) / 2 and
                                              // re-solves the window tensor (efficient second-order minimisation):
                                              // less bias for motion of a pixel or more per phase
-  int finestWindowZ = 0;                     // window extent along z at the finest level (odd; 0 = windowVoxels[2]).
-                                             // 1 (in-plane only) tracks real hearts as well but loses through-plane
-                                             // motion on the phantom (docs/BENCHMARKS.md)
+  int finestWindowZ = 1;                     // window extent along z at the finest level of thick-slice grids (odd;
+                                             // 0 = windowVoxels[2]).
+                                             // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
+                                             // anatomy 20-30 mm apart, so the finest level looks in-plane
   bool motionEvidence = true;                // estimateMotion also weighs every voxel by the evidence that it
                                              // moved as its flow says (MotionEvidence.h): what mu is made of
 
   // The defaults before real-heart contours judged them (kept for the benchmarks' side-by-side rows).
   static FlowParams previousDefault();
-  // The window used at pyramid level `level` (0 = finest).
-  std::array<int, 3> windowAt(std::size_t level) const;
+  // The window used at a pyramid level (0 = finest) of the given spacing:
+  // finestWindowZ applies where slices are at least twice as far apart as pixels.
+  std::array<int, 3> windowAt(std::size_t level, const std::array<double, 3>& spacingMm) const;
 
   void validate() const;                     // throws std::invalid_argument naming the field
   std::string key() const;                   // canonical text, for caches
@@ -104,18 +99,6 @@ PairFlow lucasKanade3DOpenCL(const Volume& I, const Volume& J, const FlowParams&
 
 // Over-relaxation of the smoothness sweeps, shared by both implementations.
 constexpr double kSorOmega = 1.8;
-
-// What both implementations derive from the pair's noise (the Rician scale of
-// the first volume, sanitised), per pyramid level and per window voxel: the
-// gradient energy noise alone gives (sigma^2 / (2 h^2), sigma reduced by the
-// pyramid's binomial smoothing), the eigenvalue floor and the smoothness weight.
-struct LevelNoise {
-  double gradientEnergy = 0;
-  double minEigenvalue = 0;
-  double smoothness = 0;   // of the in-plane components
-  double smoothnessZ = 0;  // of the through-plane component
-};
-std::vector<LevelNoise> levelNoise(const Volume& I, const std::vector<PyramidLevel>& levels, const FlowParams& params);
 
 // Name of what Auto runs on: the OpenCL device, or why the reference is used.
 std::string backendDescription();

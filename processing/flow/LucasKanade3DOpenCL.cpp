@@ -48,10 +48,6 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       kProject(prog, "project_observable"), kReg(prog, "regularise_rb"), kSym(prog, "symmetric_products");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
-  Volume clean = I0;
-  clean.data = a;
-  bool smoothed = false;  // any level regularised: the finest keeps what they carried in
-  const std::vector<LevelNoise> noise = levelNoise(clean, levels, P);
   std::vector<LevelBuffers> pyr;
   pyr.push_back({levels[0], N, Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, a.data()), Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, b.data())});
   for (std::size_t l = 1; l < levels.size(); ++l) {
@@ -107,9 +103,9 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     LevelBuffers& lb = pyr[size_t(l)];
     const PyramidLevel& L = lb.L;
     const std::size_t n = lb.n;
-    const std::array<int, 3> window = P.windowAt(size_t(l));
+    const std::array<int, 3> window = P.windowAt(size_t(l), L.spacingMm);
     const double nWindow = double(window[0]) * window[1] * window[2];
-    const float tau = float(noise[size_t(l)].minEigenvalue * nWindow);  // thresholds are per window voxel
+    const float tau = float(P.minEigenvalue * nWindow);  // thresholds are per window voxel
     auto boxFilter = [&](Buffer& data, Buffer& tmp, const PyramidLevel& Lv, std::size_t nv, int comps) { boxFilterW(data, tmp, Lv, nv, comps, window); };
     if (l < long(pyr.size()) - 1) {
       const PyramidLevel& C = pyr[size_t(l) + 1].L;
@@ -167,22 +163,21 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       moving.read(*ctx, &stillMoving, 4);
       if (stillMoving == 0) break;
     }
-    const double smoothness = noise[size_t(l)].smoothness;
-    smoothed = smoothed || smoothness > 0 || noise[size_t(l)].smoothnessZ > 0;
-    const bool regularise = (smoothness > 0 || noise[size_t(l)].smoothnessZ > 0) && P.smoothSweeps > 0;
+    const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
+    const bool regularise = smoothing && (l > 0 || P.smoothFinestLevel || levels.size() == 1);
     if (regularise) {
       Buffer vd(*ctx, n * 12);
       ocl::check(clEnqueueCopyBuffer(ctx->queue(), v.get(), vd.get(), 0, 0, n * 12, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
-      const float alpha = float(smoothness * nWindow), alphaZ = float(noise[size_t(l)].smoothnessZ * nWindow);
+      const float alpha = float(P.smoothness * nWindow);
       for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
         for (int parity = 0; parity < 2; ++parity) {
           kReg.arg(0, G).arg(1, vd).arg(2, v).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2])).arg(6, parity);
-          kReg.arg(7, alpha).arg(8, alphaZ).arg(9, float(kSorOmega)).arg(10, lim[0]).arg(11, lim[1]).arg(12, lim[2]);
+          kReg.arg(7, alpha).arg(8, float(kSorOmega)).arg(9, lim[0]).arg(10, lim[1]).arg(11, lim[2]);
           kReg.run(*ctx, (L.size[0] + 1) / 2 * L.size[1] * L.size[2]);
         }
     }
     if (l == 0) {
-      if (!smoothed) {
+      if (!smoothing) {
         kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n));
         kProject.run(*ctx, n);
       }

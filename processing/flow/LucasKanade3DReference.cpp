@@ -164,10 +164,6 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
   if (bad) out.warnings.push_back(std::to_string(bad) + " non-finite input voxels (NaN or Inf) were replaced by 0 before computing flow.");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
-  Volume clean = I0;
-  clean.data = a;
-  bool smoothed = false;  // any level regularised: the finest keeps what they carried in
-  const std::vector<LevelNoise> noise = levelNoise(clean, levels, P);
   std::vector<Field> pi, pj;
   pi.emplace_back(I0.size, 1);
   pj.emplace_back(I0.size, 1);
@@ -184,9 +180,9 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
     const PyramidLevel& L = levels[size_t(l)];
     const Grid& s = L.size;
     const std::size_t n = s[0] * s[1] * s[2];
-    const std::array<int, 3> window = P.windowAt(size_t(l));
+    const std::array<int, 3> window = P.windowAt(size_t(l), L.spacingMm);
     const double nWindow = double(window[0]) * window[1] * window[2];
-    const double tau = noise[size_t(l)].minEigenvalue * nWindow;  // thresholds are per window voxel
+    const double tau = P.minEigenvalue * nWindow;  // thresholds are per window voxel
     if (l < long(levels.size()) - 1) {
       // Flow is in mm: carried to the finer grid by interpolation, not scaled.
       const PyramidLevel& C = levels[size_t(l) + 1];
@@ -278,13 +274,12 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       }
       if (moving == 0) break;
     }
-    const double smoothness = noise[size_t(l)].smoothness;
-    smoothed = smoothed || smoothness > 0 || noise[size_t(l)].smoothnessZ > 0;
-    const bool regularise = (smoothness > 0 || noise[size_t(l)].smoothnessZ > 0) && P.smoothSweeps > 0;
+    const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
+    const bool regularise = smoothing && (l > 0 || P.smoothFinestLevel || levels.size() == 1);
     if (regularise) {
       // Combined local-global, red-black SOR (see the kernel regularise_rb).
       const Field vd = v;
-      const double alpha = smoothness * nWindow, alphaZ = noise[size_t(l)].smoothnessZ * nWindow;
+      const double alpha = P.smoothness * nWindow;
       for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
         for (std::size_t parity = 0; parity < 2; ++parity)
           for (std::size_t z = 0; z < s[2]; ++z)
@@ -304,21 +299,21 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
                 if (z > 0) add(i - s[0] * s[1]);
                 if (z + 1 < s[2]) add(i + s[0] * s[1]);
                 if (cnt == 0) continue;
-                // (G + cnt diag(alpha, alpha, alphaZ)) u = G vd + diag(alpha, alpha, alphaZ) sum
+                // (G + alpha cnt) u = G vd + alpha sum
                 double A[6];
                 for (int c = 0; c < 6; ++c) A[c] = G.at(i, c);
-                A[0] += alpha * cnt, A[3] += alpha * cnt, A[5] += alphaZ * cnt;
+                A[0] += alpha * cnt, A[3] += alpha * cnt, A[5] += alpha * cnt;
                 const double* S = &G.v[i * 6];
                 const double r[3] = {S[0] * vd.at(i, 0) + S[1] * vd.at(i, 1) + S[2] * vd.at(i, 2) + alpha * sum[0],
                                      S[1] * vd.at(i, 0) + S[3] * vd.at(i, 1) + S[4] * vd.at(i, 2) + alpha * sum[1],
-                                     S[2] * vd.at(i, 0) + S[4] * vd.at(i, 1) + S[5] * vd.at(i, 2) + alphaZ * sum[2]};
+                                     S[2] * vd.at(i, 0) + S[4] * vd.at(i, 1) + S[5] * vd.at(i, 2) + alpha * sum[2]};
                 const auto sol = solveSpd3(A, r);
                 if (!sol) continue;
                 for (int c = 0; c < 3; ++c) v.at(i, c) = std::clamp(v.at(i, c) + kSorOmega * ((*sol)[size_t(c)] - v.at(i, c)), -lim[c], lim[c]);
               }
     }
     if (l == 0) {
-      if (!smoothed) {
+      if (!smoothing) {
         // Keep only what this level observes: v <- G+ G v (see the kernel).
         for (std::size_t i = 0; i < n; ++i) {
           const double* S = &G.v[i * 6];

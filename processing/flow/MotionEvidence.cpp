@@ -54,13 +54,17 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
   // Histogram of the lower half: the background's Rayleigh mode is its peak.
   constexpr int kBins = 128;
   std::vector<double> h(kBins, 0);
-  const double width = median / kBins;
+  // Bins no finer than the data's own step (integer pixels would comb the histogram).
+  double quantum = 1e300;
+  for (std::size_t i = 1; i < s.size() && double(s[i]) - zero < median; ++i)
+    if (s[i] > s[i - 1]) quantum = std::min(quantum, double(s[i]) - double(s[i - 1]));
+  const double width = std::max(median / kBins, quantum < 1e300 ? quantum : 0.0);
   double sigma = 0;
   if (width > 0 && !noiseFree) {
     for (float x : s) {
       const double d = double(x) - zero;
       if (d >= median) break;
-      h[std::min<std::size_t>(kBins - 1, std::size_t(std::max(0.0, d) / width))] += 1;
+      h[std::min<std::size_t>(kBins - 1, std::size_t(std::max(0.0, d) / width))] += 1;  // (wide bins: the top bin takes the rest)
     }
     std::vector<double> sm(kBins, 0);  // [1 4 6 4 1]/16: one spurious bin is not a mode
     for (int b = 0; b < kBins; ++b)

@@ -287,10 +287,8 @@ __kernel void project_observable(__global const float* G, __global const float* 
 // the neighbours carry it in. Voxels of one parity read only the other
 // parity, so the in-place update is race-free and deterministic. One work
 // item per voxel of the given parity: ceil(nx/2) * ny * nz items.
-// alpha weighs the in-plane components of the smoothness term, alphaZ the
-// through-plane one: (G + cnt diag(alpha, alpha, alphaZ)) u = G vd + diag(..) sum v_j.
 __kernel void regularise_rb(__global const float* G, __global const float* vd, __global float* v, int nx, int ny, int nz, int parity,
-                            float alpha, float alphaZ, float omega, float limx, float limy, float limz) {
+                            float alpha, float omega, float limx, float limy, float limz) {
   const int hx = (nx + 1) / 2;
   const int k = get_global_id(0);
   if (k >= hx * ny * nz) return;
@@ -309,13 +307,13 @@ __kernel void regularise_rb(__global const float* G, __global const float* vd, _
   }
   if (cnt == 0) return;
   __global const float* S = G + 6 * i;
-  const real a = (real)alpha * cnt, az = (real)alphaZ * cnt;
-  const real m00 = S[0] + a, m01 = S[1], m02 = S[2], m11 = S[3] + a, m12 = S[4], m22 = S[5] + az;
+  const real a = (real)alpha * cnt;
+  const real m00 = S[0] + a, m01 = S[1], m02 = S[2], m11 = S[3] + a, m12 = S[4], m22 = S[5] + a;
   const real dx = vd[3 * i], dy = vd[3 * i + 1], dz = vd[3 * i + 2];
   const real r0 = S[0] * dx + S[1] * dy + S[2] * dz + (real)alpha * s[0];
   const real r1 = S[1] * dx + S[3] * dy + S[4] * dz + (real)alpha * s[1];
-  const real r2 = S[2] * dx + S[4] * dy + S[5] * dz + (real)alphaZ * s[2];
-  // Symmetric positive definite when a, az > 0; otherwise the determinant check below decides.
+  const real r2 = S[2] * dx + S[4] * dy + S[5] * dz + (real)alpha * s[2];
+  // Symmetric positive definite (G >= 0 plus a > 0): the adjugate solve is safe.
   const real c00 = m11 * m22 - m12 * m12, c01 = m02 * m12 - m01 * m22, c02 = m01 * m12 - m02 * m11;
   const real c11 = m00 * m22 - m02 * m02, c12 = m01 * m02 - m00 * m12, c22 = m00 * m11 - m01 * m01;
   const real det = m00 * c00 + m01 * c01 + m02 * c02;
