@@ -165,11 +165,6 @@ int main(int argc, char** argv) {
     const auto noise = flow::estimateNoise(study.cine);
     const auto scale = flow::robustScale(study.cine);
     const double sn = noise.sigma / (scale.high - scale.low);
-    {
-      const auto v0 = flow::phaseVolume(study.cine, 0, scale);
-      const auto e0 = flow::estimateNoise(v0.data.data(), v0.data.size());
-      std::printf("phase 0 volume noise: sigma %.4f zero %.4f\n", e0.sigma, e0.zero);
-    }
     std::printf("\nnoise sigma %.2f raw = %.4f of the normalised range (gradient noise variance per in-plane axis %.2e /mm^2); noise floor %.1f; %zu tissue voxels sampled for closure, %zu myocardium voxels\n",
                 noise.sigma, sn, sn * sn / (2 * g.spacingMm[0] * g.spacingMm[0]), floor, tissue.size(), myo.size());
 

@@ -5,8 +5,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
-#include <string>
 
 namespace motiontf::flow {
 
@@ -91,7 +89,8 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     // Per phase t, from both pairs that meet there: t -> t+1 (its own flow)
     // and t -> t-1 (the previous pair's flow reversed). A moving boundary
     // changes the voxels ahead of it in the first and those behind it in the
-    // second, so together they mark where the boundary is at t.
+    // second; their mean is symmetric in time (measured on the distractors
+    // phantom: the share of mu on myocardium is the same for either alone).
     const auto& D = g.direction;
     auto imageAxes = [&](std::size_t t, double sign) {
       std::vector<float> v(3 * n);
@@ -101,8 +100,6 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
           v[3 * i + size_t(a)] = float(sign * (D[size_t(a)] * u[3 * i] + D[3 + size_t(a)] * u[3 * i + 1] + D[6 + size_t(a)] * u[3 * i + 2]));
       return v;
     };
-    const char* mode = std::getenv("MOTIONTF_EVIDENCE");
-    const std::string m = mode ? mode : "mean";
     for (std::size_t t = 0; t < nt; ++t) {
       progress.checkCancelled();
       const Volume here = phaseVolume(cine, t, scale), ahead = phaseVolume(cine, (t + 1) % nt, scale), behind = phaseVolume(cine, (t + nt - 1) % nt, scale);
@@ -110,7 +107,7 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
       const auto bwd = motionEvidence(here, behind, imageAxes((t + nt - 1) % nt, -1), noise);
       float* e = r.field.evidence.data() + t * n;
       for (std::size_t i = 0; i < n; ++i)
-        e[i] = m == "fwd" ? fwd[i] : m == "bwd" ? bwd[i] : m == "geo" ? std::sqrt(fwd[i] * bwd[i]) : m == "min" ? std::min(fwd[i], bwd[i]) : m == "max" ? std::max(fwd[i], bwd[i]) : 0.5f * (fwd[i] + bwd[i]);
+        e[i] = 0.5f * (fwd[i] + bwd[i]);
     }
   }
   r.secondsPerPair = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / double(nt);
