@@ -25,6 +25,11 @@ echo
 "$BUILD/bench/flow_accuracy" --csv docs/flow/flow_accuracy.csv
 /usr/bin/python3 bench/plot_flow_accuracy.py docs/flow/flow_accuracy.csv docs/flow/flow_accuracy.png
 echo
+echo "## Motion on real hearts: expert contours carried through the fields"
+echo
+"$BUILD/bench/contour_bench" --csv docs/flow/contour_propagation.csv
+bench/real_series_figures.sh "$BUILD"
+echo
 echo "## Ray casting vs VTK and heart visibility"
 echo
 xvfb-run -a "$BUILD/bench/render_bench" --out docs/render
