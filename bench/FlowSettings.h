@@ -30,6 +30,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     else if (k == "sweeps") p.smoothSweeps = std::stoi(v);
     else if (k == "minEigenvalue") p.minEigenvalue = std::stod(v);
     else if (k == "evidence") p.motionEvidence = std::stoi(v) != 0;
+    else if (k == "closure") p.cycleClosure = std::stoi(v) != 0;
     else if (k == "window") {
       if (std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]) != 3)
         throw std::invalid_argument("window must be XxYxZ, got " + v);
@@ -45,9 +46,9 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, evidence=%d", p.levels,
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, evidence=%d closure=%d", p.levels,
                 p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.iterations, p.smoothness, p.smoothSweeps,
-                p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", int(p.motionEvidence));
+                p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", int(p.motionEvidence), int(p.cycleClosure));
   return s;
 }
 

@@ -11,6 +11,7 @@ add_library(motiontf_processing
   flow/MotionEstimation.cpp
   flow/MotionCache.cpp
   flow/MotionEvidence.cpp
+  flow/CycleClosure.cpp
   flow/MotionTask.cpp
   attributes/Attributes.cpp
   phantom/CardiacCycle.cpp

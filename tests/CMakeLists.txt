@@ -82,3 +82,11 @@ set_tests_properties(gui.Demo PROPERTIES TIMEOUT 300)
 add_executable(gui_recent_studies_test gui/RecentStudiesTest.cpp)
 target_link_libraries(gui_recent_studies_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test)
 add_test(NAME gui.RecentStudies COMMAND gui_recent_studies_test)
+
+# Real hearts: expert contours through our fields beside OpenCV (skips without ../shared/data).
+find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKPDEDeformableRegistration ITKDisplacementField)
+include(${ITK_USE_FILE})
+add_executable(real_heart_tests processing/RealHeartMotionTest.cpp ${CMAKE_SOURCE_DIR}/bench/FlowPeers.cpp)
+target_link_libraries(real_heart_tests PRIVATE motiontf_contours motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
+target_include_directories(real_heart_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)
+gtest_discover_tests(real_heart_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

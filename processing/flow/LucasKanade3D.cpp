@@ -30,7 +30,7 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v3 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure;
   return o.str();
 }
 
@@ -46,6 +46,7 @@ FlowParams FlowParams::previousDefault() {
   p.symmetricGradient = false;
   p.finestWindowZ = 0;
   p.motionEvidence = false;
+  p.cycleClosure = false;
   return p;
 }
 

@@ -50,6 +50,8 @@ struct FlowParams {
                                              // 0 = windowVoxels[2]).
                                              // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
                                              // anatomy 20-30 mm apart, so the finest level looks in-plane
+  bool cycleClosure = true;                  // estimateMotion spreads each trajectory's drift round the cycle over
+                                             // its steps (CycleClosure.h)
   bool motionEvidence = true;                // estimateMotion also weighs every voxel by the evidence that it
                                              // moved as its flow says (MotionEvidence.h): what mu is made of
 

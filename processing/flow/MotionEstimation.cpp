@@ -1,5 +1,6 @@
 #include "MotionEstimation.h"
 
+#include "CycleClosure.h"
 #include "MotionEvidence.h"
 
 #include <algorithm>
@@ -85,6 +86,7 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     r.unsolved.push_back(f.unsolved);
     cur = std::move(next);
   }
+  if (params.cycleClosure) closeCycle(r.field, progress);
   if (params.motionEvidence) {
     // Per phase t, from both pairs that meet there: t -> t+1 (its own flow)
     // and t -> t-1 (the previous pair's flow reversed). A moving boundary

@@ -1,0 +1,77 @@
+#include "CycleClosure.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <thread>
+#include <vector>
+
+namespace motiontf::flow {
+namespace {
+
+// Trilinear sample of a 3-component field (voxel index units), clamped to the grid.
+inline void sample(const float* f, const std::array<std::size_t, 3>& n, double px, double py, double pz, double* out) {
+  const double p[3] = {px, py, pz};
+  long i0[3];
+  double t[3];
+  for (int d = 0; d < 3; ++d) {
+    const double c = std::clamp(p[d], 0.0, double(n[size_t(d)] - 1));
+    i0[d] = std::min(long(std::floor(c)), long(n[size_t(d)]) - 1);
+    t[d] = c - double(i0[d]);
+  }
+  out[0] = out[1] = out[2] = 0;
+  for (int k = 0; k < 8; ++k) {
+    double w = 1;
+    long q[3];
+    for (int d = 0; d < 3; ++d) {
+      const int bit = (k >> d) & 1;
+      q[d] = std::min(i0[d] + bit, long(n[size_t(d)]) - 1);
+      w *= bit ? t[d] : 1 - t[d];
+    }
+    if (w == 0) continue;
+    const float* v = f + 3 * ((std::size_t(q[2]) * n[1] + std::size_t(q[1])) * n[0] + std::size_t(q[0]));
+    out[0] += w * v[0], out[1] += w * v[1], out[2] += w * v[2];
+  }
+}
+
+} // namespace
+
+void closeCycle(MotionField4D& field, Progress& progress) {
+  const auto& g = field.geometry;
+  const std::size_t nt = g.size[3], n = g.voxelsPerPhase();
+  if (nt < 2 || n == 0) return;
+  const std::array<std::size_t, 3> size{g.size[0], g.size[1], g.size[2]};
+  const auto& D = g.direction;  // columns are the image axes in LPS
+  // The uncorrected fields in voxel index units along the image axes.
+  std::vector<float> w(field.data.size());
+  for (std::size_t i = 0; i < n * nt; ++i) {
+    const float* u = &field.data[3 * i];
+    for (int a = 0; a < 3; ++a)
+      w[3 * i + size_t(a)] = float((D[size_t(a)] * u[0] + D[3 + size_t(a)] * u[1] + D[6 + size_t(a)] * u[2]) / g.spacingMm[size_t(a)]);
+  }
+  const unsigned threads = std::max(1u, std::min(8u, std::thread::hardware_concurrency()));
+  for (std::size_t t = 0; t < nt; ++t) {
+    progress.checkCancelled();
+    progress.report(double(t) / double(nt), "closing the cycle: phase " + std::to_string(t + 1) + " of " + std::to_string(nt));
+    float* u = field.phase(t);
+    auto work = [&](std::size_t begin, std::size_t end) {
+      for (std::size_t i = begin; i < end; ++i) {
+        const double x0 = double(i % size[0]), y0 = double((i / size[0]) % size[1]), z0 = double(i / (size[0] * size[1]));
+        double p[3] = {x0, y0, z0}, v[3];
+        for (std::size_t k = 0; k < nt; ++k) {
+          sample(w.data() + 3 * n * ((t + k) % nt), size, p[0], p[1], p[2], v);
+          p[0] += v[0], p[1] += v[1], p[2] += v[2];
+        }
+        // Drift in mm along the image axes, then to patient axes.
+        const double d[3] = {(p[0] - x0) * g.spacingMm[0], (p[1] - y0) * g.spacingMm[1], (p[2] - z0) * g.spacingMm[2]};
+        for (int k = 0; k < 3; ++k)
+          u[3 * i + size_t(k)] -= float((D[size_t(k) * 3] * d[0] + D[size_t(k) * 3 + 1] * d[1] + D[size_t(k) * 3 + 2] * d[2]) / double(nt));
+      }
+    };
+    std::vector<std::thread> pool;
+    for (unsigned k = 0; k < threads; ++k) pool.emplace_back(work, n * k / threads, n * (k + 1) / threads);
+    for (auto& th : pool) th.join();
+  }
+}
+
+} // namespace motiontf::flow

@@ -1,0 +1,82 @@
+// Real hearts as the judge: on each shared Sunnybrook patient, the expert
+// endocardial contours carried through our default fields (end-diastole to
+// end-systole and back) must land closer to the expert contours than
+// OpenCV's Farneback flow carries them, and mu must concentrate in the
+// epicardium well beyond intensity. Skips when ../shared/data is absent.
+#include "Attributes.h"
+#include "FlowPeers.h"
+#include "MotionEstimation.h"
+#include "SunnybrookContours.h"
+#include "TestData.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+using namespace motiontf;
+
+namespace {
+
+struct Outcome {
+  double meanContourMm = 0;
+  double muConcentration = 0;
+};
+
+double meanDistance(const bench::ContouredStudy& s, const MotionField4D& field) {
+  const auto& g = s.cine.geometry();
+  const auto fields = bench::imageAxisFields(field.data, g);
+  double sum = 0;
+  for (const auto& c : s.slices) {
+    sum += bench::compareContours(bench::propagate(bench::onSlice(c.edInner, c.slice), c.edPhase, c.esPhase, fields, g), c.esInner, g).meanMm;
+    sum += bench::compareContours(bench::propagate(bench::onSlice(c.esInner, c.slice), c.esPhase, c.edPhase, fields, g), c.edInner, g).meanMm;
+  }
+  return sum / double(2 * s.slices.size());
+}
+
+double concentration(const bench::ContouredStudy& s, Attributes& a, Attribute which) {
+  double sum = 0;
+  int n = 0;
+  for (const auto& c : s.slices)
+    if (!c.outer.empty()) sum += bench::massConcentration(a.get(which, c.outerPhase), s.cine.geometry(), c.slice, c.outer), ++n;
+  return n ? sum / n : 0;
+}
+
+} // namespace
+
+class RealHeartMotion : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(RealHeartMotion, BeatsFarnebackOnExpertContoursAndMuFindsTheHeart) {
+  const std::filesystem::path data = std::filesystem::path(MOTIONTF_SHARED_DATA) / "sunnybrook_scd_sax/final_data";
+  if (!std::filesystem::is_directory(data)) GTEST_SKIP() << "shared data not found at " << data;
+  const auto study = bench::loadContouredStudy(data, GetParam());
+  ASSERT_GE(study.slices.size(), 6u);
+
+  const auto ours = flow::estimateMotion(study.cine, flow::FlowParams{});
+  // Farneback per slice on the same normalised phases, as the benchmark does.
+  const auto& g = study.cine.geometry();
+  const auto scale = flow::robustScale(study.cine);
+  MotionField4D farneback(g);
+  for (std::size_t t = 0; t < g.size[3]; ++t) {
+    const auto f = bench::opencvFarnebackPerSlice(flow::phaseVolume(study.cine, t, scale), flow::phaseVolume(study.cine, (t + 1) % g.size[3], scale));
+    float* dst = farneback.phase(t);
+    const auto& D = g.direction;
+    for (std::size_t i = 0; i < g.voxelsPerPhase(); ++i)
+      for (int k = 0; k < 3; ++k)
+        dst[3 * i + size_t(k)] = float(D[size_t(k) * 3] * f[3 * i] + D[size_t(k) * 3 + 1] * f[3 * i + 1] + D[size_t(k) * 3 + 2] * f[3 * i + 2]);
+  }
+  const double none = meanDistance(study, MotionField4D(g));
+  const double oursMm = meanDistance(study, ours.field);
+  const double farnebackMm = meanDistance(study, farneback);
+  std::printf("%s: mean contour distance no motion %.3f, motiontf %.3f, Farneback %.3f mm\n", GetParam(), none, oursMm, farnebackMm);
+  EXPECT_LT(oursMm, farnebackMm);
+  EXPECT_LT(oursMm, 0.5 * none);
+
+  Attributes a(study.cine, [&]() -> const MotionField4D& { return ours.field; });
+  Attributes still(study.cine, nullptr);
+  const double cMu = concentration(study, a, Attribute::mu), cI = concentration(study, still, Attribute::I);
+  std::printf("%s: mass concentration in the epicardium: mu %.2f, I %.2f\n", GetParam(), cMu, cI);
+  // Measured 12.1 vs 3.5 (SCD0000101) and 3.9 vs 1.8 (SCD0000301).
+  EXPECT_GT(cMu, 2 * cI);
+}
+
+INSTANTIATE_TEST_SUITE_P(Sunnybrook, RealHeartMotion, ::testing::Values("SCD0000101", "SCD0000301"));
