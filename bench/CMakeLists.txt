@@ -30,7 +30,7 @@ vtk_module_autoinit(TARGETS viewer_latency MODULES ${VTK_LIBRARIES})
 
 # Motion on real hearts: expert contours carried through the chain of fields, beside the same peers.
 add_library(motiontf_contours STATIC SunnybrookContours.cpp)
-target_link_libraries(motiontf_contours PUBLIC motiontf_dicom)
+target_link_libraries(motiontf_contours PUBLIC motiontf_processing)
 target_include_directories(motiontf_contours PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 add_executable(contour_bench ContourBench.cpp FlowPeers.cpp)
 target_link_libraries(contour_bench PRIVATE motiontf_contours motiontf_processing ${ITK_LIBRARIES} ${OpenCV_LIBS})

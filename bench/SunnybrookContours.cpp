@@ -2,6 +2,7 @@
 
 #include "CineLoader.h"
 #include "DicomScanner.h"
+#include "Trilinear.h"
 
 #include <algorithm>
 #include <cmath>
@@ -56,28 +57,9 @@ double distanceToPolygon(const Point2& q, const Polygon& p) {
 }
 
 std::array<float, 3> sampleField(const std::vector<float>& f, const CineGeometry& g, const Point3& p) {
-  long i0[3];
-  double t[3];
-  for (int d = 0; d < 3; ++d) {
-    const double hi = double(g.size[size_t(d)] - 1);
-    const double c = std::clamp(p[size_t(d)], 0.0, hi);
-    i0[d] = std::min(long(std::floor(c)), long(g.size[size_t(d)]) - 1);
-    t[d] = c - double(i0[d]);
-  }
-  std::array<float, 3> out{0, 0, 0};
-  for (int k = 0; k < 8; ++k) {
-    double w = 1;
-    long q[3];
-    for (int d = 0; d < 3; ++d) {
-      const int bit = (k >> d) & 1;
-      q[d] = std::min(i0[d] + bit, long(g.size[size_t(d)]) - 1);
-      w *= bit ? t[d] : 1 - t[d];
-    }
-    if (w == 0) continue;
-    const std::size_t i = (std::size_t(q[2]) * g.size[1] + std::size_t(q[1])) * g.size[0] + std::size_t(q[0]);
-    for (int c = 0; c < 3; ++c) out[size_t(c)] += float(w * f[3 * i + size_t(c)]);
-  }
-  return out;
+  double v[3];
+  flow::sampleTrilinear<3>(f.data(), {g.size[0], g.size[1], g.size[2]}, p[0], p[1], p[2], v);
+  return {float(v[0]), float(v[1]), float(v[2])};
 }
 
 } // namespace

@@ -34,6 +34,7 @@ add_executable(processing_tests
   processing/AttributesAndCacheTest.cpp
   processing/PyrLKCrossCheckTest.cpp
   processing/MotionEvidenceTest.cpp
+  processing/CycleClosureTest.cpp
 )
 find_package(OpenCV REQUIRED COMPONENTS core imgproc video)
 target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main ${OpenCV_LIBS})

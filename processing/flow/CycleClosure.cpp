@@ -1,5 +1,7 @@
 #include "CycleClosure.h"
 
+#include "Trilinear.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -7,35 +9,6 @@
 #include <vector>
 
 namespace motiontf::flow {
-namespace {
-
-// Trilinear sample of a 3-component field (voxel index units), clamped to the grid.
-inline void sample(const float* f, const std::array<std::size_t, 3>& n, double px, double py, double pz, double* out) {
-  const double p[3] = {px, py, pz};
-  long i0[3];
-  double t[3];
-  for (int d = 0; d < 3; ++d) {
-    const double c = std::clamp(p[d], 0.0, double(n[size_t(d)] - 1));
-    i0[d] = std::min(long(std::floor(c)), long(n[size_t(d)]) - 1);
-    t[d] = c - double(i0[d]);
-  }
-  out[0] = out[1] = out[2] = 0;
-  for (int k = 0; k < 8; ++k) {
-    double w = 1;
-    long q[3];
-    for (int d = 0; d < 3; ++d) {
-      const int bit = (k >> d) & 1;
-      q[d] = std::min(i0[d] + bit, long(n[size_t(d)]) - 1);
-      w *= bit ? t[d] : 1 - t[d];
-    }
-    if (w == 0) continue;
-    const float* v = f + 3 * ((std::size_t(q[2]) * n[1] + std::size_t(q[1])) * n[0] + std::size_t(q[0]));
-    out[0] += w * v[0], out[1] += w * v[1], out[2] += w * v[2];
-  }
-}
-
-} // namespace
-
 void closeCycle(MotionField4D& field, Progress& progress) {
   const auto& g = field.geometry;
   const std::size_t nt = g.size[3], n = g.voxelsPerPhase();
@@ -59,7 +32,7 @@ void closeCycle(MotionField4D& field, Progress& progress) {
         const double x0 = double(i % size[0]), y0 = double((i / size[0]) % size[1]), z0 = double(i / (size[0] * size[1]));
         double p[3] = {x0, y0, z0}, v[3];
         for (std::size_t k = 0; k < nt; ++k) {
-          sample(w.data() + 3 * n * ((t + k) % nt), size, p[0], p[1], p[2], v);
+          sampleTrilinear<3>(w.data() + 3 * n * ((t + k) % nt), size, p[0], p[1], p[2], v);
           p[0] += v[0], p[1] += v[1], p[2] += v[2];
         }
         // Drift in mm along the image axes, then to patient axes.

@@ -1,5 +1,7 @@
 #include "MotionEvidence.h"
 
+#include "Trilinear.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -8,33 +10,6 @@ namespace {
 
 // 9 voxels times the 0.99 quantile of chi^2 with 9 degrees of freedom over 9 (21.67 / 9).
 constexpr double kChangeThreshold = 9 * 21.666 / 9;
-
-double sampleTrilinear(const Volume& f, double px, double py, double pz) {
-  const double p[3] = {px, py, pz};
-  long i0[3];
-  double t[3];
-  for (int d = 0; d < 3; ++d) {
-    const double c = std::clamp(p[d], 0.0, double(f.size[size_t(d)] - 1));
-    i0[d] = std::min(long(std::floor(c)), long(f.size[size_t(d)]) - 1);
-    t[d] = c - double(i0[d]);
-  }
-  double acc = 0;
-  for (int k = 0; k < 8; ++k) {
-    double w = 1;
-    long q[3];
-    for (int d = 0; d < 3; ++d) {
-      const int bit = (k >> d) & 1;
-      q[d] = std::min(i0[d] + bit, long(f.size[size_t(d)]) - 1);
-      w *= bit ? t[d] : 1 - t[d];
-    }
-    if (w != 0) acc += w * double(f.data[(std::size_t(q[2]) * f.size[1] + std::size_t(q[1])) * f.size[0] + std::size_t(q[0])]);
-  }
-  return acc;
-}
-
-} // namespace
-
-namespace {
 
 NoiseEstimate noiseOfSamples(std::vector<float> s) {
   NoiseEstimate e;
@@ -118,8 +93,9 @@ std::vector<float> motionEvidence(const Volume& I, const Volume& J, const std::v
         const std::size_t i = (z * ny + y) * nx + x;
         const double a = std::isfinite(I.data[i]) ? I.data[i] : 0.0;
         const double b = std::isfinite(J.data[i]) ? J.data[i] : 0.0;
-        const double w = sampleTrilinear(J, double(x) + v[3 * i] / I.spacingMm[0], double(y) + v[3 * i + 1] / I.spacingMm[1],
-                                         double(z) + v[3 * i + 2] / I.spacingMm[2]);
+        double w;
+        sampleTrilinear<1>(J.data.data(), J.size, double(x) + v[3 * i] / I.spacingMm[0], double(y) + v[3 * i + 1] / I.spacingMm[1],
+                           double(z) + v[3 * i + 2] / I.spacingMm[2], &w);
         r0[i] = (a - b) * (a - b);
         rv[i] = std::isfinite(w) ? (a - w) * (a - w) : r0[i];
       }

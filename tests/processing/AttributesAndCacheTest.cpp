@@ -85,6 +85,9 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   const auto second = cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_TRUE(hit);
   EXPECT_EQ(first.field.data, second.field.data);
+  // The evidence behind mu travels with the field.
+  ASSERT_FALSE(first.field.evidence.empty());
+  EXPECT_EQ(first.field.evidence, second.field.evidence);
   // Other parameters are another entry.
   FlowParams other;
   other.levels = 3;
@@ -101,6 +104,10 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   }
   // A damaged entry is recomputed, never trusted.
   std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "field.f32", std::ios::trunc) << "junk";
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_FALSE(hit);
+  // So is an entry whose evidence was cut short.
+  std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "evidence.f32", std::ios::trunc) << "junk";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
 }

@@ -341,10 +341,13 @@ TEST(LucasKanade3D, StudyMotionIsCyclicAndCancellable) {
   // Over the cycle the flow beats no motion; pairs with well under a voxel
   // of motion (2 mm voxels here) may not, the wrap pair among them.
   EXPECT_LT(all, 0.85 * none);  EXPECT_LT(err[9], 1.5 * others) << "wrap-around pair vs the rest";
-  // And it is exactly the flow of phase 9 onto phase 0.
+  // Before the cycle is closed, it is exactly the flow of phase 9 onto phase 0.
+  FlowParams open;
+  open.cycleClosure = false;
+  const auto raw = estimateMotion(ph.image, open);
   const auto scale = robustScale(ph.image);
-  const auto wrap = lucasKanade3D(phaseVolume(ph.image, 9, scale), phaseVolume(ph.image, 0, scale), FlowParams{});
-  EXPECT_EQ(std::memcmp(wrap.displacementMm.data(), m.field.phase(9), n * 12), 0);
+  const auto wrap = lucasKanade3D(phaseVolume(ph.image, 9, scale), phaseVolume(ph.image, 0, scale), open);
+  EXPECT_EQ(std::memcmp(wrap.displacementMm.data(), raw.field.phase(9), n * 12), 0);
   Progress cancel;
   cancel.cancel();
   EXPECT_THROW(estimateMotion(ph.image, FlowParams{}, cancel), Cancelled);
