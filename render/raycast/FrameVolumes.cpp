@@ -20,12 +20,12 @@ AttributeScales studyScales(Attributes& attributes, std::size_t phases, unsigned
   for (int a = 1; a < 4; ++a) {
     if (!(uses & (1u << a))) continue;
     std::vector<float> sample;
+    // Motion counts only where there is some (mu is 0 off tissue): a
+    // percentile over the background would let empty space set the scale.
+    const bool motionOnly = which[a] == Attribute::mu || which[a] == Attribute::gmu;
     for (std::size_t t = 0; t < phases; ++t) {
       const auto& v = attributes.get(which[a], t);
-      // A fixed subsample: deterministic. Motion counts only where there is
-      // some (mu is 0 off tissue): a percentile over the background would
-      // let empty space set the scale.
-      const bool motionOnly = which[a] == Attribute::mu || which[a] == Attribute::gmu;
+      // A fixed subsample: deterministic.
       for (std::size_t i = 0; i < v.size(); i += 7)
         if (!motionOnly || v[i] > 0) sample.push_back(v[i]);
     }
