@@ -30,6 +30,9 @@ std::vector<double> phaseStepScale(const Cine4D& cine) {
     if (!(s > 0) || !std::isfinite(s)) return scale;
   std::vector<double> sorted = step;
   std::nth_element(sorted.begin(), sorted.begin() + long(nt / 2), sorted.end());
+  // A step far shorter than the typical one is a timing error, not a fast phase.
+  for (double st : step)
+    if (st < 0.25 * sorted[nt / 2]) return scale;
   for (std::size_t t = 0; t < nt; ++t) scale[t] = sorted[nt / 2] / step[t];
   return scale;
 }

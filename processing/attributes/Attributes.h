@@ -23,7 +23,8 @@ const char* attributeName(Attribute a);
 
 // Per phase t: (median phase step) / (time from phase t to t + 1), the last
 // step running to the next R wave. All 1 when the trigger times or the R-R
-// interval are unknown or inconsistent.
+// interval are unknown or inconsistent (a step not positive, or under a
+// quarter of the median step).
 std::vector<double> phaseStepScale(const Cine4D& cine);
 
 class Attributes {

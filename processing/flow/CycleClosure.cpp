@@ -41,9 +41,8 @@ void closeCycle(MotionField4D& field, Progress& progress) {
           u[3 * i + size_t(k)] -= float((D[size_t(k) * 3] * d[0] + D[size_t(k) * 3 + 1] * d[1] + D[size_t(k) * 3 + 2] * d[2]) / double(nt));
       }
     };
-    std::vector<std::thread> pool;
+    std::vector<std::jthread> pool;  // joined when it goes out of scope, also on an exception
     for (unsigned k = 0; k < threads; ++k) pool.emplace_back(work, n * k / threads, n * (k + 1) / threads);
-    for (auto& th : pool) th.join();
   }
 }
 

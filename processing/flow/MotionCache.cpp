@@ -52,14 +52,14 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
     r.field = MotionField4D(cine.geometry());
     std::ifstream bin(e / "field.f32", std::ios::binary);
     bin.read(reinterpret_cast<char*>(r.field.data.data()), std::streamsize(r.field.data.size() * sizeof(float)));
-    if (bin.gcount() != std::streamsize(r.field.data.size() * sizeof(float))) return std::nullopt;
+    if (bin.gcount() != std::streamsize(r.field.data.size() * sizeof(float)) || bin.peek() != EOF) return std::nullopt;
     for (float x : r.field.data)
       if (!std::isfinite(x)) return std::nullopt;
     if (j.at("evidence").get<bool>()) {
       r.field.evidence.assign(cine.geometry().voxelsPerPhase() * cine.geometry().size[3], 0.0f);
       std::ifstream ev(e / "evidence.f32", std::ios::binary);
       ev.read(reinterpret_cast<char*>(r.field.evidence.data()), std::streamsize(r.field.evidence.size() * sizeof(float)));
-      if (ev.gcount() != std::streamsize(r.field.evidence.size() * sizeof(float))) return std::nullopt;
+      if (ev.gcount() != std::streamsize(r.field.evidence.size() * sizeof(float)) || ev.peek() != EOF) return std::nullopt;
       for (float x : r.field.evidence)
         if (!(x >= 0 && x <= 1)) return std::nullopt;
     }

@@ -91,7 +91,9 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     // Per phase t, from both pairs that meet there: t -> t+1 (its own flow)
     // and t -> t-1 (the previous pair's flow reversed). A moving boundary
     // changes the voxels ahead of it in the first and those behind it in the
-    // second; their mean is symmetric in time (measured on the distractors
+    // second. The pair behind uses the previous phase's field negated, read
+    // at this phase's voxels: exact for uniform motion, first order
+    // otherwise. Their mean is symmetric in time (measured on the distractors
     // phantom: the share of mu on myocardium is the same for either alone).
     const auto& D = g.direction;
     auto imageAxes = [&](std::size_t t, double sign) {

@@ -13,8 +13,8 @@
 //              probability 0.01 (2 sigma^2 times the chi^2_9 quantile);
 //              the weight ramps from 0 there to 1 at twice it.
 //   explained: the share of that change the displacement explains,
-//              (r0^2 - rv^2) / r0^2 clamped to [0, 1], rv = I(x) - J(x + v)
-//              summed the same way. Static tissue (r0 ~ rv ~ noise), a
+//              (E0 - Ev) / E0 clamped to [0, 1], E0 and Ev the energies of
+//              r0 and of rv = I(x) - J(x + v) over the same neighbourhood. Static tissue (r0 ~ rv ~ noise), a
 //              featureless region (r0 ~ 0) and a voxel carried along by a
 //              neighbour's motion (rv >= r0) get ~0.
 // evidence = tissue * changed * explained. Plain C++ for both flow backends: it reads
@@ -33,16 +33,16 @@ struct NoiseEstimate {
   double tissueHigh = 0;  // above this it is tissue (zero + 4 sigma)
 };
 
-// From the histogram of the whole study (at most 2^20 evenly strided
-// samples). Exact zeros are left out (zero-filled regions carry no noise);
-// when they are a fifth of the study or more, the background is noise-free
-// and sigma is the floor; so it is when the peak lies above a tenth of the
+// From the histogram of the whole study (about 2^20 evenly strided
+// samples). Voxels at the study's lowest value are left out (zero-filled
+// regions carry no noise); when they are a fifth of the study or more, the
+// background is noise-free and sigma is the floor; so it is when the peak lies above a tenth of the
 // 99th percentile (no dark background in view).
 // Never below 1/1000 of the study's 99th percentile, so that a noise-free
 // phantom still has a floor.
 NoiseEstimate estimateNoise(const Cine4D& cine);
 // The same on any array (one volume, in its own units): the background's
-// zero level is the array's minimum, which is left out like zeros above.
+// zero level is the array's minimum (or 0, whichever is lower).
 NoiseEstimate estimateNoise(const float* values, std::size_t count);
 // The middle of the tissue ramp (3 sigma): raw units.
 double noiseFloor(const Cine4D& cine);

@@ -16,7 +16,7 @@ inline void sampleTrilinear(const T* f, const std::array<std::size_t, 3>& n, dou
   long i0[3];
   double t[3];
   for (int d = 0; d < 3; ++d) {
-    const double c = std::clamp(p[d], 0.0, double(n[std::size_t(d)] - 1));
+    const double c = std::isfinite(p[d]) ? std::clamp(p[d], 0.0, double(n[std::size_t(d)] - 1)) : 0.0;  // never index by NaN
     i0[d] = std::min(long(std::floor(c)), long(n[std::size_t(d)]) - 1);
     t[d] = c - double(i0[d]);
   }

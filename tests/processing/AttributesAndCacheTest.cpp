@@ -106,6 +106,11 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "field.f32", std::ios::trunc) << "junk";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
+  // So is one with bytes to spare.
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "field.f32", std::ios::app | std::ios::binary) << "more";
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_FALSE(hit);
   // So is an entry whose evidence was cut short.
   std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "evidence.f32", std::ios::trunc) << "junk";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
