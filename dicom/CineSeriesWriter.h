@@ -1,7 +1,7 @@
 #pragma once
 // Writing a Cine4D as a DICOM MR cine series: one classic MR Image per
 // (slice position, phase), or one Enhanced MR multi-frame file. Used by the
-// phantom (issue 3) and by tests that need series with known geometry.
+// phantom and by tests that need series with known geometry.
 // The patient is always synthetic and anonymous.
 #include "Cine4D.h"
 

@@ -1,5 +1,5 @@
 #pragma once
-// The study viewer a host workstation embeds (issue 7, first slice): one
+// The study viewer a host workstation embeds: one
 // widget that takes a study folder, a phantom scene or a loaded Cine4D and
 // brings its own viewport (QVTKOpenGLNativeWidget: VTK's camera and
 // interaction drive our ray caster, whose composed frame VTK shows), TF
