@@ -59,18 +59,13 @@ Estimate perPair(const Cine4D& cine, const std::function<std::vector<float>(cons
   const auto scale = flow::robustScale(cine);
   Estimate e;
   e.field = MotionField4D(g);
-  const std::size_t n = g.voxelsPerPhase();
   double ms = 0;
   for (std::size_t t = 0; t < g.size[3]; ++t) {
     const auto a = flow::phaseVolume(cine, t, scale), b = flow::phaseVolume(cine, (t + 1) % g.size[3], scale);
     const auto t0 = Clock::now();
     const auto f = fn(a, b);
     ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    float* dst = e.field.phase(t);
-    const auto& D = g.direction;
-    for (std::size_t i = 0; i < n; ++i)
-      for (int k = 0; k < 3; ++k)
-        dst[3 * i + size_t(k)] = float(D[size_t(k) * 3] * f[3 * i] + D[size_t(k) * 3 + 1] * f[3 * i + 1] + D[size_t(k) * 3 + 2] * f[3 * i + 2]);
+    e.field.setPhaseFromImageAxes(t, f);
   }
   e.msPerPair = ms / double(g.size[3]);
   return e;
@@ -182,7 +177,7 @@ int main(int argc, char** argv) {
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
     for (const auto& m : methods) {
       Estimate est = m.run(study.cine);
-      const auto fields = bench::imageAxisFields(est.field.data, g);
+      const auto fields = bench::imageAxisFields(est.field);
       std::vector<double> sysM, sysH, sysD, diaM, diaH, diaD;
       std::map<std::string, std::vector<double>> byRegion;
       for (const auto& s : study.slices) {

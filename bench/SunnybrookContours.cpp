@@ -124,16 +124,9 @@ ContouredStudy loadContouredStudy(const fs::path& finalData, const std::string& 
   return s;
 }
 
-PhaseFields imageAxisFields(const std::vector<float>& lps, const CineGeometry& g) {
-  const std::size_t n = g.voxelsPerPhase();
-  PhaseFields f(g.size[3], std::vector<float>(3 * n));
-  const auto& D = g.direction;  // columns are the image axes in LPS: image = D^T lps
-  for (std::size_t t = 0; t < g.size[3]; ++t)
-    for (std::size_t i = 0; i < n; ++i) {
-      const float* u = &lps[(t * n + i) * 3];
-      for (int a = 0; a < 3; ++a)
-        f[t][3 * i + size_t(a)] = float(D[0 * 3 + size_t(a)] * u[0] + D[1 * 3 + size_t(a)] * u[1] + D[2 * 3 + size_t(a)] * u[2]);
-    }
+PhaseFields imageAxisFields(const MotionField4D& field) {
+  PhaseFields f;
+  for (std::size_t t = 0; t < field.geometry.size[3]; ++t) f.push_back(field.phaseInImageAxes(t));
   return f;
 }
 

@@ -7,6 +7,7 @@
 // cycle. Pure geometry on a Cine4D and plain arrays: any motion estimator
 // (ours or a peer) is judged the same way.
 #include "Cine4D.h"
+#include "MotionField4D.h"
 
 #include <array>
 #include <filesystem>
@@ -44,8 +45,8 @@ ContouredStudy loadContouredStudy(const std::filesystem::path& finalData, const 
 // voxel centre of phase t to phase t + 1 (the last to the first).
 using PhaseFields = std::vector<std::vector<float>>;
 
-// The field of a study (patient LPS axes, as MotionField4D) in image axes.
-PhaseFields imageAxisFields(const std::vector<float>& lpsField, const CineGeometry& g);
+// The field of a study (patient LPS axes) in image axes.
+PhaseFields imageAxisFields(const MotionField4D& field);
 
 // Carries points (voxel index) from phase `from` forward through the fields
 // to phase `to` (wrapping round the cycle), trilinear sampling.

@@ -26,6 +26,23 @@ struct MotionField4D {
   const float* evidenceOf(std::size_t t) const { return evidence.empty() ? nullptr : evidence.data() + t * geometry.voxelsPerPhase(); }
   float* phase(std::size_t t) { return data.data() + t * geometry.voxelsPerPhase() * 3; }
   const float* phase(std::size_t t) const { return data.data() + t * geometry.voxelsPerPhase() * 3; }
+  // Phase t from 3 values per voxel along the image axes (as the flow gives them).
+  void setPhaseFromImageAxes(std::size_t t, const std::vector<float>& v) {
+    const auto& D = geometry.direction;  // columns are the image axes in patient space
+    float* dst = phase(t);
+    for (std::size_t i = 0; i < geometry.voxelsPerPhase(); ++i)
+      for (std::size_t k = 0; k < 3; ++k)
+        dst[3 * i + k] = float(D[k * 3 + 0] * v[3 * i] + D[k * 3 + 1] * v[3 * i + 1] + D[k * 3 + 2] * v[3 * i + 2]);
+  }
+  // Phase t along the image axes (mm), times `scale` (-1: the reverse).
+  std::vector<float> phaseInImageAxes(std::size_t t, double scale = 1) const {
+    const auto& D = geometry.direction;
+    const float* u = phase(t);
+    std::vector<float> v(3 * geometry.voxelsPerPhase());
+    for (std::size_t i = 0; i < geometry.voxelsPerPhase(); ++i)
+      for (std::size_t a = 0; a < 3; ++a) v[3 * i + a] = float(scale * (D[a] * u[3 * i] + D[3 + a] * u[3 * i + 1] + D[6 + a] * u[3 * i + 2]));
+    return v;
+  }
   std::array<float, 3> at(std::size_t x, std::size_t y, std::size_t z, std::size_t t) const {
     const auto& s = geometry.size;
     const float* p = phase(t) + (((z * s[1] + y) * s[0]) + x) * 3;

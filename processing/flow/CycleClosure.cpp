@@ -16,11 +16,11 @@ void closeCycle(MotionField4D& field, Progress& progress) {
   const std::array<std::size_t, 3> size{g.size[0], g.size[1], g.size[2]};
   const auto& D = g.direction;  // columns are the image axes in LPS
   // The uncorrected fields in voxel index units along the image axes.
-  std::vector<float> w(field.data.size());
-  for (std::size_t i = 0; i < n * nt; ++i) {
-    const float* u = &field.data[3 * i];
-    for (int a = 0; a < 3; ++a)
-      w[3 * i + size_t(a)] = float((D[size_t(a)] * u[0] + D[3 + size_t(a)] * u[1] + D[6 + size_t(a)] * u[2]) / g.spacingMm[size_t(a)]);
+  std::vector<float> w;
+  w.reserve(field.data.size());
+  for (std::size_t t = 0; t < nt; ++t) {
+    const auto v = field.phaseInImageAxes(t);
+    for (std::size_t i = 0; i < v.size(); ++i) w.push_back(float(v[i] / g.spacingMm[i % 3]));
   }
   const unsigned threads = std::max(1u, std::min(8u, std::thread::hardware_concurrency()));
   for (std::size_t t = 0; t < nt; ++t) {

@@ -75,13 +75,7 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     Volume next = phaseVolume(cine, (t + 1) % nt, scale);
     PairFlow f = lucasKanade3D(cur, next, params, backend);
     // Flow runs along the image axes; the field is kept in patient axes.
-    float* dst = r.field.phase(t);
-    const auto& D = g.direction;
-    for (std::size_t i = 0; i < n; ++i) {
-      const float a = f.displacementMm[3 * i], b = f.displacementMm[3 * i + 1], c = f.displacementMm[3 * i + 2];
-      for (int k = 0; k < 3; ++k)
-        dst[3 * i + size_t(k)] = float(D[size_t(k) * 3 + 0] * a + D[size_t(k) * 3 + 1] * b + D[size_t(k) * 3 + 2] * c);
-    }
+    r.field.setPhaseFromImageAxes(t, f.displacementMm);
     r.confidence.push_back(std::move(f.confidence));
     r.unsolved.push_back(f.unsolved);
     cur = std::move(next);
@@ -95,23 +89,18 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     // at this phase's voxels: exact for uniform motion, first order
     // otherwise. Their mean is symmetric in time (measured on the distractors
     // phantom: the share of mu on myocardium is the same for either alone).
-    const auto& D = g.direction;
-    auto imageAxes = [&](std::size_t t, double sign) {
-      std::vector<float> v(3 * n);
-      const float* u = r.field.phase(t);
-      for (std::size_t i = 0; i < n; ++i)
-        for (int a = 0; a < 3; ++a)
-          v[3 * i + size_t(a)] = float(sign * (D[size_t(a)] * u[3 * i] + D[3 + size_t(a)] * u[3 * i + 1] + D[6 + size_t(a)] * u[3 * i + 2]));
-      return v;
-    };
+    // A rolling window of three phase volumes: each is built once.
+    Volume behind = phaseVolume(cine, nt - 1, scale), here = phaseVolume(cine, 0, scale);
     for (std::size_t t = 0; t < nt; ++t) {
       progress.checkCancelled();
-      const Volume here = phaseVolume(cine, t, scale), ahead = phaseVolume(cine, (t + 1) % nt, scale), behind = phaseVolume(cine, (t + nt - 1) % nt, scale);
-      const auto fwd = motionEvidence(here, ahead, imageAxes(t, 1), noise);
-      const auto bwd = motionEvidence(here, behind, imageAxes((t + nt - 1) % nt, -1), noise);
+      Volume ahead = phaseVolume(cine, (t + 1) % nt, scale);
+      const auto fwd = motionEvidence(here, ahead, r.field.phaseInImageAxes(t), noise);
+      const auto bwd = motionEvidence(here, behind, r.field.phaseInImageAxes((t + nt - 1) % nt, -1), noise);
       float* e = r.field.evidence.data() + t * n;
       for (std::size_t i = 0; i < n; ++i)
         e[i] = 0.5f * (fwd[i] + bwd[i]);
+      behind = std::move(here);
+      here = std::move(ahead);
     }
   }
   r.secondsPerPair = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / double(nt);

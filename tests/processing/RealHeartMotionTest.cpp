@@ -24,7 +24,7 @@ struct Outcome {
 
 double meanDistance(const bench::ContouredStudy& s, const MotionField4D& field) {
   const auto& g = s.cine.geometry();
-  const auto fields = bench::imageAxisFields(field.data, g);
+  const auto fields = bench::imageAxisFields(field);
   double sum = 0;
   for (const auto& c : s.slices) {
     sum += bench::compareContours(bench::propagate(bench::onSlice(c.edInner, c.slice), c.edPhase, c.esPhase, fields, g), c.esInner, g).meanMm;
@@ -58,11 +58,7 @@ TEST_P(RealHeartMotion, BeatsFarnebackOnExpertContoursAndMuFindsTheHeart) {
   MotionField4D farneback(g);
   for (std::size_t t = 0; t < g.size[3]; ++t) {
     const auto f = bench::opencvFarnebackPerSlice(flow::phaseVolume(study.cine, t, scale), flow::phaseVolume(study.cine, (t + 1) % g.size[3], scale));
-    float* dst = farneback.phase(t);
-    const auto& D = g.direction;
-    for (std::size_t i = 0; i < g.voxelsPerPhase(); ++i)
-      for (int k = 0; k < 3; ++k)
-        dst[3 * i + size_t(k)] = float(D[size_t(k) * 3] * f[3 * i] + D[size_t(k) * 3 + 1] * f[3 * i + 1] + D[size_t(k) * 3 + 2] * f[3 * i + 2]);
+    farneback.setPhaseFromImageAxes(t, f);
   }
   const double none = meanDistance(study, MotionField4D(g));
   const double oursMm = meanDistance(study, ours.field);
