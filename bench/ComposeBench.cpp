@@ -1,21 +1,20 @@
-// Temporal coherence: frame-to-frame flicker of the composed frames on the
-// noisy phantom over the whole cycle, chain of flow on vs off, for history
-// lengths 1-6, with the ms per frame each costs.
-//   compose_bench [--size N] [--crop HALF_VOXELS] [--out DIR]
+// Temporal coherence: frame-to-frame flicker of the composed frames on a
+// phantom (noisy by default) over the whole cycle, chain of flow on vs off,
+// for history lengths 1-6, with the ms per frame each costs; frames made by
+// the frame pipeline and composed by its cycle (FrameCycle), as the viewer
+// and the command line make them.
+//   compose_bench [--scene NAME] [--size N] [--crop HALF_VOXELS] [--out DIR]
 // Flicker between consecutive composed frames C(t-1), C(t): the mean over
 // RGB and over pixels covered in either frame of |C(t)(p) - C(t-1)(p + r(p))|,
 // where r is the reverse of the phantom's *true* motion projected to the
 // screen (so tissue that moves is compared with itself, not with its
-// neighbour). Measured over the second pass through the cycle (the queue is
-// full by then); phases wrap, so the sequence never breaks.
-#include "Attributes.h"
-#include "Compose.h"
-#include "FrameVolumes.h"
+// neighbour). Every phase is composed from its full history (the cycle is
+// periodic).
+#include "FramePipeline.h"
 #include "HeartModel.h"
 #include "MotionEstimation.h"
 #include "OpenCLContext.h"
 #include "PhantomSimulator.h"
-#include "RayCasterOpenCL.h"
 #include "Scene.h"
 
 #include <algorithm>
@@ -83,25 +82,62 @@ Crop heartCrop(const phantom::PhantomResult& ph, std::size_t half) {
   return c;
 }
 
-FrameVolumes cropped(const FrameVolumes& f, const Crop& c) {
-  FrameVolumes o;
-  o.grid = f.grid;
-  o.grid.size[0] = c.nx, o.grid.size[1] = c.ny;
+// The study cut to the crop: the pipeline then fits its camera to the heart.
+Cine4D croppedCine(const Cine4D& c, const Crop& k) {
+  CineGeometry g = c.geometry();
+  const auto s = g.size;
+  g.size[0] = k.nx, g.size[1] = k.ny;
   for (int r = 0; r < 3; ++r)
-    o.grid.originMm[size_t(r)] += f.grid.direction[size_t(3 * r)] * double(c.x0) * f.grid.spacingMm[0] + f.grid.direction[size_t(3 * r + 1)] * double(c.y0) * f.grid.spacingMm[1];
-  const auto& s = f.grid.size;
-  auto copy = [&](const std::vector<float>& in, std::vector<float>& out, int comps) {
-    if (in.empty()) return;
-    out.resize(c.nx * c.ny * s[2] * size_t(comps));
+    g.originMm[size_t(r)] += g.direction[size_t(3 * r)] * double(k.x0) * g.spacingMm[0] + g.direction[size_t(3 * r + 1)] * double(k.y0) * g.spacingMm[1];
+  Cine4D o(g);
+  for (std::size_t t = 0; t < s[3]; ++t)
     for (std::size_t z = 0; z < s[2]; ++z)
-      for (std::size_t y = 0; y < c.ny; ++y)
-        for (std::size_t x = 0; x < c.nx; ++x)
-          for (int k = 0; k < comps; ++k)
-            out[((z * c.ny + y) * c.nx + x) * size_t(comps) + size_t(k)] = in[((z * s[1] + y + c.y0) * s[0] + x + c.x0) * size_t(comps) + size_t(k)];
-  };
-  for (int a = 0; a < 4; ++a) copy(f.attributes[size_t(a)], o.attributes[size_t(a)], 1);
-  copy(f.displacementMm, o.displacementMm, 3);
+      for (std::size_t y = 0; y < k.ny; ++y)
+        std::copy_n(c.phase(t) + (z * s[1] + y + k.y0) * s[0] + k.x0, k.nx, o.phase(t) + (z * k.ny + y) * k.nx);
+  o.triggerTimesMs = c.triggerTimesMs, o.triggerTimesPerSliceMs = c.triggerTimesPerSliceMs, o.triggerTimesFromHeader = c.triggerTimesFromHeader;
+  o.rrIntervalMs = c.rrIntervalMs, o.studyLabel = c.studyLabel, o.seriesInstanceUid = c.seriesInstanceUid + ".crop";
   return o;
+}
+
+MotionField4D croppedField(const MotionField4D& f, const CineGeometry& g, const Crop& k) {
+  MotionField4D o(g);
+  const auto s = f.geometry.size;
+  if (!f.evidence.empty()) o.evidence.assign(g.voxelsPerPhase() * s[3], 0.0f);
+  for (std::size_t t = 0; t < s[3]; ++t)
+    for (std::size_t z = 0; z < s[2]; ++z)
+      for (std::size_t y = 0; y < k.ny; ++y) {
+        const std::size_t from = (z * s[1] + y + k.y0) * s[0] + k.x0, to = (z * k.ny + y) * k.nx;
+        std::copy_n(f.phase(t) + 3 * from, 3 * k.nx, o.phase(t) + 3 * to);
+        if (!f.evidence.empty()) std::copy_n(f.evidenceOf(t) + from, k.nx, o.evidence.data() + t * g.voxelsPerPhase() + to);
+      }
+  return o;
+}
+
+// Flicker and deviation from the raw frame of a whole composed cycle.
+struct Coherence {
+  double flicker = 0, deviation = 0;
+};
+Coherence coherence(const std::vector<std::vector<float>>& composed, const std::vector<FrameBuffers>& raw, const std::vector<ReverseBuffer>& trueReverse, int size) {
+  const std::size_t T = composed.size();
+  Coherence c;
+  for (std::size_t t = 0; t < T; ++t) {
+    c.flicker += flicker(composed[(t + T - 1) % T], composed[t], trueReverse[(t + T - 1) % T], size, size);
+    c.deviation += meanAbs(composed[t], raw[t].colour);
+  }
+  c.flicker /= double(T), c.deviation /= double(T);
+  return c;
+}
+
+// The cycle composed from `frames` as given (FrameCycle: the pipeline's compose stage).
+std::vector<std::vector<float>> composeCycle(const std::vector<FrameBuffers>& frames, const ComposeSettings& s, double kdeRadius) {
+  FrameCycle cycle;
+  ComposeSettings cs = s;
+  cs.kdeRadiusPx = kdeRadius;
+  cycle.reset("bench", frames.size(), cs, Backend::Auto);
+  for (std::size_t t = 0; t < frames.size(); ++t) cycle.put(t, frames[t]);
+  std::vector<std::vector<float>> out;
+  for (std::size_t t = 0; t < frames.size(); ++t) out.push_back(cycle.composeRgba(t));
+  return out;
 }
 
 } // namespace
@@ -109,11 +145,13 @@ FrameVolumes cropped(const FrameVolumes& f, const Crop& c) {
 int main(int argc, char** argv) {
   int size = 384;
   std::size_t cropHalf = 48;  // voxels: a 134 mm square around the heart (0: the whole field of view)
+  std::string scene = "noisy";
   std::filesystem::path out = "docs/compose";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--size") && i + 1 < argc) size = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
     else if (!std::strcmp(argv[i], "--crop") && i + 1 < argc) cropHalf = std::size_t(std::atoi(argv[++i]));
+    else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) scene = argv[++i];
   }
   std::filesystem::create_directories(out);
   if (!ocl::Context::shared()) {
@@ -121,38 +159,36 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::printf("OpenCL: %s\n", ocl::Context::shared()->info().name.c_str());
-  const auto ph = phantom::simulatePhantom(phantom::loadScene("noisy"));
+  const auto ph = phantom::simulatePhantom(phantom::loadScene(scene));
   const auto motion = flow::estimateMotion(ph.image, flow::FlowParams{});
-  const auto& g = ph.image.geometry();
+  const Crop crop = cropHalf ? heartCrop(ph, cropHalf) : Crop{0, 0, ph.image.geometry().size[0], ph.image.geometry().size[1]};
+  auto cine = std::make_shared<const Cine4D>(croppedCine(ph.image, crop));
+  const auto& g = cine->geometry();
   const std::size_t T = g.size[3];
-  Attributes attrs(ph.image, [&]() -> const MotionField4D& { return motion.field; });
-  const auto scales = studyScales(attrs, T, 15u);
-  const Crop crop = cropHalf ? heartCrop(ph, cropHalf) : Crop{0, 0, g.size[0], g.size[1]};
-  std::ofstream csv(out / "flicker.csv");
+  // Ours: the pipeline on our motion. Truth: the same study on the phantom's motion, for where pixels truly go.
+  auto ours = std::make_shared<StudyInputs>(*cine, cine), truthStudy = std::make_shared<StudyInputs>(*cine, cine);
+  ours->setMotion(std::make_shared<const MotionField4D>(croppedField(motion.field, g, crop)));
+  truthStudy->setMotion(std::make_shared<const MotionField4D>(croppedField(ph.displacement, g, crop)));
+  const std::string csvName = scene == "noisy" ? "flicker.csv" : "flicker-" + scene + ".csv";
+  std::ofstream csv(out / csvName);
   csv << "design,chain,history,flicker,deviation_from_raw,compose_ms_per_frame\n";
-  std::printf("\n## Flicker on the noisy phantom (%zu phases, %dx%d, pose 30/25, %zux%zu voxels around the heart)\n\n", T, size, size, crop.nx, crop.ny);
+  std::printf("\n## Flicker on the %s phantom (%zu phases, %dx%d, pose 30/25, %zux%zu voxels around the heart)\n\n", scene.c_str(), T, size, size, crop.nx, crop.ny);
   std::printf("| design | chain | history n | flicker (mean abs, 0-1 scale) | vs chain off | deviation from the raw frame | compose ms/frame |\n|---|---|---|---|---|---|---|\n");
   for (const std::string presetName : {"fig3a-intensity", "fig8c-motion-times-intensity"}) {
     const tf::TfDesign design = tf::preset(presetName);
-    // Render every phase once: colour + our motion buffer, and the truth's motion buffer.
+    const Camera cam = orbitCamera(ours->grid(), size, size, 30, 25);
+    const View view{design, cam, {}};
+    // Every phase cast once: colour + our motion buffer, and the truth's motion buffer.
+    FramePipeline pipeline(ours), truthPipeline(truthStudy);
     std::vector<FrameBuffers> frames(T), truth(T);
-    OpenCLRayCaster rc, rcTruth;
-    Camera cam;
     double renderMs = 0;
     for (std::size_t t = 0; t < T; ++t) {
-      const FrameVolumes whole = frameVolumes(attrs, g, t, design.attributes(), scales, &motion.field);
-      FrameVolumes fv = cropped(whole, crop);
-      cam = orbitCamera(fv.grid, size, size, 30, 25);
-      rc.setInputs(design, fv.inputs(), {});
       const auto t0 = Clock::now();
-      frames[t] = rc.render(cam);
+      frames[t] = pipeline.raycast(view, t);
       renderMs += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-      FrameVolumes withTruth = whole;
-      withTruth.displacementMm.assign(ph.displacement.phase(t), ph.displacement.phase(t) + g.voxelsPerPhase() * 3);
-      fv = cropped(withTruth, crop);
-      rcTruth.setInputs(design, fv.inputs(), {});
-      truth[t] = rcTruth.render(cam);
+      truth[t] = truthPipeline.raycast(view, t);
     }
+    const double kde = pipeline.kdeRadius(cam);
     {
       // How far the covered pixels truly move on screen per frame.
       std::vector<double> m;
@@ -161,60 +197,43 @@ int main(int argc, char** argv) {
           if (truth[t].opacity[p] > 0.05f) m.push_back(std::hypot(truth[t].motion[2 * p], truth[t].motion[2 * p + 1]));
       std::sort(m.begin(), m.end());
       if (!m.empty())
-        std::printf("| `%s` | (true screen motion of covered pixels: median %.2f px, 90th percentile %.2f px per frame) | | | | | |\n",
-                    design.opacity.text().c_str(), m[m.size() / 2], m[size_t(0.9 * double(m.size() - 1))]);
+        std::printf("| `%s` | (true screen motion of covered pixels: median %.2f px, 90th percentile %.2f px per frame; KDE window %.1f px) | | | | | |\n",
+                    design.opacity.text().c_str(), m[m.size() / 2], m[size_t(0.9 * double(m.size() - 1))], kde);
     }
     std::vector<ReverseBuffer> trueReverse(T);  // from frame t's true motion: lives in frame t+1's pixels
-    for (std::size_t t = 0; t < T; ++t) trueReverse[t] = reverseMotionOpenCL(truth[t].motion, size, size, 0);
+    for (std::size_t t = 0; t < T; ++t) trueReverse[t] = reverseMotion(truth[t], kde, Backend::Auto);
     double offFlicker = 0;
     for (int n = 0; n <= 6; ++n) {  // 0: chain off
       ComposeSettings s;
       s.chain = n > 0;
       s.history = std::max(n, 1);
-      Composer comp(s);
-      std::vector<float> prev;
-      double fl = 0, dev = 0, ms = 0;
-      int count = 0;
-      for (std::size_t k = 0; k < 2 * T; ++k) {
-        const std::size_t t = k % T;
-        const auto t0 = Clock::now();
-        const std::vector<float> c = comp.push(frames[t], {"noisy", design.key(), "pose30/25", t, T});
-        const double dt = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-        if (k >= T) {
-          fl += flicker(prev, c, trueReverse[(t + T - 1) % T], size, size);
-          dev += meanAbs(c, frames[t].colour);
-          ms += dt;
-          ++count;
-        }
-        prev = c;
-      }
-      fl /= count, dev /= count, ms /= count;
-      if (n == 0) offFlicker = fl;
-      std::printf("| `%s` | %s | %s | %.5f | %.2f × | %.5f | %.1f |\n", design.opacity.text().c_str(), n ? "on" : "off", n ? std::to_string(n).c_str() : "–", fl,
-                  fl / offFlicker, dev, ms);
+      FramePipeline p(ours, Backend::Auto, s);
+      for (std::size_t t = 0; t < T; ++t) p.composedRgba(view, t);  // casts the cycle
+      std::vector<std::vector<float>> composed;
+      const auto t0 = Clock::now();
+      for (std::size_t t = 0; t < T; ++t) composed.push_back(p.composedRgba(view, t));
+      const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / double(T);
+      const Coherence c = coherence(composed, frames, trueReverse, size);
+      if (n == 0) offFlicker = c.flicker;
+      std::printf("| `%s` | %s | %s | %.5f | %.2f × | %.5f | %.1f |\n", design.opacity.text().c_str(), n ? "on" : "off", n ? std::to_string(n).c_str() : "–",
+                  c.flicker, c.flicker / offFlicker, c.deviation, ms);
       std::fflush(stdout);
-      csv << design.opacity.text() << "," << (n ? 1 : 0) << "," << n << "," << fl << "," << dev << "," << ms << "\n";
+      csv << design.opacity.text() << "," << (n ? 1 : 0) << "," << n << "," << c.flicker << "," << c.deviation << "," << ms << "\n";
     }
-    {
-      // For contrast: the same queue blended without following the motion (all vectors 0).
-      Composer comp(ComposeSettings{});
-      std::vector<float> prev;
-      double fl = 0, dev = 0;
-      int count = 0;
-      for (std::size_t k = 0; k < 2 * T; ++k) {
-        const std::size_t t = k % T;
-        FrameBuffers f = frames[t];
-        std::fill(f.motion.begin(), f.motion.end(), 0.0f);
-        const std::vector<float> c = comp.push(f, {"noisy", design.key(), "pose30/25", t, T});
-        if (k >= T) fl += flicker(prev, c, trueReverse[(t + T - 1) % T], size, size), dev += meanAbs(c, frames[t].colour), ++count;
-        prev = c;
-      }
-      fl /= count, dev /= count;
-      std::printf("| `%s` | blend without motion | 4 | %.5f | %.2f × | %.5f | |\n", design.opacity.text().c_str(), fl, fl / offFlicker, dev);
-      csv << design.opacity.text() << ",blend-no-motion,4," << fl << "," << dev << ",\n";
-    }
+    auto contrast = [&](const char* what, const char* csvName, auto change) {
+      std::vector<FrameBuffers> f = frames;
+      for (auto& b : f) change(b);
+      const Coherence c = coherence(composeCycle(f, ComposeSettings{}, kde), frames, trueReverse, size);
+      std::printf("| `%s` | %s | 4 | %.5f | %.2f × | %.5f | |\n", design.opacity.text().c_str(), what, c.flicker, c.flicker / offFlicker, c.deviation);
+      csv << design.opacity.text() << "," << csvName << ",4," << c.flicker << "," << c.deviation << ",\n";
+    };
+    // For contrast: the same queue blended without following the motion (all
+    // vectors 0), and followed with every vector counted once in the reverse
+    // scatter (the background's zero vectors diluting the silhouette).
+    contrast("blend without motion", "blend-no-motion", [](FrameBuffers& b) { std::fill(b.motion.begin(), b.motion.end(), 0.0f); });
+    contrast("on, reverse scatter not weighted by opacity", "unweighted-scatter", [](FrameBuffers& b) { b.opacity.clear(); });
     std::printf("| `%s` | (ray casting, colour + motion buffers) | | | | | %.1f |\n", design.opacity.text().c_str(), renderMs / double(T));
   }
-  std::printf("\nCSV written to %s\n", (out / "flicker.csv").c_str());
+  std::printf("\nCSV written to %s\n", (out / csvName).c_str());
   return 0;
 }

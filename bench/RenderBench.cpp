@@ -2,14 +2,11 @@
 // run and on the same volume and camera; and heart visibility of the
 // paper's designs on the phantoms with static distractors.
 //   render_bench [--quick] [--out DIR] [--only timing|visibility]   (under xvfb-run: VTK needs GL)
-#include "Attributes.h"
-#include "FrameVolumes.h"
+#include "FramePipeline.h"
 #include "HeartModel.h"
 #include "MotionEstimation.h"
 #include "OpenCLContext.h"
 #include "PhantomSimulator.h"
-#include "RayCaster.h"
-#include "RayCasterOpenCL.h"
 #include "Scene.h"
 #include "VtkPeer.h"
 
@@ -43,14 +40,19 @@ cv::Mat toImage(const std::vector<float>& rgba, int w, int h) {
   return m;
 }
 
+// A phantom through the frame pipeline: its motion computed by our flow, its labels for the visibility share.
 struct Study {
-  phantom::PhantomResult ph;
-  flow::MotionResult motion;
+  std::shared_ptr<const phantom::PhantomResult> ph;
+  std::shared_ptr<StudyInputs> inputs;
 };
 
 Study makeStudy(const std::string& scene) {
-  Study s{phantom::simulatePhantom(phantom::loadScene(scene)), {}};
-  s.motion = flow::estimateMotion(s.ph.image, flow::FlowParams{});
+  Study s;
+  s.ph = std::make_shared<const phantom::PhantomResult>(phantom::simulatePhantom(phantom::loadScene(scene)));
+  s.inputs = std::make_shared<StudyInputs>(s.ph->image, s.ph);
+  auto motion = std::make_shared<const flow::MotionResult>(flow::estimateMotion(s.ph->image, flow::FlowParams{}));
+  s.inputs->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
+  s.inputs->setLabels([ph = s.ph](std::size_t t) { return ph->labelsOf(t); }, phantom::Myocardium);
   return s;
 }
 
@@ -76,13 +78,12 @@ int main(int argc, char** argv) {
   // ---- Part 1: ms per frame vs PSNR against a fine-step rendering.
   if (only.empty() || only == "timing") {
     Study st = makeStudy("distractors");
-    const auto& g = st.ph.image.geometry();
-    Attributes attrs(st.ph.image, [&]() -> const MotionField4D& { return st.motion.field; });
-    const auto scales = studyScales(attrs, g.size[3], 15u);
+    const auto& g = st.ph->image.geometry();
     const std::size_t phase = 4;
-    const FrameVolumes fv = frameVolumes(attrs, g, phase, 15u, scales, &st.motion.field);
-    RenderInputs in = fv.inputs();
-    in.grid.direction = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // as VTK renders it
+    const FrameVolumes fv = st.inputs->volumes(phase, kAllAttributes);  // what the pipeline casts, for VTK's mappers
+    const RenderInputs in = fv.inputs();
+    if (in.grid.direction != std::array<double, 9>{1, 0, 0, 0, 1, 0, 0, 0, 1}) throw std::logic_error("the phantom's axes are the world's, as VTK renders it");
+    FramePipeline pipeline(st.inputs, Backend::OpenCL);
     const tf::TfDesign intensity = tf::preset("fig3a-intensity"), motionDesign = tf::preset("fig8c-motion-times-intensity");
     std::ofstream csv(out / "render_timing.csv");
     csv << "size,renderer,design,classification,step_fraction,ms_per_frame,psnr_db\n";
@@ -96,7 +97,7 @@ int main(int argc, char** argv) {
       // spacing (it matches the double reference to >= 45 dB, tests).
       RenderSettings fine;
       fine.stepFraction = 0.05;
-      const auto fineI = raycastOpenCL(intensity, in, cam, fine), fineM = raycastOpenCL(motionDesign, in, cam, fine);
+      const auto fineI = pipeline.raycast({intensity, cam, fine}, phase), fineM = pipeline.raycast({motionDesign, cam, fine}, phase);
       if (size == 512) {
         cv::imwrite((out / "timing-fine-intensity.png").string(), toImage(fineI.colour, size, size));
         cv::imwrite((out / "timing-fine-mu-times-I.png").string(), toImage(fineM.colour, size, size));
@@ -127,13 +128,11 @@ int main(int argc, char** argv) {
             RenderSettings s;
             s.stepFraction = stepF;
             s.classification = cls;
-            OpenCLRayCaster rc;
-            rc.setInputs(*d, in, s);
             FrameBuffers fb;
             std::vector<double> ms;
-            for (int r = 0; r < repeats + 1; ++r) {
+            for (int r = 0; r < repeats + 1; ++r) {  // the first uploads the volumes
               const auto t0 = Clock::now();
-              fb = rc.render(cam);
+              fb = pipeline.raycast({*d, cam, s}, phase);
               if (r) ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
             }
             row("motiontf OpenCL (colour + motion buffers)", d->opacity.text(), cls == Classification::Post ? "post" : "pre", stepF, median(ms),
@@ -153,12 +152,8 @@ int main(int argc, char** argv) {
     const std::vector<std::pair<double, double>> poses = {{0.0, 20.0}, {90.0, 20.0}, {200.0, -20.0}};
     for (const std::string scene : {"distractors", "strain-intensity"}) {
       Study st = makeStudy(scene);
-      const auto& g = st.ph.image.geometry();
-      Attributes attrs(st.ph.image, [&]() -> const MotionField4D& { return st.motion.field; });
-      const auto scales = studyScales(attrs, g.size[3], 15u);
       const std::size_t phase = 4;
-      FrameVolumes fv = frameVolumes(attrs, g, phase, 15u, scales, &st.motion.field);
-      fv.labels.assign(st.ph.labelsOf(phase), st.ph.labelsOf(phase) + g.voxelsPerPhase());
+      FramePipeline pipeline(st.inputs, Backend::OpenCL);
       std::vector<cv::Mat> tiles;
       for (const auto& name : presets) {
         const tf::TfDesign d = tf::preset(name);
@@ -166,12 +161,10 @@ int main(int argc, char** argv) {
         // share[label][pose]
         double share[4][3] = {};
         for (std::uint8_t label : {phantom::Background, phantom::StaticTissue, phantom::Myocardium, phantom::BloodPool}) {
-          fv.heartLabel = label;
-          OpenCLRayCaster rc;
-          rc.setInputs(d, fv.inputs(), s);
+          st.inputs->setHeartLabel(label);
           for (std::size_t k = 0; k < poses.size(); ++k) {
-            const Camera cam = orbitCamera(fv.grid, 384, 384, poses[k].first, poses[k].second);
-            const FrameBuffers fb = rc.render(cam);
+            const Camera cam = orbitCamera(st.inputs->grid(), 384, 384, poses[k].first, poses[k].second);
+            const FrameBuffers fb = pipeline.raycast({d, cam, s}, phase);
             double total = 0, part = 0;
             for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], part += fb.labelOpacity[i];
             share[label][k] = total > 0 ? part / total : 0;

@@ -1,6 +1,7 @@
 # motiontf_dicom: the lowest library. Scans folders, groups series, sorts cine
 # phases x slice positions, loads Cine4D, writes series. Depends on nothing of ours.
 add_library(motiontf_dicom
+  AtomicFile.cpp
   Cine4D.cpp
   CineLayout.cpp
   CineLoader.cpp

@@ -1,5 +1,7 @@
 #include "CineSeriesWriter.h"
 
+#include "AtomicFile.h"
+
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dctk.h>
 
@@ -49,15 +51,16 @@ DcmItem* groupItem(DcmItem* parent, const DcmTagKey& seq) {
 }
 
 void saveAtomically(DcmFileFormat& ff, const fs::path& path, E_TransferSyntax xfer) {
-  fs::path tmp = path;
-  tmp += ".partial";
-  OFCondition c = ff.saveFile(OFFilename(tmp.c_str()), xfer);
-  if (c.bad()) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw std::runtime_error(path.string() + " could not be written: " + c.text());
+  std::string why;
+  try {
+    writeFileAtomically(path, [&](const fs::path& tmp) {
+      const OFCondition c = ff.saveFile(OFFilename(tmp.c_str()), xfer);
+      why = c.text();
+      return c.good();
+    });
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(std::string(e.what()) + ": " + why);
   }
-  fs::rename(tmp, path);
 }
 
 } // namespace

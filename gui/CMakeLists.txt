@@ -13,6 +13,13 @@ add_library(motiontf_gui
   OpacityCurveEditor.cpp
   OpacityCurveEditor.h
   StudyInput.cpp
+  BackgroundWork.cpp
+  BackgroundWork.h
+  DesignHistory.cpp
+  FrameWorker.cpp
+  SessionFile.cpp
+  ViewerControls.cpp
+  ViewportScene.cpp
   StudyViewer.cpp
   StudyViewer.h
 )

@@ -1,423 +1,111 @@
 #include "StudyViewer.h"
 
-#include "Attributes.h"
-#include "Compose.h"
-#include "FrameVolumes.h"
-#include "FrameImage.h"
-#include "ImportError.h"
+#include "AtomicFile.h"
+#include "BackgroundWork.h"
+#include "DesignHistory.h"
+#include "FramePipeline.h"
+#include "FrameWorker.h"
 #include "OpacityCurveEditor.h"
-#include "MotionTask.h"
-#include "OpenCLContext.h"
-#include "RayCaster.h"
-#include "RayCasterOpenCL.h"
-#include "Scene.h"
 #include "SeriesTableModel.h"
-#include "StudyInput.h"
-#include "TfDesign.h"
-
-#include <nlohmann/json.hpp>
+#include "SessionFile.h"
+#include "ViewerControls.h"
+#include "ViewportScene.h"
 
 #include <QCheckBox>
 #include <QComboBox>
 #include <QDoubleSpinBox>
 #include <QFileDialog>
-#include <QHeaderView>
-#include <QKeyEvent>
-#include <QTableView>
-#include <QFormLayout>
 #include <QGridLayout>
 #include <QHBoxLayout>
-#include <QImage>
+#include <QKeyEvent>
 #include <QLabel>
 #include <QLineEdit>
 #include <QProgressBar>
 #include <QPushButton>
 #include <QScrollArea>
 #include <QSlider>
+#include <QTableView>
 #include <QTimer>
-#include <QVBoxLayout>
 #include <QVTKOpenGLNativeWidget.h>
 
-#include <vtkAnnotatedCubeActor.h>
-#include <vtkCallbackCommand.h>
-#include <vtkColorTransferFunction.h>
-#include <vtkFloatArray.h>
-#include <vtkLegendScaleActor.h>
-#include <vtkOrientationMarkerWidget.h>
-#include <vtkPiecewiseFunction.h>
-#include <vtkPointData.h>
-#include <vtkScalarBarActor.h>
-#include <vtkSmartVolumeMapper.h>
-#include <vtkVolume.h>
-#include <vtkVolumeProperty.h>
-#include <vtkCamera.h>
-#include <vtkGenericOpenGLRenderWindow.h>
-#include <vtkImageActor.h>
-#include <vtkImageData.h>
-#include <vtkImageMapper3D.h>
-#include <vtkInteractorStyleTrackballCamera.h>
-#include <vtkMatrix4x4.h>
-#include <vtkNew.h>
-#include <vtkOutlineSource.h>
-#include <vtkPolyDataMapper.h>
-#include <vtkProperty.h>
-#include <vtkActor.h>
-#include <vtkRenderWindowInteractor.h>
-#include <vtkRenderer.h>
-#include <vtkTextActor.h>
-#include <vtkTextProperty.h>
-
-#include <cstring>
-#include <filesystem>
+#include <algorithm>
+#include <cmath>
 #include <fstream>
-#include <atomic>
-#include <future>
-#include <mutex>
 #include <optional>
+#include <sstream>
 
 namespace motiontf::gui {
 
-struct StudyViewer::FrameResult {
-  std::vector<float> composed;
-  int w = 0, h = 0, fullW = 0, fullH = 0, phase = 0;
-  tf::TfDesign design;
-};
-
-// One viewport: its own design, camera, composer and VTK window. Layer 0
-// shows our composed frame; layer 1 holds the camera the user moves, the
-// volume outline and the text overlay.
+// One viewport: its design and history, its VTK scene, its frame worker.
 struct Viewport {
-  tf::TfDesign design;
-  std::unique_ptr<render::OpenCLRayCaster> caster;
-  std::unique_ptr<render::Composer> composer;
-  QImage frame;
-  QVTKOpenGLNativeWidget* view = nullptr;
-  vtkNew<vtkGenericOpenGLRenderWindow> window;
-  vtkNew<vtkRenderer> background, scene;
-  vtkNew<vtkImageData> imageData;
-  vtkNew<vtkImageActor> image;
-  vtkNew<vtkTextActor> overlay;
-  vtkNew<vtkActor> outline;
-  vtkNew<vtkOutlineSource> outlineSource;
-  unsigned long observer = 0;
-  // Overlays: colour bar of the design's map, scale bar in mm, orientation (patient LPS).
-  vtkNew<vtkScalarBarActor> colourBar;
-  vtkNew<vtkColorTransferFunction> colourBarMap;
-  vtkNew<vtkLegendScaleActor> scaleBar;
-  vtkNew<vtkOrientationMarkerWidget> orientation;
-  // The standard DVR view by VTK's own volume mapper (paper Fig. 10, top).
+  tf::TfDesign design = tf::preset("fig10-standard-dvr");
+  DesignHistory history;
+  std::unique_ptr<ViewportScene> scene;
+  FrameWorker worker;
   bool standardDvr = false;
-  vtkNew<vtkImageData> dvrImage;
-  vtkNew<vtkSmartVolumeMapper> dvrMapper;
-  vtkNew<vtkVolume> dvrVolume;
-  vtkNew<vtkVolumeProperty> dvrProperty;
-  std::vector<float> dvrData;
-  std::vector<tf::TfDesign> undo, redo;  // design edits of this viewport
-  int phaseOffset = 0;                    // when phases are unlinked
-  // Ray casting and composing run off the GUI thread, one frame in flight
-  // per viewport; the caster and composer belong to that work while it runs.
-  std::future<StudyViewer::FrameResult> inFlight;
-  bool dirty = false;                     // asked again while one was in flight
-  std::atomic<bool> resetComposer{false}; // the sequence broke: the worker resets first
+  int phaseOffset = 0;         // when phases are unlinked
+  bool dirty = false;          // a frame was asked for while the worker was busy
+  bool showing = false;        // the job in flight is one to show (not a background fill)
+  StudyViewer::ShownFrame shown;
 };
 
 struct StudyViewer::Impl {
-  // Study and what is derived from it.
   std::shared_ptr<const Cine4D> cine;
-  std::unique_ptr<Attributes> attrs;
-  std::optional<flow::MotionResult> motion;
-  std::unique_ptr<flow::MotionTask> motionTask;
-  QString error;
-  render::AttributeScales scales;
-  unsigned scalesCover = 0;  // attributes the scales were computed for
-  std::mutex scalesMutex;    // the render workers extend the scales
-  QTimer* renderPoll = nullptr;
-  void waitForRenders() {
-    for (auto& vp : viewports)
-      if (vp->inFlight.valid()) vp->inFlight.wait();
-  }
-  render::ComposeSettings composeSettings;
-  int phase = 0;
+  std::shared_ptr<LoadedInput> loaded;           // keeps what the cine came with
+  std::shared_ptr<render::StudyInputs> study;
+  std::shared_ptr<const flow::MotionResult> motion;
+  BackgroundWork* work = nullptr;
+  ViewerControls ui;
+  render::ComposeSettings compose;
   std::vector<std::unique_ptr<Viewport>> viewports;
-  int visible = 1, active = 0;
-  bool linked = true;
-  bool phasesLinked = true;
-  bool interactive = false;   // the camera is moving: render at half resolution, refine when it stops
-  QTimer* refine = nullptr;
-  QCheckBox* linkCameras = nullptr;
-  QCheckBox* linkPhases = nullptr;
+  int phase = 0, visible = 1, active = 0;
+  bool linked = true, phasesLinked = true;
+  bool interactive = false;  // the camera is moving: half resolution, refined when it rests
   bool renderPending = false;
-  bool rendering = false;   // camera changes made while rendering or linking are ours, not the user's
-  // Background loading.
-  std::shared_ptr<Progress> loadProgress;
-  std::future<LoadedInput> loading;
-  std::shared_ptr<std::pair<double, std::string>> loadStatus;
-  std::shared_ptr<std::mutex> loadMutex;
-  QTimer* poll = nullptr;
-  QTimer* playTimer = nullptr;
-  // Widgets.
-  QComboBox* presets = nullptr;
-  QComboBox* layout = nullptr;
-  QLineEdit* colourEdit = nullptr;
-  QLineEdit* opacityEdit = nullptr;
-  QLabel* errorLabel = nullptr;
-  QPushButton* playButton = nullptr;
-  QSlider* slider = nullptr;
-  QLabel* phaseLabel = nullptr;
-  QProgressBar* progress = nullptr;
-  QPushButton* cancel = nullptr;
-  QLabel* status = nullptr;
-  QGridLayout* grid = nullptr;
-  QDoubleSpinBox* fps = nullptr;
-  QCheckBox* dvrToggle = nullptr;
-  QComboBox* colourMap = nullptr;
-  OpacityCurveEditor* curve = nullptr;
-  QPushButton* undoButton = nullptr;
-  QPushButton* redoButton = nullptr;
-  SeriesTableModel* seriesModel = nullptr;
-  QTableView* seriesTable = nullptr;
+  QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr;
+  QString error;
+  std::string source;                  // what openStudy was given (for sessions)
+  std::optional<Session> pendingSession;  // applied once the study has loaded
   Viewport& current() { return *viewports[size_t(active)]; }
-  std::string source;                 // what openStudy was given (for sessions)
-  std::optional<nlohmann::json> pendingSession;  // applied once the study has loaded
 };
 
 StudyViewer::StudyViewer(QWidget* parent) : QWidget(parent), d_(std::make_unique<Impl>()) {
   buildUi();
+  connectWork();
 }
 
 StudyViewer::~StudyViewer() {
-  d_->waitForRenders();
-  cancelWork();
-  if (d_->loading.valid()) d_->loading.wait();
+  for (auto& v : d_->viewports) v->worker.wait();
 }
 
 void StudyViewer::buildUi() {
   Impl& d = *d_;
-  auto* controls = new QWidget(this);
-  auto* form = new QFormLayout(controls);
-  d.layout = new QComboBox(controls);
-  d.layout->setObjectName("layout");
-  d.layout->addItems({tr("1 viewport"), tr("2 side by side"), tr("2 x 2")});
-  d.presets = new QComboBox(controls);
-  for (const auto& n : tf::presetNames()) d.presets->addItem(QString::fromStdString(n));
-  d.presets->setCurrentText("fig10-standard-dvr");
-  d.colourEdit = new QLineEdit("lut(I)", controls);
-  d.opacityEdit = new QLineEdit("I", controls);
-  d.errorLabel = new QLabel(controls);
-  d.errorLabel->setStyleSheet("color: #c0392b");
-  d.errorLabel->setWordWrap(true);
-  d.playButton = new QPushButton(tr("Play"), controls);
-  d.slider = new QSlider(Qt::Horizontal, controls);
-  d.slider->setEnabled(false);
-  d.phaseLabel = new QLabel(tr("no study"), controls);
-  d.phaseLabel->setWordWrap(true);
-  d.progress = new QProgressBar(controls);
-  d.progress->setVisible(false);
-  d.cancel = new QPushButton(tr("Cancel"), controls);
-  d.cancel->setVisible(false);
-  d.status = new QLabel(controls);
-  d.status->setWordWrap(true);
-  d.presets->setObjectName("preset");
-  d.colourEdit->setObjectName("colourExpression");
-  d.opacityEdit->setObjectName("opacityExpression");
-  d.errorLabel->setObjectName("designError");
-  d.playButton->setObjectName("play");
-  d.slider->setObjectName("phaseSlider");
-  d.status->setObjectName("status");
-  form->addRow(tr("Layout"), d.layout);
-  form->addRow(tr("Preset"), d.presets);
-  form->addRow(tr("Colour"), d.colourEdit);
-  form->addRow(tr("Opacity"), d.opacityEdit);
-  form->addRow(d.errorLabel);
-  d.colourMap = new QComboBox(controls);
-  d.colourMap->setObjectName("colourMap");
-  for (const auto& n : tf::colourMapNames()) d.colourMap->addItem(QString::fromStdString(n));
-  form->addRow(tr("Colour map"), d.colourMap);
-  d.curve = new OpacityCurveEditor(controls);
-  d.curve->setObjectName("opacityCurve");
-  d.curve->setToolTip(tr("Opacity against the opacity expression's value, over its histogram: click adds a point, drag moves it, right-click deletes it"));
-  form->addRow(d.curve);
-  auto* edits = new QWidget(controls);
-  auto* editsRow = new QHBoxLayout(edits);
-  editsRow->setContentsMargins(0, 0, 0, 0);
-  d.undoButton = new QPushButton(tr("Undo"), edits);
-  d.undoButton->setObjectName("undo");
-  d.redoButton = new QPushButton(tr("Redo"), edits);
-  d.redoButton->setObjectName("redo");
-  auto* save = new QPushButton(tr("Save…"), edits);
-  auto* load = new QPushButton(tr("Load…"), edits);
-  for (auto* b : {d.undoButton, d.redoButton, save, load}) editsRow->addWidget(b);
-  form->addRow(edits);
-  connect(d.colourMap, &QComboBox::textActivated, this, [this](const QString& n) { setColourMap(n); });
-  connect(d.curve, &OpacityCurveEditor::curveChanged, this, [this](const OpacityCurveEditor::Points& p) { setOpacityCurve(p); });
-  connect(d.undoButton, &QPushButton::clicked, this, [this] { undo(); });
-  connect(d.redoButton, &QPushButton::clicked, this, [this] { redo(); });
-  connect(save, &QPushButton::clicked, this, [this] {
-    const QString f = QFileDialog::getSaveFileName(this, tr("Save the design"), {}, tr("Designs (*.json)"));
-    if (!f.isEmpty()) saveDesign(f);
-  });
-  connect(load, &QPushButton::clicked, this, [this] {
-    const QString f = QFileDialog::getOpenFileName(this, tr("Load a design"), {}, tr("Designs (*.json)"));
-    if (!f.isEmpty()) loadDesign(f);
-  });
-  d.fps = new QDoubleSpinBox(controls);
-  d.fps->setObjectName("fps");
-  d.fps->setRange(0.5, 60);
-  d.fps->setValue(10);
-  d.fps->setSuffix(tr(" frames/s"));
-  d.seriesModel = new SeriesTableModel(this);
-  d.seriesTable = new QTableView(controls);
-  d.seriesTable->setObjectName("series");
-  d.seriesTable->setModel(d.seriesModel);
-  d.seriesTable->setSelectionBehavior(QAbstractItemView::SelectRows);
-  d.seriesTable->horizontalHeader()->setSectionResizeMode(QHeaderView::ResizeToContents);
-  d.seriesTable->setVisible(false);
-  form->addRow(d.playButton, d.slider);
-  form->addRow(tr("Speed"), d.fps);
-  d.dvrToggle = new QCheckBox(tr("Standard DVR (VTK's volume mapper)"), controls);
-  d.dvrToggle->setObjectName("standardDvr");
-  form->addRow(d.dvrToggle);
-  d.linkCameras = new QCheckBox(tr("Link cameras"), controls);
-  d.linkCameras->setObjectName("linkCameras");
-  d.linkCameras->setChecked(true);
-  d.linkPhases = new QCheckBox(tr("Link phases"), controls);
-  d.linkPhases->setObjectName("linkPhases");
-  d.linkPhases->setChecked(true);
-  form->addRow(d.linkCameras, d.linkPhases);
-  connect(d.linkCameras, &QCheckBox::toggled, this, [this](bool on) { setCamerasLinked(on); });
-  connect(d.linkPhases, &QCheckBox::toggled, this, [this](bool on) { setPhasesLinked(on); });
-  auto* views = new QWidget(controls);
-  auto* viewsRow = new QHBoxLayout(views);
-  viewsRow->setContentsMargins(0, 0, 0, 0);
-  auto* sax = new QPushButton(tr("Short axis"), views);
-  auto* lax = new QPushButton(tr("Long axis"), views);
-  auto* reset = new QPushButton(tr("Reset"), views);
-  for (auto* b : {sax, lax, reset}) viewsRow->addWidget(b);
-  form->addRow(views);
-  connect(sax, &QPushButton::clicked, this, [this] { setStandardView(View::ShortAxis); });
-  connect(lax, &QPushButton::clicked, this, [this] { setStandardView(View::LongAxis); });
-  connect(reset, &QPushButton::clicked, this, [this] { setStandardView(View::Reset); });
-  form->addRow(d.phaseLabel);
-  form->addRow(d.progress, d.cancel);
-  form->addRow(d.status);
-  form->addRow(d.seriesTable);
-  controls->setFixedWidth(340);  // messages wrap inside; the viewport never jumps
-
+  d.ui = buildViewerControls(this);
+  ViewerControls& c = d.ui;
   auto* viewArea = new QWidget(this);
-  d.grid = new QGridLayout(viewArea);
-  d.grid->setContentsMargins(0, 0, 0, 0);
-  d.grid->setSpacing(2);
+  auto* grid = new QGridLayout(viewArea);
+  grid->setContentsMargins(0, 0, 0, 0);
+  grid->setSpacing(2);
   for (int i = 0; i < 4; ++i) {
     auto vp = std::make_unique<Viewport>();
-    Viewport& v = *vp;
-    v.design = tf::preset("fig10-standard-dvr");
-    v.view = new QVTKOpenGLNativeWidget(viewArea);
-    v.view->setObjectName(QString("viewport%1").arg(i));
-    v.view->setRenderWindow(v.window);
-    v.window->SetNumberOfLayers(2);
-    v.background->SetLayer(0);
-    v.background->SetBackground(0, 0, 0);
-    v.background->InteractiveOff();
-    v.scene->SetLayer(1);
-    v.scene->SetPreserveColorBuffer(1);  // draw the outline and text over our frame
-    v.window->AddRenderer(v.background);
-    v.window->AddRenderer(v.scene);
-    v.imageData->SetDimensions(1, 1, 1);
-    v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
-    v.image->GetMapper()->SetInputData(v.imageData);
-    v.background->AddActor(v.image);
-    vtkNew<vtkPolyDataMapper> om;
-    om->SetInputConnection(v.outlineSource->GetOutputPort());
-    v.outline->SetMapper(om);
-    v.outline->GetProperty()->SetColor(0.35, 0.35, 0.35);
-    v.outline->SetVisibility(false);
-    v.scene->AddActor(v.outline);
-    v.overlay->GetTextProperty()->SetFontSize(12);
-    v.overlay->GetTextProperty()->SetColor(1, 1, 1);
-    v.overlay->SetPosition(8, 8);
-    v.scene->AddActor2D(v.overlay);
-    v.colourBar->SetLookupTable(v.colourBarMap);
-    v.colourBar->SetNumberOfLabels(3);
-    v.colourBar->SetMaximumWidthInPixels(60);
-    v.colourBar->SetPosition(0.88, 0.1);
-    v.colourBar->SetWidth(0.1), v.colourBar->SetHeight(0.5);
-    v.colourBar->GetLabelTextProperty()->SetFontSize(10);
-    v.colourBar->GetTitleTextProperty()->SetFontSize(11);
-    v.colourBar->SetVisibility(false);
-    v.scene->AddActor2D(v.colourBar);
-    v.scaleBar->AllAxesOff();
-    v.scaleBar->BottomAxisVisibilityOn();  // a ruler along the bottom, labelled in mm (world distance)
-    v.scaleBar->SetLabelModeToDistance();
-    v.scaleBar->LegendVisibilityOff();
-    v.scaleBar->SetVisibility(false);
-    v.scene->AddViewProp(v.scaleBar);
-    vtkNew<vtkAnnotatedCubeActor> cube;  // patient LPS: +x left, +y posterior, +z superior
-    cube->SetXPlusFaceText("L"), cube->SetXMinusFaceText("R");
-    cube->SetYPlusFaceText("P"), cube->SetYMinusFaceText("A");
-    cube->SetZPlusFaceText("S"), cube->SetZMinusFaceText("I");
-    cube->SetFaceTextScale(0.6);
-    v.orientation->SetOrientationMarker(cube);
-    v.orientation->SetInteractor(v.window->GetInteractor());
-    v.orientation->SetViewport(0.0, 0.78, 0.18, 1.0);
-    v.orientation->SetCurrentRenderer(v.scene);
-    v.dvrVolume->SetMapper(v.dvrMapper);
-    v.dvrVolume->SetProperty(v.dvrProperty);
-    v.dvrVolume->SetVisibility(false);
-    v.dvrMapper->SetRequestedRenderModeToGPU();
-    v.scene->AddVolume(v.dvrVolume);
-    vtkNew<vtkInteractorStyleTrackballCamera> style;
-    v.window->GetInteractor()->SetInteractorStyle(style);
-    // Our frame follows VTK's camera: re-render whenever it moves.
-    auto cb = vtkSmartPointer<vtkCallbackCommand>::New();
-    cb->SetClientData(new std::pair<StudyViewer*, int>(this, i));
-    cb->SetCallback([](vtkObject*, unsigned long, void* client, void*) {
-      auto* who = static_cast<std::pair<StudyViewer*, int>*>(client);
-      who->first->cameraMoved(who->second);
-    });
-    cb->SetClientDataDeleteCallback([](void* client) { delete static_cast<std::pair<StudyViewer*, int>*>(client); });
-    v.observer = v.scene->GetActiveCamera()->AddObserver(vtkCommand::ModifiedEvent, cb);
-    d.grid->addWidget(v.view, i / 2, i % 2);
+    vp->scene = std::make_unique<ViewportScene>(viewArea, i, [this, i] { cameraMoved(i); });
+    grid->addWidget(vp->scene->widget(), i / 2, i % 2);
     d.viewports.push_back(std::move(vp));
   }
-  layoutViewports();
-
+  setViewportCount(1);
   auto* layout = new QHBoxLayout(this);
-  // The controls scroll when the window is short; their width is fixed so the viewports never jump.
-  auto* scroll = new QScrollArea(this);
-  scroll->setWidget(controls);
+  auto* scroll = new QScrollArea(this);  // the controls scroll when the window is short
+  scroll->setWidget(c.panel);
   scroll->setWidgetResizable(true);
   scroll->setFrameShape(QFrame::NoFrame);
   scroll->setHorizontalScrollBarPolicy(Qt::ScrollBarAlwaysOff);
-  scroll->setFixedWidth(controls->width() + 16);
+  scroll->setFixedWidth(c.panel->width() + 16);
   layout->addWidget(scroll);
   layout->addWidget(viewArea, 1);
 
-  d.renderPoll = new QTimer(this);
-  d.renderPoll->setInterval(8);
-  connect(d.renderPoll, &QTimer::timeout, this, [this] {
-    bool busy = false, shown = false;
-    for (int i = 0; i < 4; ++i) {
-      Viewport& v = *d_->viewports[size_t(i)];
-      if (!v.inFlight.valid()) continue;
-      if (v.inFlight.wait_for(std::chrono::seconds(0)) != std::future_status::ready) {
-        busy = true;
-        continue;
-      }
-      try {
-        showResult(i, v.inFlight.get());
-        shown = true;
-      } catch (const std::exception& e) {
-        d_->status->setText(QString::fromUtf8(e.what()));
-      }
-      if (v.dirty) {
-        v.dirty = false;
-        renderViewport(i);
-        busy = busy || v.inFlight.valid();
-      }
-    }
-    if (!busy) d_->renderPoll->stop();
-    if (shown) emit frameRendered();
-  });
+  d.framePoll = new QTimer(this);
+  d.framePoll->setInterval(4);
+  connect(d.framePoll, &QTimer::timeout, this, [this] { pollFrames(); });
   d.refine = new QTimer(this);
   d.refine->setSingleShot(true);
   d.refine->setInterval(250);
@@ -425,190 +113,162 @@ void StudyViewer::buildUi() {
     d_->interactive = false;
     requestRender();
   });
-  d.poll = new QTimer(this);
-  d.poll->setInterval(50);
   d.playTimer = new QTimer(this);
-  setFramesPerSecond(10);
-  connect(d.playTimer, &QTimer::timeout, this, [this] { setPhase((phase() + 1) % std::max(1, phaseCount())); });
-  connect(d.playButton, &QPushButton::clicked, this, [this] { isPlaying() ? pause() : play(); });
-  connect(d.slider, &QSlider::valueChanged, this, [this](int v) { setPhase(v); });
-  connect(d.layout, QOverload<int>::of(&QComboBox::activated), this, [this](int k) { setViewportCount(k == 0 ? 1 : k == 1 ? 2 : 4); });
-  connect(d.presets, &QComboBox::textActivated, this, [this](const QString& n) { setPreset(n); });
-  connect(d.opacityEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setOpacityExpression(t); });
-  connect(d.colourEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setColourExpression(t); });
-  connect(d.cancel, &QPushButton::clicked, this, [this] { cancelWork(); });
-  connect(d.dvrToggle, &QCheckBox::toggled, this, [this](bool on) { setStandardDvr(activeViewport(), on); });
-  connect(d.fps, QOverload<double>::of(&QDoubleSpinBox::valueChanged), this, [this](double v) { setFramesPerSecond(v); });
+  d.playTimer->setTimerType(Qt::PreciseTimer);
+  connect(d.playTimer, &QTimer::timeout, this, [this] { advancePlayback(); });
+  setFramesPerSecond(15);
+  connect(c.playButton, &QPushButton::clicked, this, [this] { isPlaying() ? pause() : play(); });
+  connect(c.slider, &QSlider::valueChanged, this, [this](int v) { setPhase(v); });
+  connect(c.layout, QOverload<int>::of(&QComboBox::activated), this, [this](int k) { setViewportCount(k == 0 ? 1 : k == 1 ? 2 : 4); });
+  connect(c.presets, &QComboBox::textActivated, this, [this](const QString& n) { setPreset(n); });
+  connect(c.opacityEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setOpacityExpression(t); });
+  connect(c.colourEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setColourExpression(t); });
+  connect(c.colourMap, &QComboBox::textActivated, this, [this](const QString& n) { setColourMap(n); });
+  connect(c.curve, &OpacityCurveEditor::curveChanged, this, [this](const OpacityCurveEditor::Points& p) { setOpacityCurve(p); });
+  connect(c.undoButton, &QPushButton::clicked, this, [this] { undo(); });
+  connect(c.redoButton, &QPushButton::clicked, this, [this] { redo(); });
+  connect(c.saveDesign, &QPushButton::clicked, this, [this] {
+    const QString f = QFileDialog::getSaveFileName(this, tr("Save the design"), {}, tr("Designs (*.json)"));
+    if (!f.isEmpty()) saveDesign(f);
+  });
+  connect(c.loadDesign, &QPushButton::clicked, this, [this] {
+    const QString f = QFileDialog::getOpenFileName(this, tr("Load a design"), {}, tr("Designs (*.json)"));
+    if (!f.isEmpty()) loadDesign(f);
+  });
+  connect(c.cancel, &QPushButton::clicked, this, [this] { cancelWork(); });
+  connect(c.dvrToggle, &QCheckBox::toggled, this, [this](bool on) { setStandardDvr(activeViewport(), on); });
+  connect(c.fps, QOverload<double>::of(&QDoubleSpinBox::valueChanged), this, [this](double v) { setFramesPerSecond(v); });
+  connect(c.linkCameras, &QCheckBox::toggled, this, [this](bool on) { setCamerasLinked(on); });
+  connect(c.linkPhases, &QCheckBox::toggled, this, [this](bool on) { setPhasesLinked(on); });
+  connect(c.shortAxis, &QPushButton::clicked, this, [this] { setStandardView(View::ShortAxis); });
+  connect(c.longAxis, &QPushButton::clicked, this, [this] { setStandardView(View::LongAxis); });
+  connect(c.resetView, &QPushButton::clicked, this, [this] { setStandardView(View::Reset); });
   setFocusPolicy(Qt::StrongFocus);  // keys: see keyPressEvent
-  connect(d.poll, &QTimer::timeout, this, [this] {
-    Impl& d = *d_;
-    if (d.loading.valid()) {
-      {
-        std::lock_guard lock(*d.loadMutex);
-        d.progress->setValue(int(100 * d.loadStatus->first));
-        d.status->setText(QString::fromStdString(d.loadStatus->second));
-      }
-      if (d.loading.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
-        try {
-          LoadedInput in = d.loading.get();
-          auto cine = std::make_shared<Cine4D>(std::move(in.cine));
-          if (in.scan) {
-            d.seriesModel->setScan(std::move(*in.scan));
-            d.seriesTable->setVisible(true);
-            d.seriesTable->selectRow(d.seriesModel->selectedRow());
-          } else {
-            d.seriesTable->setVisible(false);
-          }
-          d.progress->setVisible(false), d.cancel->setVisible(false);
-          setStudy(cine);
-          if (d.pendingSession) {
-            const nlohmann::json j = *d.pendingSession;
-            d.pendingSession.reset();
-            setViewportCount(j.value("viewports", 1));
-            setCamerasLinked(j.value("camerasLinked", true));
-            int i = 0;
-            for (const auto& v : j.at("views")) {
-              Viewport& vp = *d.viewports[size_t(i)];
-              vp.design = tf::parseDesign(v.at("design").dump(), "session");
-              vp.standardDvr = v.value("standardDvr", false);
-              vtkCamera* c = vp.scene->GetActiveCamera();
-              d.rendering = true;
-              c->SetPosition(v.at("camera").at("position").get<std::array<double, 3>>().data());
-              c->SetFocalPoint(v.at("camera").at("focalPoint").get<std::array<double, 3>>().data());
-              c->SetViewUp(v.at("camera").at("viewUp").get<std::array<double, 3>>().data());
-              c->SetViewAngle(v.at("camera").at("viewAngle").get<double>());
-              d.rendering = false;
-              if (++i == 4) break;
-            }
-            setActiveViewport(0);
-            setPhase(j.value("phase", 0));
-            startMotionIfNeeded();
-          }
-          emit studyLoaded();
-        } catch (const Cancelled&) {
-          d.status->setText(tr("Loading cancelled."));
-        } catch (const std::exception& e) {
-          d.status->setText(QString::fromUtf8(e.what()));
-          emit loadFailed(QString::fromUtf8(e.what()));
-        }
-        d.progress->setVisible(false), d.cancel->setVisible(false);
-      }
+}
+
+void StudyViewer::connectWork() {
+  Impl& d = *d_;
+  d.work = new BackgroundWork(this);
+  auto idle = [this] {
+    d_->ui.progress->setVisible(false), d_->ui.cancel->setVisible(false);
+  };
+  connect(d.work, &BackgroundWork::progress, this, [this](double f, const QString& what) {
+    d_->ui.progress->setValue(int(100 * f));
+    d_->ui.status->setText(what);
+  });
+  connect(d.work, &BackgroundWork::loaded, this, [this, idle](std::shared_ptr<LoadedInput> in) {
+    idle();
+    d_->loaded = in;
+    if (in->scan) {
+      d_->ui.seriesModel->setScan(std::move(*in->scan));
+      d_->ui.seriesTable->setVisible(true);
+      d_->ui.seriesTable->selectRow(d_->ui.seriesModel->selectedRow());
+    } else {
+      d_->ui.seriesTable->setVisible(false);
     }
-    if (d.motionTask) {
-      d.progress->setValue(int(100 * d.motionTask->fraction()));
-      d.status->setText(tr("Motion: %1").arg(QString::fromStdString(d.motionTask->status())));
-      if (d.motionTask->done()) {
-        try {
-          d.motion = d.motionTask->result();
-          d.status->setText(tr("Motion ready (%1).").arg(d.motionTask->fromCache() ? tr("from the cache") : tr("computed and cached")));
-          d.motionTask.reset();
-          d.progress->setVisible(false), d.cancel->setVisible(false);
-          updateHistogram();
-          emit motionReady();
-          requestRender();
-        } catch (const Cancelled&) {
-          d.motionTask.reset();
-          d.status->setText(tr("Motion cancelled; designs that read mu or gmu cannot be shown."));
-        } catch (const std::exception& e) {
-          d.motionTask.reset();
-          d.status->setText(QString::fromUtf8(e.what()));
-        }
-        d.progress->setVisible(false), d.cancel->setVisible(false);
-      }
-    }
-    if (!d.loading.valid() && !d.motionTask) d.poll->stop();
+    setStudy(std::shared_ptr<const Cine4D>(in, &in->cine));
+    applySession();
+    emit studyLoaded();
+  });
+  connect(d.work, &BackgroundWork::loadFailed, this, [this, idle](const QString& sentence) {
+    idle();
+    d_->ui.status->setText(sentence);
+    emit loadFailed(sentence);
+  });
+  connect(d.work, &BackgroundWork::loadCancelled, this, [this, idle] {
+    idle();
+    d_->ui.status->setText(tr("Loading cancelled."));
+  });
+  connect(d.work, &BackgroundWork::motionReady, this, [this, idle](std::shared_ptr<const flow::MotionResult> m, bool fromCache) {
+    idle();
+    d_->motion = m;
+    if (d_->study) d_->study->setMotion(std::shared_ptr<const MotionField4D>(m, &m->field));
+    d_->ui.status->setText(tr("Motion ready (%1).").arg(fromCache ? tr("from the cache") : tr("computed and cached")));
+    updateHistogram();
+    emit motionReady();
+    requestRender();
+  });
+  connect(d.work, &BackgroundWork::motionFailed, this, [this, idle](const QString& sentence) {
+    idle();
+    d_->ui.status->setText(sentence);
+  });
+  connect(d.work, &BackgroundWork::motionCancelled, this, [this, idle] {
+    idle();
+    d_->ui.status->setText(tr("Motion cancelled; designs that read mu or gmu cannot be shown."));
   });
 }
 
 void StudyViewer::openStudy(const QString& pathOrScene) {
-  Impl& d = *d_;
-  cancelWork();
-  if (d.loading.valid()) d.loading.wait();
-  d.loadStatus = std::make_shared<std::pair<double, std::string>>(0.0, "opening");
-  d.loadMutex = std::make_shared<std::mutex>();
-  auto status = d.loadStatus;
-  auto mutex = d.loadMutex;
-  d.loadProgress = std::make_shared<Progress>([status, mutex](double f, const std::string& what) {
-    std::lock_guard lock(*mutex);
-    *status = {f, what};
-  });
-  auto progress = d.loadProgress;
-  const std::string input = pathOrScene.toStdString();
-  d.source = input;
-  d.loading = std::async(std::launch::async, [input, progress] { return loadStudyOrScene(input, *progress); });
-  d.progress->setValue(0);
-  d.progress->setVisible(true), d.cancel->setVisible(true);
-  d.status->setText(tr("Loading…"));
-  d.poll->start();
+  d_->source = pathOrScene.toStdString();
+  d_->work->load(d_->source);
+  d_->ui.progress->setValue(0);
+  d_->ui.progress->setVisible(true), d_->ui.cancel->setVisible(true);
+  d_->ui.status->setText(tr("Loading…"));
 }
 
 void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
   Impl& d = *d_;
   pause();
-  d.waitForRenders();  // the workers read the study being replaced
-  d.motionTask.reset();
+  d.work->dropMotion();
   d.motion.reset();
   d.cine = std::move(cine);
-  d.attrs = std::make_unique<Attributes>(*d.cine, [this]() -> const MotionField4D& {
-    if (!d_->motion) throw std::logic_error("motion asked for before it was computed");
-    return d_->motion->field;
-  });
-  d.scalesCover = 0;
+  d.study = std::make_shared<render::StudyInputs>(*d.cine, d.cine);
+  for (auto& vp : d.viewports) {
+    vp->worker.setStudy(d.study, d.compose);  // waits for the frame in flight on the old study
+    vp->dirty = vp->showing = false;
+    vp->shown = {};
+    vp->scene->setStudy(d.study->grid());
+  }
   d.phase = 0;
   const auto& g = d.cine->geometry();
-  d.slider->blockSignals(true);
-  d.slider->setRange(0, int(g.size[3]) - 1);
-  d.slider->setValue(0);
-  d.slider->setEnabled(true);
-  d.slider->blockSignals(false);
-  // The outline of the volume in world space sets up VTK's camera.
-  const render::VolumeGrid grid = render::gridOf(g);
-  double lo[3] = {1e30, 1e30, 1e30}, hi[3] = {-1e30, -1e30, -1e30};
-  for (int k = 0; k < 8; ++k)
-    for (int r = 0; r < 3; ++r) {
-      double p = grid.originMm[size_t(r)];
-      for (int a = 0; a < 3; ++a) p += grid.direction[size_t(3 * r + a)] * (((k >> a) & 1) ? double(grid.size[size_t(a)] - 1) * grid.spacingMm[size_t(a)] : 0.0);
-      lo[r] = std::min(lo[r], p), hi[r] = std::max(hi[r], p);
-    }
-  d.rendering = true;
-  for (auto& vp : d.viewports) {
-    vp->composer = std::make_unique<render::Composer>(d.composeSettings);
-    vp->frame = QImage();
-    vp->outlineSource->SetBounds(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
-    vp->outline->SetVisibility(true);
-    vp->scene->ResetCamera(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
-    vp->colourBar->SetVisibility(true);
-    vp->scaleBar->SetVisibility(true);
-    vp->orientation->SetEnabled(1);
-    vp->orientation->InteractiveOff();
-    // VTK's own mapper renders in world space through the volume's matrix.
-    vtkNew<vtkMatrix4x4> m;
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) m->SetElement(r, c, grid.direction[size_t(3 * r + c)]);
-      m->SetElement(r, 3, grid.originMm[size_t(r)]);
-    }
-    vp->dvrVolume->SetUserMatrix(m);
-  }
-  d.rendering = false;
+  d.ui.slider->blockSignals(true);
+  d.ui.slider->setRange(0, int(g.size[3]) - 1);
+  d.ui.slider->setValue(0);
+  d.ui.slider->setEnabled(true);
+  d.ui.slider->blockSignals(false);
   startMotionIfNeeded();
   refreshEditor();
+  requestRender();
+}
+
+void StudyViewer::applySession() {
+  Impl& d = *d_;
+  if (!d.pendingSession) return;
+  const Session s = std::move(*d.pendingSession);
+  d.pendingSession.reset();
+  setViewportCount(s.viewports);
+  setCamerasLinked(s.camerasLinked);
+  for (std::size_t i = 0; i < s.views.size(); ++i) {
+    Viewport& vp = *d.viewports[i];
+    vp.design = s.views[i].design;
+    vp.standardDvr = s.views[i].standardDvr;
+    vp.scene->setCameraState(s.views[i].camera);
+  }
+  setActiveViewport(0);
+  setPhase(s.phase);
+  startMotionIfNeeded();
   requestRender();
 }
 
 bool StudyViewer::hasStudy() const { return d_->cine != nullptr; }
 QString StudyViewer::studyLabel() const { return d_->cine ? QString::fromStdString(d_->cine->studyLabel) : QString(); }
 QString StudyViewer::studySource() const { return QString::fromStdString(d_->source); }
+bool StudyViewer::hasMotion() const { return d_->motion != nullptr; }
+
+void StudyViewer::showError(const QString& sentence) {
+  d_->error = sentence;
+  d_->ui.errorLabel->setText(sentence);
+}
 
 QString StudyViewer::editExpression(const QString& text, bool opacity) {
   tf::TfDesign next = d_->current().design;
-  QLineEdit* edit = opacity ? d_->opacityEdit : d_->colourEdit;
+  QLineEdit* edit = opacity ? d_->ui.opacityEdit : d_->ui.colourEdit;
   try {
     tf::Expression e = tf::Expression::parse(text.toStdString());
     if (opacity && e.isColour()) throw tf::ExpressionError(0, "opacity must be a number; lut(...) gives a colour");
     (opacity ? next.opacity : next.colour) = std::move(e);
   } catch (const tf::ExpressionError& e) {
-    d_->error = (opacity ? tr("Opacity: %1") : tr("Colour: %1")).arg(QString::fromUtf8(e.what()));
-    d_->errorLabel->setText(d_->error);
+    showError((opacity ? tr("Opacity: %1") : tr("Colour: %1")).arg(QString::fromUtf8(e.what())));
     return d_->error;
   }
   next.name = "custom";
@@ -619,7 +279,6 @@ QString StudyViewer::editExpression(const QString& text, bool opacity) {
 
 QString StudyViewer::setOpacityExpression(const QString& text) { return editExpression(text, true); }
 QString StudyViewer::setColourExpression(const QString& text) { return editExpression(text, false); }
-
 bool StudyViewer::setPreset(const QString& name) { return setViewportPreset(d_->active, name); }
 
 bool StudyViewer::setViewportPreset(int i, const QString& name) {
@@ -633,74 +292,56 @@ bool StudyViewer::setViewportPreset(int i, const QString& name) {
     if (i == d_->active) refreshEditor();
     return true;
   } catch (const std::invalid_argument& e) {
-    d_->error = QString::fromUtf8(e.what());
-    d_->errorLabel->setText(d_->error);
+    showError(QString::fromUtf8(e.what()));
     return false;
   }
 }
 
 void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
-  Impl& d = *d_;
-  Viewport& v = d.current();
-  if (record && design.key() != v.design.key()) {
-    v.undo.push_back(v.design);
-    if (v.undo.size() > 100) v.undo.erase(v.undo.begin());
-    v.redo.clear();
-  }
+  Viewport& v = d_->current();
+  if (record && design.key() != v.design.key()) v.history.record(v.design);
   const bool opacityChanged = design.opacity.text() != v.design.opacity.text();
   v.design = design;
-  if (d.undoButton) d.undoButton->setEnabled(!v.undo.empty()), d.redoButton->setEnabled(!v.redo.empty());
+  d_->ui.undoButton->setEnabled(v.history.canUndo()), d_->ui.redoButton->setEnabled(v.history.canRedo());
   if (opacityChanged) QTimer::singleShot(0, this, [this] { updateHistogram(); });  // after the render request: the frame comes first
-  d.error.clear();
-  d.errorLabel->clear();
-  v.resetComposer = true;
+  d_->error.clear();
+  d_->ui.errorLabel->clear();
   startMotionIfNeeded();
   requestRender();
 }
 
 void StudyViewer::refreshEditor() {
-  Impl& d = *d_;
-  const Viewport& v = d.current();
-  d.presets->setCurrentText(QString::fromStdString(v.design.name));
-  d.colourEdit->setText(QString::fromStdString(v.design.colour.text()));
-  d.opacityEdit->setText(QString::fromStdString(v.design.opacity.text()));
-  d.colourMap->setCurrentText(QString::fromStdString(v.design.colourMap.name()));
-  d.curve->setCurve(v.design.curve.points());
-  d.undoButton->setEnabled(!v.undo.empty());
-  d.redoButton->setEnabled(!v.redo.empty());
-  if (d.dvrToggle) {
-    d.dvrToggle->blockSignals(true);
-    d.dvrToggle->setChecked(v.standardDvr);
-    d.dvrToggle->blockSignals(false);
-  }
+  ViewerControls& c = d_->ui;
+  const Viewport& v = d_->current();
+  c.presets->setCurrentText(QString::fromStdString(v.design.name));
+  c.colourEdit->setText(QString::fromStdString(v.design.colour.text()));
+  c.opacityEdit->setText(QString::fromStdString(v.design.opacity.text()));
+  c.colourMap->setCurrentText(QString::fromStdString(v.design.colourMap.name()));
+  c.curve->setCurve(v.design.curve.points());
+  c.undoButton->setEnabled(v.history.canUndo());
+  c.redoButton->setEnabled(v.history.canRedo());
+  c.dvrToggle->blockSignals(true);
+  c.dvrToggle->setChecked(v.standardDvr);
+  c.dvrToggle->blockSignals(false);
   updateHistogram();
 }
 
 void StudyViewer::updateHistogram() {
   Impl& d = *d_;
   const tf::TfDesign& des = d.current().design;
-  if (!d.cine || !d.attrs || (des.usesMotion() && !d.motion)) {
-    d.curve->setHistogram({});
-    return;
-  }
-  const auto& g = d.cine->geometry();
-  const unsigned uses = des.opacity.attributes();
-  if ((d.scalesCover & uses) != uses) {
-    d.scales = render::studyScales(*d.attrs, g.size[3], uses | d.scalesCover);
-    d.scalesCover |= uses;
-  }
-  const render::FrameVolumes fv = render::frameVolumes(*d.attrs, g, size_t(d.phase), uses, d.scales);
+  if (!d.study || (des.usesMotion() && !d.motion)) return d.ui.curve->setHistogram({});
+  const AttributeSet uses = des.opacity.attributes();
+  const render::FrameVolumes fv = d.study->volumes(std::size_t(d.phase), uses, false);
   std::vector<double> bins(64, 0.0);
-  for (std::size_t i = 0; i < g.voxelsPerPhase(); i += 3) {
+  for (std::size_t i = 0; i < fv.grid.count(); i += 3) {
     tf::AttributeSample a;
     if (uses & tf::UsesI) a.I = fv.attributes[0][i];
     if (uses & tf::UsesGI) a.gI = fv.attributes[1][i];
     if (uses & tf::UsesMu) a.mu = fv.attributes[2][i];
     if (uses & tf::UsesGMu) a.gmu = fv.attributes[3][i];
-    const double v = std::clamp(des.opacity.evaluate(a), 0.0, 1.0);
-    bins[std::min<std::size_t>(63, std::size_t(v * 64))] += 1;
+    bins[std::min<std::size_t>(63, std::size_t(std::clamp(des.opacity.evaluate(a), 0.0, 1.0) * 64))] += 1;
   }
-  d.curve->setHistogram(bins);
+  d.ui.curve->setHistogram(bins);
 }
 
 bool StudyViewer::setColourMap(const QString& name) {
@@ -708,12 +349,11 @@ bool StudyViewer::setColourMap(const QString& name) {
   try {
     next.colourMap = tf::colourMap(name.toStdString());
   } catch (const std::invalid_argument& e) {
-    d_->error = QString::fromUtf8(e.what());
-    d_->errorLabel->setText(d_->error);
+    showError(QString::fromUtf8(e.what()));
     return false;
   }
   next.name = "custom";
-  d_->colourMap->setCurrentText(name);
+  d_->ui.colourMap->setCurrentText(name);
   applyDesign(next);
   return true;
 }
@@ -723,12 +363,10 @@ void StudyViewer::setOpacityCurve(const std::vector<std::pair<double, double>>& 
   try {
     next.curve = tf::OpacityCurve(points);
   } catch (const std::invalid_argument& e) {
-    d_->error = QString::fromUtf8(e.what());
-    d_->errorLabel->setText(d_->error);
-    return;
+    return showError(QString::fromUtf8(e.what()));
   }
   next.name = "custom";
-  if (d_->curve->curve() != points) d_->curve->setCurve(points);
+  if (d_->ui.curve->curve() != points) d_->ui.curve->setCurve(points);
   applyDesign(next);
 }
 
@@ -736,35 +374,28 @@ std::vector<std::pair<double, double>> StudyViewer::opacityCurve() const { retur
 
 void StudyViewer::undo() {
   Viewport& v = d_->current();
-  if (v.undo.empty()) return;
-  v.redo.push_back(v.design);
-  const tf::TfDesign back = v.undo.back();
-  v.undo.pop_back();
-  applyDesign(back, false);
+  if (!v.history.canUndo()) return;
+  applyDesign(v.history.undo(v.design), false);
   refreshEditor();
 }
 
 void StudyViewer::redo() {
   Viewport& v = d_->current();
-  if (v.redo.empty()) return;
-  v.undo.push_back(v.design);
-  const tf::TfDesign again = v.redo.back();
-  v.redo.pop_back();
-  applyDesign(again, false);
+  if (!v.history.canRedo()) return;
+  applyDesign(v.history.redo(v.design), false);
   refreshEditor();
 }
 
-bool StudyViewer::canUndo() const { return !d_->viewports[size_t(d_->active)]->undo.empty(); }
-bool StudyViewer::canRedo() const { return !d_->viewports[size_t(d_->active)]->redo.empty(); }
+bool StudyViewer::canUndo() const { return d_->viewports[size_t(d_->active)]->history.canUndo(); }
+bool StudyViewer::canRedo() const { return d_->viewports[size_t(d_->active)]->history.canRedo(); }
 
 QString StudyViewer::saveDesign(const QString& path) {
   try {
     tf::saveDesign(d_->current().design, path.toStdString());
-    d_->status->setText(tr("Design saved."));
+    d_->ui.status->setText(tr("Design saved."));
     return {};
   } catch (const std::exception& e) {
-    d_->error = QString::fromUtf8(e.what());
-    d_->errorLabel->setText(d_->error);
+    showError(QString::fromUtf8(e.what()));
     return d_->error;
   }
 }
@@ -775,8 +406,7 @@ QString StudyViewer::loadDesign(const QString& path) {
     refreshEditor();
     return {};
   } catch (const std::exception& e) {
-    d_->error = QString::fromUtf8(e.what());
-    d_->errorLabel->setText(d_->error);
+    showError(QString::fromUtf8(e.what()));
     return d_->error;
   }
 }
@@ -789,23 +419,19 @@ int StudyViewer::phaseCount() const { return d_->cine ? int(d_->cine->geometry()
 
 void StudyViewer::setViewportCount(int n) {
   d_->visible = n >= 4 ? 4 : n >= 2 ? 2 : 1;
-  d_->layout->setCurrentIndex(d_->visible == 1 ? 0 : d_->visible == 2 ? 1 : 2);
+  d_->ui.layout->setCurrentIndex(d_->visible == 1 ? 0 : d_->visible == 2 ? 1 : 2);
   if (d_->active >= d_->visible) setActiveViewport(0);
-  layoutViewports();
+  for (int i = 0; i < 4; ++i) d_->viewports[size_t(i)]->scene->widget()->setVisible(i < d_->visible);
+  startMotionIfNeeded();
   requestRender();
 }
 
 int StudyViewer::viewportCount() const { return d_->visible; }
 
-void StudyViewer::layoutViewports() {
-  for (int i = 0; i < 4; ++i) d_->viewports[size_t(i)]->view->setVisible(i < d_->visible);
-}
-
 void StudyViewer::setActiveViewport(int i) {
-  Impl& d = *d_;
-  d.active = std::clamp(i, 0, d.visible - 1);
-  d.error.clear();
-  d.errorLabel->clear();
+  d_->active = std::clamp(i, 0, d_->visible - 1);
+  d_->error.clear();
+  d_->ui.errorLabel->clear();
   refreshEditor();
 }
 
@@ -813,19 +439,20 @@ int StudyViewer::activeViewport() const { return d_->active; }
 
 void StudyViewer::setStandardDvr(int i, bool on) {
   d_->viewports[size_t(std::clamp(i, 0, 3))]->standardDvr = on;
-  if (d_->dvrToggle && i == d_->active) d_->dvrToggle->setChecked(on);
+  if (i == d_->active) d_->ui.dvrToggle->setChecked(on);
   requestRender();
 }
 
 bool StudyViewer::standardDvr(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->standardDvr; }
+
 void StudyViewer::setCamerasLinked(bool linked) {
   d_->linked = linked;
-  if (d_->linkCameras && d_->linkCameras->isChecked() != linked) d_->linkCameras->setChecked(linked);
+  if (d_->ui.linkCameras->isChecked() != linked) d_->ui.linkCameras->setChecked(linked);
 }
 
 void StudyViewer::setPhasesLinked(bool linked) {
   d_->phasesLinked = linked;
-  if (d_->linkPhases && d_->linkPhases->isChecked() != linked) d_->linkPhases->setChecked(linked);
+  if (d_->ui.linkPhases->isChecked() != linked) d_->ui.linkPhases->setChecked(linked);
   if (linked)
     for (auto& vp : d_->viewports) vp->phaseOffset = 0;
   requestRender();
@@ -836,103 +463,68 @@ int StudyViewer::viewportPhase(int i) const {
   return ((d_->phase + d_->viewports[size_t(std::clamp(i, 0, 3))]->phaseOffset) % n + n) % n;
 }
 
-void StudyViewer::rotateViewport(int i, double degrees) {
-  Viewport& v = *d_->viewports[size_t(std::clamp(i, 0, 3))];
-  v.scene->GetActiveCamera()->Azimuth(degrees);  // fires ModifiedEvent: cameraMoved links and re-renders
-  v.scene->GetActiveCamera()->OrthogonalizeViewUp();
-}
+void StudyViewer::rotateViewport(int i, double degrees) { d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->azimuth(degrees); }
 
 void StudyViewer::setStandardView(View which) {
   Impl& d = *d_;
   if (!d.cine) return;
-  const auto& g = d.cine->geometry();
-  const render::VolumeGrid grid = render::gridOf(g);
+  const render::VolumeGrid grid = d.study->grid();
   auto axis = [&](int a) { return std::array<double, 3>{grid.direction[size_t(a)], grid.direction[size_t(3 + a)], grid.direction[size_t(6 + a)]}; };
   const auto rowAxis = axis(0), colAxis = axis(1), normal = axis(2);
-  double centre[3];
+  std::array<double, 3> centre{};
   for (int r = 0; r < 3; ++r) {
-    centre[r] = grid.originMm[size_t(r)];
-    for (int a = 0; a < 3; ++a) centre[r] += grid.direction[size_t(3 * r + a)] * 0.5 * double(grid.size[size_t(a)] - 1) * grid.spacingMm[size_t(a)];
+    centre[size_t(r)] = grid.originMm[size_t(r)];
+    for (int a = 0; a < 3; ++a) centre[size_t(r)] += grid.direction[size_t(3 * r + a)] * 0.5 * double(grid.size[size_t(a)] - 1) * grid.spacingMm[size_t(a)];
   }
-  vtkCamera* c = d.current().scene->GetActiveCamera();
-  const double dist = c->GetDistance();
-  std::array<double, 3> look{}, up{};
-  if (which == View::ShortAxis) look = normal, up = {-colAxis[0], -colAxis[1], -colAxis[2]};  // rows down, as the scanner shows them
-  else if (which == View::LongAxis) look = rowAxis, up = normal;
-  else {
-    d.current().scene->ResetCamera();
-    return;
-  }
-  c->SetFocalPoint(centre);
-  c->SetPosition(centre[0] - dist * look[0], centre[1] - dist * look[1], centre[2] - dist * look[2]);
-  c->SetViewUp(up.data());  // the camera's ModifiedEvent links the others and re-renders
+  ViewportScene& s = *d.current().scene;
+  if (which == View::ShortAxis) s.lookAlong(centre, normal, {-colAxis[0], -colAxis[1], -colAxis[2]});  // rows down, as the scanner shows them
+  else if (which == View::LongAxis) s.lookAlong(centre, rowAxis, normal);
+  else s.resetCamera();
 }
 
-std::array<double, 3> StudyViewer::viewDirection(int i) const {
-  std::array<double, 3> v{};
-  d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->GetActiveCamera()->GetDirectionOfProjection(v.data());
-  return v;
-}
+std::array<double, 3> StudyViewer::viewDirection(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->viewDirection(); }
+std::array<double, 3> StudyViewer::cameraPosition(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->cameraPosition(); }
 
 QString StudyViewer::saveSession(const QString& path) const {
-  const Impl& d = *d_;
-  nlohmann::json j;
-  j["version"] = 1;
-  j["study"] = d.source;
-  j["viewports"] = d.visible;
-  j["camerasLinked"] = d.linked;
-  j["phase"] = d.phase;
-  j["views"] = nlohmann::json::array();
-  for (const auto& vp : d.viewports) {
-    vtkCamera* c = vp->scene->GetActiveCamera();
-    std::array<double, 3> pos{}, focal{}, up{};
-    c->GetPosition(pos.data()), c->GetFocalPoint(focal.data()), c->GetViewUp(up.data());
-    j["views"].push_back({{"design", nlohmann::json::parse(tf::designToJson(vp->design))},
-                          {"standardDvr", vp->standardDvr},
-                          {"camera", {{"position", pos}, {"focalPoint", focal}, {"viewUp", up}, {"viewAngle", c->GetViewAngle()}}}});
+  Session s;
+  s.study = d_->source, s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phase = d_->phase;
+  for (const auto& vp : d_->viewports) s.views.push_back({vp->design, vp->standardDvr, vp->scene->cameraState()});
+  try {
+    writeFileAtomically(path.toStdString(), [&](const std::filesystem::path& tmp) {
+      std::ofstream out(tmp);
+      out << sessionToJson(s);
+      return bool(out.flush());
+    });
+    return {};
+  } catch (const std::exception& e) {
+    return QString::fromUtf8(e.what());
   }
-  const std::string tmp = path.toStdString() + ".partial";
-  {
-    std::ofstream out(tmp);
-    out << j.dump(2) << "\n";
-    if (!out.flush()) return tr("%1: cannot be written").arg(path);
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path.toStdString(), ec);
-  return ec ? tr("%1: cannot be written (%2)").arg(path, QString::fromStdString(ec.message())) : QString();
 }
 
 QString StudyViewer::restoreSession(const QString& path) {
   std::ifstream in(path.toStdString());
   if (!in) return tr("%1: cannot be read").arg(path);
+  std::stringstream text;
+  text << in.rdbuf();
   try {
-    nlohmann::json j = nlohmann::json::parse(in);
-    if (j.value("version", 0) != 1) return tr("%1: not a motiontf session (version 1)").arg(path);
-    for (const auto& v : j.at("views")) (void)tf::parseDesign(v.at("design").dump(), path.toStdString());  // refuse before changing anything
-    const std::string study = j.at("study").get<std::string>();
-    openStudy(QString::fromStdString(study));
-    d_->pendingSession = j;
+    Session s = parseSession(text.str(), path.toStdString());  // refused before anything changes
+    openStudy(QString::fromStdString(s.study));
+    d_->pendingSession = std::move(s);
     return {};
   } catch (const std::exception& e) {
-    return tr("%1: %2").arg(path, QString::fromUtf8(e.what()));
+    return QString::fromUtf8(e.what());
   }
-}
-
-std::array<double, 3> StudyViewer::cameraPosition(int i) const {
-  std::array<double, 3> p{};
-  d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->GetActiveCamera()->GetPosition(p.data());
-  return p;
 }
 
 void StudyViewer::setPhase(int p) {
   Impl& d = *d_;
   if (!d.cine) return;
   p = std::clamp(p, 0, phaseCount() - 1);
-  if (p == d.phase && !d.viewports[0]->frame.isNull()) return;
+  if (p == d.phase && !d.viewports[0]->scene->frame().isNull()) return;
   d.phase = p;
-  d.slider->blockSignals(true);
-  d.slider->setValue(p);
-  d.slider->blockSignals(false);
+  d.ui.slider->blockSignals(true);
+  d.ui.slider->setValue(p);
+  d.ui.slider->blockSignals(false);
   emit phaseChanged(p);
   requestRender();
 }
@@ -940,50 +532,67 @@ void StudyViewer::setPhase(int p) {
 void StudyViewer::play() {
   if (!d_->cine) return;
   d_->playTimer->start();
-  d_->playButton->setText(tr("Pause"));
+  d_->ui.playButton->setText(tr("Pause"));
 }
+
 void StudyViewer::pause() {
   d_->playTimer->stop();
-  d_->playButton->setText(tr("Play"));
+  d_->ui.playButton->setText(tr("Play"));
 }
+
 bool StudyViewer::isPlaying() const { return d_->playTimer->isActive(); }
+
 void StudyViewer::setFramesPerSecond(double fps) {
-  d_->playTimer->setInterval(int(1000.0 / std::clamp(fps, 0.5, 60.0)));
-  if (d_->fps && std::abs(d_->fps->value() - fps) > 1e-9) d_->fps->setValue(fps);
+  d_->playTimer->setInterval(int(std::lround(1000.0 / std::clamp(fps, 0.5, 60.0))));
+  if (std::abs(d_->ui.fps->value() - fps) > 1e-9) d_->ui.fps->setValue(fps);
 }
+
+double StudyViewer::framesPerSecond() const { return d_->ui.fps->value(); }
+
+void StudyViewer::advancePlayback() {
+  // The next phase only once every visible viewport shows the last one: no phase is skipped.
+  for (int i = 0; i < d_->visible; ++i) {
+    const Viewport& v = *d_->viewports[size_t(i)];
+    if (v.dirty || (v.showing && v.worker.busy())) return;
+  }
+  if (d_->renderPending) return;
+  setPhase((phase() + 1) % std::max(1, phaseCount()));
+}
+
 void StudyViewer::setChainOfFlow(bool on) {
-  d_->waitForRenders();
-  d_->composeSettings.chain = on;
-  if (d_->cine)
-    for (auto& vp : d_->viewports) vp->composer = std::make_unique<render::Composer>(d_->composeSettings);
+  d_->compose.chain = on;
+  for (auto& vp : d_->viewports) vp->worker.setComposeSettings(d_->compose);
+  startMotionIfNeeded();
   requestRender();
 }
 
-QImage StudyViewer::currentFrame(int i) const { return d_->viewports[size_t(i < 0 ? d_->active : std::clamp(i, 0, 3))]->frame; }
+StudyViewer::ShownFrame StudyViewer::shownFrame(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->shown; }
+bool StudyViewer::cycleComplete(int i) const {
+  const Viewport& v = *d_->viewports[size_t(std::clamp(i, 0, 3))];
+  return !v.worker.busy() && v.worker.cycleComplete();
+}
+
+QImage StudyViewer::currentFrame(int i) const { return d_->viewports[size_t(i < 0 ? d_->active : std::clamp(i, 0, 3))]->scene->frame(); }
+
 bool StudyViewer::isRendering() const {
   if (d_->renderPending) return true;
   for (const auto& vp : d_->viewports)
-    if (vp->inFlight.valid() || vp->dirty) return true;
+    if ((vp->showing && vp->worker.busy()) || vp->dirty) return true;
   return false;
 }
 
-bool StudyViewer::isBusy() const { return d_->loading.valid() || d_->motionTask != nullptr; }
-
-void StudyViewer::cancelWork() {
-  if (d_->loadProgress) d_->loadProgress->cancel();
-  if (d_->motionTask) d_->motionTask->cancel();
-}
+bool StudyViewer::isBusy() const { return d_->work->loading() || d_->work->computingMotion(); }
+void StudyViewer::cancelWork() { d_->work->cancel(); }
 
 void StudyViewer::startMotionIfNeeded() {
   Impl& d = *d_;
-  if (!d.cine || d.motion || d.motionTask) return;
-  bool needed = false;
+  if (!d.cine || d.motion || d.work->computingMotion()) return;
+  bool needed = d.compose.chain;  // the chain follows the motion, whatever the design reads
   for (int i = 0; i < d.visible; ++i) needed = needed || d.viewports[size_t(i)]->design.usesMotion();
   if (!needed) return;
-  d.motionTask = std::make_unique<flow::MotionTask>(*d.cine, flow::FlowParams{});
-  d.progress->setValue(0);
-  d.progress->setVisible(true), d.cancel->setVisible(true);
-  d.poll->start();
+  d.work->computeMotion(d.cine);
+  d.ui.progress->setValue(0);
+  d.ui.progress->setVisible(true), d.ui.cancel->setVisible(true);
 }
 
 void StudyViewer::keyPressEvent(QKeyEvent* e) {
@@ -994,7 +603,6 @@ void StudyViewer::keyPressEvent(QKeyEvent* e) {
     if (!n) return;
     if (d_->phasesLinked) return setPhase((phase() + by + n) % n);
     d_->current().phaseOffset = (d_->current().phaseOffset + by + n) % n;  // only the active viewport moves
-    d_->current().resetComposer = true;
     requestRender();
   };
   if (e->key() == Qt::Key_Space) isPlaying() ? pause() : play();
@@ -1006,20 +614,11 @@ void StudyViewer::keyPressEvent(QKeyEvent* e) {
 
 void StudyViewer::cameraMoved(int i) {
   Impl& d = *d_;
-  if (d.rendering) return;
   d.interactive = true;
   d.refine->start();
-  d.viewports[size_t(i)]->resetComposer = true;
-  if (d.linked) {
-    d.rendering = true;  // our copies are not user moves
-    vtkCamera* from = d.viewports[size_t(i)]->scene->GetActiveCamera();
+  if (d.linked)
     for (int k = 0; k < 4; ++k)
-      if (k != i) {
-        d.viewports[size_t(k)]->scene->GetActiveCamera()->DeepCopy(from);
-        d.viewports[size_t(k)]->resetComposer = true;
-      }
-    d.rendering = false;
-  }
+      if (k != i) d.viewports[size_t(k)]->scene->copyCameraFrom(*d.viewports[size_t(i)]->scene);
   requestRender();
 }
 
@@ -1033,155 +632,83 @@ void StudyViewer::renderNow() {
   Impl& d = *d_;
   d.renderPending = false;
   if (!d.cine || !isVisible()) return;
-  startMotionIfNeeded();
   for (int i = 0; i < d.visible; ++i) renderViewport(i);
-  const auto& g = d.cine->geometry();
   const double t = d.cine->triggerTimesMs.size() > size_t(d.phase) ? d.cine->triggerTimesMs[size_t(d.phase)] : 0.0;
   QString rate;
   if (d.cine->rrIntervalMs > 0) rate = tr("   heart rate %1 bpm").arg(60000.0 / d.cine->rrIntervalMs, 0, 'f', 0);
-  d.phaseLabel->setText(tr("%1   phase %2 / %3   %4 ms%5").arg(QString::fromStdString(d.cine->studyLabel)).arg(d.phase + 1).arg(g.size[3]).arg(t, 0, 'f', 0).arg(rate));
+  d.ui.phaseLabel->setText(
+      tr("%1   phase %2 / %3   %4 ms%5").arg(QString::fromStdString(d.cine->studyLabel)).arg(d.phase + 1).arg(phaseCount()).arg(t, 0, 'f', 0).arg(rate));
 }
 
 void StudyViewer::renderViewport(int i) {
   Impl& d = *d_;
   Viewport& v = *d.viewports[size_t(i)];
-  d.rendering = true;
-  struct Done {
-    bool& flag;
-    ~Done() { flag = false; }
-  } done{d.rendering};
-  const auto& g = d.cine->geometry();
   const int vphase = viewportPhase(i);
-  if (v.design.usesMotion() && !d.motion) {
-    v.overlay->SetInput((v.design.name + ": computing motion...").c_str());
-    v.window->Render();
-    return;
-  }
-  // Colour bar: the design's map over [0,1], titled with what drives colour.
-  v.colourBarMap->RemoveAllPoints();
-  for (const auto& p : v.design.colourMap.points()) v.colourBarMap->AddRGBPoint(p[0], p[1], p[2], p[3]);
-  v.colourBar->SetTitle(v.design.colour.text().c_str());
+  v.scene->setColourBar(v.design);
+  if (v.design.usesMotion() && !d.motion) return v.scene->showMessage(QString::fromStdString(v.design.name + ": computing motion..."));
   if (v.standardDvr) {
-    // Intensity through the design's map and curve, by vtkSmartVolumeMapper.
-    const auto& I = d.attrs->get(Attribute::I, size_t(vphase));
-    v.dvrData.assign(I.begin(), I.end());
-    v.dvrImage->SetDimensions(int(g.size[0]), int(g.size[1]), int(g.size[2]));
-    v.dvrImage->SetSpacing(g.spacingMm.data());
-    v.dvrImage->SetOrigin(0, 0, 0);
-    vtkNew<vtkFloatArray> arr;
-    arr->SetArray(v.dvrData.data(), vtkIdType(v.dvrData.size()), 1);
-    v.dvrImage->GetPointData()->SetScalars(arr);
-    v.dvrMapper->SetInputData(v.dvrImage);
-    vtkNew<vtkColorTransferFunction> ctf;
-    for (const auto& p : v.design.colourMap.points()) ctf->AddRGBPoint(p[0], p[1], p[2], p[3]);
-    vtkNew<vtkPiecewiseFunction> otf;
-    for (const auto& p : v.design.curve.points()) otf->AddPoint(p.first, p.second);
-    v.dvrProperty->SetColor(ctf);
-    v.dvrProperty->SetScalarOpacity(otf);
-    v.dvrProperty->SetInterpolationTypeToLinear();
-    v.dvrProperty->SetScalarOpacityUnitDistance(1.0);
-    v.dvrVolume->SetVisibility(true);
-    v.image->SetVisibility(false);
-    v.overlay->SetInput(tr("standard DVR (VTK vtkSmartVolumeMapper)\nintensity through the %1 map\nphase %2 / %3")
-                            .arg(QString::fromStdString(v.design.colourMap.name()))
-                            .arg(vphase + 1)
-                            .arg(g.size[3])
-                            .toUtf8()
-                            .constData());
-    v.scene->ResetCameraClippingRange();
-    v.window->Render();
+    v.dirty = false;
+    v.scene->showStandardDvr(d.study->attributes().get(Attribute::I, size_t(vphase)), d.cine->geometry(), v.design,
+                             tr("standard DVR (VTK vtkSmartVolumeMapper)\nintensity through the %1 map\nphase %2 / %3")
+                                 .arg(QString::fromStdString(v.design.colourMap.name()))
+                                 .arg(vphase + 1)
+                                 .arg(phaseCount()));
     return;
   }
-  v.dvrVolume->SetVisibility(false);
-  v.image->SetVisibility(true);
-  if (v.inFlight.valid()) {  // one at a time: render again when it lands
+  if (v.worker.busy()) {  // one job at a time: asked again when it lands
     v.dirty = true;
+    d.framePoll->start();
     return;
   }
-  const int* sz = v.window->GetSize();
-  const int fullW = std::max(1, sz[0]), fullH = std::max(1, sz[1]);
-  const int w = d.interactive ? std::max(1, fullW / 2) : fullW, h = d.interactive ? std::max(1, fullH / 2) : fullH;
-  vtkCamera* cam = v.scene->GetActiveCamera();
-  v.scene->ResetCameraClippingRange();
-  render::Camera c;
-  c.width = w, c.height = h;
-  vtkMatrix4x4* view = cam->GetViewTransformMatrix();
-  vtkMatrix4x4* proj = cam->GetProjectionTransformMatrix(double(w) / h, -1, 1);
-  for (int r = 0; r < 4; ++r)
-    for (int k = 0; k < 4; ++k) c.view[size_t(4 * r + k)] = view->GetElement(r, k), c.projection[size_t(4 * r + k)] = proj->GetElement(r, k);
-  const MotionField4D* motion = d.motion ? &d.motion->field : nullptr;
-  const std::string uid = d.cine->seriesInstanceUid;
-  Impl* impl = &d;
-  Viewport* vp = &v;
-  v.inFlight = std::async(std::launch::async, [impl, vp, design = v.design, c, g, vphase, motion, uid, w, h, fullW, fullH]() {
-    const unsigned uses = design.attributes();
-    render::AttributeScales scales;
-    {
-      std::lock_guard lock(impl->scalesMutex);
-      if ((impl->scalesCover & uses) != uses) {
-        impl->scales = render::studyScales(*impl->attrs, g.size[3], uses | impl->scalesCover);
-        impl->scalesCover |= uses;
-      }
-      scales = impl->scales;
-    }
-    const render::FrameVolumes fv = render::frameVolumes(*impl->attrs, g, size_t(vphase), uses, scales, motion);
-    render::FrameBuffers fb;
-    render::RenderSettings s;
-    if (ocl::Context::shared()) {
-      if (!vp->caster) vp->caster = std::make_unique<render::OpenCLRayCaster>();
-      vp->caster->setInputs(design, fv.inputs(), s);
-      fb = vp->caster->render(c);
-    } else {
-      fb = render::raycastReference(design, fv.inputs(), c, s);
-    }
-    if (vp->resetComposer.exchange(false)) vp->composer->reset();
-    std::string camKey;
-    for (double x : c.view) camKey += std::to_string(x) + ",";
-    StudyViewer::FrameResult r;
-    r.composed = vp->composer->push(std::move(fb), {uid, design.key(), camKey, size_t(vphase), g.size[3]});
-    r.w = w, r.h = h, r.fullW = fullW, r.fullH = fullH, r.phase = vphase, r.design = design;
-    return r;
-  });
-  d.renderPoll->start();
+  v.dirty = false;
+  const auto [fullW, fullH] = v.scene->windowSize();
+  FrameJob job{{v.design, v.scene->camera(d.interactive), {}}, std::size_t(vphase), isPlaying() ? FrameJob::Kind::ShowWithHistory : FrameJob::Kind::Show,
+               fullW, fullH};
+  v.showing = v.worker.start(std::move(job));
+  d.framePoll->start();
 }
 
-void StudyViewer::showResult(int i, FrameResult r) {
+void StudyViewer::pollFrames() {
   Impl& d = *d_;
-  Viewport& v = *d.viewports[size_t(i)];
-  const auto& g = d.cine->geometry();
-  const int w = r.w, h = r.h, fullW = r.fullW, fullH = r.fullH, vphase = r.phase;
-  const std::vector<float>& composed = r.composed;
-  d.rendering = true;
-  struct Done {
-    bool& flag;
-    ~Done() { flag = false; }
-  } done{d.rendering};
-  // Show it: VTK image (rows bottom-up, as ours) in the background layer.
-  v.imageData->SetDimensions(w, h, 1);
-  v.imageData->SetSpacing(double(fullW) / w, double(fullH) / h, 1);  // a half-resolution frame fills the viewport too
-  v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
-  auto* px = static_cast<unsigned char*>(v.imageData->GetScalarPointer());
-  v.frame = frameToImage(composed, w, h);
-  for (int y = 0; y < h; ++y) std::memcpy(px + 3 * size_t(y) * size_t(w), v.frame.constScanLine(h - 1 - y), 3 * size_t(w));  // VTK rows bottom-up
-  v.imageData->Modified();
-  v.background->ResetCamera();
-  vtkCamera* bc = v.background->GetActiveCamera();
-  bc->ParallelProjectionOn();
-  const double sx = double(fullW) / w, sy = double(fullH) / h;
-  bc->SetFocalPoint(0.5 * (w - 1) * sx, 0.5 * (h - 1) * sy, 0);
-  bc->SetPosition(0.5 * (w - 1) * sx, 0.5 * (h - 1) * sy, 1000);
-  bc->SetViewUp(0, 1, 0);
-  bc->SetParallelScale(0.5 * h * sy);
-  v.background->ResetCameraClippingRange();
-  const double t = d.cine->triggerTimesMs.size() > size_t(vphase) ? d.cine->triggerTimesMs[size_t(vphase)] : 0.0;
-  const QString text = tr("%1\nopacity %2\nphase %3 / %4   %5 ms   %6")
-                           .arg(QString::fromStdString(r.design.name), QString::fromStdString(r.design.opacity.text()))
-                           .arg(vphase + 1)
-                           .arg(g.size[3])
-                           .arg(t, 0, 'f', 0)
-                           .arg(QString::fromStdString(d.cine->studyLabel));
-  v.overlay->SetInput(text.toUtf8().constData());
-  v.window->Render();
+  bool busy = false, shown = false;
+  for (int i = 0; i < 4; ++i) {
+    Viewport& v = *d.viewports[size_t(i)];
+    if (std::optional<FrameResult> r = v.worker.take()) {
+      const bool wasShow = v.showing;
+      v.showing = false;
+      if (!r->error.empty()) {
+        d.ui.status->setText(QString::fromStdString(r->error));
+      } else if (wasShow && r->frame && i < d.visible) {
+        // A still frame stays as it was made; the cycle's composed frames show once it plays or steps.
+        const auto& f = *r->frame;
+        const double t = d.cine->triggerTimesMs.size() > f.phase ? d.cine->triggerTimesMs[f.phase] : 0.0;
+        v.scene->showFrame(f, r->job.fullW, r->job.fullH,
+                           tr("%1\nopacity %2\nphase %3 / %4   %5 ms   %6")
+                               .arg(QString::fromStdString(r->job.view.design.name), QString::fromStdString(r->job.view.design.opacity.text()))
+                               .arg(f.phase + 1)
+                               .arg(phaseCount())
+                               .arg(t, 0, 'f', 0)
+                               .arg(QString::fromStdString(d.cine->studyLabel)));
+        v.shown = {int(f.phase), f.history, r->fullHistory, f.fromCache};
+        shown = true;
+      }
+    }
+    if (v.worker.busy()) {
+      busy = true;
+      continue;
+    }
+    if (i >= d.visible || !d.cine) continue;
+    if (v.dirty) {
+      renderViewport(i);
+    } else if (!d.interactive && !v.standardDvr && !v.worker.cycleComplete() && !(v.design.usesMotion() && !d.motion)) {
+      // The camera rests: fill the cycle in the background, from this phase on.
+      const auto [fullW, fullH] = v.scene->windowSize();
+      v.worker.start({{v.design, v.scene->camera(false), {}}, std::size_t(viewportPhase(i)), FrameJob::Kind::Fill, fullW, fullH});
+    }
+    busy = busy || v.worker.busy();
+  }
+  if (!busy) d.framePoll->stop();
+  if (shown) emit frameRendered();
 }
 
 } // namespace motiontf::gui

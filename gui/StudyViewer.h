@@ -6,7 +6,10 @@
 // editor (preset, colour and opacity expressions with inline validation; the
 // last valid design stays rendered) and cine playback. Loading and flow run
 // in the background with progress and Cancel; the window never waits on them.
-// VTK and ITK headers stay in StudyViewer.cpp.
+// A facade over its parts: ViewportScene (the VTK scene of one viewport),
+// FrameWorker (frames through the frame pipeline, off the GUI thread),
+// DesignHistory (undo and redo), BackgroundWork (loading and motion),
+// SessionFile (sessions as JSON). VTK and ITK headers stay out of this one.
 #include <QString>
 #include <QWidget>
 
@@ -30,7 +33,6 @@ namespace motiontf::gui {
 class StudyViewer : public QWidget {
   Q_OBJECT
 public:
-  struct FrameResult;  // one composed frame coming back from the render worker (internal)
   explicit StudyViewer(QWidget* parent = nullptr);
   ~StudyViewer() override;
 
@@ -66,8 +68,26 @@ public:
   void play();
   void pause();
   bool isPlaying() const;
+  // Playback advances a phase only once the last one is on screen, so
+  // phases never skip; the speed is at most this.
   void setFramesPerSecond(double fps);
+  double framesPerSecond() const;
+  // The chain of flow (on by default): frames are composed from the last n
+  // of the cycle. While it is on, motion is computed whatever the design reads.
   void setChainOfFlow(bool on);
+  bool hasMotion() const;
+
+  // What viewport i shows: its phase, the frames its chain followed (1: the
+  // raw frame) out of the full history, and whether it came from the
+  // viewport's cycle of composed frames made earlier.
+  struct ShownFrame {
+    int phase = -1, history = 0, fullHistory = 0;
+    bool fromCycle = false;
+  };
+  ShownFrame shownFrame(int viewport) const;
+  // The viewport's whole cycle is composed for its current view (filled in
+  // the background once the camera rests): playback from here on needs no casting.
+  bool cycleComplete(int viewport) const;
 
   // Side by side: 1, 2 or 4 viewports on the same study and phase, each with
   // its own design; the TF editor edits the active one. Cameras are linked
@@ -108,7 +128,7 @@ public:
 
   // The last composed frame shown in viewport i (RGB, top row first); null before the first.
   QImage currentFrame(int viewport = -1) const;
-  // A frame is being made or waits to be made.
+  // A frame to show is being made or waits to be made (background filling of the cycle does not count).
   bool isRendering() const;
   // Busy with loading or motion (progress shown).
   bool isBusy() const;
@@ -128,17 +148,21 @@ private:
   struct Impl;
   std::unique_ptr<Impl> d_;
   void buildUi();
+  QWidget* buildControls();
+  void connectWork();
   void requestRender();
   void cameraMoved(int viewport);
   void renderNow();
   void renderViewport(int i);
-  void showResult(int i, FrameResult r);
-  void layoutViewports();
+  void pollFrames();
+  void advancePlayback();
   void startMotionIfNeeded();
   void applyDesign(const tf::TfDesign& design, bool record = true);
+  void applySession();
   QString editExpression(const QString& text, bool opacity);
   void refreshEditor();
   void updateHistogram();
+  void showError(const QString& sentence);
 };
 
 } // namespace motiontf::gui

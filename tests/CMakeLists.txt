@@ -53,6 +53,7 @@ add_executable(render_tests
   render/RayCasterTest.cpp
   render/RenderCliTest.cpp
   render/ComposeTest.cpp
+  render/FramePipelineTest.cpp
 )
 find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
 target_link_libraries(render_tests PRIVATE motiontf_render motiontf_testsupport GTest::gtest_main ${OpenCV_LIBS})

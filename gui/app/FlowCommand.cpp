@@ -2,6 +2,8 @@
 
 #include "CommandSupport.h"
 
+#include "AtomicFile.h"
+
 #include "CineLoader.h"
 #include "HeartModel.h"
 #include "LucasKanade3D.h"
@@ -49,17 +51,14 @@ int runFlow(const FlowArgs& a) {
     flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)
                                      : flow::cachedMotion(cine, p, progress, &fromCache);
     std::fprintf(stderr, "\n");
-    std::random_device rd;
-    const fs::path tmp = a.out.string() + ".partial-" + std::to_string(rd());
-    fs::create_directories(tmp);
     const auto nt = m.field.geometry.size[3];
-    for (std::size_t t = 0; t < nt; ++t) {
-      char name[64];
-      std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
-      writeDisplacementMha(m.field, t, tmp / name);
-    }
-    if (fs::exists(a.out, ec)) fs::remove(a.out, ec);
-    fs::rename(tmp, a.out);
+    writeFolderAtomically(a.out, [&](const fs::path& tmp) {
+      for (std::size_t t = 0; t < nt; ++t) {
+        char name[64];
+        std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
+        writeDisplacementMha(m.field, t, tmp / name);
+      }
+    });
     std::printf("Motion of %zu phases (%s, %.2f s per phase pair%s) written to %s\n", nt, m.backend.c_str(), m.secondsPerPair,
                 fromCache ? ", from the cache" : "", a.out.c_str());
     std::size_t unsolved = 0;

@@ -5,13 +5,11 @@
 // the same comparison to an image file instead.
 #include "Commands.h"
 
-#include "Attributes.h"
+#include "AtomicFile.h"
 #include "FrameImage.h"
-#include "FrameVolumes.h"
+#include "FramePipeline.h"
 #include "MotionCache.h"
-#include "OpenCLContext.h"
 #include "RecentStudies.h"
-#include "RayCasterOpenCL.h"
 #include "StudyInput.h"
 #include "StudyViewer.h"
 #include "TfDesign.h"
@@ -141,32 +139,30 @@ int renderDemoHeadless(const std::filesystem::path& out) {
   char arg0[] = "motiontf";
   char* argv[] = {arg0, nullptr};
   QGuiApplication app(argc, argv);
-  gui::LoadedInput in = gui::loadStudyOrScene(kDemoScene);
-  const auto& g = in.cine.geometry();
-  const auto motion = flow::cachedMotion(in.cine, flow::FlowParams{});
-  Attributes attrs(in.cine, [&]() -> const MotionField4D& { return motion.field; });
-  const auto scales = render::studyScales(attrs, g.size[3], 15u);
+  auto in = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(kDemoScene));
+  auto study = std::make_shared<render::StudyInputs>(in->cine, in);
+  auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(in->cine, flow::FlowParams{}));
+  study->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
+  render::FramePipeline pipeline(study);
   const std::size_t phase = 4;
-  const render::FrameVolumes fv = render::frameVolumes(attrs, g, phase, 15u, scales, &motion.field);
   const int tile = 480;
   QImage sheet(2 * tile, 2 * tile, QImage::Format_RGB888);
   sheet.fill(Qt::black);
   QPainter paint(&sheet);
   paint.setPen(Qt::white);
   for (int i = 0; i < 4; ++i) {
-    const tf::TfDesign d = tf::preset(kDemoPresets[i]);
-    const render::Camera cam = render::orbitCamera(fv.grid, tile, tile, 0, 20);
-    const render::FrameBuffers fb = ocl::Context::shared() ? render::raycastOpenCL(d, fv.inputs(), cam, {}) : render::raycastReference(d, fv.inputs(), cam, {});
+    const render::View view{tf::preset(kDemoPresets[i]), render::orbitCamera(study->grid(), tile, tile, 0, 20), {}};
+    const render::FrameBuffers fb = pipeline.raycast(view, phase);
     paint.drawImage((i % 2) * tile, (i / 2) * tile, gui::frameToImage(fb.colour, tile, tile));
-    paint.drawText((i % 2) * tile + 10, (i / 2) * tile + 20, QString("%1   opacity %2").arg(kDemoPresets[i]).arg(QString::fromStdString(d.opacity.text())));
+    paint.drawText((i % 2) * tile + 10, (i / 2) * tile + 20, QString("%1   opacity %2").arg(kDemoPresets[i]).arg(QString::fromStdString(view.design.opacity.text())));
   }
   paint.end();
-  const std::filesystem::path tmp = out.string() + ".partial.png";
-  if (!sheet.save(QString::fromStdString(tmp.string()), "PNG")) {
-    std::fprintf(stderr, "motiontf: %s could not be written\n", out.c_str());
+  try {
+    writeFileAtomically(out, [&](const std::filesystem::path& p) { return sheet.save(QString::fromStdString(p.string()), "PNG"); });
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "motiontf: %s\n", e.what());
     return 1;
   }
-  std::filesystem::rename(tmp, out);
   std::printf("No display: rendered the demo comparison (I, gI, mu, mu*I on the '%s' phantom, phase %zu) headlessly to %s\n", kDemoScene, phase,
               std::filesystem::absolute(out).c_str());
   return 0;

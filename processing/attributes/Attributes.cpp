@@ -45,11 +45,43 @@ Attributes::Attributes(const Cine4D& cine, std::function<const MotionField4D&()>
 }
 
 const MotionField4D& Attributes::motion() {
+  std::lock_guard lock(mutex_);
   if (!motionField_) {
     if (!motionProvider_) throw std::logic_error("mu/gmu asked for, but no motion source was given");
     motionField_ = &motionProvider_();
   }
   return *motionField_;
+}
+
+double Attributes::studyScale(Attribute a) {
+  if (a == Attribute::I) return 1.0;
+  std::lock_guard scaleLock(scaleMutex_);
+  const std::size_t k = std::size_t(a);
+  if (scale_[k] > 0) return scale_[k];
+  std::vector<float> sample;
+  const bool motionOnly = a == Attribute::mu || a == Attribute::gmu;
+  for (std::size_t t = 0; t < cine_.geometry().size[3]; ++t) {
+    const auto& v = get(a, t);
+    // A fixed subsample: deterministic.
+    for (std::size_t i = 0; i < v.size(); i += 7)
+      if (std::isfinite(v[i]) && (!motionOnly || v[i] > 0)) sample.push_back(v[i]);
+  }
+  double p = 0;
+  if (!sample.empty()) {
+    const std::size_t q = std::size_t(0.99 * double(sample.size() - 1));
+    std::nth_element(sample.begin(), sample.begin() + long(q), sample.end());
+    p = sample[q];
+  }
+  scale_[k] = p > 1e-12 && std::isfinite(p) ? p : 1.0;
+  return scale_[k];
+}
+
+std::vector<float> Attributes::normalised(Attribute a, std::size_t phase) {
+  const float inv = float(1.0 / studyScale(a));
+  const auto& v = get(a, phase);
+  std::vector<float> out(v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) out[i] = std::isfinite(v[i]) ? std::clamp(v[i] * inv, 0.0f, 1.0f) : 0.0f;
+  return out;
 }
 
 std::vector<float> Attributes::gradientMagnitude(const std::vector<float>& v) const {

@@ -8,18 +8,17 @@
 // spans taken from the trigger times and the R-R interval, so that the pair
 // across the gating gap (last phase to the first) is no spike. Computed lazily: only what a consumer asks
 // for is computed, once per phase; asking for I or gI never computes motion.
+#include "AttributeSet.h"
 #include "Cine4D.h"
 #include "MotionField4D.h"
 
+#include <array>
 #include <functional>
 #include <map>
 #include <mutex>
 #include <vector>
 
 namespace motiontf {
-
-enum class Attribute { I, gI, mu, gmu };
-const char* attributeName(Attribute a);
 
 // Per phase t: (median phase step) / (time from phase t to t + 1), the last
 // step running to the next R wave. All 1 when the trigger times or the R-R
@@ -32,8 +31,18 @@ public:
   // `motion` is called at most once, the first time mu or gmu is needed.
   Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion);
 
-  // Voxels of one phase (x fastest), computed on first request.
+  // Voxels of one phase (x fastest), computed on first request, in their own
+  // units: I normalised to the study's robust window, gI per mm, mu in mm
+  // per typical phase step, gmu per mm of that.
   const std::vector<float>& get(Attribute a, std::size_t phase);
+  // The one place the transfer function's inputs are brought into [0,1]:
+  // I as get() gives it; gI, mu and gmu divided by their 99th percentile
+  // over the whole study (mu and gmu over the voxels that moved, so that
+  // empty space does not set the scale), so that a value means the same in
+  // every phase. Non-finite values give 0. The first call for an attribute
+  // computes it for every phase.
+  std::vector<float> normalised(Attribute a, std::size_t phase);
+  double studyScale(Attribute a);  // the divisor normalised() uses (1 for I)
   bool isComputed(Attribute a, std::size_t phase) const;
   std::size_t computedCount() const;
   bool motionRequested() const { return motionField_ != nullptr; }
@@ -46,10 +55,12 @@ private:
 
   const Cine4D& cine_;
   std::function<const MotionField4D&()> motionProvider_;
-  const MotionField4D* motionField_ = nullptr;
+  const MotionField4D* motionField_ = nullptr;  // set once, under mutex_
   double low_ = 0, high_ = 1;
   std::vector<double> stepScale_;
+  std::array<double, 4> scale_{1, 0, 0, 0};     // 0: not yet computed
   mutable std::mutex mutex_;
+  std::mutex scaleMutex_;                        // held while a study scale is computed
   std::map<std::pair<int, std::size_t>, std::vector<float>> cache_;
 };
 

@@ -6,6 +6,8 @@
 // voxel. Two implementations of the same steps:
 //   LucasKanade3DOpenCL.cpp  + resources/kernels/lucas_kanade_3d.cl  (float; the default)
 //   LucasKanade3DReference.cpp                                        (double, plain loops; tests compare)
+#include "Backend.h"
+
 #include <array>
 #include <cstddef>
 #include <string>
@@ -91,7 +93,7 @@ struct FlowBounds {
 };
 FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& params);
 
-enum class Backend { Auto, OpenCL, Reference };
+using motiontf::Backend;  // opencl/Backend.h
 
 // I and J must have the same grid. Non-finite voxels are replaced by 0 with
 // a warning. Auto: OpenCL when a device is available, else the reference.

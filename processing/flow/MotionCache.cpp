@@ -1,5 +1,7 @@
 #include "MotionCache.h"
 
+#include "AtomicFile.h"
+
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
@@ -75,33 +77,30 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
 
 void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionResult& r) const {
   const fs::path e = entry(cine.seriesInstanceUid, p);
-  std::random_device rd;
-  const fs::path tmp = e.string() + ".partial-" + std::to_string(rd());
   std::error_code ec;
-  fs::create_directories(tmp, ec);
-  if (ec) return;  // a cache that cannot be written is only slower
-  {
-    std::ofstream bin(tmp / "field.f32", std::ios::binary);
-    bin.write(reinterpret_cast<const char*>(r.field.data.data()), std::streamsize(r.field.data.size() * sizeof(float)));
-    if (!r.field.evidence.empty()) {
-      std::ofstream ev(tmp / "evidence.f32", std::ios::binary);
-      ev.write(reinterpret_cast<const char*>(r.field.evidence.data()), std::streamsize(r.field.evidence.size() * sizeof(float)));
-      if (!ev) {
-        fs::remove_all(tmp, ec);
-        return;
+  fs::remove_all(e, ec);  // a stale or damaged entry
+  auto check = [](const std::ofstream& o) {
+    if (!o) throw std::runtime_error("cache write failed");
+  };
+  try {
+    writeFolderAtomically(e, [&](const fs::path& tmp) {
+      std::ofstream bin(tmp / "field.f32", std::ios::binary);
+      bin.write(reinterpret_cast<const char*>(r.field.data.data()), std::streamsize(r.field.data.size() * sizeof(float)));
+      check(bin);
+      if (!r.field.evidence.empty()) {
+        std::ofstream ev(tmp / "evidence.f32", std::ios::binary);
+        ev.write(reinterpret_cast<const char*>(r.field.evidence.data()), std::streamsize(r.field.evidence.size() * sizeof(float)));
+        check(ev);
       }
-    }
-    nlohmann::json j{{"format", kFormat}, {"params", p.key()}, {"evidence", !r.field.evidence.empty()}, {"geometry", geometryJson(cine.geometry())}, {"unsolved", r.unsolved},
-                     {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair}};
-    std::ofstream(tmp / "meta.json") << j.dump(1);
-    if (!bin) {
-      fs::remove_all(tmp, ec);
-      return;
-    }
+      nlohmann::json j{{"format", kFormat}, {"params", p.key()}, {"evidence", !r.field.evidence.empty()}, {"geometry", geometryJson(cine.geometry())},
+                       {"unsolved", r.unsolved}, {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair}};
+      std::ofstream meta(tmp / "meta.json");
+      meta << j.dump(1);
+      check(meta);
+    });
+  } catch (const std::exception&) {
+    // A cache that cannot be written is only slower.
   }
-  fs::remove_all(e, ec);
-  fs::rename(tmp, e, ec);
-  if (ec) fs::remove_all(tmp, ec);
 }
 
 MotionResult cachedMotion(const Cine4D& cine, const FlowParams& params, Progress& progress, bool* fromCache, const MotionCache& cache) {

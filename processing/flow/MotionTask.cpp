@@ -4,13 +4,21 @@
 
 namespace motiontf::flow {
 
-MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache)
+MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache, std::function<void()> onDone)
     : progress_([this](double f, const std::string& what) {
         fraction_.store(f);
         std::lock_guard lock(mutex_);
         status_ = what;
       }) {
-  future_ = std::async(std::launch::async, [this, &cine, params, cache]() { return cachedMotion(cine, params, progress_, &fromCache_, cache); });
+  future_ = std::async(std::launch::async, [this, &cine, params, cache, onDone = std::move(onDone)]() {
+    struct Notify {
+      const std::function<void()>& f;
+      ~Notify() {
+        if (f) f();
+      }
+    } notify{onDone};
+    return cachedMotion(cine, params, progress_, &fromCache_, cache);
+  });
 }
 
 MotionTask::~MotionTask() {

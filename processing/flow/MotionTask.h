@@ -1,9 +1,12 @@
 #pragma once
 // Study motion in a background thread: progress (fraction, "phase i of n")
-// can be polled, and cancel() stops it at the next phase.
+// can be read at any time, cancel() stops it at the next phase, and
+// `onDone` (when given) is called from the task's thread once it has
+// finished, however it finished.
 #include "MotionCache.h"
 
 #include <atomic>
+#include <functional>
 #include <future>
 #include <mutex>
 #include <string>
@@ -13,7 +16,7 @@ namespace motiontf::flow {
 class MotionTask {
 public:
   // `cine` is read by the task thread: it must outlive the task.
-  MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache = MotionCache());
+  MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache = MotionCache(), std::function<void()> onDone = {});
   ~MotionTask();  // cancels and waits
   MotionTask(const MotionTask&) = delete;
 

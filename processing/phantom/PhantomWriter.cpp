@@ -1,5 +1,7 @@
 #include "PhantomWriter.h"
 
+#include "AtomicFile.h"
+
 #include "CineSeriesWriter.h"
 #include "MotionFieldIO.h"
 
@@ -51,9 +53,7 @@ void writePhantom(const PhantomResult& ph, const fs::path& outDir, Progress& pro
   std::error_code ec;
   if (fs::exists(outDir, ec) && !fs::is_empty(outDir, ec))
     throw std::runtime_error(outDir.string() + " already exists and is not empty; choose a new folder.");
-  std::random_device rd;
-  const fs::path tmp = outDir.string() + ".partial-" + std::to_string(rd());
-  try {
+  writeFolderAtomically(outDir, [&](const fs::path& tmp) {
     fs::create_directories(tmp / "truth");
     const CineGeometry& g = ph.image.geometry();
     const size_t nt = g.size[3];
@@ -87,13 +87,8 @@ void writePhantom(const PhantomResult& ph, const fs::path& outDir, Progress& pro
     j["displacement"] = "displacement_tNN.mha: mm in patient (LPS) axes, from phase NN to phase NN+1, the last phase to phase 0";
     std::ofstream(tmp / "truth" / "phantom.json") << j.dump(2) << "\n";
 
-    if (fs::exists(outDir, ec)) fs::remove(outDir);  // empty, checked above
-    fs::rename(tmp, outDir);
-    progress.report(1.0, "written");
-  } catch (...) {
-    fs::remove_all(tmp, ec);
-    throw;
-  }
+  });
+  progress.report(1.0, "written");
 }
 
 } // namespace motiontf::phantom

@@ -8,11 +8,14 @@
 // Two implementations of the same steps:
 //   ComposeOpenCL.cpp + resources/kernels/compose.cl   (the default)
 //   ComposeReference.cpp                                (plain loops; tests compare)
+// Compose.cpp holds what both share, Composer.cpp the queue.
 // Buffers are rows bottom-up, as the ray caster writes them.
+#include "Backend.h"
 #include "RayCaster.h"
 
 #include <cstdint>
 #include <deque>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -21,7 +24,8 @@ namespace motiontf::render {
 struct ComposeSettings {
   int history = 4;                   // n: buffer pairs in the queue (paper: 4), 1..16
   std::vector<double> weights;       // omega_0 (newest) .. omega_{n-1}; empty: 0.5^i, normalised
-  double kdeRadiusPx = 0;            // Epanechnikov window radius; 0: from the largest vector seen
+  double kdeRadiusPx = 0;            // Epanechnikov window radius; 0: from the largest vector of each frame
+                                     // (FramePipeline sets it from the flow window: fixed per study and view)
   bool chain = true;                 // false: the composed frame is the raw colour buffer
   void validate() const;             // throws std::invalid_argument naming the field
 };
@@ -33,6 +37,7 @@ std::vector<double> chainWeights(const ComposeSettings& s, std::size_t k);
 struct FrameKey {
   std::string study, design, camera;  // identity texts (e.g. the design's key())
   std::size_t phase = 0, phases = 1;  // a frame follows the last when phase == last + 1 (mod phases)
+  bool follows(const FrameKey& last) const;
 };
 
 // The reverse buffer of one motion buffer (2 floats per pixel, pixels per
@@ -40,13 +45,16 @@ struct FrameKey {
 // in 64-bit fixed point (1/256 px) so the result is independent of order.
 // Holes are filled from neighbours within `radiusPx` (0: from the largest
 // vector), weighted by the Epanechnikov kernel; no neighbour: 0. Non-finite
-// vectors and vectors that leave the image are dropped.
+// vectors and vectors that leave the image are dropped. With `opacity` (one
+// per pixel, the frame's composited alpha) each vector counts by its pixel's
+// opacity, in 1/256 steps: empty background (alpha 0, motion 0) lands on
+// itself but does not dilute the vectors of the tissue that lands there.
 struct ReverseBuffer {
   std::vector<float> r;              // 2 per pixel
   std::vector<std::uint8_t> filled;  // 1 where at least one vector landed
   double radiusPx = 0;               // the window used
 };
-ReverseBuffer reverseMotionReference(const std::vector<float>& motion, int width, int height, double radiusPx);
+ReverseBuffer reverseMotionReference(const std::vector<float>& motion, int width, int height, double radiusPx, std::span<const float> opacity = {});
 
 // Algorithm 1 over frames (newest first) and their reverse buffers
 // (reverse[i] is built from frames[i]'s motion and lives in frame i-1's
@@ -61,10 +69,20 @@ std::vector<float> motionChainReference(const std::vector<const FrameBuffers*>& 
 // at the grid's centre, clamped to [1, 32].
 double kdeRadiusForFlowWindow(const Camera& cam, const VolumeGrid& grid, const std::array<int, 3>& windowVoxels);
 
+// Auto resolved: whether compose runs in OpenCL (a device with 64-bit
+// integer atomics); OpenCL asked for and not available throws.
+bool composeOnOpenCL(Backend backend);
+// A frame's reverse buffer, weighted by its opacity (a missing motion buffer counts as 0).
+ReverseBuffer reverseMotion(const FrameBuffers& frame, double radiusPx, Backend backend);
+// Algorithm 1 with the settings' weights for frames.size() (newest first);
+// the newest frame's colour when the chain is off or there is one frame.
+std::vector<float> composeChain(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse, const ComposeSettings& s,
+                                Backend backend);
+
 // The queue and the composition, OpenCL or reference.
 class Composer {
 public:
-  enum class Backend { Auto, OpenCL, Reference };
+  using Backend = motiontf::Backend;
   explicit Composer(ComposeSettings s = {}, Backend backend = Backend::Auto);
   ~Composer();
   Composer(const Composer&) = delete;
@@ -77,11 +95,11 @@ public:
   std::size_t queued() const { return frames_.size(); }
   std::size_t resets() const { return resets_; }
   const ComposeSettings& settings() const { return settings_; }
-  bool usesOpenCL() const { return openCL_; }
+  bool usesOpenCL() const { return backend_ == Backend::OpenCL; }
 
 private:
   ComposeSettings settings_;
-  bool openCL_ = false;
+  Backend backend_;
   std::deque<FrameBuffers> frames_;          // newest first
   std::deque<ReverseBuffer> reverse_;        // reverse_[i] from frames_[i].motion
   FrameKey last_;
@@ -90,7 +108,7 @@ private:
 };
 
 // OpenCL twins (used by Composer; exposed for tests).
-ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, int height, double radiusPx);
+ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, int height, double radiusPx, std::span<const float> opacity = {});
 std::vector<float> motionChainOpenCL(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
                                      const std::vector<double>& weights);
 

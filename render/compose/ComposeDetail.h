@@ -4,6 +4,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 namespace motiontf::render::detail {
@@ -29,6 +30,11 @@ double kdeRadius(const std::vector<float>& motion, int width, int height, double
 
 // A zeroed reverse buffer for the motion buffer's size (checked), its KDE window chosen.
 ReverseBuffer emptyReverse(const std::vector<float>& motion, int width, int height, double radiusPx);
+
+// A vector's weight in the reverse scatter: its pixel's opacity in 1/256
+// steps (non-finite: 0); one opacity per pixel or none (checked).
+std::int32_t opacityWeight(float alpha);
+void checkOpacity(std::span<const float> opacity, std::size_t pixels);
 
 // The device can run compose.cl (64-bit integer atomics).
 bool openCLComposeAvailable();

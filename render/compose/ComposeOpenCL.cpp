@@ -37,10 +37,13 @@ Context& composeContext() {
 
 } // namespace
 
-ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, int height, double radiusPx) {
+ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, int height, double radiusPx, std::span<const float> opacity) {
   ReverseBuffer out = detail::emptyReverse(motion, width, height, radiusPx);
   const std::size_t N = std::size_t(width) * std::size_t(height);
   if (N == 0) return out;
+  detail::checkOpacity(opacity, N);
+  const float one = 0;
+  Buffer alpha(composeContext(), opacity.empty() ? 4 : N * 4, CL_MEM_READ_ONLY, opacity.empty() ? &one : opacity.data());
   Context& ctx = composeContext();
   cl_program prog = ctx.program("kernels/compose.cl");
   Kernel kClear(prog, "clear_reverse"), kScatter(prog, "scatter_reverse"), kAvg(prog, "average_reverse"), kFill(prog, "fill_holes");
@@ -48,7 +51,7 @@ ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, i
   const int n = int(N);
   kClear.arg(0, sum).arg(1, count).arg(2, n);
   kClear.run(ctx, N);
-  kScatter.arg(0, m).arg(1, sum).arg(2, count).arg(3, width).arg(4, height).arg(5, float(detail::kMaxVectorPx));
+  kScatter.arg(0, m).arg(1, alpha).arg(2, int(!opacity.empty())).arg(3, sum).arg(4, count).arg(5, width).arg(6, height).arg(7, float(detail::kMaxVectorPx));
   kScatter.run(ctx, N);
   kAvg.arg(0, sum).arg(1, count).arg(2, avg).arg(3, filled).arg(4, n);
   kAvg.run(ctx, N);

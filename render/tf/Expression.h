@@ -10,6 +10,8 @@
 // reference caster) or OpenCL C (the generated ray-casting kernel). Anything
 // that could produce Inf or NaN for some input in [0,1] is refused when it is
 // parsed, with the character it happens at.
+#include "AttributeSet.h"
+
 #include <array>
 #include <cstddef>
 #include <functional>
@@ -19,7 +21,13 @@
 
 namespace motiontf::tf {
 
-enum AttributeBit : unsigned { UsesI = 1, UsesGI = 2, UsesMu = 4, UsesGMu = 8 };
+// Bits of an AttributeSet, by the names the language uses.
+enum AttributeBit : AttributeSet {
+  UsesI = attributeBit(Attribute::I),
+  UsesGI = attributeBit(Attribute::gI),
+  UsesMu = attributeBit(Attribute::mu),
+  UsesGMu = attributeBit(Attribute::gmu)
+};
 
 // A refused expression: `position` is the 0-based character the message is
 // about; what() reads "character N: ...".

@@ -1,5 +1,7 @@
 #include "TfDesign.h"
 
+#include "AtomicFile.h"
+
 #include "EmbeddedResources.h"
 
 #include <nlohmann/json.hpp>
@@ -202,19 +204,11 @@ TfDesign loadDesign(const std::string& path) {
 }
 
 void saveDesign(const TfDesign& d, const std::string& path) {
-  const std::string tmp = path + ".partial";
-  {
+  writeFileAtomically(path, [&](const std::filesystem::path& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error(path + ": cannot be written");
     out << designToJson(d);
-    if (!out.flush()) throw std::runtime_error(path + ": writing failed");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw std::runtime_error(path + ": cannot be written (" + ec.message() + ")");
-  }
+    return bool(out.flush());
+  });
 }
 
 std::vector<std::string> presetNames() { return namesUnder("presets"); }

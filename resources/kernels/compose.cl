@@ -23,19 +23,28 @@ __kernel void clear_reverse(__global long* sum, __global int* count, int n) {
 
 // v * 256 is exact in float (a power of two); both implementations round it
 // half away from zero (round here, std::llround in the reference).
-__kernel void scatter_reverse(__global const float* motion, __global long* sum, __global int* count, int w, int h, float maxVector) {
+// Each vector counts by its pixel's opacity in 1/256 steps when `weighted`
+// (count then sums the weights), else once.
+__kernel void scatter_reverse(__global const float* motion, __global const float* opacity, int weighted, __global long* sum, __global int* count, int w,
+                              int h, float maxVector) {
   const int i = get_global_id(0);
   if (i >= w * h) return;
   const int x = i % w, y = i / w;
   const float vx = motion[2 * i], vy = motion[2 * i + 1];
   if (!isfinite(vx) || !isfinite(vy) || fabs(vx) >= maxVector || fabs(vy) >= maxVector) return;
+  int wt = 1;
+  if (weighted) {
+    const float a = opacity[i];
+    wt = isfinite(a) ? (int)round(clamp(a, 0.0f, 1.0f) * FIXED) : 0;
+    if (wt == 0) return;
+  }
   const long fx = (long)round(vx * FIXED), fy = (long)round(vy * FIXED);
   const long lx = x + floor_div(fx + FIXED / 2, FIXED), ly = y + floor_div(fy + FIXED / 2, FIXED);
   if (lx < 0 || ly < 0 || lx >= w || ly >= h) return;
   const int l = (int)(ly * w + lx);
-  atom_add(&sum[2 * l], -fx);
-  atom_add(&sum[2 * l + 1], -fy);
-  atomic_inc(&count[l]);
+  atom_add(&sum[2 * l], -fx * wt);
+  atom_add(&sum[2 * l + 1], -fy * wt);
+  atomic_add(&count[l], wt);
 }
 
 __kernel void average_reverse(__global const long* sum, __global const int* count, __global float* avg, __global uchar* filled, int n) {

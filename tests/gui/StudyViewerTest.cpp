@@ -110,8 +110,7 @@ private slots:
     QCOMPARE(viewer->viewportCount(), 4);
     const char* presets[4] = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity"};
     for (int i = 0; i < 4; ++i) QVERIFY(viewer->setViewportPreset(i, presets[i]));
-    QSignalSpy motion(viewer, &StudyViewer::motionReady);
-    QTRY_VERIFY_WITH_TIMEOUT(motion.count() == 1, 120000);  // mu needs the flow: computed in the background
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->hasMotion(), 120000);  // mu (and the chain) need the flow: computed in the background
     QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame(3).isNull(), 30000);
     QTest::qWait(300);
     QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 20000);
@@ -288,8 +287,7 @@ private slots:
     real.setViewportCount(2);
     QVERIFY(real.setViewportPreset(0, "fig3a-intensity"));
     QVERIFY(real.setViewportPreset(1, "fig8c-motion-times-intensity"));
-    QSignalSpy motion(&real, &StudyViewer::motionReady);
-    QTRY_VERIFY_WITH_TIMEOUT(motion.count() == 1, 180000);
+    QTRY_VERIFY_WITH_TIMEOUT(real.hasMotion(), 180000);
     real.setPhase(6);
     QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame(1).isNull(), 30000);
     QTest::qWait(500);

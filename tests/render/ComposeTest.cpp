@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <random>
 
 using namespace motiontf::render;
@@ -14,8 +15,18 @@ namespace {
 
 bool haveCL() { return motiontf::ocl::Context::shared() && detail::openCLComposeAvailable(); }
 
-std::vector<std::pair<const char*, ReverseBuffer (*)(const std::vector<float>&, int, int, double)>> reversers() {
-  std::vector<std::pair<const char*, ReverseBuffer (*)(const std::vector<float>&, int, int, double)>> r{{"reference", reverseMotionReference}};
+using Reverser = std::function<ReverseBuffer(const std::vector<float>&, int, int, double, std::span<const float>)>;
+
+// Both implementations; called with no opacity, every vector counts once.
+std::vector<std::pair<const char*, std::function<ReverseBuffer(const std::vector<float>&, int, int, double)>>> reversers() {
+  std::vector<std::pair<const char*, std::function<ReverseBuffer(const std::vector<float>&, int, int, double)>>> r{
+      {"reference", [](const std::vector<float>& m, int w, int h, double R) { return reverseMotionReference(m, w, h, R); }}};
+  if (haveCL()) r.push_back({"OpenCL", [](const std::vector<float>& m, int w, int h, double R) { return reverseMotionOpenCL(m, w, h, R); }});
+  return r;
+}
+
+std::vector<std::pair<const char*, Reverser>> weightedReversers() {
+  std::vector<std::pair<const char*, Reverser>> r{{"reference", reverseMotionReference}};
   if (haveCL()) r.push_back({"OpenCL", reverseMotionOpenCL});
   return r;
 }
@@ -277,4 +288,28 @@ TEST(ReverseBuffer, KdeWindowFromTheFlowWindowScalesWithTheView) {
   const double pxPerMm = 256.0 / (1.05 * 255 * 1.4);
   EXPECT_NEAR(ra, 0.5 * 13 * 1.4 * pxPerMm, 0.05);
   EXPECT_NEAR(rb, 2 * ra, 1e-9);
+}
+
+TEST(ReverseBuffer, EachVectorCountsByItsPixelsOpacity) {
+  // Two tissue pixels land on (12, 10): A from (10, 10) moving +2 px with
+  // alpha 1, B from (11, 10) moving +1 px with alpha 0.5; the empty pixel
+  // (12, 10) itself (alpha 0, motion 0) lands there too.
+  const int w = 32, h = 24;
+  std::vector<float> m(size_t(w * h * 2), 0.0f), alpha(size_t(w * h), 0.0f);
+  const size_t a = 10 * w + 10, b = 10 * w + 11, target = 10 * w + 12;
+  m[2 * a] = 2.0f, alpha[a] = 1.0f;
+  m[2 * b] = 1.0f, alpha[b] = 0.5f;
+  for (auto [name, rev] : weightedReversers()) {
+    const ReverseBuffer weighted = rev(m, w, h, 3.0, alpha), plain = rev(m, w, h, 3.0, {});
+    // Weights in 1/256 steps: (256 * -2 + 128 * -1) / 384.
+    EXPECT_FLOAT_EQ(weighted.r[2 * target], float((256.0 * -2 + 128.0 * -1) / 384.0)) << name;
+    EXPECT_FLOAT_EQ(plain.r[2 * target], float((-2.0 - 1.0 + 0.0) / 3.0)) << name << ": unweighted, the empty pixel dilutes";
+    EXPECT_EQ(weighted.r[2 * target + 1], 0.0f) << name;
+    // Where only transparent pixels landed, nothing is filled: the hole is interpolated from the tissue's vectors.
+    const size_t empty = 5 * w + 5;
+    EXPECT_FALSE(weighted.filled[empty]) << name;
+    EXPECT_TRUE(plain.filled[empty]) << name;
+    EXPECT_LT(weighted.r[2 * a], 0.0f) << name << ": the hole next to the tissue takes its vector";
+    EXPECT_THROW(rev(m, w, h, 3.0, std::vector<float>(5)), std::invalid_argument) << name;
+  }
 }

@@ -2,7 +2,7 @@
 // Volumes for the render tests: a phantom phase with every attribute, its
 // true motion and labels; a Gaussian blob with a known translation.
 #include "Attributes.h"
-#include "FrameVolumes.h"
+#include "FramePipeline.h"
 #include "HeartModel.h"
 #include "PhantomSimulator.h"
 #include "Scene.h"
@@ -17,14 +17,11 @@ namespace motiontf::test {
 using render::FrameVolumes;
 
 inline FrameVolumes phantomFrameVolumes(const std::string& sceneJson, std::size_t phase) {
-  const auto ph = phantom::simulatePhantom(phantom::parseScene(sceneJson, "test-scene.json"));
-  Attributes attrs(ph.image, [&]() -> const MotionField4D& { return ph.displacement; });
-  const auto& g = ph.image.geometry();
-  const auto scales = render::studyScales(attrs, g.size[3], 15u);
-  FrameVolumes f = render::frameVolumes(attrs, g, phase, 15u, scales, &ph.displacement);
-  f.labels.assign(ph.labelsOf(phase), ph.labelsOf(phase) + g.voxelsPerPhase());
-  f.heartLabel = phantom::Myocardium;
-  return f;
+  auto ph = std::make_shared<const phantom::PhantomResult>(phantom::simulatePhantom(phantom::parseScene(sceneJson, "test-scene.json")));
+  render::StudyInputs study(ph->image, ph);
+  study.setMotion(std::shared_ptr<const MotionField4D>(ph, &ph->displacement));
+  study.setLabels([ph](std::size_t t) { return ph->labelsOf(t); }, phantom::Myocardium);
+  return study.volumes(phase, kAllAttributes);
 }
 
 // A Gaussian blob (sigma 5 mm) displaced by `offsetMm` from the grid centre,

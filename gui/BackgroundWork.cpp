@@ -1,0 +1,100 @@
+#include "BackgroundWork.h"
+
+#include "ImportError.h"
+
+namespace motiontf::gui {
+
+BackgroundWork::BackgroundWork(QObject* parent) : QObject(parent) {
+  progressTimer_ = new QTimer(this);
+  progressTimer_->setInterval(50);
+  connect(progressTimer_, &QTimer::timeout, this, [this] {
+    if (load_.valid()) {
+      std::lock_guard lock(*loadMutex_);
+      emit progress(loadStatus_->first, QString::fromStdString(loadStatus_->second));
+    } else if (motion_) {
+      emit progress(motion_->fraction(), tr("Motion: %1").arg(QString::fromStdString(motion_->status())));
+    } else {
+      progressTimer_->stop();
+    }
+  });
+}
+
+BackgroundWork::~BackgroundWork() {
+  cancel();
+  if (load_.valid()) load_.wait();
+  motion_.reset();  // waits for its thread
+}
+
+void BackgroundWork::load(const std::string& input) {
+  if (loadProgress_) loadProgress_->cancel();
+  if (load_.valid()) load_.wait();
+  loadStatus_ = std::make_shared<std::pair<double, std::string>>(0.0, "opening");
+  loadMutex_ = std::make_shared<std::mutex>();
+  auto status = loadStatus_;
+  auto mutex = loadMutex_;
+  loadProgress_ = std::make_shared<Progress>([status, mutex](double f, const std::string& what) {
+    std::lock_guard lock(*mutex);
+    *status = {f, what};
+  });
+  auto progress = loadProgress_;
+  const unsigned generation = ++loadGeneration_;
+  load_ = std::async(std::launch::async, [this, input, progress, generation] {
+    struct Notify {
+      BackgroundWork* self;
+      unsigned generation;
+      ~Notify() { QMetaObject::invokeMethod(self, [s = self, g = generation] { s->finishLoad(g); }, Qt::QueuedConnection); }
+    } notify{this, generation};
+    return loadStudyOrScene(input, *progress);
+  });
+  progressTimer_->start();
+}
+
+void BackgroundWork::finishLoad(unsigned generation) {
+  if (generation != loadGeneration_ || !load_.valid()) return;
+  try {
+    auto in = std::make_shared<LoadedInput>(load_.get());
+    emit loaded(std::move(in));
+  } catch (const Cancelled&) {
+    emit loadCancelled();
+  } catch (const std::exception& e) {
+    emit loadFailed(QString::fromUtf8(e.what()));
+  }
+}
+
+void BackgroundWork::computeMotion(std::shared_ptr<const Cine4D> cine) {
+  dropMotion();
+  motionCine_ = std::move(cine);
+  const unsigned generation = ++motionGeneration_;
+  motion_ = std::make_unique<flow::MotionTask>(*motionCine_, flow::FlowParams{}, flow::MotionCache(), [this, generation] {
+    QMetaObject::invokeMethod(this, [this, generation] { finishMotion(generation); }, Qt::QueuedConnection);
+  });
+  progressTimer_->start();
+}
+
+void BackgroundWork::finishMotion(unsigned generation) {
+  if (generation != motionGeneration_ || !motion_) return;
+  auto task = std::move(motion_);
+  try {
+    auto m = std::make_shared<const flow::MotionResult>(task->result());
+    const bool cached = task->fromCache();
+    task.reset();
+    emit motionReady(std::move(m), cached);
+  } catch (const Cancelled&) {
+    emit motionCancelled();
+  } catch (const std::exception& e) {
+    emit motionFailed(QString::fromUtf8(e.what()));
+  }
+}
+
+void BackgroundWork::cancel() {
+  if (loadProgress_) loadProgress_->cancel();
+  if (motion_) motion_->cancel();
+}
+
+void BackgroundWork::dropMotion() {
+  ++motionGeneration_;
+  motion_.reset();  // cancels and waits
+  motionCine_.reset();
+}
+
+} // namespace motiontf::gui

@@ -1,0 +1,57 @@
+#include "FrameWorker.h"
+
+#include <chrono>
+
+namespace motiontf::gui {
+
+FrameWorker::~FrameWorker() { wait(); }
+
+void FrameWorker::wait() {
+  if (inFlight_.valid()) inFlight_.wait();
+}
+
+void FrameWorker::setStudy(std::shared_ptr<render::StudyInputs> study, const render::ComposeSettings& compose) {
+  wait();
+  inFlight_ = {};
+  study_ = std::move(study);
+  pipeline_ = study_ ? std::make_unique<render::FramePipeline>(study_, Backend::Auto, compose) : nullptr;
+  complete_ = false;
+}
+
+void FrameWorker::setComposeSettings(const render::ComposeSettings& compose) {
+  wait();
+  if (pipeline_) pipeline_->setComposeSettings(compose);
+  complete_ = false;
+}
+
+bool FrameWorker::start(FrameJob job) {
+  if (busy() || !pipeline_) return false;
+  render::FramePipeline* p = pipeline_.get();
+  inFlight_ = std::async(std::launch::async, [p, job = std::move(job)]() {
+    FrameResult r;
+    r.job = job;
+    try {
+      if (job.kind == FrameJob::Kind::Fill) {
+        p->fillCycle(job.view, job.phase);
+        if (const render::ComposedFrame* c = p->cycle().cached(job.phase)) r.frame = *c;
+      } else {
+        r.frame = p->frame(job.view, job.phase, job.kind == FrameJob::Kind::ShowWithHistory);
+      }
+      r.cycleComplete = p->cycle().complete();
+      r.fullHistory = p->cycle().fullHistory();
+    } catch (const std::exception& e) {
+      r.error = e.what();
+    }
+    return r;
+  });
+  return true;
+}
+
+std::optional<FrameResult> FrameWorker::take() {
+  if (!inFlight_.valid() || inFlight_.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return std::nullopt;
+  FrameResult r = inFlight_.get();
+  complete_ = r.cycleComplete;
+  return r;
+}
+
+} // namespace motiontf::gui

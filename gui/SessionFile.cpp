@@ -1,0 +1,55 @@
+#include "SessionFile.h"
+
+#include <nlohmann/json.hpp>
+
+#include <stdexcept>
+
+namespace motiontf::gui {
+
+std::string sessionToJson(const Session& s) {
+  nlohmann::json j;
+  j["version"] = 1;
+  j["study"] = s.study;
+  j["viewports"] = s.viewports;
+  j["camerasLinked"] = s.camerasLinked;
+  j["phase"] = s.phase;
+  j["views"] = nlohmann::json::array();
+  for (const auto& v : s.views)
+    j["views"].push_back({{"design", nlohmann::json::parse(tf::designToJson(v.design))},
+                          {"standardDvr", v.standardDvr},
+                          {"camera",
+                           {{"position", v.camera.position}, {"focalPoint", v.camera.focalPoint}, {"viewUp", v.camera.viewUp}, {"viewAngle", v.camera.viewAngle}}}});
+  return j.dump(2) + "\n";
+}
+
+Session parseSession(const std::string& text, const std::string& source) {
+  try {
+    const nlohmann::json j = nlohmann::json::parse(text);
+    if (j.value("version", 0) != 1) throw std::invalid_argument("not a motiontf session (version 1)");
+    Session s;
+    s.study = j.at("study").get<std::string>();
+    s.viewports = j.value("viewports", 1);
+    s.camerasLinked = j.value("camerasLinked", true);
+    s.phase = j.value("phase", 0);
+    for (const auto& v : j.at("views")) {
+      SessionView view;
+      view.design = tf::parseDesign(v.at("design").dump(), source);
+      view.standardDvr = v.value("standardDvr", false);
+      const auto& c = v.at("camera");
+      view.camera.position = c.at("position").get<std::array<double, 3>>();
+      view.camera.focalPoint = c.at("focalPoint").get<std::array<double, 3>>();
+      view.camera.viewUp = c.at("viewUp").get<std::array<double, 3>>();
+      view.camera.viewAngle = c.at("viewAngle").get<double>();
+      s.views.push_back(std::move(view));
+      if (s.views.size() == 4) break;
+    }
+    return s;
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    throw std::invalid_argument(what.rfind(source, 0) == 0 ? what : source + ": " + what);
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(source + ": " + e.what());
+  }
+}
+
+} // namespace motiontf::gui

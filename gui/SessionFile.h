@@ -1,0 +1,37 @@
+#pragma once
+// A viewer session as data: the open study, the layout, each viewport's
+// design and camera, the phase. Pure to and from JSON (version 1); the
+// viewer applies it.
+#include "TfDesign.h"
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace motiontf::gui {
+
+struct SessionCamera {
+  std::array<double, 3> position{0, 0, 1}, focalPoint{0, 0, 0}, viewUp{0, 1, 0};
+  double viewAngle = 30;
+};
+
+struct SessionView {
+  tf::TfDesign design;
+  bool standardDvr = false;
+  SessionCamera camera;
+};
+
+struct Session {
+  std::string study;  // what was opened: a path or a scene name
+  int viewports = 1;
+  bool camerasLinked = true;
+  int phase = 0;
+  std::vector<SessionView> views;
+};
+
+std::string sessionToJson(const Session& s);
+// Throws std::invalid_argument "SOURCE: ..." for anything but a version 1
+// session whose designs all parse.
+Session parseSession(const std::string& json, const std::string& source);
+
+} // namespace motiontf::gui

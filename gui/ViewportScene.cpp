@@ -1,0 +1,302 @@
+#include "ViewportScene.h"
+
+#include "Cine4D.h"
+
+#include <QVTKOpenGLNativeWidget.h>
+
+#include <vtkActor.h>
+#include <vtkAnnotatedCubeActor.h>
+#include <vtkCallbackCommand.h>
+#include <vtkCamera.h>
+#include <vtkColorTransferFunction.h>
+#include <vtkFloatArray.h>
+#include <vtkGenericOpenGLRenderWindow.h>
+#include <vtkImageActor.h>
+#include <vtkImageData.h>
+#include <vtkImageMapper3D.h>
+#include <vtkInteractorStyleTrackballCamera.h>
+#include <vtkLegendScaleActor.h>
+#include <vtkMatrix4x4.h>
+#include <vtkNew.h>
+#include <vtkOrientationMarkerWidget.h>
+#include <vtkOutlineSource.h>
+#include <vtkPiecewiseFunction.h>
+#include <vtkPointData.h>
+#include <vtkPolyDataMapper.h>
+#include <vtkProperty.h>
+#include <vtkRenderWindowInteractor.h>
+#include <vtkRenderer.h>
+#include <vtkScalarBarActor.h>
+#include <vtkSmartVolumeMapper.h>
+#include <vtkTextActor.h>
+#include <vtkTextProperty.h>
+#include <vtkVolume.h>
+#include <vtkVolumeProperty.h>
+
+#include <algorithm>
+#include <cstring>
+
+namespace motiontf::gui {
+
+struct ViewportScene::Vtk {
+  QVTKOpenGLNativeWidget* view = nullptr;
+  vtkNew<vtkGenericOpenGLRenderWindow> window;
+  vtkNew<vtkRenderer> background, scene;
+  vtkNew<vtkImageData> imageData;
+  vtkNew<vtkImageActor> image;
+  vtkNew<vtkTextActor> overlay;
+  vtkNew<vtkActor> outline;
+  vtkNew<vtkOutlineSource> outlineSource;
+  vtkNew<vtkScalarBarActor> colourBar;
+  vtkNew<vtkColorTransferFunction> colourBarMap;
+  vtkNew<vtkLegendScaleActor> scaleBar;
+  vtkNew<vtkOrientationMarkerWidget> orientation;
+  vtkNew<vtkImageData> dvrImage;
+  vtkNew<vtkSmartVolumeMapper> dvrMapper;
+  vtkNew<vtkVolume> dvrVolume;
+  vtkNew<vtkVolumeProperty> dvrProperty;
+  std::vector<float> dvrData;
+  std::function<void()> moved;
+  bool ours = false;  // camera changes we make ourselves (fitting the background) are not moves
+  vtkCamera* camera() const { return scene->GetActiveCamera(); }
+};
+
+ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> cameraMoved) : vtk_(std::make_unique<Vtk>()) {
+  Vtk& v = *vtk_;
+  v.moved = std::move(cameraMoved);
+  v.view = new QVTKOpenGLNativeWidget(parent);
+  v.view->setObjectName(QString("viewport%1").arg(index));
+  v.view->setRenderWindow(v.window);
+  v.window->SetNumberOfLayers(2);
+  v.background->SetLayer(0);
+  v.background->SetBackground(0, 0, 0);
+  v.background->InteractiveOff();
+  v.scene->SetLayer(1);
+  v.scene->SetPreserveColorBuffer(1);  // draw the outline and text over our frame
+  v.window->AddRenderer(v.background);
+  v.window->AddRenderer(v.scene);
+  v.imageData->SetDimensions(1, 1, 1);
+  v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
+  v.image->GetMapper()->SetInputData(v.imageData);
+  v.background->AddActor(v.image);
+  vtkNew<vtkPolyDataMapper> om;
+  om->SetInputConnection(v.outlineSource->GetOutputPort());
+  v.outline->SetMapper(om);
+  v.outline->GetProperty()->SetColor(0.35, 0.35, 0.35);
+  v.outline->SetVisibility(false);
+  v.scene->AddActor(v.outline);
+  v.overlay->GetTextProperty()->SetFontSize(12);
+  v.overlay->GetTextProperty()->SetColor(1, 1, 1);
+  v.overlay->SetPosition(8, 8);
+  v.scene->AddActor2D(v.overlay);
+  v.colourBar->SetLookupTable(v.colourBarMap);
+  v.colourBar->SetNumberOfLabels(3);
+  v.colourBar->SetMaximumWidthInPixels(60);
+  v.colourBar->SetPosition(0.88, 0.1);
+  v.colourBar->SetWidth(0.1), v.colourBar->SetHeight(0.5);
+  v.colourBar->GetLabelTextProperty()->SetFontSize(10);
+  v.colourBar->GetTitleTextProperty()->SetFontSize(11);
+  v.colourBar->SetVisibility(false);
+  v.scene->AddActor2D(v.colourBar);
+  v.scaleBar->AllAxesOff();
+  v.scaleBar->BottomAxisVisibilityOn();  // a ruler along the bottom, labelled in mm (world distance)
+  v.scaleBar->SetLabelModeToDistance();
+  v.scaleBar->LegendVisibilityOff();
+  v.scaleBar->SetVisibility(false);
+  v.scene->AddViewProp(v.scaleBar);
+  vtkNew<vtkAnnotatedCubeActor> cube;  // patient LPS: +x left, +y posterior, +z superior
+  cube->SetXPlusFaceText("L"), cube->SetXMinusFaceText("R");
+  cube->SetYPlusFaceText("P"), cube->SetYMinusFaceText("A");
+  cube->SetZPlusFaceText("S"), cube->SetZMinusFaceText("I");
+  cube->SetFaceTextScale(0.6);
+  v.orientation->SetOrientationMarker(cube);
+  v.orientation->SetInteractor(v.window->GetInteractor());
+  v.orientation->SetViewport(0.0, 0.78, 0.18, 1.0);
+  v.orientation->SetCurrentRenderer(v.scene);
+  v.dvrVolume->SetMapper(v.dvrMapper);
+  v.dvrVolume->SetProperty(v.dvrProperty);
+  v.dvrVolume->SetVisibility(false);
+  v.dvrMapper->SetRequestedRenderModeToGPU();
+  v.scene->AddVolume(v.dvrVolume);
+  vtkNew<vtkInteractorStyleTrackballCamera> style;
+  v.window->GetInteractor()->SetInteractorStyle(style);
+  // Our frame follows VTK's camera: tell the owner whenever it moves.
+  auto cb = vtkSmartPointer<vtkCallbackCommand>::New();
+  cb->SetClientData(vtk_.get());
+  cb->SetCallback([](vtkObject*, unsigned long, void* client, void*) {
+    auto* self = static_cast<Vtk*>(client);
+    if (!self->ours && self->moved) self->moved();
+  });
+  v.camera()->AddObserver(vtkCommand::ModifiedEvent, cb);
+}
+
+ViewportScene::~ViewportScene() { vtk_->camera()->RemoveAllObservers(); }
+
+QVTKOpenGLNativeWidget* ViewportScene::widget() const { return vtk_->view; }
+
+void ViewportScene::setStudy(const render::VolumeGrid& grid) {
+  Vtk& v = *vtk_;
+  double lo[3] = {1e30, 1e30, 1e30}, hi[3] = {-1e30, -1e30, -1e30};
+  for (int k = 0; k < 8; ++k)
+    for (int r = 0; r < 3; ++r) {
+      double p = grid.originMm[size_t(r)];
+      for (int a = 0; a < 3; ++a) p += grid.direction[size_t(3 * r + a)] * (((k >> a) & 1) ? double(grid.size[size_t(a)] - 1) * grid.spacingMm[size_t(a)] : 0.0);
+      lo[r] = std::min(lo[r], p), hi[r] = std::max(hi[r], p);
+    }
+  frame_ = QImage();
+  v.ours = true;
+  v.outlineSource->SetBounds(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
+  v.outline->SetVisibility(true);
+  v.scene->ResetCamera(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
+  v.colourBar->SetVisibility(true);
+  v.scaleBar->SetVisibility(true);
+  v.orientation->SetEnabled(1);
+  v.orientation->InteractiveOff();
+  // VTK's own mapper renders in world space through the volume's matrix.
+  vtkNew<vtkMatrix4x4> m;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) m->SetElement(r, c, grid.direction[size_t(3 * r + c)]);
+    m->SetElement(r, 3, grid.originMm[size_t(r)]);
+  }
+  v.dvrVolume->SetUserMatrix(m);
+  v.ours = false;
+}
+
+std::array<int, 2> ViewportScene::windowSize() const {
+  const int* sz = vtk_->window->GetSize();
+  return {std::max(1, sz[0]), std::max(1, sz[1])};
+}
+
+render::Camera ViewportScene::camera(bool half) const {
+  Vtk& v = *vtk_;
+  const auto [fullW, fullH] = windowSize();
+  const int w = half ? std::max(1, fullW / 2) : fullW, h = half ? std::max(1, fullH / 2) : fullH;
+  v.ours = true;
+  v.scene->ResetCameraClippingRange();
+  v.ours = false;
+  render::Camera c;
+  c.width = w, c.height = h;
+  vtkMatrix4x4* view = v.camera()->GetViewTransformMatrix();
+  vtkMatrix4x4* proj = v.camera()->GetProjectionTransformMatrix(double(w) / h, -1, 1);
+  for (int r = 0; r < 4; ++r)
+    for (int k = 0; k < 4; ++k) c.view[size_t(4 * r + k)] = view->GetElement(r, k), c.projection[size_t(4 * r + k)] = proj->GetElement(r, k);
+  return c;
+}
+
+void ViewportScene::setColourBar(const tf::TfDesign& design) {
+  Vtk& v = *vtk_;
+  v.colourBarMap->RemoveAllPoints();
+  for (const auto& p : design.colourMap.points()) v.colourBarMap->AddRGBPoint(p[0], p[1], p[2], p[3]);
+  v.colourBar->SetTitle(design.colour.text().c_str());
+}
+
+void ViewportScene::showFrame(const render::ComposedFrame& f, int fullW, int fullH, const QString& overlay) {
+  Vtk& v = *vtk_;
+  const int w = f.width, h = f.height;
+  v.dvrVolume->SetVisibility(false);
+  v.image->SetVisibility(true);
+  // The VTK image (rows bottom-up) in the background layer.
+  v.imageData->SetDimensions(w, h, 1);
+  v.imageData->SetSpacing(double(fullW) / w, double(fullH) / h, 1);  // a half-resolution frame fills the viewport too
+  v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
+  auto* px = static_cast<unsigned char*>(v.imageData->GetScalarPointer());
+  frame_ = QImage(f.rgb.data(), w, h, 3 * w, QImage::Format_RGB888).copy();
+  for (int y = 0; y < h; ++y) std::memcpy(px + 3 * size_t(y) * size_t(w), f.rgb.data() + 3 * size_t(h - 1 - y) * size_t(w), 3 * size_t(w));
+  v.imageData->Modified();
+  v.background->ResetCamera();
+  vtkCamera* bc = v.background->GetActiveCamera();
+  bc->ParallelProjectionOn();
+  const double sx = double(fullW) / w, sy = double(fullH) / h;
+  bc->SetFocalPoint(0.5 * (w - 1) * sx, 0.5 * (h - 1) * sy, 0);
+  bc->SetPosition(0.5 * (w - 1) * sx, 0.5 * (h - 1) * sy, 1000);
+  bc->SetViewUp(0, 1, 0);
+  bc->SetParallelScale(0.5 * h * sy);
+  v.background->ResetCameraClippingRange();
+  v.overlay->SetInput(overlay.toUtf8().constData());
+  v.window->Render();
+}
+
+void ViewportScene::showMessage(const QString& text) {
+  vtk_->overlay->SetInput(text.toUtf8().constData());
+  vtk_->window->Render();
+}
+
+void ViewportScene::showStandardDvr(const std::vector<float>& intensity, const CineGeometry& g, const tf::TfDesign& design, const QString& overlay) {
+  Vtk& v = *vtk_;
+  v.dvrData = intensity;
+  v.dvrImage->SetDimensions(int(g.size[0]), int(g.size[1]), int(g.size[2]));
+  v.dvrImage->SetSpacing(g.spacingMm.data());
+  v.dvrImage->SetOrigin(0, 0, 0);
+  vtkNew<vtkFloatArray> arr;
+  arr->SetArray(v.dvrData.data(), vtkIdType(v.dvrData.size()), 1);
+  v.dvrImage->GetPointData()->SetScalars(arr);
+  v.dvrMapper->SetInputData(v.dvrImage);
+  vtkNew<vtkColorTransferFunction> ctf;
+  for (const auto& p : design.colourMap.points()) ctf->AddRGBPoint(p[0], p[1], p[2], p[3]);
+  vtkNew<vtkPiecewiseFunction> otf;
+  for (const auto& p : design.curve.points()) otf->AddPoint(p.first, p.second);
+  v.dvrProperty->SetColor(ctf);
+  v.dvrProperty->SetScalarOpacity(otf);
+  v.dvrProperty->SetInterpolationTypeToLinear();
+  v.dvrProperty->SetScalarOpacityUnitDistance(1.0);
+  v.dvrVolume->SetVisibility(true);
+  v.image->SetVisibility(false);
+  v.overlay->SetInput(overlay.toUtf8().constData());
+  v.ours = true;
+  v.scene->ResetCameraClippingRange();
+  v.ours = false;
+  v.window->Render();
+}
+
+SessionCamera ViewportScene::cameraState() const {
+  SessionCamera s;
+  vtkCamera* c = vtk_->camera();
+  c->GetPosition(s.position.data()), c->GetFocalPoint(s.focalPoint.data()), c->GetViewUp(s.viewUp.data());
+  s.viewAngle = c->GetViewAngle();
+  return s;
+}
+
+void ViewportScene::setCameraState(const SessionCamera& s) {
+  vtkCamera* c = vtk_->camera();
+  vtk_->ours = true;
+  c->SetPosition(s.position.data());
+  c->SetFocalPoint(s.focalPoint.data());
+  c->SetViewUp(s.viewUp.data());
+  c->SetViewAngle(s.viewAngle);
+  vtk_->ours = false;
+}
+
+void ViewportScene::copyCameraFrom(const ViewportScene& other) {
+  vtk_->ours = true;
+  vtk_->camera()->DeepCopy(other.vtk_->camera());
+  vtk_->ours = false;
+}
+
+void ViewportScene::azimuth(double degrees) {
+  vtk_->camera()->Azimuth(degrees);
+  vtk_->camera()->OrthogonalizeViewUp();
+}
+
+void ViewportScene::resetCamera() { vtk_->scene->ResetCamera(); }
+
+void ViewportScene::lookAlong(const std::array<double, 3>& centre, const std::array<double, 3>& look, const std::array<double, 3>& up) {
+  vtkCamera* c = vtk_->camera();
+  const double dist = c->GetDistance();
+  c->SetFocalPoint(centre.data());
+  c->SetPosition(centre[0] - dist * look[0], centre[1] - dist * look[1], centre[2] - dist * look[2]);
+  c->SetViewUp(up.data());
+}
+
+std::array<double, 3> ViewportScene::viewDirection() const {
+  std::array<double, 3> d{};
+  vtk_->camera()->GetDirectionOfProjection(d.data());
+  return d;
+}
+
+std::array<double, 3> ViewportScene::cameraPosition() const {
+  std::array<double, 3> p{};
+  vtk_->camera()->GetPosition(p.data());
+  return p;
+}
+
+} // namespace motiontf::gui

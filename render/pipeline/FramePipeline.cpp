@@ -1,0 +1,199 @@
+#include "FramePipeline.h"
+
+#include "LucasKanade3D.h"
+#include "OpenCLContext.h"
+#include "RayCasterOpenCL.h"
+
+#include <sstream>
+#include <stdexcept>
+
+namespace motiontf::render {
+
+// ---- StudyInputs -------------------------------------------------------------
+
+StudyInputs::StudyInputs(const Cine4D& cine, std::shared_ptr<const void> keepAlive) : cine_(cine), keepAlive_(std::move(keepAlive)) {
+  attributes_ = std::make_unique<Attributes>(cine_, [this]() -> const MotionField4D& {
+    std::lock_guard lock(mutex_);
+    if (!motion_) throw std::logic_error("mu or gmu asked for before the study's motion was computed");
+    return *motion_;
+  });
+}
+
+StudyInputs::~StudyInputs() = default;
+
+VolumeGrid StudyInputs::grid() const { return gridOf(cine_.geometry()); }
+std::size_t StudyInputs::phases() const { return cine_.geometry().size[3]; }
+
+void StudyInputs::setMotion(std::shared_ptr<const MotionField4D> motion) {
+  std::lock_guard lock(mutex_);
+  if (motion_ && motion && motion_ != motion) throw std::logic_error("the study's motion is set once");
+  if (motion && motion->data.size() != cine_.geometry().voxelsPerPhase() * phases() * 3)
+    throw std::invalid_argument("the motion field does not match the study's grid");
+  motion_ = std::move(motion);
+}
+
+std::shared_ptr<const MotionField4D> StudyInputs::motion() const {
+  std::lock_guard lock(mutex_);
+  return motion_;
+}
+
+void StudyInputs::setLabels(std::function<const std::uint8_t*(std::size_t)> labelsOf, std::uint8_t heartLabel) {
+  std::lock_guard lock(mutex_);
+  labelsOf_ = std::move(labelsOf);
+  heartLabel_ = heartLabel;
+}
+
+void StudyInputs::setHeartLabel(std::uint8_t heartLabel) {
+  std::lock_guard lock(mutex_);
+  heartLabel_ = heartLabel;
+}
+
+std::uint8_t StudyInputs::heartLabel() const {
+  std::lock_guard lock(mutex_);
+  return heartLabel_;
+}
+
+bool StudyInputs::hasLabels() const {
+  std::lock_guard lock(mutex_);
+  return bool(labelsOf_);
+}
+
+FrameVolumes StudyInputs::volumes(std::size_t phase, AttributeSet uses, bool withMotion) {
+  if (phase >= phases()) throw std::out_of_range("phase " + std::to_string(phase) + " is beyond the study's " + std::to_string(phases()) + " phases");
+  const auto m = motion();
+  FrameVolumes f = frameVolumes(*attributes_, cine_.geometry(), phase, uses, withMotion ? m.get() : nullptr);
+  std::lock_guard lock(mutex_);
+  if (labelsOf_) {
+    const std::uint8_t* l = labelsOf_(phase);
+    if (l) f.labels.assign(l, l + cine_.geometry().voxelsPerPhase());
+    f.heartLabel = heartLabel_;
+  }
+  return f;
+}
+
+// ---- FramePipeline -------------------------------------------------------------
+
+namespace {
+
+Backend resolveRayCast(Backend b) {
+  if (b == Backend::OpenCL && !ocl::Context::shared()) throw std::runtime_error("ray cast: no OpenCL device (" + ocl::Context::unavailableReason() + ")");
+  return b == Backend::Reference || (b == Backend::Auto && !ocl::Context::shared()) ? Backend::Reference : Backend::OpenCL;
+}
+
+std::string settingsKey(const RenderSettings& s) {
+  std::ostringstream o;
+  o.precision(17);
+  o << s.stepFraction << "/" << int(s.classification) << "/" << s.shading << "/" << s.opacityUnitMm << "/" << s.earlyTermination << "/" << s.emptySpaceSkipping;
+  return o.str();
+}
+
+} // namespace
+
+FramePipeline::FramePipeline(std::shared_ptr<StudyInputs> study, Backend backend, ComposeSettings compose)
+    : study_(std::move(study)), rayCast_(resolveRayCast(backend)), compose_(composeOnOpenCL(backend) ? Backend::OpenCL : Backend::Reference),
+      settings_(std::move(compose)) {
+  if (!study_) throw std::invalid_argument("FramePipeline: no study");
+  settings_.validate();
+}
+
+FramePipeline::~FramePipeline() = default;
+
+std::string FramePipeline::backendDescription() const {
+  return rayCast_ == Backend::OpenCL ? ocl::Context::shared()->info().name : std::string("double-precision reference");
+}
+
+void FramePipeline::setComposeSettings(ComposeSettings s) {
+  s.validate();
+  settings_ = std::move(s);
+  cycle_ = FrameCycle();
+}
+
+FrameBuffers FramePipeline::raycast(const View& view, std::size_t phase) {
+  const AttributeSet uses = view.design.attributes() | (view.settings.shading ? AttributeSet(tf::UsesI) : 0u);
+  const auto motion = study_->motion();
+  if ((uses & kMotionAttributes) && !motion)
+    throw std::invalid_argument("the design '" + view.design.name + "' reads mu or gmu, but no motion was computed for this study; compute the flow first");
+  if (rayCast_ == Backend::Reference) {
+    const FrameVolumes fv = study_->volumes(phase, uses);
+    return raycastReference(view.design, fv.inputs(), view.camera, view.settings);
+  }
+  const std::string key = view.design.key() + "|" + settingsKey(view.settings) + "|" + std::to_string(phase) + "|" + (motion ? "motion" : "-") + "|" +
+                          std::to_string(study_->heartLabel());
+  if (!caster_) caster_ = std::make_unique<OpenCLRayCaster>();
+  if (key != casterKey_) {
+    casterKey_.clear();  // a failed upload leaves nothing half-valid behind
+    const FrameVolumes fv = study_->volumes(phase, uses);
+    caster_->setInputs(view.design, fv.inputs(), view.settings);
+    casterKey_ = key;
+  }
+  return caster_->render(view.camera);
+}
+
+std::string FramePipeline::cameraKey(const Camera& cam) {
+  std::ostringstream o;
+  o.precision(9);
+  o << cam.width << "x" << cam.height;
+  for (double v : cam.view) o << "," << v;
+  o << ";";
+  for (double v : cam.projection) o << "," << v;
+  return o.str();
+}
+
+double FramePipeline::kdeRadius(const Camera& cam) const {
+  if (settings_.kdeRadiusPx > 0) return settings_.kdeRadiusPx;
+  return kdeRadiusForFlowWindow(cam, study_->grid(), flow::FlowParams{}.windowVoxels);
+}
+
+void FramePipeline::selectCycle(const View& view) {
+  const auto motion = study_->motion();
+  std::ostringstream key;
+  key << study_->cine().seriesInstanceUid << "|" << view.design.key() << "|" << settingsKey(view.settings) << "|" << cameraKey(view.camera) << "|"
+      << (motion ? "motion" : "no motion") << "|" << settings_.chain << "/" << settings_.history << "/" << study_->heartLabel();
+  for (double w : settings_.weights) key << "," << w;
+  if (key.str() == cycle_.key()) return;
+  ComposeSettings s = settings_;
+  s.kdeRadiusPx = kdeRadius(view.camera);
+  if (!motion) s.chain = false;  // without motion the chain would blend the frames in place: ghosts
+  cycle_.reset(key.str(), study_->phases(), s, compose_);
+}
+
+ComposedFrame FramePipeline::frame(const View& view, std::size_t phase, bool castHistory) {
+  selectCycle(view);
+  const std::size_t T = study_->phases();
+  if (phase >= T) throw std::out_of_range("phase " + std::to_string(phase) + " is beyond the study's " + std::to_string(T) + " phases");
+  if (!cycle_.cached(phase)) {
+    const int back = castHistory ? cycle_.fullHistory() - 1 : 0;
+    for (int k = back; k >= 0; --k) {
+      const std::size_t p = (phase + T - std::size_t(k) % T) % T;
+      if (!cycle_.hasBuffers(p)) cycle_.put(p, raycast(view, p));
+    }
+  }
+  return *cycle_.compose(phase);
+}
+
+std::vector<float> FramePipeline::composedRgba(const View& view, std::size_t phase, int* history) {
+  selectCycle(view);
+  const std::size_t T = study_->phases();
+  if (phase >= T) throw std::out_of_range("phase " + std::to_string(phase) + " is beyond the study's " + std::to_string(T) + " phases");
+  for (int k = cycle_.fullHistory() - 1; k >= 0; --k) {
+    const std::size_t p = (phase + T - std::size_t(k) % T) % T;
+    if (!cycle_.hasBuffers(p)) cycle_.put(p, raycast(view, p));
+  }
+  return cycle_.composeRgba(phase, history);
+}
+
+bool FramePipeline::fillCycle(const View& view, std::size_t fromPhase) {
+  selectCycle(view);
+  const auto next = cycle_.nextToRender(fromPhase);
+  if (!next) return false;
+  cycle_.put(*next, raycast(view, *next));
+  // Compose what just got its full history, so that playback finds it ready.
+  const std::size_t T = study_->phases();
+  for (int j = 0; j < cycle_.fullHistory(); ++j) {
+    const std::size_t p = (*next + std::size_t(j)) % T;
+    if (!cycle_.cached(p) && cycle_.historyAvailable(p) == cycle_.fullHistory()) (void)cycle_.compose(p);
+  }
+  return true;
+}
+
+} // namespace motiontf::render
