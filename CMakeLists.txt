@@ -20,6 +20,14 @@ endif()
 
 add_compile_options(-Wall -Wextra -Wno-deprecated-copy)
 
+# Sanitizer builds, in a build folder of their own (make tsan):
+#   cmake -S . -B build-tsan -DMOTIONTF_SANITIZE=thread
+set(MOTIONTF_SANITIZE "" CACHE STRING "Build with a sanitizer: thread or address (empty: none)")
+if(MOTIONTF_SANITIZE)
+  add_compile_options(-fsanitize=${MOTIONTF_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${MOTIONTF_SANITIZE})
+endif()
+
 find_package(DCMTK REQUIRED CONFIG)
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIOMeta ITKIONIFTI ITKIOGDCM)
 include(${ITK_USE_FILE})

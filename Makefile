@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 STUDY ?= ../shared/data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101
 
-.PHONY: cli deps configure build run test bench clean
+.PHONY: cli deps configure build run test bench clean tsan
 
 deps:
 	./tools/install-deps.sh
@@ -44,3 +44,11 @@ bench: build
 
 clean:
 	rm -rf $(BUILD_DIR)
+
+# The render and GUI tests under ThreadSanitizer (build-tsan/). The
+# libraries we do not build (PoCL, Mesa, Qt, VTK) are not instrumented:
+# tools/tsan.supp ignores what happens inside them.
+tsan: deps
+	@if [ ! -f build-tsan/CMakeCache.txt ]; then cmake -S . -B build-tsan $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=thread; fi
+	cmake --build build-tsan -j $(JOBS) --target motiontf render_tests gui_study_viewer_test gui_playback_test
+	cd build-tsan && TSAN_OPTIONS="suppressions=$(CURDIR)/tools/tsan.supp halt_on_error=1 second_deadlock_stack=1" ctest --output-on-failure -R "^(Ray|Compose|Composer|ReverseBuffer|FramePipeline|Tf|RenderCli|gui\.StudyViewer|gui\.Playback)"

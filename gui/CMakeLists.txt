@@ -21,6 +21,9 @@ add_library(motiontf_gui
   ViewerControls.cpp
   ViewportScene.cpp
   StudyViewer.cpp
+  StudyViewerDesign.cpp
+  StudyViewerFrames.cpp
+  StudyViewerImpl.h
   StudyViewer.h
 )
 target_include_directories(motiontf_gui PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

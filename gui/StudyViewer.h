@@ -20,9 +20,13 @@
 
 class QImage;
 class QKeyEvent;
+class QResizeEvent;
 
 namespace motiontf {
 class Cine4D;
+namespace render {
+struct Camera;
+}
 namespace tf {
 struct TfDesign;
 }
@@ -88,6 +92,8 @@ public:
   // The viewport's whole cycle is composed for its current view (filled in
   // the background once the camera rests): playback from here on needs no casting.
   bool cycleComplete(int viewport) const;
+  // The camera viewport i casts with at full resolution (ours, from VTK's).
+  render::Camera renderCamera(int viewport) const;
 
   // Side by side: 1, 2 or 4 viewports on the same study and phase, each with
   // its own design; the TF editor edits the active one. Cameras are linked
@@ -143,6 +149,7 @@ signals:
 
 protected:
   void keyPressEvent(QKeyEvent* e) override;
+  void resizeEvent(QResizeEvent* e) override;  // frames are cast at the viewport's size
 
 private:
   struct Impl;

@@ -1,0 +1,56 @@
+#pragma once
+// What StudyViewer's three source files share (private to gui/):
+// StudyViewer.cpp (study, layout, views, sessions), StudyViewerDesign.cpp
+// (the design editor) and StudyViewerFrames.cpp (frames and playback).
+#include "BackgroundWork.h"
+#include "DesignHistory.h"
+#include "FramePipeline.h"
+#include "FrameWorker.h"
+#include "SessionFile.h"
+#include "StudyViewer.h"
+#include "ViewerControls.h"
+#include "ViewportScene.h"
+
+#include <QTimer>
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace motiontf::gui {
+
+// One viewport: its design and history, its VTK scene, its frame worker.
+struct Viewport {
+  tf::TfDesign design = tf::preset("fig10-standard-dvr");
+  DesignHistory history;
+  std::unique_ptr<ViewportScene> scene;
+  FrameWorker worker;
+  bool standardDvr = false;
+  int phaseOffset = 0;         // when phases are unlinked
+  bool dirty = false;          // a frame was asked for while the worker was busy
+  bool showing = false;        // the job in flight is one to show (not a background fill)
+  StudyViewer::ShownFrame shown;
+};
+
+struct StudyViewer::Impl {
+  std::shared_ptr<const Cine4D> cine;
+  std::shared_ptr<LoadedInput> loaded;           // keeps what the cine came with
+  std::shared_ptr<render::StudyInputs> study;
+  std::shared_ptr<const flow::MotionResult> motion;
+  BackgroundWork* work = nullptr;
+  ViewerControls ui;
+  render::ComposeSettings compose;
+  std::vector<std::unique_ptr<Viewport>> viewports;
+  int phase = 0, visible = 1, active = 0;
+  bool linked = true, phasesLinked = true;
+  bool interactive = false;  // the camera is moving: half resolution, refined when it rests
+  bool renderPending = false;
+  QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr;
+  QString error;
+  std::string source;                  // what openStudy was given (for sessions)
+  std::optional<Session> pendingSession;  // applied once the study has loaded
+  Viewport& current() { return *viewports[size_t(active)]; }
+};
+
+} // namespace motiontf::gui
