@@ -37,6 +37,7 @@ echo
 echo "## Temporal coherence (chain of flow)"
 echo
 "$BUILD/bench/compose_bench" --out docs/compose
+"$BUILD/bench/compose_bench" --scene distractors --out docs/compose
 /usr/bin/python3 bench/plot_flicker.py docs/compose/flicker.csv docs/compose/flicker.png
 echo
 echo "## Viewer: TF edit to updated frame (512 x 512 viewport)"
