@@ -222,7 +222,7 @@ int main(int argc, char** argv) {
     }
     auto contrast = [&](const char* what, const char* csvName, auto change) {
       std::vector<FrameBuffers> f = frames;
-      for (auto& b : f) change(b);
+      for (std::size_t t = 0; t < T; ++t) change(f[t], t);
       const Coherence c = coherence(composeCycle(f, ComposeSettings{}, kde), frames, trueReverse, size);
       std::printf("| `%s` | %s | 4 | %.5f | %.2f × | %.5f | |\n", design.opacity.text().c_str(), what, c.flicker, c.flicker / offFlicker, c.deviation);
       csv << design.opacity.text() << "," << csvName << ",4," << c.flicker << "," << c.deviation << ",\n";
@@ -230,8 +230,10 @@ int main(int argc, char** argv) {
     // For contrast: the same queue blended without following the motion (all
     // vectors 0), and followed with every vector counted once in the reverse
     // scatter (the background's zero vectors diluting the silhouette).
-    contrast("blend without motion", "blend-no-motion", [](FrameBuffers& b) { std::fill(b.motion.begin(), b.motion.end(), 0.0f); });
-    contrast("on, reverse scatter not weighted by opacity", "unweighted-scatter", [](FrameBuffers& b) { b.opacity.clear(); });
+    contrast("blend without motion", "blend-no-motion", [](FrameBuffers& b, std::size_t) { std::fill(b.motion.begin(), b.motion.end(), 0.0f); });
+    contrast("on, reverse scatter not weighted by opacity", "unweighted-scatter", [](FrameBuffers& b, std::size_t) { b.opacity.clear(); });
+    // The ceiling of the compose stage: the same frames followed along the phantom's true motion buffer.
+    contrast("on, the phantom's true motion buffer", "true-motion", [&](FrameBuffers& b, std::size_t t) { b.motion = truth[t].motion; });
     std::printf("| `%s` | (ray casting, colour + motion buffers) | | | | | %.1f |\n", design.opacity.text().c_str(), renderMs / double(T));
   }
   std::printf("\nCSV written to %s\n", (out / csvName).c_str());

@@ -18,12 +18,25 @@ namespace motiontf {
 
 using Image4F = itk::Image<float, 4>;
 
+// One 3D grid in physical space, the one grid type of every stage:
+// world = origin + direction * (index .* spacing); direction's columns are
+// the index axes (orthonormal), row-major; x fastest in memory.
+struct Grid3 {
+  std::array<std::size_t, 3> size{0, 0, 0};
+  std::array<double, 3> spacingMm{1, 1, 1};
+  std::array<double, 3> originMm{0, 0, 0};
+  std::array<double, 9> direction{1, 0, 0, 0, 1, 0, 0, 0, 1};
+  std::size_t count() const { return size[0] * size[1] * size[2]; }
+};
+
+// The study: one Grid3 per phase, size[3] phases.
 struct CineGeometry {
   std::array<std::size_t, 4> size{0, 0, 0, 0};   // columns, rows, slice positions, phases
   std::array<double, 3> spacingMm{1, 1, 1};       // column spacing, row spacing, slice spacing
   std::array<double, 3> originMm{0, 0, 0};        // centre of the first voxel, patient LPS (DICOM) coordinates
   std::array<double, 9> direction{1, 0, 0, 0, 1, 0, 0, 0, 1}; // row-major 3x3: columns of the matrix are the axes
   std::size_t voxelsPerPhase() const { return size[0] * size[1] * size[2]; }
+  Grid3 grid() const { return {{size[0], size[1], size[2]}, spacingMm, originMm, direction}; }
 };
 
 class Cine4D {

@@ -7,6 +7,7 @@
 //   LucasKanade3DOpenCL.cpp  + resources/kernels/lucas_kanade_3d.cl  (float; the default)
 //   LucasKanade3DReference.cpp                                        (double, plain loops; tests compare)
 #include "Backend.h"
+#include "Cine4D.h"
 
 #include <array>
 #include <cstddef>
@@ -15,12 +16,10 @@
 
 namespace motiontf::flow {
 
-// One 3D volume on an axis-aligned grid (x fastest); spacing in mm.
-struct Volume {
-  std::array<std::size_t, 3> size{0, 0, 0};
-  std::array<double, 3> spacingMm{1, 1, 1};
+// One 3D volume: its grid (the flow works along the grid's axes, so only
+// size and spacing matter to it) and its voxels, x fastest.
+struct Volume : Grid3 {
   std::vector<float> data;
-  std::size_t count() const { return size[0] * size[1] * size[2]; }
 };
 
 struct FlowParams {

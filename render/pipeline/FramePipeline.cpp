@@ -21,7 +21,7 @@ StudyInputs::StudyInputs(const Cine4D& cine, std::shared_ptr<const void> keepAli
 
 StudyInputs::~StudyInputs() = default;
 
-VolumeGrid StudyInputs::grid() const { return gridOf(cine_.geometry()); }
+VolumeGrid StudyInputs::grid() const { return cine_.geometry().grid(); }
 std::size_t StudyInputs::phases() const { return cine_.geometry().size[3]; }
 
 void StudyInputs::setMotion(std::shared_ptr<const MotionField4D> motion) {

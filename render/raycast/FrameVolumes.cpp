@@ -2,15 +2,6 @@
 
 namespace motiontf::render {
 
-VolumeGrid gridOf(const CineGeometry& g) {
-  VolumeGrid v;
-  v.size = {g.size[0], g.size[1], g.size[2]};
-  v.spacingMm = g.spacingMm;
-  v.originMm = g.originMm;
-  v.direction = g.direction;
-  return v;
-}
-
 RenderInputs FrameVolumes::inputs() const {
   RenderInputs in;
   in.grid = grid;
@@ -23,7 +14,7 @@ RenderInputs FrameVolumes::inputs() const {
 
 FrameVolumes frameVolumes(Attributes& attributes, const CineGeometry& geometry, std::size_t phase, AttributeSet uses, const MotionField4D* motion) {
   FrameVolumes f;
-  f.grid = gridOf(geometry);
+  f.grid = geometry.grid();
   for (Attribute a : kAttributes)
     if (uses & attributeBit(a)) f.attributes[std::size_t(a)] = attributes.normalised(a, phase);
   if (motion) {

@@ -11,8 +11,6 @@
 
 namespace motiontf::render {
 
-VolumeGrid gridOf(const CineGeometry& g);
-
 struct FrameVolumes {
   VolumeGrid grid;
   std::array<std::vector<float>, 4> attributes;  // I, gI, mu, gmu; empty when not asked for

@@ -8,6 +8,7 @@
 //   RayCasterOpenCL.cpp + resources/kernels/raycast.cl (float; the design's
 //                         expressions compiled into the kernel)
 //   RayCasterReference.cpp                               (double, plain loops)
+#include "Cine4D.h"
 #include "TfDesign.h"
 
 #include <array>
@@ -19,16 +20,8 @@
 
 namespace motiontf::render {
 
-// The volume's grid in world (patient, mm) space:
-// world = origin + direction * (index .* spacing); direction's columns are
-// the index axes (orthonormal), row-major.
-struct VolumeGrid {
-  std::array<std::size_t, 3> size{0, 0, 0};
-  std::array<double, 3> spacingMm{1, 1, 1};
-  std::array<double, 3> originMm{0, 0, 0};
-  std::array<double, 9> direction{1, 0, 0, 0, 1, 0, 0, 0, 1};
-  std::size_t count() const { return size[0] * size[1] * size[2]; }
-};
+// The volume's grid in world (patient, mm) space (Cine4D.h).
+using VolumeGrid = Grid3;
 
 // What one frame reads. Attribute volumes are normalised to [0,1], x
 // fastest; only those the design names (and I when shading) are needed.

@@ -1,9 +1,8 @@
 // Our colour buffer against VTK's own volume mappers, a renderer no one here
 // wrote: plain intensity TF, the same camera (VTK's matrices), the same
 // sample distance, on the phantom and on a real Sunnybrook series.
-#include "Attributes.h"
 #include "CineLoader.h"
-#include "FrameVolumes.h"
+#include "FramePipeline.h"
 #include "OpenCLContext.h"
 #include "PhantomSimulator.h"
 #include "RayCaster.h"
@@ -63,17 +62,15 @@ double compare(const VolumeGrid& gridIn, const std::vector<float>& I, test::VtkM
   return worst;
 }
 
-std::vector<float> phaseIntensity(const Cine4D& cine, size_t phase) {
-  Attributes a(cine, []() -> const MotionField4D& { throw std::logic_error("no motion here"); });
-  return a.get(Attribute::I, phase);
-}
+// I as the frame pipeline gives it to the ray caster.
+std::vector<float> phaseIntensity(const Cine4D& cine, size_t phase) { return render::StudyInputs(cine).volumes(phase, tf::UsesI).attributes[0]; }
 
 } // namespace
 
 TEST(VtkComparison, PhantomMatchesFixedPointMapper) {
   const auto ph = phantom::simulatePhantom(phantom::loadScene("distractors"));
   const auto I = phaseIntensity(ph.image, 0);
-  EXPECT_GE(compare(gridOf(ph.image.geometry()), I, test::VtkMapper::FixedPoint, "distractors phantom"), 30.0);
+  EXPECT_GE(compare(ph.image.geometry().grid(), I, test::VtkMapper::FixedPoint, "distractors phantom"), 30.0);
 }
 
 TEST(VtkComparison, RealSeriesMatchesFixedPointMapper) {
@@ -81,11 +78,11 @@ TEST(VtkComparison, RealSeriesMatchesFixedPointMapper) {
   MOTIONTF_REQUIRE_PATH(dir);
   const Cine4D cine = dicom::loadCineFromPath(dir);
   const auto I = phaseIntensity(cine, 0);
-  EXPECT_GE(compare(gridOf(cine.geometry()), I, test::VtkMapper::FixedPoint, "SCD0000101"), 30.0);
+  EXPECT_GE(compare(cine.geometry().grid(), I, test::VtkMapper::FixedPoint, "SCD0000101"), 30.0);
 }
 
 TEST(VtkComparison, PhantomMatchesGpuMapperOnMesa) {
   const auto ph = phantom::simulatePhantom(phantom::loadScene("distractors"));
   const auto I = phaseIntensity(ph.image, 0);
-  EXPECT_GE(compare(gridOf(ph.image.geometry()), I, test::VtkMapper::Gpu, "distractors phantom"), 30.0);
+  EXPECT_GE(compare(ph.image.geometry().grid(), I, test::VtkMapper::Gpu, "distractors phantom"), 30.0);
 }
