@@ -1,4 +1,10 @@
 find_package(GTest REQUIRED)
+# A sanitizer build runs several times slower: its GUI tests get longer.
+if(MOTIONTF_SANITIZE)
+  set(MOTIONTF_GUI_TIMEOUT 3000)
+else()
+  set(MOTIONTF_GUI_TIMEOUT 300)
+endif()
 find_program(XVFB_RUN xvfb-run REQUIRED)
 find_program(DCM2NIIX dcm2niix)
 find_program(DCMDUMP dcmdump)
@@ -76,7 +82,7 @@ add_executable(gui_study_viewer_test gui/StudyViewerTest.cpp)
 target_link_libraries(gui_study_viewer_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS gui_study_viewer_test MODULES ${VTK_LIBRARIES})
 add_test(NAME gui.StudyViewer COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_study_viewer_test>)
-set_tests_properties(gui.StudyViewer PROPERTIES TIMEOUT 300
+set_tests_properties(gui.StudyViewer PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT}
   ENVIRONMENT "MOTIONTF_SCREENSHOTS=${CMAKE_BINARY_DIR}/screenshots;MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/screenshots)
 
@@ -85,7 +91,7 @@ target_link_libraries(gui_playback_test PRIVATE motiontf_gui motiontf_testsuppor
 vtk_module_autoinit(TARGETS gui_playback_test MODULES ${VTK_LIBRARIES})
 add_test(NAME gui.Playback COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_playback_test>)
 # It measures frames per second on the machine's cores: nothing else runs beside it.
-set_tests_properties(gui.Playback PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE
+set_tests_properties(gui.Playback PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT} RUN_SERIAL TRUE
   ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 add_test(NAME gui.Demo COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/gui/demo_test.sh $<TARGET_FILE:motiontf> ${CMAKE_BINARY_DIR}/screenshots)
 set_tests_properties(gui.Demo PROPERTIES TIMEOUT 300)

@@ -17,7 +17,9 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev
   # tests: GoogleTest, X server and Mesa for GUI/VTK tests, peers
   libgtest-dev libgmock-dev xvfb xauth libgl1-mesa-dri mesa-utils
-  dcm2niix ffmpeg
+  dcm2niix ffmpeg dicom3tools
+  # export: FFmpeg's libraries encode video, browser loops and PNG frames
+  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev
   # flow peers: ITK demons (FFT module links FFTW), OpenCV dense and sparse flow; plots
   libfftw3-dev libopencv-dev python3-matplotlib
   python3-numpy python3-opencv

@@ -3,7 +3,13 @@
 #include "ImportError.h"
 #include "Scene.h"
 
+#include <QGuiApplication>
+
+#include <algorithm>
+#include <filesystem>
 #include <iostream>
+
+#include <unistd.h>
 
 namespace motiontf::app {
 
@@ -19,5 +25,28 @@ int refusingBadInput(const std::function<int()>& body) {
   }
   return 2;
 }
+
+tf::TfDesign designFrom(const std::string& name) {
+  std::error_code ec;
+  if (std::filesystem::is_regular_file(name, ec)) return tf::loadDesign(name);
+  const auto presets = tf::presetNames();
+  if (std::find(presets.begin(), presets.end(), name) != presets.end()) return tf::preset(name);
+  std::string list;
+  for (const auto& p : presets) list += (list.empty() ? "" : ", ") + p;
+  throw std::invalid_argument("'" + name + "' is neither a design file nor a preset (presets: " + list + ")");
+}
+
+HeadlessGui::HeadlessGui() {
+  qputenv("QT_QPA_PLATFORM", "offscreen");
+  if (qEnvironmentVariableIsEmpty("XDG_RUNTIME_DIR")) {  // Qt warns without one; a private folder will do
+    const auto dir = std::filesystem::temp_directory_path() / ("motiontf-runtime-" + std::to_string(getuid()));
+    std::filesystem::create_directories(dir);
+    std::filesystem::permissions(dir, std::filesystem::perms::owner_all, std::filesystem::perm_options::replace);
+    qputenv("XDG_RUNTIME_DIR", dir.string().c_str());
+  }
+  app_ = std::make_unique<QGuiApplication>(argc_, argv_);
+}
+
+HeadlessGui::~HeadlessGui() = default;
 
 } // namespace motiontf::app

@@ -2,6 +2,7 @@
 #include <array>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace motiontf::app {
 
@@ -20,7 +21,7 @@ struct PhantomArgs {
 struct FlowArgs {
   std::string input;          // a study folder, a scene file or a built-in scene name
   std::filesystem::path out;
-  int levels = 2, iterations = 1;            // FlowParams defaults
+  int levels = 2, iterations = 3;            // FlowParams defaults
   std::array<int, 3> window{13, 13, 3};
   double smoothness = 1e-3;
   int sweeps = 6;
@@ -39,6 +40,18 @@ struct RenderArgs {
   bool parallel = false, pre = false, shading = false, reference = false;
 };
 
+struct ExportArgs {
+  std::string input;                 // a study folder, a scene file or a built-in scene name
+  std::vector<std::string> designs;  // preset names or design files: 1, 2 or 4
+  std::filesystem::path out;         // the format by its extension (a folder: PNG frames)
+  int width = 1280, height = 720;
+  int beats = 1, history = 4;
+  double fps = 0, slowdown = 1, azimuth = 30, elevation = 25;
+  std::string note;
+  std::vector<std::string> hide;     // annotations left out: phase, design, colourbar, scalebar, label, mark
+  bool noChain = false;
+};
+
 struct WindowArgs {
   std::string study;                 // a folder or scene to open
   bool demo = false;
@@ -51,6 +64,7 @@ struct WindowArgs {
 int runInfo(const InfoArgs& args);
 int runPhantom(const PhantomArgs& args);
 int runRender(const RenderArgs& args);
+int runExport(const ExportArgs& args);
 int runWindow(const WindowArgs& args);
 int runFlow(const FlowArgs& args);
 int runDevice();

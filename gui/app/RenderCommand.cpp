@@ -24,20 +24,6 @@ namespace fs = std::filesystem;
 
 namespace motiontf::app {
 
-namespace {
-
-tf::TfDesign designFrom(const std::string& name) {
-  std::error_code ec;
-  if (fs::is_regular_file(name, ec)) return tf::loadDesign(name);
-  const auto presets = tf::presetNames();
-  if (std::find(presets.begin(), presets.end(), name) != presets.end()) return tf::preset(name);
-  std::string list;
-  for (const auto& p : presets) list += (list.empty() ? "" : ", ") + p;
-  throw std::invalid_argument("'" + name + "' is neither a design file nor a preset (presets: " + list + ")");
-}
-
-} // namespace
-
 int runRender(const RenderArgs& a) {
   return refusingBadInput([&]() -> int {
     const tf::TfDesign design = designFrom(a.design);

@@ -5,6 +5,8 @@
 // the same comparison to an image file instead.
 #include "Commands.h"
 
+#include "CommandSupport.h"
+
 #include "AtomicFile.h"
 #include "FrameImage.h"
 #include "FramePipeline.h"
@@ -128,17 +130,7 @@ bool haveDisplay() {
 // The demo's comparison without a window: our ray caster (no GL needed), four
 // tiles with their design written on them.
 int renderDemoHeadless(const std::filesystem::path& out) {
-  qputenv("QT_QPA_PLATFORM", "offscreen");
-  if (qEnvironmentVariableIsEmpty("XDG_RUNTIME_DIR")) {  // Qt warns without one; a private folder will do
-    const auto dir = std::filesystem::temp_directory_path() / ("motiontf-runtime-" + std::to_string(getuid()));
-    std::filesystem::create_directories(dir);
-    std::filesystem::permissions(dir, std::filesystem::perms::owner_all, std::filesystem::perm_options::replace);
-    qputenv("XDG_RUNTIME_DIR", dir.string().c_str());
-  }
-  int argc = 1;
-  char arg0[] = "motiontf";
-  char* argv[] = {arg0, nullptr};
-  QGuiApplication app(argc, argv);
+  HeadlessGui headless;
   auto in = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(kDemoScene));
   auto study = std::make_shared<render::StudyInputs>(in->cine, in);
   auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(in->cine, flow::FlowParams{}));

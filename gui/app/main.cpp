@@ -67,6 +67,26 @@ int main(int argc, char** argv) {
   renderCmd->add_flag("--reference", render.reference, "use the double-precision CPU reference caster");
   renderCmd->add_option("--motion-out", render.motionOut, "also write the motion buffer (pixels per frame) as .mha");
 
+  motiontf::app::ExportArgs exportArgs;
+  auto* exportCmd = app.add_subcommand("export", "Export an annotated cine loop of 1, 2 or 4 designs: MP4, WebM, animated PNG, PNG frames or DICOM");
+  exportCmd->add_option("input", exportArgs.input, "study folder, scene file or built-in scene name")->required();
+  exportCmd->add_option("--design", exportArgs.designs, "a preset name or a design .json; give it 2 or 4 times for a side-by-side loop")->required();
+  exportCmd->add_option("--out", exportArgs.out, "*.mp4 (H.264), *.webm (VP9), *.apng (a browser loop), *.dcm (DICOM secondary capture) or a folder (PNG frames)")->required();
+  exportCmd->add_option("--size", [&exportArgs](const CLI::results_t& r) {
+    if (r.size() != 2) return false;
+    exportArgs.width = std::stoi(r[0]), exportArgs.height = std::stoi(r[1]);
+    return true;
+  }, "width and height of the loop in pixels (default 1280 720)")->expected(2);
+  exportCmd->add_option("--beats", exportArgs.beats, "cardiac cycles in the loop")->capture_default_str();
+  auto* fpsOpt = exportCmd->add_option("--fps", exportArgs.fps, "frames per second (fractions allowed; default: real time)");
+  exportCmd->add_option("--slowdown", exportArgs.slowdown, "real time slowed down by this factor")->excludes(fpsOpt);
+  exportCmd->add_option("--history", exportArgs.history, "chain of flow: frames composed (1-16)")->capture_default_str();
+  exportCmd->add_flag("--no-chain", exportArgs.noChain, "raw frames, not composed through the chain of flow");
+  exportCmd->add_option("--azimuth", exportArgs.azimuth, "camera azimuth in degrees")->capture_default_str();
+  exportCmd->add_option("--elevation", exportArgs.elevation, "camera elevation in degrees")->capture_default_str();
+  exportCmd->add_option("--note", exportArgs.note, "a free-text note burned into every frame");
+  exportCmd->add_option("--hide", exportArgs.hide, "annotations to leave out: phase, design, colourbar, scalebar, label, mark, all")->delimiter(',');
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -85,6 +105,7 @@ int main(int argc, char** argv) {
     }
     if (*phantomCmd) return motiontf::app::runPhantom(phantom);
     if (*renderCmd) return motiontf::app::runRender(render);
+    if (*exportCmd) return motiontf::app::runExport(exportArgs);
     return motiontf::app::runWindow(window);
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << "\n";

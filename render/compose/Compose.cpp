@@ -4,7 +4,6 @@
 
 #include "ComposeDetail.h"
 #include "OpenCLContext.h"
-#include "RaySetup.h"
 
 #include <algorithm>
 #include <cmath>
@@ -89,24 +88,8 @@ void checkOpacity(std::span<const float> opacity, std::size_t pixels) {
 } // namespace detail
 
 double kdeRadiusForFlowWindow(const Camera& cam, const VolumeGrid& g, const std::array<int, 3>& windowVoxels) {
-  const auto PV = detail::multiply(cam.projection, cam.view);
-  double c[3];
-  for (int r = 0; r < 3; ++r) {
-    c[r] = g.originMm[size_t(r)];
-    for (int d = 0; d < 3; ++d) c[r] += g.direction[size_t(3 * r + d)] * 0.5 * double(g.size[size_t(d)] > 1 ? g.size[size_t(d)] - 1 : 0) * g.spacingMm[size_t(d)];
-  }
   const double halfMm = 0.5 * std::max(double(windowVoxels[0]) * g.spacingMm[0], double(windowVoxels[1]) * g.spacingMm[1]);
-  // The camera's right axis in world space is the view matrix's first row.
-  const double q[3] = {c[0] + halfMm * cam.view[0], c[1] + halfMm * cam.view[1], c[2] + halfMm * cam.view[2]};
-  auto px = [&](const double* p, double& x, double& y) {
-    double v[4];
-    for (int i = 0; i < 4; ++i) v[i] = PV[size_t(4 * i)] * p[0] + PV[size_t(4 * i + 1)] * p[1] + PV[size_t(4 * i + 2)] * p[2] + PV[size_t(4 * i + 3)];
-    x = v[0] / v[3] * 0.5 * cam.width, y = v[1] / v[3] * 0.5 * cam.height;
-  };
-  double ax, ay, bx, by;
-  px(c, ax, ay);
-  px(q, bx, by);
-  const double r = std::hypot(bx - ax, by - ay);
+  const double r = halfMm * pixelsPerMm(cam, gridCentre(g));
   return std::isfinite(r) ? std::clamp(r, 1.0, detail::kMaxKdeRadius) : detail::kMaxKdeRadius;
 }
 

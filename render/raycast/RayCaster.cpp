@@ -64,6 +64,27 @@ std::array<double, 3> centreOf(const VolumeGrid& g, double& radius) {
 
 } // namespace
 
+std::array<double, 3> gridCentre(const VolumeGrid& g) {
+  double r = 0;
+  return centreOf(g, r);
+}
+
+double pixelsPerMm(const Camera& cam, const std::array<double, 3>& c) {
+  const auto PV = detail::multiply(cam.projection, cam.view);
+  // The camera's right axis in world space is the view matrix's first row.
+  const double q[3] = {c[0] + cam.view[0], c[1] + cam.view[1], c[2] + cam.view[2]};
+  auto px = [&](const double* p, double& x, double& y) {
+    double v[4];
+    for (int i = 0; i < 4; ++i) v[i] = PV[size_t(4 * i)] * p[0] + PV[size_t(4 * i + 1)] * p[1] + PV[size_t(4 * i + 2)] * p[2] + PV[size_t(4 * i + 3)];
+    if (!(v[3] > 0)) return false;
+    x = v[0] / v[3] * 0.5 * cam.width, y = v[1] / v[3] * 0.5 * cam.height;
+    return true;
+  };
+  double ax, ay, bx, by;
+  if (!px(c.data(), ax, ay) || !px(q, bx, by)) return std::nan("");
+  return std::hypot(bx - ax, by - ay);
+}
+
 Camera orbitCamera(const VolumeGrid& grid, int width, int height, double azimuthDeg, double elevationDeg, bool perspective) {
   double R = 1;
   const auto c = centreOf(grid, R);

@@ -45,6 +45,13 @@ struct Camera {
 // (degrees about the world's z and x axes), the whole volume in view.
 Camera orbitCamera(const VolumeGrid& grid, int width, int height, double azimuthDeg, double elevationDeg, bool perspective = true);
 
+// Screen pixels per mm of world length along the camera's right axis at
+// `pointMm` (the scale a ruler drawn at that depth has; NaN when the point
+// is behind the camera).
+double pixelsPerMm(const Camera& cam, const std::array<double, 3>& pointMm);
+// The grid's centre in world mm.
+std::array<double, 3> gridCentre(const VolumeGrid& grid);
+
 enum class Classification { Post, Pre };
 
 struct RenderSettings {

@@ -47,8 +47,8 @@ private slots:
     QSignalSpy loaded(viewer, &StudyViewer::studyLoaded);
     viewer->openStudy("clean");  // the built-in phantom scene
     QVERIFY(viewer->isBusy());
-    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000);
-    QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame().isNull(), 30000);
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame().isNull(), 30000 * motiontf::test::kSlowdown);
     QCOMPARE(viewer->phaseCount(), 25);
     // The volume is on screen: the viewport's own pixels (not our buffer) are lit.
     QTest::qWait(300);
@@ -71,7 +71,7 @@ private slots:
     const int before = viewer->phase();
     QTest::mouseClick(play, Qt::LeftButton);
     QVERIFY(viewer->isPlaying());
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->phase() != before, 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->phase() != before, 10000 * motiontf::test::kSlowdown);
     QTest::mouseClick(play, Qt::LeftButton);
     QVERIFY(!viewer->isPlaying());
   }
@@ -85,20 +85,20 @@ private slots:
     edit->setFocus();
     QTest::keyClicks(edit, " * 0.3");
     QCOMPARE(edit->text(), QString("I * 0.3"));
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame() != before, 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame() != before, 10000 * motiontf::test::kSlowdown);
     QVERIFY(viewer->designError().isEmpty());
   }
 
   void anInvalidExpressionShowsTheErrorAndTheImageStays() {
     auto* edit = viewer->findChild<QLineEdit*>("opacityExpression");
     auto* error = viewer->findChild<QLabel*>("designError");
-    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);  // the last valid design's frame has landed
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);  // the last valid design's frame has landed
     const QImage before = viewer->currentFrame();
     QTest::keyClicks(edit, " / mu");  // "I * 0.3 / mu": a divisor that can be 0
     QVERIFY(error->text().contains("division by a value that can be 0"));
     QVERIFY(error->text().contains("character"));
     // (The first key, a space, left a valid "I * 0.3 " that renders the same picture.)
-    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
     QCOMPARE(viewer->currentFrame(), before);
     QTest::keyClicks(edit, "foo");  // still invalid: unknown name
     QVERIFY(error->text().contains("unknown name 'mufoo'"));
@@ -110,10 +110,10 @@ private slots:
     QCOMPARE(viewer->viewportCount(), 4);
     const char* presets[4] = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity"};
     for (int i = 0; i < 4; ++i) QVERIFY(viewer->setViewportPreset(i, presets[i]));
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->hasMotion(), 120000);  // mu (and the chain) need the flow: computed in the background
-    QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame(3).isNull(), 30000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->hasMotion(), 120000 * motiontf::test::kSlowdown);  // mu (and the chain) need the flow: computed in the background
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->currentFrame(3).isNull(), 30000 * motiontf::test::kSlowdown);
     QTest::qWait(300);
-    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 20000);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 20000 * motiontf::test::kSlowdown);
     QImage before[4];
     for (int i = 0; i < 4; ++i) {
       before[i] = viewer->currentFrame(i);
@@ -122,14 +122,14 @@ private slots:
     QVERIFY(before[0] != before[3]);  // different designs, different pictures
     screenshot("viewer-phantom-2x2");
     viewer->rotateViewport(1, 40);
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != before[0], 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != before[0], 10000 * motiontf::test::kSlowdown);
     // While the camera moves the frame is rendered at half resolution, then refined.
-    QTRY_COMPARE_WITH_TIMEOUT(viewer->currentFrame(0).size(), before[0].size(), 10000);
+    QTRY_COMPARE_WITH_TIMEOUT(viewer->currentFrame(0).size(), before[0].size(), 10000 * motiontf::test::kSlowdown);
     for (int i = 0; i < 4; ++i) {
       const auto a = viewer->cameraPosition(1), b = viewer->cameraPosition(i);
       for (int k = 0; k < 3; ++k) QVERIFY(std::abs(a[size_t(k)] - b[size_t(k)]) < 1e-6);  // linked: all follow
     }
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(2) != before[2], 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(2) != before[2], 10000 * motiontf::test::kSlowdown);
     viewer->setCamerasLinked(false);
     const auto still = viewer->cameraPosition(0);
     viewer->rotateViewport(3, 30);
@@ -163,7 +163,7 @@ private slots:
     viewer->setActiveViewport(0);
     QVERIFY(viewer->setViewportPreset(0, "fig3a-intensity"));
     QTest::qWait(300);
-    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
     const QImage start = viewer->currentFrame(0);
     auto* curve = viewer->findChild<motiontf::gui::OpacityCurveEditor*>("opacityCurve");
     QVERIFY(curve && curve->isVisible());
@@ -172,7 +172,7 @@ private slots:
     QTest::mouseClick(curve, Qt::LeftButton, {}, curve->toWidget(0.6, 0.9).toPoint());
     QCOMPARE(curve->curve().size(), n + 1);
     QCOMPARE(viewer->opacityCurve().size(), n + 1);
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000 * motiontf::test::kSlowdown);
     // Drag it down, then delete it with a right click.
     const QPoint at = curve->toWidget(0.6, 0.9).toPoint(), to = curve->toWidget(0.6, 0.2).toPoint();
     QTest::mousePress(curve, Qt::LeftButton, {}, at);
@@ -186,11 +186,11 @@ private slots:
     QCOMPARE(viewer->opacityCurve().size(), n);
     // A colour map changes the pixels; undo walks back to the very first image.
     QVERIFY(viewer->setColourMap("viridis"));
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000 * motiontf::test::kSlowdown);
     while (viewer->canUndo() && viewer->designName() != "fig3a-intensity") viewer->undo();
     QTest::qWait(300);
-    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000);
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) == start, 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) == start, 10000 * motiontf::test::kSlowdown);
     QVERIFY(viewer->canRedo());
     viewer->redo();
     QVERIFY(viewer->opacityCurve().size() == n + 1);
@@ -232,7 +232,7 @@ private slots:
     viewer->setStandardView(StudyViewer::View::Reset);
     QSignalSpy loaded(viewer, &StudyViewer::studyLoaded);
     QVERIFY(viewer->restoreSession(file).isEmpty());
-    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000);
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
     QCOMPARE(viewer->viewportCount(), 2);
     QCOMPARE(viewer->viewportDesignName(0), QString("fig3a-intensity"));
     QCOMPARE(viewer->viewportDesignName(1), QString("fig8c-motion-times-intensity"));
@@ -245,7 +245,7 @@ private slots:
     for (int k = 0; k < 3; ++k) QTest::keyClick(viewer, Qt::Key_Right);
     QCOMPARE(viewer->viewportPhase(0), 3);
     QCOMPARE(viewer->viewportPhase(1), 6);
-    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(1).isNull() == false, 10000);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(1).isNull() == false, 10000 * motiontf::test::kSlowdown);
     viewer->setPhasesLinked(true);
     QCOMPARE(viewer->viewportPhase(1), 3);
     std::ofstream(dir.path / "broken.json") << R"({"version":1,"study":"clean","views":[{"design":{"version":1,"opacity":"I / mu"}}]})";
@@ -263,9 +263,9 @@ private slots:
     QVERIFY(QTest::qWaitForWindowExposed(&real));
     QSignalSpy loaded(&real, &StudyViewer::studyLoaded);
     real.openStudy(QString::fromStdString(dir.string()));
-    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000);
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
     QCOMPARE(real.phaseCount(), 20);
-    QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame().isNull(), 30000);
+    QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame().isNull(), 30000 * motiontf::test::kSlowdown);
     auto* table = real.findChild<QTableView*>("series");
     QVERIFY(table && table->isVisible());
     QVERIFY(table->model()->rowCount() >= 1);
@@ -287,9 +287,9 @@ private slots:
     real.setViewportCount(2);
     QVERIFY(real.setViewportPreset(0, "fig3a-intensity"));
     QVERIFY(real.setViewportPreset(1, "fig8c-motion-times-intensity"));
-    QTRY_VERIFY_WITH_TIMEOUT(real.hasMotion(), 180000);
+    QTRY_VERIFY_WITH_TIMEOUT(real.hasMotion(), 180000 * motiontf::test::kSlowdown);
     real.setPhase(6);
-    QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame(1).isNull(), 30000);
+    QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame(1).isNull(), 30000 * motiontf::test::kSlowdown);
     QTest::qWait(500);
     QVERIFY(real.currentFrame(0) != real.currentFrame(1));
     if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) real.grab().save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101-I-vs-muI.png");
@@ -303,7 +303,7 @@ private slots:
     other.show();
     QSignalSpy failed(&other, &StudyViewer::loadFailed);
     other.openStudy(QString::fromStdString(dir.path.string()));
-    QTRY_VERIFY_WITH_TIMEOUT(failed.count() == 1, 30000);
+    QTRY_VERIFY_WITH_TIMEOUT(failed.count() == 1, 30000 * motiontf::test::kSlowdown);
     const QString sentence = failed.at(0).at(0).toString();
     QVERIFY2(sentence.contains("no DICOM") || sentence.contains("No DICOM") || sentence.contains("cine"), qPrintable(sentence));
     QVERIFY(!other.hasStudy());

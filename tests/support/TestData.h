@@ -9,6 +9,13 @@
 
 namespace motiontf::test {
 
+// A ThreadSanitizer build runs several times slower: waits in the GUI tests stretch by this.
+#ifdef __SANITIZE_THREAD__
+constexpr int kSlowdown = 8;
+#else
+constexpr int kSlowdown = 1;
+#endif
+
 inline std::filesystem::path sharedData() { return std::filesystem::path(MOTIONTF_SHARED_DATA); }
 inline std::filesystem::path sunnybrook(const std::string& id) {
   return sharedData() / "sunnybrook_scd_sax" / "final_data" / "dicoms" / id;

@@ -1,0 +1,197 @@
+#include "LoopExport.h"
+
+#include "SecondaryCapture.h"
+
+#include <QFont>
+#include <QImage>
+#include <QLinearGradient>
+#include <QPainter>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+#include <stdexcept>
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace motiontf::gui {
+
+void LoopOptions::validate() const {
+  auto bad = [](const std::string& w) { throw std::invalid_argument("export: " + w); };
+  if (tiles.size() != 1 && tiles.size() != 2 && tiles.size() != 4) bad("give 1, 2 or 4 designs (side by side, or 2 x 2)");
+  if (width < 16 || height < 16 || width > 7680 || height > 4320) bad("the size must be 16 x 16 to 7680 x 4320 pixels");
+  if (beats < 1 || beats > 100) bad("beats must be 1 to 100");
+  if (!(fps >= 0 && fps <= 240)) bad("the frame rate must be up to 240 frames per second");
+  if (!(slowdown > 0 && slowdown <= 100)) bad("the slow-down factor must be in (0, 100]");
+  compose.validate();
+}
+
+namespace {
+
+// Frames per second of the cycle played in real time: the R-R interval over
+// the phases (the trigger times' span when the R-R interval is unknown).
+double realTimeFps(const Cine4D& cine) {
+  const double T = double(cine.geometry().size[3]);
+  double rr = cine.rrIntervalMs;
+  const auto& t = cine.triggerTimesMs;
+  if (!(rr > 0) && t.size() > 1 && t.back() > t.front()) rr = (t.back() - t.front()) * T / (T - 1);
+  return rr > 0 ? 1000.0 * T / rr : 25.0;
+}
+
+// A rate as a fraction (1/1000 frame per second is precise enough for any player).
+std::pair<int, int> rational(double fps) {
+  int num = int(std::lround(fps * 1000)), den = 1000;
+  const int g = std::gcd(num, den);
+  return {num / g, den / g};
+}
+
+// A ruler length that fits a quarter of the tile: 1, 2 or 5 times a power of ten mm.
+double niceLength(double maxMm) {
+  double best = 1;
+  for (double p = 0.1; p <= 1000; p *= 10)
+    for (double k : {1.0, 2.0, 5.0})
+      if (k * p <= maxMm) best = k * p;
+  return best;
+}
+
+void annotate(QImage& tile, const LoopTile& t, const LoopAnnotations& a, const render::Camera& cam, const render::VolumeGrid& grid, std::size_t phase,
+              std::size_t phases, double triggerMs, const std::string& label) {
+  if (!a.any()) return;
+  QPainter p(&tile);
+  p.setRenderHint(QPainter::Antialiasing);
+  p.setRenderHint(QPainter::TextAntialiasing);
+  const int px = std::max(10, tile.height() / 36), margin = px / 2;
+  QFont font("DejaVu Sans");
+  font.setPixelSize(px);
+  p.setFont(font);
+  p.setPen(Qt::white);
+  const QRect area = tile.rect().adjusted(margin, margin, -margin, -margin);
+  QStringList top;
+  if (a.design) {
+    top << QString::fromStdString(t.design.name);
+    top << QString("colour %1   opacity %2").arg(QString::fromStdString(t.design.colour.text()), QString::fromStdString(t.design.opacity.text()));
+  }
+  if (a.phase) top << QString("phase %1 / %2   %3 ms").arg(phase + 1).arg(phases).arg(triggerMs, 0, 'f', 0);
+  p.drawText(area, Qt::AlignLeft | Qt::AlignTop, top.join("\n"));
+  if (a.colourBar) {
+    // The design's colour map over [0, 1], bottom to top, titled with what drives it.
+    const int w = std::max(8, tile.width() / 40), h = tile.height() * 2 / 5;
+    const QRect bar(tile.width() - margin - w, (tile.height() - h) / 2, w, h);
+    QLinearGradient g(bar.bottomLeft(), bar.topLeft());
+    for (int k = 0; k <= 16; ++k) {
+      const auto c = t.design.colourMap.at(k / 16.0);
+      g.setColorAt(k / 16.0, QColor::fromRgbF(std::clamp(c[0], 0.0, 1.0), std::clamp(c[1], 0.0, 1.0), std::clamp(c[2], 0.0, 1.0)));
+    }
+    p.fillRect(bar, g);
+    p.drawRect(bar);
+    const QString title = QString::fromStdString(t.design.colour.text());
+    const int tw = p.fontMetrics().horizontalAdvance(title);
+    p.drawText(QPoint(std::max(margin, bar.right() - tw), bar.top() - margin), title);
+    p.drawText(QPoint(bar.left() - p.fontMetrics().horizontalAdvance("1") - margin / 2, bar.top() + px), "1");
+    p.drawText(QPoint(bar.left() - p.fontMetrics().horizontalAdvance("0") - margin / 2, bar.bottom()), "0");
+  }
+  const int lineY = tile.height() - margin;
+  if (a.scaleBar) {
+    // A real ruler: its length is true at the focal plane (the grid's centre).
+    const double ppm = render::pixelsPerMm(cam, render::gridCentre(grid));
+    if (std::isfinite(ppm) && ppm > 0) {
+      const double mm = niceLength(0.25 * tile.width() / ppm);
+      const int len = int(std::lround(mm * ppm)), y = lineY - 2 * px - margin;
+      p.drawLine(margin, y, margin + len, y);
+      p.drawLine(margin, y - px / 3, margin, y + px / 3);
+      p.drawLine(margin + len, y - px / 3, margin + len, y + px / 3);
+      p.drawText(QPoint(margin, y - px / 2), QString("%1 mm").arg(mm, 0, 'g', 3));
+    }
+  }
+  if (a.label) p.drawText(area, Qt::AlignLeft | Qt::AlignBottom, QString::fromStdString(label));
+  if (!a.note.empty()) p.drawText(area, Qt::AlignHCenter | Qt::AlignBottom, QString::fromStdString(a.note));
+  if (a.researchMark) p.drawText(area, Qt::AlignRight | Qt::AlignBottom, "RESEARCH USE ONLY");
+}
+
+} // namespace
+
+LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOptions& o, const fs::path& out, Progress& progress) {
+  const auto t0 = Clock::now();
+  o.validate();
+  LoopResult res;
+  res.format = render::loopFormatFor(out);
+  const Cine4D& cine = study->cine();
+  const std::size_t T = study->phases();
+  for (const auto& t : o.tiles)
+    if (t.design.usesMotion() && !study->motion())
+      throw std::invalid_argument("export: the design '" + t.design.name + "' reads mu or gmu, but no motion was computed for this study");
+  const int cols = o.tiles.size() == 1 ? 1 : 2, rows = o.tiles.size() == 4 ? 2 : 1;
+  const int tileW = o.width / cols, tileH = o.height / rows;
+  std::vector<std::unique_ptr<render::FramePipeline>> pipelines;
+  std::vector<render::View> views;
+  for (const auto& t : o.tiles) {
+    pipelines.push_back(std::make_unique<render::FramePipeline>(study, Backend::Auto, o.compose));
+    views.push_back({t.design, render::orbitCamera(study->grid(), tileW, tileH, t.azimuthDeg, t.elevationDeg), {}});
+  }
+  const double realFps = realTimeFps(cine);
+  res.fps = o.fps > 0 ? o.fps : realFps / o.slowdown;
+  const auto [num, den] = rational(res.fps);
+  res.fps = double(num) / den;
+  const std::size_t total = T * std::size_t(o.beats);
+  std::unique_ptr<render::LoopEncoder> encoder;
+  if (res.format != render::LoopFormat::DicomSecondaryCapture) encoder = std::make_unique<render::LoopEncoder>(out, res.format, o.width, o.height, num, den);
+  std::vector<std::vector<std::uint8_t>> kept;  // DICOM: the whole loop in one object
+  std::vector<double> frameTimes;
+  const double rr = cine.rrIntervalMs > 0 ? cine.rrIntervalMs : 1000.0 * double(T) / realFps;
+  double castSeconds = 0;
+  for (std::size_t k = 0; k < total; ++k) {
+    progress.checkCancelled();
+    const std::size_t t = k % T, beat = k / T;
+    QImage sheet(o.width, o.height, QImage::Format_RGB888);
+    sheet.fill(Qt::black);
+    {
+      QPainter paint(&sheet);
+      for (std::size_t i = 0; i < o.tiles.size(); ++i) {
+        const std::size_t phase = (t + std::size_t((o.tiles[i].phaseOffset % int(T) + int(T)) % int(T))) % T;
+        const auto c0 = Clock::now();
+        const render::ComposedFrame f = pipelines[i]->frame(views[i], phase);
+        castSeconds += std::chrono::duration<double>(Clock::now() - c0).count();
+        QImage tile = QImage(f.rgb.data(), f.width, f.height, 3 * f.width, QImage::Format_RGB888).copy();
+        const double trigger = cine.triggerTimesMs.size() == T ? cine.triggerTimesMs[phase] : double(phase) * rr / double(T);
+        annotate(tile, o.tiles[i], o.annotations, views[i].camera, study->grid(), phase, T, trigger, cine.studyLabel);
+        paint.drawImage(int(i % 2) * tileW, int(i / 2) * tileH, tile);
+      }
+    }
+    std::vector<std::uint8_t> rgb(3 * std::size_t(o.width) * std::size_t(o.height));
+    for (int y = 0; y < o.height; ++y) std::memcpy(rgb.data() + 3 * std::size_t(y) * std::size_t(o.width), sheet.constScanLine(y), 3 * std::size_t(o.width));
+    if (encoder) {
+      encoder->add(rgb);
+    } else {
+      kept.push_back(std::move(rgb));
+      // Frame times from the real trigger times, beat after beat.
+      const double trigger = cine.triggerTimesMs.size() == T ? cine.triggerTimesMs[t] - cine.triggerTimesMs[0] : double(t) * rr / double(T);
+      frameTimes.push_back(double(beat) * rr + trigger);
+    }
+    progress.report(double(k + 1) / double(total + 1), "frame " + std::to_string(k + 1) + " of " + std::to_string(total));
+  }
+  progress.checkCancelled();
+  if (encoder) {
+    encoder->finish();
+    res.width = encoder->encodedWidth(), res.height = encoder->encodedHeight();
+  } else {
+    dicom::SecondaryCaptureInfo info;
+    info.pseudonym = cine.studyLabel;
+    std::string designs;
+    for (const auto& t : o.tiles) designs += (designs.empty() ? "" : " | ") + t.design.name;
+    info.seriesDescription = "motiontf loop: " + designs;
+    info.frameTimesMs = frameTimes;
+    info.burnedInAnnotation = o.annotations.any();
+    dicom::writeSecondaryCapture(kept, o.width, o.height, info, out);
+    res.width = o.width, res.height = o.height;
+  }
+  progress.report(1.0, "written");
+  res.frames = total;
+  res.castSeconds = castSeconds;
+  res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return res;
+}
+
+} // namespace motiontf::gui
