@@ -60,7 +60,7 @@ void writeSecondaryCapture(const std::vector<std::vector<std::uint8_t>>& frames,
   put(d, DCM_SOPClassUID, UID_MultiframeTrueColorSecondaryCaptureImageStorage);
   put(d, DCM_SOPInstanceUID, sop);
   // Patient: the pseudonym only.
-  put(d, DCM_PatientName, lo(info.pseudonym));
+  put(d, DCM_PatientName, lo(info.pseudonym) + "^");  // the family-name component
   put(d, DCM_PatientID, lo(info.pseudonym));
   put(d, DCM_PatientBirthDate, "");
   put(d, DCM_PatientSex, "");
@@ -76,6 +76,7 @@ void writeSecondaryCapture(const std::vector<std::vector<std::uint8_t>>& frames,
   put(d, DCM_SeriesInstanceUID, uid());
   put(d, DCM_SeriesNumber, "1");
   put(d, DCM_Modality, "OT");
+  put(d, DCM_Laterality, "");
   put(d, DCM_SeriesDescription, lo(info.seriesDescription));
   put(d, DCM_Manufacturer, "motiontf");
   put(d, DCM_ConversionType, "WSD");

@@ -106,3 +106,13 @@ add_executable(real_heart_tests processing/RealHeartMotionTest.cpp ${CMAKE_SOURC
 target_link_libraries(real_heart_tests PRIVATE motiontf_contours motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(real_heart_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)
 gtest_discover_tests(real_heart_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# Exported loops, checked by ffprobe, dciodvfy, dcmdump and OpenCV; runs the motiontf binary.
+find_program(DCIODVFY dciodvfy REQUIRED)
+find_program(FFPROBE ffprobe REQUIRED)
+add_executable(gui_export_test gui/ExportTest.cpp)
+target_link_libraries(gui_export_test PRIVATE motiontf_gui motiontf_testsupport GTest::gtest ${OpenCV_LIBS})
+target_include_directories(gui_export_test PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_dependencies(gui_export_test motiontf)
+gtest_discover_tests(gui_export_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900
+  ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache;QT_QPA_PLATFORM=offscreen")

@@ -9,18 +9,45 @@
 #include "LoopExport.h"
 #include "MotionCache.h"
 
+#include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <thread>
+
+#include <pthread.h>
+#include <signal.h>
 
 namespace motiontf::app {
 
 namespace {
 
-Progress* running = nullptr;  // what SIGINT and SIGTERM cancel
+// Ctrl-C and SIGTERM cancel the export. They are blocked in every thread
+// (set before any is started, so the OpenCL runtime's and the kernel
+// compiler's threads and handlers never see them) and taken by one thread
+// that cancels the work; the export then removes what it had written.
+class CancelOnSignals {
+public:
+  explicit CancelOnSignals(Progress& p) {
+    sigemptyset(&set_);
+    sigaddset(&set_, SIGINT);
+    sigaddset(&set_, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set_, nullptr);
+    waiter_ = std::thread([this, &p] {
+      const timespec tick{0, 100'000'000};
+      while (!done_.load())
+        if (sigtimedwait(&set_, nullptr, &tick) > 0) p.cancel();
+    });
+  }
+  ~CancelOnSignals() {
+    done_.store(true);
+    waiter_.join();
+  }
 
-extern "C" void cancelExport(int) {
-  if (running) running->cancel();
-}
+private:
+  sigset_t set_;
+  std::atomic<bool> done_{false};
+  std::thread waiter_;
+};
 
 } // namespace
 
@@ -44,22 +71,14 @@ int runExport(const ExportArgs& a) {
     }
     o.validate();
     (void)render::loopFormatFor(a.out);  // an unknown format is refused before any work
-    HeadlessGui headless;
-    auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input));
-    auto study = std::make_shared<render::StudyInputs>(loaded->cine, loaded);
     Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
-    bool needsMotion = o.compose.chain;
-    for (const auto& t : o.tiles) needsMotion = needsMotion || t.design.usesMotion();
-    running = &progress;
-    std::signal(SIGINT, cancelExport);
-    std::signal(SIGTERM, cancelExport);
-    struct Restore {
-      ~Restore() {
-        std::signal(SIGINT, SIG_DFL), std::signal(SIGTERM, SIG_DFL);
-        running = nullptr;
-      }
-    } restore;
+    CancelOnSignals cancelOnSignals(progress);
+    HeadlessGui headless;
     try {
+      auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input, progress));
+      auto study = std::make_shared<render::StudyInputs>(loaded->cine, loaded);
+      bool needsMotion = o.compose.chain;
+      for (const auto& t : o.tiles) needsMotion = needsMotion || t.design.usesMotion();
       if (needsMotion) {
         bool cached = false;
         auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(loaded->cine, flow::FlowParams{}, progress, &cached));
