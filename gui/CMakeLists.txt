@@ -18,6 +18,8 @@ add_library(motiontf_gui
   DesignHistory.cpp
   FrameWorker.cpp
   LoopExport.cpp
+  ExportDialog.cpp
+  ExportDialog.h
   LoopExport.h
   SessionFile.cpp
   ViewerControls.cpp

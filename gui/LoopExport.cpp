@@ -129,7 +129,7 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   std::vector<render::View> views;
   for (const auto& t : o.tiles) {
     pipelines.push_back(std::make_unique<render::FramePipeline>(study, Backend::Auto, o.compose));
-    views.push_back({t.design, render::orbitCamera(study->grid(), tileW, tileH, t.azimuthDeg, t.elevationDeg), {}});
+    views.push_back({t.design, t.camera ? render::resizedCamera(*t.camera, tileW, tileH) : render::orbitCamera(study->grid(), tileW, tileH, t.azimuthDeg, t.elevationDeg), {}});
   }
   const double realFps = realTimeFps(cine);
   res.fps = o.fps > 0 ? o.fps : realFps / o.slowdown;

@@ -14,6 +14,7 @@
 
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -32,7 +33,8 @@ struct LoopAnnotations {
 
 struct LoopTile {
   tf::TfDesign design;
-  double azimuthDeg = 30, elevationDeg = 25;  // an orbit camera fitted to the study at the tile's size
+  double azimuthDeg = 30, elevationDeg = 25;  // an orbit camera fitted to the study at the tile's size,
+  std::optional<render::Camera> camera;       // unless a camera is given (the viewer's), resized to the tile
   int phaseOffset = 0;                        // phases unlinked in the viewer
 };
 

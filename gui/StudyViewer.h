@@ -26,6 +26,7 @@ namespace motiontf {
 class Cine4D;
 namespace render {
 struct Camera;
+class StudyInputs;
 }
 namespace tf {
 struct TfDesign;
@@ -33,6 +34,8 @@ struct TfDesign;
 } // namespace motiontf
 
 namespace motiontf::gui {
+
+struct LoopTile;
 
 class StudyViewer : public QWidget {
   Q_OBJECT
@@ -94,6 +97,10 @@ public:
   bool cycleComplete(int viewport) const;
   // The camera viewport i casts with at full resolution (ours, from VTK's).
   render::Camera renderCamera(int viewport) const;
+  // What an exported loop shows: the visible viewports' designs, cameras and
+  // phase offsets, and the study they read (null without a study).
+  std::vector<LoopTile> exportTiles() const;
+  std::shared_ptr<render::StudyInputs> studyInputs() const;
 
   // Side by side: 1, 2 or 4 viewports on the same study and phase, each with
   // its own design; the TF editor edits the active one. Cameras are linked

@@ -4,6 +4,8 @@
 // advancing only once the last phase is on screen.
 #include "StudyViewerImpl.h"
 
+#include "LoopExport.h"
+
 #include "OpacityCurveEditor.h"
 #include "SeriesTableModel.h"
 
@@ -71,6 +73,21 @@ void StudyViewer::setChainOfFlow(bool on) {
   startMotionIfNeeded();
   requestRender();
 }
+
+std::vector<LoopTile> StudyViewer::exportTiles() const {
+  std::vector<LoopTile> tiles;
+  for (int i = 0; i < d_->visible; ++i) {
+    const Viewport& v = *d_->viewports[size_t(i)];
+    LoopTile t;
+    t.design = v.design;
+    t.camera = v.scene->camera(false);
+    t.phaseOffset = v.phaseOffset;
+    tiles.push_back(std::move(t));
+  }
+  return tiles;
+}
+
+std::shared_ptr<render::StudyInputs> StudyViewer::studyInputs() const { return d_->study; }
 
 render::Camera StudyViewer::renderCamera(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->camera(false); }
 

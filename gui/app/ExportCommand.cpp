@@ -54,7 +54,7 @@ private:
 int runExport(const ExportArgs& a) {
   return refusingBadInput([&]() -> int {
     gui::LoopOptions o;
-    for (const auto& d : a.designs) o.tiles.push_back({designFrom(d), a.azimuth, a.elevation, 0});
+    for (const auto& d : a.designs) o.tiles.push_back({designFrom(d), a.azimuth, a.elevation, std::nullopt, 0});
     o.width = a.width, o.height = a.height, o.beats = a.beats, o.fps = a.fps, o.slowdown = a.slowdown;
     o.compose.chain = !a.noChain;
     o.compose.history = a.history;

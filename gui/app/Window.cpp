@@ -8,6 +8,7 @@
 #include "CommandSupport.h"
 
 #include "AtomicFile.h"
+#include "ExportDialog.h"
 #include "FrameImage.h"
 #include "FramePipeline.h"
 #include "MotionCache.h"
@@ -77,6 +78,12 @@ public:
       if (f.isEmpty()) return;
       const QString err = viewer_->restoreSession(f);
       if (!err.isEmpty()) statusBar()->showMessage(err);
+    });
+    file->addSeparator();
+    file->addAction(tr("&Export loop…"), this, [this] {
+      auto* dialog = new gui::ExportDialog(viewer_, this);
+      dialog->setAttribute(Qt::WA_DeleteOnClose);
+      dialog->show();
     });
     file->addSeparator();
     file->addAction(tr("&Quit"), this, &QWidget::close, QKeySequence::Quit);

@@ -64,6 +64,14 @@ std::array<double, 3> centreOf(const VolumeGrid& g, double& radius) {
 
 } // namespace
 
+Camera resizedCamera(const Camera& cam, int width, int height) {
+  Camera c = cam;
+  c.width = width, c.height = height;
+  // OpenGL projections scale x by (y scale) / aspect: only that term changes.
+  c.projection[0] = cam.projection[5] * double(height) / double(std::max(width, 1));
+  return c;
+}
+
 std::array<double, 3> gridCentre(const VolumeGrid& g) {
   double r = 0;
   return centreOf(g, r);

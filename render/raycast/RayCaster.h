@@ -45,6 +45,10 @@ struct Camera {
 // (degrees about the world's z and x axes), the whole volume in view.
 Camera orbitCamera(const VolumeGrid& grid, int width, int height, double azimuthDeg, double elevationDeg, bool perspective = true);
 
+// The same camera for an output of another size: the vertical field of
+// view (or parallel scale) is kept, the horizontal follows the new aspect.
+Camera resizedCamera(const Camera& cam, int width, int height);
+
 // Screen pixels per mm of world length along the camera's right axis at
 // `pointMm` (the scale a ruler drawn at that depth has; NaN when the point
 // is behind the camera).

@@ -3,6 +3,7 @@
 // the load, press play and see the phase change, edit the opacity expression
 // and see the pixels change, type an invalid one and see the error while the
 // image stays, open a folder with no cine and get one clear sentence.
+#include "ExportDialog.h"
 #include "OpacityCurveEditor.h"
 #include "StudyViewer.h"
 #include "TestData.h"
@@ -252,6 +253,44 @@ private slots:
     const QString bad = viewer->restoreSession(QString::fromStdString((dir.path / "broken.json").string()));
     QVERIFY2(bad.contains("division by a value that can be 0"), qPrintable(bad));
     QCOMPARE(viewer->viewportCount(), 2);  // refused before anything changed
+  }
+
+  void exportsWhatTheViewportsShowWithProgressAndCancel() {
+    // The two viewports left by the session test: fig3a beside fig8c, phases unlinked then linked again.
+    QCOMPARE(viewer->viewportCount(), 2);
+    QTRY_VERIFY_WITH_TIMEOUT(viewer->hasMotion(), 120000 * motiontf::test::kSlowdown);
+    motiontf::test::ScratchDir dir;
+    const QString mp4 = QString::fromStdString((dir.path / "loop.mp4").string());
+    motiontf::gui::ExportDialog dialog(viewer);
+    dialog.show();
+    dialog.setOutput(mp4);
+    dialog.setSize(320, 160);
+    QSignalSpy done(&dialog, &motiontf::gui::ExportDialog::finished);
+    QVERIFY2(dialog.start(), qPrintable(dialog.message()));
+    QVERIFY(dialog.running());
+    QTRY_VERIFY_WITH_TIMEOUT(done.count() == 1, 300000 * motiontf::test::kSlowdown);
+    QVERIFY2(done.at(0).at(0).toBool(), qPrintable(done.at(0).at(1).toString()));
+    const std::string p = motiontf::test::runCommand("ffprobe -v error -count_frames -show_entries stream=codec_name,width,height,nb_read_frames -of default=nw=1 " +
+                                                     motiontf::test::shellQuote(mp4.toStdString()))
+                              .second;
+    QVERIFY2(p.find("codec_name=h264") != std::string::npos && p.find("width=320") != std::string::npos && p.find("height=160") != std::string::npos &&
+                 p.find("nb_read_frames=25") != std::string::npos,
+             p.c_str());
+    // Cancel: nothing under that name, nothing left beside it.
+    const QString big = QString::fromStdString((dir.path / "long.webm").string());
+    dialog.setOutput(big);
+    dialog.setSize(960, 480);
+    dialog.setBeats(20);
+    QVERIFY(dialog.start());
+    QTest::qWait(1500);
+    dialog.cancel();
+    QTRY_VERIFY_WITH_TIMEOUT(done.count() == 2, 120000 * motiontf::test::kSlowdown);
+    QVERIFY(!done.at(1).at(0).toBool());
+    QVERIFY2(done.at(1).at(1).toString().contains("cancelled"), qPrintable(done.at(1).at(1).toString()));
+    QVERIFY(!std::filesystem::exists(dir.path / "long.webm"));
+    int entries = 0;
+    for (const auto& e : std::filesystem::directory_iterator(dir.path)) entries += e.path().filename() != "loop.mp4";
+    QCOMPARE(entries, 0);
   }
 
   void opensARealSeriesWithItsTableAndNoIdentity() {
