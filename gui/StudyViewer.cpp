@@ -132,11 +132,13 @@ void StudyViewer::connectWork() {
   });
   connect(d.work, &BackgroundWork::loadFailed, this, [this, idle](const QString& sentence) {
     idle();
+    d_->pendingSession.reset();  // the session was for the study that did not load
     d_->ui.status->setText(sentence);
     emit loadFailed(sentence);
   });
   connect(d.work, &BackgroundWork::loadCancelled, this, [this, idle] {
     idle();
+    d_->pendingSession.reset();
     d_->ui.status->setText(tr("Loading cancelled."));
   });
   connect(d.work, &BackgroundWork::motionReady, this, [this, idle](std::shared_ptr<const flow::MotionResult> m, bool fromCache) {

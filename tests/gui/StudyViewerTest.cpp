@@ -255,6 +255,24 @@ private slots:
     QCOMPARE(viewer->viewportCount(), 2);  // refused before anything changed
   }
 
+  void aSessionWhoseStudyFailsToLoadIsNotAppliedToTheNextStudy() {
+    QCOMPARE(viewer->viewportCount(), 2);
+    motiontf::test::ScratchDir dir;
+    const auto file = dir.path / "elsewhere.json";
+    const std::string json = "{\"version\":1,\"study\":\"" + (dir.path / "no-such-study").string() +
+                             "\",\"viewports\":4,\"phase\":7,\"views\":[{\"design\":{\"version\":1,\"opacity\":\"I\"},"
+                             "\"camera\":{\"position\":[0,0,1],\"focalPoint\":[0,0,0],\"viewUp\":[0,1,0],\"viewAngle\":30}}]}";
+    std::ofstream(file) << json;
+    QSignalSpy failed(viewer, &StudyViewer::loadFailed);
+    QVERIFY(viewer->restoreSession(QString::fromStdString(file.string())).isEmpty());
+    QTRY_VERIFY_WITH_TIMEOUT(failed.count() == 1, 30000 * motiontf::test::kSlowdown);
+    QSignalSpy loaded(viewer, &StudyViewer::studyLoaded);
+    viewer->openStudy("clean");
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    QCOMPARE(viewer->viewportCount(), 2);  // the failed session's layout and phase stay out
+    QCOMPARE(viewer->phase(), 0);
+  }
+
   void exportsWhatTheViewportsShowWithProgressAndCancel() {
     // The two viewports left by the session test: fig3a beside fig8c, phases unlinked then linked again.
     QCOMPARE(viewer->viewportCount(), 2);
