@@ -1,6 +1,7 @@
 #include "CineSeriesWriter.h"
 
 #include "AtomicFile.h"
+#include "DicomValues.h"
 
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dctk.h>
@@ -16,26 +17,12 @@ namespace fs = std::filesystem;
 namespace motiontf::dicom {
 namespace {
 
-std::string ds(double v) {
-  // DS holds at most 16 characters (PS3.5 6.2).
-  char buf[32];
-  for (int prec = 10; prec >= 4; --prec) {
-    std::snprintf(buf, sizeof buf, "%.*g", prec, v);
-    if (std::strlen(buf) <= 16) break;
-  }
-  return buf;
-}
+std::string ds(double v) { return decimalString(v); }
 
 std::string dsList(std::initializer_list<double> v) {
   std::string s;
   for (double x : v) s += (s.empty() ? "" : "\\") + ds(x);
   return s;
-}
-
-std::string newUid() {
-  char buf[100];
-  dcmGenerateUniqueIdentifier(buf, SITE_INSTANCE_UID_ROOT);
-  return buf;
 }
 
 void check(OFCondition c, const std::string& what) {

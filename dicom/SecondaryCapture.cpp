@@ -1,6 +1,7 @@
 #include "SecondaryCapture.h"
 
 #include "AtomicFile.h"
+#include "DicomValues.h"
 
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dctk.h>
@@ -14,21 +15,6 @@ namespace fs = std::filesystem;
 
 namespace motiontf::dicom {
 namespace {
-
-std::string uid() {
-  char buf[100];
-  dcmGenerateUniqueIdentifier(buf, SITE_INSTANCE_UID_ROOT);
-  return buf;
-}
-
-std::string ds(double v) {
-  char buf[32];
-  for (int prec = 10; prec >= 3; --prec) {
-    std::snprintf(buf, sizeof buf, "%.*g", prec, v);
-    if (std::strlen(buf) <= 16) break;
-  }
-  return buf;
-}
 
 void put(DcmItem& d, const DcmTagKey& tag, const std::string& value) {
   const OFCondition c = d.putAndInsertString(tag, value.c_str());
@@ -55,7 +41,7 @@ void writeSecondaryCapture(const std::vector<std::vector<std::uint8_t>>& frames,
     if (f.size() != bytes) throw std::invalid_argument(out.string() + ": every frame must be width x height x 3 bytes");
   DcmFileFormat ff;
   DcmDataset& d = *ff.getDataset();
-  const std::string sop = uid();
+  const std::string sop = newUid();
   put(d, DCM_SpecificCharacterSet, "ISO_IR 192");
   put(d, DCM_SOPClassUID, UID_MultiframeTrueColorSecondaryCaptureImageStorage);
   put(d, DCM_SOPInstanceUID, sop);
@@ -67,13 +53,13 @@ void writeSecondaryCapture(const std::vector<std::vector<std::uint8_t>>& frames,
   put(d, DCM_PatientIdentityRemoved, "YES");
   put(d, DCM_DeidentificationMethod, lo(info.deidentificationMethod));
   // Study and series: new, with no dates, people or institution.
-  put(d, DCM_StudyInstanceUID, uid());
+  put(d, DCM_StudyInstanceUID, newUid());
   put(d, DCM_StudyDate, "");
   put(d, DCM_StudyTime, "");
   put(d, DCM_ReferringPhysicianName, "");
   put(d, DCM_StudyID, "");
   put(d, DCM_AccessionNumber, "");
-  put(d, DCM_SeriesInstanceUID, uid());
+  put(d, DCM_SeriesInstanceUID, newUid());
   put(d, DCM_SeriesNumber, "1");
   put(d, DCM_Modality, "OT");
   put(d, DCM_Laterality, "");
@@ -102,11 +88,11 @@ void writeSecondaryCapture(const std::vector<std::vector<std::uint8_t>>& frames,
   bool even = true;
   for (double s : step) even = even && std::abs(s - step.front()) < 1e-3;
   if (even) {
-    put(d, DCM_FrameTime, ds(step.front()));
+    put(d, DCM_FrameTime, decimalString(step.front()));
     d.putAndInsertTagKey(DCM_FrameIncrementPointer, DCM_FrameTime);
   } else {
     std::string v = "0";  // the first frame's increment is 0 (PS3.3 C.7.6.5.1.2)
-    for (double s : step) v += "\\" + ds(s);
+    for (double s : step) v += "\\" + decimalString(s);
     put(d, DCM_FrameTimeVector, v);
     d.putAndInsertTagKey(DCM_FrameIncrementPointer, DCM_FrameTimeVector);
   }

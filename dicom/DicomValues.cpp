@@ -1,0 +1,26 @@
+#include "DicomValues.h"
+
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dcuid.h>
+
+#include <cstdio>
+#include <cstring>
+
+namespace motiontf::dicom {
+
+std::string decimalString(double v) {
+  char buf[32];
+  for (int prec = 10; prec >= 3; --prec) {
+    std::snprintf(buf, sizeof buf, "%.*g", prec, v);
+    if (std::strlen(buf) <= 16) break;
+  }
+  return buf;
+}
+
+std::string newUid() {
+  char buf[100];
+  dcmGenerateUniqueIdentifier(buf, SITE_INSTANCE_UID_ROOT);
+  return buf;
+}
+
+} // namespace motiontf::dicom
