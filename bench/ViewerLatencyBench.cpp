@@ -50,9 +50,8 @@ int main(int argc, char** argv) {
   QSignalSpy loaded(&viewer, &StudyViewer::studyLoaded);
   viewer.openStudy("distractors");
   if (!waitFor([&] { return loaded.count() > 0; }, 120000)) return 1;
-  QSignalSpy motion(&viewer, &StudyViewer::motionReady);
   viewer.setPreset("fig8c-motion-times-intensity");
-  if (!waitFor([&] { return motion.count() > 0; }, 300000)) return 1;
+  if (!waitFor([&] { return viewer.hasMotion(); }, 300000)) return 1;  // the chain asks for it as the study opens
   viewer.setPhase(4);
   waitFor([] { return false; }, 500);
   std::printf("| edit | design | kernel | median ms | 90th percentile ms | n |\n|---|---|---|---|---|---|\n");
