@@ -164,6 +164,7 @@ void StudyViewer::renderViewport(int i) {
   FrameJob job{{v.design, v.scene->camera(d.interactive), {}}, std::size_t(vphase), isPlaying() ? FrameJob::Kind::ShowWithHistory : FrameJob::Kind::Show,
                fullW, fullH};
   v.showing = v.worker.start(std::move(job));
+  d.lastShowRequest = std::chrono::steady_clock::now();
   d.framePoll->start();
 }
 
@@ -200,7 +201,11 @@ void StudyViewer::pollFrames() {
     if (v.dirty) {
       renderViewport(i);
     } else if (!d.interactive && !v.standardDvr && !v.worker.cycleComplete() && !(v.design.usesMotion() && !d.motion)) {
-      // The camera rests: fill the cycle in the background, from this phase on.
+      // The view rests: fill the cycle in the background, from this phase on.
+      if (std::chrono::steady_clock::now() - d.lastShowRequest < Impl::kFillAfterRest) {
+        busy = true;  // look again shortly
+        continue;
+      }
       const auto [fullW, fullH] = v.scene->windowSize();
       v.worker.start({{v.design, v.scene->camera(false), {}}, std::size_t(viewportPhase(i)), FrameJob::Kind::Fill, fullW, fullH});
     }

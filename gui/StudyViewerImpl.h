@@ -13,6 +13,7 @@
 
 #include <QTimer>
 
+#include <chrono>
 #include <memory>
 #include <optional>
 #include <string>
@@ -46,6 +47,10 @@ struct StudyViewer::Impl {
   bool linked = true, phasesLinked = true;
   bool interactive = false;  // the camera is moving: half resolution, refined when it rests
   bool renderPending = false;
+  // The cycle fills only once the viewer has rested this long after the last frame asked for
+  // (an edit, a step, a camera move): the next edit then finds the worker free.
+  static constexpr std::chrono::milliseconds kFillAfterRest{300};
+  std::chrono::steady_clock::time_point lastShowRequest{};
   QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr;
   QString error;
   std::string source;                  // what openStudy was given (for sessions)
