@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <random>
 
@@ -39,12 +40,30 @@ fs::path motionCacheRoot() {
 
 MotionCache::MotionCache(fs::path root) : root_(std::move(root)) {}
 
-fs::path MotionCache::entry(const std::string& uid, const FlowParams& p) const {
-  return root_ / "motion" / (hex64(uid) + "-" + hex64(p.key()));
+std::string contentKey(const Cine4D& cine) {
+  const auto& g = cine.geometry();
+  std::uint64_t h = 1469598103934665603ull;
+  auto mix = [&h](std::uint64_t w) { h = (h ^ w) * 1099511628211ull; };
+  const float* v = cine.voxels();
+  const std::size_t n = g.voxelsPerPhase() * g.size[3];
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint32_t bits;
+    std::memcpy(&bits, v + i, 4);
+    mix(bits);
+  }
+  const std::string grid = geometryJson(g).dump() + nlohmann::json(cine.triggerTimesMs).dump() + std::to_string(cine.rrIntervalMs);
+  for (unsigned char c : grid) mix(c);
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
+  return b;
+}
+
+fs::path MotionCache::entry(const Cine4D& cine, const FlowParams& p) const {
+  return root_ / "motion" / (hex64(cine.seriesInstanceUid) + "-" + contentKey(cine) + "-" + hex64(p.key()));
 }
 
 std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowParams& p) const {
-  const fs::path e = entry(cine.seriesInstanceUid, p);
+  const fs::path e = entry(cine, p);
   std::ifstream meta(e / "meta.json");
   if (!meta) return std::nullopt;
   try {
@@ -76,7 +95,7 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
 }
 
 void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionResult& r) const {
-  const fs::path e = entry(cine.seriesInstanceUid, p);
+  const fs::path e = entry(cine, p);
   std::error_code ec;
   fs::remove_all(e, ec);  // a stale or damaged entry
   auto check = [](const std::ofstream& o) {

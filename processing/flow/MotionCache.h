@@ -1,9 +1,11 @@
 #pragma once
-// On-disk cache of study motion, keyed by the series and the flow
+// On-disk cache of study motion, keyed by the study's content and the flow
 // parameters. It lives in a cache folder of its own ($MOTIONTF_CACHE_DIR, else
 // $XDG_CACHE_HOME/motiontf, else ~/.cache/motiontf), never beside the user's
-// data, and holds no identity: entries are named by a hash of the Series
-// Instance UID and the parameters, and contain only the field.
+// data, and holds no identity: entries are named by hashes of the Series
+// Instance UID, of the pixels with the grid and the trigger times, and of the
+// parameters, and contain only the field. An edited or re-exported series
+// that kept its UID is another entry, never stale motion.
 #include "LucasKanade3D.h"
 #include "MotionEstimation.h"
 
@@ -18,8 +20,8 @@ std::filesystem::path motionCacheRoot();
 class MotionCache {
 public:
   explicit MotionCache(std::filesystem::path root = motionCacheRoot());
-  // The entry folder for a series and parameters.
-  std::filesystem::path entry(const std::string& seriesInstanceUid, const FlowParams& params) const;
+  // The entry folder for a study and parameters.
+  std::filesystem::path entry(const Cine4D& cine, const FlowParams& params) const;
   // A cached result whose geometry matches `cine`, or nothing (missing,
   // damaged or different: never an error).
   std::optional<MotionResult> load(const Cine4D& cine, const FlowParams& params) const;
@@ -29,6 +31,10 @@ public:
 private:
   std::filesystem::path root_;
 };
+
+// A 64-bit hash (hex) of what the motion is computed from: the voxels, the
+// grid and the trigger times.
+std::string contentKey(const Cine4D& cine);
 
 // estimateMotion through the cache: reused when present, computed and stored otherwise.
 MotionResult cachedMotion(const Cine4D& cine, const FlowParams& params, Progress& progress = Progress::none(),

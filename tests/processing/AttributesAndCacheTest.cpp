@@ -102,17 +102,24 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
       EXPECT_EQ(text.find("1.2.3.4.5.6.7"), std::string::npos);
     }
   }
+  // Other pixels under the same UID (an edited or re-exported series) are another entry.
+  Cine4D edited = c;
+  edited.phase(3)[1234] += 1.0f;
+  (void)cachedMotion(edited, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_FALSE(hit) << "stale motion for changed pixels";
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_TRUE(hit);
   // A damaged entry is recomputed, never trusted.
-  std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "field.f32", std::ios::trunc) << "junk";
+  std::ofstream(cache.entry(c, FlowParams{}) / "field.f32", std::ios::trunc) << "junk";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
   // So is one with bytes to spare.
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
-  std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "field.f32", std::ios::app | std::ios::binary) << "more";
+  std::ofstream(cache.entry(c, FlowParams{}) / "field.f32", std::ios::app | std::ios::binary) << "more";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
   // So is an entry whose evidence was cut short.
-  std::ofstream(cache.entry(c.seriesInstanceUid, FlowParams{}) / "evidence.f32", std::ios::trunc) << "junk";
+  std::ofstream(cache.entry(c, FlowParams{}) / "evidence.f32", std::ios::trunc) << "junk";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
 }
@@ -137,5 +144,5 @@ TEST(MotionTask, ReportsProgressAndCanBeCancelled) {
   MotionTask task(d, FlowParams{}, MotionCache(dir.path));
   task.cancel();
   EXPECT_THROW(task.result(), Cancelled);
-  EXPECT_FALSE(fs::exists(MotionCache(dir.path).entry("task-cancel", FlowParams{})));
+  EXPECT_FALSE(fs::exists(MotionCache(dir.path).entry(d, FlowParams{})));
 }
