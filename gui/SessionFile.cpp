@@ -12,11 +12,13 @@ std::string sessionToJson(const Session& s) {
   j["study"] = s.study;
   j["viewports"] = s.viewports;
   j["camerasLinked"] = s.camerasLinked;
+  j["phasesLinked"] = s.phasesLinked;
   j["phase"] = s.phase;
   j["views"] = nlohmann::json::array();
   for (const auto& v : s.views)
     j["views"].push_back({{"design", nlohmann::json::parse(tf::designToJson(v.design))},
                           {"standardDvr", v.standardDvr},
+                          {"phaseOffset", v.phaseOffset},
                           {"camera",
                            {{"position", v.camera.position}, {"focalPoint", v.camera.focalPoint}, {"viewUp", v.camera.viewUp}, {"viewAngle", v.camera.viewAngle}}}});
   return j.dump(2) + "\n";
@@ -30,11 +32,13 @@ Session parseSession(const std::string& text, const std::string& source) {
     s.study = j.at("study").get<std::string>();
     s.viewports = j.value("viewports", 1);
     s.camerasLinked = j.value("camerasLinked", true);
+    s.phasesLinked = j.value("phasesLinked", true);
     s.phase = j.value("phase", 0);
     for (const auto& v : j.at("views")) {
       SessionView view;
       view.design = tf::parseDesign(v.at("design").dump(), source);
       view.standardDvr = v.value("standardDvr", false);
+      view.phaseOffset = v.value("phaseOffset", 0);
       const auto& c = v.at("camera");
       view.camera.position = c.at("position").get<std::array<double, 3>>();
       view.camera.focalPoint = c.at("focalPoint").get<std::array<double, 3>>();

@@ -19,12 +19,13 @@ struct SessionView {
   tf::TfDesign design;
   bool standardDvr = false;
   SessionCamera camera;
+  int phaseOffset = 0;  // when phases are unlinked
 };
 
 struct Session {
   std::string study;  // what was opened: a path or a scene name
   int viewports = 1;
-  bool camerasLinked = true;
+  bool camerasLinked = true, phasesLinked = true;
   int phase = 0;
   std::vector<SessionView> views;
 };

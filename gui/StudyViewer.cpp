@@ -206,6 +206,9 @@ void StudyViewer::applySession() {
     vp.standardDvr = s.views[i].standardDvr;
     vp.scene->setCameraState(s.views[i].camera);
   }
+  setPhasesLinked(s.phasesLinked);
+  if (!s.phasesLinked)
+    for (std::size_t i = 0; i < s.views.size(); ++i) d.viewports[i]->phaseOffset = s.views[i].phaseOffset;
   setActiveViewport(0);
   setPhase(s.phase);
   startMotionIfNeeded();
@@ -290,8 +293,8 @@ std::array<double, 3> StudyViewer::cameraPosition(int i) const { return d_->view
 
 QString StudyViewer::saveSession(const QString& path) const {
   Session s;
-  s.study = d_->source, s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phase = d_->phase;
-  for (const auto& vp : d_->viewports) s.views.push_back({vp->design, vp->standardDvr, vp->scene->cameraState()});
+  s.study = d_->source, s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
+  for (const auto& vp : d_->viewports) s.views.push_back({vp->design, vp->standardDvr, vp->scene->cameraState(), vp->phaseOffset});
   try {
     writeFileAtomically(path.toStdString(), [&](const std::filesystem::path& tmp) {
       std::ofstream out(tmp);

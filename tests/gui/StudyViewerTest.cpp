@@ -255,6 +255,26 @@ private slots:
     QCOMPARE(viewer->viewportCount(), 2);  // refused before anything changed
   }
 
+  void phaseLinksAndOffsetsRoundTripThroughASession() {
+    QCOMPARE(viewer->viewportCount(), 2);
+    viewer->setPhasesLinked(false);
+    viewer->setActiveViewport(1);
+    for (int k = 0; k < 2; ++k) QTest::keyClick(viewer, Qt::Key_Right);
+    const int p0 = viewer->viewportPhase(0), p1 = viewer->viewportPhase(1);
+    QVERIFY(p1 != p0);
+    motiontf::test::ScratchDir dir;
+    const QString file = QString::fromStdString((dir.path / "offsets.json").string());
+    QVERIFY(viewer->saveSession(file).isEmpty());
+    viewer->setPhasesLinked(true);
+    QCOMPARE(viewer->viewportPhase(1), p0);
+    QSignalSpy loaded(viewer, &StudyViewer::studyLoaded);
+    QVERIFY(viewer->restoreSession(file).isEmpty());
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    QCOMPARE(viewer->viewportPhase(0), p0);
+    QCOMPARE(viewer->viewportPhase(1), p1);  // unlinked, with the offset it had
+    viewer->setPhasesLinked(true);
+  }
+
   void aSessionWhoseStudyFailsToLoadIsNotAppliedToTheNextStudy() {
     QCOMPARE(viewer->viewportCount(), 2);
     motiontf::test::ScratchDir dir;
