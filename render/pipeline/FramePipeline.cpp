@@ -157,28 +157,24 @@ void FramePipeline::selectCycle(const View& view) {
   cycle_.reset(key.str(), study_->phases(), s, compose_);
 }
 
-ComposedFrame FramePipeline::frame(const View& view, std::size_t phase, bool castHistory) {
-  selectCycle(view);
+void FramePipeline::castMissing(const View& view, std::size_t phase, int back) {
   const std::size_t T = study_->phases();
   if (phase >= T) throw std::out_of_range("phase " + std::to_string(phase) + " is beyond the study's " + std::to_string(T) + " phases");
-  if (!cycle_.cached(phase)) {
-    const int back = castHistory ? cycle_.fullHistory() - 1 : 0;
-    for (int k = back; k >= 0; --k) {
-      const std::size_t p = (phase + T - std::size_t(k) % T) % T;
-      if (!cycle_.hasBuffers(p)) cycle_.put(p, raycast(view, p));
-    }
+  for (int k = back; k >= 0; --k) {
+    const std::size_t p = (phase + T - std::size_t(k) % T) % T;
+    if (!cycle_.hasBuffers(p)) cycle_.put(p, raycast(view, p));
   }
+}
+
+ComposedFrame FramePipeline::frame(const View& view, std::size_t phase, bool castHistory) {
+  selectCycle(view);
+  if (!cycle_.cached(phase)) castMissing(view, phase, castHistory ? cycle_.fullHistory() - 1 : 0);
   return *cycle_.compose(phase);
 }
 
 std::vector<float> FramePipeline::composedRgba(const View& view, std::size_t phase, int* history) {
   selectCycle(view);
-  const std::size_t T = study_->phases();
-  if (phase >= T) throw std::out_of_range("phase " + std::to_string(phase) + " is beyond the study's " + std::to_string(T) + " phases");
-  for (int k = cycle_.fullHistory() - 1; k >= 0; --k) {
-    const std::size_t p = (phase + T - std::size_t(k) % T) % T;
-    if (!cycle_.hasBuffers(p)) cycle_.put(p, raycast(view, p));
-  }
+  castMissing(view, phase, cycle_.fullHistory() - 1);
   return cycle_.composeRgba(phase, history);
 }
 

@@ -106,6 +106,8 @@ public:
 
 private:
   void selectCycle(const View& view);
+  // Casts the phases from `back` before `phase` up to it that the cycle lacks.
+  void castMissing(const View& view, std::size_t phase, int back);
 
   std::shared_ptr<StudyInputs> study_;
   Backend rayCast_, compose_;
