@@ -1,7 +1,7 @@
 #pragma once
 // Flow settings named on a benchmark's command line, so that a candidate can
 // be measured beside the defaults in the same run:
-//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,evidence=1"
+//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,static=3,evidence=1"
 // Keys not given keep the defaults. `inplane=1` (where the caller passes
 // `inPlaneOnly`) asks it to drop the through-plane component afterwards.
 #include "LucasKanade3D.h"
@@ -30,6 +30,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     else if (k == "sweeps") p.smoothSweeps = std::stoi(v);
     else if (k == "minEigenvalue") p.minEigenvalue = std::stod(v);
     else if (k == "evidence") p.motionEvidence = std::stoi(v) != 0;
+    else if (k == "static") p.staticTest = std::stod(v);
     else if (k == "closure") p.cycleClosure = std::stoi(v) != 0;
     else if (k == "window") {
       if (std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]) != 3)
@@ -46,9 +47,9 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, evidence=%d closure=%d", p.levels,
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d", p.levels,
                 p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.iterations, p.smoothness, p.smoothSweeps,
-                p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", int(p.motionEvidence), int(p.cycleClosure));
+                p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", p.staticTest, int(p.motionEvidence), int(p.cycleClosure));
   return s;
 }
 

@@ -1,5 +1,6 @@
 #include "LucasKanade3D.h"
 
+#include "MotionEvidence.h"
 #include "OpenCLContext.h"
 
 #include <cmath>
@@ -22,6 +23,8 @@ void FlowParams::validate() const {
   if (!(minEigenvalue > 0 && minEigenvalue < 1e3)) bad("minEigenvalue must be in (0, 1000)");
   if (finestWindowZ < 0 || finestWindowZ > 31 || (finestWindowZ > 0 && finestWindowZ % 2 == 0))
     bad("finestWindowZ must be 0 or odd, 1..31, got " + std::to_string(finestWindowZ));
+  if (!(staticTest >= 0 && staticTest < 1e3)) bad("staticTest must be in [0, 1000)");
+  if (!(noiseSigma >= 0 && noiseSigma < 1e6)) bad("noiseSigma must be in [0, 1e6)");
   if (!(minEigenRatio >= 0 && minEigenRatio < 1)) bad("minEigenRatio must be in [0, 1)");
 }
 
@@ -30,7 +33,7 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v3 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure;
   return o.str();
 }
 
@@ -47,6 +50,7 @@ FlowParams FlowParams::previousDefault() {
   p.finestWindowZ = 0;
   p.motionEvidence = false;
   p.cycleClosure = false;
+  p.staticTest = 0;
   return p;
 }
 
@@ -88,6 +92,16 @@ FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level
     b.reachMm[size_t(d)] = double(float(reach));
   }
   return b;
+}
+
+double staticTestThreshold(const FlowParams& P, double sigma, const std::array<int, 3>& window) {
+  const double n = double(window[0]) * window[1] * window[2];
+  return 2 * sigma * sigma * (n + P.staticTest * std::sqrt(2 * n));
+}
+
+double flowNoiseSigma(const Volume& I, const FlowParams& P) {
+  if (P.noiseSigma > 0) return P.noiseSigma;
+  return estimateNoise(I.data.data(), I.data.size()).sigma;
 }
 
 std::size_t sanitise(std::vector<float>& v) {

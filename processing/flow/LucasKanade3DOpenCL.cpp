@@ -45,7 +45,8 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
   cl_program prog = ctx->program("kernels/lucas_kanade_3d.cl");
   Kernel kSmooth(prog, "smooth_axis"), kSub(prog, "subsample"), kUp(prog, "upsample_flow"), kGrad(prog, "gradient_products"),
       kBoxX3(prog, "box_x3"), kBoxY3(prog, "box_y3"), kBoxZ3(prog, "box_z3"), kBoxX6(prog, "box_x6"), kBoxY6(prog, "box_y6"), kBoxZ6(prog, "box_z6"), kSolve(prog, "solve_tensor"), kMis(prog, "mismatch"), kUpdate(prog, "update_flow"),
-      kProject(prog, "project_observable"), kReg(prog, "regularise_rb"), kSym(prog, "symmetric_products");
+      kProject(prog, "project_observable"), kReg(prog, "regularise_rb"), kSym(prog, "symmetric_products"),
+      kStaticRes(prog, "static_residuals"), kStaticSel(prog, "static_select");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
   std::vector<LevelBuffers> pyr;
@@ -175,6 +176,14 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
           kReg.arg(7, alpha).arg(8, float(kSorOmega)).arg(9, lim[0]).arg(10, lim[1]).arg(11, lim[2]);
           kReg.run(*ctx, (L.size[0] + 1) / 2 * L.size[1] * L.size[2]);
         }
+    }
+    if (l == 0 && P.staticTest > 0) {
+      const double sigma = flowNoiseSigma(I0, P);
+      kStaticRes.arg(0, lb.I).arg(1, lb.J).arg(2, mis).arg(3, i32(n));
+      kStaticRes.run(*ctx, n);
+      boxFilter(mis, mtmp, L, n, 3);
+      kStaticSel.arg(0, mis).arg(1, v).arg(2, i32(n)).arg(3, float(staticTestThreshold(P, sigma, window)));
+      kStaticSel.run(*ctx, n);
     }
     if (l == 0) {
       if (!smoothing) {

@@ -312,6 +312,19 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
                 for (int c = 0; c < 3; ++c) v.at(i, c) = std::clamp(v.at(i, c) + kSorOmega * ((*sol)[size_t(c)] - v.at(i, c)), -lim[c], lim[c]);
               }
     }
+    if (l == 0 && P.staticTest > 0) {
+      // The static test (LucasKanade3D.h): no change beyond noise, no motion.
+      Field r0(s, 1);
+      for (std::size_t i = 0; i < n; ++i) {
+        const double d = pi[0].at(i, 0) - pj[0].at(i, 0);
+        r0.at(i, 0) = d * d;
+      }
+      const Field E0 = boxSum(std::move(r0), window);
+      const double threshold = staticTestThreshold(P, flowNoiseSigma(I0, P), window);
+      for (std::size_t i = 0; i < n; ++i)
+        if (!(E0.at(i, 0) > threshold))
+          for (int c = 0; c < 3; ++c) v.at(i, c) = 0;
+    }
     if (l == 0) {
       if (!smoothing) {
         // Keep only what this level observes: v <- G+ G v (see the kernel).

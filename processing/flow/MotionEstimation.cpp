@@ -59,9 +59,11 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
   if (nonFinite) r.warnings.push_back(std::to_string(nonFinite) + " voxels of the study are NaN or Inf; they were treated as 0 for motion.");
   // The noise model in the units of the flow volumes.
   NoiseEstimate noise;
+  const NoiseEstimate raw = estimateNoise(cine);
+  const double span = scale.high - scale.low;
+  FlowParams pairParams = params;  // the static test's noise: the study's, not each phase's own estimate
+  if (pairParams.noiseSigma <= 0) pairParams.noiseSigma = raw.sigma / span;
   if (params.motionEvidence) {
-    const NoiseEstimate raw = estimateNoise(cine);
-    const double span = scale.high - scale.low;
     noise.sigma = raw.sigma / span;
     noise.tissueLow = (raw.tissueLow - scale.low) / span;
     noise.tissueHigh = (raw.tissueHigh - scale.low) / span;
@@ -73,7 +75,7 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     progress.checkCancelled();
     progress.report(double(t) / double(nt), "motion: phase " + std::to_string(t + 1) + " of " + std::to_string(nt));
     Volume next = phaseVolume(cine, (t + 1) % nt, scale);
-    PairFlow f = lucasKanade3D(cur, next, params, backend);
+    PairFlow f = lucasKanade3D(cur, next, pairParams, backend);
     // Flow runs along the image axes; the field is kept in patient axes.
     r.field.setPhaseFromImageAxes(t, f.displacementMm);
     r.confidence.push_back(std::move(f.confidence));

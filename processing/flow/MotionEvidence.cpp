@@ -21,9 +21,9 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
   const std::size_t all = s.size();
   s.erase(s.begin(), std::upper_bound(s.begin(), s.end(), lowest));
   if (s.empty()) return e;
-  // A background that is mostly one exact value is noise-free (synthetic, or
-  // zero-filled): there is no Rayleigh mode to find, only the floor below.
-  const bool noiseFree = double(all - s.size()) >= 0.2 * double(all);
+  // What the scanner masked to one exact value says nothing of the noise; the
+  // mode is looked for in the rest (the unmasked part of the background).
+  (void)all;
   const double p99 = s[std::size_t(0.99 * double(s.size() - 1))] - zero;
   const double median = s[s.size() / 2] - zero;
   // Histogram of the lower half: the background's Rayleigh mode is its peak.
@@ -35,7 +35,7 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
     if (s[i] > s[i - 1]) quantum = std::min(quantum, double(s[i]) - double(s[i - 1]));
   const double width = std::max(median / kBins, quantum < 1e300 ? quantum : 0.0);
   double sigma = 0;
-  if (width > 0 && !noiseFree) {
+  if (width > 0) {
     for (float x : s) {
       const double d = double(x) - zero;
       if (d >= median) break;
@@ -56,10 +56,65 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
   // tissue or texture (no background in view, or not a magnitude image).
   if (sigma > 0.1 * p99) sigma = 0;
   e.zero = zero;
-  e.sigma = std::max(sigma, 1e-3 * p99);
+  e.floor = 1e-3 * p99;
+  e.sigma = std::max(sigma, e.floor);
   e.tissueLow = zero + 2 * e.sigma;
   e.tissueHigh = zero + 4 * e.sigma;
   return e;
+}
+
+// The estimate's scale replaced by `sigma`, its tissue ramp with it.
+NoiseEstimate withSigma(NoiseEstimate e, double sigma) {
+  e.sigma = sigma;
+  e.tissueLow = e.zero + 2 * sigma;
+  e.tissueHigh = e.zero + 4 * sigma;
+  return e;
+}
+
+// One sampled voxel of a phase pair: its two values and its in-plane
+// gradient energy (central differences on the first phase).
+struct PairSample {
+  float a, b;
+  double gradient2;
+};
+
+void samplePairs(const float* a, const float* b, std::size_t nx, std::size_t ny, std::size_t count, std::size_t stride, std::vector<PairSample>& out) {
+  for (std::size_t i = 0; i < count; i += stride) {
+    const std::size_t x = i % nx, y = (i / nx) % ny;
+    if (x == 0 || y == 0 || x + 1 == nx || y + 1 == ny) continue;
+    const float gx = a[i + 1] - a[i - 1], gy = a[i + nx] - a[i - nx];
+    if (std::isfinite(a[i]) && std::isfinite(b[i]) && std::isfinite(gx) && std::isfinite(gy)) out.push_back({a[i], b[i], double(gx) * gx + double(gy) * gy});
+  }
+}
+
+// Noise seen directly (MotionEvidence.h): over the samples in signal, the
+// flatter half, 1.4826 times the median of |a - b| / sqrt 2. 0 under 1000.
+double pairNoise(std::vector<PairSample> s, const NoiseEstimate& mode) {
+  if (s.empty()) return 0;
+  std::vector<float> values;
+  for (const auto& p : s) values.push_back(p.a);
+  std::sort(values.begin(), values.end());
+  values.erase(values.begin(), std::upper_bound(values.begin(), values.end(), values.front()));
+  const double above = values.empty() ? mode.tissueHigh : std::max(mode.tissueHigh, double(values[values.size() / 2]));
+  std::erase_if(s, [&](const PairSample& p) { return !(p.a > above && p.b > above); });
+  if (s.size() < 2000) return 0;
+  std::nth_element(s.begin(), s.begin() + long(s.size() / 2), s.end(), [](const PairSample& l, const PairSample& r) { return l.gradient2 < r.gradient2; });
+  s.resize(s.size() / 2);
+  std::vector<double> d;
+  for (const auto& p : s) d.push_back(std::abs(double(p.a) - double(p.b)) / std::sqrt(2.0));
+  std::nth_element(d.begin(), d.begin() + long(d.size() / 2), d.end());
+  return 1.4826 * d[d.size() / 2];
+}
+
+// The pairs' estimate combined with the mode's.
+NoiseEstimate combine(const NoiseEstimate& mode, double t) {
+  if (t <= 0) return mode;
+  // Each estimate fails upward: the pairs' where most of the view moves (a
+  // heart-filled view), the mode's where the background is masked so that
+  // its peak is dark tissue. The lower is used; a mode at the floor is none
+  // found (no dark background in view).
+  const bool modeFound = mode.sigma > mode.floor;
+  return withSigma(mode, std::max(modeFound ? std::min(t, mode.sigma) : t, mode.floor));
 }
 
 } // namespace
@@ -74,7 +129,20 @@ NoiseEstimate estimateNoise(const float* values, std::size_t n) {
 
 NoiseEstimate estimateNoise(const Cine4D& cine) {
   const auto& g = cine.geometry();
-  return estimateNoise(cine.voxels(), g.voxelsPerPhase() * g.size[3]);
+  const std::size_t nv = g.voxelsPerPhase(), nt = g.size[3], n = nv * nt;
+  const NoiseEstimate mode = estimateNoise(cine.voxels(), n);
+  if (nt < 2 || nv == 0) return mode;
+  // Each phase beside the next (the wrap pair spans the gating gap: left
+  // out); the quietest pair (diastasis) is the one least changed by motion.
+  const std::size_t stride = std::max<std::size_t>(1, n >> 20);
+  double quietest = 0;
+  for (std::size_t t = 0; t + 1 < nt; ++t) {
+    std::vector<PairSample> pairs;
+    samplePairs(cine.phase(t), cine.phase(t + 1), g.size[0], g.size[1], nv, stride, pairs);
+    const double p = pairNoise(std::move(pairs), mode);
+    if (p > 0 && (quietest == 0 || p < quietest)) quietest = p;
+  }
+  return combine(mode, quietest);
 }
 
 double noiseFloor(const Cine4D& cine) {

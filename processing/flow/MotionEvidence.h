@@ -31,18 +31,29 @@ struct NoiseEstimate {
   double zero = 0;        // the intensity of no signal
   double tissueLow = 0;   // below this a voxel is background (zero + 2 sigma)
   double tissueHigh = 0;  // above this it is tissue (zero + 4 sigma)
+  double floor = 0;       // the least sigma: 1/1000 of the 99th percentile
 };
 
-// From the histogram of the whole study (about 2^20 evenly strided
-// samples). Voxels at the study's lowest value are left out (zero-filled
-// regions carry no noise); when they are a fifth of the study or more, the
-// background is noise-free and sigma is the floor; so it is when the peak lies above a tenth of the
-// 99th percentile (no dark background in view).
+// First from the histogram of the whole study (about 2^20 evenly strided
+// samples). Voxels at the study's lowest value are left out (masked or
+// zero-filled regions carry no noise); sigma is the floor when the peak lies
+// above a tenth of the 99th percentile (no dark background in view).
 // Never below 1/1000 of the study's 99th percentile, so that a noise-free
 // phantom still has a floor.
+// Where the study has phases, the scale is also measured where it is seen
+// directly: a static voxel differs between two phases by noise alone, so
+// 1.4826 times the median of |I_t - I_t+1| / sqrt 2 is sigma. Over voxels in
+// signal (both values above the tissue ramp and above the median: the
+// Gaussian regime of Rician noise), of those the flatter half by in-plane
+// gradient, where motion changes little, and in the quietest pair of phases
+// (diastasis). Each estimate fails upward only: this one where most of the
+// view moves (a heart-filled view), the mode where the scanner masked the
+// air outside the body so that what is left below the median is dark
+// tissue. The lower is used; this one alone where no mode was found, the
+// mode alone with one phase or under 2000 voxels in signal. Neither is
+// lowered by spatially correlated noise (zero-filled reconstructions). The
+// tissue ramp follows the scale used.
 NoiseEstimate estimateNoise(const Cine4D& cine);
-// The same on any array (one volume, in its own units): the background's
-// zero level is the array's minimum (or 0, whichever is lower).
 NoiseEstimate estimateNoise(const float* values, std::size_t count);
 // The middle of the tissue ramp (3 sigma): raw units.
 double noiseFloor(const Cine4D& cine);

@@ -262,6 +262,23 @@ __kernel void update_flow(__global const float* G, __global const float* Ginv, _
   else atomic_inc(moving);
 }
 
+// The static test (processing/flow/LucasKanade3D.h), finest level: the
+// squared frame difference per voxel (window sums by box_x3..), then the
+// flow is kept where the window's sum exceeds what noise reaches.
+__kernel void static_residuals(__global const float* I, __global const float* J, __global float* res, int n) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  const float r0 = I[i] - J[i];
+  res[3 * i] = r0 * r0;
+  res[3 * i + 1] = res[3 * i + 2] = 0.0f;
+}
+
+__kernel void static_select(__global const float* E, __global float* v, int n, float threshold) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  if (!(E[3 * i] > threshold)) v[3 * i] = v[3 * i + 1] = v[3 * i + 2] = 0.0f;
+}
+
 // Finest level only: v <- G+ G v, the part of the flow the data can see.
 // Directions a coarser level guessed but this level cannot observe (z across
 // thick slices, along an edge) are dropped rather than kept unchecked.

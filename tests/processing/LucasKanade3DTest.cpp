@@ -244,6 +244,55 @@ TEST(LucasKanade3D, SmoothnessCarriesThroughPlaneMotionIntoSlicesThatCannotSeeIt
   }
 }
 
+TEST(LucasKanade3D, StaticTissueBesideMotionKeepsNoFlow) {
+  // A textured disc moves 2.8 mm; a large block of uniform tissue (a liver)
+  // sits still 4 mm from it, both in noise (sigma 0.05, an SNR of 12 in the block). The coarse level's
+  // sweeps carry the disc's motion into the block, whose uniform interior
+  // gives the finest level nothing to undo that with: without the static
+  // test it keeps that motion. With it, windows that did not change beyond
+  // noise keep none.
+  const double sigma = 0.05, shift = 2.8;
+  auto scene = [](double x, double y, double dx) {
+    const double disc = std::hypot(x - 28 - dx, y - 45) < 14 ? 0.3 + 0.2 * std::sin(0.9 * (x - dx)) * std::cos(0.8 * y) : 0.0;
+    const double block = (x > 46 && x < 130 && y > 6 && y < 84) ? 0.6 : 0.0;
+    return 0.1 + disc + block;
+  };
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, sigma);
+  const std::array<size_t, 3> size{96, 64, 6};
+  auto I = makeVolume(size, {1.4, 1.4, 8}, [&](double x, double y, double) { return scene(x, y, 0) + noise(rng); });
+  auto J = makeVolume(size, {1.4, 1.4, 8}, [&](double x, double y, double) { return scene(x, y, shift) + noise(rng); });
+  auto medianSpeed = [&](const PairFlow& f, bool inBlock) {
+    std::vector<double> s;
+    for (size_t z = 1; z < 5; ++z)
+      for (size_t y = 0; y < size[1]; ++y)
+        for (size_t x = 0; x < size[0]; ++x) {
+          const double px = double(x) * 1.4, py = double(y) * 1.4;
+          const bool block = px > 50 && px < 110 && py > 20 && py < 70;  // its interior, near and far from the disc
+          const bool disc = std::hypot(px - 28, py - 45) < 11;
+          if (inBlock ? !block : !disc) continue;
+          const size_t i = (z * size[1] + y) * size[0] + x;
+          s.push_back(inBlock ? std::hypot(f.displacementMm[3 * i], f.displacementMm[3 * i + 1], f.displacementMm[3 * i + 2])
+                              : std::hypot(f.displacementMm[3 * i] - shift, f.displacementMm[3 * i + 1], f.displacementMm[3 * i + 2]));
+        }
+    std::nth_element(s.begin(), s.begin() + long(s.size() / 2), s.end());
+    return s[s.size() / 2];
+  };
+  for (Backend b : backends()) {
+    FlowParams p;
+    p.noiseSigma = sigma;
+    const auto with = lucasKanade3D(I, J, p, b);
+    p.staticTest = 0;
+    const auto without = lucasKanade3D(I, J, p, b);
+    expectFinite(with);
+    std::printf("%s: block median |v| %.3f mm with the static test, %.3f without; disc error %.3f / %.3f mm\n", name(b), medianSpeed(with, true),
+                medianSpeed(without, true), medianSpeed(with, false), medianSpeed(without, false));
+    EXPECT_GT(medianSpeed(without, true), 0.1) << name(b);  // the leak the test is for
+    EXPECT_LT(medianSpeed(with, true), 0.02) << name(b);
+    EXPECT_LT(medianSpeed(with, false), 0.3) << name(b);     // the moving disc keeps its motion
+  }
+}
+
 TEST(LucasKanade3D, NonFiniteInputIsSanitisedWithAWarning) {
   auto I = makeVolume({24, 24, 6}, {1, 1, 2}, texture);
   auto J = makeVolume({24, 24, 6}, {1, 1, 2}, [](double x, double y, double z) { return texture(x - 0.3, y, z); });

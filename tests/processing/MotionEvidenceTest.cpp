@@ -6,6 +6,7 @@
 #include "MotionEstimation.h"
 #include "MotionEvidence.h"
 #include "OpenCLContext.h"
+#include "HeartModel.h"
 #include "PhantomSimulator.h"
 
 #include <gtest/gtest.h>
@@ -60,6 +61,27 @@ TEST(MotionEvidence, NoiseScaleOfARicianPhantomIsItsSigma) {
   // Twice the noise: twice the scale.
   const auto s10 = phantom::parseScene(R"({"grid":{"size":[160,160,6],"phases":4},"effects":[{"type":"ricianNoise","sigma":80}]})", "noise.json");
   EXPECT_NEAR(estimateNoise(phantom::simulatePhantom(s10).image).sigma, 80.0, 12.0);
+}
+
+TEST(MotionEvidence, NoiseScaleHoldsWhenTheScannerMasksTheBackground) {
+  // The air outside the body set to zero, as scanners do: no Rayleigh mode is
+  // left to find (the mode of what remains is tissue or its edges), but two
+  // phases still differ by the noise alone wherever nothing moves.
+  const auto s = phantom::parseScene(
+      R"({"grid":{"size":[160,160,6],"phases":4},"anatomy":{"distractors":[{"kind":"chestWall"},{"kind":"liver"},{"kind":"spine"}]},"effects":[{"type":"ricianNoise","sigma":40}]})",
+      "masked.json");
+  auto ph = phantom::simulatePhantom(s);
+  const auto& g = ph.image.geometry();
+  for (std::size_t t = 0; t < g.size[3]; ++t) {
+    const std::uint8_t* lab = ph.labelsOf(t);
+    for (std::size_t i = 0; i < g.voxelsPerPhase(); ++i)
+      if (lab[i] == phantom::Background) ph.image.phase(t)[i] = 0.0f;
+  }
+  const NoiseEstimate e = estimateNoise(ph.image);
+  const NoiseEstimate modeOnly = estimateNoise(ph.image.voxels(), g.voxelsPerPhase() * g.size[3]);
+  std::printf("masked background: sigma %.1f (the background's mode alone: %.1f; truth 40)\n", e.sigma, modeOnly.sigma);
+  EXPECT_NEAR(e.sigma, 40.0, 10.0);
+  EXPECT_GT(std::abs(modeOnly.sigma - 40.0), 10.0);  // what the mode alone gets wrong here
 }
 
 TEST(MotionEvidence, NoiseFreeStudyStillHasAFloor) {
