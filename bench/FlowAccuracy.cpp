@@ -74,9 +74,15 @@ int main(int argc, char** argv) {
   if (scenes.empty()) scenes = {"clean", "noisy", "through-plane", "hard"};
   std::vector<Method> methods;
   const flow::FlowParams defaults;
+  // The scene's noise scale, as estimateMotion gives it to each pair (from the whole study).
+  double sceneSigma = 0;
+  auto withNoise = [&sceneSigma](flow::FlowParams p) {
+    if (p.noiseSigma <= 0) p.noiseSigma = sceneSigma;
+    return p;
+  };
   auto ours = [&](flow::FlowParams p, const std::string& name) {
     const bool isDef = p.key() == defaults.key();
-    methods.push_back({name, bench::describeFlowSettings(p), [p](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, p, flow::Backend::OpenCL).displacementMm; }, isDef});
+    methods.push_back({name, bench::describeFlowSettings(p), [p, &withNoise](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, withNoise(p), flow::Backend::OpenCL).displacementMm; }, isDef});
   };
   std::vector<std::array<int, 3>> windows = {{5, 5, 1}, {9, 9, 1}, {9, 9, 3}, {13, 13, 3}};
   if (essentials) windows.clear();
@@ -104,7 +110,7 @@ int main(int argc, char** argv) {
     ours(bench::parseFlowSettings(spec, name), name);
   }
   methods.push_back({"motiontf LK3D reference (double)", "defaults", [&](const flow::Volume& a, const flow::Volume& b) {
-                       return flow::lucasKanade3D(a, b, defaults, flow::Backend::Reference).displacementMm;
+                       return flow::lucasKanade3D(a, b, withNoise(defaults), flow::Backend::Reference).displacementMm;
                      }});
   methods.push_back({"ITK diffeomorphic demons", "single level, sigma 2 voxels, 30 iterations",
                      [](const flow::Volume& a, const flow::Volume& b) { return bench::itkDiffeomorphicDemons(a, b, 30, 2.0); }});
@@ -123,7 +129,7 @@ int main(int argc, char** argv) {
     const auto scale = flow::robustScale(ph.image);
     {
       const auto v = flow::phaseVolume(ph.image, 0, scale);
-      const double sigma = flow::estimateNoise(v.data.data(), v.data.size()).sigma;
+      const double sigma = sceneSigma = flow::estimateNoise(ph.image).sigma / (scale.high - scale.low);
       std::printf("\n(%s: Rician noise %.4f of the normalised range, gradient noise energy per in-plane axis %.2e /mm^2)\n", sceneName, sigma,
                   sigma * sigma / (2 * v.spacingMm[0] * v.spacingMm[0]));
     }
@@ -131,7 +137,7 @@ int main(int argc, char** argv) {
     // Warm the OpenCL program cache so that no row pays the kernel build.
     {
       auto a = flow::phaseVolume(ph.image, 0, scale), b = flow::phaseVolume(ph.image, 1, scale);
-      (void)flow::lucasKanade3D(a, b, defaults, flow::Backend::OpenCL);
+      (void)flow::lucasKanade3D(a, b, withNoise(defaults), flow::Backend::OpenCL);
     }
     for (const auto& m : methods) {
       double ms = 0;

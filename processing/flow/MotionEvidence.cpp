@@ -88,16 +88,17 @@ void samplePairs(const float* a, const float* b, std::size_t nx, std::size_t ny,
 }
 
 // Noise seen directly (MotionEvidence.h): over the samples in signal, the
-// flatter half, 1.4826 times the median of |a - b| / sqrt 2. 0 under 1000.
+// flatter half, 1.4826 times the median of |a - b| / sqrt 2 (0: noise-free);
+// -1 under 2000 samples in signal.
 double pairNoise(std::vector<PairSample> s, const NoiseEstimate& mode) {
-  if (s.empty()) return 0;
+  if (s.empty()) return -1;
   std::vector<float> values;
   for (const auto& p : s) values.push_back(p.a);
   std::sort(values.begin(), values.end());
   values.erase(values.begin(), std::upper_bound(values.begin(), values.end(), values.front()));
   const double above = values.empty() ? mode.tissueHigh : std::max(mode.tissueHigh, double(values[values.size() / 2]));
   std::erase_if(s, [&](const PairSample& p) { return !(p.a > above && p.b > above); });
-  if (s.size() < 2000) return 0;
+  if (s.size() < 2000) return -1;
   std::nth_element(s.begin(), s.begin() + long(s.size() / 2), s.end(), [](const PairSample& l, const PairSample& r) { return l.gradient2 < r.gradient2; });
   s.resize(s.size() / 2);
   std::vector<double> d;
@@ -108,7 +109,7 @@ double pairNoise(std::vector<PairSample> s, const NoiseEstimate& mode) {
 
 // The pairs' estimate combined with the mode's.
 NoiseEstimate combine(const NoiseEstimate& mode, double t) {
-  if (t <= 0) return mode;
+  if (t < 0) return mode;
   // Each estimate fails upward: the pairs' where most of the view moves (a
   // heart-filled view), the mode's where the background is masked so that
   // its peak is dark tissue. The lower is used; a mode at the floor is none
@@ -135,12 +136,12 @@ NoiseEstimate estimateNoise(const Cine4D& cine) {
   // Each phase beside the next (the wrap pair spans the gating gap: left
   // out); the quietest pair (diastasis) is the one least changed by motion.
   const std::size_t stride = std::max<std::size_t>(1, n >> 20);
-  double quietest = 0;
+  double quietest = -1;
   for (std::size_t t = 0; t + 1 < nt; ++t) {
     std::vector<PairSample> pairs;
     samplePairs(cine.phase(t), cine.phase(t + 1), g.size[0], g.size[1], nv, stride, pairs);
     const double p = pairNoise(std::move(pairs), mode);
-    if (p > 0 && (quietest == 0 || p < quietest)) quietest = p;
+    if (p >= 0 && (quietest < 0 || p < quietest)) quietest = p;
   }
   return combine(mode, quietest);
 }
