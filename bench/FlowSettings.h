@@ -1,7 +1,7 @@
 #pragma once
 // Flow settings named on a benchmark's command line, so that a candidate can
 // be measured beside the defaults in the same run:
-//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,static=3,evidence=1"
+//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,static=1,evidence=1"
 // Keys not given keep the defaults. `inplane=1` (where the caller passes
 // `inPlaneOnly`) asks it to drop the through-plane component afterwards.
 #include "LucasKanade3D.h"

@@ -23,7 +23,7 @@ void FlowParams::validate() const {
   if (!(minEigenvalue > 0 && minEigenvalue < 1e3)) bad("minEigenvalue must be in (0, 1000)");
   if (finestWindowZ < 0 || finestWindowZ > 31 || (finestWindowZ > 0 && finestWindowZ % 2 == 0))
     bad("finestWindowZ must be 0 or odd, 1..31, got " + std::to_string(finestWindowZ));
-  if (!(staticTest >= 0 && staticTest < 1e3)) bad("staticTest must be in [0, 1000)");
+  if (!(staticTest < 1e3)) bad("staticTest must be below 1000");
   if (!(noiseSigma >= 0 && noiseSigma < 1e6)) bad("noiseSigma must be in [0, 1e6)");
   if (!(minEigenRatio >= 0 && minEigenRatio < 1)) bad("minEigenRatio must be in [0, 1)");
 }
@@ -50,7 +50,7 @@ FlowParams FlowParams::previousDefault() {
   p.finestWindowZ = 0;
   p.motionEvidence = false;
   p.cycleClosure = false;
-  p.staticTest = 0;
+  p.staticTest = -1;
   return p;
 }
 

@@ -51,12 +51,12 @@ struct FlowParams {
                                              // 0 = windowVoxels[2]).
                                              // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
                                              // anatomy 20-30 mm apart, so the finest level looks in-plane
-  double staticTest = 3.0;                   // finest level: a voxel keeps its flow only where its window changed
-                                             // between the two phases by more than noise, by this many deviations
-                                             // (staticTestThreshold); else its flow is 0. Coarse levels
+  double staticTest = 1.0;                   // finest level: a voxel keeps its flow only where its window changed
+                                             // between the two phases by more than noise does, by this many
+                                             // deviations (staticTestThreshold); else its flow is 0. Coarse levels
                                              // carry the heart's motion into static tissue a window away (their
-                                             // windows and sweeps span both), and in tissue with no texture the finest
-                                             // level cannot undo it: it keeps what it cannot see. 0 = off
+                                             // windows and sweeps span both), and in tissue with no texture the
+                                             // finest level cannot undo it: it keeps what it cannot see. < 0 = off
   double noiseSigma = 0;                     // Rician noise scale in the units of the volumes given (0: estimated from I,
                                              // MotionEvidence.h); the static test's noise
   bool cycleClosure = true;                  // estimateMotion spreads each trajectory's drift round the cycle over
@@ -109,13 +109,15 @@ PairFlow lucasKanade3DReference(const Volume& I, const Volume& J, const FlowPara
 PairFlow lucasKanade3DOpenCL(const Volume& I, const Volume& J, const FlowParams& params);
 
 // The static test of both implementations, finest level: with
-// E0 = sum over the window of (I(q) - J(q))^2, a window in which nothing
-// changed beyond noise shows no motion, and its voxel's flow is set to 0.
-// In a static window I - J is the difference of two noise samples, so
-// E0 / (2 sigma^2) follows chi^2 with one degree per window voxel; the flow
-// is kept where E0 > 2 sigma^2 (n + staticTest sqrt(2 n)), n the window's
-// voxels. The test uses no flow, so neither interpolation nor spatially
-// correlated noise (zero-filled reconstructions) biases it.
+// E0 = sum over the window of (I(q) - J(q))^2, a window that changed no more
+// than noise does shows no motion, and its voxel's flow is set to 0. In a
+// static window I - J is the difference of two noise samples, so
+// E0 / (2 sigma^2) follows chi^2 with n degrees (n window voxels): mean n,
+// deviation sqrt(2 n). The flow is kept where E0 > 2 sigma^2 (n + staticTest
+// sqrt(2 n)). At 0 half of the static windows keep their flow; at 1, about
+// one in six; at 3 the noisy phantom lost in-plane accuracy on the heart
+// (docs/BENCHMARKS.md). The test uses no flow, so neither interpolation nor
+// spatially correlated noise (zero-filled reconstructions) biases it.
 double staticTestThreshold(const FlowParams& params, double sigma, const std::array<int, 3>& window);
 // sigma from params.noiseSigma (estimateMotion gives the study's), or from
 // I's background (MotionEvidence.h: one volume has no phases to compare).

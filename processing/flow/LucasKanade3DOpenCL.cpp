@@ -177,7 +177,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
           kReg.run(*ctx, (L.size[0] + 1) / 2 * L.size[1] * L.size[2]);
         }
     }
-    if (l == 0 && P.staticTest > 0) {
+    if (l == 0 && P.staticTest >= 0) {
       const double sigma = flowNoiseSigma(I0, P);
       kStaticRes.arg(0, lb.I).arg(1, lb.J).arg(2, mis).arg(3, i32(n));
       kStaticRes.run(*ctx, n);

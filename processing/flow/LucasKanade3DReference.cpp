@@ -312,7 +312,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
                 for (int c = 0; c < 3; ++c) v.at(i, c) = std::clamp(v.at(i, c) + kSorOmega * ((*sol)[size_t(c)] - v.at(i, c)), -lim[c], lim[c]);
               }
     }
-    if (l == 0 && P.staticTest > 0) {
+    if (l == 0 && P.staticTest >= 0) {
       // The static test (LucasKanade3D.h): no change beyond noise, no motion.
       Field r0(s, 1);
       for (std::size_t i = 0; i < n; ++i) {

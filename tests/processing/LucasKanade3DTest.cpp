@@ -282,7 +282,7 @@ TEST(LucasKanade3D, StaticTissueBesideMotionKeepsNoFlow) {
     FlowParams p;
     p.noiseSigma = sigma;
     const auto with = lucasKanade3D(I, J, p, b);
-    p.staticTest = 0;
+    p.staticTest = -1;
     const auto without = lucasKanade3D(I, J, p, b);
     expectFinite(with);
     std::printf("%s: block median |v| %.3f mm with the static test, %.3f without; disc error %.3f / %.3f mm\n", name(b), medianSpeed(with, true),
