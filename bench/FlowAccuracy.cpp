@@ -10,6 +10,7 @@
 #include "HeartModel.h"
 #include "MotionEstimation.h"
 #include "MotionEvidence.h"
+#include "PhantomFlowMetrics.h"
 #include "PhantomSimulator.h"
 
 #include <algorithm>
@@ -27,30 +28,7 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-struct Metrics {
-  double myoMedian, myoP95, myoInPlaneMedian, outsideMedian, outsideP95, staticMedian;
-};
-
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return NAN;
-  const size_t k = size_t(p * double(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + long(k), v.end());
-  return v[k];
-}
-
-Metrics measure(const std::vector<float>& est, const phantom::PhantomResult& ph, size_t t) {
-  const float* u = ph.displacement.phase(t);
-  const std::uint8_t* lab = ph.labelsOf(t);
-  std::vector<double> myo, myoXY, out, stat;
-  for (size_t i = 0; i < ph.labels.size() / ph.image.geometry().size[3]; ++i) {
-    const double ex = est[3 * i] - u[3 * i], ey = est[3 * i + 1] - u[3 * i + 1], ez = est[3 * i + 2] - u[3 * i + 2];
-    const double e = std::sqrt(ex * ex + ey * ey + ez * ez);
-    if (lab[i] == phantom::Myocardium) myo.push_back(e), myoXY.push_back(std::hypot(ex, ey));
-    else if (lab[i] != phantom::Background) out.push_back(e);
-    if (lab[i] == phantom::StaticTissue) stat.push_back(std::sqrt(double(est[3 * i]) * est[3 * i] + double(est[3 * i + 1]) * est[3 * i + 1] + double(est[3 * i + 2]) * est[3 * i + 2]));
-  }
-  return {percentile(myo, 0.5), percentile(myo, 0.95), percentile(myoXY, 0.5), percentile(out, 0.5), percentile(out, 0.95), percentile(stat, 0.5)};
-}
+using Metrics = bench::PhantomFlowMetrics;
 
 struct Method {
   std::string name, settings;
@@ -122,14 +100,14 @@ int main(int argc, char** argv) {
   std::ofstream csv(csvPath);
   csv << "scene,method,settings,default,ms_per_pair,myo_epe_median_mm,myo_epe_p95_mm,myo_inplane_median_mm,outside_epe_median_mm,outside_epe_p95_mm,static_median_speed_mm\n";
   std::printf("OpenCL: %s\n", flow::backendDescription().c_str());
-  const std::vector<size_t> pairs = {4, 13};  // mid-systole and early filling, of 25 phases
+  const std::vector<size_t>& pairs = bench::benchmarkPairs();
   for (const std::string& sceneStr : scenes) {
     const char* sceneName = sceneStr.c_str();
     const auto ph = phantom::simulatePhantom(phantom::loadScene(sceneName));
     const auto scale = flow::robustScale(ph.image);
     {
       const auto v = flow::phaseVolume(ph.image, 0, scale);
-      const double sigma = sceneSigma = flow::estimateNoise(ph.image).sigma / (scale.high - scale.low);
+      const double sigma = sceneSigma = bench::normalisedNoise(ph.image, scale);
       std::printf("\n(%s: Rician noise %.4f of the normalised range, gradient noise energy per in-plane axis %.2e /mm^2)\n", sceneName, sigma,
                   sigma * sigma / (2 * v.spacingMm[0] * v.spacingMm[0]));
     }
@@ -147,7 +125,7 @@ int main(int argc, char** argv) {
         auto t0 = Clock::now();
         auto est = m.run(a, b);
         ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-        Metrics k = measure(est, ph, t);
+        Metrics k = bench::measurePhantomFlow(est, ph, t);
         sum.myoMedian += k.myoMedian, sum.myoP95 += k.myoP95, sum.myoInPlaneMedian += k.myoInPlaneMedian;
         sum.outsideMedian += k.outsideMedian, sum.outsideP95 += k.outsideP95;
         sum.staticMedian += std::isnan(k.staticMedian) ? 0 : k.staticMedian;

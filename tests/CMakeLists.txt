@@ -41,18 +41,25 @@ add_executable(processing_tests
   processing/PyrLKCrossCheckTest.cpp
   processing/MotionEvidenceTest.cpp
   processing/CycleClosureTest.cpp
+  processing/FlowRegressionTest.cpp
 )
 find_package(OpenCV REQUIRED COMPONENTS core imgproc video)
 target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main ${OpenCV_LIBS})
-target_include_directories(processing_tests PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_include_directories(processing_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)
 gtest_discover_tests(processing_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 # Widget tests need an X server: each runs under its own xvfb-run.
 set(CMAKE_AUTOMOC ON)
 add_executable(gui_series_table_test gui/SeriesTableModelTest.cpp support/SyntheticSeries.cpp)
 target_link_libraries(gui_series_table_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test DCMTK::dcmdata)
-add_test(NAME gui.SeriesTableModel COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_series_table_test>)
+# A Qt test binary's cases that need ../shared/data run as ctest entries of
+# their own, so that a QSKIP shows as skipped; the rest run with them
+# excluded (support/QtTestMain.h).
+set(MOTIONTF_QSKIP "SKIP   :")
+add_test(NAME gui.SeriesTableModel COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_series_table_test> --exclude realSeriesShowNoPatientIdentity)
 set_tests_properties(gui.SeriesTableModel PROPERTIES TIMEOUT 120)
+add_test(NAME gui.SeriesTableModel.realSeries COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_series_table_test> realSeriesShowNoPatientIdentity)
+set_tests_properties(gui.SeriesTableModel.realSeries PROPERTIES TIMEOUT 120 SKIP_REGULAR_EXPRESSION "${MOTIONTF_QSKIP}")
 
 add_executable(render_tests
   render/TfDesignTest.cpp
@@ -81,8 +88,13 @@ set_tests_properties(render.VtkComparison PROPERTIES TIMEOUT 600)
 add_executable(gui_study_viewer_test gui/StudyViewerTest.cpp)
 target_link_libraries(gui_study_viewer_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS gui_study_viewer_test MODULES ${VTK_LIBRARIES})
-add_test(NAME gui.StudyViewer COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_study_viewer_test>)
+add_test(NAME gui.StudyViewer COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_study_viewer_test>
+  --exclude opensARealSeriesWithItsTableAndNoIdentity)
 set_tests_properties(gui.StudyViewer PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT}
+  ENVIRONMENT "MOTIONTF_SCREENSHOTS=${CMAKE_BINARY_DIR}/screenshots;MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
+add_test(NAME gui.StudyViewer.realSeries COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_study_viewer_test>
+  opensARealSeriesWithItsTableAndNoIdentity)
+set_tests_properties(gui.StudyViewer.realSeries PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT} SKIP_REGULAR_EXPRESSION "${MOTIONTF_QSKIP}"
   ENVIRONMENT "MOTIONTF_SCREENSHOTS=${CMAKE_BINARY_DIR}/screenshots;MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/screenshots)
 

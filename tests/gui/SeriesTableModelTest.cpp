@@ -4,8 +4,10 @@
 #include "CineSeriesWriter.h"
 #include "SeriesTableModel.h"
 #include "SyntheticSeries.h"
+#include "QtTestMain.h"
 #include "TestData.h"
 
+#include <QApplication>
 #include <QHeaderView>
 #include <QTableView>
 #include <QtTest/QtTest>
@@ -71,5 +73,9 @@ private:
   }
 };
 
-QTEST_MAIN(SeriesTableModelTest)
+int main(int argc, char** argv) {
+  QApplication app(argc, argv);
+  SeriesTableModelTest t;
+  return motiontf::test::runQtTests(t, argc, argv);
+}
 #include "SeriesTableModelTest.moc"

@@ -6,6 +6,7 @@
 #include "ExportDialog.h"
 #include "OpacityCurveEditor.h"
 #include "StudyViewer.h"
+#include "QtTestMain.h"
 #include "TestData.h"
 
 #include <QApplication>
@@ -391,7 +392,7 @@ int main(int argc, char** argv) {
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
   QApplication app(argc, argv);
   StudyViewerTest t;
-  return QTest::qExec(&t, argc, argv);
+  return motiontf::test::runQtTests(t, argc, argv);
 }
 
 #include "StudyViewerTest.moc"

@@ -2,7 +2,8 @@
 // endocardial contours carried through our default fields (end-diastole to
 // end-systole and back) must land closer to the expert contours than
 // OpenCV's Farneback flow carries them, and mu must concentrate in the
-// epicardium well beyond intensity. Skips when ../shared/data is absent.
+// epicardium at least three times as much as intensity; the figures stay
+// within 10 % of docs/BENCHMARKS.md. Skips when ../shared/data is absent.
 #include "Attributes.h"
 #include "FlowPeers.h"
 #include "MotionEstimation.h"
@@ -12,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <string>
 
 using namespace motiontf;
 
@@ -43,6 +45,17 @@ double concentration(const bench::ContouredStudy& s, Attributes& a, Attribute wh
 
 } // namespace
 
+// docs/BENCHMARKS.md, contour table: the default's mean contour distance (mm),
+// and mu's mass concentration in the epicardium.
+struct Documented {
+  double meanContourMm, muConcentration;
+};
+Documented documented(const std::string& patient) {
+  if (patient == "SCD0000101") return {1.47, 19.34};
+  if (patient == "SCD0000301") return {1.31, 5.65};
+  return {0, 0};
+}
+
 class RealHeartMotion : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(RealHeartMotion, BeatsFarnebackOnExpertContoursAndMuFindsTheHeart) {
@@ -66,13 +79,17 @@ TEST_P(RealHeartMotion, BeatsFarnebackOnExpertContoursAndMuFindsTheHeart) {
   std::printf("%s: mean contour distance no motion %.3f, motiontf %.3f, Farneback %.3f mm\n", GetParam(), none, oursMm, farnebackMm);
   EXPECT_LT(oursMm, farnebackMm);
   EXPECT_LT(oursMm, 0.5 * none);
+  // Regression bound: within 10 % of the benchmark's figure.
+  const Documented doc = documented(GetParam());
+  EXPECT_LE(oursMm, 1.1 * doc.meanContourMm) << "worse than docs/BENCHMARKS.md says";
+  EXPECT_GE(oursMm, 0.9 * doc.meanContourMm) << "better than docs/BENCHMARKS.md says; rerun bench/contour_bench and update it";
 
   Attributes a(study.cine, [&]() -> const MotionField4D& { return ours.field; });
   Attributes still(study.cine, nullptr);
   const double cMu = concentration(study, a, Attribute::mu), cI = concentration(study, still, Attribute::I);
   std::printf("%s: mass concentration in the epicardium: mu %.2f, I %.2f\n", GetParam(), cMu, cI);
-  // Measured 12.1 vs 3.5 (SCD0000101) and 3.9 vs 1.8 (SCD0000301).
-  EXPECT_GT(cMu, 2 * cI);
+  EXPECT_GT(cMu, 3 * cI);
+  EXPECT_GE(cMu, 0.9 * doc.muConcentration) << "mu concentrates less than docs/BENCHMARKS.md says";
 }
 
 INSTANTIATE_TEST_SUITE_P(Sunnybrook, RealHeartMotion, ::testing::Values("SCD0000101", "SCD0000301"));

@@ -1,0 +1,50 @@
+// The default flow's accuracy on the phantom may not drift from what
+// docs/BENCHMARKS.md reports: the myocardium's median end-point error on
+// `clean`, `noisy` and `through-plane`, over the benchmark's two phase pairs
+// and with the same metric (bench/PhantomFlowMetrics.h), within 10 % of the
+// figures written beside the phantom table there. A change that moves them
+// further reruns the benchmark and updates both.
+#include "LucasKanade3D.h"
+#include "OpenCLContext.h"
+#include "PhantomFlowMetrics.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <string>
+
+using namespace motiontf;
+
+namespace {
+
+struct Documented {
+  const char* scene;
+  double myoMedianMm;  // docs/BENCHMARKS.md, "Regression bounds"
+};
+
+class FlowRegression : public ::testing::TestWithParam<Documented> {};
+
+} // namespace
+
+TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
+  const Documented d = GetParam();
+  const auto ph = phantom::simulatePhantom(phantom::loadScene(d.scene));
+  const auto scale = flow::robustScale(ph.image);
+  flow::FlowParams p;
+  p.noiseSigma = bench::normalisedNoise(ph.image, scale);
+  // The benchmark's figures are OpenCL's; the reference gives the same medians (the table's reference rows).
+  const flow::Backend backend = ocl::Context::shared() ? flow::Backend::OpenCL : flow::Backend::Reference;
+  double sum = 0;
+  for (size_t t : bench::benchmarkPairs()) {
+    const auto f = flow::lucasKanade3D(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), p, backend);
+    sum += bench::measurePhantomFlow(f.displacementMm, ph, t).myoMedian;
+  }
+  const double got = sum / double(bench::benchmarkPairs().size());
+  std::printf("%s: myocardium EPE median %.3f mm (documented %.3f)\n", d.scene, got, d.myoMedianMm);
+  EXPECT_LE(got, 1.1 * d.myoMedianMm) << d.scene << ": the default flow got worse than docs/BENCHMARKS.md says";
+  EXPECT_GE(got, 0.9 * d.myoMedianMm) << d.scene << ": better than docs/BENCHMARKS.md says; rerun bench/flow_accuracy and update it";
+}
+
+INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
+                         ::testing::Values(Documented{"clean", 0.364}, Documented{"noisy", 0.346}, Documented{"through-plane", 0.678}),
+                         [](const auto& info) { std::string s = info.param.scene; std::replace(s.begin(), s.end(), '-', '_'); return s; });
