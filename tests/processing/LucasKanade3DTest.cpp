@@ -5,6 +5,7 @@
 #include "MotionEstimation.h"
 #include "OpenCLContext.h"
 #include "PhantomSimulator.h"
+#include "TestData.h"
 
 #include <gtest/gtest.h>
 
@@ -59,6 +60,7 @@ bool haveOpenCL() { return ocl::Context::shared() != nullptr; }
 std::vector<Backend> backends() {
   std::vector<Backend> b{Backend::Reference};
   if (haveOpenCL()) b.push_back(Backend::OpenCL);
+  else test::openCLHalfSkipped(ocl::Context::unavailableReason());
   return b;
 }
 

@@ -8,6 +8,7 @@
 #include "OpenCLContext.h"
 #include "HeartModel.h"
 #include "PhantomSimulator.h"
+#include "TestData.h"
 
 #include <gtest/gtest.h>
 
@@ -45,6 +46,7 @@ Cine4D movingRing(std::size_t phases, double r0, double growthPx, double thickne
 std::vector<Backend> backends() {
   std::vector<Backend> b{Backend::Reference};
   if (ocl::Context::shared()) b.push_back(Backend::OpenCL);
+  else test::openCLHalfSkipped(ocl::Context::unavailableReason());
   return b;
 }
 

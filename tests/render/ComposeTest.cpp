@@ -1,6 +1,7 @@
 #include "Compose.h"
 #include "ComposeDetail.h"
 #include "OpenCLContext.h"
+#include "TestData.h"
 
 #include <gtest/gtest.h>
 
@@ -22,12 +23,14 @@ std::vector<std::pair<const char*, std::function<ReverseBuffer(const std::vector
   std::vector<std::pair<const char*, std::function<ReverseBuffer(const std::vector<float>&, int, int, double)>>> r{
       {"reference", [](const std::vector<float>& m, int w, int h, double R) { return reverseMotionReference(m, w, h, R); }}};
   if (haveCL()) r.push_back({"OpenCL", [](const std::vector<float>& m, int w, int h, double R) { return reverseMotionOpenCL(m, w, h, R); }});
+  else motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
   return r;
 }
 
 std::vector<std::pair<const char*, Reverser>> weightedReversers() {
   std::vector<std::pair<const char*, Reverser>> r{{"reference", reverseMotionReference}};
   if (haveCL()) r.push_back({"OpenCL", reverseMotionOpenCL});
+  else motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
   return r;
 }
 
@@ -126,7 +129,10 @@ TEST(ReverseBuffer, HostileInputStaysFinite) {
   }
   // Zero-size frames and NaN motion through the whole queue.
   for (auto backend : {Composer::Backend::Reference, Composer::Backend::OpenCL}) {
-    if (backend == Composer::Backend::OpenCL && !haveCL()) continue;
+    if (backend == Composer::Backend::OpenCL && !haveCL()) {
+      motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
+      continue;
+    }
     Composer empty({}, backend);
     for (size_t t = 0; t < 3; ++t) EXPECT_TRUE(empty.push(FrameBuffers{}, {"s", "d", "c", t, 25}).empty());
     Composer nan({}, backend);
@@ -168,7 +174,10 @@ TEST(MotionChain, StaticSceneReturnsTheCurrentFrameUnchanged) {
   std::vector<float> pattern(64 * 48 * 4);
   for (float& p : pattern) p = u(rng);
   for (auto backend : {Composer::Backend::Reference, Composer::Backend::OpenCL}) {
-    if (backend == Composer::Backend::OpenCL && !haveCL()) continue;
+    if (backend == Composer::Backend::OpenCL && !haveCL()) {
+      motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
+      continue;
+    }
     Composer comp({}, backend);
     for (size_t t = 0; t < 6; ++t) {
       FrameBuffers f = frame(64, 48, [&](int x, int y, int c) { return pattern[4 * size_t(y * 64 + x) + size_t(c)]; }, 0, 0);
@@ -189,7 +198,10 @@ TEST(MotionChain, FollowsMotionAndAveragesNoiseAway) {
   std::mt19937 rng(9);
   std::normal_distribution<float> noise(0, 0.08f);
   for (auto backend : {Composer::Backend::Reference, Composer::Backend::OpenCL}) {
-    if (backend == Composer::Backend::OpenCL && !haveCL()) continue;
+    if (backend == Composer::Backend::OpenCL && !haveCL()) {
+      motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
+      continue;
+    }
     Composer chain({}, backend), still({}, backend);
     double rawErr = 0, chainErr = 0, stillErr = 0;
     for (size_t t = 0; t < 8; ++t) {

@@ -4,6 +4,7 @@
 #include "RayCasterOpenCL.h"
 #include "RenderTestSupport.h"
 #include "Scene.h"
+#include "TestData.h"
 
 #include <gtest/gtest.h>
 
@@ -87,7 +88,7 @@ TEST(RayCaster, EmptySpaceSkippingDoesNotChangeTheImage) {
   const Camera cam = orbitCamera(f.grid, 64, 64, 40, 25);
   auto a = raycastReference(d, f.inputs(), cam, on), b = raycastReference(d, f.inputs(), cam, off);
   EXPECT_EQ(std::memcmp(a.colour.data(), b.colour.data(), a.colour.size() * 4), 0);
-  if (!haveOpenCL()) return;
+  if (!haveOpenCL()) GTEST_SKIP() << "the OpenCL half did not run: " << ocl::Context::unavailableReason();
   auto c = raycastOpenCL(d, f.inputs(), cam, on), e = raycastOpenCL(d, f.inputs(), cam, off), c2 = raycastOpenCL(d, f.inputs(), cam, on);
   EXPECT_EQ(std::memcmp(c.colour.data(), e.colour.data(), c.colour.size() * 4), 0);
   EXPECT_EQ(std::memcmp(c.colour.data(), c2.colour.data(), c.colour.size() * 4), 0) << "two runs must give identical bytes";
@@ -106,6 +107,7 @@ TEST(RayCaster, MotionBufferProjectsAKnownTranslation) {
   s.stepFraction = 0.25;
   for (const auto& pose : std::vector<std::array<double, 3>>{{0, 0, 1}, {35, 20, 1}, {110, -30, 1}, {250, 60, 0}, {180, 5, 0}}) {
     const Camera cam = orbitCamera(frame0.grid, 160, 120, pose[0], pose[1], pose[2] > 0);
+    if (!haveOpenCL()) test::openCLHalfSkipped(ocl::Context::unavailableReason());
     for (int backend = 0; backend < (haveOpenCL() ? 2 : 1); ++backend) {
       auto run = [&](const FrameVolumes& f) { return backend ? raycastOpenCL(d, f.inputs(), cam, s) : raycastReference(d, f.inputs(), cam, s); };
       const FrameBuffers a = run(frame0), b = run(frame1);
@@ -134,6 +136,7 @@ TEST(RayCaster, HardCases) {
   auto both = [&](const tf::TfDesign& d, const RenderInputs& in, const Camera& cam, const RenderSettings& s, auto check) {
     check(raycastReference(d, in, cam, s));
     if (haveOpenCL()) check(raycastOpenCL(d, in, cam, s));
+    else test::openCLHalfSkipped(ocl::Context::unavailableReason());
   };
   RenderSettings s;
   const Camera cam = orbitCamera(f.grid, 48, 40, 30, 20);
@@ -209,7 +212,8 @@ TEST(RayCaster, HardCases) {
     }
     if (haveOpenCL()) {
       EXPECT_THROW((void)raycastOpenCL(design("lut(I)", "gmu"), noMotion, cam, s), std::invalid_argument);
-    }
+    } else
+      test::openCLHalfSkipped(ocl::Context::unavailableReason());
     // Intensity-only designs still render without motion.
     EXPECT_NO_THROW((void)raycastReference(design("lut(I)", "gI"), noMotion, cam, s));
   }

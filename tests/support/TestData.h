@@ -16,6 +16,15 @@ constexpr int kSlowdown = 8;
 constexpr int kSlowdown = 1;
 #endif
 
+// A test that checks both backends runs only the reference where the machine
+// has no OpenCL device. This marks it skipped, with the reason, instead of
+// letting it pass as if both were checked; its reference checks still run
+// and can still fail (a failure outranks the skip).
+inline void openCLHalfSkipped(const std::string& why) {
+  ::testing::internal::AssertHelper(::testing::TestPartResult::kSkip, __FILE__, __LINE__, ("the OpenCL half did not run: " + why).c_str()) =
+      ::testing::Message();
+}
+
 inline std::filesystem::path sharedData() { return std::filesystem::path(MOTIONTF_SHARED_DATA); }
 inline std::filesystem::path sunnybrook(const std::string& id) {
   return sharedData() / "sunnybrook_scd_sax" / "final_data" / "dicoms" / id;
