@@ -85,8 +85,8 @@ target_link_libraries(render_vtk_tests PRIVATE motiontf_vtkpeer motiontf_testsup
 add_test(NAME render.VtkComparison COMMAND ${XVFB_RUN} -a $<TARGET_FILE:render_vtk_tests>)
 set_tests_properties(render.VtkComparison PROPERTIES TIMEOUT 600)
 
-add_executable(gui_study_viewer_test gui/StudyViewerTest.cpp)
-target_link_libraries(gui_study_viewer_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
+add_executable(gui_study_viewer_test gui/StudyViewerTest.cpp support/SyntheticSeries.cpp)
+target_link_libraries(gui_study_viewer_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES} DCMTK::dcmdata)
 vtk_module_autoinit(TARGETS gui_study_viewer_test MODULES ${VTK_LIBRARIES})
 add_test(NAME gui.StudyViewer COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_study_viewer_test>
   --exclude opensARealSeriesWithItsTableAndNoIdentity)

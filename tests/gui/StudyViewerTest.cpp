@@ -5,7 +5,10 @@
 // image stays, open a folder with no cine and get one clear sentence.
 #include "ExportDialog.h"
 #include "OpacityCurveEditor.h"
+#include "CineSeriesWriter.h"
+#include "FramePipeline.h"
 #include "StudyViewer.h"
+#include "SyntheticSeries.h"
 #include "QtTestMain.h"
 #include "TestData.h"
 
@@ -330,6 +333,60 @@ private slots:
     int entries = 0;
     for (const auto& e : std::filesystem::directory_iterator(dir.path)) entries += e.path().filename() != "loop.mp4";
     QCOMPARE(entries, 0);
+  }
+
+  void switchingStudiesAToBToAShowsEachWhole() {
+    // One viewer: the phantom scene A, a small DICOM cine B (6 phases, a
+    // series table), then A again. Each time the label, the series table,
+    // the phase count, the motion and the image are the study's own.
+    motiontf::test::ScratchDir dir;
+    const auto b = dir.path / "b";
+    motiontf::dicom::writeCineSeries(motiontf::test::makeSyntheticCine(), b);
+    StudyViewer v;
+    v.resize(800, 500);
+    v.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&v));
+    auto* table = v.findChild<QTableView*>("series");
+    QVERIFY(table);
+    auto open = [&](const QString& what) {
+      QSignalSpy loaded(&v, &StudyViewer::studyLoaded);
+      v.openStudy(what);
+      QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    };
+    auto settled = [&] {
+      QTRY_VERIFY_WITH_TIMEOUT(v.hasMotion(), 120000 * motiontf::test::kSlowdown);
+      QTRY_VERIFY_WITH_TIMEOUT(!v.currentFrame().isNull(), 30000 * motiontf::test::kSlowdown);
+      QTRY_VERIFY_WITH_TIMEOUT(!v.isRendering() && !v.isBusy(), 30000 * motiontf::test::kSlowdown);
+    };
+    open("clean");
+    QCOMPARE(v.phaseCount(), 25);
+    QVERIFY(!table->isVisible());  // a scene has no series to list
+    settled();
+    const QString labelA = v.studyLabel();
+    const QImage frameA = v.currentFrame();
+    QCOMPARE(v.studyInputs()->cine().geometry().size[3], std::size_t(25));
+
+    open(QString::fromStdString(b.string()));
+    QVERIFY(!v.hasMotion());  // not A's motion: B's is computed anew
+    QCOMPARE(v.phaseCount(), 6);
+    QCOMPARE(v.phase(), 0);
+    QVERIFY(v.studyLabel() != labelA);
+    QVERIFY(table->isVisible());
+    QCOMPARE(table->model()->rowCount(), 1);
+    const auto gb = v.studyInputs()->cine().geometry();
+    QCOMPARE(gb.size[0], std::size_t(24));
+    QCOMPARE(gb.size[3], std::size_t(6));
+    settled();
+    QVERIFY(v.currentFrame() != frameA);
+
+    open("clean");
+    QVERIFY(!v.hasMotion());
+    QCOMPARE(v.phaseCount(), 25);
+    QCOMPARE(v.studyLabel(), labelA);
+    QVERIFY(!table->isVisible());
+    settled();
+    // The same study, camera and design as the first time: the same picture.
+    QCOMPARE(v.currentFrame(), frameA);
   }
 
   void opensARealSeriesWithItsTableAndNoIdentity() {
