@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <ostream>
 #include <string>
 
 using namespace motiontf;
@@ -21,6 +22,8 @@ struct Documented {
   const char* scene;
   double myoMedianMm;  // docs/BENCHMARKS.md, "Regression bounds"
 };
+
+void PrintTo(const Documented& d, std::ostream* os) { *os << d.scene << " " << d.myoMedianMm << " mm"; }
 
 class FlowRegression : public ::testing::TestWithParam<Documented> {};
 
