@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <filesystem>
 #include <stdexcept>
 
 namespace motiontf::gui {
@@ -54,6 +55,24 @@ Session parseSession(const std::string& text, const std::string& source) {
   } catch (const std::exception& e) {
     throw std::invalid_argument(source + ": " + e.what());
   }
+}
+
+std::string studyForSessionFile(const std::string& study, const std::string& sessionFile) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (study.empty() || !fs::exists(study, ec)) return study;  // a scene name
+  const fs::path folder = fs::absolute(fs::path(sessionFile), ec).parent_path();
+  const fs::path rel = fs::absolute(study, ec).lexically_normal().lexically_relative(folder.lexically_normal());
+  return rel.empty() ? study : rel.generic_string();
+}
+
+std::string studyFromSessionFile(const std::string& stored, const std::string& sessionFile) {
+  namespace fs = std::filesystem;
+  const fs::path p(stored);
+  if (stored.empty() || p.is_absolute()) return stored;
+  std::error_code ec;
+  const fs::path resolved = (fs::absolute(fs::path(sessionFile), ec).parent_path() / p).lexically_normal();
+  return fs::exists(resolved, ec) ? resolved.string() : stored;
 }
 
 } // namespace motiontf::gui

@@ -23,7 +23,7 @@ struct SessionView {
 };
 
 struct Session {
-  std::string study;  // what was opened: a path or a scene name
+  std::string study;  // what was opened: a path (relative to the session file when written) or a scene name
   int viewports = 1;
   bool camerasLinked = true, phasesLinked = true;
   int phase = 0;
@@ -34,5 +34,14 @@ std::string sessionToJson(const Session& s);
 // Throws std::invalid_argument "SOURCE: ..." for anything but a version 1
 // session whose designs all parse.
 Session parseSession(const std::string& json, const std::string& source);
+
+// A study folder is stored relative to the session file's folder, so that a
+// project folder holding both can be moved or shared; scene names and paths
+// on another file system root stay as they are.
+std::string studyForSessionFile(const std::string& study, const std::string& sessionFile);
+// The study a stored entry names: a relative path is resolved against the
+// session file's folder when something is there; otherwise (a scene name) it
+// is kept.
+std::string studyFromSessionFile(const std::string& stored, const std::string& sessionFile);
 
 } // namespace motiontf::gui

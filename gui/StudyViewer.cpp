@@ -293,7 +293,7 @@ std::array<double, 3> StudyViewer::cameraPosition(int i) const { return d_->view
 
 QString StudyViewer::saveSession(const QString& path) const {
   Session s;
-  s.study = d_->source, s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
+  s.study = studyForSessionFile(d_->source, path.toStdString()), s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
   for (const auto& vp : d_->viewports) s.views.push_back({vp->design, vp->standardDvr, vp->scene->cameraState(), vp->phaseOffset});
   try {
     writeFileAtomically(path.toStdString(), [&](const std::filesystem::path& tmp) {
@@ -314,7 +314,7 @@ QString StudyViewer::restoreSession(const QString& path) {
   text << in.rdbuf();
   try {
     Session s = parseSession(text.str(), path.toStdString());  // refused before anything changes
-    openStudy(QString::fromStdString(s.study));
+    openStudy(QString::fromStdString(studyFromSessionFile(s.study, path.toStdString())));
     d_->pendingSession = std::move(s);
     return {};
   } catch (const std::exception& e) {

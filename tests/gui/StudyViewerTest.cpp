@@ -7,6 +7,7 @@
 #include "OpacityCurveEditor.h"
 #include "CineSeriesWriter.h"
 #include "FramePipeline.h"
+#include "SessionFile.h"
 #include "StudyViewer.h"
 #include "SyntheticSeries.h"
 #include "QtTestMain.h"
@@ -26,6 +27,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 using motiontf::gui::StudyViewer;
 
@@ -387,6 +389,42 @@ private slots:
     settled();
     // The same study, camera and design as the first time: the same picture.
     QCOMPARE(v.currentFrame(), frameA);
+  }
+
+  void aSessionBesideItsStudyOpensAfterTheFolderMoves() {
+    // A project folder with the study and a session saved next to it, moved
+    // (or sent to a colleague) as a whole: the session stores the study
+    // relative to itself, so it still opens the study.
+    motiontf::test::ScratchDir dir;
+    const auto project = dir.path / "project", moved = dir.path / "moved";
+    motiontf::dicom::writeCineSeries(motiontf::test::makeSyntheticCine(), project / "study");
+    StudyViewer v;
+    v.resize(600, 400);
+    v.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&v));
+    QSignalSpy loaded(&v, &StudyViewer::studyLoaded);
+    v.openStudy(QString::fromStdString((project / "study").string()));
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    v.setPhase(3);
+    const QString session = QString::fromStdString((project / "session.json").string());
+    QVERIFY(v.saveSession(session).isEmpty());
+    std::ifstream text(project / "session.json");
+    const std::string json((std::istreambuf_iterator<char>(text)), std::istreambuf_iterator<char>());
+    QVERIFY2(json.find("\"study\": \"study\"") != std::string::npos, json.c_str());  // relative, not the absolute path
+    std::filesystem::rename(project, moved);
+    StudyViewer other;
+    other.resize(600, 400);
+    other.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&other));
+    QSignalSpy reopened(&other, &StudyViewer::studyLoaded), failed(&other, &StudyViewer::loadFailed);
+    QVERIFY(other.restoreSession(QString::fromStdString((moved / "session.json").string())).isEmpty());
+    QTRY_VERIFY_WITH_TIMEOUT(reopened.count() + failed.count() == 1, 60000 * motiontf::test::kSlowdown);
+    QCOMPARE(failed.count(), 0);
+    QCOMPARE(other.phaseCount(), 6);
+    QCOMPARE(other.phase(), 3);
+    // A scene name is no path and stays one.
+    QCOMPARE(QString::fromStdString(motiontf::gui::studyForSessionFile("clean", (moved / "session.json").string())), QString("clean"));
+    QCOMPARE(QString::fromStdString(motiontf::gui::studyFromSessionFile("clean", (moved / "session.json").string())), QString("clean"));
   }
 
   void opensARealSeriesWithItsTableAndNoIdentity() {
