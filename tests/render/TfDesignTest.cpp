@@ -4,6 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
+
+#include <optional>
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -110,6 +114,68 @@ TEST(Expression, RangeOverBlocksIsConservative) {
   const Interval r = e.rangeOver(in);
   EXPECT_NEAR(r.lo, 0.2 * 0.1 - 0.1, 1e-12);
   EXPECT_NEAR(r.hi, 0.4 * 0.3, 1e-12);
+}
+
+TEST(Expression, RandomExpressionsStayInsideTheirBoundsOverRandomBlocks) {
+  // Property: for random expressions of the language and random sub-boxes of
+  // the inputs, every value the expression takes inside the box (dense
+  // random samples and the box's corners) lies within rangeOver(box). A bound
+  // that is too tight would let the ray caster skip a block that is not empty.
+  std::mt19937 rng(20261217);
+  std::uniform_real_distribution<double> u(0, 1);
+  const char* names[4] = {"I", "gI", "mu", "gmu"};
+  std::function<std::string(int)> gen = [&](int depth) -> std::string {
+    const int pick = depth <= 0 ? int(u(rng) * 2) : int(u(rng) * 9);
+    switch (pick) {
+    case 0: return names[int(u(rng) * 4) % 4];
+    case 1: return std::to_string(std::round(u(rng) * 200) / 100.0 - 0.5).substr(0, 5);
+    case 2: return "(" + gen(depth - 1) + " + " + gen(depth - 1) + ")";
+    case 3: return "(" + gen(depth - 1) + " - " + gen(depth - 1) + ")";
+    case 4: return "(" + gen(depth - 1) + " * " + gen(depth - 1) + ")";
+    case 5: return "(" + gen(depth - 1) + " / (" + gen(depth - 1) + " + 1.5))";
+    case 6: return "min(" + gen(depth - 1) + ", " + gen(depth - 1) + ")";
+    case 7: return "max(" + gen(depth - 1) + ", " + gen(depth - 1) + ")";
+    default: return u(rng) < 0.5 ? "clamp(" + gen(depth - 1) + ", 0.1, 0.6)" : std::string("pow(") + names[int(u(rng) * 4) % 4] + ", " + std::to_string(1 + int(u(rng) * 3)) + ")";
+    }
+  };
+  int checked = 0, refused = 0;
+  for (int k = 0; k < 400; ++k) {
+    const std::string text = gen(1 + int(u(rng) * 4));
+    std::optional<Expression> e;
+    try {
+      e = Expression::parse(text);
+    } catch (const ExpressionError&) {
+      ++refused;  // could be infinite somewhere: refused by design
+      continue;
+    }
+    for (int b = 0; b < 5; ++b) {
+      std::array<Interval, 4> box;
+      for (auto& in : box) {
+        const double a = u(rng), c = u(rng);
+        in = u(rng) < 0.2 ? Interval{a, a} : Interval{std::min(a, c), std::max(a, c)};
+      }
+      const Interval r = e->rangeOver(box), all = e->range();
+      ASSERT_LE(r.lo, r.hi + 1e-12) << text;
+      auto check = [&](const AttributeSample& s) {
+        const double v = e->evaluate(s);
+        ASSERT_TRUE(std::isfinite(v)) << text;
+        ASSERT_GE(v, r.lo - 1e-9) << text;
+        ASSERT_LE(v, r.hi + 1e-9) << text;
+        ASSERT_GE(v, all.lo - 1e-9) << text;
+        ASSERT_LE(v, all.hi + 1e-9) << text;
+      };
+      for (int corner = 0; corner < 16; ++corner)
+        check({corner & 1 ? box[0].hi : box[0].lo, corner & 2 ? box[1].hi : box[1].lo, corner & 4 ? box[2].hi : box[2].lo,
+               corner & 8 ? box[3].hi : box[3].lo});
+      for (int n = 0; n < 300; ++n) {
+        auto at = [&](const Interval& i) { return i.lo + u(rng) * (i.hi - i.lo); };
+        check({at(box[0]), at(box[1]), at(box[2]), at(box[3])});
+      }
+      ++checked;
+    }
+  }
+  std::printf("%d random blocks over %d expressions checked (%d refused as possibly infinite)\n", checked, checked / 5, refused);
+  EXPECT_GT(checked, 1000);
 }
 
 TEST(Expression, OpenCLTextNamesOnlyKernelVariables) {
