@@ -2,13 +2,16 @@
 #include "PhantomSimulator.h"
 #include "RayCaster.h"
 #include "RayCasterOpenCL.h"
+#include "RaySetup.h"
 #include "RenderTestSupport.h"
 #include "Scene.h"
 #include "TestData.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <cstring>
 
 using namespace motiontf;
@@ -93,6 +96,40 @@ TEST(RayCaster, EmptySpaceSkippingDoesNotChangeTheImage) {
   EXPECT_EQ(std::memcmp(c.colour.data(), e.colour.data(), c.colour.size() * 4), 0);
   EXPECT_EQ(std::memcmp(c.colour.data(), c2.colour.data(), c.colour.size() * 4), 0) << "two runs must give identical bytes";
   EXPECT_EQ(std::memcmp(c.motion.data(), c2.motion.data(), c.motion.size() * 4), 0);
+}
+
+TEST(RayCaster, SkippingNeverChangesTheImageOfRandomDesignsAndPoses) {
+  // Property: for random designs (expressions and curves that zero their low
+  // end at a random threshold) from random poses, skipping on and off give
+  // identical bytes in both backends; and the skipper does skip: most of
+  // these designs leave blocks empty, so a skipper that skipped nothing
+  // would be caught by the count below.
+  const FrameVolumes& f = phantomFrame();
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  const char* opacities[] = {"I", "mu*I", "gI", "mu", "max(I - 0.3, 0)", "min(mu, gI)", "clamp(I*2 - 0.5, 0, 1)", "gmu*I", "I*gI + 0.1*mu"};
+  const char* colours[] = {"lut(I)", "lut(mu)", "mu*lut(I)"};
+  RenderSettings on, off;
+  off.emptySpaceSkipping = false;
+  if (!haveOpenCL()) test::openCLHalfSkipped(ocl::Context::unavailableReason());
+  int withEmptyBlocks = 0;
+  const int cases = 12;
+  for (int k = 0; k < cases; ++k) {
+    const double t = 0.05 + 0.5 * u(rng);
+    const auto d = design(colours[int(u(rng) * 3) % 3], opacities[int(u(rng) * 9) % 9], "rainbow", {{0, 0}, {t, 0}, {std::min(1.0, t + 0.2), 0.7}, {1, 0.7}});
+    const Camera cam = orbitCamera(f.grid, 48, 40, 360 * u(rng), 170 * u(rng) - 85, u(rng) < 0.7);
+    const auto setup = detail::makeRaySetup(d, f.inputs(), cam, on);
+    withEmptyBlocks += std::count(setup.occupied.begin(), setup.occupied.end(), 0) > 0;
+    const auto a = raycastReference(d, f.inputs(), cam, on), b = raycastReference(d, f.inputs(), cam, off);
+    ASSERT_EQ(std::memcmp(a.colour.data(), b.colour.data(), a.colour.size() * 4), 0) << d.opacity.text() << " threshold " << t;
+    ASSERT_EQ(std::memcmp(a.motion.data(), b.motion.data(), a.motion.size() * 4), 0) << d.opacity.text();
+    if (haveOpenCL()) {
+      const auto c = raycastOpenCL(d, f.inputs(), cam, on), e = raycastOpenCL(d, f.inputs(), cam, off);
+      ASSERT_EQ(std::memcmp(c.colour.data(), e.colour.data(), c.colour.size() * 4), 0) << "OpenCL: " << d.opacity.text() << " threshold " << t;
+      ASSERT_EQ(std::memcmp(c.motion.data(), e.motion.data(), c.motion.size() * 4), 0) << "OpenCL: " << d.opacity.text();
+    }
+  }
+  EXPECT_GE(withEmptyBlocks, cases / 2) << "the block table marks almost nothing empty";
 }
 
 TEST(RayCaster, MotionBufferProjectsAKnownTranslation) {
