@@ -7,6 +7,8 @@
 #include "OpacityCurveEditor.h"
 #include "CineSeriesWriter.h"
 #include "FramePipeline.h"
+#include "HeartModel.h"
+#include "PhantomSimulator.h"
 #include "SessionFile.h"
 #include "StudyViewer.h"
 #include "SyntheticSeries.h"
@@ -69,6 +71,56 @@ private slots:
         if (qGray(ours.pixel(x, y)) > 20) ++lit, litShown += qGray(shown.pixel(x, y)) > 10;
     QVERIFY2(lit > 500, qPrintable(QString("our frame has only %1 lit pixels").arg(lit)));
     QVERIFY2(litShown > 0.9 * lit, qPrintable(QString("%1 of %2 lit pixels reach the screen").arg(litShown).arg(lit)));
+    // And what is lit is the heart: the phantom's own labels of this phase,
+    // projected with the viewer's camera, land on lit pixels, and pixels
+    // away from every projected tissue voxel stay dark.
+    const auto truth = motiontf::phantom::simulatePhantom(motiontf::phantom::loadScene("clean"));
+    const auto cam = viewer->renderCamera(0);
+    QCOMPARE(cam.width, ours.width());
+    const auto& g = truth.image.geometry();
+    const std::uint8_t* lab = truth.labelsOf(std::size_t(viewer->phase()));
+    std::array<double, 16> pv{};
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c)
+        for (int k = 0; k < 4; ++k) pv[size_t(4 * r + c)] += cam.projection[size_t(4 * r + k)] * cam.view[size_t(4 * k + c)];
+    std::vector<std::uint8_t> tissue(size_t(ours.width() * ours.height()), 0);
+    int onLit = 0, projected = 0;
+    for (std::size_t z = 0; z < g.size[2]; ++z)
+      for (std::size_t y = 0; y < g.size[1]; ++y)
+        for (std::size_t x = 0; x < g.size[0]; ++x) {
+          const auto l = lab[(z * g.size[1] + y) * g.size[0] + x];
+          if (l != motiontf::phantom::Myocardium && l != motiontf::phantom::BloodPool) continue;
+          const double idx[3] = {double(x) * g.spacingMm[0], double(y) * g.spacingMm[1], double(z) * g.spacingMm[2]};
+          double w[4] = {0, 0, 0, 1};
+          for (int a = 0; a < 3; ++a) w[a] = g.originMm[size_t(a)] + g.direction[size_t(3 * a)] * idx[0] + g.direction[size_t(3 * a + 1)] * idx[1] + g.direction[size_t(3 * a + 2)] * idx[2];
+          double clip[4] = {0, 0, 0, 0};
+          for (int r = 0; r < 4; ++r)
+            for (int k = 0; k < 4; ++k) clip[r] += pv[size_t(4 * r + k)] * w[k];
+          if (!(clip[3] > 0)) continue;
+          const int px = int((clip[0] / clip[3] + 1) / 2 * cam.width), py = int((1 - clip[1] / clip[3]) / 2 * cam.height);
+          if (px < 0 || py < 0 || px >= cam.width || py >= cam.height) continue;
+          ++projected;
+          tissue[size_t(py * cam.width + px)] = 1;
+          onLit += qGray(ours.pixel(px, py)) > 20;
+        }
+    QVERIFY2(projected > 1000, qPrintable(QString("only %1 heart voxels project into the view").arg(projected)));
+    QVERIFY2(onLit > 0.9 * projected, qPrintable(QString("%1 of %2 projected heart voxels land on lit pixels").arg(onLit).arg(projected)));
+    int far = 0, farLit = 0;
+    const int r = 6;  // the soft edge of the phantom's tissue, beyond its labels
+    for (int y = 0; y < ours.height(); ++y)
+      for (int x = 0; x < ours.width(); ++x) {
+        bool near = false;
+        for (int dy = -r; dy <= r && !near; ++dy)
+          for (int dx = -r; dx <= r && !near; ++dx) {
+            const int qx = x + dx, qy = y + dy;
+            near = qx >= 0 && qy >= 0 && qx < ours.width() && qy < ours.height() && tissue[size_t(qy * ours.width() + qx)];
+          }
+        if (near) continue;
+        ++far;
+        farLit += qGray(ours.pixel(x, y)) > 20;
+      }
+    qInfo("heart: %d of %d projected voxels on lit pixels; away from it %d of %d pixels lit", onLit, projected, farLit, far);
+    QVERIFY2(farLit < 0.01 * far, qPrintable(QString("%1 of %2 pixels away from the heart are lit").arg(farLit).arg(far)));
     screenshot("viewer-phantom-intensity");
   }
 
