@@ -35,5 +35,5 @@ target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets PRIVATE $
 vtk_module_autoinit(TARGETS motiontf_gui MODULES ${VTK_LIBRARIES})
 
 add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp app/ExportCommand.cpp app/Window.cpp)
-target_link_libraries(motiontf PRIVATE motiontf_gui CLI11::CLI11 ${VTK_LIBRARIES})
+target_link_libraries(motiontf PRIVATE motiontf_gui CLI11::CLI11 nlohmann_json::nlohmann_json ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS motiontf MODULES ${VTK_LIBRARIES})

@@ -141,6 +141,8 @@ public:
 
   // The last composed frame shown in viewport i (RGB, top row first); null before the first.
   QImage currentFrame(int viewport = -1) const;
+  // Where viewport i is drawn, in this widget's coordinates.
+  QRect viewportRect(int viewport) const;
   // A frame to show is being made or waits to be made (background filling of the cycle does not count).
   bool isRendering() const;
   // Busy with loading or motion (progress shown).

@@ -9,6 +9,7 @@
 #include "OpacityCurveEditor.h"
 #include "SeriesTableModel.h"
 
+#include <QVTKOpenGLNativeWidget.h>
 #include <QCheckBox>
 #include <QResizeEvent>
 #include <QComboBox>
@@ -95,6 +96,11 @@ StudyViewer::ShownFrame StudyViewer::shownFrame(int i) const { return d_->viewpo
 bool StudyViewer::cycleComplete(int i) const {
   const Viewport& v = *d_->viewports[size_t(std::clamp(i, 0, 3))];
   return !v.worker.busy() && v.worker.cycleComplete();
+}
+
+QRect StudyViewer::viewportRect(int i) const {
+  const QWidget* w = d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->widget();
+  return QRect(w->mapTo(this, QPoint(0, 0)), w->size());
 }
 
 QImage StudyViewer::currentFrame(int i) const { return d_->viewports[size_t(i < 0 ? d_->active : std::clamp(i, 0, 3))]->scene->frame(); }

@@ -57,7 +57,10 @@ struct WindowArgs {
   bool demo = false;
   std::filesystem::path demoImage;   // without a display: where the demo comparison goes
   int quitAfterMs = 0;               // for scripted runs: close after this long
-  std::string screenshot;            // ... saving the window here first
+  std::string screenshot;            // ... saving the window here first (and, beside it, each viewport's own
+                                     // frame as NAME-viewport-I.png and their places as NAME.json)
+  bool quitWhenReady = false;        // close as soon as the study, its motion and every viewport's frame are
+                                     // there; --quit-after-ms is then the deadline (exit 3 when not ready by it)
 };
 
 // Each returns the process exit code: 0 fine, 2 input refused.

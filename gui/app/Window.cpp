@@ -32,11 +32,13 @@
 #include <QSurfaceFormat>
 #include <QTimer>
 #include <QVTKOpenGLNativeWidget.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <filesystem>
 
 #include <unistd.h>
@@ -194,10 +196,43 @@ int runWindow(const WindowArgs& a) {
   } else if (!a.study.empty()) {
     w.open(QString::fromStdString(a.study));
   }
-  if (a.quitAfterMs > 0) QTimer::singleShot(a.quitAfterMs, &app, [&] {
-      if (!a.screenshot.empty()) w.grab().save(QString::fromStdString(a.screenshot));
-      app.quit();
+  // Scripted runs: the window, each viewport's own frame (the pipeline's
+  // image, no overlays) and where each viewport sits in the window.
+  auto finish = [&](int code) {
+    if (!a.screenshot.empty()) {
+      const QImage shot = w.grab().toImage();
+      shot.save(QString::fromStdString(a.screenshot));
+      gui::StudyViewer* v = w.viewer();
+      const std::filesystem::path base = std::filesystem::path(a.screenshot).replace_extension();
+      nlohmann::json places = nlohmann::json::array();
+      for (int i = 0; i < v->viewportCount(); ++i) {
+        v->currentFrame(i).save(QString::fromStdString(base.string() + "-viewport-" + std::to_string(i) + ".png"));
+        const QRect r(v->mapTo(&w, v->viewportRect(i).topLeft()) * (double(shot.width()) / w.width()), v->viewportRect(i).size() * (double(shot.width()) / w.width()));
+        places.push_back({{"x", r.x()}, {"y", r.y()}, {"width", r.width()}, {"height", r.height()}});
+      }
+      std::ofstream(base.string() + ".json") << nlohmann::json{{"ready", code == 0}, {"viewports", places}}.dump(2) << "\n";
+    }
+    app.exit(code);
+  };
+  if (a.quitAfterMs > 0) {
+    if (a.quitWhenReady) {
+      auto* poll = new QTimer(&app);
+      QObject::connect(poll, &QTimer::timeout, &app, [&, poll] {
+        gui::StudyViewer* v = w.viewer();
+        bool ready = v->hasStudy() && v->hasMotion() && !v->isBusy() && !v->isRendering();
+        for (int i = 0; ready && i < v->viewportCount(); ++i) ready = !v->currentFrame(i).isNull();
+        if (!ready) return;
+        poll->stop();
+        finish(0);
+      });
+      poll->start(200);
+    }
+    QTimer::singleShot(a.quitAfterMs, &app, [&] {
+      if (a.quitWhenReady)
+        std::fprintf(stderr, "motiontf: not ready after %d ms (the study, its motion or a viewport's frame is still being made).\n", a.quitAfterMs);
+      finish(a.quitWhenReady ? 3 : 0);
     });
+  }
   return app.exec();
 }
 

@@ -16,7 +16,10 @@ int main(int argc, char** argv) {
                                       "(without a display: render that comparison to an image)");
   app.add_option("--demo-image", window.demoImage, "without a display: where --demo writes its image (default motiontf-demo.png)");
   app.add_option("--quit-after-ms", window.quitAfterMs, "close the window after this many milliseconds (scripted runs)");
-  app.add_option("--screenshot", window.screenshot, "with --quit-after-ms: save the window to this PNG first");
+  app.add_option("--screenshot", window.screenshot, "with --quit-after-ms: save the window to this PNG first (with each "
+                                                    "viewport's own frame and their places beside it)");
+  app.add_flag("--quit-when-ready", window.quitWhenReady, "with --quit-after-ms as the deadline: close once the study, its "
+                                                          "motion and every viewport's frame are shown (exit 3 if not by then)");
 
   motiontf::app::InfoArgs info;
   auto* infoCmd = app.add_subcommand("info", "List the DICOM series under a folder (or one file) with their cine geometry");

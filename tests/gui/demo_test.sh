@@ -11,20 +11,40 @@ line=$(env -u DISPLAY -u WAYLAND_DISPLAY "$BIN" --demo --demo-image "$OUT/demo-h
 echo "$line"
 [ "$(printf '%s\n' "$line" | wc -l)" -eq 1 ] || { echo "expected one line"; exit 1; }
 case "$line" in "No display: rendered the demo comparison"*"$OUT/demo-headless.png") ;; *) echo "unexpected: $line"; exit 1 ;; esac
-xvfb-run -a -s "-screen 0 1600x1000x24" "$BIN" --demo --quit-after-ms 20000 --screenshot "$OUT/demo-window.png"
+# The window quits once the study, its motion and all four frames are shown
+# (exit 3 if not within the deadline), and writes, beside the screenshot,
+# each viewport's own frame (the pipeline's image, no overlays) and where
+# each viewport sits in the window.
+xvfb-run -a -s "-screen 0 1600x1000x24" "$BIN" --demo --quit-when-ready --quit-after-ms 240000 --screenshot "$OUT/demo-window.png"
 /usr/bin/python3 - "$OUT/demo-headless.png" "$OUT/demo-window.png" <<'PY'
-import sys, cv2
-for path, viewport in ((sys.argv[1], None), (sys.argv[2], (355, 30, 1270, 770))):
-    img = cv2.imread(path)
-    assert img is not None, path
-    if viewport:
-        x0, y0, x1, y1 = viewport
-        img = img[y0:y1, x0:x1]
-    h, w = img.shape[:2]
-    for qy in range(2):
-        for qx in range(2):
-            q = cv2.cvtColor(img[qy * h // 2:(qy + 1) * h // 2, qx * w // 2:(qx + 1) * w // 2], cv2.COLOR_BGR2GRAY)
-            lit = int((q > 40).sum())
-            assert lit > 500, f"{path}: quadrant {qy},{qx} has only {lit} lit pixels"
-    print(path, "ok: all four tiles drawn")
+import json, sys, cv2, numpy as np
+headless, window = sys.argv[1], sys.argv[2]
+img = cv2.imread(headless)
+assert img is not None, headless
+h, w = img.shape[:2]
+for qy in range(2):
+    for qx in range(2):
+        q = cv2.cvtColor(img[qy * h // 2:(qy + 1) * h // 2, qx * w // 2:(qx + 1) * w // 2], cv2.COLOR_BGR2GRAY)
+        lit = int((q > 40).sum())
+        assert lit > 500, f"{headless}: tile {qy},{qx} has only {lit} lit pixels"
+print(headless, "ok: all four tiles drawn")
+base = window[:-len(".png")]
+places = json.load(open(base + ".json"))
+assert places["ready"], "the window was not ready"
+shot = cv2.imread(window)
+assert shot is not None, window
+assert len(places["viewports"]) == 4, places
+for i, r in enumerate(places["viewports"]):
+    own = cv2.cvtColor(cv2.imread(f"{base}-viewport-{i}.png"), cv2.COLOR_BGR2GRAY)
+    lit = own > 40
+    # The viewport's own frame holds a volume (no overlay is drawn into it) ...
+    assert lit.sum() > 500, f"viewport {i}: its own frame has only {int(lit.sum())} lit pixels"
+    # ... and the window shows it where the viewport is: the screen's pixels are lit where the frame is.
+    crop = cv2.cvtColor(shot[r["y"]:r["y"] + r["height"], r["x"]:r["x"] + r["width"]], cv2.COLOR_BGR2GRAY)
+    if crop.shape != own.shape:
+        crop = cv2.resize(crop, (own.shape[1], own.shape[0]), interpolation=cv2.INTER_NEAREST)
+    shown = int(((crop > 20) & lit).sum())
+    assert shown > 0.9 * lit.sum(), f"viewport {i}: {shown} of {int(lit.sum())} lit pixels of its frame are lit on screen"
+    print(f"viewport {i}: {int(lit.sum())} lit pixels in its frame, {shown} of them lit on screen")
+print(window, "ok: all four viewports show their volumes")
 PY
