@@ -189,38 +189,49 @@ TEST(MotionChain, StaticSceneReturnsTheCurrentFrameUnchanged) {
 }
 
 TEST(MotionChain, FollowsMotionAndAveragesNoiseAway) {
-  // A texture moving 1.5 px right per frame with per-frame noise: the chain
-  // brings the past frames into register, so the composed frame is closer
-  // to the clean texture than the raw one; and much closer than blending
-  // without following the motion would be.
+  // A texture moving with a known screen motion (random directions and
+  // speeds of 0.5-2 px per frame) with per-frame noise: the chain brings the
+  // past frames into register, so the composed frame is closer to the clean
+  // texture than the raw one, and much closer than blending without
+  // following the motion (by a quarter from 1 px per frame, a tenth below).
   const int w = 96, h = 64;
   auto clean = [](double x, double y) { return 0.5 + 0.3 * std::sin(0.35 * x) * std::cos(0.28 * y); };
   std::mt19937 rng(9);
   std::normal_distribution<float> noise(0, 0.08f);
-  for (auto backend : {Composer::Backend::Reference, Composer::Backend::OpenCL}) {
-    if (backend == Composer::Backend::OpenCL && !haveCL()) {
-      motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
-      continue;
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int run = 0; run < 4; ++run) {
+    const double speed = run == 0 ? 1.5 : 0.5 + 1.5 * u(rng), angle = run == 0 ? 0.0 : 2 * M_PI * u(rng);
+    const double vx = speed * std::cos(angle), vy = speed * std::sin(angle);
+    for (auto backend : {Composer::Backend::Reference, Composer::Backend::OpenCL}) {
+      if (backend == Composer::Backend::OpenCL && !haveCL()) {
+        motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
+        continue;
+      }
+      Composer chain({}, backend), still({}, backend);
+      double rawErr = 0, chainErr = 0, stillErr = 0;
+      int n = 0;
+      for (size_t t = 0; t < 8; ++t) {
+        FrameBuffers f = frame(w, h, [&](int x, int y, int c) { return c == 3 ? 1.0f : float(clean(x - vx * double(t), y - vy * double(t))) + noise(rng); }, float(vx), float(vy));
+        FrameBuffers g = f;
+        std::fill(g.motion.begin(), g.motion.end(), 0.0f);  // the same frames, motion ignored
+        const auto a = chain.push(f, {"s", "d", "c", t, 25}), b = still.push(g, {"s", "d", "c", t, 25});
+        if (t < 4) continue;
+        // Away from the borders the history has to come in from (8 px per 4 frames at most).
+        for (int y = 12; y < h - 12; ++y)
+          for (int x = 12; x < w - 12; ++x) {
+            const size_t i = 4 * size_t(y * w + x);
+            const double truth = clean(x - vx * double(t), y - vy * double(t));
+            rawErr += std::abs(f.colour[i] - truth), chainErr += std::abs(a[i] - truth), stillErr += std::abs(b[i] - truth);
+            ++n;
+          }
+      }
+      const char* name = backend == Composer::Backend::OpenCL ? "OpenCL" : "reference";
+      EXPECT_LT(chainErr, 0.75 * rawErr) << name << " v = (" << vx << ", " << vy << "): chain " << chainErr << " raw " << rawErr;
+      // The blend's ghosting grows with the speed: under 1 px per frame it is mild, and the chain's gain over it too.
+      const double margin = speed < 1 ? 0.9 : 0.75;
+      EXPECT_LT(chainErr, margin * stillErr) << name << " v = (" << vx << ", " << vy << "): chain " << chainErr << " without motion " << stillErr;
+      std::printf("%s, v = (%.2f, %.2f) px/frame: mean |error| raw %.4f, chain %.4f, blend without motion %.4f\n", name, vx, vy, rawErr / n, chainErr / n, stillErr / n);
     }
-    Composer chain({}, backend), still({}, backend);
-    double rawErr = 0, chainErr = 0, stillErr = 0;
-    for (size_t t = 0; t < 8; ++t) {
-      FrameBuffers f = frame(w, h, [&](int x, int y, int c) { return c == 3 ? 1.0f : float(clean(x - 1.5 * double(t), y)) + noise(rng); }, 1.5f, 0.0f);
-      FrameBuffers g = f;
-      std::fill(g.motion.begin(), g.motion.end(), 0.0f);  // the same frames, motion ignored
-      const auto a = chain.push(f, {"s", "d", "c", t, 25}), b = still.push(g, {"s", "d", "c", t, 25});
-      if (t < 4) continue;
-      for (int y = 8; y < h - 8; ++y)
-        for (int x = 16; x < w - 8; ++x) {
-          const size_t i = 4 * size_t(y * w + x);
-          const double truth = clean(x - 1.5 * double(t), y);
-          rawErr += std::abs(f.colour[i] - truth), chainErr += std::abs(a[i] - truth), stillErr += std::abs(b[i] - truth);
-        }
-    }
-    EXPECT_LT(chainErr, 0.75 * rawErr) << "chain " << chainErr << " raw " << rawErr;
-    EXPECT_LT(chainErr, 0.75 * stillErr) << "chain " << chainErr << " without motion " << stillErr;
-    std::printf("%s: mean |error| raw %.4f, chain %.4f, blend without motion %.4f\n", backend == Composer::Backend::OpenCL ? "OpenCL" : "reference",
-                rawErr / (4.0 * 48 * 72), chainErr / (4.0 * 48 * 72), stillErr / (4.0 * 48 * 72));
   }
 }
 
