@@ -60,7 +60,8 @@ struct WindowArgs {
   std::string screenshot;            // ... saving the window here first (and, beside it, each viewport's own
                                      // frame as NAME-viewport-I.png and their places as NAME.json)
   bool quitWhenReady = false;        // close as soon as the study, its motion and every viewport's frame are
-                                     // there; --quit-after-ms is then the deadline (exit 3 when not ready by it)
+                                     // there (pausing playback so that all are captured at one phase);
+                                     // --quit-after-ms is then the deadline (exit 3 when not ready by it)
 };
 
 // Each returns the process exit code: 0 fine, 2 input refused.

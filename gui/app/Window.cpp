@@ -198,19 +198,31 @@ int runWindow(const WindowArgs& a) {
   }
   // Scripted runs: the window, each viewport's own frame (the pipeline's
   // image, no overlays) and where each viewport sits in the window.
-  auto finish = [&](int code) {
+  auto finish = [&](int code) {  // by value: a failed write changes it
     if (!a.screenshot.empty()) {
       const QImage shot = w.grab().toImage();
       shot.save(QString::fromStdString(a.screenshot));
       gui::StudyViewer* v = w.viewer();
       const std::filesystem::path base = std::filesystem::path(a.screenshot).replace_extension();
       nlohmann::json places = nlohmann::json::array();
+      const double scale = double(shot.width()) / w.width();  // the grab's pixels per window point
       for (int i = 0; i < v->viewportCount(); ++i) {
         v->currentFrame(i).save(QString::fromStdString(base.string() + "-viewport-" + std::to_string(i) + ".png"));
-        const QRect r(v->mapTo(&w, v->viewportRect(i).topLeft()) * (double(shot.width()) / w.width()), v->viewportRect(i).size() * (double(shot.width()) / w.width()));
+        const QRect inViewer = v->viewportRect(i);
+        const QRect r(v->mapTo(&w, inViewer.topLeft()) * scale, inViewer.size() * scale);
         places.push_back({{"x", r.x()}, {"y", r.y()}, {"width", r.width()}, {"height", r.height()}});
       }
-      std::ofstream(base.string() + ".json") << nlohmann::json{{"ready", code == 0}, {"viewports", places}}.dump(2) << "\n";
+      const std::string text = nlohmann::json{{"ready", code == 0}, {"viewports", places}}.dump(2) + "\n";
+      try {
+        writeFileAtomically(base.string() + ".json", [&](const std::filesystem::path& tmp) {
+          std::ofstream out(tmp);
+          out << text;
+          return bool(out.flush());
+        });
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "motiontf: %s\n", e.what());
+        code = code ? code : 2;
+      }
     }
     app.exit(code);
   };
@@ -219,9 +231,12 @@ int runWindow(const WindowArgs& a) {
       auto* poll = new QTimer(&app);
       QObject::connect(poll, &QTimer::timeout, &app, [&, poll] {
         gui::StudyViewer* v = w.viewer();
-        bool ready = v->hasStudy() && v->hasMotion() && !v->isBusy() && !v->isRendering();
+        bool ready = v->hasStudy() && v->hasMotion() && !v->isBusy();
         for (int i = 0; ready && i < v->viewportCount(); ++i) ready = !v->currentFrame(i).isNull();
         if (!ready) return;
+        // Hold the picture still, so that the window and the viewports' frames are captured at one phase.
+        if (v->isPlaying()) v->pause();
+        if (v->isRendering()) return;
         poll->stop();
         finish(0);
       });

@@ -16,14 +16,11 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
   if (s.empty()) return e;
   std::sort(s.begin(), s.end());
   const double zero = std::min(0.0, double(s.front()));
-  // What the array sets to its lowest value (zero-filled regions) carries no noise.
+  // What the array sets to its lowest value (masked or zero-filled regions)
+  // says nothing of the noise: the mode is looked for in the rest.
   const float lowest = s.front();
-  const std::size_t all = s.size();
   s.erase(s.begin(), std::upper_bound(s.begin(), s.end(), lowest));
   if (s.empty()) return e;
-  // What the scanner masked to one exact value says nothing of the noise; the
-  // mode is looked for in the rest (the unmasked part of the background).
-  (void)all;
   const double p99 = s[std::size_t(0.99 * double(s.size() - 1))] - zero;
   const double median = s[s.size() / 2] - zero;
   // Histogram of the lower half: the background's Rayleigh mode is its peak.
