@@ -46,7 +46,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
   Kernel kSmooth(prog, "smooth_axis"), kSub(prog, "subsample"), kUp(prog, "upsample_flow"), kGrad(prog, "gradient_products"),
       kBoxX3(prog, "box_x3"), kBoxY3(prog, "box_y3"), kBoxZ3(prog, "box_z3"), kBoxX6(prog, "box_x6"), kBoxY6(prog, "box_y6"), kBoxZ6(prog, "box_z6"), kSolve(prog, "solve_tensor"), kMis(prog, "mismatch"), kUpdate(prog, "update_flow"),
       kProject(prog, "project_observable"), kReg(prog, "regularise_rb"), kSym(prog, "symmetric_products"),
-      kStaticRes(prog, "static_residuals"), kStaticSel(prog, "static_select");
+      kStaticRes(prog, "static_residuals"), kStaticSel(prog, "static_select"), kGradPacked(prog, "gradient_packed");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
   std::vector<LevelBuffers> pyr;
@@ -121,10 +121,18 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     kGrad.arg(0, lb.I).arg(1, g).arg(2, G).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2]));
     kGrad.arg(6, float(L.spacingMm[0])).arg(7, float(L.spacingMm[1])).arg(8, float(L.spacingMm[2]));
     kGrad.run(*ctx, n);
-    boxFilter(G, tmp, L, n, 6);
     Buffer Ginv(*ctx, n * 24), conf(*ctx, n * 4), none(*ctx, n * 4);
-    kSolve.arg(0, G).arg(1, Ginv).arg(2, conf).arg(3, none).arg(4, i32(n)).arg(5, tau).arg(6, float(P.minEigenRatio)).arg(7, int(P.apertureNormalFlow));
-    kSolve.run(*ctx, n);
+    // full: also the confidence and the unsolved flags, wanted from the finest level's last tensor only.
+    auto solve = [&](bool full) {
+      kSolve.arg(0, G).arg(1, Ginv).arg(2, conf).arg(3, none).arg(4, i32(n)).arg(5, tau).arg(6, float(P.minEigenRatio)).arg(7, int(P.apertureNormalFlow));
+      kSolve.arg(8, int(full));
+      kSolve.run(*ctx, (n + 3) / 4);  // four voxels per work item
+    };
+    if (!P.symmetricGradient) {
+      // The tensor of grad I alone, fixed for the level (the symmetric form rebuilds it each iteration).
+      boxFilter(G, tmp, L, n, 6);
+      solve(l == 0);
+    }
 
     Buffer converged(*ctx, n), moving(*ctx, 4), mis(*ctx, n * 12), mtmp(*ctx, n * 12);
     {
@@ -134,21 +142,20 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     const auto bounds = flowBounds(levels, size_t(l), P);
     const float lim[3] = {float(bounds.reachMm[0]), float(bounds.reachMm[1]), float(bounds.reachMm[2])};
     const float step[3] = {float(bounds.stepMm[0]), float(bounds.stepMm[1]), float(bounds.stepMm[2])};
-    Buffer gJ;
+    Buffer Jg;
     if (P.symmetricGradient) {
-      gJ = Buffer(*ctx, n * 12);
-      kGrad.arg(0, lb.J).arg(1, gJ).arg(2, tmp).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2]));
-      kGrad.arg(6, float(L.spacingMm[0])).arg(7, float(L.spacingMm[1])).arg(8, float(L.spacingMm[2]));
-      kGrad.run(*ctx, n);
+      Jg = Buffer(*ctx, n * 16);
+      kGradPacked.arg(0, lb.J).arg(1, Jg).arg(2, i32(L.size[0])).arg(3, i32(L.size[1])).arg(4, i32(L.size[2]));
+      kGradPacked.arg(5, float(L.spacingMm[0])).arg(6, float(L.spacingMm[1])).arg(7, float(L.spacingMm[2]));
+      kGradPacked.run(*ctx, n);
     }
     for (int it = 0; it < P.iterations; ++it) {
       if (P.symmetricGradient) {
-        kSym.arg(0, lb.I).arg(1, lb.J).arg(2, g).arg(3, gJ).arg(4, v).arg(5, G).arg(6, mis).arg(7, i32(L.size[0])).arg(8, i32(L.size[1])).arg(9, i32(L.size[2]));
-        kSym.arg(10, float(L.spacingMm[0])).arg(11, float(L.spacingMm[1])).arg(12, float(L.spacingMm[2]));
+        kSym.arg(0, lb.I).arg(1, Jg).arg(2, g).arg(3, v).arg(4, G).arg(5, mis).arg(6, i32(L.size[0])).arg(7, i32(L.size[1])).arg(8, i32(L.size[2]));
+        kSym.arg(9, float(L.spacingMm[0])).arg(10, float(L.spacingMm[1])).arg(11, float(L.spacingMm[2]));
         kSym.run(*ctx, n);
         boxFilter(G, tmp, L, n, 6);
-        kSolve.arg(0, G).arg(1, Ginv).arg(2, conf).arg(3, none).arg(4, i32(n)).arg(5, tau).arg(6, float(P.minEigenRatio)).arg(7, int(P.apertureNormalFlow));
-        kSolve.run(*ctx, n);
+        solve(false);
       } else {
       kMis.arg(0, lb.I).arg(1, lb.J).arg(2, g).arg(3, v).arg(4, mis).arg(5, i32(L.size[0])).arg(6, i32(L.size[1])).arg(7, i32(L.size[2]));
       kMis.arg(8, float(L.spacingMm[0])).arg(9, float(L.spacingMm[1])).arg(10, float(L.spacingMm[2]));
@@ -186,6 +193,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       kStaticSel.run(*ctx, n);
     }
     if (l == 0) {
+      if (P.symmetricGradient) solve(true);  // the same inverse again, with the confidence of the last tensor
       if (!smoothing) {
         kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n));
         kProject.run(*ctx, n);

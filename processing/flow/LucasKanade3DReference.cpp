@@ -196,13 +196,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       v = std::move(fine);
     }
     const Field g = gradient(pi[size_t(l)], L.spacingMm);
-    Field prod(s, 6);
-    for (std::size_t i = 0; i < n; ++i) {
-      const double gx = g.at(i, 0), gy = g.at(i, 1), gz = g.at(i, 2);
-      prod.at(i, 0) = gx * gx, prod.at(i, 1) = gx * gy, prod.at(i, 2) = gx * gz;
-      prod.at(i, 3) = gy * gy, prod.at(i, 4) = gy * gz, prod.at(i, 5) = gz * gz;
-    }
-    Field G = boxSum(std::move(prod), window);
+    Field G(s, 6);
     Field Ginv(s, 6);
     Field conf(s, 1);
     std::vector<char> none(n, 0);
@@ -214,7 +208,17 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
         none[i] = pinv.solvedDirections == 0;
       }
     };
-    solveAll();
+    if (!P.symmetricGradient) {
+      // The tensor of grad I alone, fixed for the level (the symmetric form rebuilds it each iteration).
+      Field prod(s, 6);
+      for (std::size_t i = 0; i < n; ++i) {
+        const double gx = g.at(i, 0), gy = g.at(i, 1), gz = g.at(i, 2);
+        prod.at(i, 0) = gx * gx, prod.at(i, 1) = gx * gy, prod.at(i, 2) = gx * gz;
+        prod.at(i, 3) = gy * gy, prod.at(i, 4) = gy * gz, prod.at(i, 5) = gz * gz;
+      }
+      G = boxSum(std::move(prod), window);
+      solveAll();
+    }
     const Field gJ = P.symmetricGradient ? gradient(pj[size_t(l)], L.spacingMm) : Field(Grid{0, 0, 0}, 3);
     std::vector<char> converged(n, 0);
     const auto bounds = flowBounds(levels, size_t(l), P);

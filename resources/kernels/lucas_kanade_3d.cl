@@ -1,14 +1,20 @@
 // Pyramidal iterative 3D Lucas-Kanade, dense form (paper §5.3).
 // Twin of processing/flow/LucasKanade3DReference.cpp: the same steps, in
 // float (the tensor solve in double where the device has cl_khr_fp64).
-// Every kernel works on one voxel per work item; sums run in a fixed order,
-// so results are bit-identical between runs.
+// Every kernel works on one voxel per work item (solve_tensor on four); sums
+// run in a fixed order, so results are bit-identical between runs.
 
 #ifdef cl_khr_fp64
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;
+typedef double4 realv;  // four voxels' values (solve_tensor)
+typedef long4 maskv;
+#define convert_realv convert_double4
 #else
 typedef float real;
+typedef float4 realv;
+typedef int4 maskv;
+#define convert_realv convert_float4
 #endif
 
 inline int idx3(int x, int y, int z, int nx, int ny) { return (z * ny + y) * nx + x; }
@@ -59,13 +65,48 @@ inline float sample_at(__global const float* f, int comps, int c, float px, floa
   return acc;
 }
 
+// The same for four values per voxel stored together (one load per corner).
+inline float4 sample_at4(__global const float4* f, float px, float py, float pz, int nx, int ny, int nz) {
+  px = clamp(px, 0.0f, (float)(nx - 1));
+  py = clamp(py, 0.0f, (float)(ny - 1));
+  pz = clamp(pz, 0.0f, (float)(nz - 1));
+  const int x0 = min((int)floor(px), nx - 1), y0 = min((int)floor(py), ny - 1), z0 = min((int)floor(pz), nz - 1);
+  const float tx = px - x0, ty = py - y0, tz = pz - z0;
+  const int x1 = min(x0 + 1, nx - 1), y1 = min(y0 + 1, ny - 1), z1 = min(z0 + 1, nz - 1);
+  float4 acc = (float4)(0.0f);
+  acc += (1 - tx) * (1 - ty) * (1 - tz) * f[idx3(x0, y0, z0, nx, ny)];
+  acc += tx * (1 - ty) * (1 - tz) * f[idx3(x1, y0, z0, nx, ny)];
+  acc += (1 - tx) * ty * (1 - tz) * f[idx3(x0, y1, z0, nx, ny)];
+  acc += tx * ty * (1 - tz) * f[idx3(x1, y1, z0, nx, ny)];
+  acc += (1 - tx) * (1 - ty) * tz * f[idx3(x0, y0, z1, nx, ny)];
+  acc += tx * (1 - ty) * tz * f[idx3(x1, y0, z1, nx, ny)];
+  acc += (1 - tx) * ty * tz * f[idx3(x0, y1, z1, nx, ny)];
+  acc += tx * ty * tz * f[idx3(x1, y1, z1, nx, ny)];
+  return acc;
+}
+
 // Flow is in mm: carried to the finer grid by interpolation, not scaled.
+// sample_at for the three components at once (the same sums per component).
 __kernel void upsample_flow(__global const float* coarse, __global float* fine, int cnx, int cny, int cnz, int fnx, int fny, int fnz, int hx, int hy, int hz) {
   const int i = get_global_id(0);
   if (i >= fnx * fny * fnz) return;
   const int x = i % fnx, y = (i / fnx) % fny, z = i / (fnx * fny);
-  const float px = hx ? 0.5f * x : (float)x, py = hy ? 0.5f * y : (float)y, pz = hz ? 0.5f * z : (float)z;
-  for (int c = 0; c < 3; ++c) fine[3 * i + c] = sample_at(coarse, 3, c, px, py, pz, cnx, cny, cnz);
+  const float px = clamp(hx ? 0.5f * x : (float)x, 0.0f, (float)(cnx - 1)), py = clamp(hy ? 0.5f * y : (float)y, 0.0f, (float)(cny - 1)),
+              pz = clamp(hz ? 0.5f * z : (float)z, 0.0f, (float)(cnz - 1));
+  const int x0 = min((int)floor(px), cnx - 1), y0 = min((int)floor(py), cny - 1), z0 = min((int)floor(pz), cnz - 1);
+  const float tx = px - x0, ty = py - y0, tz = pz - z0;
+  const int x1 = min(x0 + 1, cnx - 1), y1 = min(y0 + 1, cny - 1), z1 = min(z0 + 1, cnz - 1);
+  const int corner[8] = {idx3(x0, y0, z0, cnx, cny), idx3(x1, y0, z0, cnx, cny), idx3(x0, y1, z0, cnx, cny), idx3(x1, y1, z0, cnx, cny),
+                         idx3(x0, y0, z1, cnx, cny), idx3(x1, y0, z1, cnx, cny), idx3(x0, y1, z1, cnx, cny), idx3(x1, y1, z1, cnx, cny)};
+  const float w[8] = {(1 - tx) * (1 - ty) * (1 - tz), tx * (1 - ty) * (1 - tz), (1 - tx) * ty * (1 - tz), tx * ty * (1 - tz),
+                      (1 - tx) * (1 - ty) * tz, tx * (1 - ty) * tz, (1 - tx) * ty * tz, tx * ty * tz};
+  float a0 = 0.0f, a1 = 0.0f, a2 = 0.0f;
+  for (int k = 0; k < 8; ++k) {
+    a0 += w[k] * coarse[3 * corner[k]];
+    a1 += w[k] * coarse[3 * corner[k] + 1];
+    a2 += w[k] * coarse[3 * corner[k] + 2];
+  }
+  fine[3 * i] = a0; fine[3 * i + 1] = a1; fine[3 * i + 2] = a2;
 }
 
 // Central differences in mm; one-sided at borders; 0 across an axis of size 1.
@@ -81,6 +122,19 @@ __kernel void gradient_products(__global const float* I, __global float* g, __gl
   g[3 * i] = gx; g[3 * i + 1] = gy; g[3 * i + 2] = gz;
   prod[6 * i] = gx * gx; prod[6 * i + 1] = gx * gy; prod[6 * i + 2] = gx * gz;
   prod[6 * i + 3] = gy * gy; prod[6 * i + 4] = gy * gz; prod[6 * i + 5] = gz * gz;
+}
+
+// J and its gradient (as gradient_products) side by side, for
+// symmetric_products to sample all four at once.
+__kernel void gradient_packed(__global const float* J, __global float4* out, int nx, int ny, int nz, float hx, float hy, float hz) {
+  const int i = get_global_id(0);
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  float gx = 0.0f, gy = 0.0f, gz = 0.0f;
+  if (nx > 1) { int a = max(x - 1, 0), b = min(x + 1, nx - 1); gx = (J[idx3(b, y, z, nx, ny)] - J[idx3(a, y, z, nx, ny)]) / ((b - a) * hx); }
+  if (ny > 1) { int a = max(y - 1, 0), b = min(y + 1, ny - 1); gy = (J[idx3(x, b, z, nx, ny)] - J[idx3(x, a, z, nx, ny)]) / ((b - a) * hy); }
+  if (nz > 1) { int a = max(z - 1, 0), b = min(z + 1, nz - 1); gz = (J[idx3(x, y, b, nx, ny)] - J[idx3(x, y, a, nx, ny)]) / ((b - a) * hz); }
+  out[i] = (float4)(J[i], gx, gy, gz);
 }
 
 // Window sum along one axis, neighbours outside the grid left out, as a
@@ -112,96 +166,131 @@ BOX_KERNEL(box_x3, 0, 3) BOX_KERNEL(box_y3, 1, 3) BOX_KERNEL(box_z3, 2, 3)
 BOX_KERNEL(box_x6, 0, 6) BOX_KERNEL(box_y6, 1, 6) BOX_KERNEL(box_z6, 2, 6)
 
 // G+ in closed form, as processing/flow/SymmetricEigen3.h (see there).
-inline int eigenvector3(const real* g, real lambda, real* e) {
-  const real r0[3] = {g[0] - lambda, g[1], g[2]}, r1[3] = {g[1], g[3] - lambda, g[4]}, r2[3] = {g[2], g[4], g[5] - lambda};
-  const real c0[3] = {r0[1] * r1[2] - r0[2] * r1[1], r0[2] * r1[0] - r0[0] * r1[2], r0[0] * r1[1] - r0[1] * r1[0]};
-  const real c1[3] = {r0[1] * r2[2] - r0[2] * r2[1], r0[2] * r2[0] - r0[0] * r2[2], r0[0] * r2[1] - r0[1] * r2[0]};
-  const real c2[3] = {r1[1] * r2[2] - r1[2] * r2[1], r1[2] * r2[0] - r1[0] * r2[2], r1[0] * r2[1] - r1[1] * r2[0]};
-  const real n0 = c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2];
-  const real n1 = c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2];
-  const real n2 = c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2];
-  real best = 0;
-  if (n0 > best) { best = n0; e[0] = c0[0]; e[1] = c0[1]; e[2] = c0[2]; }
-  if (n1 > best) { best = n1; e[0] = c1[0]; e[1] = c1[1]; e[2] = c1[2]; }
-  if (n2 > best) { best = n2; e[0] = c2[0]; e[1] = c2[1]; e[2] = c2[2]; }
-  if (!(best > 0)) return 0;
-  const real s = 1 / sqrt(best);
-  e[0] *= s; e[1] *= s; e[2] *= s;
-  return 1;
+// Four voxels per work item in vector types, with no branch on the data
+// (every case is computed and the right one selected) and no library call
+// (acos and cos as polynomials): CPU runtimes such as PoCL run a kernel
+// one work item at a time, so its SIMD lanes come from here.
+// Taylor series, truncated where the error is below 1e-13: asin on
+// [0, 1/2] to x^37, cos on [0, pi/3] to x^16. The tensor comes in float
+// (1e-7), so they lose nothing the input had.
+inline realv asin_half(realv x) {
+  const realv t = x * x;
+  realv a = (real)0.0035692053938259347;
+  a = a * t + (real)0.003880964558837669; a = a * t + (real)0.004240907093679363; a = a * t + (real)0.004660143486915096;
+  a = a * t + (real)0.005153309682319905; a = a * t + (real)0.005740037670841924; a = a * t + (real)0.006447210311889649;
+  a = a * t + (real)0.0073125258735988454; a = a * t + (real)0.008390335809616815; a = a * t + (real)0.009761609529194078;
+  a = a * t + (real)0.011551800896139705; a = a * t + (real)0.01396484375; a = a * t + (real)0.017352764423076924;
+  a = a * t + (real)0.022372159090909092; a = a * t + (real)0.030381944444444444; a = a * t + (real)0.044642857142857144;
+  a = a * t + (real)0.075; a = a * t + (real)0.16666666666666666; a = a * t + (real)1;
+  return a * x;
+}
+inline realv acos_poly(realv r) {  // r in [-1, 1]
+  const real h = (real)1.5707963267948966;
+  const realv a = fabs(r);
+  const maskv big = a > (real)0.5;  // asin(a) = pi/2 - 2 asin(sqrt((1 - a) / 2))
+  const realv s = asin_half(select(a, sqrt(((real)1 - a) * (real)0.5), big));
+  const realv asinA = select(s, h - 2 * s, big);
+  return select(h + asinA, h - asinA, r >= (real)0);
+}
+inline realv cos_poly(realv x) {  // x in [0, pi/3]
+  const realv t = x * x;
+  realv c = (real)(1.0 / 20922789888000.0);
+  c = c * t - (real)(1.0 / 87178291200.0); c = c * t + (real)(1.0 / 479001600.0); c = c * t - (real)(1.0 / 3628800.0);
+  c = c * t + (real)(1.0 / 40320.0); c = c * t - (real)(1.0 / 720.0); c = c * t + (real)(1.0 / 24.0); c = c * t - (real)0.5;
+  return c * t + (real)1;
 }
 
-inline int inverse3(const real* A, real* out) {
-  const real c00 = A[3] * A[5] - A[4] * A[4], c01 = A[2] * A[4] - A[1] * A[5], c02 = A[1] * A[4] - A[2] * A[3];
-  const real c11 = A[0] * A[5] - A[2] * A[2], c12 = A[1] * A[2] - A[0] * A[4], c22 = A[0] * A[3] - A[1] * A[1];
-  const real det = A[0] * c00 + A[1] * c01 + A[2] * c02;
-  if (!(det > 0)) return 0;
-  out[0] = c00 / det; out[1] = c01 / det; out[2] = c02 / det; out[3] = c11 / det; out[4] = c12 / det; out[5] = c22 / det;
-  return 1;
+// A unit eigenvector of g for eigenvalue lambda: the first longest cross
+// product of two rows of g - lambda 1 (as the reference); ok = 0 when all
+// three vanish.
+inline void eigenvector3(const realv* g, realv lambda, realv* e, maskv* ok) {
+  const realv a0 = g[0] - lambda, a3 = g[3] - lambda, a5 = g[5] - lambda;
+  const realv r0[3] = {a0, g[1], g[2]}, r1[3] = {g[1], a3, g[4]}, r2[3] = {g[2], g[4], a5};
+  const realv c0[3] = {r0[1] * r1[2] - r0[2] * r1[1], r0[2] * r1[0] - r0[0] * r1[2], r0[0] * r1[1] - r0[1] * r1[0]};
+  const realv c1[3] = {r0[1] * r2[2] - r0[2] * r2[1], r0[2] * r2[0] - r0[0] * r2[2], r0[0] * r2[1] - r0[1] * r2[0]};
+  const realv c2[3] = {r1[1] * r2[2] - r1[2] * r2[1], r1[2] * r2[0] - r1[0] * r2[2], r1[0] * r2[1] - r1[1] * r2[0]};
+  const realv n0 = c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2];
+  const realv n1 = c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2];
+  const realv n2 = c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2];
+  const maskv p1 = n1 > n0;
+  const realv b01 = select(n0, n1, p1);
+  const maskv p2 = n2 > b01;
+  const realv best = select(b01, n2, p2);
+  *ok = best > (real)0;
+  const realv s = select((realv)0, (real)1 / sqrt(select((realv)1, best, *ok)), *ok);
+  for (int k = 0; k < 3; ++k) e[k] = select(select(c0[k], c1[k], p1), c2[k], p2) * s;
 }
 
-__kernel void solve_tensor(__global const float* G, __global float* Ginv, __global float* conf, __global int* none, int n, float tauAbs, float ratio, int aperture) {
-  const int i = get_global_id(0);
-  if (i >= n) return;
-  real g[6];
-  for (int c = 0; c < 6; ++c) g[c] = G[6 * i + c];
-  real inv[6] = {0, 0, 0, 0, 0, 0};
-  int solved = 0;
-  real smallest = 0, tau = tauAbs;
+inline void inverse3(const realv* A, realv* out, maskv* ok) {
+  const realv c00 = A[3] * A[5] - A[4] * A[4], c01 = A[2] * A[4] - A[1] * A[5], c02 = A[1] * A[4] - A[2] * A[3];
+  const realv c11 = A[0] * A[5] - A[2] * A[2], c12 = A[1] * A[2] - A[0] * A[4], c22 = A[0] * A[3] - A[1] * A[1];
+  const realv det = A[0] * c00 + A[1] * c01 + A[2] * c02;
+  *ok = det > (real)0;
+  const realv d = select((realv)0, (real)1 / select((realv)1, det, *ok), *ok);
+  out[0] = c00 * d; out[1] = c01 * d; out[2] = c02 * d; out[3] = c11 * d; out[4] = c12 * d; out[5] = c22 * d;
+}
+
+// Work items: ceil(n / 4). full = 0: conf and none are not written (only
+// the finest level's last tensor needs them).
+__kernel void solve_tensor(__global const float* G, __global float* Ginv, __global float* conf, __global int* none, int n, float tauAbs, float ratio, int aperture,
+                           int full) {
+  const int i0 = 4 * get_global_id(0);
+  if (i0 >= n) return;
+  const int lane[4] = {i0, min(i0 + 1, n - 1), min(i0 + 2, n - 1), min(i0 + 3, n - 1)};
+  realv g[6];
+  for (int c = 0; c < 6; ++c) g[c] = convert_realv((float4)(G[6 * lane[0] + c], G[6 * lane[1] + c], G[6 * lane[2] + c], G[6 * lane[3] + c]));
+  // Eigenvalues, descending (trigonometric method).
+  const realv p1 = g[1] * g[1] + g[2] * g[2] + g[4] * g[4];
+  const realv q = (g[0] + g[3] + g[5]) / (real)3;
+  const realv b0 = g[0] - q, b1 = g[3] - q, b2 = g[5] - q;
+  const realv p2 = b0 * b0 + b1 * b1 + b2 * b2 + 2 * p1;
+  const maskv spread = p2 > (real)0;
+  const realv p = select((realv)1, sqrt(p2 / (real)6), spread);
+  const realv det = b0 * (b1 * b2 - g[4] * g[4]) - g[1] * (g[1] * b2 - g[4] * g[2]) + g[2] * (g[1] * g[4] - b1 * g[2]);
+  const realv r = fmin((realv)1, fmax((realv)-1, det / (2 * p * p * p)));
+  const realv phi = acos_poly(r) / (real)3;  // in [0, pi/3]; cos(phi + 2 pi / 3) = -cos(pi / 3 - phi)
+  const realv l0 = select(q, q + 2 * p * cos_poly(phi), spread);
+  const realv l2 = select(q, q - 2 * p * cos_poly((real)1.0471975511965976 - phi), spread);
+  const realv l1 = select(q, 3 * q - l0 - l2, spread);
+  const realv tau = fmax((realv)tauAbs, (real)ratio * l0);
   // No eigenvalue exceeds the trace: below the floor nothing is solvable
   // (most of a study is empty space).
-  if (g[0] + g[3] + g[5] > (real)tauAbs) {
-    // Eigenvalues, descending (trigonometric method).
-    real l0, l1, l2;
-    const real p1 = g[1] * g[1] + g[2] * g[2] + g[4] * g[4];
-    const real q = (g[0] + g[3] + g[5]) / 3;
-    const real b0 = g[0] - q, b1 = g[3] - q, b2 = g[5] - q;
-    const real p2 = b0 * b0 + b1 * b1 + b2 * b2 + 2 * p1;
-    if (!(p2 > 0)) {
-      l0 = l1 = l2 = q;
-    } else {
-      const real p = sqrt(p2 / 6);
-      const real det = b0 * (b1 * b2 - g[4] * g[4]) - g[1] * (g[1] * b2 - g[4] * g[2]) + g[2] * (g[1] * g[4] - b1 * g[2]);
-      const real r = fmin((real)1, fmax((real)-1, det / (2 * p * p * p)));
-      const real phi = acos(r) / 3;
-      l0 = q + 2 * p * cos(phi);
-      l2 = q + 2 * p * cos(phi + (real)2.0943951023931957);
-      l1 = 3 * q - l0 - l2;
-    }
-    tau = fmax((real)tauAbs, (real)ratio * l0);
-    solved = (l0 > tau) + (l1 > tau) + (l2 > tau);
-    real e[3];
-    int ok = solved > 0 && (aperture || solved == 3);
-    if (ok && solved == 3) {
-      ok = inverse3(g, inv);
-    } else if (ok && solved == 2) {
-      ok = eigenvector3(g, l2, e);
-      if (ok) {
-        const real k = l0 - l2;
-        const real M[6] = {g[0] + k * e[0] * e[0], g[1] + k * e[0] * e[1], g[2] + k * e[0] * e[2],
-                           g[3] + k * e[1] * e[1], g[4] + k * e[1] * e[2], g[5] + k * e[2] * e[2]};
-        ok = inverse3(M, inv);
-        if (ok) {
-          inv[0] -= e[0] * e[0] / l0; inv[1] -= e[0] * e[1] / l0; inv[2] -= e[0] * e[2] / l0;
-          inv[3] -= e[1] * e[1] / l0; inv[4] -= e[1] * e[2] / l0; inv[5] -= e[2] * e[2] / l0;
-        }
-      }
-    } else if (ok) {
-      ok = eigenvector3(g, l0, e);
-      if (ok) {
-        inv[0] = e[0] * e[0] / l0; inv[1] = e[0] * e[1] / l0; inv[2] = e[0] * e[2] / l0;
-        inv[3] = e[1] * e[1] / l0; inv[4] = e[1] * e[2] / l0; inv[5] = e[2] * e[2] / l0;
-      }
-    }
-    if (!ok) {
-      solved = 0;
-      for (int c = 0; c < 6; ++c) inv[c] = 0;
-    } else {
-      smallest = solved == 3 ? l2 : solved == 2 ? l1 : l0;
-    }
+  maskv solved = -((l0 > tau) + (l1 > tau) + (l2 > tau));
+  solved = select((maskv)0, solved, 3 * q > (real)tauAbs);
+  if (!aperture) solved = select((maskv)0, solved, solved == 3);
+  // Three solved: G^-1. Two: (G + (l0 - l2) e e^T)^-1 - e e^T / l0, e the
+  // unsolved direction. One: e e^T / l0, e the solved one.
+  const maskv s3 = solved == 3, s2 = solved == 2, s1 = solved == 1;
+  realv e[3], inv3[6], inv2[6], M[6];
+  maskv okE, ok3, ok2;
+  eigenvector3(g, select(l0, l2, s2), e, &okE);
+  inverse3(g, inv3, &ok3);
+  const realv k = l0 - l2;
+  M[0] = g[0] + k * e[0] * e[0]; M[1] = g[1] + k * e[0] * e[1]; M[2] = g[2] + k * e[0] * e[2];
+  M[3] = g[3] + k * e[1] * e[1]; M[4] = g[4] + k * e[1] * e[2]; M[5] = g[5] + k * e[2] * e[2];
+  inverse3(M, inv2, &ok2);
+  const maskv ok = (s3 & ok3) | (s2 & okE & ok2) | (s1 & okE);
+  const realv il0 = select((realv)0, (real)1 / select((realv)1, l0, ok), ok);
+  const realv ee[6] = {e[0] * e[0] * il0, e[0] * e[1] * il0, e[0] * e[2] * il0, e[1] * e[1] * il0, e[1] * e[2] * il0, e[2] * e[2] * il0};
+  solved = select((maskv)0, solved, ok);
+  real out[4];
+  for (int c = 0; c < 6; ++c) {
+    const realv v = select((realv)0, select(select(ee[c], inv2[c] - ee[c], s2), inv3[c], s3), ok);
+    vstore4(v, 0, out);
+    for (int j = 0; j < 4; ++j)
+      if (i0 + j < n) Ginv[6 * (i0 + j) + c] = (float)out[j];
   }
-  for (int c = 0; c < 6; ++c) Ginv[6 * i + c] = (float)inv[c];
-  conf[i] = solved ? (float)((solved / (real)3) * smallest / (smallest + tau)) : 0.0f;
-  none[i] = solved ? 0 : 1;
+  if (!full) return;
+  const realv smallest = select(select(l0, l1, s2), l2, s3);
+  const realv cv = select((realv)0, (convert_realv(solved) / (real)3) * smallest / (smallest + tau), solved > 0);
+  real count[4];
+  vstore4(cv, 0, out);
+  vstore4(convert_realv(solved), 0, count);
+  for (int j = 0; j < 4; ++j)
+    if (i0 + j < n) {
+      conf[i0 + j] = (float)out[j];
+      none[i0 + j] = count[j] > 0 ? 0 : 1;
+    }
 }
 
 // Each voxel's constraint linearised at its own estimate v(q):
@@ -221,17 +310,19 @@ __kernel void mismatch(__global const float* I, __global const float* J, __globa
 // The symmetric form of the two kernels above: the gradient is the mean of
 // grad I(q) and grad J(q + v(q)), so the window tensor is rebuilt each
 // iteration: writes its six products and the mismatch terms.
-__kernel void symmetric_products(__global const float* I, __global const float* J, __global const float* gI, __global const float* gJ,
+// Jg: J and grad J (gradient_packed).
+__kernel void symmetric_products(__global const float* I, __global const float4* Jg, __global const float* gI,
                                  __global const float* v, __global float* prod, __global float* mis, int nx, int ny, int nz,
                                  float hx, float hy, float hz) {
   const int i = get_global_id(0);
   if (i >= nx * ny * nz) return;
   const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
   const float px = x + v[3 * i] / hx, py = y + v[3 * i + 1] / hy, pz = z + v[3 * i + 2] / hz;
-  const float wj = sample_at(J, 1, 0, px, py, pz, nx, ny, nz);
-  const float gx = 0.5f * (gI[3 * i] + sample_at(gJ, 3, 0, px, py, pz, nx, ny, nz));
-  const float gy = 0.5f * (gI[3 * i + 1] + sample_at(gJ, 3, 1, px, py, pz, nx, ny, nz));
-  const float gz = 0.5f * (gI[3 * i + 2] + sample_at(gJ, 3, 2, px, py, pz, nx, ny, nz));
+  const float4 w = sample_at4(Jg, px, py, pz, nx, ny, nz);
+  const float wj = w.x;
+  const float gx = 0.5f * (gI[3 * i] + w.y);
+  const float gy = 0.5f * (gI[3 * i + 1] + w.z);
+  const float gz = 0.5f * (gI[3 * i + 2] + w.w);
   const float d = I[i] - wj + gx * v[3 * i] + gy * v[3 * i + 1] + gz * v[3 * i + 2];
   prod[6 * i] = gx * gx; prod[6 * i + 1] = gx * gy; prod[6 * i + 2] = gx * gz;
   prod[6 * i + 3] = gy * gy; prod[6 * i + 4] = gy * gz; prod[6 * i + 5] = gz * gz;
@@ -239,7 +330,8 @@ __kernel void symmetric_products(__global const float* I, __global const float* 
 }
 
 // v += G+ (b - G v) for voxels still moving (directions G cannot see keep
-// their value); counts those that moved by epsilon or more.
+// their value); `moving` is set to 1 when any voxel moved by epsilon or
+// more (every writer stores the same value).
 __kernel void update_flow(__global const float* G, __global const float* Ginv, __global const float* b, __global float* v, __global uchar* converged,
                           __global int* moving, int n, float eps2, float limx, float limy, float limz,
                           float stepx, float stepy, float stepz) {
@@ -259,7 +351,7 @@ __kernel void update_flow(__global const float* G, __global const float* Ginv, _
   v[3 * i + 1] = clamp(v[3 * i + 1] + dy, -limy, limy);
   v[3 * i + 2] = clamp(v[3 * i + 2] + dz, -limz, limz);
   if (dx * dx + dy * dy + dz * dz < eps2) converged[i] = 1;
-  else atomic_inc(moving);
+  else *moving = 1;
 }
 
 // The static test (processing/flow/LucasKanade3D.h), finest level: the
