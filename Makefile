@@ -16,9 +16,9 @@ configure: deps
 build: configure
 	cmake --build $(BUILD_DIR) -j $(JOBS)
 
-# The main job on the built-in default: list the study's series and load its
-# cine stack (the real Sunnybrook series; without ../shared/data, the
-# built-in phantom scene written as DICOM), then compute its motion.
+# The main job on the built-in default: the window on the built-in distractors
+# phantom, 2 x 2 of I, gI, mu, mu*I, playing (without a display, the same
+# comparison rendered to build/motiontf-demo.png).
 run: build
 	$(BUILD_DIR)/gui/motiontf --demo --demo-image $(BUILD_DIR)/motiontf-demo.png
 
@@ -45,10 +45,10 @@ bench: build
 clean:
 	rm -rf $(BUILD_DIR)
 
-# The render and GUI tests under ThreadSanitizer (build-tsan/). The
+# The render, compose and viewer tests under ThreadSanitizer (build-tsan/). The
 # libraries we do not build (PoCL, Mesa, Qt, VTK) are not instrumented:
 # tools/tsan.supp ignores what happens inside them.
 tsan: deps
 	@if [ ! -f build-tsan/CMakeCache.txt ]; then cmake -S . -B build-tsan $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=thread; fi
 	cmake --build build-tsan -j $(JOBS) --target motiontf render_tests gui_study_viewer_test gui_playback_test
-	cd build-tsan && TSAN_OPTIONS="suppressions=$(CURDIR)/tools/tsan.supp halt_on_error=1 second_deadlock_stack=1" ctest --output-on-failure -R "^(Ray|Compose|Composer|ReverseBuffer|FramePipeline|Tf|RenderCli|gui\.StudyViewer|gui\.Playback)"
+	cd build-tsan && TSAN_OPTIONS="suppressions=$(CURDIR)/tools/tsan.supp halt_on_error=1 second_deadlock_stack=1" ctest --output-on-failure -R "^(Ray|ReverseBuffer|MotionChain|FramePipeline|Tf|Expression|RenderCli|gui\.StudyViewer|gui\.Playback)"

@@ -38,6 +38,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     } else if (k == "symmetric") p.symmetricGradient = std::stoi(v) != 0;
     else if (k == "smoothFinest") p.smoothFinestLevel = std::stoi(v) != 0;
     else if (k == "finestWindowZ") p.finestWindowZ = std::stoi(v);
+    else if (k == "prior") p.finestPriorMm = std::stod(v);
     else if (k == "inplane" && inPlaneOnly) *inPlaneOnly = std::stoi(v) != 0;
     else throw std::invalid_argument("unknown flow setting " + k);
   }
@@ -50,7 +51,9 @@ inline std::string describeFlowSettings(const flow::FlowParams& p) {
   std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d", p.levels,
                 p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.iterations, p.smoothness, p.smoothSweeps,
                 p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", p.staticTest, int(p.motionEvidence), int(p.cycleClosure));
-  return s;
+  std::string out = s;
+  if (p.finestPriorMm > 0 && !p.smoothFinestLevel) out += ", finest sweeps under a " + std::to_string(p.finestPriorMm).substr(0, 5) + " mm prior";
+  return out;
 }
 
 } // namespace motiontf::bench

@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   const fs::path tmp = fs::temp_directory_path() / ("motiontf-bench-" + std::to_string(::getpid()));
-  std::printf("| series | voxels | motiontf scan+load (ms, median of %d) | of which scan (ms) | dcm2niix (ms, median of %d) | ratio |\n", repeat, repeat);
+  std::printf("| series | voxels | motiontf scan+load (ms, median of %d) | of which header scan (ms) | dcm2niix (ms, median of %d) | ratio |\n", repeat, repeat);
   std::printf("|---|---|---|---|---|---|\n");
   for (const auto& d : dirs) {
     std::vector<double> ours, scans, theirs;

@@ -2,10 +2,35 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <filesystem>
 #include <stdexcept>
 
 namespace motiontf::gui {
+namespace {
+
+void refuse(const std::string& what) { throw std::invalid_argument(what); }
+
+// A camera VTK can place: finite, a focal point away from the eye, an up
+// vector not along the view direction, an angle of a lens.
+void checkCamera(const SessionCamera& c, std::size_t view) {
+  const std::string where = "views[" + std::to_string(view) + "].camera";
+  for (const auto* a : {&c.position, &c.focalPoint, &c.viewUp})
+    for (double x : *a)
+      if (!std::isfinite(x)) refuse(where + " has a value that is not a finite number");
+  const double d[3] = {c.focalPoint[0] - c.position[0], c.focalPoint[1] - c.position[1], c.focalPoint[2] - c.position[2]};
+  const double dn = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+  const auto& u = c.viewUp;
+  const double un = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+  if (!(dn > 1e-9)) refuse(where + ": the focal point is the position");
+  if (!(un > 1e-9)) refuse(where + ": viewUp is zero");
+  const double cross[3] = {d[1] * u[2] - d[2] * u[1], d[2] * u[0] - d[0] * u[2], d[0] * u[1] - d[1] * u[0]};
+  if (std::sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]) < 1e-6 * dn * un)
+    refuse(where + ": viewUp lies along the view direction");
+  if (!(c.viewAngle > 0 && c.viewAngle < 180)) refuse(where + ".viewAngle must be in (0, 180) degrees");
+}
+
+} // namespace
 
 std::string sessionToJson(const Session& s) {
   nlohmann::json j;
@@ -35,7 +60,12 @@ Session parseSession(const std::string& text, const std::string& source) {
     s.camerasLinked = j.value("camerasLinked", true);
     s.phasesLinked = j.value("phasesLinked", true);
     s.phase = j.value("phase", 0);
-    for (const auto& v : j.at("views")) {
+    if (s.viewports != 1 && s.viewports != 2 && s.viewports != 4) refuse("viewports must be 1, 2 or 4, got " + std::to_string(s.viewports));
+    if (s.phase < 0 || s.phase > kMaxPhases) refuse("phase must be 0.." + std::to_string(kMaxPhases) + ", got " + std::to_string(s.phase));
+    const auto& views = j.at("views");
+    if (!views.is_array() || views.size() < std::size_t(s.viewports) || views.size() > 4)
+      refuse("views must list one entry per viewport (" + std::to_string(s.viewports) + ", at most 4)");
+    for (const auto& v : views) {
       SessionView view;
       view.design = tf::parseDesign(v.at("design").dump(), source);
       view.standardDvr = v.value("standardDvr", false);
@@ -45,8 +75,10 @@ Session parseSession(const std::string& text, const std::string& source) {
       view.camera.focalPoint = c.at("focalPoint").get<std::array<double, 3>>();
       view.camera.viewUp = c.at("viewUp").get<std::array<double, 3>>();
       view.camera.viewAngle = c.at("viewAngle").get<double>();
+      checkCamera(view.camera, s.views.size());
+      if (view.phaseOffset < 0 || view.phaseOffset > kMaxPhases)
+        refuse("views[" + std::to_string(s.views.size()) + "].phaseOffset must be 0.." + std::to_string(kMaxPhases));
       s.views.push_back(std::move(view));
-      if (s.views.size() == 4) break;
     }
     return s;
   } catch (const std::invalid_argument& e) {

@@ -31,8 +31,13 @@ struct Session {
 };
 
 std::string sessionToJson(const Session& s);
-// Throws std::invalid_argument "SOURCE: ..." for anything but a version 1
-// session whose designs all parse.
+// Throws std::invalid_argument "SOURCE: ..." (one sentence naming the field)
+// for anything but a version 1 session whose every field can be applied:
+// designs that parse, 1, 2 or 4 viewports with a view each, cameras VTK can
+// place, phases and offsets in 0..kMaxPhases (wrapped onto the study's cycle
+// when applied, the one thing the file cannot know). So a session is refused
+// before anything in the viewer changes.
+constexpr int kMaxPhases = 10000;
 Session parseSession(const std::string& json, const std::string& source);
 
 // A study folder is stored relative to the session file's folder, so that a

@@ -210,7 +210,7 @@ void StudyViewer::applySession() {
   if (!s.phasesLinked)
     for (std::size_t i = 0; i < s.views.size(); ++i) d.viewports[i]->phaseOffset = s.views[i].phaseOffset;
   setActiveViewport(0);
-  setPhase(s.phase);
+  setPhase(phaseCount() ? s.phase % phaseCount() : 0);
   startMotionIfNeeded();
   requestRender();
 }

@@ -82,8 +82,11 @@ target_include_directories(motiontf_vtkpeer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/s
 vtk_module_autoinit(TARGETS motiontf_vtkpeer MODULES ${VTK_LIBRARIES})
 add_executable(render_vtk_tests render/VtkComparisonTest.cpp)
 target_link_libraries(render_vtk_tests PRIVATE motiontf_vtkpeer motiontf_testsupport GTest::gtest_main)
-add_test(NAME render.VtkComparison COMMAND ${XVFB_RUN} -a $<TARGET_FILE:render_vtk_tests>)
+add_test(NAME render.VtkComparison COMMAND ${XVFB_RUN} -a $<TARGET_FILE:render_vtk_tests> --gtest_filter=-*RealSeries*)
 set_tests_properties(render.VtkComparison PROPERTIES TIMEOUT 600)
+# The case that needs ../shared/data on its own, so that ctest reports its skip.
+add_test(NAME render.VtkComparison.realSeries COMMAND ${XVFB_RUN} -a $<TARGET_FILE:render_vtk_tests> --gtest_filter=*RealSeries*)
+set_tests_properties(render.VtkComparison.realSeries PROPERTIES TIMEOUT 600 SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
 
 add_executable(gui_study_viewer_test gui/StudyViewerTest.cpp support/SyntheticSeries.cpp)
 target_link_libraries(gui_study_viewer_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES} DCMTK::dcmdata)

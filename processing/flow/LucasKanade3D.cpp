@@ -26,6 +26,7 @@ void FlowParams::validate() const {
   if (!(staticTest < 1e3)) bad("staticTest must be below 1000");
   if (!(noiseSigma >= 0 && noiseSigma < 1e6)) bad("noiseSigma must be in [0, 1e6)");
   if (!(minEigenRatio >= 0 && minEigenRatio < 1)) bad("minEigenRatio must be in [0, 1)");
+  if (!(finestPriorMm >= 0 && finestPriorMm < 1e3)) bad("finestPriorMm must be in [0, 1000)");
 }
 
 std::string FlowParams::key() const {
@@ -33,7 +34,7 @@ std::string FlowParams::key() const {
   o.precision(17);
   o << "lk3d-v3 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient  << " finestWindowZ=" << finestWindowZ << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient << " finestPriorMm=" << finestPriorMm << " finestWindowZ=" << finestWindowZ << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure;
   return o.str();
 }
 
@@ -97,6 +98,13 @@ FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level
 double staticTestThreshold(const FlowParams& P, double sigma, const std::array<int, 3>& window) {
   const double n = double(window[0]) * window[1] * window[2];
   return 2 * sigma * sigma * (n + P.staticTest * std::sqrt(2 * n));
+}
+
+double levelSmoothness(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<int, 3>& window, double sigma) {
+  if (!(P.smoothness > 0) || P.smoothSweeps <= 0) return 0;
+  if (level > 0 || P.smoothFinestLevel || levelCount == 1) return P.smoothness * double(window[0]) * window[1] * window[2];
+  if (!(P.finestPriorMm > 0)) return 0;
+  return 2 * sigma * sigma / (P.finestPriorMm * P.finestPriorMm);
 }
 
 double flowNoiseSigma(const Volume& I, const FlowParams& P) {

@@ -44,6 +44,12 @@ struct FlowParams {
   bool smoothFinestLevel = false;            // the sweeps run at the finest level too (false: coarser levels only;
                                              // the finest level then adds what it observes to their estimate, so
                                              // the wall's motion is not averaged with its static neighbours')
+  double finestPriorMm = 0;                  // finest level, when smoothFinestLevel is off: sweeps whose weight
+                                             // comes from the noise, not a constant (finestSmoothness): the
+                                             // maximum a posteriori weight for flow measured with the study's
+                                             // noise under a prior that neighbouring voxels' flow differs by about
+                                             // this much (mm). Quiet studies get almost none, noisy ones more.
+                                             // 0 = off
   bool symmetricGradient = true;             // each iteration linearises with (grad I(x) + grad J(x + v)) / 2 and
                                              // re-solves the window tensor (efficient second-order minimisation):
                                              // less bias for motion of a pixel or more per phase
@@ -122,6 +128,14 @@ double staticTestThreshold(const FlowParams& params, double sigma, const std::ar
 // sigma from params.noiseSigma (estimateMotion gives the study's), or from
 // I's background (MotionEvidence.h: one volume has no phases to compare).
 double flowNoiseSigma(const Volume& I, const FlowParams& params);
+// The smoothness weight of a level, per neighbour pair, in the units of the
+// window tensor (0: no sweeps there). Coarse levels (and the finest with
+// smoothFinestLevel): smoothness per window voxel. The finest otherwise,
+// with finestPriorMm = s > 0: the window's least-squares flow has covariance
+// 2 sigma^2 G^-1 (each voxel's frame difference carries the noise of two
+// frames), so the posterior under a Gaussian prior on neighbour differences
+// of deviation s is minimised by the sweeps at weight 2 sigma^2 / s^2.
+double levelSmoothness(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<int, 3>& window, double sigma);
 
 // Over-relaxation of the smoothness sweeps, shared by both implementations.
 constexpr double kSorOmega = 1.8;

@@ -172,11 +172,11 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       if (stillMoving == 0) break;
     }
     const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
-    const bool regularise = smoothing && (l > 0 || P.smoothFinestLevel || levels.size() == 1);
-    if (regularise) {
+    const double alphaLevel = levelSmoothness(P, size_t(l), levels.size(), window, l == 0 ? flowNoiseSigma(I0, P) : 0);
+    if (alphaLevel > 0) {
       Buffer vd(*ctx, n * 12);
       ocl::check(clEnqueueCopyBuffer(ctx->queue(), v.get(), vd.get(), 0, 0, n * 12, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
-      const float alpha = float(P.smoothness * nWindow);
+      const float alpha = float(alphaLevel);
       for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
         for (int parity = 0; parity < 2; ++parity) {
           kReg.arg(0, G).arg(1, vd).arg(2, v).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2])).arg(6, parity);

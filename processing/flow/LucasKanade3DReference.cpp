@@ -279,11 +279,10 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       if (moving == 0) break;
     }
     const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
-    const bool regularise = smoothing && (l > 0 || P.smoothFinestLevel || levels.size() == 1);
-    if (regularise) {
+    const double alpha = levelSmoothness(P, size_t(l), levels.size(), window, l == 0 ? flowNoiseSigma(I0, P) : 0);
+    if (alpha > 0) {
       // Combined local-global, red-black SOR (see the kernel regularise_rb).
       const Field vd = v;
-      const double alpha = P.smoothness * nWindow;
       for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
         for (std::size_t parity = 0; parity < 2; ++parity)
           for (std::size_t z = 0; z < s[2]; ++z)

@@ -15,6 +15,8 @@
 #include "QtTestMain.h"
 #include "TestData.h"
 
+#include <nlohmann/json.hpp>
+
 #include <QApplication>
 #include <QLabel>
 #include <QMouseEvent>
@@ -311,6 +313,36 @@ private slots:
     const QString bad = viewer->restoreSession(QString::fromStdString((dir.path / "broken.json").string()));
     QVERIFY2(bad.contains("division by a value that can be 0"), qPrintable(bad));
     QCOMPARE(viewer->viewportCount(), 2);  // refused before anything changed
+    // Every other field is checked up front too: each of these is refused in
+    // one sentence naming the field, with no load started and nothing changed.
+    using nlohmann::json;
+    auto camera = [](json position, json focal, json up, double angle) {
+      return json{{"position", position}, {"focalPoint", focal}, {"viewUp", up}, {"viewAngle", angle}};
+    };
+    const json good = camera({0, 0, 500}, {0, 0, 0}, {0, 1, 0}, 30);
+    auto view = [](const json& cam, int offset = 0) { return json{{"design", {{"version", 1}, {"opacity", "I"}}}, {"phaseOffset", offset}, {"camera", cam}}; };
+    auto session = [](int viewports, int phase, json views) {
+      return json{{"version", 1}, {"study", "clean"}, {"viewports", viewports}, {"phase", phase}, {"views", views}}.dump();
+    };
+    const std::vector<std::pair<std::string, std::string>> broken = {
+        {session(3, 0, json::array({view(good), view(good), view(good)})), "viewports must be 1, 2 or 4"},
+        {session(2, 0, json::array({view(good)})), "one entry per viewport"},
+        {session(1, 0, json::array({view(camera({1, 2, 3}, {1, 2, 3}, {0, 1, 0}, 30))})), "the focal point is the position"},
+        {session(1, 0, json::array({view(camera({0, 0, 500}, {0, 0, 0}, {0, 0, 2}, 30))})), "viewUp lies along the view direction"},
+        {session(1, 0, json::array({view(camera({0, 0, 500}, {0, 0, 0}, {0, 1, 0}, 0))})), "viewAngle must be in (0, 180)"},
+        {session(1, -1, json::array({view(good)})), "phase must be 0.."},
+        {session(1, 0, json::array({view(good, -2)})), "phaseOffset must be 0.."},
+    };
+    const QString labelBefore = viewer->studyLabel();
+    for (const auto& [json, expected] : broken) {
+      std::ofstream(dir.path / "broken.json") << json;
+      const QString why = viewer->restoreSession(QString::fromStdString((dir.path / "broken.json").string()));
+      QVERIFY2(why.contains(QString::fromStdString(expected)), qPrintable(why + " (expected: " + QString::fromStdString(expected) + ")"));
+      QVERIFY2(why.startsWith(QString::fromStdString((dir.path / "broken.json").string())), qPrintable(why));  // names the file
+      QVERIFY(!viewer->isBusy());
+      QCOMPARE(viewer->viewportCount(), 2);
+      QCOMPARE(viewer->studyLabel(), labelBefore);
+    }
   }
 
   void phaseLinksAndOffsetsRoundTripThroughASession() {
@@ -337,9 +369,10 @@ private slots:
     QCOMPARE(viewer->viewportCount(), 2);
     motiontf::test::ScratchDir dir;
     const auto file = dir.path / "elsewhere.json";
-    const std::string json = "{\"version\":1,\"study\":\"" + (dir.path / "no-such-study").string() +
-                             "\",\"viewports\":4,\"phase\":7,\"views\":[{\"design\":{\"version\":1,\"opacity\":\"I\"},"
-                             "\"camera\":{\"position\":[0,0,1],\"focalPoint\":[0,0,0],\"viewUp\":[0,1,0],\"viewAngle\":30}}]}";
+    const nlohmann::json view = {{"design", {{"version", 1}, {"opacity", "I"}}},
+                                 {"camera", {{"position", {0, 0, 1}}, {"focalPoint", {0, 0, 0}}, {"viewUp", {0, 1, 0}}, {"viewAngle", 30}}}};
+    const std::string json =
+        nlohmann::json{{"version", 1}, {"study", (dir.path / "no-such-study").string()}, {"viewports", 4}, {"phase", 7}, {"views", nlohmann::json::array({view, view, view, view})}}.dump();
     std::ofstream(file) << json;
     QSignalSpy failed(viewer, &StudyViewer::loadFailed);
     QVERIFY(viewer->restoreSession(QString::fromStdString(file.string())).isEmpty());
