@@ -109,32 +109,36 @@ __kernel void upsample_flow(__global const float* coarse, __global float* fine, 
   fine[3 * i] = a0; fine[3 * i + 1] = a1; fine[3 * i + 2] = a2;
 }
 
-// Central differences in mm; one-sided at borders; 0 across an axis of size 1.
-// Also writes the six structure tensor products.
-__kernel void gradient_products(__global const float* I, __global float* g, __global float* prod, int nx, int ny, int nz, float hx, float hy, float hz) {
-  const int i = get_global_id(0);
-  if (i >= nx * ny * nz) return;
-  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+// Central differences in mm at voxel (x, y, z); one-sided at borders; 0
+// across an axis of size 1.
+inline float3 central_gradient(__global const float* I, int x, int y, int z, int nx, int ny, int nz, float hx, float hy, float hz) {
   float gx = 0.0f, gy = 0.0f, gz = 0.0f;
   if (nx > 1) { int a = max(x - 1, 0), b = min(x + 1, nx - 1); gx = (I[idx3(b, y, z, nx, ny)] - I[idx3(a, y, z, nx, ny)]) / ((b - a) * hx); }
   if (ny > 1) { int a = max(y - 1, 0), b = min(y + 1, ny - 1); gy = (I[idx3(x, b, z, nx, ny)] - I[idx3(x, a, z, nx, ny)]) / ((b - a) * hy); }
   if (nz > 1) { int a = max(z - 1, 0), b = min(z + 1, nz - 1); gz = (I[idx3(x, y, b, nx, ny)] - I[idx3(x, y, a, nx, ny)]) / ((b - a) * hz); }
+  return (float3)(gx, gy, gz);
+}
+
+// The gradient and the six structure tensor products.
+__kernel void gradient_products(__global const float* I, __global float* g, __global float* prod, int nx, int ny, int nz, float hx, float hy, float hz) {
+  const int i = get_global_id(0);
+  if (i >= nx * ny * nz) return;
+  const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
+  const float3 d = central_gradient(I, x, y, z, nx, ny, nz, hx, hy, hz);
+  const float gx = d.x, gy = d.y, gz = d.z;
   g[3 * i] = gx; g[3 * i + 1] = gy; g[3 * i + 2] = gz;
   prod[6 * i] = gx * gx; prod[6 * i + 1] = gx * gy; prod[6 * i + 2] = gx * gz;
   prod[6 * i + 3] = gy * gy; prod[6 * i + 4] = gy * gz; prod[6 * i + 5] = gz * gz;
 }
 
-// J and its gradient (as gradient_products) side by side, for
-// symmetric_products to sample all four at once.
+// J and its gradient side by side, for symmetric_products to sample all
+// four at once.
 __kernel void gradient_packed(__global const float* J, __global float4* out, int nx, int ny, int nz, float hx, float hy, float hz) {
   const int i = get_global_id(0);
   if (i >= nx * ny * nz) return;
   const int x = i % nx, y = (i / nx) % ny, z = i / (nx * ny);
-  float gx = 0.0f, gy = 0.0f, gz = 0.0f;
-  if (nx > 1) { int a = max(x - 1, 0), b = min(x + 1, nx - 1); gx = (J[idx3(b, y, z, nx, ny)] - J[idx3(a, y, z, nx, ny)]) / ((b - a) * hx); }
-  if (ny > 1) { int a = max(y - 1, 0), b = min(y + 1, ny - 1); gy = (J[idx3(x, b, z, nx, ny)] - J[idx3(x, a, z, nx, ny)]) / ((b - a) * hy); }
-  if (nz > 1) { int a = max(z - 1, 0), b = min(z + 1, nz - 1); gz = (J[idx3(x, y, b, nx, ny)] - J[idx3(x, y, a, nx, ny)]) / ((b - a) * hz); }
-  out[i] = (float4)(J[i], gx, gy, gz);
+  const float3 d = central_gradient(J, x, y, z, nx, ny, nz, hx, hy, hz);
+  out[i] = (float4)(J[i], d.x, d.y, d.z);
 }
 
 // Window sum along one axis, neighbours outside the grid left out, as a

@@ -11,6 +11,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
 #include <ostream>
 #include <string>
 
@@ -51,3 +54,40 @@ TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
 INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
                          ::testing::Values(Documented{"clean", 0.364}, Documented{"noisy", 0.346}, Documented{"through-plane", 0.678}),
                          [](const auto& info) { std::string s = info.param.scene; std::replace(s.begin(), s.end(), '-', '_'); return s; });
+
+// The finest level's sweeps weighted by the noise (FlowParams::finestPriorMm,
+// off by default: docs/BENCHMARKS.md measures them). Their weight
+// 2 sigma^2 / s^2 follows the noise: on the near noise-free `clean` scene
+// the myocardium's error stays where it is without them (0.364 -> 0.366 mm
+// in the benchmark), on `noisy` it falls (0.346 -> 0.270); both backends
+// agree. (Where a direction is unobservable, z across thick slices, even a
+// small weight fills it in from the neighbours: the flow there does change.)
+TEST(FlowRegression, NoiseWeightedFinestSweepsActWhereThereIsNoise) {
+  auto run = [](const char* scene, double priorMm, flow::Backend backend, double* myo) {
+    const auto ph = phantom::simulatePhantom(phantom::loadScene(scene));
+    const auto scale = flow::robustScale(ph.image);
+    flow::FlowParams p;
+    p.noiseSigma = bench::normalisedNoise(ph.image, scale);
+    p.finestPriorMm = priorMm;
+    const size_t t = bench::benchmarkPairs().front();
+    auto f = flow::lucasKanade3D(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), p, backend);
+    if (myo) *myo = bench::measurePhantomFlow(f.displacementMm, ph, t).myoMedian;
+    return f.displacementMm;
+  };
+  const flow::Backend backend = ocl::Context::shared() ? flow::Backend::OpenCL : flow::Backend::Reference;
+  double cleanOff = 0, cleanOn = 0, off = 0, on = 0;
+  run("clean", 0, backend, &cleanOff);
+  run("clean", 0.07, backend, &cleanOn);
+  run("noisy", 0, backend, &off);
+  const auto noisyOn = run("noisy", 0.07, backend, &on);
+  std::printf("myocardium EPE median without / with the sweeps: clean %.3f / %.3f mm, noisy %.3f / %.3f mm\n", cleanOff, cleanOn, off, on);
+  EXPECT_LT(std::abs(cleanOn - cleanOff), 0.05 * cleanOff);
+  EXPECT_LT(on, 0.9 * off);
+  if (ocl::Context::shared()) {
+    const auto ref = run("noisy", 0.07, flow::Backend::Reference, nullptr);
+    std::vector<double> d;
+    for (size_t i = 0; i + 2 < ref.size(); i += 3) d.push_back(std::hypot(ref[i] - noisyOn[i], ref[i + 1] - noisyOn[i + 1], ref[i + 2] - noisyOn[i + 2]));
+    std::sort(d.begin(), d.end());
+    EXPECT_LT(d[size_t(0.999 * double(d.size() - 1))], 1e-3);
+  }
+}
