@@ -26,7 +26,7 @@ void FlowParams::validate() const {
   if (!(staticTest < 1e3)) bad("staticTest must be below 1000");
   if (!(noiseSigma >= 0 && noiseSigma < 1e6)) bad("noiseSigma must be in [0, 1e6)");
   if (!(minEigenRatio >= 0 && minEigenRatio < 1)) bad("minEigenRatio must be in [0, 1)");
-  if (!(finestPriorMm >= 0 && finestPriorMm < 1e3)) bad("finestPriorMm must be in [0, 1000)");
+  if (!(finestPriorMm == 0 || (finestPriorMm >= 1e-3 && finestPriorMm < 1e3))) bad("finestPriorMm must be 0 (off) or in [0.001, 1000) mm");
 }
 
 std::string FlowParams::key() const {
@@ -102,7 +102,7 @@ double staticTestThreshold(const FlowParams& P, double sigma, const std::array<i
 
 double levelSmoothness(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<int, 3>& window, double sigma) {
   if (!(P.smoothness > 0) || P.smoothSweeps <= 0) return 0;
-  if (level > 0 || P.smoothFinestLevel || levelCount == 1) return P.smoothness * double(window[0]) * window[1] * window[2];
+  if (level > 0 || P.smoothFinestLevel || levelCount == 1) return P.smoothness * (double(window[0]) * window[1] * window[2]);
   if (!(P.finestPriorMm > 0)) return 0;
   return 2 * sigma * sigma / (P.finestPriorMm * P.finestPriorMm);
 }

@@ -44,8 +44,9 @@ struct FlowParams {
   bool smoothFinestLevel = false;            // the sweeps run at the finest level too (false: coarser levels only;
                                              // the finest level then adds what it observes to their estimate, so
                                              // the wall's motion is not averaged with its static neighbours')
-  double finestPriorMm = 0;                  // finest level, when smoothFinestLevel is off: sweeps whose weight
-                                             // comes from the noise, not a constant (finestSmoothness): the
+  double finestPriorMm = 0;                  // finest level, when smoothFinestLevel is off (and smoothness, sweeps
+                                             // and two or more levels are on): sweeps whose weight comes from the
+                                             // noise, not a constant (levelSmoothness): the
                                              // maximum a posteriori weight for flow measured with the study's
                                              // noise under a prior that neighbouring voxels' flow differs by about
                                              // this much (mm). Quiet studies get almost none, noisy ones more.

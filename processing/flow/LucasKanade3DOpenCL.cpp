@@ -172,7 +172,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       if (stillMoving == 0) break;
     }
     const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
-    const double alphaLevel = levelSmoothness(P, size_t(l), levels.size(), window, l == 0 ? flowNoiseSigma(I0, P) : 0);
+    const double alphaLevel = levelSmoothness(P, size_t(l), levels.size(), window, l == 0 && P.finestPriorMm > 0 ? flowNoiseSigma(I0, P) : 0);
     if (alphaLevel > 0) {
       Buffer vd(*ctx, n * 12);
       ocl::check(clEnqueueCopyBuffer(ctx->queue(), v.get(), vd.get(), 0, 0, n * 12, 0, nullptr, nullptr), "clEnqueueCopyBuffer");

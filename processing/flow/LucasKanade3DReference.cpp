@@ -279,7 +279,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       if (moving == 0) break;
     }
     const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
-    const double alpha = levelSmoothness(P, size_t(l), levels.size(), window, l == 0 ? flowNoiseSigma(I0, P) : 0);
+    const double alpha = levelSmoothness(P, size_t(l), levels.size(), window, l == 0 && P.finestPriorMm > 0 ? flowNoiseSigma(I0, P) : 0);
     if (alpha > 0) {
       // Combined local-global, red-black SOR (see the kernel regularise_rb).
       const Field vd = v;

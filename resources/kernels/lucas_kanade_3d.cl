@@ -245,7 +245,8 @@ __kernel void solve_tensor(__global const float* G, __global float* Ginv, __glob
   for (int c = 0; c < 6; ++c) g[c] = convert_realv((float4)(G[6 * lane[0] + c], G[6 * lane[1] + c], G[6 * lane[2] + c], G[6 * lane[3] + c]));
   // Eigenvalues, descending (trigonometric method).
   const realv p1 = g[1] * g[1] + g[2] * g[2] + g[4] * g[4];
-  const realv q = (g[0] + g[3] + g[5]) / (real)3;
+  const realv trace = g[0] + g[3] + g[5];
+  const realv q = trace / (real)3;
   const realv b0 = g[0] - q, b1 = g[3] - q, b2 = g[5] - q;
   const realv p2 = b0 * b0 + b1 * b1 + b2 * b2 + 2 * p1;
   const maskv spread = p2 > (real)0;
@@ -260,7 +261,7 @@ __kernel void solve_tensor(__global const float* G, __global float* Ginv, __glob
   // No eigenvalue exceeds the trace: below the floor nothing is solvable
   // (most of a study is empty space).
   maskv solved = -((l0 > tau) + (l1 > tau) + (l2 > tau));
-  solved = select((maskv)0, solved, 3 * q > (real)tauAbs);
+  solved = select((maskv)0, solved, trace > (real)tauAbs);
   if (!aperture) solved = select((maskv)0, solved, solved == 3);
   // Three solved: G^-1. Two: (G + (l0 - l2) e e^T)^-1 - e e^T / l0, e the
   // unsolved direction. One: e e^T / l0, e the solved one.

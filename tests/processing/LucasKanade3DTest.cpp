@@ -9,7 +9,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <functional>
 #include <random>
@@ -435,3 +437,51 @@ INSTANTIATE_TEST_SUITE_P(Scenes, OpenCLMatchesReference,
                              if (c == '-') c = '_';
                            return s;
                          });
+
+// The solve takes four voxels per work item: grids whose levels are not
+// multiples of four (61 x 45 x 7, coarse 31 x 23 x 7) exercise the last,
+// partial group; the grad-I form (no symmetric gradient) solves its tensor
+// once per level on another path. Both agree with the reference as the
+// phantom scenes do.
+TEST(OpenCLMatchesReference, OnOddGridsAndWithoutTheSymmetricGradient) {
+  if (!haveOpenCL()) GTEST_SKIP() << "no OpenCL device: " << ocl::Context::unavailableReason();
+  const auto ph = phantom::simulatePhantom(phantom::loadScene("noisy"));
+  const auto scale = robustScale(ph.image);
+  const auto A = phaseVolume(ph.image, 4, scale), B = phaseVolume(ph.image, 5, scale);
+  // A block round the heart, odd in every axis.
+  auto crop = [](const Volume& v) {
+    Volume c;
+    c.size = {61, 45, 7};
+    c.spacingMm = v.spacingMm;
+    const size_t x0 = v.size[0] / 2 - 30, y0 = v.size[1] / 2 - 22, z0 = 2;
+    for (size_t z = 0; z < c.size[2]; ++z)
+      for (size_t y = 0; y < c.size[1]; ++y)
+        for (size_t x = 0; x < c.size[0]; ++x) c.data.push_back(v.data[((z0 + z) * v.size[1] + y0 + y) * v.size[0] + x0 + x]);
+    return c;
+  };
+  const Volume I = crop(A), J = crop(B);
+  ASSERT_EQ(I.count() % 4, 3u);
+  FlowParams grad;
+  grad.symmetricGradient = false;
+  for (const FlowParams& p : {FlowParams{}, grad}) {
+    const auto a = lucasKanade3D(I, J, p, Backend::OpenCL), b = lucasKanade3D(I, J, p, Backend::Reference);
+    std::vector<double> d;
+    for (size_t i = 0; i < I.count(); ++i)
+      d.push_back(std::hypot(a.displacementMm[3 * i] - b.displacementMm[3 * i], a.displacementMm[3 * i + 1] - b.displacementMm[3 * i + 1],
+                             a.displacementMm[3 * i + 2] - b.displacementMm[3 * i + 2]));
+    double maxConf = 0;
+    for (size_t i = 0; i < I.count(); ++i) maxConf = std::max(maxConf, double(std::abs(a.confidence[i] - b.confidence[i])));
+    std::sort(d.begin(), d.end());
+    const double p999 = d[size_t(0.999 * double(d.size() - 1))];
+    std::printf("%s gradient, 61 x 45 x 7: |dv| 99.9%% %.2e, max %.2e mm; confidence max difference %.2e; moving voxels %.0f%%\n",
+                p.symmetricGradient ? "symmetric" : "grad I", p999, d.back(), maxConf,
+                100.0 * double(std::count_if(b.displacementMm.begin(), b.displacementMm.end(), [](float v) { return std::abs(v) > 0.05f; })) / double(3 * I.count()));
+    EXPECT_LT(p999, 1e-3);
+    EXPECT_LT(maxConf, 1e-3);
+    EXPECT_LE(std::max(a.unsolved, b.unsolved) - std::min(a.unsolved, b.unsolved), I.count() / 1000 + 1);
+    // Every voxel, those of the partial groups included (on this block no
+    // eigenvalue sits at a threshold: the largest difference is rounding).
+    EXPECT_LT(d.back(), 1e-3);
+    for (size_t i = I.count() - 3; i < I.count(); ++i) EXPECT_NEAR(a.confidence[i], b.confidence[i], 1e-4) << "voxel " << i;
+  }
+}
