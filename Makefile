@@ -47,8 +47,9 @@ clean:
 
 # The render, compose and viewer tests under ThreadSanitizer (build-tsan/). The
 # libraries we do not build (PoCL, Mesa, Qt, VTK) are not instrumented:
-# tools/tsan.supp ignores what happens inside them.
+# tools/tsan.supp ignores what happens inside them. Instrumented code runs
+# several times slower, so a Qt test function gets 30 minutes, not 5.
 tsan: deps
 	@if [ ! -f build-tsan/CMakeCache.txt ]; then cmake -S . -B build-tsan $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=thread; fi
 	cmake --build build-tsan -j $(JOBS) --target motiontf render_tests gui_study_viewer_test gui_playback_test
-	cd build-tsan && TSAN_OPTIONS="suppressions=$(CURDIR)/tools/tsan.supp halt_on_error=1 second_deadlock_stack=1" ctest --output-on-failure -R "^(Ray|ReverseBuffer|MotionChain|FramePipeline|Tf|Expression|RenderCli|gui\.StudyViewer|gui\.Playback)"
+	cd build-tsan && TSAN_OPTIONS="suppressions=$(CURDIR)/tools/tsan.supp halt_on_error=1 second_deadlock_stack=1" QTEST_FUNCTION_TIMEOUT=1800000 ctest --output-on-failure -R "^(Ray|ReverseBuffer|MotionChain|FramePipeline|Tf|Expression|RenderCli|gui\.StudyViewer|gui\.Playback)"
