@@ -45,61 +45,54 @@ __kernel void subsample(__global const float* fine, __global float* coarse, int 
   coarse[i] = fine[idx3(hx ? 2 * x : x, hy ? 2 * y : y, hz ? 2 * z : z, fnx, fny)];
 }
 
-// Trilinear sample at a continuous index, clamped to the grid.
-inline float sample_at(__global const float* f, int comps, int c, float px, float py, float pz, int nx, int ny, int nz) {
+// The eight corners of a trilinear sample at a continuous index, clamped to
+// the grid, and their weights, corners in the order x fastest.
+inline void trilinear_corners(float px, float py, float pz, int nx, int ny, int nz, int* corner, float* w) {
   px = clamp(px, 0.0f, (float)(nx - 1));
   py = clamp(py, 0.0f, (float)(ny - 1));
   pz = clamp(pz, 0.0f, (float)(nz - 1));
   const int x0 = min((int)floor(px), nx - 1), y0 = min((int)floor(py), ny - 1), z0 = min((int)floor(pz), nz - 1);
   const float tx = px - x0, ty = py - y0, tz = pz - z0;
   const int x1 = min(x0 + 1, nx - 1), y1 = min(y0 + 1, ny - 1), z1 = min(z0 + 1, nz - 1);
+  corner[0] = idx3(x0, y0, z0, nx, ny); corner[1] = idx3(x1, y0, z0, nx, ny);
+  corner[2] = idx3(x0, y1, z0, nx, ny); corner[3] = idx3(x1, y1, z0, nx, ny);
+  corner[4] = idx3(x0, y0, z1, nx, ny); corner[5] = idx3(x1, y0, z1, nx, ny);
+  corner[6] = idx3(x0, y1, z1, nx, ny); corner[7] = idx3(x1, y1, z1, nx, ny);
+  w[0] = (1 - tx) * (1 - ty) * (1 - tz); w[1] = tx * (1 - ty) * (1 - tz);
+  w[2] = (1 - tx) * ty * (1 - tz); w[3] = tx * ty * (1 - tz);
+  w[4] = (1 - tx) * (1 - ty) * tz; w[5] = tx * (1 - ty) * tz;
+  w[6] = (1 - tx) * ty * tz; w[7] = tx * ty * tz;
+}
+
+// Trilinear sample of component c of `comps` per voxel.
+inline float sample_at(__global const float* f, int comps, int c, float px, float py, float pz, int nx, int ny, int nz) {
+  int corner[8];
+  float w[8];
+  trilinear_corners(px, py, pz, nx, ny, nz, corner, w);
   float acc = 0.0f;
-  acc += (1 - tx) * (1 - ty) * (1 - tz) * f[idx3(x0, y0, z0, nx, ny) * comps + c];
-  acc += tx * (1 - ty) * (1 - tz) * f[idx3(x1, y0, z0, nx, ny) * comps + c];
-  acc += (1 - tx) * ty * (1 - tz) * f[idx3(x0, y1, z0, nx, ny) * comps + c];
-  acc += tx * ty * (1 - tz) * f[idx3(x1, y1, z0, nx, ny) * comps + c];
-  acc += (1 - tx) * (1 - ty) * tz * f[idx3(x0, y0, z1, nx, ny) * comps + c];
-  acc += tx * (1 - ty) * tz * f[idx3(x1, y0, z1, nx, ny) * comps + c];
-  acc += (1 - tx) * ty * tz * f[idx3(x0, y1, z1, nx, ny) * comps + c];
-  acc += tx * ty * tz * f[idx3(x1, y1, z1, nx, ny) * comps + c];
+  for (int k = 0; k < 8; ++k) acc += w[k] * f[corner[k] * comps + c];
   return acc;
 }
 
 // The same for four values per voxel stored together (one load per corner).
 inline float4 sample_at4(__global const float4* f, float px, float py, float pz, int nx, int ny, int nz) {
-  px = clamp(px, 0.0f, (float)(nx - 1));
-  py = clamp(py, 0.0f, (float)(ny - 1));
-  pz = clamp(pz, 0.0f, (float)(nz - 1));
-  const int x0 = min((int)floor(px), nx - 1), y0 = min((int)floor(py), ny - 1), z0 = min((int)floor(pz), nz - 1);
-  const float tx = px - x0, ty = py - y0, tz = pz - z0;
-  const int x1 = min(x0 + 1, nx - 1), y1 = min(y0 + 1, ny - 1), z1 = min(z0 + 1, nz - 1);
+  int corner[8];
+  float w[8];
+  trilinear_corners(px, py, pz, nx, ny, nz, corner, w);
   float4 acc = (float4)(0.0f);
-  acc += (1 - tx) * (1 - ty) * (1 - tz) * f[idx3(x0, y0, z0, nx, ny)];
-  acc += tx * (1 - ty) * (1 - tz) * f[idx3(x1, y0, z0, nx, ny)];
-  acc += (1 - tx) * ty * (1 - tz) * f[idx3(x0, y1, z0, nx, ny)];
-  acc += tx * ty * (1 - tz) * f[idx3(x1, y1, z0, nx, ny)];
-  acc += (1 - tx) * (1 - ty) * tz * f[idx3(x0, y0, z1, nx, ny)];
-  acc += tx * (1 - ty) * tz * f[idx3(x1, y0, z1, nx, ny)];
-  acc += (1 - tx) * ty * tz * f[idx3(x0, y1, z1, nx, ny)];
-  acc += tx * ty * tz * f[idx3(x1, y1, z1, nx, ny)];
+  for (int k = 0; k < 8; ++k) acc += w[k] * f[corner[k]];
   return acc;
 }
 
-// Flow is in mm: carried to the finer grid by interpolation, not scaled.
-// sample_at for the three components at once (the same sums per component).
+// Flow is in mm: carried to the finer grid by interpolation, not scaled;
+// the three components with one set of corners (the same sums as sample_at).
 __kernel void upsample_flow(__global const float* coarse, __global float* fine, int cnx, int cny, int cnz, int fnx, int fny, int fnz, int hx, int hy, int hz) {
   const int i = get_global_id(0);
   if (i >= fnx * fny * fnz) return;
   const int x = i % fnx, y = (i / fnx) % fny, z = i / (fnx * fny);
-  const float px = clamp(hx ? 0.5f * x : (float)x, 0.0f, (float)(cnx - 1)), py = clamp(hy ? 0.5f * y : (float)y, 0.0f, (float)(cny - 1)),
-              pz = clamp(hz ? 0.5f * z : (float)z, 0.0f, (float)(cnz - 1));
-  const int x0 = min((int)floor(px), cnx - 1), y0 = min((int)floor(py), cny - 1), z0 = min((int)floor(pz), cnz - 1);
-  const float tx = px - x0, ty = py - y0, tz = pz - z0;
-  const int x1 = min(x0 + 1, cnx - 1), y1 = min(y0 + 1, cny - 1), z1 = min(z0 + 1, cnz - 1);
-  const int corner[8] = {idx3(x0, y0, z0, cnx, cny), idx3(x1, y0, z0, cnx, cny), idx3(x0, y1, z0, cnx, cny), idx3(x1, y1, z0, cnx, cny),
-                         idx3(x0, y0, z1, cnx, cny), idx3(x1, y0, z1, cnx, cny), idx3(x0, y1, z1, cnx, cny), idx3(x1, y1, z1, cnx, cny)};
-  const float w[8] = {(1 - tx) * (1 - ty) * (1 - tz), tx * (1 - ty) * (1 - tz), (1 - tx) * ty * (1 - tz), tx * ty * (1 - tz),
-                      (1 - tx) * (1 - ty) * tz, tx * (1 - ty) * tz, (1 - tx) * ty * tz, tx * ty * tz};
+  int corner[8];
+  float w[8];
+  trilinear_corners(hx ? 0.5f * x : (float)x, hy ? 0.5f * y : (float)y, hz ? 0.5f * z : (float)z, cnx, cny, cnz, corner, w);
   float a0 = 0.0f, a1 = 0.0f, a2 = 0.0f;
   for (int k = 0; k < 8; ++k) {
     a0 += w[k] * coarse[3 * corner[k]];
