@@ -1,7 +1,7 @@
 // Ray casting: accuracy costs time, beside VTK's volume mappers in the same
 // run and on the same volume and camera; and heart visibility of the
 // paper's designs on the phantoms with static distractors.
-//   render_bench [--quick] [--out DIR] [--only timing|visibility]   (under xvfb-run: VTK needs GL)
+//   render_bench [--quick] [--out DIR] [--only timing|visibility|speed]   (under xvfb-run: VTK needs GL)
 #include "FramePipeline.h"
 #include "HeartModel.h"
 #include "MotionEstimation.h"
@@ -138,6 +138,44 @@ int main(int argc, char** argv) {
             row("motiontf OpenCL (colour + motion buffers)", d->opacity.text(), cls == Classification::Post ? "post" : "pre", stepF, median(ms),
                 psnrRgb(fb.colour, d == &intensity ? fineI.colour : fineM.colour));
           }
+    }
+  }
+
+  // ---- The intensity design beside VTK's fixed-point mapper, interleaved
+  // frame by frame (the same load on both), 512², ratios first.
+  if (only == "speed") {
+    Study st = makeStudy("distractors");
+    const auto& g = st.ph->image.geometry();
+    const std::size_t phase = 4;
+    const FrameVolumes fv = st.inputs->volumes(phase, kAllAttributes);
+    const RenderInputs in = fv.inputs();
+    FramePipeline pipeline(st.inputs, Backend::OpenCL);
+    const tf::TfDesign intensity = tf::preset("fig3a-intensity");
+    const double minSpacing = std::min({g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]});
+    const int size = 512, rounds = quick ? 7 : 21;
+    test::VtkVolumeRenderer fp(in.grid, fv.attributes[0], intensity, test::VtkMapper::FixedPoint, 0.5 * minSpacing, size, size);
+    const Camera cam = fp.setOrbit(30, 25);
+    RenderSettings fine;
+    fine.stepFraction = 0.05;
+    const auto fineI = pipeline.raycast({intensity, cam, fine}, phase);
+    std::printf("\n## The intensity design at 512², interleaved with vtkFixedPointVolumeRayCastMapper (median of %d)\n\n", rounds);
+    std::printf("| step (x min spacing) | ours ms | VTK ms | ours / VTK | ours PSNR (dB) | VTK PSNR (dB) |\n|---|---|---|---|---|---|\n");
+    for (double stepF : {0.25, 0.5, 1.0, 1.5, 2.0}) {
+      fp.setSampleDistance(stepF * minSpacing);
+      RenderSettings s;
+      s.stepFraction = stepF;
+      std::vector<double> ours, vtk;
+      std::vector<float> vimg;
+      FrameBuffers fb;
+      for (int r = 0; r < rounds + 1; ++r) {
+        vimg = fp.render();
+        const auto t0 = Clock::now();
+        fb = pipeline.raycast({intensity, cam, s}, phase);
+        if (r) ours.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()), vtk.push_back(fp.lastRenderMs());
+      }
+      std::printf("| %.2f | %.1f | %.1f | %.2f | %.1f | %.1f |\n", stepF, median(ours), median(vtk), median(ours) / median(vtk), psnrRgb(fb.colour, fineI.colour),
+                  psnrRgb(vimg, fineI.colour));
+      std::fflush(stdout);
     }
   }
 

@@ -206,6 +206,55 @@ void setupCamera(RaySetup& r, const Camera& cam) {
   r.invPV = inverse(r.PV);
 }
 
+std::vector<float> colourTable(const tf::ColourMap& map) {
+  std::vector<float> t(4 * std::size_t(kColourTable + 1), 0.0f);
+  for (int i = 0; i <= kColourTable; ++i) {
+    const auto c = map.at(double(i) / kColourTable);
+    for (int k = 0; k < 3; ++k) t[4 * std::size_t(i) + std::size_t(k)] = float(c[std::size_t(k)]);
+  }
+  return t;
+}
+
+std::vector<float> opacityCorrectionTable(double exponent) {
+  std::vector<float> t(std::size_t(kCorrectionTable) + 1);
+  for (int i = 0; i <= kCorrectionTable; ++i) t[std::size_t(i)] = float(1 - std::pow(1 - double(i) / kCorrectionTable, exponent));
+  return t;
+}
+
+std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, const std::array<int, 3>& n) {
+  // The chessboard (L-infinity) distance to the nearest occupied block, in two
+  // raster passes over the 26-neighbourhood (exact for this metric); blocks
+  // outside the grid count as empty. The empty cube around a block at
+  // distance D has radius D - 1, stored as D.
+  const int cap = 255;
+  std::vector<int> dist(occupied.size());
+  for (std::size_t b = 0; b < occupied.size(); ++b) dist[b] = occupied[b] ? 0 : cap;
+  auto at = [&](int x, int y, int z) -> int& { return dist[std::size_t((z * n[1] + y) * n[0] + x)]; };
+  auto pass = [&](int sign) {
+    const int z0 = sign > 0 ? 0 : n[2] - 1, y0 = sign > 0 ? 0 : n[1] - 1, x0 = sign > 0 ? 0 : n[0] - 1;
+    for (int z = z0; z >= 0 && z < n[2]; z += sign)
+      for (int y = y0; y >= 0 && y < n[1]; y += sign)
+        for (int x = x0; x >= 0 && x < n[0]; x += sign) {
+          int& d = at(x, y, z);
+          for (int dz = -1; dz <= 1; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) {
+                // Neighbours already visited in this pass's raster order.
+                const int order = (dz * 3 + dy) * 3 + dx;
+                if (order * sign >= 0) continue;
+                const int qx = x + dx, qy = y + dy, qz = z + dz;
+                if (qx < 0 || qy < 0 || qz < 0 || qx >= n[0] || qy >= n[1] || qz >= n[2]) continue;
+                d = std::min(d, at(qx, qy, qz) + 1);
+              }
+        }
+  };
+  pass(1);
+  pass(-1);
+  std::vector<std::uint8_t> r(occupied.size());
+  for (std::size_t b = 0; b < r.size(); ++b) r[b] = std::uint8_t(std::min(dist[b], cap));
+  return r;
+}
+
 void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s) {
   const auto& g = in.grid;
   for (int d = 0; d < 3; ++d) {
@@ -223,6 +272,7 @@ void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in
   for (int d = 0; d < 3; ++d) r.blocks[size_t(d)] = int((g.size[size_t(d)] + size_t(kBlock[size_t(d)]) - 1) / size_t(kBlock[size_t(d)]));
   const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
   r.occupied.assign(nb, 1);
+  r.emptyRadius.assign(nb, 0);
   r.anyOccupied = true;
   r.occupiedLo = r.boxLo, r.occupiedHi = r.boxHi;
   if (!s.emptySpaceSkipping) return;
@@ -272,6 +322,7 @@ void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in
           for (int d = 0; d < 3; ++d) lo[d] = std::min(lo[d], b[d]), hi[d] = std::max(hi[d], b[d]);
         }
   r.anyOccupied = hi[0] >= 0;
+  r.emptyRadius = emptyRadii(r.occupied, r.blocks);
   for (int d = 0; d < 3; ++d) {
     r.occupiedLo[size_t(d)] = std::max(r.boxLo[size_t(d)], double(lo[d] * kBlock[size_t(d)]));
     r.occupiedHi[size_t(d)] = std::min(r.boxHi[size_t(d)], double((hi[d] + 1) * kBlock[size_t(d)]));

@@ -29,8 +29,8 @@ std::string raycastKernelSource(const tf::TfDesign& d) {
   gen += "// opacity: " + d.opacity.text() + "\n";
   gen += "inline float tf_opacity(float a_I, float a_gI, float a_mu, float a_gmu) { return " + d.opacity.toOpenCL("LUT") + "; }\n";
   gen += "// colour: " + d.colour.text() + "\n";
-  gen += "inline float3 tf_colour(float a_I, float a_gI, float a_mu, float a_gmu, __global const float* cmap, int ncmap) {\n";
-  gen += "#define LUT(x) cmap_at(cmap, ncmap, (x))\n";
+  gen += "inline float3 tf_colour(float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) {\n";
+  gen += "#define LUT(x) cmap_table(colours, (x))\n";
   if (d.colour.isColour()) gen += "  return clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f);\n";
   else gen += "  return LUT(clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f));\n";
   gen += "#undef LUT\n}\n";
@@ -48,7 +48,7 @@ struct OpenCLRayCaster::State {
   VolumeGrid grid;
   detail::RaySetup setup;
   cl_program program = nullptr;
-  Buffer attr[4], pre, disp, labels, occupied, curve, cmap, dummy;
+  Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, dummy;
   bool hasMotion = false, hasLabels = false, ready = false;
   std::uint8_t heartLabel = 1;
 };
@@ -83,13 +83,14 @@ void OpenCLRayCaster::setInputs(const tf::TfDesign& design, const RenderInputs& 
   S.hasLabels = !in.labels.empty();
   S.labels = S.hasLabels ? Buffer(ctx, n, CL_MEM_READ_ONLY, in.labels.data()) : Buffer();
   S.heartLabel = in.heartLabel;
-  S.occupied = Buffer(ctx, S.setup.occupied.size(), CL_MEM_READ_ONLY, S.setup.occupied.data());
-  std::vector<float> cv, cm;
+  S.emptyRadius = Buffer(ctx, S.setup.emptyRadius.size(), CL_MEM_READ_ONLY, S.setup.emptyRadius.data());
+  std::vector<float> cv;
   for (const auto& p : design.curve.points()) cv.push_back(float(p.first)), cv.push_back(float(p.second));
-  for (const auto& p : design.colourMap.points())
-    for (double v : p) cm.push_back(float(v));
   S.curve = Buffer(ctx, cv.size() * 4, CL_MEM_READ_ONLY, cv.data());
-  S.cmap = Buffer(ctx, cm.size() * 4, CL_MEM_READ_ONLY, cm.data());
+  const auto colours = detail::colourTable(design.colourMap);
+  const auto correction = detail::opacityCorrectionTable(S.setup.stepMm / s.opacityUnitMm);
+  S.colours = Buffer(ctx, colours.size() * 4, CL_MEM_READ_ONLY, colours.data());
+  S.correction = Buffer(ctx, correction.size() * 4, CL_MEM_READ_ONLY, correction.data());
   auto orDummy = [&](const Buffer& b) -> const Buffer& { return b.get() ? b : S.dummy; };
   if (s.classification == Classification::Pre) {
     std::vector<int> q(19, 0);
@@ -99,7 +100,7 @@ void OpenCLRayCaster::setInputs(const tf::TfDesign& design, const RenderInputs& 
     S.pre = Buffer(ctx, n * 16);
     Kernel k(S.program, "classify");
     k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
-    k.arg(4, S.curve).arg(5, S.cmap).arg(6, Q).arg(7, S.pre);
+    k.arg(4, S.curve).arg(5, S.colours).arg(6, Q).arg(7, S.pre);
     k.run(ctx, n);
     ocl::check(clFinish(ctx.queue()), "clFinish");
   } else {
@@ -145,9 +146,9 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   auto orDummy = [&](const Buffer& b) -> const Buffer& { return b.get() ? b : S.dummy; };
   Kernel k(S.program, "raycast");
   k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
-  k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.occupied).arg(8, S.curve).arg(9, S.cmap);
-  k.arg(10, P).arg(11, Q).arg(12, colour).arg(13, motion).arg(14, lab);
-  k.run(ctx, npix);
+  k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.emptyRadius).arg(8, S.curve).arg(9, S.correction);
+  k.arg(10, S.colours).arg(11, P).arg(12, Q).arg(13, colour).arg(14, motion).arg(15, lab);
+  k.run(ctx, std::size_t((cam.width + 7) / 8) * std::size_t((cam.height + 7) / 8) * 64);  // 8 x 8 tiles (raycast.cl)
   FrameBuffers fb;
   fb.width = cam.width, fb.height = cam.height;
   fb.colour.resize(npix * 4);

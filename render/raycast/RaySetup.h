@@ -20,6 +20,10 @@ struct RaySetup {
   double stepMm = 1;
   std::array<int, 3> blocks{1, 1, 1};   // block counts per axis
   std::vector<std::uint8_t> occupied;   // per block: 1 if any sample there can have opacity > 0
+  // Per block: 0 when occupied; otherwise 1 + r, where every block within r
+  // blocks of it along each axis (the cube of side 2r + 1) is empty, so a ray
+  // in it may leap to where it leaves that cube (capped at 255).
+  std::vector<std::uint8_t> emptyRadius;
   bool anyOccupied = true;
   std::array<double, 3> occupiedLo, occupiedHi;  // index-space box of the occupied blocks (rays march only there)
 };
@@ -28,6 +32,16 @@ struct RaySetup {
 RaySetup makeRaySetup(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s);
 void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s);
 void setupCamera(RaySetup& r, const Camera& cam);
+
+// emptyRadius from the occupied flags of a block grid of n blocks per axis.
+std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, const std::array<int, 3>& n);
+
+// The OpenCL caster's tables (raycast.cl), sized as the kernel's constants:
+// the colour map at kColourTable + 1 even steps over [0,1] (RGBA, A unused),
+// and 1 - (1 - a)^exponent at kCorrectionTable + 1 even steps of a.
+constexpr int kColourTable = 1024, kCorrectionTable = 4096;
+std::vector<float> colourTable(const tf::ColourMap& map);
+std::vector<float> opacityCorrectionTable(double exponent);
 
 // Row-major 4x4 helpers.
 std::array<double, 16> multiply(const std::array<double, 16>& a, const std::array<double, 16>& b);

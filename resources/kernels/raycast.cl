@@ -3,10 +3,12 @@
 // motion buffer (composited 3D motion projected to pixels per frame).
 // Twin of render/raycast/RayCasterReference.cpp: the same steps in float.
 // The host prepends the design (RayCasterOpenCL.cpp): USES_I/GI/MU/GMU,
-// tf_opacity(a_I, a_gI, a_mu, a_gmu) and tf_colour(..., cmap, ncmap).
+// tf_opacity(a_I, a_gI, a_mu, a_gmu) and tf_colour(..., colours), whose
+// lut() reads the colour map's table.
 //
 // P (floats): 0 invPV[16], 16 PV[16], 32 worldToIndex[12], 44 boxLo[3],
-// 47 boxHi[3], 50 stepMm, 51 opacity exponent (step / unit), 52 early
+// 47 boxHi[3], 50 stepMm, 51 opacity exponent (step / unit; applied through
+// the correction table), 52 early
 // termination, 53 spacing[3], 56 direction[9] (row-major), 65 occupied box
 // lo[3], 68 hi[3].
 // Q (ints): 0 nx, 1 ny, 2 nz, 3 width, 4 height, 5..7 blocks per axis,
@@ -27,17 +29,26 @@ inline float curve_at(__global const float* cv, int n, float x) {
   return cv[2 * n - 1];
 }
 
-inline float3 cmap_at(__global const float* cm, int n, float x) {
-  x = unit_clamp(x);
-  if (x <= cm[0]) return (float3)(cm[1], cm[2], cm[3]);
-  for (int i = 1; i < n; ++i)
-    if (x <= cm[4 * i]) {
-      const float t = (x - cm[4 * i - 4]) / (cm[4 * i] - cm[4 * i - 4]);
-      const float3 a = (float3)(cm[4 * i - 3], cm[4 * i - 2], cm[4 * i - 1]);
-      const float3 b = (float3)(cm[4 * i + 1], cm[4 * i + 2], cm[4 * i + 3]);
-      return a + t * (b - a);
-    }
-  return (float3)(cm[4 * n - 3], cm[4 * n - 2], cm[4 * n - 1]);
+// The opacity correction for the step, 1 - (1 - a)^(step / unit), from a
+// table of kCorrection + 1 values over a in [0, 1] (linear between them; the
+// first entry is 0, so a zero opacity stays exactly zero, as the block table
+// assumes).
+#define kCorrection 4096  // RaySetup.h kCorrectionTable
+inline float corrected_opacity(__global const float* tab, float a) {
+  const float u = fmin(a, 1.0f) * kCorrection;
+  const int i = min((int)u, kCorrection - 1);
+  const float t = u - i;
+  return tab[i] + t * (tab[i + 1] - tab[i]);
+}
+
+// The colour map from a table of kColours + 1 RGB(A) entries over [0, 1].
+#define kColours 1024  // RaySetup.h kColourTable
+inline float3 cmap_table(__global const float4* tab, float x) {
+  const float u = unit_clamp(x) * kColours;
+  const int i = min((int)u, kColours - 1);
+  const float t = u - i;
+  const float4 a = tab[i], b = tab[i + 1];
+  return (a + t * (b - a)).xyz;
 }
 
 @DESIGN@
@@ -76,11 +87,18 @@ inline Corners corners_at(int nx, int ny, int nz, float3 p) {
   return c;
 }
 
-// The same sum order as sample_n: corners 0..7, skipping zero weights.
+// Corners 0..7 in sample_n's order. A zero weight adds an exact zero (the
+// volumes hold finite values), so no branch is needed to skip it.
 inline float gather1(__global const float* v, const Corners* c) {
   float r = 0.0f;
-  for (int k = 0; k < 8; ++k)
-    if (c->w[k] != 0.0f) r += c->w[k] * v[c->i[k]];
+  for (int k = 0; k < 8; ++k) r += c->w[k] * v[c->i[k]];
+  return r;
+}
+
+// Three components per voxel (the displacement), the same corners.
+inline float3 gather3(__global const float* v, const Corners* c) {
+  float3 r = (float3)(0.0f);
+  for (int k = 0; k < 8; ++k) r += c->w[k] * vload3(c->i[k], v);
   return r;
 }
 
@@ -112,25 +130,28 @@ inline int slab(float3 o, float3 d, float3 lo, float3 hi, float* t0, float* t1) 
 
 // Pre-classification: the design per voxel, premultiplied RGBA.
 __kernel void classify(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
-                       __global const float* curve, __global const float* cmap, __global const int* Q, __global float* out) {
+                       __global const float* curve, __global const float4* colours, __global const int* Q, __global float* out) {
   const int i = get_global_id(0);
   if (i >= Q[0] * Q[1] * Q[2]) return;
   const float a_I = USES_I ? unit_clamp(vI[i]) : 0.0f, a_gI = USES_GI ? unit_clamp(vGI[i]) : 0.0f;
   const float a_mu = USES_MU ? unit_clamp(vMu[i]) : 0.0f, a_gmu = USES_GMU ? unit_clamp(vGMu[i]) : 0.0f;
   const float alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu));
   float3 c = (float3)(0.0f);
-  if (alpha > 0.0f) c = tf_colour(a_I, a_gI, a_mu, a_gmu, cmap, Q[15]);
+  if (alpha > 0.0f) c = tf_colour(a_I, a_gI, a_mu, a_gmu, colours);
   out[4 * i] = c.x * alpha; out[4 * i + 1] = c.y * alpha; out[4 * i + 2] = c.z * alpha; out[4 * i + 3] = alpha;
 }
 
 __kernel void raycast(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
-                      __global const float* pre, __global const float* disp, __global const uchar* labels, __global const uchar* occupied,
-                      __global const float* curve, __global const float* cmap, __global const float* P, __global const int* Q,
-                      __global float* colour, __global float* motion, __global float* labelOpacity) {
+                      __global const float* pre, __global const float* disp, __global const uchar* labels, __global const uchar* emptyRadius,
+                      __global const float* curve, __global const float* correction, __global const float4* colours,
+                      __global const float* P, __global const int* Q, __global float* colour, __global float* motion, __global float* labelOpacity) {
   const int W = Q[3], H = Q[4];
-  const int pix = get_global_id(0);
-  if (pix >= W * H) return;
-  const int px = pix % W, py = pix / W;
+  // Work items run over 8 x 8 pixel tiles (neighbouring rays read the same
+  // voxels), tiles in rows.
+  const int g = get_global_id(0), tile = g >> 6, tilesX = (W + 7) >> 3;
+  const int px = (tile % tilesX) * 8 + (g & 7), py = (tile / tilesX) * 8 + ((g >> 3) & 7);
+  if (px >= W || py >= H) return;
+  const int pix = py * W + px;
   const int nx = Q[0], ny = Q[1], nz = Q[2];
   colour[4 * pix] = 0.0f; colour[4 * pix + 1] = 0.0f; colour[4 * pix + 2] = 0.0f; colour[4 * pix + 3] = 0.0f;
   motion[2 * pix] = 0.0f; motion[2 * pix + 1] = 0.0f;
@@ -150,7 +171,7 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
   if (!slab(o, d, (float3)(P[44], P[45], P[46]), (float3)(P[47], P[48], P[49]), &t0, &t1)) return;
   t0 = fmax(t0, 0.0f), t1 = fmin(t1, 1.0f);
   if (t0 > t1) return;
-  const float dt = P[50] / L, expo = P[51], early = P[52];
+  const float dt = P[50] / L, early = P[52];
   const float3 light = -segW / L;
   const int B0 = Q[16], B1 = Q[17], B2 = Q[18];
   float T = 1.0f, Wsum = 0.0f, Lab = 0.0f;
@@ -173,9 +194,12 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
       const int bx = clamp((int)floor(clamp(p.x, 0.0f, (float)(nx - 1)) / B0), 0, Q[5] - 1);
       const int by = clamp((int)floor(clamp(p.y, 0.0f, (float)(ny - 1)) / B1), 0, Q[6] - 1);
       const int bz = clamp((int)floor(clamp(p.z, 0.0f, (float)(nz - 1)) / B2), 0, Q[7] - 1);
-      if (!occupied[(bz * Q[6] + by) * Q[5] + bx]) {
+      const int empty = emptyRadius[(bz * Q[6] + by) * Q[5] + bx];
+      if (empty) {
+        // Leap to where the ray leaves the empty cube around this block.
+        const int e = empty - 1;
         float u0, u1;
-        if (slab(o, d, (float3)(bx * B0, by * B1, bz * B2), (float3)((bx + 1) * B0, (by + 1) * B1, (bz + 1) * B2), &u0, &u1)) {
+        if (slab(o, d, (float3)((bx - e) * B0, (by - e) * B1, (bz - e) * B2), (float3)((bx + e + 1) * B0, (by + e + 1) * B1, (bz + e + 1) * B2), &u0, &u1)) {
           const int next = (int)ceil((u1 - t0) / dt - 1e-3f);
           if (next > k + 1) k = next - 1;
         }
@@ -189,6 +213,7 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
     }
     float alpha;
     float3 rgb;
+    const Corners cr = corners_at(nx, ny, nz, p);
     if (Q[8]) {
       float c4[4];
       sample_n(pre, 4, nx, ny, nz, p, c4);
@@ -196,14 +221,13 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
       if (!(alpha > 0.0f)) continue;
       rgb = (float3)(c4[0], c4[1], c4[2]) / alpha;
     } else {
-      const Corners cr = corners_at(nx, ny, nz, p);
       const float a_I = USES_I ? unit_clamp(gather1(vI, &cr)) : 0.0f;
       const float a_gI = USES_GI ? unit_clamp(gather1(vGI, &cr)) : 0.0f;
       const float a_mu = USES_MU ? unit_clamp(gather1(vMu, &cr)) : 0.0f;
       const float a_gmu = USES_GMU ? unit_clamp(gather1(vGMu, &cr)) : 0.0f;
       alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu));
       if (!(alpha > 0.0f)) continue;
-      rgb = tf_colour(a_I, a_gI, a_mu, a_gmu, cmap, Q[15]);
+      rgb = tf_colour(a_I, a_gI, a_mu, a_gmu, colours);
     }
     if (Q[9]) {
       const float pp[3] = {p.x, p.y, p.z};
@@ -227,13 +251,12 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
         rgb = fmin((float3)(1.0f), rgb * (0.3f + 0.7f * diff) + 0.2f * spec);
       }
     }
-    const float as = 1.0f - pow(1.0f - fmin(alpha, 1.0f), expo);
+    const float as = corrected_opacity(correction, alpha);
     const float w = T * as;
     C += w * rgb;
     if (Q[11]) {
-      float v[3];
-      sample_n(disp, 3, nx, ny, nz, p, v);
-      M3 += w * (float3)(isfinite(v[0]) ? v[0] : 0.0f, isfinite(v[1]) ? v[1] : 0.0f, isfinite(v[2]) ? v[2] : 0.0f);
+      const float3 v = gather3(disp, &cr);
+      M3 += w * (float3)(isfinite(v.x) ? v.x : 0.0f, isfinite(v.y) ? v.y : 0.0f, isfinite(v.z) ? v.z : 0.0f);
     }
     P3 += w * (nearW + t * segW);
     Wsum += w;
