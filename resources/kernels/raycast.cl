@@ -72,7 +72,7 @@ inline void sample_n(__global const float* v, int comps, int nx, int ny, int nz,
 // point and gathered from every volume read there.
 typedef struct { int i[8]; float w[8]; } Corners;
 
-inline Corners corners_at(int nx, int ny, int nz, float3 p) {
+__attribute__((always_inline)) inline Corners corners_at(int nx, int ny, int nz, float3 p) {
   Corners c;
   const float qx = clamp(p.x, 0.0f, (float)(nx - 1)), qy = clamp(p.y, 0.0f, (float)(ny - 1)), qz = clamp(p.z, 0.0f, (float)(nz - 1));
   const int x0 = min((int)floor(qx), nx - 1), y0 = min((int)floor(qy), ny - 1), z0 = min((int)floor(qz), nz - 1);
@@ -89,14 +89,14 @@ inline Corners corners_at(int nx, int ny, int nz, float3 p) {
 
 // Corners 0..7 in sample_n's order. A zero weight adds an exact zero (the
 // volumes hold finite values), so no branch is needed to skip it.
-inline float gather1(__global const float* v, const Corners* c) {
+__attribute__((always_inline)) inline float gather1(__global const float* v, const Corners* c) {
   float r = 0.0f;
   for (int k = 0; k < 8; ++k) r += c->w[k] * v[c->i[k]];
   return r;
 }
 
 // Three components per voxel (the displacement), the same corners.
-inline float3 gather3(__global const float* v, const Corners* c) {
+__attribute__((always_inline)) inline float3 gather3(__global const float* v, const Corners* c) {
   float3 r = (float3)(0.0f);
   for (int k = 0; k < 8; ++k) r += c->w[k] * vload3(c->i[k], v);
   return r;

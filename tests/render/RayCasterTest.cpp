@@ -132,6 +132,35 @@ TEST(RayCaster, SkippingNeverChangesTheImageOfRandomDesignsAndPoses) {
   EXPECT_GE(withEmptyBlocks, cases / 2) << "the block table marks almost nothing empty";
 }
 
+TEST(RayCaster, EmptyCubesHoldNoOccupiedBlock) {
+  // The leap radius of each empty block against a brute-force search of the
+  // chessboard distance to the nearest occupied block, on random sparse grids
+  // of uneven sizes (blocks outside the grid count as empty).
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 6; ++trial) {
+    const std::array<int, 3> n{3 + int(rng() % 14), 2 + int(rng() % 11), 1 + int(rng() % 7)};
+    std::vector<std::uint8_t> occ(std::size_t(n[0] * n[1] * n[2]), 0);
+    for (auto& o : occ) o = (rng() % 23) == 0;
+    if (trial == 0) std::fill(occ.begin(), occ.end(), 0);
+    occ[rng() % occ.size()] = trial > 0;
+    const auto r = detail::emptyRadii(occ, n);
+    int maxR = 0;
+    for (int z = 0; z < n[2]; ++z)
+      for (int y = 0; y < n[1]; ++y)
+        for (int x = 0; x < n[0]; ++x) {
+          int best = 255;
+          for (int cz = 0; cz < n[2]; ++cz)
+            for (int cy = 0; cy < n[1]; ++cy)
+              for (int cx = 0; cx < n[0]; ++cx)
+                if (occ[std::size_t((cz * n[1] + cy) * n[0] + cx)]) best = std::min(best, std::max({std::abs(cx - x), std::abs(cy - y), std::abs(cz - z)}));
+          const std::size_t i = std::size_t((z * n[1] + y) * n[0] + x);
+          ASSERT_EQ(int(r[i]), best) << "block " << x << "," << y << "," << z << " of " << n[0] << "x" << n[1] << "x" << n[2];
+          maxR = std::max(maxR, int(r[i]));
+        }
+    if (trial > 0) EXPECT_GE(maxR, 2) << "a sparse grid has empty cubes larger than one block";
+  }
+}
+
 TEST(RayCaster, MotionBufferProjectsAKnownTranslation) {
   // A blob moving by a known vector: the motion buffer must say where it
   // goes on screen, checked against the blob's own displacement in the two
