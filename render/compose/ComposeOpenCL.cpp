@@ -46,8 +46,11 @@ ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, i
   Buffer alpha(composeContext(), opacity.empty() ? 4 : N * 4, CL_MEM_READ_ONLY, opacity.empty() ? &one : opacity.data());
   Context& ctx = composeContext();
   cl_program prog = ctx.program("kernels/compose.cl");
-  Kernel kClear(prog, "clear_reverse"), kScatter(prog, "scatter_reverse"), kAvg(prog, "average_reverse"), kFill(prog, "fill_holes");
-  Buffer m(ctx, N * 8, CL_MEM_READ_ONLY, motion.data()), sum(ctx, N * 16), count(ctx, N * 4), avg(ctx, N * 8), filled(ctx, N), r(ctx, N * 8);
+  Kernel kClear(prog, "clear_reverse"), kScatter(prog, "scatter_reverse"), kAvg(prog, "average_reverse"), kTiles(prog, "filled_tiles"),
+      kFill(prog, "fill_holes");
+  const std::size_t tiles = std::size_t((width + 15) / 16) * std::size_t((height + 15) / 16);  // TILE in compose.cl
+  Buffer m(ctx, N * 8, CL_MEM_READ_ONLY, motion.data()), sum(ctx, N * 16), count(ctx, N * 4), avg(ctx, N * 8), filled(ctx, N), tileFlags(ctx, tiles),
+      r(ctx, N * 8);
   const int n = int(N);
   kClear.arg(0, sum).arg(1, count).arg(2, n);
   kClear.run(ctx, N);
@@ -55,7 +58,9 @@ ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, i
   kScatter.run(ctx, N);
   kAvg.arg(0, sum).arg(1, count).arg(2, avg).arg(3, filled).arg(4, n);
   kAvg.run(ctx, N);
-  kFill.arg(0, avg).arg(1, filled).arg(2, r).arg(3, width).arg(4, height).arg(5, float(out.radiusPx));
+  kTiles.arg(0, filled).arg(1, tileFlags).arg(2, width).arg(3, height);
+  kTiles.run(ctx, tiles);
+  kFill.arg(0, avg).arg(1, filled).arg(2, tileFlags).arg(3, r).arg(4, width).arg(5, height).arg(6, float(out.radiusPx));
   kFill.run(ctx, N);
   r.read(ctx, out.r.data(), N * 8);
   filled.read(ctx, out.filled.data(), N);

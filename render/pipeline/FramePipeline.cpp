@@ -117,14 +117,22 @@ FrameBuffers FramePipeline::raycast(const View& view, std::size_t phase) {
     const FrameVolumes fv = study_->volumes(phase, uses);
     return raycastReference(view.design, fv.inputs(), view.camera, view.settings);
   }
-  const std::string key = view.design.key() + "|" + settingsKey(view.settings) + "|" + std::to_string(phase) + "|" + (motion ? "motion" : "-") + "|" +
-                          std::to_string(study_->heartLabel());
+  // The volumes stay on the device while only the design changes and reads
+  // the same attributes (curve, colour map and most expression edits).
+  const std::string volumeKey =
+      std::to_string(phase) + "|" + std::to_string(uses) + "|" + (motion ? "motion" : "-") + "|" + std::to_string(study_->heartLabel());
+  const std::string designKey = view.design.key() + "|" + settingsKey(view.settings);
   if (!caster_) caster_ = std::make_unique<OpenCLRayCaster>();
-  if (key != casterKey_) {
-    casterKey_.clear();  // a failed upload leaves nothing half-valid behind
+  if (volumeKey != volumeKey_) {
+    volumeKey_.clear(), designKey_.clear();  // a failed upload leaves nothing half-valid behind
     const FrameVolumes fv = study_->volumes(phase, uses);
-    caster_->setInputs(view.design, fv.inputs(), view.settings);
-    casterKey_ = key;
+    caster_->setVolumes(fv.inputs(), uses);
+    volumeKey_ = volumeKey;
+  }
+  if (designKey != designKey_) {
+    designKey_.clear();
+    caster_->setDesign(view.design, view.settings);
+    designKey_ = designKey;
   }
   return caster_->render(view.camera);
 }

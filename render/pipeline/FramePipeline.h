@@ -113,7 +113,7 @@ private:
   Backend rayCast_, compose_;
   ComposeSettings settings_;
   std::unique_ptr<OpenCLRayCaster> caster_;
-  std::string casterKey_;  // what the caster holds: design, settings, phase, motion
+  std::string volumeKey_, designKey_;  // what the caster holds: phase, attributes, motion; design and settings
   FrameCycle cycle_;
 };
 

@@ -256,7 +256,12 @@ std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, 
 }
 
 void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s) {
-  const auto& g = in.grid;
+  setupGrid(r, in.grid, s);
+  if (!s.emptySpaceSkipping) return;
+  classifyBlocks(r, design, blockRanges(in, design.opacity.attributes(), r.blocks), s);
+}
+
+void setupGrid(RaySetup& r, const VolumeGrid& g, const RenderSettings& s) {
   for (int d = 0; d < 3; ++d) {
     double off = 0;
     for (int k = 0; k < 3; ++k) {
@@ -269,46 +274,70 @@ void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in
     r.boxHi[size_t(d)] = thin ? 0.5 : double(g.size[size_t(d)] - 1);
   }
   r.stepMm = s.stepFraction * std::min({g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]});
-  for (int d = 0; d < 3; ++d) r.blocks[size_t(d)] = int((g.size[size_t(d)] + size_t(kBlock[size_t(d)]) - 1) / size_t(kBlock[size_t(d)]));
+  r.blocks = blockCounts(g);
+  const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
+  r.occupied.assign(nb, 1);
+  r.emptyRadius.assign(nb, 0);
+  r.anyOccupied = true;
+  r.occupiedLo = r.boxLo, r.occupiedHi = r.boxHi;
+}
+
+std::array<int, 3> blockCounts(const VolumeGrid& g) {
+  std::array<int, 3> b{};
+  for (int d = 0; d < 3; ++d) b[size_t(d)] = int((g.size[size_t(d)] + size_t(kBlock[size_t(d)]) - 1) / size_t(kBlock[size_t(d)]));
+  return b;
+}
+
+BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<int, 3>& blocks) {
+  // Per block, the range of every attribute in `uses` over the voxels its
+  // samples interpolate from (trilinear values stay within the corners).
+  const auto& g = in.grid;
+  BlockRanges ranges(std::size_t(blocks[0]) * size_t(blocks[1]) * size_t(blocks[2]));
+  for (auto& b : ranges)
+    for (auto& iv : b) iv = {1e30, -1e30};
+  const auto& sz = g.size;
+  for (int a = 0; a < 4; ++a) {
+    if (!(uses & (1u << a))) continue;
+    const float* v = in.attributes[size_t(a)].data();
+    for (std::size_t z = 0; z < sz[2]; ++z)
+      for (std::size_t y = 0; y < sz[1]; ++y) {
+        // A voxel feeds the block it is in and, on a block's lower face, the block before it.
+        const std::size_t by0 = y / size_t(kBlock[1]), bz0 = z / size_t(kBlock[2]);
+        const std::size_t by1 = (y % size_t(kBlock[1]) == 0 && y > 0) ? by0 - 1 : by0;
+        const std::size_t bz1 = (z % size_t(kBlock[2]) == 0 && z > 0) ? bz0 - 1 : bz0;
+        const float* row = v + (z * sz[1] + y) * sz[0];
+        for (std::size_t bx = 0; bx < size_t(blocks[0]); ++bx) {
+          // The block's own voxels plus the first voxel of the next block.
+          const std::size_t x0 = bx * size_t(kBlock[0]), x1 = std::min(sz[0] - 1, x0 + size_t(kBlock[0]));
+          double lo = row[x0], hi = row[x0];
+          for (std::size_t x = x0 + 1; x <= x1; ++x) lo = std::min(lo, double(row[x])), hi = std::max(hi, double(row[x]));
+          for (std::size_t bz = bz1; bz <= bz0; ++bz)
+            for (std::size_t by = by1; by <= by0; ++by) {
+              auto& iv = ranges[(bz * size_t(blocks[1]) + by) * size_t(blocks[0]) + bx][size_t(a)];
+              iv.lo = std::min(iv.lo, lo), iv.hi = std::max(iv.hi, hi);
+            }
+        }
+      }
+  }
+  return ranges;
+}
+
+void classifyBlocks(RaySetup& r, const tf::TfDesign& design, const BlockRanges& ranges, const RenderSettings& s) {
   const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
   r.occupied.assign(nb, 1);
   r.emptyRadius.assign(nb, 0);
   r.anyOccupied = true;
   r.occupiedLo = r.boxLo, r.occupiedHi = r.boxHi;
   if (!s.emptySpaceSkipping) return;
-  // Per block, the range of every attribute the design reads over the voxels
-  // its samples interpolate from; the opacity interval over those ranges
-  // bounds every sample's opacity (trilinear values stay within the corners).
+  if (ranges.size() != nb) throw std::logic_error("classifyBlocks: the block ranges are for another grid");
+  // The opacity interval over a block's attribute ranges bounds every
+  // sample's opacity there.
   const unsigned uses = design.opacity.attributes();
-  std::vector<std::array<tf::Interval, 4>> ranges(nb);
-  for (auto& b : ranges)
-    for (auto& iv : b) iv = {1e30, -1e30};
-  const auto& sz = g.size;
-  for (std::size_t z = 0; z < sz[2]; ++z)
-    for (std::size_t y = 0; y < sz[1]; ++y)
-      for (std::size_t x = 0; x < sz[0]; ++x) {
-        const std::size_t i = (z * sz[1] + y) * sz[0] + x;
-        // A voxel feeds the block it is in and, on a block's upper face, the block below it.
-        const std::size_t bx0 = x / size_t(kBlock[0]), by0 = y / size_t(kBlock[1]), bz0 = z / size_t(kBlock[2]);
-        const std::size_t bx1 = (x % size_t(kBlock[0]) == 0 && x > 0) ? bx0 - 1 : bx0;
-        const std::size_t by1 = (y % size_t(kBlock[1]) == 0 && y > 0) ? by0 - 1 : by0;
-        const std::size_t bz1 = (z % size_t(kBlock[2]) == 0 && z > 0) ? bz0 - 1 : bz0;
-        for (std::size_t bz = bz1; bz <= bz0; ++bz)
-          for (std::size_t by = by1; by <= by0; ++by)
-            for (std::size_t bx = bx1; bx <= bx0; ++bx) {
-              auto& b = ranges[(bz * size_t(r.blocks[1]) + by) * size_t(r.blocks[0]) + bx];
-              for (int a = 0; a < 4; ++a) {
-                if (!(uses & (1u << a))) continue;
-                const double v = in.attributes[size_t(a)][i];
-                b[size_t(a)].lo = std::min(b[size_t(a)].lo, v);
-                b[size_t(a)].hi = std::max(b[size_t(a)].hi, v);
-              }
-            }
-      }
   for (std::size_t b = 0; b < nb; ++b) {
     auto iv = ranges[b];
     for (int a = 0; a < 4; ++a)
       if (!(uses & (1u << a))) iv[size_t(a)] = {0, 0};
+      else if (iv[size_t(a)].lo > iv[size_t(a)].hi) throw std::logic_error("classifyBlocks: no range of an attribute the design reads");
     const tf::Interval o = design.opacity.rangeOver(iv);
     r.occupied[b] = design.curve.maxOver(o.lo, o.hi) > 0 ? 1 : 0;
   }

@@ -49,7 +49,9 @@ struct OpenCLRayCaster::State {
   detail::RaySetup setup;
   cl_program program = nullptr;
   Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, dummy;
-  bool hasMotion = false, hasLabels = false, ready = false;
+  detail::BlockRanges ranges;
+  unsigned uses = 0;
+  bool hasMotion = false, hasLabels = false, volumesReady = false, ready = false;
   std::uint8_t heartLabel = 1;
 };
 
@@ -65,16 +67,31 @@ void OpenCLRayCaster::setInputs(const tf::TfDesign& design, const RenderInputs& 
   Camera probe;
   probe.width = probe.height = 1;
   checkInputs(design, in, probe, s);
+  setVolumes(in, design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u));
+  setDesign(design, s);
+}
+
+void OpenCLRayCaster::setVolumes(const RenderInputs& in, unsigned uses) {
   State& S = *st_;
   Context& ctx = *S.ctx;
+  S.volumesReady = S.ready = false;
+  tf::TfDesign probe;
+  probe.opacity = tf::Expression::parse("0");
+  probe.colour = tf::Expression::parse("lut(0)");
+  Camera cam;
+  cam.width = cam.height = 1;
+  RenderInputs used = in;
+  for (int a = 0; a < 4; ++a)
+    if (!(uses & (1u << a))) used.attributes[size_t(a)] = {};
+  checkInputs(probe, used, cam, RenderSettings{});
+  const char* names[4] = {"I", "gI", "mu", "gmu"};
+  for (int a = 0; a < 4; ++a)
+    if ((uses & (1u << a)) && in.attributes[size_t(a)].size() != in.grid.count())
+      throw std::invalid_argument(std::string("attribute ") + names[a] + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
+                                  std::to_string(in.grid.count()) + " voxels");
   if (in.grid.count() > (std::size_t(1) << 28)) throw std::invalid_argument("the volume is too large for the ray caster (over 2^28 voxels)");
-  S.ready = false;
-  S.design = design;
-  S.settings = s;
   S.grid = in.grid;
-  detail::setupVolume(S.setup, design, in, s);
-  S.program = ctx.programFromSource("raycast:" + design.opacity.text() + "|" + design.colour.text(), raycastKernelSource(design));
-  unsigned uses = design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u);
+  S.uses = uses;
   const std::size_t n = in.grid.count();
   for (int a = 0; a < 4; ++a)
     S.attr[a] = (uses & (1u << a)) ? Buffer(ctx, n * 4, CL_MEM_READ_ONLY, in.attributes[size_t(a)].data()) : Buffer();
@@ -83,6 +100,30 @@ void OpenCLRayCaster::setInputs(const tf::TfDesign& design, const RenderInputs& 
   S.hasLabels = !in.labels.empty();
   S.labels = S.hasLabels ? Buffer(ctx, n, CL_MEM_READ_ONLY, in.labels.data()) : Buffer();
   S.heartLabel = in.heartLabel;
+  S.ranges = detail::blockRanges(used, uses, detail::blockCounts(in.grid));
+  S.volumesReady = true;
+}
+
+void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings& s) {
+  State& S = *st_;
+  Context& ctx = *S.ctx;
+  if (!S.volumesReady) throw std::logic_error("OpenCLRayCaster::setDesign before setVolumes");
+  s.validate();
+  if (design.opacity.isColour()) throw std::invalid_argument("the design '" + design.name + "' has a colour (lut) as its opacity; opacity must be a number");
+  const unsigned need = design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u);
+  const char* names[4] = {"I", "gI", "mu", "gmu"};
+  for (int a = 0; a < 4; ++a)
+    if ((need & (1u << a)) && !(S.uses & (1u << a))) {
+      if (a >= 2)
+        throw std::invalid_argument("the design '" + design.name + "' reads " + names[a] + ", but no motion was computed for this study; compute the flow first");
+      throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + names[a] + ", which was not supplied");
+    }
+  S.ready = false;
+  S.design = design;
+  S.settings = s;
+  detail::setupGrid(S.setup, S.grid, s);
+  detail::classifyBlocks(S.setup, design, S.ranges, s);
+  S.program = ctx.programFromSource("raycast:" + design.opacity.text() + "|" + design.colour.text(), raycastKernelSource(design));
   S.emptyRadius = Buffer(ctx, S.setup.emptyRadius.size(), CL_MEM_READ_ONLY, S.setup.emptyRadius.data());
   std::vector<float> cv;
   for (const auto& p : design.curve.points()) cv.push_back(float(p.first)), cv.push_back(float(p.second));
@@ -92,9 +133,10 @@ void OpenCLRayCaster::setInputs(const tf::TfDesign& design, const RenderInputs& 
   S.colours = Buffer(ctx, colours.size() * 4, CL_MEM_READ_ONLY, colours.data());
   S.correction = Buffer(ctx, correction.size() * 4, CL_MEM_READ_ONLY, correction.data());
   auto orDummy = [&](const Buffer& b) -> const Buffer& { return b.get() ? b : S.dummy; };
+  const std::size_t n = S.grid.count();
   if (s.classification == Classification::Pre) {
     std::vector<int> q(19, 0);
-    q[0] = int(in.grid.size[0]), q[1] = int(in.grid.size[1]), q[2] = int(in.grid.size[2]);
+    q[0] = int(S.grid.size[0]), q[1] = int(S.grid.size[1]), q[2] = int(S.grid.size[2]);
     q[14] = int(design.curve.points().size()), q[15] = int(design.colourMap.points().size());
     Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
     S.pre = Buffer(ctx, n * 16);

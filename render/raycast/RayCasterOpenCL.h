@@ -18,6 +18,12 @@ public:
   // Uploads what `design` reads (plus I when shading, the displacement and
   // labels when given); the spans need not outlive the call.
   void setInputs(const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s);
+  // The same in two steps, so that a design edit uploads nothing: the
+  // volumes (the attributes in `uses`, which every design to come must stay
+  // within), then each design and its settings. setDesign refuses
+  // (std::invalid_argument) a design that reads an attribute not uploaded.
+  void setVolumes(const RenderInputs& in, unsigned uses);
+  void setDesign(const tf::TfDesign& design, const RenderSettings& s);
   FrameBuffers render(const Camera& cam);
 
 private:

@@ -33,6 +33,16 @@ RaySetup makeRaySetup(const tf::TfDesign& design, const RenderInputs& in, const 
 void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s);
 void setupCamera(RaySetup& r, const Camera& cam);
 
+// The volume part in two steps, so that a design edit redoes only the
+// second: per block, the range of each attribute (I, gI, mu, gmu; empty
+// where not asked for) over the voxels its samples read, which depends on
+// the volumes alone; then the blocks' occupancy under a design.
+using BlockRanges = std::vector<std::array<tf::Interval, 4>>;
+std::array<int, 3> blockCounts(const VolumeGrid& g);
+void setupGrid(RaySetup& r, const VolumeGrid& g, const RenderSettings& s);  // all blocks occupied
+BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<int, 3>& blocks);
+void classifyBlocks(RaySetup& r, const tf::TfDesign& design, const BlockRanges& ranges, const RenderSettings& s);
+
 // emptyRadius from the occupied flags of a block grid of n blocks per axis.
 std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, const std::array<int, 3>& n);
 

@@ -56,25 +56,48 @@ __kernel void average_reverse(__global const long* sum, __global const int* coun
   avg[2 * i + 1] = c > 0 ? (float)((real)sum[2 * i + 1] / ((real)FIXED * c)) : 0.0f;
 }
 
-// Holes: the Epanechnikov-weighted mean of filled neighbours within radius h.
-__kernel void fill_holes(__global const float* avg, __global const uchar* filled, __global float* r, int w, int h, float radius) {
+// Per TILE x TILE pixels: 1 when any of them is filled (fill_holes skips
+// the others).
+#define TILE 16
+__kernel void filled_tiles(__global const uchar* filled, __global uchar* tiles, int w, int h) {
+  const int t = get_global_id(0), tw = (w + TILE - 1) / TILE, th = (h + TILE - 1) / TILE;
+  if (t >= tw * th) return;
+  const int x0 = (t % tw) * TILE, y0 = (t / tw) * TILE;
+  uchar any = 0;
+  for (int y = y0; y < min(y0 + TILE, h); ++y)
+    for (int x = x0; x < min(x0 + TILE, w); ++x) any |= filled[y * w + x];
+  tiles[t] = any;
+}
+
+// Holes: the Epanechnikov-weighted mean of filled neighbours within radius h,
+// in raster order over the window; runs of the window in tiles with nothing
+// filled add nothing and are passed over (the sum and its order unchanged).
+__kernel void fill_holes(__global const float* avg, __global const uchar* filled, __global const uchar* tiles, __global float* r, int w, int h,
+                         float radius) {
   const int i = get_global_id(0);
   if (i >= w * h) return;
   if (filled[i]) { r[2 * i] = avg[2 * i]; r[2 * i + 1] = avg[2 * i + 1]; return; }
-  const int x = i % w, y = i / w, R = (int)floor(radius);
+  const int x = i % w, y = i / w, R = (int)floor(radius), tw = (w + TILE - 1) / TILE;
   real ks = 0, sx = 0, sy = 0;
   const real hh = (real)radius * radius;
-  for (int dy = -R; dy <= R; ++dy)
-    for (int dx = -R; dx <= R; ++dx) {
-      const int qx = x + dx, qy = y + dy;
-      if (qx < 0 || qy < 0 || qx >= w || qy >= h) continue;
-      const int q = qy * w + qx;
-      if (!filled[q]) continue;
-      const real u2 = (real)(dx * dx + dy * dy) / hh;
-      if (u2 >= 1) continue;
-      const real k = (real)0.75 * (1 - u2);
-      ks += k; sx += k * avg[2 * q]; sy += k * avg[2 * q + 1];
+  const int qx0 = max(x - R, 0), qx1 = min(x + R, w - 1);
+  for (int qy = max(y - R, 0); qy <= min(y + R, h - 1); ++qy) {
+    const int dy = qy - y;
+    __global const uchar* trow = tiles + (qy / TILE) * tw;
+    for (int qx = qx0; qx <= qx1;) {
+      const int tileEnd = min((qx / TILE + 1) * TILE - 1, qx1);
+      if (!trow[qx / TILE]) { qx = tileEnd + 1; continue; }
+      for (; qx <= tileEnd; ++qx) {
+        const int q = qy * w + qx;
+        if (!filled[q]) continue;
+        const int dx = qx - x;
+        const real u2 = (real)(dx * dx + dy * dy) / hh;
+        if (u2 >= 1) continue;
+        const real k = (real)0.75 * (1 - u2);
+        ks += k; sx += k * avg[2 * q]; sy += k * avg[2 * q + 1];
+      }
     }
+  }
   r[2 * i] = ks > 0 ? (float)(sx / ks) : 0.0f;
   r[2 * i + 1] = ks > 0 ? (float)(sy / ks) : 0.0f;
 }
