@@ -40,8 +40,12 @@ void FrameCycle::put(std::size_t phase, FrameBuffers frame) {
   if (phase >= frames_.size()) throw std::out_of_range("FrameCycle::put: phase " + std::to_string(phase) + " of " + std::to_string(frames_.size()));
   for (const auto& f : frames_)
     if (f && (f->width != frame.width || f->height != frame.height)) throw std::invalid_argument("FrameCycle::put: frames of one cycle must share their size");
-  if (settings_.chain) reverse_[phase] = reverseMotion(frame, settings_.kdeRadiusPx, backend_);
+  reverse_[phase].reset();
   frames_[phase] = std::move(frame);
+}
+
+void FrameCycle::makeReverse(std::size_t phase) {
+  if (settings_.chain && hasBuffers(phase) && !reverse_[phase]) reverse_[phase] = reverseMotion(*frames_[phase], settings_.kdeRadiusPx, backend_);
 }
 
 int FrameCycle::historyAvailable(std::size_t phase) const {
@@ -51,7 +55,7 @@ int FrameCycle::historyAvailable(std::size_t phase) const {
   return k;
 }
 
-std::vector<float> FrameCycle::composeRgba(std::size_t phase, int* history) const {
+std::vector<float> FrameCycle::composeRgba(std::size_t phase, int* history) {
   const int k = phase < frames_.size() ? historyAvailable(phase) : 0;
   if (history) *history = k;
   if (k == 0) return {};
@@ -60,6 +64,8 @@ std::vector<float> FrameCycle::composeRgba(std::size_t phase, int* history) cons
   std::vector<const ReverseBuffer*> r;
   for (int i = 0; i < k; ++i) {
     const std::size_t p = (phase + T - std::size_t(i) % T) % T;
+    // A frame alone needs no reverse buffer (a frame shown just after an edit).
+    if (k > 1) makeReverse(p);
     f.push_back(&*frames_[p]);
     r.push_back(reverse_[p] ? &*reverse_[p] : nullptr);
   }

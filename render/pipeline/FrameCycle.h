@@ -41,7 +41,8 @@ public:
   int fullHistory() const;
 
   bool hasBuffers(std::size_t phase) const;
-  void put(std::size_t phase, FrameBuffers frame);  // computes its reverse buffer
+  void put(std::size_t phase, FrameBuffers frame);  // its reverse buffer is made when a composition first needs it
+  void makeReverse(std::size_t phase);               // ... or now (no-op without the chain or once made)
   // Consecutive phases ending at `phase` whose buffers are in (at most fullHistory()).
   int historyAvailable(std::size_t phase) const;
 
@@ -50,7 +51,7 @@ public:
   // nullopt when the phase itself has not been rendered.
   std::optional<ComposedFrame> compose(std::size_t phase);
   // The same in floating point, premultiplied RGBA rows bottom-up, never cached.
-  std::vector<float> composeRgba(std::size_t phase, int* history = nullptr) const;
+  std::vector<float> composeRgba(std::size_t phase, int* history = nullptr);
   const ComposedFrame* cached(std::size_t phase) const;
 
   // The phase to render next so that `from` and the phases after it get

@@ -191,6 +191,7 @@ bool FramePipeline::fillCycle(const View& view, std::size_t fromPhase) {
   const auto next = cycle_.nextToRender(fromPhase);
   if (!next) return false;
   cycle_.put(*next, raycast(view, *next));
+  cycle_.makeReverse(*next);  // one phase's share of the work, not the whole history's at once
   // Compose what just got its full history, so that playback finds it ready.
   const std::size_t T = study_->phases();
   for (int j = 0; j < cycle_.fullHistory(); ++j) {
