@@ -6,6 +6,7 @@
 // job, once the camera rests. No Qt, no VTK.
 #include "FramePipeline.h"
 
+#include <cstdint>
 #include <future>
 #include <memory>
 #include <optional>
@@ -18,6 +19,7 @@ struct FrameJob {
   std::size_t phase = 0;
   enum class Kind { Show, ShowWithHistory, Fill } kind = Kind::Show;
   int fullW = 1, fullH = 1;  // the viewport's size (the view may be at half of it)
+  std::uint64_t serial = 0;  // the viewer's request number (increasing)
 };
 
 struct FrameResult {

@@ -14,7 +14,9 @@
 #include <QWidget>
 
 #include <array>
+#include <cstdint>
 #include <memory>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -59,6 +61,7 @@ public:
   bool setColourMap(const QString& name);
   void setOpacityCurve(const std::vector<std::pair<double, double>>& points);
   std::vector<std::pair<double, double>> opacityCurve() const;
+  std::string designKey(int viewport) const;  // TfDesign::key of the viewport's design
   // Design edits of the active viewport can be undone and redone.
   void undo();
   void redo();
@@ -90,6 +93,9 @@ public:
   struct ShownFrame {
     int phase = -1, history = 0, fullHistory = 0;
     bool fromCycle = false;
+    int width = 0, height = 0;      // as cast: half the viewport's while previewing an edit or moving
+    std::uint64_t serial = 0;       // which request it answers; increases from frame to frame
+    std::string designKey;          // the design it shows (TfDesign::key)
   };
   ShownFrame shownFrame(int viewport) const;
   // The viewport's whole cycle is composed for its current view (filled in

@@ -70,6 +70,7 @@ void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   if (opacityChanged) QTimer::singleShot(0, this, [this] { updateHistogram(); });  // after the render request: the frame comes first
   d_->error.clear();
   d_->ui.errorLabel->clear();
+  v.preview = true;
   startMotionIfNeeded();
   requestRender();
 }
@@ -135,6 +136,8 @@ void StudyViewer::setOpacityCurve(const std::vector<std::pair<double, double>>& 
 }
 
 std::vector<std::pair<double, double>> StudyViewer::opacityCurve() const { return d_->viewports[size_t(d_->active)]->design.curve.points(); }
+
+std::string StudyViewer::designKey(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->design.key(); }
 
 void StudyViewer::undo() {
   Viewport& v = d_->current();

@@ -167,8 +167,12 @@ void StudyViewer::renderViewport(int i) {
   }
   v.dirty = false;
   const auto [fullW, fullH] = v.scene->windowSize();
-  FrameJob job{{v.design, v.scene->camera(d.interactive), {}}, std::size_t(vphase), isPlaying() ? FrameJob::Kind::ShowWithHistory : FrameJob::Kind::Show,
-               fullW, fullH};
+  FrameJob job{{v.design, v.scene->camera(d.interactive || v.preview), {}},
+               std::size_t(vphase),
+               isPlaying() ? FrameJob::Kind::ShowWithHistory : FrameJob::Kind::Show,
+               fullW,
+               fullH,
+               ++d.requests};
   v.showing = v.worker.start(std::move(job));
   d.lastShowRequest = std::chrono::steady_clock::now();
   d.framePoll->start();
@@ -182,9 +186,11 @@ void StudyViewer::pollFrames() {
     if (std::optional<FrameResult> r = v.worker.take()) {
       const bool wasShow = v.showing;
       v.showing = false;
+      // A frame of a design already edited again is not shown: the newer one follows.
+      const bool stale = v.dirty && r->job.view.design.key() != v.design.key();
       if (!r->error.empty()) {
         d.ui.status->setText(QString::fromStdString(r->error));
-      } else if (wasShow && r->frame && i < d.visible) {
+      } else if (wasShow && r->frame && i < d.visible && !stale) {
         // A still frame stays as it was made; the cycle's composed frames show once it plays or steps.
         const auto& f = *r->frame;
         const double t = d.cine->triggerTimesMs.size() > f.phase ? d.cine->triggerTimesMs[f.phase] : 0.0;
@@ -195,8 +201,13 @@ void StudyViewer::pollFrames() {
                                .arg(phaseCount())
                                .arg(t, 0, 'f', 0)
                                .arg(QString::fromStdString(d.cine->studyLabel)));
-        v.shown = {int(f.phase), f.history, r->fullHistory, f.fromCache};
+        v.shown = {int(f.phase), f.history, r->fullHistory, f.fromCache, int(f.width), int(f.height), r->job.serial, r->job.view.design.key()};
         shown = true;
+        // An edit's preview landed with nothing newer waiting: refine it now.
+        if (v.preview && !v.dirty) {
+          v.preview = false;
+          v.dirty = true;
+        }
       }
     }
     if (v.worker.busy()) {

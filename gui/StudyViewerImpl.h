@@ -31,6 +31,9 @@ struct Viewport {
   int phaseOffset = 0;         // when phases are unlinked
   bool dirty = false;          // a frame was asked for while the worker was busy
   bool showing = false;        // the job in flight is one to show (not a background fill)
+  // Its design was edited: the next frame at half resolution, refined as
+  // soon as that lands with no newer edit waiting.
+  bool preview = false;
   StudyViewer::ShownFrame shown;
 };
 
@@ -47,6 +50,7 @@ struct StudyViewer::Impl {
   bool linked = true, phasesLinked = true;
   bool interactive = false;  // the camera is moving: half resolution, refined when it rests
   bool renderPending = false;
+  std::uint64_t requests = 0;  // frames asked for so far (FrameJob::serial)
   // The cycle fills only once the viewer has rested this long after the last frame asked for
   // (an edit, a step, a camera move): the next edit then finds the worker free.
   static constexpr std::chrono::milliseconds kFillAfterRest{300};

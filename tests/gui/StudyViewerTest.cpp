@@ -150,6 +150,39 @@ private slots:
     QVERIFY(viewer->designError().isEmpty());
   }
 
+  void anEditShowsAHalfSizePreviewThenTheFullFrameAndNeverAStaleOne() {
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
+    const int fullW = viewer->renderCamera(0).width;
+    std::vector<StudyViewer::ShownFrame> frames;
+    auto c = connect(viewer, &StudyViewer::frameRendered, viewer, [&] { frames.push_back(viewer->shownFrame(0)); });
+    // A drag: curve edits faster than frames land. Each edit's curve has a
+    // distinct middle point; its position in the drag is its order.
+    std::vector<std::vector<std::pair<double, double>>> curves;
+    for (int k = 0; k < 6; ++k) curves.push_back({{0, 0}, {0.2 + 0.02 * k, 0}, {1, 0.5 + 0.05 * k}});
+    for (const auto& cv : curves) {
+      viewer->setOpacityCurve(cv);
+      QTest::qWait(15);
+    }
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 20000 * motiontf::test::kSlowdown);
+    disconnect(c);
+    QVERIFY(frames.size() >= 2);
+    std::uint64_t lastSerial = 0;
+    std::vector<std::string> keys;
+    for (const auto& f : frames) {
+      QVERIFY2(f.serial > lastSerial, "frames land in the order they were asked for");
+      lastSerial = f.serial;
+      if (keys.empty() || keys.back() != f.designKey) {
+        QVERIFY2(std::find(keys.begin(), keys.end(), f.designKey) == keys.end(), "a design shown again after a newer one: a stale frame");
+        keys.push_back(f.designKey);
+      }
+    }
+    QCOMPARE(frames.front().width, fullW / 2);  // the first answer to an edit is the half-size preview
+    QCOMPARE(frames.back().width, fullW);       // and the last is the full frame of the last edit
+    QVERIFY(viewer->opacityCurve() == curves.back());
+    QCOMPARE(frames.back().designKey, viewer->designKey(0));
+    QVERIFY2(keys.size() <= curves.size(), "at most one design per edit");
+  }
+
   void anInvalidExpressionShowsTheErrorAndTheImageStays() {
     auto* edit = viewer->findChild<QLineEdit*>("opacityExpression");
     auto* error = viewer->findChild<QLabel*>("designError");
