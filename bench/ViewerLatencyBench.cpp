@@ -1,19 +1,28 @@
-// Interaction: the time from a TF edit to the updated frame on screen, in
-// the real StudyViewer widget, viewport 512 x 512, on the demo's study (the
-// distractors phantom). Run under xvfb-run (VTK shows the frame through Mesa).
-//   viewer_latency [--edits N]
+// Interaction in the real StudyViewer widget, viewport 512 x 512, on the
+// demo's study (the distractors phantom): the time from a TF edit to its
+// first frame on screen (the half-size preview) and to its full frame, for
+// curve, colour-map and expression edits; a drag (edits faster than frames);
+// how long the GUI thread is ever blocked meanwhile; and, given a study
+// folder, the time from opening it to its first frame. Run under xvfb-run
+// (VTK shows the frame through Mesa).
+//   viewer_latency [--edits N] [--study FOLDER]
+#include "RayCaster.h"
 #include "StudyViewer.h"
+
+#include <CLI/CLI.hpp>
 
 #include <QApplication>
 #include <QElapsedTimer>
 #include <QSignalSpy>
 #include <QSurfaceFormat>
+#include <QTimer>
 #include <QVTKOpenGLNativeWidget.h>
 #include <QtTest/QtTest>
 
 #include <algorithm>
 #include <cstdio>
-#include <cstring>
+#include <functional>
+#include <string>
 #include <vector>
 
 using motiontf::gui::StudyViewer;
@@ -25,17 +34,56 @@ bool waitFor(const std::function<bool()>& done, int ms) {
   t.start();
   while (!done()) {
     if (t.elapsed() > ms) return false;
-    QCoreApplication::processEvents(QEventLoop::AllEvents, 5);
+    QCoreApplication::processEvents(QEventLoop::AllEvents, 2);
   }
   return true;
 }
 
+void pause(int ms) {
+  waitFor([] { return false; }, ms);
+}
+
+double at(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[size_t(q * double(v.size() - 1) + 0.5)];
+}
+
+// The longest gaps between the ticks of a 1 ms timer on the GUI thread: how
+// long the window was ever unable to answer.
+struct StallProbe {
+  QTimer timer;
+  QElapsedTimer clock;
+  std::vector<double> gaps;
+  qint64 last = -1;
+  StallProbe() {
+    timer.setInterval(1);
+    timer.setTimerType(Qt::PreciseTimer);
+    QObject::connect(&timer, &QTimer::timeout, [this] {
+      const qint64 now = clock.nsecsElapsed();
+      if (last >= 0) gaps.push_back(double(now - last) * 1e-6);
+      last = now;
+    });
+    clock.start();
+    timer.start();
+  }
+};
+
+struct Edit {
+  const char* what;
+  std::function<void(StudyViewer&, int)> apply;  // the k-th edit
+  bool firstUseOnly = false;                     // every edit builds a kernel no run has built
+};
+
 } // namespace
 
 int main(int argc, char** argv) {
+  CLI::App cli{"Time from a TF edit to the updated frame in the study viewer"};
   int edits = 20;
-  for (int i = 1; i < argc; ++i)
-    if (!std::strcmp(argv[i], "--edits") && i + 1 < argc) edits = std::atoi(argv[++i]);
+  std::string study;
+  cli.add_option("--edits", edits, "edits per row")->check(CLI::Range(4, 1000));
+  cli.add_option("--study", study, "a study folder: also time opening it to its first frame");
+  CLI11_PARSE(cli, argc, argv);
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
   QApplication app(argc, argv);
   StudyViewer viewer;
@@ -43,9 +91,9 @@ int main(int argc, char** argv) {
   auto* view = viewer.findChild<QVTKOpenGLNativeWidget*>("viewport0");
   // Size the window so that the viewport is 512 x 512 device pixels.
   viewer.resize(900, 560);
-  waitFor([] { return false; }, 200);
+  pause(200);
   viewer.resize(viewer.width() + (512 - view->width()), viewer.height() + (512 - view->height()));
-  waitFor([] { return false; }, 200);
+  pause(200);
   std::printf("viewport %d x %d\n", view->width(), view->height());
   QSignalSpy loaded(&viewer, &StudyViewer::studyLoaded);
   viewer.openStudy("distractors");
@@ -53,36 +101,126 @@ int main(int argc, char** argv) {
   viewer.setPreset("fig8c-motion-times-intensity");
   if (!waitFor([&] { return viewer.hasMotion(); }, 300000)) return 1;  // the chain asks for it as the study opens
   viewer.setPhase(4);
-  waitFor([] { return false; }, 500);
-  std::printf("| edit | design | kernel | median ms | 90th percentile ms | n |\n|---|---|---|---|---|---|\n");
-  struct Case {
-    const char* what;
+  pause(500);
+  const int fullW = viewer.renderCamera(0).width;
+  StallProbe stalls;
+  QSignalSpy frames(&viewer, &StudyViewer::frameRendered);
+  const std::vector<std::vector<std::pair<double, double>>> curves = {
+      {{0, 0}, {0.15, 0}, {1, 0.5}}, {{0, 0}, {0.2, 0}, {1, 0.6}}, {{0, 0}, {0.1, 0}, {1, 0.4}}, {{0, 0}, {0.25, 0}, {1, 0.55}}};
+  const std::vector<const char*> maps = {"viridis", "rainbow", "greyscale", "red-green"};
+  int unique = 0;  // expressions no earlier run built (PoCL's kernel cache is on disk): a constant of this run's own
+  const std::string stamp = std::to_string(QDateTime::currentMSecsSinceEpoch() % 100000);
+
+  std::printf("\n| edit | design | first frame (half size) median ms | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
+  struct Design {
     const char* preset;
-    std::vector<const char*> opacities;
+    std::vector<std::string> opacities;  // already built after their first use
+    std::string base;                    // a fresh constant is appended for kernels never built
   };
-  const std::vector<Case> cases = {{"opacity expression", "fig3a-intensity", {"I*0.9", "I", "I*0.8", "pow(I, 1.2)"}},
-                                   {"opacity expression", "fig8c-motion-times-intensity", {"mu*I*0.9", "mu*I", "mu*I*0.8", "min(mu, I)"}}};
-  for (const Case& c : cases) {
-    viewer.setPreset(c.preset);
-    waitFor([] { return false; }, 300);
-    std::vector<double> ms, firstUse;
-    QSignalSpy frames(&viewer, &StudyViewer::frameRendered);
-    for (int k = 0; k < edits; ++k) {
-      const int before = frames.count();
-      QElapsedTimer t;
-      t.start();
-      viewer.setOpacityExpression(c.opacities[size_t(k) % c.opacities.size()]);
-      if (!waitFor([&] { return frames.count() > before; }, 30000)) return 1;
-      // The first use of an expression builds its kernel (the program cache keeps it).
-      (size_t(k) < c.opacities.size() ? firstUse : ms).push_back(double(t.nsecsElapsed()) * 1e-6);
+  const std::vector<Design> designs = {{"fig3a-intensity", {"I*0.9", "I", "I*0.8", "pow(I, 1.2)"}, "I*0.9"},
+                                       {"fig8c-motion-times-intensity", {"mu*I*0.9", "mu*I", "mu*I*0.8", "min(mu, I)"}, "mu*I*0.9"}};
+  for (const Design& d : designs) {
+    const std::vector<Edit> kinds = {
+        {"opacity curve", [&](StudyViewer& v, int k) { v.setOpacityCurve(curves[size_t(k) % curves.size()]); }},
+        {"colour map", [&](StudyViewer& v, int k) { v.setColourMap(maps[size_t(k) % maps.size()]); }},
+        {"opacity expression, kernel built before", [&](StudyViewer& v, int k) { v.setOpacityExpression(QString::fromStdString(d.opacities[size_t(k) % d.opacities.size()])); }},
+        {"opacity expression, kernel never built",
+         [&](StudyViewer& v, int) { v.setOpacityExpression(QString::fromStdString(d.base + stamp + std::to_string(++unique))); },
+         true},
+    };
+    for (const Edit& e : kinds) {
+      viewer.setPreset(d.preset);
+      if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+      // Warm-up: the expressions the "built before" row cycles through.
+      if (!e.firstUseOnly)
+        for (int k = 0; k < 4; ++k) {
+          e.apply(viewer, k);
+          if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+        }
+      std::vector<double> first, full;
+      const int n = e.firstUseOnly ? std::max(4, edits / 4) : edits;
+      for (int k = 0; k < n; ++k) {
+        const int before = frames.count();
+        QElapsedTimer t;
+        t.start();
+        e.apply(viewer, k);
+        const std::string key = viewer.designKey(0);
+        if (!waitFor([&] { return frames.count() > before; }, 30000)) return 1;
+        first.push_back(double(t.nsecsElapsed()) * 1e-6);
+        if (!waitFor([&] { return viewer.shownFrame(0).width == fullW && viewer.shownFrame(0).designKey == key; }, 30000)) return 1;
+        full.push_back(double(t.nsecsElapsed()) * 1e-6);
+        if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+      }
+      std::printf("| %s | %s | %.1f | %.1f | %.1f | %.1f | %zu |\n", e.what, d.preset, at(first, 0.5), at(first, 0.9), at(full, 0.5), at(full, 0.9), first.size());
+      std::fflush(stdout);
     }
-    std::sort(ms.begin(), ms.end());
-    std::sort(firstUse.begin(), firstUse.end());
-    std::printf("| %s | %s (`%s` ...) | already built | %.1f | %.1f | %zu |\n", c.what, c.preset, c.opacities[0], ms[ms.size() / 2],
-                ms[size_t(0.9 * double(ms.size() - 1))], ms.size());
-    std::printf("| %s | %s (`%s` ...) | built on first use | %.1f | %.1f | %zu |\n", c.what, c.preset, c.opacities[0], firstUse[firstUse.size() / 2],
-                firstUse[size_t(0.9 * double(firstUse.size() - 1))], firstUse.size());
+  }
+
+  // A drag: a curve edit every 16 ms for a second, as the curve editor sends them.
+  std::printf("\n| drag (curve edits every 16 ms, 1 s) | design | edits | frames shown | edit to a frame at least as new, median ms | p90 | last edit to its full frame ms | stale frames |\n"
+              "|---|---|---|---|---|---|---|---|\n");
+  for (const Design& d : designs) {
+    viewer.setPreset(d.preset);
+    if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+    std::vector<std::string> keys;        // the design of each edit, in order
+    std::vector<qint64> editAt;           // when each edit was made
+    std::vector<std::pair<qint64, StudyViewer::ShownFrame>> shown;
+    QElapsedTimer t;
+    t.start();
+    auto c = QObject::connect(&viewer, &StudyViewer::frameRendered, [&] { shown.push_back({t.nsecsElapsed(), viewer.shownFrame(0)}); });
+    for (int k = 0; k < 62; ++k) {
+      editAt.push_back(t.nsecsElapsed());
+      viewer.setOpacityCurve({{0, 0}, {0.1 + 0.002 * k, 0}, {1, 0.4 + 0.003 * k}});
+      keys.push_back(viewer.designKey(0));
+      const qint64 next = qint64(k + 1) * 16000000;
+      waitFor([&] { return t.nsecsElapsed() >= next; }, 1000);
+    }
+    const qint64 lastEdit = editAt.back();
+    if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+    QObject::disconnect(c);
+    // Per edit: the first frame that lands after it showing it or a later edit.
+    auto editOf = [&](const std::string& key) { return int(std::find(keys.begin(), keys.end(), key) - keys.begin()); };
+    std::vector<double> answer;
+    for (std::size_t e = 0; e < editAt.size(); ++e)
+      for (const auto& [when, f] : shown)
+        if (when > editAt[e] && editOf(f.designKey) >= int(e) && editOf(f.designKey) < int(keys.size())) {
+          answer.push_back(double(when - editAt[e]) * 1e-6);
+          break;
+        }
+    int stale = 0, latest = -1;
+    double lastFull = -1;
+    for (const auto& [when, f] : shown) {
+      const int e = editOf(f.designKey);
+      if (e < latest) ++stale;  // an older design after a newer one
+      latest = std::max(latest, e);
+      if (e == int(keys.size()) - 1 && f.width == fullW && lastFull < 0) lastFull = double(when - lastEdit) * 1e-6;
+    }
+    std::printf("| | %s | %zu | %zu | %.1f | %.1f | %.1f | %d |\n", d.preset, keys.size(), shown.size(), at(answer, 0.5), at(answer, 0.9), lastFull, stale);
     std::fflush(stdout);
+  }
+  std::printf("\nGUI thread during all the edits above: longest block %.1f ms, 99th percentile gap %.1f ms between 1 ms timer ticks (%zu ticks)\n",
+              at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), stalls.gaps.size());
+
+  if (!study.empty()) {
+    // Opening a study to its first frame with the intensity design (kernels
+    // in PoCL's cache from the runs above or before).
+    StudyViewer other;
+    other.show();
+    other.resize(viewer.size());
+    pause(300);
+    other.setPreset("fig3a-intensity");
+    QSignalSpy otherLoaded(&other, &StudyViewer::studyLoaded), otherFrames(&other, &StudyViewer::frameRendered);
+    stalls.gaps.clear();
+    stalls.last = -1;
+    QElapsedTimer t;
+    t.start();
+    other.openStudy(QString::fromStdString(study));
+    if (!waitFor([&] { return otherLoaded.count() > 0; }, 120000)) return 1;
+    const double loadedMs = double(t.nsecsElapsed()) * 1e-6;
+    if (!waitFor([&] { return otherFrames.count() > 0; }, 120000)) return 1;
+    const double firstMs = double(t.nsecsElapsed()) * 1e-6;
+    std::printf("\nopen %s (design fig3a-intensity): loaded in %.0f ms, first frame at %.0f ms; GUI thread meanwhile: longest block %.1f ms\n", study.c_str(),
+                loadedMs, firstMs, at(stalls.gaps, 1.0));
   }
   return 0;
 }

@@ -186,8 +186,11 @@ void StudyViewer::pollFrames() {
     if (std::optional<FrameResult> r = v.worker.take()) {
       const bool wasShow = v.showing;
       v.showing = false;
-      // A frame of a design already edited again is not shown: the newer one follows.
-      const bool stale = v.dirty && r->job.view.design.key() != v.design.key();
+      // A full frame of a design already edited again is not shown: the
+      // newer edit's preview follows. Previews always are (in a drag each is
+      // the newest frame there is, and frames land in the order asked for).
+      const bool reduced = r->frame && int(r->frame->width) < r->job.fullW;
+      const bool stale = v.dirty && !reduced && r->job.view.design.key() != v.design.key();
       if (!r->error.empty()) {
         d.ui.status->setText(QString::fromStdString(r->error));
       } else if (wasShow && r->frame && i < d.visible && !stale) {

@@ -40,6 +40,7 @@ namespace motiontf::gui {
 
 struct ViewportScene::Vtk {
   QVTKOpenGLNativeWidget* view = nullptr;
+  std::string colourBarKey;  // what the colour bar shows (rebuilt only when it changes)
   vtkNew<vtkGenericOpenGLRenderWindow> window;
   vtkNew<vtkRenderer> background, scene;
   vtkNew<vtkImageData> imageData;
@@ -68,6 +69,9 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   v.view->setObjectName(QString("viewport%1").arg(index));
   v.view->setRenderWindow(v.window);
   v.window->SetNumberOfLayers(2);
+  // No multisampling: the frame is our ray-cast image, and on a software
+  // rasteriser (Mesa llvmpipe) 8 samples double the time to show it.
+  v.window->SetMultiSamples(0);
   v.background->SetLayer(0);
   v.background->SetBackground(0, 0, 0);
   v.background->InteractiveOff();
@@ -185,6 +189,11 @@ render::Camera ViewportScene::camera(bool half) const {
 
 void ViewportScene::setColourBar(const tf::TfDesign& design) {
   Vtk& v = *vtk_;
+  std::string key = design.colour.text() + "|" + design.colourMap.name();
+  for (const auto& p : design.colourMap.points())
+    for (double c : p) key += "," + std::to_string(c);
+  if (key == v.colourBarKey) return;
+  v.colourBarKey = key;
   v.colourBarMap->RemoveAllPoints();
   for (const auto& p : design.colourMap.points()) v.colourBarMap->AddRGBPoint(p[0], p[1], p[2], p[3]);
   v.colourBar->SetTitle(design.colour.text().c_str());
