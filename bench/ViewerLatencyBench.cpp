@@ -215,7 +215,10 @@ int main(int argc, char** argv) {
     QElapsedTimer t;
     t.start();
     other.openStudy(QString::fromStdString(study));
-    if (!waitFor([&] { return otherLoaded.count() > 0; }, 120000)) return 1;
+    if (!waitFor([&] { return otherLoaded.count() > 0; }, 120000)) {
+      std::printf("\nopen %s: not loaded within 2 minutes\n", study.c_str());
+      return 1;
+    }
     const double loadedMs = double(t.nsecsElapsed()) * 1e-6;
     if (!waitFor([&] { return otherFrames.count() > 0; }, 120000)) return 1;
     const double firstMs = double(t.nsecsElapsed()) * 1e-6;
