@@ -15,6 +15,7 @@ void FrameWorker::setStudy(std::shared_ptr<render::StudyInputs> study, const ren
   inFlight_ = {};
   study_ = std::move(study);
   pipeline_ = study_ ? std::make_unique<render::FramePipeline>(study_, Backend::Auto, compose) : nullptr;
+  if (pipeline_) pipeline_->setInteractive(true);
   complete_ = false;
 }
 

@@ -186,10 +186,20 @@ cl_program Context::program(const std::string& resource, const std::string& opti
   return programFromSource(resource, *src, options);
 }
 
-cl_program Context::programFromSource(const std::string& name, const std::string& source, const std::string& options) {
+cl_program Context::builtProgram(const std::string& name, const std::string& source, const std::string& options) {
   std::lock_guard lock(mutex_);
+  const auto it = programs_.find(name + "\n" + options + "\n" + source);
+  return it == programs_.end() ? nullptr : it->second;
+}
+
+cl_program Context::programFromSource(const std::string& name, const std::string& source, const std::string& options) {
   const std::string key = name + "\n" + options + "\n" + source;
-  if (auto it = programs_.find(key); it != programs_.end()) return it->second;
+  {
+    std::lock_guard lock(mutex_);
+    if (auto it = programs_.find(key); it != programs_.end()) return it->second;
+  }
+  // Built without the lock, so that a build in the background holds up no
+  // other thread's programs; of two threads building the same, one keeps its.
   const char* text = source.c_str();
   const size_t len = source.size();
   cl_int err = CL_SUCCESS;
@@ -206,6 +216,11 @@ cl_program Context::programFromSource(const std::string& name, const std::string
     clGetProgramBuildInfo(p, device_, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
     clReleaseProgram(p);
     throw std::runtime_error("building " + name + " failed (" + errorName(err) + "): " + log);
+  }
+  std::lock_guard lock(mutex_);
+  if (auto it = programs_.find(key); it != programs_.end()) {
+    clReleaseProgram(p);
+    return it->second;
   }
   programs_[key] = p;
   return p;

@@ -56,6 +56,8 @@ public:
   // A program from generated source (the ray caster compiles each transfer
   // function design into its kernel); cached by name, source and options.
   cl_program programFromSource(const std::string& name, const std::string& source, const std::string& options = "");
+  // The same program if it is built already, else nullptr (never builds).
+  cl_program builtProgram(const std::string& name, const std::string& source, const std::string& options = "");
 
   // MOTIONTF_OPENCL_PROFILE=1: kernel times summed per kernel, printed at exit.
   bool profiling() const { return profile_; }

@@ -123,6 +123,7 @@ FrameBuffers FramePipeline::raycast(const View& view, std::size_t phase) {
       std::to_string(phase) + "|" + std::to_string(uses) + "|" + (motion ? "motion" : "-") + "|" + std::to_string(study_->heartLabel());
   const std::string designKey = view.design.key() + "|" + settingsKey(view.settings);
   if (!caster_) caster_ = std::make_unique<OpenCLRayCaster>();
+  caster_->setInterpretWhileBuilding(interactive_);
   if (volumeKey != volumeKey_) {
     volumeKey_.clear(), designKey_.clear();  // a failed upload leaves nothing half-valid behind
     const FrameVolumes fv = study_->volumes(phase, uses);

@@ -82,6 +82,9 @@ public:
   std::string backendDescription() const;             // the device, or "double-precision reference"
   const ComposeSettings& composeSettings() const { return settings_; }
   void setComposeSettings(ComposeSettings s);         // the cycle starts again
+  // Interactive use (the viewer): a design whose kernel is not built yet is
+  // cast by the ray caster's interpreter meanwhile (OpenCLRayCaster).
+  void setInteractive(bool on) { interactive_ = on; }
 
   // One phase's colour + motion buffers (and the labels' share when the study has labels).
   FrameBuffers raycast(const View& view, std::size_t phase);
@@ -113,6 +116,7 @@ private:
   Backend rayCast_, compose_;
   ComposeSettings settings_;
   std::unique_ptr<OpenCLRayCaster> caster_;
+  bool interactive_ = false;
   std::string volumeKey_, designKey_;  // what the caster holds: phase, attributes, motion; design and settings
   FrameCycle cycle_;
 };

@@ -8,7 +8,9 @@
 #include "OpenCLContext.h"
 #include "RaySetup.h"
 
+#include <chrono>
 #include <cstring>
+#include <future>
 #include <stdexcept>
 
 namespace motiontf::render {
@@ -17,9 +19,47 @@ using ocl::Buffer;
 using ocl::Context;
 using ocl::Kernel;
 
-std::string raycastKernelSource(const tf::TfDesign& d) {
+namespace {
+
+std::string withDesign(const std::string& gen) {
   auto tmpl = resources::find("kernels/raycast.cl");
   if (!tmpl) throw std::runtime_error("no embedded kernels/raycast.cl");
+  std::string src = *tmpl;
+  const auto at = src.find("@DESIGN@");
+  if (at == std::string::npos) throw std::runtime_error("kernels/raycast.cl has no @DESIGN@ marker");
+  src.replace(at, 8, gen);
+  return src;
+}
+
+// The kernel of every design: the attributes it reads and its expressions'
+// programs come in Q and the program buffers.
+std::string interpreterSource() {
+  return withDesign(
+      "#define USES_I ((Q[20] & 1) != 0)\n#define USES_GI ((Q[20] & 2) != 0)\n#define USES_MU ((Q[20] & 4) != 0)\n#define USES_GMU ((Q[20] & 8) != 0)\n"
+      "#define tf_opacity(a_I, a_gI, a_mu, a_gmu) run_scalar(opacityProgram, Q[21], (a_I), (a_gI), (a_mu), (a_gmu))\n"
+      "#define tf_colour(a_I, a_gI, a_mu, a_gmu, colours) program_colour(colourProgram, Q[22], Q[23], (a_I), (a_gI), (a_mu), (a_gmu), (colours))\n");
+}
+
+std::vector<float> programOf(const tf::Expression& e) {
+  std::vector<float> p;
+  for (const auto& i : e.toProgram()) p.push_back(float(int(i.op))), p.push_back(i.value);
+  return p;
+}
+
+// Runs the ray-casting kernel once over no pixels, so that the runtime
+// compiles it for our work-group size now (PoCL does so at the first run).
+void warmUp(Context& ctx, cl_program program) {
+  std::vector<int> q(24, 0);
+  Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data()), dummy(ctx, 64);
+  Kernel k(program, "raycast");
+  for (cl_uint a = 0; a < 18; ++a) k.arg(a, a == 12 ? Q : dummy);
+  k.run(ctx, 1);
+  ocl::check(clFinish(ctx.queue()), "clFinish");
+}
+
+} // namespace
+
+std::string raycastKernelSource(const tf::TfDesign& d) {
   const unsigned u = d.attributes();
   std::string gen;
   gen += "#define USES_I " + std::to_string((u & tf::UsesI) ? 1 : 0) + "\n";
@@ -34,11 +74,7 @@ std::string raycastKernelSource(const tf::TfDesign& d) {
   if (d.colour.isColour()) gen += "  return clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f);\n";
   else gen += "  return LUT(clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f));\n";
   gen += "#undef LUT\n}\n";
-  std::string src = *tmpl;
-  const auto at = src.find("@DESIGN@");
-  if (at == std::string::npos) throw std::runtime_error("kernels/raycast.cl has no @DESIGN@ marker");
-  src.replace(at, 8, gen);
-  return src;
+  return withDesign(gen);
 }
 
 struct OpenCLRayCaster::State {
@@ -48,7 +84,12 @@ struct OpenCLRayCaster::State {
   VolumeGrid grid;
   detail::RaySetup setup;
   cl_program program = nullptr;
-  Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, dummy;
+  bool interpretWhileBuilding = false;
+  bool interpreted = false;  // `program` is the interpreter; the design's own kernel is being built
+  // The design's own kernel, built in the background (one at a time).
+  std::string buildingName, buildingSource;
+  std::future<cl_program> building;
+  Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
   detail::BlockRanges ranges;
   unsigned uses = 0;
   bool hasMotion = false, hasLabels = false, volumesReady = false, ready = false;
@@ -61,7 +102,17 @@ OpenCLRayCaster::OpenCLRayCaster() : st_(std::make_unique<State>()) {
   st_->dummy = Buffer(*st_->ctx, 16);
 }
 
-OpenCLRayCaster::~OpenCLRayCaster() = default;
+OpenCLRayCaster::~OpenCLRayCaster() {
+  if (st_->building.valid()) st_->building.wait();
+}
+
+void OpenCLRayCaster::programArgs(std::vector<int>& q) const {
+  const State& S = *st_;
+  q[20] = int(S.design.attributes() | (S.settings.shading ? unsigned(tf::UsesI) : 0u));
+  q[21] = int(S.design.opacity.toProgram().size());
+  q[22] = int(S.design.colour.toProgram().size());
+  q[23] = S.design.colour.isColour() ? 1 : 0;
+}
 
 void OpenCLRayCaster::setInputs(const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s) {
   Camera probe;
@@ -123,7 +174,10 @@ void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings
   S.settings = s;
   detail::setupGrid(S.setup, S.grid, s);
   detail::classifyBlocks(S.setup, design, S.ranges, s);
-  S.program = ctx.programFromSource("raycast:" + design.opacity.text() + "|" + design.colour.text(), raycastKernelSource(design));
+  chooseProgram(design);
+  const auto op = programOf(design.opacity), cp = programOf(design.colour);
+  S.opacityProgram = Buffer(ctx, std::max<std::size_t>(op.size(), 2) * 4, CL_MEM_READ_ONLY, op.empty() ? nullptr : op.data());
+  S.colourProgram = Buffer(ctx, std::max<std::size_t>(cp.size(), 2) * 4, CL_MEM_READ_ONLY, cp.empty() ? nullptr : cp.data());
   S.emptyRadius = Buffer(ctx, S.setup.emptyRadius.size(), CL_MEM_READ_ONLY, S.setup.emptyRadius.data());
   std::vector<float> cv;
   for (const auto& p : design.curve.points()) cv.push_back(float(p.first)), cv.push_back(float(p.second));
@@ -135,14 +189,15 @@ void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings
   auto orDummy = [&](const Buffer& b) -> const Buffer& { return b.get() ? b : S.dummy; };
   const std::size_t n = S.grid.count();
   if (s.classification == Classification::Pre) {
-    std::vector<int> q(19, 0);
+    std::vector<int> q(24, 0);
     q[0] = int(S.grid.size[0]), q[1] = int(S.grid.size[1]), q[2] = int(S.grid.size[2]);
     q[14] = int(design.curve.points().size()), q[15] = int(design.colourMap.points().size());
+    programArgs(q);
     Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
     S.pre = Buffer(ctx, n * 16);
     Kernel k(S.program, "classify");
     k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
-    k.arg(4, S.curve).arg(5, S.colours).arg(6, Q).arg(7, S.pre);
+    k.arg(4, S.curve).arg(5, S.colours).arg(6, Q).arg(7, S.pre).arg(8, S.opacityProgram).arg(9, S.colourProgram);
     k.run(ctx, n);
     ocl::check(clFinish(ctx.queue()), "clFinish");
   } else {
@@ -150,6 +205,54 @@ void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings
   }
   S.ready = true;
 }
+
+void OpenCLRayCaster::chooseProgram(const tf::TfDesign& design) {
+  State& S = *st_;
+  Context& ctx = *S.ctx;
+  const std::string name = "raycast:" + design.opacity.text() + "|" + design.colour.text(), source = raycastKernelSource(design);
+  S.interpreted = false;
+  if (cl_program built = ctx.builtProgram(name, source)) {
+    S.program = built;
+    return;
+  }
+  if (!S.interpretWhileBuilding || design.opacity.toProgram().empty() || design.colour.toProgram().empty()) {
+    S.program = ctx.programFromSource(name, source);  // built now (or too long to interpret)
+    return;
+  }
+  // The interpreter until the design's own kernel is built in the background.
+  S.program = ctx.programFromSource("raycast-interpreter", interpreterSource());
+  S.interpreted = true;
+  if (!S.building.valid()) {
+    S.buildingName = name, S.buildingSource = source;
+    S.building = std::async(std::launch::async, [&ctx, name, source] {
+      cl_program p = ctx.programFromSource(name, source);
+      warmUp(ctx, p);
+      return p;
+    });
+  }
+}
+
+void OpenCLRayCaster::adoptBuiltProgram() {
+  State& S = *st_;
+  if (!S.building.valid() || S.building.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+  cl_program built = nullptr;
+  try {
+    built = S.building.get();
+  } catch (const std::exception&) {
+    built = nullptr;  // the interpreter stays; the same build in the foreground would fail the same way
+  }
+  const std::string name = "raycast:" + S.design.opacity.text() + "|" + S.design.colour.text();
+  if (!S.interpreted) return;
+  if (built && S.buildingName == name) {
+    S.program = built;
+    S.interpreted = false;
+  } else if (built) {
+    chooseProgram(S.design);  // the design moved on meanwhile: build its kernel next
+  }
+}
+
+bool OpenCLRayCaster::interpreting() const { return st_->interpreted; }
+void OpenCLRayCaster::setInterpretWhileBuilding(bool on) { st_->interpretWhileBuilding = on; }
 
 FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   State& S = *st_;
@@ -170,7 +273,8 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   for (int d = 0; d < 3; ++d) p[size_t(53 + d)] = float(g.spacingMm[size_t(d)]);
   for (int i = 0; i < 9; ++i) p[size_t(56 + i)] = float(g.direction[size_t(i)]);
   for (int d = 0; d < 3; ++d) p[size_t(65 + d)] = float(R.occupiedLo[size_t(d)]), p[size_t(68 + d)] = float(R.occupiedHi[size_t(d)]);
-  std::vector<int> q(20, 0);
+  adoptBuiltProgram();
+  std::vector<int> q(24, 0);
   q[0] = int(g.size[0]), q[1] = int(g.size[1]), q[2] = int(g.size[2]), q[3] = cam.width, q[4] = cam.height;
   q[5] = R.blocks[0], q[6] = R.blocks[1], q[7] = R.blocks[2];
   q[8] = S.settings.classification == Classification::Pre ? 1 : 0;
@@ -182,6 +286,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   q[14] = int(S.design.curve.points().size()), q[15] = int(S.design.colourMap.points().size());
   q[16] = detail::kBlock[0], q[17] = detail::kBlock[1], q[18] = detail::kBlock[2];
   q[19] = R.anyOccupied ? 1 : 0;
+  programArgs(q);
   Buffer P(ctx, p.size() * 4, CL_MEM_READ_ONLY, p.data()), Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
   const std::size_t npix = std::size_t(cam.width) * std::size_t(cam.height);
   Buffer colour(ctx, npix * 16), motion(ctx, npix * 8), lab(ctx, S.hasLabels ? npix * 4 : 4);
@@ -189,7 +294,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   Kernel k(S.program, "raycast");
   k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
   k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.emptyRadius).arg(8, S.curve).arg(9, S.correction);
-  k.arg(10, S.colours).arg(11, P).arg(12, Q).arg(13, colour).arg(14, motion).arg(15, lab);
+  k.arg(10, S.colours).arg(11, P).arg(12, Q).arg(13, colour).arg(14, motion).arg(15, lab).arg(16, S.opacityProgram).arg(17, S.colourProgram);
   k.run(ctx, std::size_t((cam.width + 7) / 8) * std::size_t((cam.height + 7) / 8) * 64);  // 8 x 8 tiles (raycast.cl)
   FrameBuffers fb;
   fb.width = cam.width, fb.height = cam.height;

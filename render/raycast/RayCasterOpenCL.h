@@ -5,6 +5,7 @@
 #include "RayCaster.h"
 
 #include <memory>
+#include <vector>
 
 namespace motiontf::render {
 
@@ -25,8 +26,18 @@ public:
   void setVolumes(const RenderInputs& in, unsigned uses);
   void setDesign(const tf::TfDesign& design, const RenderSettings& s);
   FrameBuffers render(const Camera& cam);
+  // When on (interactive use; off by default), a design whose kernel was not
+  // built yet renders at once through one resident kernel that reads its
+  // expressions as programs, while its own kernel is built in the
+  // background; the first frame after that build uses it. When off, a new
+  // design's kernel is built in setDesign.
+  void setInterpretWhileBuilding(bool on);
+  bool interpreting() const;  // the frames come from the interpreter now
 
 private:
+  void chooseProgram(const tf::TfDesign& design);
+  void adoptBuiltProgram();
+  void programArgs(std::vector<int>& q) const;
   struct State;
   std::unique_ptr<State> st_;
 };

@@ -292,6 +292,30 @@ std::string emit(const Node& n, const std::string& lutName) {
   return "0.0f";
 }
 
+// Postfix, operands first; returns the stack depth the node needs.
+int program(const Node& n, std::vector<Expression::Instruction>& out) {
+  using P = Expression::ProgramOp;
+  int depth = 0, k = 0;
+  for (const auto& a : n.args) depth = std::max(depth, k++ + program(*a, out));
+  P op = P::Number;
+  switch (n.op) {
+    case Op::Number: op = P::Number; break;
+    case Op::Attr: op = P(int(P::I) + n.attr); break;
+    case Op::Neg: op = P::Neg; break;
+    case Op::Add: op = P::Add; break;
+    case Op::Sub: op = P::Sub; break;
+    case Op::Mul: op = P::Mul; break;
+    case Op::Div: op = P::Div; break;
+    case Op::Min: op = P::Min; break;
+    case Op::Max: op = P::Max; break;
+    case Op::Clamp: op = P::Clamp; break;
+    case Op::Pow: op = P::Pow; break;
+    case Op::Lut: op = P::Lut; break;
+  }
+  out.push_back({op, n.op == Op::Number ? float(n.value) : 0.0f});
+  return std::max(depth, 1);
+}
+
 unsigned usesOf(const Node& n) {
   unsigned m = n.op == Op::Attr ? (1u << n.attr) : 0u;
   for (const auto& a : n.args) m |= usesOf(*a);
@@ -334,6 +358,13 @@ Rgb Expression::evaluateColour(const AttributeSample& s, const std::function<Rgb
 std::string Expression::toOpenCL(const std::string& lutName) const {
   // A colour expression's scalars broadcast against float3 in OpenCL C.
   return emit(*root_, lutName);
+}
+
+std::vector<Expression::Instruction> Expression::toProgram() const {
+  std::vector<Instruction> out;
+  const int depth = program(*root_, out);
+  if (depth > kMaxStack || out.size() > std::size_t(kMaxProgram)) return {};
+  return out;
 }
 
 Expression::Expression(const Expression&) = default;

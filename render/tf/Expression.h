@@ -18,6 +18,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace motiontf::tf {
 
@@ -76,6 +77,18 @@ public:
   // OpenCL C: a float expression (scalar) or float3 (colour), reading
   // variables a_I, a_gI, a_mu, a_gmu and calling `lutName(x)` for lut.
   std::string toOpenCL(const std::string& lutName) const;
+
+  // The same steps as a postfix program for the ray caster's interpreter
+  // (resources/kernels/raycast.cl, run_program): one instruction per node,
+  // operands first; the opcodes' numbers are the kernel's. Empty when it
+  // needs more than kMaxProgram instructions or kMaxStack stack entries.
+  enum class ProgramOp : int { Number = 0, I, gI, mu, gmu, Neg, Add, Sub, Mul, Div, Min, Max, Clamp, Pow, Lut };
+  struct Instruction {
+    ProgramOp op;
+    float value;  // Number's constant
+  };
+  static constexpr int kMaxProgram = 128, kMaxStack = 16;
+  std::vector<Instruction> toProgram() const;
 
   Expression(const Expression&);
   Expression& operator=(const Expression&);

@@ -14,7 +14,9 @@
 // Q (ints): 0 nx, 1 ny, 2 nz, 3 width, 4 height, 5..7 blocks per axis,
 // 8 pre-classified, 9 shading, 10 skipping, 11 has motion, 12 has labels,
 // 13 heart label, 14 curve points, 15 colour map points, 16..18 block size,
-// 19 any block occupied.
+// 19 any block occupied; for the interpreter: 20 attributes read (bits I,
+// gI, mu, gmu), 21 / 22 opacity / colour program lengths, 23 the colour
+// program is RGB-valued. classify reads 0..2, 14, 15 and 20..23.
 
 inline float unit_clamp(float v) { return fmin(fmax(v, 0.0f), 1.0f); }  // NaN -> 0
 
@@ -49,6 +51,65 @@ inline float3 cmap_table(__global const float4* tab, float x) {
   const float t = u - i;
   const float4 a = tab[i], b = tab[i + 1];
   return (a + t * (b - a)).xyz;
+}
+
+// The interpreter: a design's expression as a postfix program (float2:
+// opcode, constant; tf::Expression::toProgram), for designs whose kernel is
+// not built yet. The same operations in the same order as the generated
+// code. Opcodes: 0 number, 1 I, 2 gI, 3 mu, 4 gmu, 5 neg, 6 +, 7 -, 8 *,
+// 9 /, 10 min, 11 max, 12 clamp, 13 pow, 14 lut.
+inline float run_scalar(__global const float2* prog, int n, float a_I, float a_gI, float a_mu, float a_gmu) {
+  float st[16];
+  int sp = 0;
+  for (int k = 0; k < n; ++k) {
+    const float2 ins = prog[k];
+    const int op = (int)ins.x;
+    if (op <= 4) {
+      st[sp++] = op == 0 ? ins.y : op == 1 ? a_I : op == 2 ? a_gI : op == 3 ? a_mu : a_gmu;
+    } else if (op == 5) {
+      st[sp - 1] = -st[sp - 1];
+    } else if (op == 12) {
+      sp -= 2;
+      st[sp - 1] = fmin(fmax(st[sp - 1], st[sp]), st[sp + 1]);
+    } else if (op == 14) {
+      st[sp - 1] = clamp(st[sp - 1], 0.0f, 1.0f);  // no colours in a scalar program
+    } else {
+      --sp;
+      const float a = st[sp - 1], b = st[sp];
+      st[sp - 1] = op == 6 ? a + b : op == 7 ? a - b : op == 8 ? a * b : op == 9 ? a / b : op == 10 ? fmin(a, b) : op == 11 ? fmax(a, b) : pow(a, b);
+    }
+  }
+  return st[0];
+}
+
+// A colour program: scalars are carried as (v, v, v), lut gives the map's RGB.
+inline float3 run_colour(__global const float2* prog, int n, float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) {
+  float3 st[16];
+  int sp = 0;
+  for (int k = 0; k < n; ++k) {
+    const float2 ins = prog[k];
+    const int op = (int)ins.x;
+    if (op <= 4) {
+      st[sp++] = (float3)(op == 0 ? ins.y : op == 1 ? a_I : op == 2 ? a_gI : op == 3 ? a_mu : a_gmu);
+    } else if (op == 5) {
+      st[sp - 1] = -st[sp - 1];
+    } else if (op == 12) {
+      sp -= 2;
+      st[sp - 1] = fmin(fmax(st[sp - 1], st[sp]), st[sp + 1]);
+    } else if (op == 14) {
+      st[sp - 1] = cmap_table(colours, clamp(st[sp - 1].x, 0.0f, 1.0f));
+    } else {
+      --sp;
+      const float3 a = st[sp - 1], b = st[sp];
+      st[sp - 1] = op == 6 ? a + b : op == 7 ? a - b : op == 8 ? a * b : op == 9 ? a / b : op == 10 ? fmin(a, b) : op == 11 ? fmax(a, b) : pow(a, b);
+    }
+  }
+  return st[0];
+}
+
+inline float3 program_colour(__global const float2* prog, int n, int isColour, float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) {
+  if (isColour) return clamp(run_colour(prog, n, a_I, a_gI, a_mu, a_gmu, colours), 0.0f, 1.0f);
+  return cmap_table(colours, clamp(run_scalar(prog, n, a_I, a_gI, a_mu, a_gmu), 0.0f, 1.0f));
 }
 
 @DESIGN@
@@ -130,7 +191,8 @@ inline int slab(float3 o, float3 d, float3 lo, float3 hi, float* t0, float* t1) 
 
 // Pre-classification: the design per voxel, premultiplied RGBA.
 __kernel void classify(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
-                       __global const float* curve, __global const float4* colours, __global const int* Q, __global float* out) {
+                       __global const float* curve, __global const float4* colours, __global const int* Q, __global float* out,
+                       __global const float2* opacityProgram, __global const float2* colourProgram) {
   const int i = get_global_id(0);
   if (i >= Q[0] * Q[1] * Q[2]) return;
   const float a_I = USES_I ? unit_clamp(vI[i]) : 0.0f, a_gI = USES_GI ? unit_clamp(vGI[i]) : 0.0f;
@@ -144,10 +206,12 @@ __kernel void classify(__global const float* vI, __global const float* vGI, __gl
 __kernel void raycast(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
                       __global const float* pre, __global const float* disp, __global const uchar* labels, __global const uchar* emptyRadius,
                       __global const float* curve, __global const float* correction, __global const float4* colours,
-                      __global const float* P, __global const int* Q, __global float* colour, __global float* motion, __global float* labelOpacity) {
+                      __global const float* P, __global const int* Q, __global float* colour, __global float* motion, __global float* labelOpacity,
+                      __global const float2* opacityProgram, __global const float2* colourProgram) {
   const int W = Q[3], H = Q[4];
   // Work items run over 8 x 8 pixel tiles (neighbouring rays read the same
   // voxels), tiles in rows.
+  if (W <= 0 || H <= 0) return;
   const int g = get_global_id(0), tile = g >> 6, tilesX = (W + 7) >> 3;
   const int px = (tile % tilesX) * 8 + (g & 7), py = (tile / tilesX) * 8 + ((g >> 3) & 7);
   if (px >= W || py >= H) return;

@@ -12,6 +12,8 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <thread>
+#include <chrono>
 #include <cstring>
 
 using namespace motiontf;
@@ -80,6 +82,53 @@ TEST(RayCaster, OpenCLMatchesTheReference) {
     for (size_t i = 0; i < a.motion.size(); ++i) md = std::max(md, double(std::abs(a.motion[i] - b.motion[i])));
     EXPECT_LT(md, 0.05) << c.opacity << ": motion buffers differ by " << md << " px";
     std::printf("%s / %s: OpenCL vs reference PSNR %.1f dB, max motion difference %.2e px\n", c.colour, c.opacity, p, md);
+  }
+}
+
+TEST(RayCaster, TheInterpreterRendersAsTheDesignsOwnKernelDoes) {
+  // A design no run of this process has built renders through the
+  // interpreter at once; once its own kernel is built in the background the
+  // caster switches to it. Both images, and the double reference, agree.
+  if (!haveOpenCL()) GTEST_SKIP() << ocl::Context::unavailableReason();
+  const FrameVolumes& f = phantomFrame();
+  struct Case {
+    const char *colour, *opacity;
+    Classification cls;
+    bool shading;
+  };
+  const Case cases[] = {{"mu*lut(I)", "clamp(I*1.3 - 0.2, 0, 1)*min(mu + 0.1, 1)", Classification::Post, false},
+                        {"lut(-I + 1)", "pow(gI, 0.7) + 0.2*max(I, gmu)", Classification::Post, true},
+                        {"lut(mu)*0.5 + lut(I)*0.5", "I/(1 + mu) - 0.05", Classification::Pre, false}};
+  for (const Case& c : cases) {
+    const auto d = design(c.colour, c.opacity);
+    RenderSettings s;
+    s.classification = c.cls;
+    s.shading = c.shading;
+    const Camera cam = orbitCamera(f.grid, 96, 80, 40, 20);
+    OpenCLRayCaster rc;
+    rc.setInterpretWhileBuilding(true);
+    rc.setInputs(d, f.inputs(), s);
+    ASSERT_TRUE(rc.interpreting()) << c.opacity << ": a design never built in this process starts in the interpreter";
+    const FrameBuffers a = rc.render(cam);
+    FrameBuffers b;
+    for (int k = 0; k < 600 && rc.interpreting(); ++k) {
+      b = rc.render(cam);
+      if (rc.interpreting()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_FALSE(rc.interpreting()) << c.opacity << ": the design's own kernel was never adopted";
+    b = rc.render(cam);
+    const FrameBuffers ref = raycastReference(d, f.inputs(), cam, s);
+    expectFinite(a);
+    double covered = 0;
+    for (float o : ref.opacity) covered += o > 0.01f;
+    EXPECT_GT(covered, 0.01 * 96 * 80) << c.opacity << ": the image must show something";
+    double md = 0;
+    for (size_t i = 0; i < a.motion.size(); ++i) md = std::max(md, double(std::abs(a.motion[i] - b.motion[i])));
+    EXPECT_GE(psnrRgb(a.colour, b.colour), 80.0) << c.opacity << ": interpreter vs the design's kernel";
+    EXPECT_LT(md, 1e-3) << c.opacity;
+    EXPECT_GE(psnrRgb(a.colour, ref.colour), 45.0) << c.opacity << ": interpreter vs reference";
+    EXPECT_GE(psnrRgb(b.colour, ref.colour), 45.0) << c.opacity << ": kernel vs reference";
+    std::printf("%s / %s: interpreter vs kernel %.1f dB, vs reference %.1f dB\n", c.colour, c.opacity, psnrRgb(a.colour, b.colour), psnrRgb(a.colour, ref.colour));
   }
 }
 
