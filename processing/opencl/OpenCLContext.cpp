@@ -8,6 +8,7 @@
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
+#include <future>
 #include <vector>
 
 namespace motiontf::ocl {
@@ -194,12 +195,36 @@ cl_program Context::builtProgram(const std::string& name, const std::string& sou
 
 cl_program Context::programFromSource(const std::string& name, const std::string& source, const std::string& options) {
   const std::string key = name + "\n" + options + "\n" + source;
-  {
-    std::lock_guard lock(mutex_);
-    if (auto it = programs_.find(key); it != programs_.end()) return it->second;
-  }
   // Built without the lock, so that a build in the background holds up no
-  // other thread's programs; of two threads building the same, one keeps its.
+  // other thread's programs; a thread asking for a program another thread is
+  // building waits for that build.
+  std::promise<cl_program> mine;
+  {
+    std::unique_lock lock(mutex_);
+    if (auto it = programs_.find(key); it != programs_.end()) return it->second;
+    if (auto it = building_.find(key); it != building_.end()) {
+      std::shared_future<cl_program> other = it->second;
+      lock.unlock();
+      return other.get();  // rethrows that build's failure
+    }
+    building_[key] = mine.get_future().share();
+  }
+  try {
+    cl_program p = buildProgram(name, source, options);
+    std::lock_guard lock(mutex_);
+    programs_[key] = p;
+    building_.erase(key);
+    mine.set_value(p);
+    return p;
+  } catch (...) {
+    std::lock_guard lock(mutex_);
+    building_.erase(key);
+    mine.set_exception(std::current_exception());
+    throw;
+  }
+}
+
+cl_program Context::buildProgram(const std::string& name, const std::string& source, const std::string& options) {
   const char* text = source.c_str();
   const size_t len = source.size();
   cl_int err = CL_SUCCESS;
@@ -217,12 +242,6 @@ cl_program Context::programFromSource(const std::string& name, const std::string
     clReleaseProgram(p);
     throw std::runtime_error("building " + name + " failed (" + errorName(err) + "): " + log);
   }
-  std::lock_guard lock(mutex_);
-  if (auto it = programs_.find(key); it != programs_.end()) {
-    clReleaseProgram(p);
-    return it->second;
-  }
-  programs_[key] = p;
   return p;
 }
 

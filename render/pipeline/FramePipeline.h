@@ -84,7 +84,7 @@ public:
   void setComposeSettings(ComposeSettings s);         // the cycle starts again
   // Interactive use (the viewer): a design whose kernel is not built yet is
   // cast by the ray caster's interpreter meanwhile (OpenCLRayCaster).
-  void setInteractive(bool on) { interactive_ = on; }
+  void setInteractive(bool on);
 
   // One phase's colour + motion buffers (and the labels' share when the study has labels).
   FrameBuffers raycast(const View& view, std::size_t phase);

@@ -13,6 +13,8 @@
 #include <future>
 #include <stdexcept>
 
+#include <sys/resource.h>
+
 namespace motiontf::render {
 
 using ocl::Buffer;
@@ -89,6 +91,7 @@ struct OpenCLRayCaster::State {
   // The design's own kernel, built in the background (one at a time).
   std::string buildingName, buildingSource;
   std::future<cl_program> building;
+  std::chrono::steady_clock::time_point designSince;  // when the interpreted design was set
   Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
   detail::BlockRanges ranges;
   unsigned uses = 0;
@@ -206,6 +209,24 @@ void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings
   S.ready = true;
 }
 
+namespace {
+const char* const kInterpreter = "raycast-interpreter";
+constexpr std::chrono::milliseconds kBuildAfterRest{400};
+}
+
+void OpenCLRayCaster::startBuild(const std::string& name, const std::string& source) {
+  State& S = *st_;
+  Context& ctx = *S.ctx;
+  S.buildingName = name;
+  S.building = std::async(std::launch::async, [&ctx, name, source] {
+    // Below the frames' priority (Linux: per thread): the compiler runs in this thread.
+    (void)setpriority(PRIO_PROCESS, 0, 10);
+    cl_program p = ctx.programFromSource(name, source);
+    warmUp(ctx, p);
+    return p;
+  });
+}
+
 void OpenCLRayCaster::chooseProgram(const tf::TfDesign& design) {
   State& S = *st_;
   Context& ctx = *S.ctx;
@@ -220,39 +241,46 @@ void OpenCLRayCaster::chooseProgram(const tf::TfDesign& design) {
     return;
   }
   // The interpreter until the design's own kernel is built in the background.
-  S.program = ctx.programFromSource("raycast-interpreter", interpreterSource());
+  const std::string interpreter = interpreterSource();
+  if (!ctx.builtProgram(kInterpreter, interpreter) && S.building.valid() && S.buildingName == kInterpreter) S.building.wait();
+  S.program = ctx.programFromSource(kInterpreter, interpreter);
   S.interpreted = true;
-  if (!S.building.valid()) {
-    S.buildingName = name, S.buildingSource = source;
-    S.building = std::async(std::launch::async, [&ctx, name, source] {
-      cl_program p = ctx.programFromSource(name, source);
-      warmUp(ctx, p);
-      return p;
-    });
-  }
+  S.designSince = std::chrono::steady_clock::now();  // its kernel is built once the design has rested (adoptBuiltProgram)
 }
 
 void OpenCLRayCaster::adoptBuiltProgram() {
   State& S = *st_;
-  if (!S.building.valid() || S.building.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+  if (!S.building.valid()) {
+    // A design typed or dragged through passes by: only one that rests gets its kernel built.
+    if (S.interpreted && std::chrono::steady_clock::now() - S.designSince >= kBuildAfterRest)
+      startBuild("raycast:" + S.design.opacity.text() + "|" + S.design.colour.text(), raycastKernelSource(S.design));
+    return;
+  }
+  if (S.building.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
   cl_program built = nullptr;
   try {
     built = S.building.get();
   } catch (const std::exception&) {
     built = nullptr;  // the interpreter stays; the same build in the foreground would fail the same way
   }
-  const std::string name = "raycast:" + S.design.opacity.text() + "|" + S.design.colour.text();
   if (!S.interpreted) return;
+  const std::string name = "raycast:" + S.design.opacity.text() + "|" + S.design.colour.text();
   if (built && S.buildingName == name) {
     S.program = built;
     S.interpreted = false;
-  } else if (built) {
-    chooseProgram(S.design);  // the design moved on meanwhile: build its kernel next
   }
+  // Otherwise the design moved on meanwhile (or this was the interpreter):
+  // its own kernel once it rests.
 }
 
 bool OpenCLRayCaster::interpreting() const { return st_->interpreted; }
-void OpenCLRayCaster::setInterpretWhileBuilding(bool on) { st_->interpretWhileBuilding = on; }
+
+void OpenCLRayCaster::setInterpretWhileBuilding(bool on) {
+  State& S = *st_;
+  S.interpretWhileBuilding = on;
+  // The interpreter itself, built before the first design needs it.
+  if (on && !S.building.valid() && !S.ctx->builtProgram(kInterpreter, interpreterSource())) startBuild(kInterpreter, interpreterSource());
+}
 
 FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   State& S = *st_;

@@ -5,6 +5,7 @@
 #include "RayCaster.h"
 
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace motiontf::render {
@@ -36,6 +37,7 @@ public:
 
 private:
   void chooseProgram(const tf::TfDesign& design);
+  void startBuild(const std::string& name, const std::string& source);
   void adoptBuiltProgram();
   void programArgs(std::vector<int>& q) const;
   struct State;
