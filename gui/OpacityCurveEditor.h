@@ -18,6 +18,7 @@ public:
   const Points& curve() const { return points_; }
   // Counts per bin over [0,1] (drawn on a log scale).
   void setHistogram(std::vector<double> bins);
+  const std::vector<double>& histogram() const { return histogram_; }
   QSize sizeHint() const override { return {320, 140}; }
 
   // Widget coordinates of a curve point (for tests that drive the mouse).

@@ -36,6 +36,7 @@ StudyViewer::StudyViewer(QWidget* parent) : QWidget(parent), d_(std::make_unique
 
 StudyViewer::~StudyViewer() {
   for (auto& v : d_->viewports) v->worker.wait();
+  if (d_->histogram.valid()) d_->histogram.wait();
 }
 
 void StudyViewer::buildUi() {
@@ -66,6 +67,9 @@ void StudyViewer::buildUi() {
   d.framePoll = new QTimer(this);
   d.framePoll->setInterval(4);
   connect(d.framePoll, &QTimer::timeout, this, [this] { pollFrames(); });
+  d.histogramPoll = new QTimer(this);
+  d.histogramPoll->setInterval(10);
+  connect(d.histogramPoll, &QTimer::timeout, this, [this] { pollHistogram(); });
   d.refine = new QTimer(this);
   d.refine->setSingleShot(true);
   d.refine->setInterval(250);

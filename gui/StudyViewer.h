@@ -184,6 +184,7 @@ private:
   QString editExpression(const QString& text, bool opacity);
   void refreshEditor();
   void updateHistogram();
+  void pollHistogram();
   void showError(const QString& sentence);
 };
 

@@ -91,12 +91,12 @@ void StudyViewer::refreshEditor() {
   updateHistogram();
 }
 
-void StudyViewer::updateHistogram() {
-  Impl& d = *d_;
-  const tf::TfDesign& des = d.current().design;
-  if (!d.study || (des.usesMotion() && !d.motion)) return d.ui.curve->setHistogram({});
+namespace {
+
+// The opacity expression's values over the phase (every third voxel), in 64 bins.
+std::vector<double> opacityHistogram(render::StudyInputs& study, const tf::TfDesign& des, std::size_t phase) {
   const AttributeSet uses = des.opacity.attributes();
-  const render::FrameVolumes fv = d.study->volumes(std::size_t(d.phase), uses, false);
+  const render::FrameVolumes fv = study.volumes(phase, uses, false);
   std::vector<double> bins(64, 0.0);
   for (std::size_t i = 0; i < fv.grid.count(); i += 3) {
     tf::AttributeSample a;
@@ -106,7 +106,39 @@ void StudyViewer::updateHistogram() {
     if (uses & tf::UsesGMu) a.gmu = fv.attributes[3][i];
     bins[std::min<std::size_t>(63, std::size_t(std::clamp(des.opacity.evaluate(a), 0.0, 1.0) * 64))] += 1;
   }
-  d.ui.curve->setHistogram(bins);
+  return bins;
+}
+
+} // namespace
+
+void StudyViewer::updateHistogram() {
+  Impl& d = *d_;
+  const tf::TfDesign& des = d.current().design;
+  if (!d.study || (des.usesMotion() && !d.motion)) return d.ui.curve->setHistogram({});
+  // Off the GUI thread (the first use of an attribute computes it); one at a
+  // time, asked again when it lands if the design changed meanwhile.
+  if (d.histogram.valid()) {
+    d.histogramAgain = true;
+    return;
+  }
+  d.histogram = std::async(std::launch::async, [study = d.study, des, phase = std::size_t(d.phase)] { return opacityHistogram(*study, des, phase); });
+  d.histogramPoll->start();
+}
+
+void StudyViewer::pollHistogram() {
+  Impl& d = *d_;
+  if (!d.histogram.valid() || d.histogram.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+  d.histogramPoll->stop();
+  try {
+    d.ui.curve->setHistogram(d.histogram.get());
+  } catch (const std::exception& e) {
+    d.ui.curve->setHistogram({});
+    showError(QString::fromUtf8(e.what()));
+  }
+  if (d.histogramAgain) {
+    d.histogramAgain = false;
+    updateHistogram();
+  }
 }
 
 bool StudyViewer::setColourMap(const QString& name) {

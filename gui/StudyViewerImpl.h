@@ -17,6 +17,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <future>
 #include <vector>
 
 namespace motiontf::gui {
@@ -55,7 +56,9 @@ struct StudyViewer::Impl {
   // (an edit, a step, a camera move): the next edit then finds the worker free.
   static constexpr std::chrono::milliseconds kFillAfterRest{300};
   std::chrono::steady_clock::time_point lastShowRequest{};
-  QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr;
+  QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr, *histogramPoll = nullptr;
+  std::future<std::vector<double>> histogram;  // the opacity histogram being computed
+  bool histogramAgain = false;                 // the design changed while it was
   QString error;
   std::string source;                  // what openStudy was given (for sessions)
   std::optional<Session> pendingSession;  // applied once the study has loaded

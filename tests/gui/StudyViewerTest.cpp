@@ -301,6 +301,32 @@ private slots:
     screenshot("viewer-curve-editor");
   }
 
+  void theHistogramFollowsTheOpacityExpression() {
+    QVERIFY(viewer->setViewportPreset(0, "fig3a-intensity"));
+    auto* curve = viewer->findChild<motiontf::gui::OpacityCurveEditor*>("opacityCurve");
+    QVERIFY(curve);
+    // The histogram under the curve (computed off the GUI thread) counts every
+    // third voxel of the phase, by the opacity expression's value.
+    const double voxels = double(viewer->studyInputs()->grid().count());
+    auto histogramTotal = [&] {
+      double t = 0;
+      for (double b : curve->histogram()) t += b;
+      return t;
+    };
+    auto upperHalf = [&] {
+      double t = 0;
+      for (std::size_t b = 32; b < curve->histogram().size(); ++b) t += curve->histogram()[b];
+      return t;
+    };
+    // I reaches past 0.5 on this phantom; min(I, 0.4) never does.
+    QTRY_VERIFY_WITH_TIMEOUT(upperHalf() > 0 && std::abs(histogramTotal() - std::ceil(voxels / 3)) < 1, 10000 * motiontf::test::kSlowdown);
+    viewer->setOpacityExpression("min(I, 0.4)");
+    QTRY_VERIFY_WITH_TIMEOUT(upperHalf() == 0 && std::abs(histogramTotal() - std::ceil(voxels / 3)) < 1, 10000 * motiontf::test::kSlowdown);
+    viewer->setOpacityExpression("I");
+    QTRY_VERIFY_WITH_TIMEOUT(upperHalf() > 0, 10000 * motiontf::test::kSlowdown);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
+  }
+
   void standardViewsAndSessions() {
     viewer->setViewportCount(2);
     viewer->setCamerasLinked(true);
