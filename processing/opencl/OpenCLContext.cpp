@@ -195,9 +195,9 @@ cl_program Context::builtProgram(const std::string& name, const std::string& sou
 
 cl_program Context::programFromSource(const std::string& name, const std::string& source, const std::string& options) {
   const std::string key = name + "\n" + options + "\n" + source;
-  // Built without the lock, so that a build in the background holds up no
-  // other thread's programs; a thread asking for a program another thread is
-  // building waits for that build.
+  // Built outside the cache's lock, so that a build in the background holds
+  // up no lookup of a built program; a thread asking for a program another
+  // thread is building waits for that build.
   std::promise<cl_program> mine;
   {
     std::unique_lock lock(mutex_);
@@ -225,6 +225,9 @@ cl_program Context::programFromSource(const std::string& name, const std::string
 }
 
 cl_program Context::buildProgram(const std::string& name, const std::string& source, const std::string& options) {
+  // One build at a time (the compiler is the runtime's; lookups of built
+  // programs never wait for it).
+  std::lock_guard build(buildMutex_);
   const char* text = source.c_str();
   const size_t len = source.size();
   cl_int err = CL_SUCCESS;

@@ -80,6 +80,7 @@ private:
   std::mutex mutex_;
   std::map<std::string, cl_program> programs_;
   std::map<std::string, std::shared_future<cl_program>> building_;  // builds in flight, by key
+  std::mutex buildMutex_;
   cl_program buildProgram(const std::string& name, const std::string& source, const std::string& options);
   bool profile_ = false;
   std::size_t workGroupSize_ = 64;
