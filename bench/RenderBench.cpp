@@ -6,6 +6,7 @@
 #include "HeartModel.h"
 #include "MotionEstimation.h"
 #include "OpenCLContext.h"
+#include "RayCasterOpenCL.h"
 #include "PhantomSimulator.h"
 #include "Scene.h"
 #include "VtkPeer.h"
@@ -19,6 +20,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 using namespace motiontf;
 using namespace motiontf::render;
@@ -175,6 +177,37 @@ int main(int argc, char** argv) {
       }
       std::printf("| %.2f | %.1f | %.1f | %.2f | %.1f | %.1f |\n", stepF, median(ours), median(vtk), median(ours) / median(vtk), psnrRgb(fb.colour, fineI.colour),
                   psnrRgb(vimg, fineI.colour));
+      std::fflush(stdout);
+    }
+    // The interpreter (a design whose kernel is not built yet, in the
+    // viewer) against the design's own kernel, the same design and frame.
+    std::printf("\n## The interpreter against the design's own kernel, 512², step 0.5 (median of 5 each)\n\n");
+    std::printf("| design | interpreter ms | own kernel ms | interpreter / kernel | PSNR between them (dB) |\n|---|---|---|---|---|\n");
+    for (const char* preset : {"fig3a-intensity", "fig8c-motion-times-intensity"}) {
+      tf::TfDesign d = tf::preset(preset);
+      d.opacity = tf::Expression::parse(d.opacity.text() + " + 0");  // a text no run of this process has built
+      OpenCLRayCaster rc;
+      rc.setInterpretWhileBuilding(true);
+      rc.setInputs(d, in, RenderSettings{});
+      auto timeFrames = [&](FrameBuffers& last) {
+        std::vector<double> ms;
+        for (int r = 0; r < 6; ++r) {
+          const auto t0 = Clock::now();
+          last = rc.render(cam);
+          if (r) ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        }
+        return median(ms);
+      };
+      FrameBuffers a, b;
+      const bool interpreted = rc.interpreting();
+      const double tInterp = timeFrames(a);  // six frames: within the 400 ms before its kernel is built
+      for (int k = 0; k < 600 && rc.interpreting(); ++k) {
+        (void)rc.render(cam);
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
+      const double tOwn = timeFrames(b);
+      std::printf("| `%s` (%s) | %.1f | %.1f | %.2f | %.1f |\n", d.opacity.text().c_str(), interpreted ? "interpreted" : "NOT interpreted", tInterp, tOwn,
+                  tInterp / tOwn, psnrRgb(a.colour, b.colour));
       std::fflush(stdout);
     }
   }
