@@ -25,6 +25,8 @@
 #include <string>
 #include <vector>
 
+#include <sys/resource.h>
+
 using motiontf::gui::StudyViewer;
 
 namespace {
@@ -225,5 +227,9 @@ int main(int argc, char** argv) {
     std::printf("\nopen %s (design fig3a-intensity): loaded in %.0f ms, first frame at %.0f ms; GUI thread meanwhile: longest block %.1f ms\n", study.c_str(),
                 loadedMs, firstMs, at(stalls.gaps, 1.0));
   }
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  std::printf("\npeak resident memory of this process (the viewer with the demo study and its motion%s): %.0f MB\n", study.empty() ? "" : ", then the second study",
+              double(ru.ru_maxrss) / 1024.0);
   return 0;
 }
