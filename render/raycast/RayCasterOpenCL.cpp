@@ -38,7 +38,7 @@ std::string withDesign(const std::string& gen) {
 std::string interpreterSource() {
   return withDesign(
       "#define USES_I ((Q[20] & 1) != 0)\n#define USES_GI ((Q[20] & 2) != 0)\n#define USES_MU ((Q[20] & 4) != 0)\n#define USES_GMU ((Q[20] & 8) != 0)\n"
-      "#define tf_opacity(a_I, a_gI, a_mu, a_gmu) run_scalar(opacityProgram, Q[21], (a_I), (a_gI), (a_mu), (a_gmu))\n"
+      "#define tf_opacity(a_I, a_gI, a_mu, a_gmu) run_scalar(opacityProgram, Q[21], (a_I), (a_gI), (a_mu), (a_gmu), colours)\n"
       "#define tf_colour(a_I, a_gI, a_mu, a_gmu, colours) program_colour(colourProgram, Q[22], Q[23], (a_I), (a_gI), (a_mu), (a_gmu), (colours))\n");
 }
 

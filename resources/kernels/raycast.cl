@@ -58,58 +58,41 @@ inline float3 cmap_table(__global const float4* tab, float x) {
 // not built yet. The same operations in the same order as the generated
 // code. Opcodes: 0 number, 1 I, 2 gI, 3 mu, 4 gmu, 5 neg, 6 +, 7 -, 8 *,
 // 9 /, 10 min, 11 max, 12 clamp, 13 pow, 14 lut.
-inline float run_scalar(__global const float2* prog, int n, float a_I, float a_gI, float a_mu, float a_gmu) {
-  float st[16];
-  int sp = 0;
-  for (int k = 0; k < n; ++k) {
-    const float2 ins = prog[k];
-    const int op = (int)ins.x;
-    if (op <= 4) {
-      st[sp++] = op == 0 ? ins.y : op == 1 ? a_I : op == 2 ? a_gI : op == 3 ? a_mu : a_gmu;
-    } else if (op == 5) {
-      st[sp - 1] = -st[sp - 1];
-    } else if (op == 12) {
-      sp -= 2;
-      st[sp - 1] = fmin(fmax(st[sp - 1], st[sp]), st[sp + 1]);
-    } else if (op == 14) {
-      st[sp - 1] = clamp(st[sp - 1], 0.0f, 1.0f);  // no colours in a scalar program
-    } else {
-      --sp;
-      const float a = st[sp - 1], b = st[sp];
-      st[sp - 1] = op == 6 ? a + b : op == 7 ? a - b : op == 8 ? a * b : op == 9 ? a / b : op == 10 ? fmin(a, b) : op == 11 ? fmax(a, b) : pow(a, b);
-    }
+// One interpreter, written once for a scalar stack (opacity, scalar
+// colours) and for an RGB one (colour programs: scalars are carried as
+// (v, v, v), lut gives the map's RGB; a scalar program has no lut).
+#define DEFINE_INTERPRETER(NAME, T, LUT)                                                                                      \
+  inline T NAME(__global const float2* prog, int n, float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) { \
+    T st[16];                                                                                                                  \
+    int sp = 0;                                                                                                                \
+    for (int k = 0; k < n; ++k) {                                                                                              \
+      const float2 ins = prog[k];                                                                                              \
+      const int op = (int)ins.x;                                                                                               \
+      if (op <= 4) {                                                                                                           \
+        st[sp++] = (T)(op == 0 ? ins.y : op == 1 ? a_I : op == 2 ? a_gI : op == 3 ? a_mu : a_gmu);                            \
+      } else if (op == 5) {                                                                                                    \
+        st[sp - 1] = -st[sp - 1];                                                                                              \
+      } else if (op == 12) {                                                                                                   \
+        sp -= 2;                                                                                                               \
+        st[sp - 1] = fmin(fmax(st[sp - 1], st[sp]), st[sp + 1]);                                                               \
+      } else if (op == 14) {                                                                                                   \
+        st[sp - 1] = LUT(st[sp - 1]);                                                                                          \
+      } else {                                                                                                                 \
+        --sp;                                                                                                                  \
+        const T a = st[sp - 1], b = st[sp];                                                                                    \
+        st[sp - 1] = op == 6 ? a + b : op == 7 ? a - b : op == 8 ? a * b : op == 9 ? a / b : op == 10 ? fmin(a, b) : op == 11 ? fmax(a, b) : pow(a, b); \
+      }                                                                                                                        \
+    }                                                                                                                          \
+    return st[0];                                                                                                              \
   }
-  return st[0];
-}
-
-// A colour program: scalars are carried as (v, v, v), lut gives the map's RGB.
-inline float3 run_colour(__global const float2* prog, int n, float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) {
-  float3 st[16];
-  int sp = 0;
-  for (int k = 0; k < n; ++k) {
-    const float2 ins = prog[k];
-    const int op = (int)ins.x;
-    if (op <= 4) {
-      st[sp++] = (float3)(op == 0 ? ins.y : op == 1 ? a_I : op == 2 ? a_gI : op == 3 ? a_mu : a_gmu);
-    } else if (op == 5) {
-      st[sp - 1] = -st[sp - 1];
-    } else if (op == 12) {
-      sp -= 2;
-      st[sp - 1] = fmin(fmax(st[sp - 1], st[sp]), st[sp + 1]);
-    } else if (op == 14) {
-      st[sp - 1] = cmap_table(colours, clamp(st[sp - 1].x, 0.0f, 1.0f));
-    } else {
-      --sp;
-      const float3 a = st[sp - 1], b = st[sp];
-      st[sp - 1] = op == 6 ? a + b : op == 7 ? a - b : op == 8 ? a * b : op == 9 ? a / b : op == 10 ? fmin(a, b) : op == 11 ? fmax(a, b) : pow(a, b);
-    }
-  }
-  return st[0];
-}
+#define SCALAR_LUT(v) clamp((v), 0.0f, 1.0f)
+#define COLOUR_LUT(v) cmap_table(colours, clamp((v).x, 0.0f, 1.0f))
+DEFINE_INTERPRETER(run_scalar, float, SCALAR_LUT)
+DEFINE_INTERPRETER(run_colour, float3, COLOUR_LUT)
 
 inline float3 program_colour(__global const float2* prog, int n, int isColour, float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) {
   if (isColour) return clamp(run_colour(prog, n, a_I, a_gI, a_mu, a_gmu, colours), 0.0f, 1.0f);
-  return cmap_table(colours, clamp(run_scalar(prog, n, a_I, a_gI, a_mu, a_gmu), 0.0f, 1.0f));
+  return cmap_table(colours, clamp(run_scalar(prog, n, a_I, a_gI, a_mu, a_gmu, colours), 0.0f, 1.0f));
 }
 
 @DESIGN@

@@ -98,7 +98,8 @@ TEST(RayCaster, TheInterpreterRendersAsTheDesignsOwnKernelDoes) {
   };
   const Case cases[] = {{"mu*lut(I)", "clamp(I*1.3 - 0.2, 0, 1)*min(mu + 0.1, 1)", Classification::Post, false},
                         {"lut(-I + 1)", "pow(gI, 0.7) + 0.2*max(I, gmu)", Classification::Post, true},
-                        {"lut(mu)*0.5 + lut(I)*0.5", "I/(1 + mu) - 0.05", Classification::Pre, false}};
+                        {"lut(mu)*0.5 + lut(I)*0.5", "I/(1 + mu) - 0.05", Classification::Pre, false},
+                        {"max(mu, gI)", "I*0.8", Classification::Post, false}};  // a scalar colour: through the map
   for (const Case& c : cases) {
     const auto d = design(c.colour, c.opacity);
     RenderSettings s;
