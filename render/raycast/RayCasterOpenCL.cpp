@@ -88,8 +88,8 @@ struct OpenCLRayCaster::State {
   cl_program program = nullptr;
   bool interpretWhileBuilding = false;
   bool interpreted = false;  // `program` is the interpreter; the design's own kernel is being built
-  // The design's own kernel, built in the background (one at a time).
-  std::string buildingName, buildingSource;
+  // A program built in the background (one at a time): the interpreter, or a design's own kernel.
+  std::string buildingName;
   std::future<cl_program> building;
   std::chrono::steady_clock::time_point designSince;  // when the interpreted design was set
   Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
