@@ -71,6 +71,9 @@ void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   d_->error.clear();
   d_->ui.errorLabel->clear();
   v.preview = true;
+  const auto now = std::chrono::steady_clock::now();
+  v.dragging = now - v.lastEdit < std::chrono::milliseconds(100);
+  v.lastEdit = now;
   startMotionIfNeeded();
   requestRender();
 }

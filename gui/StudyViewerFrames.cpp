@@ -167,7 +167,8 @@ void StudyViewer::renderViewport(int i) {
   }
   v.dirty = false;
   const auto [fullW, fullH] = v.scene->windowSize();
-  FrameJob job{{v.design, v.scene->camera(d.interactive || v.preview), {}},
+  const int divisor = v.preview && v.dragging ? 4 : (d.interactive || v.preview) ? 2 : 1;
+  FrameJob job{{v.design, v.scene->camera(divisor), {}},
                std::size_t(vphase),
                isPlaying() ? FrameJob::Kind::ShowWithHistory : FrameJob::Kind::Show,
                fullW,

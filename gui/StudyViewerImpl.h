@@ -35,6 +35,10 @@ struct Viewport {
   // Its design was edited: the next frame at half resolution, refined as
   // soon as that lands with no newer edit waiting.
   bool preview = false;
+  // When its design was last edited: edits coming faster than frames (a
+  // drag, typing) are previewed at a quarter of the size.
+  std::chrono::steady_clock::time_point lastEdit{};
+  bool dragging = false;
   StudyViewer::ShownFrame shown;
 };
 

@@ -171,10 +171,11 @@ std::array<int, 2> ViewportScene::windowSize() const {
   return {std::max(1, sz[0]), std::max(1, sz[1])};
 }
 
-render::Camera ViewportScene::camera(bool half) const {
+render::Camera ViewportScene::camera(int divisor) const {
   Vtk& v = *vtk_;
   const auto [fullW, fullH] = windowSize();
-  const int w = half ? std::max(1, fullW / 2) : fullW, h = half ? std::max(1, fullH / 2) : fullH;
+  divisor = std::max(1, divisor);
+  const int w = std::max(1, fullW / divisor), h = std::max(1, fullH / divisor);
   v.ours = true;
   v.scene->ResetCameraClippingRange();
   v.ours = false;

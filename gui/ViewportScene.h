@@ -38,7 +38,8 @@ public:
   // Outline, overlays and camera fitted to the study's volume (world mm).
   void setStudy(const render::VolumeGrid& grid);
   // Our camera for the scene's camera, at the window's size (halved when `half`).
-  render::Camera camera(bool half) const;
+  render::Camera camera(bool half) const { return camera(half ? 2 : 1); }
+  render::Camera camera(int divisor) const;  // the viewport's size divided by this
   std::array<int, 2> windowSize() const;
 
   void showFrame(const render::ComposedFrame& f, int fullW, int fullH, const QString& overlay);
