@@ -113,7 +113,7 @@ int main(int argc, char** argv) {
   int unique = 0;  // expressions no earlier run built (PoCL's kernel cache is on disk): a constant of this run's own
   const std::string stamp = std::to_string(QDateTime::currentMSecsSinceEpoch() % 100000);
 
-  std::printf("\n| edit | design | first frame (half size) median ms | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
+  std::printf("\n| edit | design | first frame (half-size preview) median ms | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
   struct Design {
     const char* preset;
     std::vector<std::string> opacities;  // already built after their first use
@@ -152,6 +152,7 @@ int main(int argc, char** argv) {
         if (!waitFor([&] { return viewer.shownFrame(0).width == fullW && viewer.shownFrame(0).designKey == key; }, 30000)) return 1;
         full.push_back(double(t.nsecsElapsed()) * 1e-6);
         if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+        pause(120);  // a separate edit, not part of a drag (edits under 100 ms apart are previewed at a quarter of the size)
       }
       std::printf("| %s | %s | %.1f | %.1f | %.1f | %.1f | %zu |\n", e.what, d.preset, at(first, 0.5), at(first, 0.9), at(full, 0.5), at(full, 0.9), first.size());
       std::fflush(stdout);
