@@ -32,13 +32,11 @@ struct Viewport {
   int phaseOffset = 0;         // when phases are unlinked
   bool dirty = false;          // a frame was asked for while the worker was busy
   bool showing = false;        // the job in flight is one to show (not a background fill)
-  // Its design was edited: the next frame at half resolution, refined as
-  // soon as that lands with no newer edit waiting.
-  bool preview = false;
-  // When its design was last edited: edits coming faster than frames (a
-  // drag, typing) are previewed at a quarter of the size.
+  // Its design was edited: the next frame is a preview at half the size (a
+  // quarter while `dragging`: the edit came under 100 ms after the one
+  // before), refined as soon as it lands with no newer edit waiting.
+  bool preview = false, dragging = false;
   std::chrono::steady_clock::time_point lastEdit{};
-  bool dragging = false;
   StudyViewer::ShownFrame shown;
 };
 

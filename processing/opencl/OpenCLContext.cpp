@@ -8,7 +8,6 @@
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
-#include <future>
 #include <vector>
 
 namespace motiontf::ocl {
@@ -194,40 +193,19 @@ cl_program Context::builtProgram(const std::string& name, const std::string& sou
 }
 
 cl_program Context::programFromSource(const std::string& name, const std::string& source, const std::string& options) {
-  const std::string key = name + "\n" + options + "\n" + source;
-  // Built outside the cache's lock, so that a build in the background holds
-  // up no lookup of a built program; a thread asking for a program another
-  // thread is building waits for that build.
-  std::promise<cl_program> mine;
-  {
-    std::unique_lock lock(mutex_);
-    if (auto it = programs_.find(key); it != programs_.end()) return it->second;
-    if (auto it = building_.find(key); it != building_.end()) {
-      std::shared_future<cl_program> other = it->second;
-      lock.unlock();
-      return other.get();  // rethrows that build's failure
-    }
-    building_[key] = mine.get_future().share();
-  }
-  try {
-    cl_program p = buildProgram(name, source, options);
-    std::lock_guard lock(mutex_);
-    programs_[key] = p;
-    building_.erase(key);
-    mine.set_value(p);
-    return p;
-  } catch (...) {
-    std::lock_guard lock(mutex_);
-    building_.erase(key);
-    mine.set_exception(std::current_exception());
-    throw;
-  }
+  // One build at a time, outside the cache's lock, so that a build in the
+  // background holds up no lookup of a built program; a thread that waited
+  // for another's build of the same program finds it in the cache.
+  if (cl_program p = builtProgram(name, source, options)) return p;
+  std::lock_guard build(buildMutex_);
+  if (cl_program p = builtProgram(name, source, options)) return p;
+  cl_program p = buildProgram(name, source, options);
+  std::lock_guard lock(mutex_);
+  programs_[name + "\n" + options + "\n" + source] = p;
+  return p;
 }
 
 cl_program Context::buildProgram(const std::string& name, const std::string& source, const std::string& options) {
-  // One build at a time (the compiler is the runtime's; lookups of built
-  // programs never wait for it).
-  std::lock_guard build(buildMutex_);
   const char* text = source.c_str();
   const size_t len = source.size();
   cl_int err = CL_SUCCESS;

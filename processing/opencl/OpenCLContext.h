@@ -9,7 +9,6 @@
 #include <cstddef>
 #include <map>
 #include <memory>
-#include <future>
 #include <mutex>
 #include <stdexcept>
 #include <string>
@@ -79,8 +78,7 @@ private:
   DeviceInfo info_;
   std::mutex mutex_;
   std::map<std::string, cl_program> programs_;
-  std::map<std::string, std::shared_future<cl_program>> building_;  // builds in flight, by key
-  std::mutex buildMutex_;
+  std::mutex buildMutex_;  // held through a build: one at a time
   cl_program buildProgram(const std::string& name, const std::string& source, const std::string& options);
   bool profile_ = false;
   std::size_t workGroupSize_ = 64;

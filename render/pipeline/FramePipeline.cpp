@@ -99,7 +99,6 @@ FramePipeline::FramePipeline(std::shared_ptr<StudyInputs> study, Backend backend
 FramePipeline::~FramePipeline() = default;
 
 void FramePipeline::setInteractive(bool on) {
-  interactive_ = on;
   if (rayCast_ != Backend::OpenCL) return;
   if (!caster_) caster_ = std::make_unique<OpenCLRayCaster>();
   caster_->setInterpretWhileBuilding(on);  // starts building the interpreter
@@ -129,7 +128,7 @@ FrameBuffers FramePipeline::raycast(const View& view, std::size_t phase) {
   const std::string volumeKey =
       std::to_string(phase) + "|" + std::to_string(uses) + "|" + (motion ? "motion" : "-") + "|" + std::to_string(study_->heartLabel());
   const std::string designKey = view.design.key() + "|" + settingsKey(view.settings);
-  if (!caster_) caster_ = std::make_unique<OpenCLRayCaster>(), caster_->setInterpretWhileBuilding(interactive_);
+  if (!caster_) caster_ = std::make_unique<OpenCLRayCaster>();  // not interactive unless setInteractive made it
   if (volumeKey != volumeKey_) {
     volumeKey_.clear(), designKey_.clear();  // a failed upload leaves nothing half-valid behind
     const FrameVolumes fv = study_->volumes(phase, uses);

@@ -116,7 +116,6 @@ private:
   Backend rayCast_, compose_;
   ComposeSettings settings_;
   std::unique_ptr<OpenCLRayCaster> caster_;
-  bool interactive_ = false;
   std::string volumeKey_, designKey_;  // what the caster holds: phase, attributes, motion; design and settings
   FrameCycle cycle_;
 };

@@ -17,35 +17,56 @@ void RenderSettings::validate() const {
   if (!(earlyTermination > 0 && earlyTermination <= 1)) bad("earlyTermination must be in (0, 1]");
 }
 
-void checkInputs(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s) {
-  s.validate();
-  const auto& g = in.grid;
+namespace detail {
+
+namespace {
+const char* const kAttributeNames[4] = {"I", "gI", "mu", "gmu"};
+}
+
+void checkGrid(const VolumeGrid& g) {
   for (int d = 0; d < 3; ++d) {
     if (g.size[size_t(d)] < 1) throw std::invalid_argument("the volume is empty (a size of 0 along an axis)");
     if (!(g.spacingMm[size_t(d)] > 0 && std::isfinite(g.spacingMm[size_t(d)]))) throw std::invalid_argument("the volume's spacing must be positive and finite");
   }
-  if (cam.width < 1 || cam.height < 1 || cam.width > 16384 || cam.height > 16384)
-    throw std::invalid_argument("the output must be 1 to 16384 pixels per side, got " + std::to_string(cam.width) + " x " + std::to_string(cam.height));
+}
+
+void checkDesign(const tf::TfDesign& design, const RenderSettings& s, unsigned available) {
   if (design.opacity.isColour()) throw std::invalid_argument("the design '" + design.name + "' has a colour (lut) as its opacity; opacity must be a number");
-  const std::size_t n = g.count();
-  unsigned need = design.attributes();
-  if (s.shading) need |= tf::UsesI;
-  const char* names[4] = {"I", "gI", "mu", "gmu"};
-  for (int a = 0; a < 4; ++a) {
-    if (!(need & (1u << a))) continue;
-    if (in.attributes[size_t(a)].empty()) {
+  const unsigned need = design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u);
+  for (int a = 0; a < 4; ++a)
+    if ((need & (1u << a)) && !(available & (1u << a))) {
       if (a >= 2)
-        throw std::invalid_argument("the design '" + design.name + "' reads " + names[a] + ", but no motion was computed for this study; compute the flow first");
-      throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + names[a] + ", which was not supplied");
+        throw std::invalid_argument("the design '" + design.name + "' reads " + kAttributeNames[a] +
+                                    ", but no motion was computed for this study; compute the flow first");
+      throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + kAttributeNames[a] + ", which was not supplied");
     }
-    if (in.attributes[size_t(a)].size() != n)
-      throw std::invalid_argument(std::string("attribute ") + names[a] + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
+}
+
+void checkVolumes(const RenderInputs& in, unsigned uses) {
+  checkGrid(in.grid);
+  const std::size_t n = in.grid.count();
+  for (int a = 0; a < 4; ++a)
+    if ((uses & (1u << a)) && in.attributes[size_t(a)].size() != n)
+      throw std::invalid_argument(std::string("attribute ") + kAttributeNames[a] + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
                                   std::to_string(n) + " voxels");
-  }
   if (!in.displacementMm.empty() && in.displacementMm.size() != 3 * n)
     throw std::invalid_argument("the displacement field has " + std::to_string(in.displacementMm.size()) + " values for " + std::to_string(n) + " voxels");
   if (!in.labels.empty() && in.labels.size() != n)
     throw std::invalid_argument("the label volume has " + std::to_string(in.labels.size()) + " values for " + std::to_string(n) + " voxels");
+}
+
+} // namespace detail
+
+void checkInputs(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s) {
+  s.validate();
+  detail::checkGrid(in.grid);
+  if (cam.width < 1 || cam.height < 1 || cam.width > 16384 || cam.height > 16384)
+    throw std::invalid_argument("the output must be 1 to 16384 pixels per side, got " + std::to_string(cam.width) + " x " + std::to_string(cam.height));
+  unsigned present = 0;
+  for (int a = 0; a < 4; ++a)
+    if (!in.attributes[size_t(a)].empty()) present |= 1u << a;
+  detail::checkDesign(design, s, present);
+  detail::checkVolumes(in, design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u));
 }
 
 namespace {
@@ -255,6 +276,19 @@ std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, 
   return r;
 }
 
+namespace {
+
+// Every block occupied: nothing skipped.
+void markAllOccupied(RaySetup& r) {
+  const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
+  r.occupied.assign(nb, 1);
+  r.emptyRadius.assign(nb, 0);
+  r.anyOccupied = true;
+  r.occupiedLo = r.boxLo, r.occupiedHi = r.boxHi;
+}
+
+} // namespace
+
 void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s) {
   setupGrid(r, in.grid, s);
   if (!s.emptySpaceSkipping) return;
@@ -275,11 +309,7 @@ void setupGrid(RaySetup& r, const VolumeGrid& g, const RenderSettings& s) {
   }
   r.stepMm = s.stepFraction * std::min({g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]});
   r.blocks = blockCounts(g);
-  const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
-  r.occupied.assign(nb, 1);
-  r.emptyRadius.assign(nb, 0);
-  r.anyOccupied = true;
-  r.occupiedLo = r.boxLo, r.occupiedHi = r.boxHi;
+  markAllOccupied(r);
 }
 
 std::array<int, 3> blockCounts(const VolumeGrid& g) {
@@ -323,12 +353,9 @@ BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<
 }
 
 void classifyBlocks(RaySetup& r, const tf::TfDesign& design, const BlockRanges& ranges, const RenderSettings& s) {
-  const std::size_t nb = std::size_t(r.blocks[0]) * size_t(r.blocks[1]) * size_t(r.blocks[2]);
-  r.occupied.assign(nb, 1);
-  r.emptyRadius.assign(nb, 0);
-  r.anyOccupied = true;
-  r.occupiedLo = r.boxLo, r.occupiedHi = r.boxHi;
+  markAllOccupied(r);
   if (!s.emptySpaceSkipping) return;
+  const std::size_t nb = r.occupied.size();
   if (ranges.size() != nb) throw std::logic_error("classifyBlocks: the block ranges are for another grid");
   // The opacity interval over a block's attribute ranges bounds every
   // sample's opacity there.

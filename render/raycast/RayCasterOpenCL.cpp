@@ -35,12 +35,16 @@ std::string withDesign(const std::string& gen) {
 
 // The kernel of every design: the attributes it reads and its expressions'
 // programs come in Q and the program buffers.
-std::string interpreterSource() {
-  return withDesign(
+const std::string& interpreterSource() {
+  static const std::string source = withDesign(
       "#define USES_I ((Q[20] & 1) != 0)\n#define USES_GI ((Q[20] & 2) != 0)\n#define USES_MU ((Q[20] & 4) != 0)\n#define USES_GMU ((Q[20] & 8) != 0)\n"
       "#define tf_opacity(a_I, a_gI, a_mu, a_gmu) run_scalar(opacityProgram, Q[21], (a_I), (a_gI), (a_mu), (a_gmu), colours)\n"
       "#define tf_colour(a_I, a_gI, a_mu, a_gmu, colours) program_colour(colourProgram, Q[22], Q[23], (a_I), (a_gI), (a_mu), (a_gmu), (colours))\n");
+  return source;
 }
+
+// A design's own kernel, by its expressions (the context caches it by this and its source).
+std::string kernelName(const tf::TfDesign& d) { return "raycast:" + d.opacity.text() + "|" + d.colour.text(); }
 
 std::vector<float> programOf(const tf::Expression& e) {
   std::vector<float> p;
@@ -92,6 +96,7 @@ struct OpenCLRayCaster::State {
   std::string buildingName;
   std::future<cl_program> building;
   std::chrono::steady_clock::time_point designSince;  // when the interpreted design was set
+  std::size_t opacityProgramLength = 0, colourProgramLength = 0;  // the design's programs (0: too long to interpret)
   Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
   detail::BlockRanges ranges;
   unsigned uses = 0;
@@ -112,8 +117,8 @@ OpenCLRayCaster::~OpenCLRayCaster() {
 void OpenCLRayCaster::programArgs(std::vector<int>& q) const {
   const State& S = *st_;
   q[20] = int(S.design.attributes() | (S.settings.shading ? unsigned(tf::UsesI) : 0u));
-  q[21] = int(S.design.opacity.toProgram().size());
-  q[22] = int(S.design.colour.toProgram().size());
+  q[21] = int(S.opacityProgramLength);
+  q[22] = int(S.colourProgramLength);
   q[23] = S.design.colour.isColour() ? 1 : 0;
 }
 
@@ -129,20 +134,10 @@ void OpenCLRayCaster::setVolumes(const RenderInputs& in, unsigned uses) {
   State& S = *st_;
   Context& ctx = *S.ctx;
   S.volumesReady = S.ready = false;
-  tf::TfDesign probe;
-  probe.opacity = tf::Expression::parse("0");
-  probe.colour = tf::Expression::parse("lut(0)");
-  Camera cam;
-  cam.width = cam.height = 1;
-  RenderInputs used = in;
+  detail::checkVolumes(in, uses);
+  RenderInputs used = in;  // only what was asked for is uploaded and ranged
   for (int a = 0; a < 4; ++a)
     if (!(uses & (1u << a))) used.attributes[size_t(a)] = {};
-  checkInputs(probe, used, cam, RenderSettings{});
-  const char* names[4] = {"I", "gI", "mu", "gmu"};
-  for (int a = 0; a < 4; ++a)
-    if ((uses & (1u << a)) && in.attributes[size_t(a)].size() != in.grid.count())
-      throw std::invalid_argument(std::string("attribute ") + names[a] + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
-                                  std::to_string(in.grid.count()) + " voxels");
   if (in.grid.count() > (std::size_t(1) << 28)) throw std::invalid_argument("the volume is too large for the ray caster (over 2^28 voxels)");
   S.grid = in.grid;
   S.uses = uses;
@@ -163,22 +158,15 @@ void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings
   Context& ctx = *S.ctx;
   if (!S.volumesReady) throw std::logic_error("OpenCLRayCaster::setDesign before setVolumes");
   s.validate();
-  if (design.opacity.isColour()) throw std::invalid_argument("the design '" + design.name + "' has a colour (lut) as its opacity; opacity must be a number");
-  const unsigned need = design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u);
-  const char* names[4] = {"I", "gI", "mu", "gmu"};
-  for (int a = 0; a < 4; ++a)
-    if ((need & (1u << a)) && !(S.uses & (1u << a))) {
-      if (a >= 2)
-        throw std::invalid_argument("the design '" + design.name + "' reads " + names[a] + ", but no motion was computed for this study; compute the flow first");
-      throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + names[a] + ", which was not supplied");
-    }
+  detail::checkDesign(design, s, S.uses);
   S.ready = false;
   S.design = design;
   S.settings = s;
   detail::setupGrid(S.setup, S.grid, s);
   detail::classifyBlocks(S.setup, design, S.ranges, s);
-  chooseProgram(design);
   const auto op = programOf(design.opacity), cp = programOf(design.colour);
+  S.opacityProgramLength = op.size() / 2, S.colourProgramLength = cp.size() / 2;
+  chooseProgram(design);
   S.opacityProgram = Buffer(ctx, std::max<std::size_t>(op.size(), 2) * 4, CL_MEM_READ_ONLY, op.empty() ? nullptr : op.data());
   S.colourProgram = Buffer(ctx, std::max<std::size_t>(cp.size(), 2) * 4, CL_MEM_READ_ONLY, cp.empty() ? nullptr : cp.data());
   S.emptyRadius = Buffer(ctx, S.setup.emptyRadius.size(), CL_MEM_READ_ONLY, S.setup.emptyRadius.data());
@@ -230,18 +218,18 @@ void OpenCLRayCaster::startBuild(const std::string& name, const std::string& sou
 void OpenCLRayCaster::chooseProgram(const tf::TfDesign& design) {
   State& S = *st_;
   Context& ctx = *S.ctx;
-  const std::string name = "raycast:" + design.opacity.text() + "|" + design.colour.text(), source = raycastKernelSource(design);
+  const std::string name = kernelName(design), source = raycastKernelSource(design);
   S.interpreted = false;
   if (cl_program built = ctx.builtProgram(name, source)) {
     S.program = built;
     return;
   }
-  if (!S.interpretWhileBuilding || design.opacity.toProgram().empty() || design.colour.toProgram().empty()) {
+  if (!S.interpretWhileBuilding || S.opacityProgramLength == 0 || S.colourProgramLength == 0) {
     S.program = ctx.programFromSource(name, source);  // built now (or too long to interpret)
     return;
   }
   // The interpreter until the design's own kernel is built in the background.
-  const std::string interpreter = interpreterSource();
+  const std::string& interpreter = interpreterSource();
   if (!ctx.builtProgram(kInterpreter, interpreter) && S.building.valid() && S.buildingName == kInterpreter) S.building.wait();
   S.program = ctx.programFromSource(kInterpreter, interpreter);
   S.interpreted = true;
@@ -253,7 +241,7 @@ void OpenCLRayCaster::adoptBuiltProgram() {
   if (!S.building.valid()) {
     // A design typed or dragged through passes by: only one that rests gets its kernel built.
     if (S.interpreted && std::chrono::steady_clock::now() - S.designSince >= kBuildAfterRest)
-      startBuild("raycast:" + S.design.opacity.text() + "|" + S.design.colour.text(), raycastKernelSource(S.design));
+      startBuild(kernelName(S.design), raycastKernelSource(S.design));
     return;
   }
   if (S.building.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
@@ -264,8 +252,7 @@ void OpenCLRayCaster::adoptBuiltProgram() {
     built = nullptr;  // the interpreter stays; the same build in the foreground would fail the same way
   }
   if (!S.interpreted) return;
-  const std::string name = "raycast:" + S.design.opacity.text() + "|" + S.design.colour.text();
-  if (built && S.buildingName == name) {
+  if (built && S.buildingName == kernelName(S.design)) {
     S.program = built;
     S.interpreted = false;
   }

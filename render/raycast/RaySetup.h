@@ -28,6 +28,14 @@ struct RaySetup {
   std::array<double, 3> occupiedLo, occupiedHi;  // index-space box of the occupied blocks (rays march only there)
 };
 
+// checkInputs in parts, for a caster that takes volumes and designs apart
+// (each throws std::invalid_argument, one sentence): the grid; a design
+// against the attributes `available` (bits I, gI, mu, gmu); the attributes
+// in `uses`, the displacement and the labels against the grid.
+void checkGrid(const VolumeGrid& g);
+void checkDesign(const tf::TfDesign& design, const RenderSettings& s, unsigned available);
+void checkVolumes(const RenderInputs& in, unsigned uses);
+
 // Both parts; or the volume part once per inputs and the camera part per frame.
 RaySetup makeRaySetup(const tf::TfDesign& design, const RenderInputs& in, const Camera& cam, const RenderSettings& s);
 void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in, const RenderSettings& s);

@@ -97,21 +97,6 @@ inline float3 program_colour(__global const float2* prog, int n, int isColour, f
 
 @DESIGN@
 
-// Trilinear sample of comps values per voxel at continuous index p (clamped).
-inline void sample_n(__global const float* v, int comps, int nx, int ny, int nz, float3 p, float* out) {
-  const float qx = clamp(p.x, 0.0f, (float)(nx - 1)), qy = clamp(p.y, 0.0f, (float)(ny - 1)), qz = clamp(p.z, 0.0f, (float)(nz - 1));
-  const int x0 = min((int)floor(qx), nx - 1), y0 = min((int)floor(qy), ny - 1), z0 = min((int)floor(qz), nz - 1);
-  const float tx = qx - x0, ty = qy - y0, tz = qz - z0;
-  for (int c = 0; c < comps; ++c) out[c] = 0.0f;
-  for (int k = 0; k < 8; ++k) {
-    const int bx = k & 1, by = (k >> 1) & 1, bz = (k >> 2) & 1;
-    const float w = (bx ? tx : 1.0f - tx) * (by ? ty : 1.0f - ty) * (bz ? tz : 1.0f - tz);
-    if (w == 0.0f) continue;
-    const int i = (min(z0 + bz, nz - 1) * ny + min(y0 + by, ny - 1)) * nx + min(x0 + bx, nx - 1);
-    for (int c = 0; c < comps; ++c) out[c] += w * v[i * comps + c];
-  }
-}
-
 // The 8 corners and weights of a trilinear sample, set up once per sample
 // point and gathered from every volume read there.
 typedef struct { int i[8]; float w[8]; } Corners;
@@ -131,8 +116,8 @@ __attribute__((always_inline)) inline Corners corners_at(int nx, int ny, int nz,
   return c;
 }
 
-// Corners 0..7 in sample_n's order. A zero weight adds an exact zero (the
-// volumes hold finite values), so no branch is needed to skip it.
+// Corners 0..7 in order. A zero weight adds an exact zero (the volumes
+// hold finite values), so no branch is needed to skip it.
 __attribute__((always_inline)) inline float gather1(__global const float* v, const Corners* c) {
   float r = 0.0f;
   for (int k = 0; k < 8; ++k) r += c->w[k] * v[c->i[k]];
@@ -143,6 +128,13 @@ __attribute__((always_inline)) inline float gather1(__global const float* v, con
 __attribute__((always_inline)) inline float3 gather3(__global const float* v, const Corners* c) {
   float3 r = (float3)(0.0f);
   for (int k = 0; k < 8; ++k) r += c->w[k] * vload3(c->i[k], v);
+  return r;
+}
+
+// Four components per voxel (pre-classified RGBA), the same corners.
+__attribute__((always_inline)) inline float4 gather4(__global const float* v, const Corners* c) {
+  float4 r = (float4)(0.0f);
+  for (int k = 0; k < 8; ++k) r += c->w[k] * vload4(c->i[k], v);
   return r;
 }
 
@@ -262,11 +254,10 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
     float3 rgb;
     const Corners cr = corners_at(nx, ny, nz, p);
     if (Q[8]) {
-      float c4[4];
-      sample_n(pre, 4, nx, ny, nz, p, c4);
-      alpha = c4[3];
+      const float4 c4 = gather4(pre, &cr);
+      alpha = c4.w;
       if (!(alpha > 0.0f)) continue;
-      rgb = (float3)(c4[0], c4[1], c4[2]) / alpha;
+      rgb = c4.xyz / alpha;
     } else {
       const float a_I = USES_I ? unit_clamp(gather1(vI, &cr)) : 0.0f;
       const float a_gI = USES_GI ? unit_clamp(gather1(vGI, &cr)) : 0.0f;

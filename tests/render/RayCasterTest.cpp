@@ -207,7 +207,9 @@ TEST(RayCaster, EmptyCubesHoldNoOccupiedBlock) {
           ASSERT_EQ(int(r[i]), best) << "block " << x << "," << y << "," << z << " of " << n[0] << "x" << n[1] << "x" << n[2];
           maxR = std::max(maxR, int(r[i]));
         }
-    if (trial > 0) EXPECT_GE(maxR, 2) << "a sparse grid has empty cubes larger than one block";
+    if (trial > 0) {
+      EXPECT_GE(maxR, 2) << "a sparse grid has empty cubes larger than one block";
+    }
   }
 }
 
