@@ -176,7 +176,9 @@ private slots:
         keys.push_back(f.designKey);
       }
     }
-    QCOMPARE(frames.front().width, fullW / 2);  // the first answer to an edit is the half-size preview
+    // The first answer to an edit is a preview: half the size, or a quarter
+    // when the next edit came within 100 ms before it was cast (a slow run).
+    QVERIFY2(frames.front().width == fullW / 2 || frames.front().width == fullW / 4, "the first frame after an edit is a preview");
     QCOMPARE(frames.back().width, fullW);       // and the last is the full frame of the last edit
     QVERIFY(viewer->opacityCurve() == curves.back());
     QCOMPARE(frames.back().designKey, viewer->designKey(0));
