@@ -6,6 +6,7 @@
 // folder, the time from opening it to its first frame. Run under xvfb-run
 // (VTK shows the frame through Mesa).
 //   viewer_latency [--edits N] [--study FOLDER]
+#include "Allocator.h"
 #include "RayCaster.h"
 #include "StudyViewer.h"
 
@@ -80,6 +81,7 @@ struct Edit {
 } // namespace
 
 int main(int argc, char** argv) {
+  motiontf::mapLargeBlocksApart();
   CLI::App cli{"Time from a TF edit to the updated frame in the study viewer"};
   int edits = 20;
   std::string study;

@@ -10,6 +10,7 @@
 #include "MotionCache.h"
 #include "MotionFieldIO.h"
 #include "OpenCLContext.h"
+#include "Parallel.h"
 #include "PhantomSimulator.h"
 
 
@@ -53,14 +54,16 @@ int runFlow(const FlowArgs& a) {
     std::fprintf(stderr, "\n");
     const auto nt = m.field.geometry.size[3];
     writeFolderAtomically(a.out, [&](const fs::path& tmp) {
-      for (std::size_t t = 0; t < nt; ++t) {
+      parallelFor(nt, [&](std::size_t t) {
         char name[64];
         std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
         writeDisplacementMha(m.field, t, tmp / name);
-      }
+      });
     });
     std::printf("Motion of %zu phases (%s, %.2f s per phase pair%s) written to %s\n", nt, m.backend.c_str(), m.secondsPerPair,
                 fromCache ? ", from the cache" : "", a.out.c_str());
+    if (!fromCache)
+      std::printf("  time: phase pairs %.2f s, cycle closure %.2f s, motion evidence %.2f s\n", m.seconds.pairs, m.seconds.closure, m.seconds.evidence);
     std::size_t unsolved = 0;
     for (auto u : m.unsolved) unsolved += u;
     std::printf("  unsolved voxels: %.1f%% (flat or featureless: zero flow, confidence 0)\n",

@@ -1,5 +1,6 @@
 // motiontf: the command-line entry points and the standalone window around
 // the embeddable viewer (`motiontf`, `motiontf DIR`, `motiontf --demo`).
+#include "Allocator.h"
 #include "Commands.h"
 
 #include <CLI/CLI.hpp>
@@ -7,6 +8,7 @@
 #include <iostream>
 
 int main(int argc, char** argv) {
+  motiontf::mapLargeBlocksApart();
   CLI::App app{"motiontf: motion-moderated volume rendering of 4D cardiac MRI"};
   app.set_version_flag("--version", "motiontf 0.1.0");
   app.require_subcommand(0, 1);

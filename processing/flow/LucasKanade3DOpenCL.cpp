@@ -121,11 +121,15 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     kGrad.arg(0, lb.I).arg(1, g).arg(2, G).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2]));
     kGrad.arg(6, float(L.spacingMm[0])).arg(7, float(L.spacingMm[1])).arg(8, float(L.spacingMm[2]));
     kGrad.run(*ctx, n);
-    Buffer Ginv(*ctx, n * 24), conf(*ctx, n * 4), none(*ctx, n * 4);
+    Buffer Ginv(*ctx, n * 24), conf(*ctx, n * 4), none(*ctx, n * 4), converged(*ctx, n);
+    {
+      std::vector<unsigned char> zeros(n, 0);
+      converged.write(*ctx, zeros.data(), n);
+    }
     // full: also the confidence and the unsolved flags, wanted from the finest level's last tensor only.
     auto solve = [&](bool full) {
       kSolve.arg(0, G).arg(1, Ginv).arg(2, conf).arg(3, none).arg(4, i32(n)).arg(5, tau).arg(6, float(P.minEigenRatio)).arg(7, int(P.apertureNormalFlow));
-      kSolve.arg(8, int(full));
+      kSolve.arg(8, int(full)).arg(9, converged);
       kSolve.run(*ctx, (n + 3) / 4);  // four voxels per work item
     };
     if (!P.symmetricGradient) {
@@ -134,11 +138,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       solve(l == 0);
     }
 
-    Buffer converged(*ctx, n), moving(*ctx, 4), mis(*ctx, n * 12), mtmp(*ctx, n * 12);
-    {
-      std::vector<unsigned char> zeros(n, 0);
-      converged.write(*ctx, zeros.data(), n);
-    }
+    Buffer moving(*ctx, 4), mis(*ctx, n * 12), mtmp(*ctx, n * 12);
     const auto bounds = flowBounds(levels, size_t(l), P);
     const float lim[3] = {float(bounds.reachMm[0]), float(bounds.reachMm[1]), float(bounds.reachMm[2])};
     const float step[3] = {float(bounds.stepMm[0]), float(bounds.stepMm[1]), float(bounds.stepMm[2])};

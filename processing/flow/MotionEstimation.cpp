@@ -2,6 +2,7 @@
 
 #include "CycleClosure.h"
 #include "MotionEvidence.h"
+#include "Parallel.h"
 
 #include <algorithm>
 #include <chrono>
@@ -67,7 +68,6 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     noise.sigma = raw.sigma / span;
     noise.tissueLow = (raw.tissueLow - scale.low) / span;
     noise.tissueHigh = (raw.tissueHigh - scale.low) / span;
-    r.field.evidence.assign(n * nt, 0.0f);
   }
   auto t0 = std::chrono::steady_clock::now();
   Volume cur = phaseVolume(cine, 0, scale);
@@ -78,11 +78,19 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     PairFlow f = lucasKanade3D(cur, next, pairParams, backend);
     // Flow runs along the image axes; the field is kept in patient axes.
     r.field.setPhaseFromImageAxes(t, f.displacementMm);
-    r.confidence.push_back(std::move(f.confidence));
     r.unsolved.push_back(f.unsolved);
     cur = std::move(next);
   }
+  auto since = [](std::chrono::steady_clock::time_point& t) {
+    const auto now = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(now - t).count();
+    t = now;
+    return s;
+  };
+  auto mark = t0;
+  r.seconds.pairs = since(mark);
   if (params.cycleClosure) closeCycle(r.field, progress);
+  r.seconds.closure = since(mark);
   if (params.motionEvidence) {
     // Per phase t, from both pairs that meet there: t -> t+1 (its own flow)
     // and t -> t-1 (the previous pair's flow reversed). A moving boundary
@@ -91,20 +99,20 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     // at this phase's voxels: exact for uniform motion, first order
     // otherwise. Their mean is symmetric in time (measured on the distractors
     // phantom: the share of mu on myocardium is the same for either alone).
-    // A rolling window of three phase volumes: each is built once.
-    Volume behind = phaseVolume(cine, nt - 1, scale), here = phaseVolume(cine, 0, scale);
-    for (std::size_t t = 0; t < nt; ++t) {
+    // The phases are independent: each thread takes the next one, with its
+    // own three phase volumes.
+    progress.report(0.99, "motion evidence");
+    r.field.evidence.assign(n * nt, 0.0f);
+    parallelFor(nt, [&](std::size_t t) {
       progress.checkCancelled();
-      Volume ahead = phaseVolume(cine, (t + 1) % nt, scale);
-      const auto fwd = motionEvidence(here, ahead, r.field.phaseInImageAxes(t), noise);
-      const auto bwd = motionEvidence(here, behind, r.field.phaseInImageAxes((t + nt - 1) % nt, -1), noise);
+      const Volume here = phaseVolume(cine, t, scale);
+      const std::vector<float> fwd = motionEvidence(here, phaseVolume(cine, (t + 1) % nt, scale), r.field.phaseInImageAxes(t), noise);
+      const std::vector<float> bwd = motionEvidence(here, phaseVolume(cine, (t + nt - 1) % nt, scale), r.field.phaseInImageAxes((t + nt - 1) % nt, -1), noise);
       float* e = r.field.evidence.data() + t * n;
-      for (std::size_t i = 0; i < n; ++i)
-        e[i] = 0.5f * (fwd[i] + bwd[i]);
-      behind = std::move(here);
-      here = std::move(ahead);
-    }
+      for (std::size_t i = 0; i < n; ++i) e[i] = 0.5f * (fwd[i] + bwd[i]);
+    });
   }
+  r.seconds.evidence = since(mark);
   r.secondsPerPair = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / double(nt);
   progress.report(1.0, "motion done");
   return r;

@@ -22,11 +22,13 @@ Volume phaseVolume(const Cine4D& cine, std::size_t t, const IntensityScale& scal
 
 struct MotionResult {
   MotionField4D field;                       // mm, patient (LPS) axes, phase t -> t + 1
-  std::vector<std::vector<float>> confidence;// per phase
   std::vector<std::size_t> unsolved;         // per phase
   std::vector<std::string> warnings;
   std::string backend;                       // what computed it
-  double secondsPerPair = 0;
+  double secondsPerPair = 0;                 // all of it over the phases
+  struct {
+    double pairs = 0, closure = 0, evidence = 0;
+  } seconds;                                 // wall time of each stage (0 when not run or from the cache)
 };
 
 // Throws Cancelled when progress is cancelled; then nothing is returned.

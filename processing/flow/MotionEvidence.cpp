@@ -159,10 +159,15 @@ std::vector<float> motionEvidence(const Volume& I, const Volume& J, const std::v
         const std::size_t i = (z * ny + y) * nx + x;
         const double a = std::isfinite(I.data[i]) ? I.data[i] : 0.0;
         const double b = std::isfinite(J.data[i]) ? J.data[i] : 0.0;
-        double w;
-        sampleTrilinear<1>(J.data.data(), J.size, double(x) + v[3 * i] / I.spacingMm[0], double(y) + v[3 * i + 1] / I.spacingMm[1],
-                           double(z) + v[3 * i + 2] / I.spacingMm[2], &w);
         r0[i] = (a - b) * (a - b);
+        const float* u = &v[3 * i];
+        if (u[0] == 0 && u[1] == 0 && u[2] == 0) {
+          rv[i] = r0[i];  // the sample at the voxel itself: J there
+          continue;
+        }
+        double w;
+        sampleTrilinear<1>(J.data.data(), J.size, double(x) + u[0] / I.spacingMm[0], double(y) + u[1] / I.spacingMm[1],
+                           double(z) + u[2] / I.spacingMm[2], &w);
         rv[i] = std::isfinite(w) ? (a - w) * (a - w) : r0[i];
       }
   const double s2 = 2 * noise.sigma * noise.sigma;

@@ -229,16 +229,28 @@ inline void inverse3(const realv* A, realv* out, maskv* ok) {
 
 // Work items: ceil(n / 4). full = 0: conf and none are not written (only
 // the finest level's last tensor needs them).
+// Without `full`, voxels already converged are left alone: their inverse is
+// read by no one until the full solve.
 __kernel void solve_tensor(__global const float* G, __global float* Ginv, __global float* conf, __global int* none, int n, float tauAbs, float ratio, int aperture,
-                           int full) {
+                           int full, __global const uchar* converged) {
   const int i0 = 4 * get_global_id(0);
   if (i0 >= n) return;
   const int lane[4] = {i0, min(i0 + 1, n - 1), min(i0 + 2, n - 1), min(i0 + 3, n - 1)};
+  if (!full && converged[lane[0]] && converged[lane[1]] && converged[lane[2]] && converged[lane[3]]) return;
   realv g[6];
   for (int c = 0; c < 6; ++c) g[c] = convert_realv((float4)(G[6 * lane[0] + c], G[6 * lane[1] + c], G[6 * lane[2] + c], G[6 * lane[3] + c]));
+  const realv trace = g[0] + g[3] + g[5];
+  if (!any(trace > (real)tauAbs)) {
+    // Four voxels of empty space (most of a study): nothing solvable, the
+    // values the full solve gives there.
+    for (int j = 0; j < 4 && i0 + j < n; ++j) {
+      for (int c = 0; c < 6; ++c) Ginv[6 * (i0 + j) + c] = 0.0f;
+      if (full) conf[i0 + j] = 0.0f, none[i0 + j] = 1;
+    }
+    return;
+  }
   // Eigenvalues, descending (trigonometric method).
   const realv p1 = g[1] * g[1] + g[2] * g[2] + g[4] * g[4];
-  const realv trace = g[0] + g[3] + g[5];
   const realv q = trace / (real)3;
   const realv b0 = g[0] - q, b1 = g[3] - q, b2 = g[5] - q;
   const realv p2 = b0 * b0 + b1 * b1 + b2 * b2 + 2 * p1;

@@ -1,10 +1,14 @@
 // Cycle closure: a chain of fields with a drift returns home once the drift
 // is spread over the cycle; a field that already closes is left as it is.
 #include "CycleClosure.h"
+#include "Trilinear.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <algorithm>
+#include <cstring>
+#include <vector>
 
 using namespace motiontf;
 
@@ -58,4 +62,76 @@ TEST(CycleClosure, ACycleThatClosesIsUnchanged) {
   double largest = 0;
   for (std::size_t i = 0; i < f.data.size(); ++i) largest = std::max(largest, double(std::abs(f.data[i] - copy[i])));
   EXPECT_LT(largest, 1e-5);
+}
+
+// The closure's own sampler, its chains on the fields in patient axes and
+// its skipping of voxels that never move give what the plain chain through
+// the generic sampler on the fields in image axes gives; the voxels that
+// never move are left as they were, bit for bit.
+TEST(CycleClosure, MatchesThePlainChainThroughTheGenericSampler) {
+  auto f = field(7);
+  const auto& g = f.geometry;
+  const std::size_t n = g.voxelsPerPhase();
+  // Smooth motion of up to ~2 voxels in a box; the rest stays still in
+  // every phase, and one voxel moves in one phase only.
+  for (std::size_t t = 0; t < 7; ++t)
+    for (std::size_t i = 0; i < n; ++i) {
+      const double x = double(i % 24), y = double((i / 24) % 20), z = double(i / (24 * 20));
+      if (x < 4 || x > 18 || y < 3 || y > 16) continue;
+      float* u = f.phase(t) + 3 * i;
+      u[0] = float(2.1 * std::sin(0.3 * x + 0.9 * double(t)) + 0.05 * z);
+      u[1] = float(1.7 * std::cos(0.25 * y - 0.7 * double(t)));
+      u[2] = float(3.0 * std::sin(0.2 * (x + y) + double(t)));
+    }
+  f.phase(3)[3 * (2 * 24 + 1)] = 0.7f;
+  const auto original = f.data;
+  flow::closeCycle(f);
+
+  const std::array<std::size_t, 3> size{g.size[0], g.size[1], g.size[2]};
+  const auto& D = g.direction;
+  std::vector<float> w;
+  for (std::size_t t = 0; t < 7; ++t)
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t a = 0; a < 3; ++a) {
+        const float* u = original.data() + 3 * (n * t + i);
+        w.push_back(float(float(D[a] * u[0] + D[3 + a] * u[1] + D[6 + a] * u[2]) / g.spacingMm[a]));
+      }
+  std::vector<float> expected = original;
+  std::size_t moved = 0;
+  for (std::size_t t = 0; t < 7; ++t)
+    for (std::size_t i = 0; i < n; ++i) {
+      const double p0[3] = {double(i % 24), double((i / 24) % 20), double(i / (24 * 20))};
+      double p[3] = {p0[0], p0[1], p0[2]};
+      for (std::size_t k = 0; k < 7; ++k) {
+        double v[3];
+        flow::sampleTrilinear<3>(w.data() + 3 * n * ((t + k) % 7), size, p[0], p[1], p[2], v);
+        for (int a = 0; a < 3; ++a) p[a] += v[a];
+      }
+      const double d[3] = {(p[0] - p0[0]) * g.spacingMm[0], (p[1] - p0[1]) * g.spacingMm[1], (p[2] - p0[2]) * g.spacingMm[2]};
+      moved += d[0] != 0 || d[1] != 0 || d[2] != 0;
+      for (std::size_t k = 0; k < 3; ++k)
+        expected[3 * (n * t + i) + k] -= float((D[k * 3] * d[0] + D[k * 3 + 1] * d[1] + D[k * 3 + 2] * d[2]) / 7.0);
+    }
+  EXPECT_GT(moved, n);  // the chains do move
+  ASSERT_EQ(f.data.size(), expected.size());
+  double largest = 0, correction = 0;
+  std::size_t stillChanged = 0;
+  for (std::size_t t = 0; t < 7; ++t)
+    for (std::size_t i = 0; i < n; ++i) {
+      const float* u = original.data() + 3 * (n * t + i);
+      bool still = true;
+      for (std::size_t p = 0; p < 7; ++p) {
+        const float* q = original.data() + 3 * (n * p + i);
+        still = still && q[0] == 0 && q[1] == 0 && q[2] == 0;
+      }
+      for (std::size_t k = 0; k < 3; ++k) {
+        const std::size_t j = 3 * (n * t + i) + k;
+        largest = std::max(largest, double(std::abs(f.data[j] - expected[j])));
+        correction = std::max(correction, double(std::abs(expected[j] - u[k])));
+        stillChanged += still && std::memcmp(&f.data[j], &u[k], 4) != 0;
+      }
+    }
+  EXPECT_GT(correction, 0.05);  // mm: the corrections are not small beside the tolerance
+  EXPECT_LT(largest, 1e-4);
+  EXPECT_EQ(stillChanged, 0u);
 }
