@@ -18,6 +18,8 @@ PACKAGES=(
   # tests: GoogleTest, X server and Mesa for GUI/VTK tests, peers
   libgtest-dev libgmock-dev xvfb xauth libgl1-mesa-dri mesa-utils
   dcm2niix ffmpeg dicom3tools
+  # PACS tests: a real Orthanc on loopback, its REST API read with curl
+  orthanc curl
   # export: FFmpeg's libraries encode video, browser loops and PNG frames
   libavcodec-dev libavformat-dev libavutil-dev libswscale-dev
   # flow peers: ITK demons (FFT module links FFTW), OpenCV dense and sparse flow; plots
