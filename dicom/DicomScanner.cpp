@@ -11,6 +11,7 @@
 #include <dcmtk/dcmdata/dcxfer.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -288,7 +289,11 @@ FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
 
   // Identity strings are read only to keep them out of what we show.
   const std::string name = str(ds, DCM_PatientName), id = str(ds, DCM_PatientID), dob = str(ds, DCM_PatientBirthDate);
-  for (auto& r : out.images) r.seriesDescription = withholdIdentity(r.seriesDescription, name, id, dob);
+  const bool identity = (!name.empty() || !id.empty()) && str(ds, DCM_PatientIdentityRemoved) != "YES";
+  for (auto& r : out.images) {
+    r.seriesDescription = withholdIdentity(r.seriesDescription, name, id, dob);
+    r.carriesIdentity = identity;
+  }
   return out;
 }
 
@@ -367,11 +372,21 @@ ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions&
     const fs::path folder = files[i].parent_path();
     if (std::find(s.folders.begin(), s.folders.end(), folder) == s.folders.end()) s.folders.push_back(folder);
     ++s.fileCount;
-    for (auto& r : fsn.images) s.images.push_back(std::move(r));
+    for (auto& r : fsn.images) {
+      s.carriesIdentity = s.carriesIdentity || r.carriesIdentity;
+      s.images.push_back(std::move(r));
+    }
   }
   progress.report(1.0, "analysing series");
 
   for (auto& [uid, s] : bySeries) {
+    // Content order (instance number; the frames of one file stay in their
+    // order), not the order of the file names: the layout takes its reference
+    // geometry from the first image, so a renamed or retrieved copy of a
+    // series gives the same geometry.
+    std::stable_sort(s.images.begin(), s.images.end(), [](const ImageRecord& a, const ImageRecord& b) {
+      return a.instanceNumber.value_or(std::numeric_limits<int>::max()) < b.instanceNumber.value_or(std::numeric_limits<int>::max());
+    });
     s.layout = analyseCine(s.images, options.limits);
     result.series.push_back(std::move(s));
   }

@@ -25,6 +25,7 @@ struct SeriesScan {
   std::vector<std::filesystem::path> folders; // distinct folders the series was found in
   size_t fileCount = 0;
   CineLayout layout;
+  bool carriesIdentity = false;    // some file has a patient name or ID and is not marked de-identified
 };
 
 struct ScanResult {

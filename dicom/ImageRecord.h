@@ -50,6 +50,7 @@ struct ImageRecord {
   double rescaleSlope = 1.0;                            // (0028,1053)
   double rescaleIntercept = 0.0;                        // (0028,1052)
   std::optional<int> cardiacNumberOfImages;             // (0018,1090)
+  bool carriesIdentity = false;  // a patient name or ID, and Patient Identity Removed (0012,0062) is not YES
 };
 
 // A file the scanner could not use, with the reason in plain words.

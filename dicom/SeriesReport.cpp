@@ -38,6 +38,7 @@ nlohmann::json seriesJson(const ScanResult& scan, const SeriesScan& s, bool sele
   j["triggerTimeRangeMs"] = L.triggerMinMs ? nlohmann::json{{"min", *L.triggerMinMs}, {"max", *L.triggerMaxMs}} : nlohmann::json(nullptr);
   j["triggerTimesPresent"] = L.triggerTimesPresent;
   j["usableCine"] = L.usable;
+  j["carriesIdentity"] = s.carriesIdentity;
   j["problem"] = L.usable ? nlohmann::json(nullptr) : nlohmann::json(relativeText(scan, L.problem));
   j["warnings"] = L.warnings;
   j["selected"] = selected;
@@ -78,6 +79,11 @@ nlohmann::json scanToJson(const ScanResult& scan) {
   return j;
 }
 
+std::string identityNote(const SeriesScan& s) {
+  return "note: series " + (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) +
+         " still carries a patient name or ID and is not marked de-identified; `motiontf anonymise FOLDER --out COPY` writes an anonymised copy.";
+}
+
 std::string scanToText(const ScanResult& scan) {
   std::ostringstream o;
   const SeriesScan* best = scan.bestCine();
@@ -112,6 +118,11 @@ std::string scanToText(const ScanResult& scan) {
         o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << ": " << w << "\n";
       footnote = footnote || (s.layout.usable && s.layout.sliceSpacingFromHeader);
     }
+    for (const auto& s : scan.series)
+      if (s.carriesIdentity) {
+        o << "  " << identityNote(s) << "\n";
+        break;
+      }
     if (footnote) o << "  * single slice position: spacing taken from Spacing Between Slices / Slice Thickness\n";
   }
   if (!scan.problems.empty()) {

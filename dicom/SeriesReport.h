@@ -10,6 +10,8 @@ namespace motiontf::dicom {
 
 nlohmann::json scanToJson(const ScanResult& scan);
 std::string scanToText(const ScanResult& scan);
+// One sentence for a series that still carries identity (SeriesScan::carriesIdentity), naming none of it.
+std::string identityNote(const SeriesScan& series);
 
 // A path (or every path inside a message) relative to the scanned folder.
 std::string relative(const ScanResult& scan, const std::filesystem::path& p);

@@ -34,6 +34,6 @@ target_include_directories(motiontf_gui PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets PRIVATE ${VTK_LIBRARIES} nlohmann_json::nlohmann_json)
 vtk_module_autoinit(TARGETS motiontf_gui MODULES ${VTK_LIBRARIES})
 
-add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp app/ExportCommand.cpp app/Window.cpp)
-target_link_libraries(motiontf PRIVATE motiontf_gui CLI11::CLI11 nlohmann_json::nlohmann_json ${VTK_LIBRARIES})
+add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp app/ExportCommand.cpp app/PacsCommand.cpp app/Window.cpp)
+target_link_libraries(motiontf PRIVATE motiontf_gui motiontf_pacs CLI11::CLI11 nlohmann_json::nlohmann_json ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS motiontf MODULES ${VTK_LIBRARIES})

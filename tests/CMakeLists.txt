@@ -33,6 +33,15 @@ add_dependencies(dicom_tests motiontf)
 include(GoogleTest)
 gtest_discover_tests(dicom_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
+# DICOM networking and anonymisation, against a real Orthanc on loopback.
+add_executable(pacs_tests net/PacsTest.cpp net/AnonymiserTest.cpp)
+target_link_libraries(pacs_tests PRIVATE motiontf_pacs motiontf_dicom motiontf_testsupport GTest::gtest_main
+  DCMTK::dcmdata DCMTK::ofstd nlohmann_json::nlohmann_json)
+add_dependencies(pacs_tests motiontf)
+# One process for the suite: it starts one Orthanc and stores the real series once.
+add_test(NAME pacs COMMAND pacs_tests)
+set_tests_properties(pacs PROPERTIES TIMEOUT 900)
+
 add_executable(processing_tests
   processing/SceneTest.cpp
   processing/PhantomTest.cpp

@@ -64,6 +64,23 @@ struct WindowArgs {
                                      // --quit-after-ms is then the deadline (exit 3 when not ready by it)
 };
 
+struct PacsArgs {
+  std::string action;                // echo, find, get, store
+  std::string node;                  // a configured node by name (PacsNodes.h)
+  std::string host, calledAet, aet;  // override the node's host and AE title, and ours
+  int port = 0, timeoutSeconds = 0;
+  std::string dateFrom, dateTo, modality, description;  // find
+  std::string uid;                   // get: a Study or Series Instance UID
+  std::filesystem::path out;         // get: the study store
+  bool anonymise = false;            // get: de-identify on the way in
+  std::vector<std::filesystem::path> files;  // store
+  bool json = false;                 // find
+};
+
+struct AnonymiseArgs {
+  std::filesystem::path in, out, mapping;
+};
+
 // Each returns the process exit code: 0 fine, 2 input refused.
 int runInfo(const InfoArgs& args);
 int runPhantom(const PhantomArgs& args);
@@ -72,5 +89,7 @@ int runExport(const ExportArgs& args);
 int runWindow(const WindowArgs& args);
 int runFlow(const FlowArgs& args);
 int runDevice();
+int runPacs(const PacsArgs& args);
+int runAnonymise(const AnonymiseArgs& args);
 
 } // namespace motiontf::app

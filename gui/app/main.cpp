@@ -92,6 +92,32 @@ int main(int argc, char** argv) {
   exportCmd->add_option("--note", exportArgs.note, "a free-text note burned into every frame");
   exportCmd->add_option("--hide", exportArgs.hide, "annotations to leave out: phase, design, colourbar, scalebar, label, mark, all")->delimiter(',');
 
+  motiontf::app::PacsArgs pacs;
+  auto* pacsCmd = app.add_subcommand("pacs", "Talk to a PACS node: echo, find, get (retrieve into a study store) or store");
+  pacsCmd->add_option("action", pacs.action, "echo, find, get or store")->required()->check(CLI::IsMember({"echo", "find", "get", "store"}));
+  std::vector<std::string> pacsOperands;
+  pacsCmd->add_option("operands", pacsOperands, "get: the Study or Series Instance UID; store: DICOM files or folders");
+  pacsCmd->add_option("--node", pacs.node, "a node named in the PACS node list (~/.config/motiontf/pacs-nodes.json)");
+  pacsCmd->add_option("--host", pacs.host, "the node's host name or address");
+  pacsCmd->add_option("--port", pacs.port, "the node's DICOM port")->check(CLI::Range(1, 65535));
+  pacsCmd->add_option("--called-aet", pacs.calledAet, "the node's AE title");
+  pacsCmd->add_option("--aet", pacs.aet, "our AE title (default MOTIONTF)");
+  pacsCmd->add_option("--timeout", pacs.timeoutSeconds, "seconds to wait for the node at each step (default 30)")->check(CLI::Range(1, 3600));
+  pacsCmd->add_option("--date-from", pacs.dateFrom, "find: studies on or after this date (YYYYMMDD)");
+  pacsCmd->add_option("--date-to", pacs.dateTo, "find: studies on or before this date (YYYYMMDD)");
+  pacsCmd->add_option("--modality", pacs.modality, "find: e.g. MR");
+  pacsCmd->add_option("--description", pacs.description, "find: text the study description contains");
+  pacsCmd->add_flag("--json", pacs.json, "find: print JSON instead of a table");
+  pacsCmd->add_option("--out", pacs.out, "get: the study store (the study lands in a folder named by its pseudonymous label)");
+  pacsCmd->add_flag("--anonymise", pacs.anonymise, "get: de-identify every instance on its way in (DICOM PS3.15 basic profile)");
+
+  motiontf::app::AnonymiseArgs anonymise;
+  auto* anonymiseCmd = app.add_subcommand("anonymise", "Write a de-identified copy of a study (DICOM PS3.15 Annex E basic profile)");
+  anonymiseCmd->add_option("input", anonymise.in, "study folder or DICOM file")->required()->check(CLI::ExistingPath);
+  anonymiseCmd->add_option("--out", anonymise.out, "output folder (must not exist or be empty)")->required();
+  anonymiseCmd->add_option("--mapping", anonymise.mapping, "keep the UID mapping in this file (read if it exists), so that runs agree; "
+                                                             "it re-identifies the data: keep it private");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -111,6 +137,16 @@ int main(int argc, char** argv) {
     if (*phantomCmd) return motiontf::app::runPhantom(phantom);
     if (*renderCmd) return motiontf::app::runRender(render);
     if (*exportCmd) return motiontf::app::runExport(exportArgs);
+    if (*pacsCmd) {
+      if (pacs.action == "store") pacs.files.assign(pacsOperands.begin(), pacsOperands.end());
+      else if (pacs.action == "get" && pacsOperands.size() == 1) pacs.uid = pacsOperands.front();
+      else if (!pacsOperands.empty()) {
+        std::cerr << "motiontf pacs " << pacs.action << ": " << (pacs.action == "get" ? "give one UID" : "takes no operands") << "\n";
+        return 2;
+      }
+      return motiontf::app::runPacs(pacs);
+    }
+    if (*anonymiseCmd) return motiontf::app::runAnonymise(anonymise);
     return motiontf::app::runWindow(window);
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << "\n";

@@ -1,0 +1,535 @@
+#include "PacsClient.h"
+
+#include "Anonymiser.h"
+#include "StudyLabel.h"
+
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dcdeftag.h>
+#include <dcmtk/dcmdata/dcfilefo.h>
+#include <dcmtk/dcmdata/dcuid.h>
+#include <dcmtk/dcmnet/diutil.h>
+#include <dcmtk/dcmnet/scu.h>
+#include <dcmtk/oflog/oflog.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <random>
+#include <set>
+#include <system_error>
+
+namespace fs = std::filesystem;
+
+namespace motiontf::dicom::net {
+namespace {
+
+// Storage classes accepted while retrieving: the MR images a cine study is
+// made of, and what the workstation itself exports.
+const char* const kStorageClasses[] = {
+    UID_MRImageStorage,
+    UID_EnhancedMRImageStorage,
+    UID_LegacyConvertedEnhancedMRImageStorage,
+    UID_SecondaryCaptureImageStorage,
+    UID_MultiframeGrayscaleByteSecondaryCaptureImageStorage,
+    UID_MultiframeGrayscaleWordSecondaryCaptureImageStorage,
+    UID_MultiframeTrueColorSecondaryCaptureImageStorage,
+    UID_CTImageStorage,
+    UID_EnhancedCTImageStorage,
+};
+
+OFList<OFString> uncompressed() {
+  OFList<OFString> ts;
+  ts.push_back(UID_LittleEndianExplicitTransferSyntax);
+  ts.push_back(UID_BigEndianExplicitTransferSyntax);
+  ts.push_back(UID_LittleEndianImplicitTransferSyntax);
+  return ts;
+}
+
+// What the loader decodes (DicomCodecs.h), offered for incoming instances.
+OFList<OFString> decodable() {
+  OFList<OFString> ts = uncompressed();
+  ts.push_back(UID_JPEGProcess14SV1TransferSyntax);
+  ts.push_back(UID_JPEGProcess14TransferSyntax);
+  ts.push_back(UID_JPEGProcess1TransferSyntax);
+  ts.push_back(UID_JPEGLSLosslessTransferSyntax);
+  ts.push_back(UID_RLELosslessTransferSyntax);
+  ts.push_back(UID_DeflatedExplicitVRLittleEndianTransferSyntax);
+  return ts;
+}
+
+std::string get(DcmItem& item, const DcmTagKey& tag) {
+  OFString v;
+  if (item.findAndGetOFStringArray(tag, v).bad()) return {};
+  std::string s = v.c_str();
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\0')) s.pop_back();
+  return s;
+}
+
+int getInt(DcmItem& item, const DcmTagKey& tag) {
+  const std::string s = get(item, tag);
+  if (s.empty()) return -1;
+  try {
+    return std::stoi(s);
+  } catch (...) {
+    return -1;
+  }
+}
+
+// DCMTK's condition texts can span lines: ours are one sentence.
+std::string oneLine(std::string s) {
+  for (char& ch : s)
+    if (ch == '\n' || ch == '\r') ch = ' ';
+  while (!s.empty() && (s.back() == ' ' || s.back() == '.')) s.pop_back();
+  return s;
+}
+
+void quietDcmtk() {
+  // dcmnet logs every failure itself; ours is the sentence the caller shows.
+  static const bool once = [] {
+    OFLog::configure(OFLogger::FATAL_LOG_LEVEL);
+    return true;
+  }();
+  (void)once;
+}
+
+// One association with the node, opened on construction.
+class Association : public DcmSCU {
+public:
+  using StoreHandler = std::function<Uint16(DcmDataset&)>;  // returns the C-STORE status; throws to stop
+
+  Association(const Node& node, const LocalEntity& local, const std::vector<std::pair<std::string, OFList<OFString>>>& contexts,
+              bool storageRole = false)
+      : node_(node) {
+    quietDcmtk();
+    if (node.port <= 0 || node.port > 65535) throw PacsError("The port of " + node.describe() + " is not a TCP port (1 to 65535).");
+    if (node.aeTitle.empty() || node.aeTitle.size() > 16) throw PacsError("The AE title of " + node.describe() + " must have 1 to 16 characters.");
+    if (local.aeTitle.empty() || local.aeTitle.size() > 16) throw PacsError("Our AE title '" + local.aeTitle + "' must have 1 to 16 characters.");
+    setAETitle(local.aeTitle.c_str());
+    setPeerHostName(node.host.c_str());
+    setPeerPort(Uint16(node.port));
+    setPeerAETitle(node.aeTitle.c_str());
+    const int t = std::max(1, local.timeoutSeconds);
+    setConnectionTimeout(Sint32(t));
+    setACSETimeout(Uint32(t));
+    setDIMSETimeout(Uint32(t));
+    setDIMSEBlockingMode(DIMSE_NONBLOCKING);
+    for (const auto& [syntax, ts] : contexts) addPresentationContext(syntax.c_str(), ts);
+    if (storageRole)
+      for (const char* c : kStorageClasses) addPresentationContext(c, decodable(), ASC_SC_ROLE_SCP);
+    OFCondition c = initNetwork();
+    if (c.bad()) throw PacsError("The DICOM network could not be set up to reach " + node.describe() + ": " + oneLine(c.text()) + ".");
+    c = negotiateAssociation();
+    if (c.bad()) throw PacsError(refusal(c));
+  }
+  ~Association() override {
+    if (isConnected()) aborted_ ? abortAssociation() : releaseAssociation();
+  }
+  Association(const Association&) = delete;
+  Association& operator=(const Association&) = delete;
+
+  T_ASC_PresentationContextID context(const std::string& abstractSyntax, const std::string& what) {
+    const T_ASC_PresentationContextID id = findAnyPresentationContextID(abstractSyntax.c_str(), "");
+    if (id == 0) throw PacsError(node_.describe() + " accepted the association but not " + what + ".");
+    return id;
+  }
+  // Ends the association with an abort (after a failure or a cancel) instead of a release.
+  void markAborted() { aborted_ = true; }
+
+  StoreHandler onStore;
+  // Pending C-GET responses: the node's count of what it sends.
+  std::size_t announced = 0;
+  Uint16 finalStatus = 0;
+  std::size_t completed = 0, failed = 0, warnings = 0;
+  std::exception_ptr storeFailure;
+
+  std::string what(const OFCondition& c) const {
+    const std::string text = oneLine(c.text());
+    if (c == DUL_PEERABORTEDASSOCIATION || c == DUL_NETWORKCLOSED || c == DUL_PEERREQUESTEDRELEASE ||
+        text.find("Broken pipe") != std::string::npos || text.find("reset by peer") != std::string::npos ||
+        text.find("TCP I/O Error") != std::string::npos)
+      return node_.describe() + " ended the connection";
+    if (c == DIMSE_NODATAAVAILABLE || c == DUL_READTIMEOUT) return node_.describe() + " stopped answering (timeout)";
+    return "the exchange with " + node_.describe() + " failed (" + text + ")";
+  }
+
+protected:
+  OFCondition handleSTORERequest(const T_ASC_PresentationContextID, DcmDataset* incoming, OFBool& continueSession,
+                                 Uint16& status) override {
+    std::unique_ptr<DcmDataset> own(incoming);
+    if (!incoming || !onStore) {
+      status = STATUS_STORE_Refused_OutOfResources;
+      return EC_IllegalCall;
+    }
+    try {
+      status = onStore(*incoming);
+      return EC_Normal;
+    } catch (...) {
+      // Stop the session: the C-STORE is answered as failed and the caller aborts.
+      storeFailure = std::current_exception();
+      status = STATUS_STORE_Refused_OutOfResources;
+      continueSession = OFFalse;
+      return EC_IllegalCall;
+    }
+  }
+  OFCondition handleCGETResponse(const T_ASC_PresentationContextID presID, RetrieveResponse* r, OFBool& continueSession) override {
+    if (r) {
+      announced = std::max<std::size_t>(announced, std::size_t(r->m_numberOfRemainingSubops) + r->m_numberOfCompletedSubops +
+                                                       r->m_numberOfFailedSubops + r->m_numberOfWarningSubops);
+      finalStatus = r->m_status;
+      completed = r->m_numberOfCompletedSubops, failed = r->m_numberOfFailedSubops, warnings = r->m_numberOfWarningSubops;
+    }
+    return DcmSCU::handleCGETResponse(presID, r, continueSession);
+  }
+
+private:
+  std::string refusal(const OFCondition& c) const {
+    if (c == DUL_ASSOCIATIONREJECTED)
+      return node_.describe() + " refused the association: check that it knows our AE title and that '" + node_.aeTitle +
+             "' is its own.";
+    const std::string text = oneLine(c.text());
+    if (text.find("onnection refused") != std::string::npos || text.find("TCP Initialization") != std::string::npos)
+      return "No DICOM node answers at " + node_.host + ":" + std::to_string(node_.port) + " (connection refused).";
+    if (text.find("imeout") != std::string::npos || text.find("timed out") != std::string::npos)
+      return "No DICOM node answered at " + node_.host + ":" + std::to_string(node_.port) + " in time (timeout).";
+    if (c == NET_EC_NoAcceptablePresentationContexts) return node_.describe() + " accepts none of the services asked for.";
+    return "Could not open an association with " + node_.describe() + ": " + text + ".";
+  }
+
+  Node node_;
+  bool aborted_ = false;
+};
+
+std::vector<std::pair<std::string, OFList<OFString>>> one(const char* syntax) { return {{syntax, uncompressed()}}; }
+
+// C-FIND at study root: the matches' identifiers.
+std::vector<std::unique_ptr<DcmDataset>> find(const Node& node, const LocalEntity& local, DcmDataset& keys) {
+  Association a(node, local, one(UID_FINDStudyRootQueryRetrieveInformationModel));
+  const auto pc = a.context(UID_FINDStudyRootQueryRetrieveInformationModel, "study-root queries (C-FIND)");
+  OFList<QRResponse*> responses;
+  const OFCondition c = a.sendFINDRequest(pc, &keys, &responses);
+  std::vector<std::unique_ptr<DcmDataset>> out;
+  Uint16 last = 0;
+  for (QRResponse* r : responses) {
+    last = r->m_status;
+    if (r->m_dataset && DICOM_PENDING_STATUS(r->m_status)) {
+      out.emplace_back(r->m_dataset);
+      r->m_dataset = nullptr;
+    }
+    delete r;
+  }
+  if (c.bad()) {
+    a.markAborted();
+    throw PacsError("The query failed: " + a.what(c) + ".");
+  }
+  if (last != STATUS_Success) {
+    char code[16];
+    std::snprintf(code, sizeof code, "0x%04x", unsigned(last));
+    throw PacsError(node.describe() + " refused the query (status " + std::string(code) + ").");
+  }
+  return out;
+}
+
+std::string dateRange(const StudyQuery& q) {
+  if (q.dateFrom.empty() && q.dateTo.empty()) return {};
+  for (const auto* d : {&q.dateFrom, &q.dateTo})
+    if (!d->empty() && (d->size() != 8 || !std::all_of(d->begin(), d->end(), [](char ch) { return ch >= '0' && ch <= '9'; })))
+      throw PacsError("The date '" + *d + "' is not of the form YYYYMMDD.");
+  return q.dateFrom == q.dateTo ? q.dateFrom : q.dateFrom + "-" + q.dateTo;
+}
+
+std::string hex8(const std::string& s) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char ch : s) h = (h ^ ch) * 1099511628211ull;
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%08llx", static_cast<unsigned long long>(h & 0xffffffffull));
+  return buf;
+}
+
+} // namespace
+
+std::string Node::describe() const { return aeTitle + " at " + host + ":" + std::to_string(port); }
+
+std::string seriesFolderName(int seriesNumber, const std::string& seriesUid) {
+  return "series-" + (seriesNumber >= 0 ? std::to_string(seriesNumber) + "-" : std::string()) + hex8(seriesUid);
+}
+
+void echo(const Node& node, const LocalEntity& local) {
+  Association a(node, local, one(UID_VerificationSOPClass));
+  const OFCondition c = a.sendECHORequest(a.context(UID_VerificationSOPClass, "verification (C-ECHO)"));
+  if (c.bad()) {
+    a.markAborted();
+    throw PacsError("The echo failed: " + a.what(c) + ".");
+  }
+}
+
+std::vector<StudyMatch> findStudies(const Node& node, const LocalEntity& local, const StudyQuery& q) {
+  DcmDataset keys;
+  keys.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, "STUDY");
+  keys.putAndInsertOFStringArray(DCM_StudyInstanceUID, q.studyUid.c_str());
+  keys.putAndInsertOFStringArray(DCM_StudyDate, dateRange(q).c_str());
+  keys.putAndInsertOFStringArray(DCM_ModalitiesInStudy, q.modality.c_str());
+  keys.putAndInsertOFStringArray(DCM_StudyDescription, q.description.empty() ? "" : ("*" + q.description + "*").c_str());
+  keys.putAndInsertOFStringArray(DCM_NumberOfStudyRelatedSeries, "");
+  keys.putAndInsertOFStringArray(DCM_NumberOfStudyRelatedInstances, "");
+  std::vector<StudyMatch> out;
+  for (auto& d : find(node, local, keys)) {
+    StudyMatch m;
+    m.studyUid = get(*d, DCM_StudyInstanceUID);
+    if (m.studyUid.empty()) continue;
+    m.label = studyLabelFromUid(m.studyUid);
+    m.date = get(*d, DCM_StudyDate);
+    m.modalities = get(*d, DCM_ModalitiesInStudy);
+    m.description = get(*d, DCM_StudyDescription);
+    m.series = getInt(*d, DCM_NumberOfStudyRelatedSeries);
+    m.instances = getInt(*d, DCM_NumberOfStudyRelatedInstances);
+    out.push_back(std::move(m));
+  }
+  std::sort(out.begin(), out.end(), [](const StudyMatch& a, const StudyMatch& b) { return std::tie(a.date, a.label) < std::tie(b.date, b.label); });
+  return out;
+}
+
+std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, const std::string& studyUid, const std::string& seriesUid) {
+  DcmDataset keys;
+  keys.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, "SERIES");
+  keys.putAndInsertOFStringArray(DCM_StudyInstanceUID, studyUid.c_str());
+  keys.putAndInsertOFStringArray(DCM_SeriesInstanceUID, seriesUid.c_str());
+  keys.putAndInsertOFStringArray(DCM_SeriesDate, "");
+  keys.putAndInsertOFStringArray(DCM_StudyDate, "");
+  keys.putAndInsertOFStringArray(DCM_Modality, "");
+  keys.putAndInsertOFStringArray(DCM_SeriesDescription, "");
+  keys.putAndInsertOFStringArray(DCM_SeriesNumber, "");
+  keys.putAndInsertOFStringArray(DCM_NumberOfSeriesRelatedInstances, "");
+  std::vector<SeriesMatch> out;
+  for (auto& d : find(node, local, keys)) {
+    SeriesMatch m;
+    m.studyUid = get(*d, DCM_StudyInstanceUID);
+    m.seriesUid = get(*d, DCM_SeriesInstanceUID);
+    if (m.seriesUid.empty()) continue;
+    if (m.studyUid.empty()) m.studyUid = studyUid;
+    m.label = m.studyUid.empty() ? std::string() : studyLabelFromUid(m.studyUid);
+    m.date = get(*d, DCM_SeriesDate);
+    if (m.date.empty()) m.date = get(*d, DCM_StudyDate);
+    m.modality = get(*d, DCM_Modality);
+    m.description = get(*d, DCM_SeriesDescription);
+    m.number = getInt(*d, DCM_SeriesNumber);
+    m.instances = getInt(*d, DCM_NumberOfSeriesRelatedInstances);
+    out.push_back(std::move(m));
+  }
+  std::sort(out.begin(), out.end(), [](const SeriesMatch& a, const SeriesMatch& b) { return std::tie(a.label, a.number, a.seriesUid) < std::tie(b.label, b.number, b.seriesUid); });
+  return out;
+}
+
+namespace {
+
+// A hidden folder of the store that is removed unless it was moved into place.
+class Incoming {
+public:
+  explicit Incoming(const fs::path& store) {
+    std::error_code ec;
+    fs::create_directories(store, ec);
+    if (ec) throw PacsError("The study store " + store.string() + " cannot be created: " + ec.message() + ".");
+    std::random_device rd;
+    for (int k = 0; k < 100 && dir_.empty(); ++k) {
+      char name[64];
+      std::snprintf(name, sizeof name, ".incoming-%08x", unsigned(rd()));
+      if (fs::create_directory(store / name, ec)) dir_ = store / name;
+    }
+    if (dir_.empty()) throw PacsError("No temporary folder could be made in the study store " + store.string() + ".");
+  }
+  ~Incoming() {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+  const fs::path& dir() const { return dir_; }
+
+private:
+  fs::path dir_;
+};
+
+// Moves `from` to `to`, replacing a folder already there (the old one is
+// renamed aside first, then removed).
+void replaceFolder(const fs::path& from, const fs::path& to) {
+  std::error_code ec;
+  fs::path aside;
+  if (fs::exists(to, ec)) {
+    aside = to.parent_path() / ("." + to.filename().string() + ".old-" + hex8(from.string()));
+    fs::remove_all(aside, ec);
+    fs::rename(to, aside, ec);
+    if (ec) throw PacsError("The folder " + to.string() + " is in use and could not be replaced: " + ec.message() + ".");
+  }
+  fs::rename(from, to, ec);
+  if (ec) {
+    if (!aside.empty()) fs::rename(aside, to, ec);
+    throw PacsError("The retrieved series could not be moved to " + to.string() + ".");
+  }
+  if (!aside.empty()) fs::remove_all(aside, ec);
+}
+
+} // namespace
+
+RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::string& uid, const fs::path& store, Progress& progress,
+                        const RetrieveOptions& options) {
+  if (uid.empty()) throw PacsError("No Study or Series Instance UID was given to retrieve.");
+  if (options.method == RetrieveOptions::Method::Move) throw PacsError("Retrieval by C-MOVE is not available in this build; use C-GET.");
+  // Which level the UID names, and what to expect.
+  std::string studyUid, level;
+  std::vector<SeriesMatch> series;
+  {
+    StudyQuery q;
+    q.studyUid = uid;
+    if (!findStudies(node, local, q).empty()) {
+      studyUid = uid, level = "STUDY";
+      series = findSeries(node, local, uid);
+    } else {
+      series = findSeries(node, local, "", uid);
+      if (series.empty()) throw PacsError(node.describe() + " holds no study or series with UID " + uid + ".");
+      studyUid = series.front().studyUid, level = "SERIES";
+    }
+  }
+  std::size_t expected = 0;
+  std::map<std::string, std::string> folderOf;  // series UID -> its folder's name
+  for (const auto& s : series) {
+    expected += std::size_t(std::max(0, s.instances));
+    folderOf[s.seriesUid] = seriesFolderName(s.number, s.seriesUid);
+  }
+
+  Incoming incoming(store);
+  std::unique_ptr<Anonymiser> anonymiser;
+  if (options.anonymise) anonymiser = std::make_unique<Anonymiser>();
+  std::size_t received = 0;
+  std::set<std::string> seriesReceived;
+  std::string newStudyUid;
+  progress.report(0, "retrieving: 0 of " + std::to_string(expected) + " instances");
+
+  Association a(node, local, {{UID_GETStudyRootQueryRetrieveInformationModel, uncompressed()}}, true);
+  const auto pc = a.context(UID_GETStudyRootQueryRetrieveInformationModel, "retrieval by C-GET");
+  a.onStore = [&](DcmDataset& ds) -> Uint16 {
+    progress.checkCancelled();
+    const std::string seriesUid = get(ds, DCM_SeriesInstanceUID), sop = get(ds, DCM_SOPInstanceUID);
+    if (seriesUid.empty() || sop.empty()) return STATUS_STORE_Error_CannotUnderstand;
+    std::string folder = folderOf.count(seriesUid) ? folderOf[seriesUid] : seriesFolderName(getInt(ds, DCM_SeriesNumber), seriesUid);
+    if (anonymiser) {
+      anonymiser->apply(ds);
+      newStudyUid = get(ds, DCM_StudyInstanceUID);
+      // The folder is named from the new UID, never the original one.
+      folder = seriesFolderName(getInt(ds, DCM_SeriesNumber), get(ds, DCM_SeriesInstanceUID));
+    }
+    const fs::path dir = incoming.dir() / folder;
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    const fs::path file = dir / (hex8(get(ds, DCM_SOPInstanceUID)) + "-" + std::to_string(received) + ".dcm");
+    DcmFileFormat ff(&ds);  // a copy: the dataset stays with DcmSCU
+    const E_TransferSyntax xfer = ds.getOriginalXfer() == EXS_Unknown ? EXS_LittleEndianExplicit : ds.getOriginalXfer();
+    if (ff.saveFile(file.c_str(), xfer).bad()) throw PacsError("The retrieved instance could not be written to " + file.string() + ".");
+    ++received;
+    seriesReceived.insert(folder);
+    progress.report(expected ? double(received) / double(expected) : 0,
+                    "retrieving: " + std::to_string(received) + " of " + std::to_string(std::max(expected, a.announced)) + " instances");
+    return STATUS_Success;
+  };
+  DcmDataset keys;
+  keys.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, level.c_str());
+  keys.putAndInsertOFStringArray(DCM_StudyInstanceUID, studyUid.c_str());
+  if (level == "SERIES") keys.putAndInsertOFStringArray(DCM_SeriesInstanceUID, uid.c_str());
+  OFList<RetrieveResponse*> responses;
+  const OFCondition c = a.sendCGETRequest(pc, &keys, &responses);
+  for (auto* r : responses) delete r;
+  if (a.storeFailure) {
+    a.markAborted();
+    try {
+      std::rethrow_exception(a.storeFailure);
+    } catch (const Cancelled&) {
+      throw;
+    } catch (const std::exception& e) {
+      throw PacsError(std::string(e.what()) + " Nothing was kept.");
+    }
+  }
+  const std::string of = std::to_string(received) + " of " + std::to_string(std::max(expected, a.announced));
+  if (c.bad()) {
+    a.markAborted();
+    throw PacsError("The retrieval stopped after " + of + " instances: " + a.what(c) + ". Nothing was kept.");
+  }
+  if (a.failed > 0 || a.finalStatus != STATUS_Success || received == 0 || (expected && received < expected)) {
+    throw PacsError(node.describe() + " sent " + of + " instances" + (a.failed ? " (" + std::to_string(a.failed) + " failed)" : std::string()) +
+                    ": the retrieval is incomplete. Nothing was kept.");
+  }
+
+  RetrieveResult result;
+  result.label = studyLabelFromUid(anonymiser ? newStudyUid : studyUid);
+  result.folder = store / result.label;
+  result.instances = received;
+  std::error_code ec;
+  fs::create_directories(result.folder, ec);
+  if (ec) throw PacsError("The study folder " + result.folder.string() + " cannot be created: " + ec.message() + ".");
+  for (const auto& folder : seriesReceived) replaceFolder(incoming.dir() / folder, result.folder / folder);
+  progress.report(1, "retrieved " + std::to_string(received) + " instances");
+  return result;
+}
+
+std::size_t store(const Node& node, const LocalEntity& local, const std::vector<fs::path>& paths, Progress& progress) {
+  quietDcmtk();
+  struct Item {
+    fs::path path;
+    std::string sopClass, xfer;
+  };
+  std::vector<Item> items;
+  auto add = [&](const fs::path& p) {
+    DcmFileFormat ff;
+    if (ff.loadFile(p.c_str(), EXS_Unknown, EGL_noChange, 4096).bad()) return false;  // not DICOM: skipped in folders
+    Item it{p, get(*ff.getDataset(), DCM_SOPClassUID), {}};
+    const E_TransferSyntax x = ff.getDataset()->getOriginalXfer();
+    it.xfer = DcmXfer(x).getXferID();
+    if (it.sopClass.empty()) return false;
+    items.push_back(std::move(it));
+    return true;
+  };
+  for (const auto& p : paths) {
+    std::error_code ec;
+    if (fs::is_directory(p, ec)) {
+      for (auto it = fs::recursive_directory_iterator(p, ec); !ec && it != fs::recursive_directory_iterator(); it.increment(ec))
+        if (it->is_regular_file(ec)) add(it->path());
+    } else if (!add(p)) {
+      throw PacsError(p.string() + " is not a DICOM file that can be stored.");
+    }
+  }
+  if (items.empty()) throw PacsError("No DICOM files were found to store.");
+  std::map<std::string, std::set<std::string>> syntaxes;
+  for (const auto& it : items) syntaxes[it.sopClass].insert(it.xfer);
+  std::vector<std::pair<std::string, OFList<OFString>>> contexts;
+  for (const auto& [cls, xfers] : syntaxes) {
+    for (const auto& x : xfers) {  // each file's own syntax first, then the uncompressed ones
+      OFList<OFString> ts;
+      ts.push_back(x.c_str());
+      contexts.emplace_back(cls, ts);
+    }
+    contexts.emplace_back(cls, uncompressed());
+  }
+  if (contexts.size() > 120) throw PacsError("Too many kinds of DICOM object to store in one association (" + std::to_string(contexts.size()) + ").");
+  Association a(node, local, contexts);
+  std::size_t stored = 0;
+  for (const auto& it : items) {
+    progress.checkCancelled();
+    T_ASC_PresentationContextID pc = a.findPresentationContextID(it.sopClass.c_str(), it.xfer.c_str());
+    if (pc == 0) pc = a.findAnyPresentationContextID(it.sopClass.c_str(), UID_LittleEndianExplicitTransferSyntax);
+    if (pc == 0) pc = a.findAnyPresentationContextID(it.sopClass.c_str(), UID_LittleEndianImplicitTransferSyntax);
+    if (pc == 0) throw PacsError(node.describe() + " does not accept " + it.path.string() + " (its SOP class or transfer syntax).");
+    Uint16 status = 0;
+    const OFCondition c = a.sendSTORERequest(pc, it.path.c_str(), nullptr, status);
+    if (c.bad()) {
+      a.markAborted();
+      throw PacsError("Storing " + it.path.string() + " failed after " + std::to_string(stored) + " of " + std::to_string(items.size()) +
+                      " files: " + a.what(c) + ".");
+    }
+    if (status != STATUS_Success && (status & 0xf000) != 0xb000) {
+      char code[16];
+      std::snprintf(code, sizeof code, "0x%04x", unsigned(status));
+      throw PacsError(node.describe() + " refused " + it.path.string() + " (status " + code + ").");
+    }
+    ++stored;
+    progress.report(double(stored) / double(items.size()), "storing: " + std::to_string(stored) + " of " + std::to_string(items.size()));
+  }
+  return stored;
+}
+
+} // namespace motiontf::dicom::net

@@ -1,0 +1,256 @@
+// DICOM networking against a real Orthanc started for these tests on
+// loopback: the shared real series stored with DCMTK's storescu, found and
+// retrieved by us, loaded with the voxels of the original folder; an exported
+// Secondary Capture pushed back and seen in Orthanc's own listing; a wrong AE
+// title, an absent node, a server killed mid-retrieve and a cancel, each one
+// sentence with nothing half-stored.
+#include "CineLoader.h"
+#include "OrthancServer.h"
+#include "PacsClient.h"
+#include "SecondaryCapture.h"
+#include "StudyLabel.h"
+#include "TestData.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cstring>
+
+using namespace motiontf;
+using namespace motiontf::test;
+namespace fs = std::filesystem;
+namespace net = motiontf::dicom::net;
+
+namespace {
+
+// The study UID of a shared series, read with dcmdump (a peer).
+std::string studyUidOf(const fs::path& file) {
+  auto [rc, out] = runCommand("dcmdump -q +P 0020,000d " + shellQuote(file.string()));
+  const auto a = out.find('['), b = out.find(']');
+  return rc == 0 && a != std::string::npos && b != std::string::npos ? out.substr(a + 1, b - a - 1) : std::string();
+}
+
+bool oneSentence(const std::string& s) {
+  return !s.empty() && s.find('\n') == std::string::npos && (s.back() == '.' || s.back() == ')');
+}
+
+std::size_t filesBelow(const fs::path& p) {
+  std::size_t n = 0;
+  std::error_code ec;
+  if (!fs::exists(p, ec)) return 0;
+  for (auto it = fs::recursive_directory_iterator(p, ec); !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) n += it->is_regular_file(ec);
+  return n;
+}
+
+class Pacs : public ::testing::Test {
+protected:
+  static void SetUpTestSuite() {
+    if (!fs::exists(sunnybrook("SCD0000101"))) return;
+    server_ = new OrthancServer();
+    // Stored by a peer, so that what we find and retrieve is not of our making.
+    for (const char* id : {"SCD0000101", "SCD0000301"}) {
+      auto [rc, out] = runCommand("storescu -aec ORTHANC +sd +r 127.0.0.1 " + std::to_string(server_->dicomPort()) + " " +
+                                  shellQuote(sunnybrook(id).string()) + " 2>&1");
+      ASSERT_EQ(rc, 0) << out;
+    }
+  }
+  static void TearDownTestSuite() {
+    delete server_;
+    server_ = nullptr;
+  }
+  void SetUp() override {
+    MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
+    ASSERT_NE(server_, nullptr);
+  }
+  net::Node node() const {
+    net::Node n;
+    n.aeTitle = OrthancServer::kAeTitle;
+    n.port = server_->dicomPort();
+    return n;
+  }
+  net::LocalEntity local() const {
+    net::LocalEntity l;
+    l.timeoutSeconds = 10;
+    return l;
+  }
+  static OrthancServer* server_;
+};
+OrthancServer* Pacs::server_ = nullptr;
+
+} // namespace
+
+TEST_F(Pacs, EchoAnswers) { EXPECT_NO_THROW(net::echo(node(), local())); }
+
+TEST_F(Pacs, FindListsTheStoredSeriesUnderTheirLabelsAndNoIdentity) {
+  const auto studies = net::findStudies(node(), local(), {});
+  ASSERT_EQ(studies.size(), 2u);
+  for (const char* id : {"SCD0000101", "SCD0000301"}) {
+    const std::string uid = studyUidOf(sunnybrook(id) / "1.dcm");
+    ASSERT_FALSE(uid.empty());
+    const auto series = net::findSeries(node(), local(), uid);
+    ASSERT_EQ(series.size(), 1u) << id;
+    EXPECT_EQ(series[0].label, dicom::studyLabelFromUid(uid));
+    EXPECT_EQ(series[0].modality, "MR");
+    EXPECT_EQ(series[0].instances, std::string(id) == "SCD0000101" ? 240 : 200);
+  }
+  // Only MR here: a CT query matches nothing.
+  net::StudyQuery ct;
+  ct.modality = "CT";
+  EXPECT_TRUE(net::findStudies(node(), local(), ct).empty());
+  // The command as a user types it: the patient names (the study codes) appear nowhere.
+  auto [rc, out] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs find --json --called-aet ORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
+  ASSERT_EQ(rc, 0) << out;
+  const auto j = nlohmann::json::parse(out);
+  ASSERT_EQ(j.size(), 2u);
+  EXPECT_EQ(out.find("SCD0000101"), std::string::npos);
+  EXPECT_EQ(out.find("SCD0000301"), std::string::npos);
+  auto [rc2, table] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs find --called-aet ORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
+  ASSERT_EQ(rc2, 0) << table;
+  EXPECT_NE(table.find(dicom::studyLabelFromUid(studyUidOf(sunnybrook("SCD0000301") / "1.dcm"))), std::string::npos) << table;
+  EXPECT_EQ(table.find("SCD0000"), std::string::npos) << table;
+}
+
+TEST_F(Pacs, GetRetrievesAStudyThatLoadsWithTheOriginalVoxels) {
+  ScratchDir store;
+  const std::string uid = studyUidOf(sunnybrook("SCD0000301") / "1.dcm");
+  double last = -1;
+  bool increasing = true;
+  Progress progress([&](double f, const std::string&) {
+    increasing = increasing && f >= last;
+    last = f;
+  });
+  const auto r = net::retrieve(node(), local(), uid, store.path, progress);
+  EXPECT_TRUE(increasing);
+  EXPECT_EQ(last, 1.0);
+  EXPECT_EQ(r.instances, 200u);
+  EXPECT_EQ(r.folder, store.path / dicom::studyLabelFromUid(uid));
+  EXPECT_EQ(filesBelow(r.folder), 200u);
+  const Cine4D original = dicom::loadCineFromPath(sunnybrook("SCD0000301"));
+  const Cine4D retrieved = dicom::loadCineFromPath(r.folder);
+  const auto& a = original.geometry();
+  const auto& b = retrieved.geometry();
+  EXPECT_EQ(a.size, b.size);
+  EXPECT_EQ(a.spacingMm, b.spacingMm);
+  EXPECT_EQ(a.originMm, b.originMm);
+  EXPECT_EQ(a.direction, b.direction);
+  const std::size_t n = a.voxelsPerPhase() * a.size[3];
+  ASSERT_EQ(n, b.voxelsPerPhase() * b.size[3]);
+  EXPECT_EQ(std::memcmp(original.voxels(), retrieved.voxels(), n * sizeof(float)), 0);
+  // Nothing left behind in the store but the study.
+  std::size_t entries = 0;
+  for (auto it = fs::directory_iterator(store.path); it != fs::directory_iterator(); ++it) ++entries;
+  EXPECT_EQ(entries, 1u);
+
+  // By series UID, anonymised on the way in: under the label of its new study UID.
+  const auto series = net::findSeries(node(), local(), uid);
+  ASSERT_EQ(series.size(), 1u);
+  net::RetrieveOptions anon;
+  anon.anonymise = true;
+  const auto s = net::retrieve(node(), local(), series[0].seriesUid, store.path, Progress::none(), anon);
+  EXPECT_EQ(s.instances, 200u);
+  EXPECT_NE(s.label, r.label);
+  auto [rc, dump] = runCommand("dcmdump -q +sd +r +P 0010,0010 +P 0012,0062 +P 0020,000d " + shellQuote((s.folder).string()) + " 2>&1 | sort -u");
+  EXPECT_NE(dump.find("ANON-"), std::string::npos) << dump;
+  EXPECT_EQ(dump.find("SCD0000301"), std::string::npos) << dump;
+  EXPECT_EQ(dump.find(uid), std::string::npos) << dump;
+  EXPECT_NE(dump.find("[YES]"), std::string::npos) << dump;
+}
+
+TEST_F(Pacs, AnExportedSecondaryCaptureIsStoredAndListedByOrthanc) {
+  ScratchDir dir;
+  std::vector<std::vector<std::uint8_t>> frames(3, std::vector<std::uint8_t>(64 * 48 * 3));
+  for (std::size_t f = 0; f < frames.size(); ++f)
+    for (std::size_t i = 0; i < frames[f].size(); ++i) frames[f][i] = std::uint8_t((i * 7 + f * 50) & 0xff);
+  dicom::SecondaryCaptureInfo info;
+  info.pseudonym = "ST-TEST-0001";
+  info.seriesDescription = "pacs round trip";
+  info.frameTimesMs = {0, 40, 80};
+  const fs::path sc = dir.path / "loop.dcm";
+  dicom::writeSecondaryCapture(frames, 64, 48, info, sc);
+  const std::size_t before = server_->rest("/statistics").at("CountInstances").get<std::size_t>();
+  EXPECT_EQ(net::store(node(), local(), {sc}), 1u);
+  EXPECT_EQ(server_->rest("/statistics").at("CountInstances").get<std::size_t>(), before + 1);
+  // Orthanc's own index, by the SOP Instance UID dcmdump reads from our file.
+  auto [rc, out] = runCommand("dcmdump -q +P 0008,0018 " + shellQuote(sc.string()));
+  const std::string sop = out.substr(out.find('[') + 1, out.find(']') - out.find('[') - 1);
+  auto [rc2, found] = runCommand("curl -sf -X POST http://127.0.0.1:" + std::to_string(server_->httpPort()) +
+                                 "/tools/lookup -d " + shellQuote(sop));
+  ASSERT_EQ(rc2, 0);
+  const auto j = nlohmann::json::parse(found);
+  ASSERT_EQ(j.size(), 1u) << found;
+  EXPECT_EQ(j[0].at("Type"), "Instance");
+  const auto tags = server_->rest("/instances/" + j[0].at("ID").get<std::string>() + "/simplified-tags");
+  EXPECT_EQ(tags.at("SOPClassUID"), "1.2.840.10008.5.1.4.1.1.7.4");
+  EXPECT_EQ(tags.at("NumberOfFrames"), "3");
+}
+
+TEST_F(Pacs, AWrongCalledAeTitleIsRefusedInOneSentence) {
+  net::Node wrong = node();
+  wrong.aeTitle = "NOTORTHANC";
+  try {
+    net::echo(wrong, local());
+    FAIL() << "the association was accepted";
+  } catch (const net::PacsError& e) {
+    const std::string m = e.what();
+    EXPECT_TRUE(oneSentence(m)) << m;
+    EXPECT_NE(m.find("NOTORTHANC"), std::string::npos) << m;
+    EXPECT_NE(m.find("refused the association"), std::string::npos) << m;
+  }
+  auto [rc, out] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs echo --called-aet NOTORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
+  EXPECT_EQ(rc, 2);
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+}
+
+TEST_F(Pacs, ANodeThatIsNotThereIsOneSentence) {
+  net::Node absent = node();
+  absent.port = freeLoopbackPort();
+  try {
+    net::echo(absent, local());
+    FAIL() << "something answered on a free port";
+  } catch (const net::PacsError& e) {
+    EXPECT_TRUE(oneSentence(e.what())) << e.what();
+    EXPECT_NE(std::string(e.what()).find("No DICOM node answers"), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(Pacs, ACancelledRetrieveKeepsNothing) {
+  ScratchDir store;
+  const std::string uid = studyUidOf(sunnybrook("SCD0000101") / "1.dcm");
+  Progress* self = nullptr;
+  Progress progress([&](double f, const std::string&) {
+    if (f > 0.2 && self) self->cancel();
+  });
+  self = &progress;
+  EXPECT_THROW(net::retrieve(node(), local(), uid, store.path, progress), Cancelled);
+  EXPECT_EQ(filesBelow(store.path), 0u);
+  // The node is still fine for the next association.
+  EXPECT_NO_THROW(net::echo(node(), local()));
+}
+
+// Last of the suite: the server is killed and started again.
+TEST_F(Pacs, TheServerKilledMidRetrieveLeavesNoPartialStudyAndSaysSo) {
+  ScratchDir store;
+  const std::string uid = studyUidOf(sunnybrook("SCD0000101") / "1.dcm");
+  bool killed = false;
+  Progress progress([&](double f, const std::string&) {
+    if (!killed && f > 0.25) {
+      killed = true;
+      server_->kill();
+    }
+  });
+  try {
+    net::retrieve(node(), local(), uid, store.path, progress);
+    FAIL() << "the retrieval survived the server";
+  } catch (const net::PacsError& e) {
+    const std::string m = e.what();
+    EXPECT_TRUE(killed);
+    EXPECT_TRUE(oneSentence(m)) << m;
+    EXPECT_NE(m.find("Nothing was kept"), std::string::npos) << m;
+    EXPECT_NE(m.find(" of 240 instances"), std::string::npos) << m;
+  }
+  EXPECT_EQ(filesBelow(store.path), 0u);
+  EXPECT_FALSE(fs::exists(store.path / dicom::studyLabelFromUid(uid)));
+  server_->start();
+  EXPECT_NO_THROW(net::echo(node(), local()));
+}
