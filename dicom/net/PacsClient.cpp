@@ -8,10 +8,14 @@
 #include <dcmtk/dcmdata/dcfilefo.h>
 #include <dcmtk/dcmdata/dcuid.h>
 #include <dcmtk/dcmnet/diutil.h>
+#include <dcmtk/dcmnet/scp.h>
 #include <dcmtk/dcmnet/scu.h>
 #include <dcmtk/oflog/oflog.h>
 
 #include <algorithm>
+#include <atomic>
+#include <functional>
+#include <thread>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -181,6 +185,15 @@ protected:
     }
     return DcmSCU::handleCGETResponse(presID, r, continueSession);
   }
+  OFCondition handleMOVEResponse(const T_ASC_PresentationContextID presID, RetrieveResponse* r, OFBool& waitForNext) override {
+    if (r) {
+      announced = std::max<std::size_t>(announced, std::size_t(r->m_numberOfRemainingSubops) + r->m_numberOfCompletedSubops +
+                                                       r->m_numberOfFailedSubops + r->m_numberOfWarningSubops);
+      finalStatus = r->m_status;
+      completed = r->m_numberOfCompletedSubops, failed = r->m_numberOfFailedSubops, warnings = r->m_numberOfWarningSubops;
+    }
+    return DcmSCU::handleMOVEResponse(presID, r, waitForNext);
+  }
 
 private:
   std::string refusal(const OFCondition& c) const {
@@ -198,6 +211,53 @@ private:
 
   Node node_;
   bool aborted_ = false;
+};
+
+// Our storage SCP for C-MOVE: listens on our port while a move runs and
+// hands each instance to the same handler as C-GET's.
+class Receiver : public DcmSCP {
+public:
+  Receiver(const LocalEntity& local, std::function<Uint16(DcmDataset&)> onStore) : onStore_(std::move(onStore)) {
+    if (local.port <= 0 || local.port > 65535)
+      throw PacsError("Retrieval by C-MOVE needs our own storage port (\"port\" of \"local\" in the PACS node list).");
+    setPort(Uint16(local.port));
+    setAETitle(local.aeTitle.c_str());
+    setConnectionBlockingMode(DUL_NOBLOCK);
+    setConnectionTimeout(1);  // how often the listening loop looks at `stop`
+    setDIMSEBlockingMode(DIMSE_NONBLOCKING);
+    setDIMSETimeout(Uint32(std::max(1, local.timeoutSeconds)));
+    addPresentationContext(UID_VerificationSOPClass, uncompressed());
+    for (const char* c : kStorageClasses) addPresentationContext(c, decodable());
+    const OFCondition c = openListenPort();
+    if (c.bad()) throw PacsError("Our storage port " + std::to_string(local.port) + " cannot be opened for C-MOVE: " + oneLine(c.text()) + ".");
+  }
+  void run() { acceptAssociations(); }
+  std::atomic<bool> stop{false};
+  std::exception_ptr failure;
+
+protected:
+  OFBool stopAfterConnectionTimeout() override { return stop.load(); }
+  OFBool stopAfterCurrentAssociation() override { return stop.load(); }
+  OFCondition handleIncomingCommand(T_DIMSE_Message* msg, const DcmPresentationContextInfo& info) override {
+    if (msg->CommandField != DIMSE_C_STORE_RQ) return DcmSCP::handleIncomingCommand(msg, info);
+    DcmDataset* ds = nullptr;
+    const OFCondition c = receiveSTORERequest(msg->msg.CStoreRQ, info.presentationContextID, ds);
+    std::unique_ptr<DcmDataset> own(ds);
+    Uint16 status = STATUS_STORE_Error_CannotUnderstand;
+    if (c.good() && ds && !failure) {
+      try {
+        status = onStore_(*ds);
+      } catch (...) {
+        failure = std::current_exception();
+        status = STATUS_STORE_Refused_OutOfResources;
+        stop = true;
+      }
+    }
+    return sendSTOREResponse(info.presentationContextID, msg->msg.CStoreRQ, status);
+  }
+
+private:
+  std::function<Uint16(DcmDataset&)> onStore_;
 };
 
 std::vector<std::pair<std::string, OFList<OFString>>> one(const char* syntax) { return {{syntax, uncompressed()}}; }
@@ -371,7 +431,6 @@ void replaceFolder(const fs::path& from, const fs::path& to) {
 RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::string& uid, const fs::path& store, Progress& progress,
                         const RetrieveOptions& options) {
   if (uid.empty()) throw PacsError("No Study or Series Instance UID was given to retrieve.");
-  if (options.method == RetrieveOptions::Method::Move) throw PacsError("Retrieval by C-MOVE is not available in this build; use C-GET.");
   // Which level the UID names, and what to expect.
   std::string studyUid, level;
   std::vector<SeriesMatch> series;
@@ -402,9 +461,8 @@ RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::s
   std::string newStudyUid;
   progress.report(0, "retrieving: 0 of " + std::to_string(expected) + " instances");
 
-  Association a(node, local, {{UID_GETStudyRootQueryRetrieveInformationModel, uncompressed()}}, true);
-  const auto pc = a.context(UID_GETStudyRootQueryRetrieveInformationModel, "retrieval by C-GET");
-  a.onStore = [&](DcmDataset& ds) -> Uint16 {
+  std::size_t announced = 0;
+  auto onStore = [&](DcmDataset& ds) -> Uint16 {
     progress.checkCancelled();
     const std::string seriesUid = get(ds, DCM_SeriesInstanceUID), sop = get(ds, DCM_SOPInstanceUID);
     if (seriesUid.empty() || sop.empty()) return STATUS_STORE_Error_CannotUnderstand;
@@ -419,32 +477,60 @@ RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::s
     std::error_code ec;
     fs::create_directories(dir, ec);
     const fs::path file = dir / (hex8(get(ds, DCM_SOPInstanceUID)) + "-" + std::to_string(received) + ".dcm");
-    DcmFileFormat ff(&ds);  // a copy: the dataset stays with DcmSCU
+    DcmFileFormat ff(&ds);  // a copy: the dataset stays with DCMTK
     const E_TransferSyntax xfer = ds.getOriginalXfer() == EXS_Unknown ? EXS_LittleEndianExplicit : ds.getOriginalXfer();
     if (ff.saveFile(file.c_str(), xfer).bad()) throw PacsError("The retrieved instance could not be written to " + file.string() + ".");
     ++received;
     seriesReceived.insert(folder);
     progress.report(expected ? double(received) / double(expected) : 0,
-                    "retrieving: " + std::to_string(received) + " of " + std::to_string(std::max(expected, a.announced)) + " instances");
+                    "retrieving: " + std::to_string(received) + " of " + std::to_string(std::max(expected, announced)) + " instances");
     return STATUS_Success;
   };
   DcmDataset keys;
   keys.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, level.c_str());
   keys.putAndInsertOFStringArray(DCM_StudyInstanceUID, studyUid.c_str());
   if (level == "SERIES") keys.putAndInsertOFStringArray(DCM_SeriesInstanceUID, uid.c_str());
+
+  const bool move = options.method == RetrieveOptions::Method::Move;
+  const char* model = move ? UID_MOVEStudyRootQueryRetrieveInformationModel : UID_GETStudyRootQueryRetrieveInformationModel;
+  std::unique_ptr<Receiver> receiver;
+  std::thread listening;
+  if (move) {
+    receiver = std::make_unique<Receiver>(local, onStore);
+    listening = std::thread([&] { receiver->run(); });
+  }
+  auto stopListening = [&] {
+    if (!receiver) return;
+    receiver->stop = true;
+    if (listening.joinable()) listening.join();
+  };
+  struct Joiner {
+    std::function<void()> f;
+    ~Joiner() { f(); }
+  } joiner{stopListening};
+
+  Association a(node, local, {{model, uncompressed()}}, !move);
+  const auto pc = a.context(model, move ? "retrieval by C-MOVE" : "retrieval by C-GET");
+  if (!move) a.onStore = onStore;
   OFList<RetrieveResponse*> responses;
-  const OFCondition c = a.sendCGETRequest(pc, &keys, &responses);
+  const OFCondition c = move ? a.sendMOVERequest(pc, local.aeTitle.c_str(), &keys, &responses) : a.sendCGETRequest(pc, &keys, &responses);
   for (auto* r : responses) delete r;
-  if (a.storeFailure) {
+  stopListening();
+  announced = a.announced;
+  std::exception_ptr storeFailure = move ? receiver->failure : a.storeFailure;
+  if (storeFailure) {
     a.markAborted();
     try {
-      std::rethrow_exception(a.storeFailure);
+      std::rethrow_exception(storeFailure);
     } catch (const Cancelled&) {
       throw;
     } catch (const std::exception& e) {
       throw PacsError(std::string(e.what()) + " Nothing was kept.");
     }
   }
+  if (move && a.failed > 0 && received == 0)
+    throw PacsError(node.describe() + " could not send to us: check that it knows our AE title '" + local.aeTitle + "' at port " +
+                    std::to_string(local.port) + ". Nothing was kept.");
   const std::string of = std::to_string(received) + " of " + std::to_string(std::max(expected, a.announced));
   if (c.bad()) {
     a.markAborted();

@@ -90,6 +90,7 @@ int runPacs(const PacsArgs& a) {
     dicom::net::LocalEntity local = config.local;
     if (!a.aet.empty()) local.aeTitle = a.aet;
     if (a.timeoutSeconds > 0) local.timeoutSeconds = a.timeoutSeconds;
+    if (a.localPort > 0) local.port = a.localPort;
     if (a.action == "echo") {
       dicom::net::echo(node, local);
       std::printf("%s answers.\n", node.describe().c_str());
@@ -100,6 +101,7 @@ int runPacs(const PacsArgs& a) {
       if (a.uid.empty() || a.out.empty()) throw PacsError("pacs get needs a Study or Series Instance UID and --out (the study store).");
       dicom::net::RetrieveOptions o;
       o.anonymise = a.anonymise;
+      if (a.move) o.method = dicom::net::RetrieveOptions::Method::Move;
       dicom::net::RetrieveResult r;
       {
         Progressive p;

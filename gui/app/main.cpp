@@ -109,6 +109,8 @@ int main(int argc, char** argv) {
   pacsCmd->add_option("--description", pacs.description, "find: text the study description contains");
   pacsCmd->add_flag("--json", pacs.json, "find: print JSON instead of a table");
   pacsCmd->add_option("--out", pacs.out, "get: the study store (the study lands in a folder named by its pseudonymous label)");
+  pacsCmd->add_flag("--move", pacs.move, "get: by C-MOVE to our own storage SCP (for nodes that only move; the node must know our AE title and port)");
+  pacsCmd->add_option("--local-port", pacs.localPort, "get --move: the port our storage SCP listens on")->check(CLI::Range(1, 65535));
   pacsCmd->add_flag("--anonymise", pacs.anonymise, "get: de-identify every instance on its way in (DICOM PS3.15 basic profile)");
 
   motiontf::app::AnonymiseArgs anonymise;

@@ -157,6 +157,33 @@ TEST_F(Pacs, GetRetrievesAStudyThatLoadsWithTheOriginalVoxels) {
   EXPECT_NE(dump.find("[YES]"), std::string::npos) << dump;
 }
 
+TEST_F(Pacs, MoveRetrievesThroughOurOwnStorageScp) {
+  ScratchDir store;
+  const std::string uid = studyUidOf(sunnybrook("SCD0000301") / "1.dcm");
+  net::LocalEntity l = local();
+  l.port = server_->movePort();
+  net::RetrieveOptions move;
+  move.method = net::RetrieveOptions::Method::Move;
+  const auto r = net::retrieve(node(), l, uid, store.path, Progress::none(), move);
+  EXPECT_EQ(r.instances, 200u);
+  EXPECT_EQ(filesBelow(r.folder), 200u);
+  const Cine4D original = dicom::loadCineFromPath(sunnybrook("SCD0000301"));
+  const Cine4D moved = dicom::loadCineFromPath(r.folder);
+  const std::size_t n = original.geometry().voxelsPerPhase() * original.geometry().size[3];
+  ASSERT_EQ(moved.geometry().size, original.geometry().size);
+  EXPECT_EQ(std::memcmp(original.voxels(), moved.voxels(), n * sizeof(float)), 0);
+  // A destination the node does not know: one sentence, nothing kept.
+  ScratchDir other;
+  l.aeTitle = "STRANGER";
+  try {
+    net::retrieve(node(), l, uid, other.path, Progress::none(), move);
+    FAIL() << "the node moved to an AE title it does not know";
+  } catch (const net::PacsError& e) {
+    EXPECT_TRUE(oneSentence(e.what())) << e.what();
+  }
+  EXPECT_EQ(filesBelow(other.path), 0u);
+}
+
 TEST_F(Pacs, AnExportedSecondaryCaptureIsStoredAndListedByOrthanc) {
   ScratchDir dir;
   std::vector<std::vector<std::uint8_t>> frames(3, std::vector<std::uint8_t>(64 * 48 * 3));

@@ -62,13 +62,14 @@ public:
     std::filesystem::create_directories(dir_.path / "db");
     dicomPort_ = freeLoopbackPort();
     httpPort_ = freeLoopbackPort();
+    movePort_ = freeLoopbackPort();
     const nlohmann::json config = {
         {"Name", "motiontf-test"}, {"StorageDirectory", (dir_.path / "db").string()}, {"IndexDirectory", (dir_.path / "db").string()},
         {"HttpPort", httpPort_}, {"DicomPort", dicomPort_}, {"DicomAet", kAeTitle}, {"DicomCheckCalledAet", true},
         {"RemoteAccessAllowed", false}, {"AuthenticationEnabled", false}, {"Plugins", nlohmann::json::array()},
         {"DicomAlwaysAllowEcho", true}, {"DicomAlwaysAllowStore", true}, {"DicomAlwaysAllowFind", true},
         {"DicomAlwaysAllowGet", true}, {"DicomAlwaysAllowMove", true}, {"SyncStorageArea", false}, {"StorageCompression", false},
-        {"DicomModalities", nlohmann::json::object()}};
+        {"DicomModalities", {{"motiontf", {"MOTIONTF", "127.0.0.1", movePort_}}}}};
     std::ofstream(dir_.path / "orthanc.json") << config.dump(2);
     start();
   }
@@ -78,6 +79,8 @@ public:
 
   int dicomPort() const { return dicomPort_; }
   int httpPort() const { return httpPort_; }
+  // The port Orthanc sends C-MOVE results to, for the AE title MOTIONTF.
+  int movePort() const { return movePort_; }
   pid_t pid() const { return pid_; }
 
   // Starts it again on the same storage (after kill()).
@@ -143,7 +146,7 @@ private:
       std::filesystem::remove_all(path, ec);
     }
   } dir_;
-  int dicomPort_ = -1, httpPort_ = -1;
+  int dicomPort_ = -1, httpPort_ = -1, movePort_ = -1;
   pid_t pid_ = -1;
 };
 
