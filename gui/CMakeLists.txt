@@ -20,6 +20,8 @@ add_library(motiontf_gui
   LoopExport.cpp
   ExportDialog.cpp
   ExportDialog.h
+  PacsDialog.cpp
+  PacsDialog.h
   LoopExport.h
   SessionFile.cpp
   ViewerControls.cpp
@@ -31,7 +33,7 @@ add_library(motiontf_gui
   StudyViewer.h
 )
 target_include_directories(motiontf_gui PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets PRIVATE ${VTK_LIBRARIES} nlohmann_json::nlohmann_json)
+target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets PRIVATE motiontf_pacs ${VTK_LIBRARIES} nlohmann_json::nlohmann_json)
 vtk_module_autoinit(TARGETS motiontf_gui MODULES ${VTK_LIBRARIES})
 
 add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp app/ExportCommand.cpp app/PacsCommand.cpp app/Window.cpp)

@@ -35,7 +35,7 @@ gtest_discover_tests(dicom_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
 # DICOM networking and anonymisation, against a real Orthanc on loopback.
 add_executable(pacs_tests net/PacsTest.cpp net/AnonymiserTest.cpp)
-target_link_libraries(pacs_tests PRIVATE motiontf_pacs motiontf_dicom motiontf_testsupport GTest::gtest_main
+target_link_libraries(pacs_tests PRIVATE motiontf_pacs motiontf_dicom motiontf_gui Qt5::Test motiontf_testsupport GTest::gtest_main
   DCMTK::dcmdata DCMTK::ofstd nlohmann_json::nlohmann_json)
 add_dependencies(pacs_tests motiontf)
 # One process for the suite: it starts one Orthanc and stores the real series once.

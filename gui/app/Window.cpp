@@ -9,6 +9,7 @@
 
 #include "AtomicFile.h"
 #include "ExportDialog.h"
+#include "PacsDialog.h"
 #include "FrameImage.h"
 #include "FramePipeline.h"
 #include "MotionCache.h"
@@ -65,6 +66,15 @@ public:
     file->addAction(tr("Open &phantom scene…"), this, [this] {
       const QString f = QFileDialog::getOpenFileName(this, tr("Open a phantom scene"), {}, tr("Scenes (*.json)"));
       if (!f.isEmpty()) open(f);
+    });
+    file->addAction(tr("Open from &PACS…"), this, [this] {
+      auto* dialog = new gui::PacsDialog(this);
+      dialog->setAttribute(Qt::WA_DeleteOnClose);
+      connect(dialog, &gui::PacsDialog::retrieved, this, [this, dialog](const QString& folder) {
+        open(folder);
+        dialog->accept();
+      });
+      dialog->show();
     });
     recentMenu_ = file->addMenu(tr("Open &recent"));
     rebuildRecent();

@@ -5,17 +5,24 @@
 // title, an absent node, a server killed mid-retrieve and a cancel, each one
 // sentence with nothing half-stored.
 #include "CineLoader.h"
+#include "PacsDialog.h"
 #include "OrthancServer.h"
 #include "PacsClient.h"
 #include "SecondaryCapture.h"
 #include "StudyLabel.h"
 #include "TestData.h"
 
+#include <QApplication>
+#include <QElapsedTimer>
+#include <QSignalSpy>
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cstring>
+#include <thread>
 
 using namespace motiontf;
 using namespace motiontf::test;
@@ -253,6 +260,75 @@ TEST_F(Pacs, ACancelledRetrieveKeepsNothing) {
   EXPECT_EQ(filesBelow(store.path), 0u);
   // The node is still fine for the next association.
   EXPECT_NO_THROW(net::echo(node(), local()));
+}
+
+// File → Open from PACS…, driven as a user would: search, pick, retrieve.
+TEST_F(Pacs, TheDialogFindsRetrievesAndHandsOverTheStudy) {
+  static int argc = 1;
+  static char name[] = "pacs_tests";
+  static char* argv[] = {name, nullptr};
+  qputenv("QT_QPA_PLATFORM", "offscreen");
+  static QApplication app(argc, argv);
+  ScratchDir store;
+  gui::PacsDialog dialog;
+  dialog.setNode(OrthancServer::kAeTitle, "127.0.0.1", server_->dicomPort());
+  dialog.setStore(QString::fromStdString(store.path.string()));
+  auto waitIdle = [&](int seconds) {
+    QElapsedTimer t;
+    t.start();
+    while (dialog.busy() && t.elapsed() < seconds * 1000) {
+      QApplication::processEvents(QEventLoop::AllEvents, 50);
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return !dialog.busy();
+  };
+  QSignalSpy searched(&dialog, &gui::PacsDialog::searched), retrieved(&dialog, &gui::PacsDialog::retrieved);
+  dialog.search();
+  ASSERT_TRUE(waitIdle(30)) << dialog.status().toStdString();
+  ASSERT_EQ(searched.count(), 1);
+  ASSERT_EQ(dialog.resultCount(), 2) << dialog.status().toStdString();
+  const QString want = QString::fromStdString(dicom::studyLabelFromUid(studyUidOf(sunnybrook("SCD0000301") / "1.dcm")));
+  int row = -1;
+  for (int r = 0; r < dialog.resultCount(); ++r)
+    if (dialog.label(r) == want) row = r;
+  ASSERT_GE(row, 0);
+  dialog.selectRow(row);
+  dialog.retrieveSelected();
+  ASSERT_TRUE(waitIdle(120)) << dialog.status().toStdString();
+  ASSERT_EQ(retrieved.count(), 1) << dialog.status().toStdString();
+  const fs::path folder = retrieved.at(0).at(0).toString().toStdString();
+  EXPECT_EQ(folder, store.path / want.toStdString());
+  EXPECT_EQ(filesBelow(folder), 200u);
+  EXPECT_NO_THROW(dicom::loadCineFromPath(folder));
+
+  // A retrieve cut short by closing the dialog leaves nothing.
+  ScratchDir other;
+  {
+    gui::PacsDialog closing;
+    closing.setNode(OrthancServer::kAeTitle, "127.0.0.1", server_->dicomPort());
+    closing.setStore(QString::fromStdString(other.path.string()));
+    closing.search();
+    QElapsedTimer t;
+    t.start();
+    while (closing.busy() && t.elapsed() < 30000) {
+      QApplication::processEvents(QEventLoop::AllEvents, 50);
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    closing.selectRow(0);
+    closing.retrieveSelected();
+    // Until some instances have arrived (in the store's hidden folder), then Close.
+    t.restart();
+    while (filesBelow(other.path) < 10 && closing.busy() && t.elapsed() < 60000) {
+      QApplication::processEvents(QEventLoop::AllEvents, 20);
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ASSERT_TRUE(closing.busy()) << "the retrieval ended before it could be closed";
+    closing.reject();
+  }
+  QElapsedTimer t;
+  t.start();
+  while (filesBelow(other.path) > 0 && t.elapsed() < 20000) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(filesBelow(other.path), 0u);
 }
 
 // Last of the suite: the server is killed and started again.
