@@ -79,9 +79,9 @@ nlohmann::json scanToJson(const ScanResult& scan) {
   return j;
 }
 
-std::string identityNote(const SeriesScan& s) {
+std::string identityNote(const SeriesScan& s, const std::string& remedy) {
   return "note: series " + (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) +
-         " still carries a patient name or ID and is not marked de-identified; `motiontf anonymise FOLDER --out COPY` writes an anonymised copy.";
+         " still carries a patient name or ID and is not marked de-identified; " + remedy + ".";
 }
 
 std::string scanToText(const ScanResult& scan) {
@@ -120,7 +120,7 @@ std::string scanToText(const ScanResult& scan) {
     }
     for (const auto& s : scan.series)
       if (s.carriesIdentity) {
-        o << "  " << identityNote(s) << "\n";
+        o << "  " << identityNote(s, "`motiontf anonymise FOLDER --out COPY` writes an anonymised copy") << "\n";
         break;
       }
     if (footnote) o << "  * single slice position: spacing taken from Spacing Between Slices / Slice Thickness\n";

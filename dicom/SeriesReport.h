@@ -10,8 +10,9 @@ namespace motiontf::dicom {
 
 nlohmann::json scanToJson(const ScanResult& scan);
 std::string scanToText(const ScanResult& scan);
-// One sentence for a series that still carries identity (SeriesScan::carriesIdentity), naming none of it.
-std::string identityNote(const SeriesScan& series);
+// One sentence for a series that still carries identity (SeriesScan::carriesIdentity), naming none
+// of it, ending with what to do about it (`remedy`).
+std::string identityNote(const SeriesScan& series, const std::string& remedy);
 
 // A path (or every path inside a message) relative to the scanned folder.
 std::string relative(const ScanResult& scan, const std::filesystem::path& p);

@@ -2,6 +2,7 @@
 
 #include "AtomicFile.h"
 #include "OpacityCurveEditor.h"
+#include "SeriesReport.h"
 #include "SeriesTableModel.h"
 
 #include <QCheckBox>
@@ -220,6 +221,14 @@ void StudyViewer::applySession() {
 }
 
 bool StudyViewer::hasStudy() const { return d_->cine != nullptr; }
+QString StudyViewer::identityWarning() const {
+  if (!d_->cine || !d_->loaded || !d_->loaded->scan) return {};
+  const auto& scan = d_->ui.seriesModel->scan();
+  const int row = d_->ui.seriesModel->selectedRow();
+  if (row < 0 || row >= int(scan.series.size()) || !scan.series[std::size_t(row)].carriesIdentity) return {};
+  return QString::fromStdString(dicom::identityNote(scan.series[std::size_t(row)], "File → Write anonymised copy… makes one and opens it"));
+}
+
 QString StudyViewer::studyLabel() const { return d_->cine ? QString::fromStdString(d_->cine->studyLabel) : QString(); }
 QString StudyViewer::studySource() const { return QString::fromStdString(d_->source); }
 bool StudyViewer::hasMotion() const { return d_->motion != nullptr; }

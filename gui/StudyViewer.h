@@ -52,6 +52,9 @@ public:
   bool hasStudy() const;
   QString studyLabel() const;   // pseudonymous, safe to show
   QString studySource() const;  // what was opened (a path: may hold identity, never shown)
+  // One sentence when the loaded series still carries a patient name or ID
+  // and is not marked de-identified (empty otherwise, and for scenes).
+  QString identityWarning() const;
 
   // Validates and, when valid, renders; returns the error ("" when valid).
   QString setOpacityExpression(const QString& text);

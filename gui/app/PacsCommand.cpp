@@ -2,6 +2,8 @@
 #include "Commands.h"
 
 #include "Anonymiser.h"
+#include "CineLoader.h"
+#include "DicomScanner.h"
 #include "PacsNodes.h"
 
 #include <nlohmann/json.hpp>
@@ -110,6 +112,11 @@ int runPacs(const PacsArgs& a) {
       }
       std::printf("Retrieved %zu instances of %s%s into %s\n", r.instances, r.label.c_str(), a.anonymise ? " (anonymised)" : "",
                   r.folder.c_str());
+      const dicom::ScanResult scan = dicom::scanPath(r.folder);
+      if (!scan.bestCine()) {
+        std::cerr << "motiontf: " << r.label << " is in the store, but it is not a cine study: " << dicom::explainNoCine(scan) << "\n";
+        return 2;
+      }
       return 0;
     }
     if (a.action == "store") {

@@ -7,6 +7,7 @@
 
 #include "CommandSupport.h"
 
+#include "Anonymiser.h"
 #include "AtomicFile.h"
 #include "ExportDialog.h"
 #include "PacsDialog.h"
@@ -19,6 +20,9 @@
 #include "TfDesign.h"
 
 #include <QApplication>
+#include <QDir>
+#include <QFileInfo>
+#include <QProgressDialog>
 #include <QDragEnterEvent>
 #include <QFileDialog>
 #include <QGuiApplication>
@@ -36,6 +40,9 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <future>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -91,6 +98,8 @@ public:
       const QString err = viewer_->restoreSession(f);
       if (!err.isEmpty()) statusBar()->showMessage(err);
     });
+    anonymiseAction_ = file->addAction(tr("Write &anonymised copy…"), this, [this] { writeAnonymisedCopy(); });
+    anonymiseAction_->setEnabled(false);
     file->addSeparator();
     file->addAction(tr("&Export loop…"), this, [this] {
       auto* dialog = new gui::ExportDialog(viewer_, this);
@@ -103,6 +112,9 @@ public:
     connect(viewer_, &gui::StudyViewer::studyLoaded, this, [this] {
       statusBar()->showMessage(tr("Study loaded."), 4000);
       setWindowTitle("motiontf — " + viewer_->studyLabel());  // the pseudonym, never the folder
+      const QString identity = viewer_->identityWarning();
+      anonymiseAction_->setEnabled(!identity.isEmpty());
+      if (!identity.isEmpty()) statusBar()->showMessage(identity);
       if (!viewer_->studySource().isEmpty()) {
         gui::RecentStudies(settings_).add(viewer_->studyLabel(), viewer_->studySource());
         rebuildRecent();
@@ -126,6 +138,46 @@ protected:
   }
 
 private:
+  // The open study's folder, de-identified into a new folder beside a chosen
+  // one, then opened (the work off the GUI thread, with progress and cancel).
+  void writeAnonymisedCopy() {
+    const QString source = viewer_->studySource();
+    if (source.isEmpty() || !QFileInfo(source).isDir()) return;
+    const QString parent = QFileDialog::getExistingDirectory(this, tr("Where the anonymised copy goes"));
+    if (parent.isEmpty()) return;
+    const QString out = QDir(parent).filePath(viewer_->studyLabel() + "-anonymised");
+    auto fraction = std::make_shared<std::atomic<int>>(0);
+    auto task = std::make_shared<Progress>([fraction](double f, const std::string&) { *fraction = int(f * 1000); });
+    auto* dialog = new QProgressDialog(tr("Writing the anonymised copy…"), tr("Cancel"), 0, 1000, this);
+    dialog->setAttribute(Qt::WA_DeleteOnClose);
+    dialog->setMinimumDuration(0);
+    auto result = std::make_shared<std::future<std::string>>(std::async(std::launch::async, [task, source, out] {
+      try {
+        dicom::Anonymiser().anonymiseFolder(source.toStdString(), out.toStdString(), *task);
+        return std::string();
+      } catch (const Cancelled&) {
+        return std::string("Cancelled; no copy was written.");
+      } catch (const std::exception& e) {
+        return std::string(e.what());
+      }
+    }));
+    connect(dialog, &QProgressDialog::canceled, this, [task] { task->cancel(); });
+    auto* timer = new QTimer(dialog);
+    connect(timer, &QTimer::timeout, this, [this, timer, dialog, fraction, result, out] {
+      dialog->setValue(*fraction);
+      if (result->wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+      timer->stop();
+      const std::string error = result->get();
+      dialog->close();
+      if (!error.empty()) {
+        statusBar()->showMessage(QString::fromStdString(error));
+        return;
+      }
+      open(out);
+    });
+    timer->start(50);
+  }
+
   void rebuildRecent() {
     recentMenu_->clear();
     const auto entries = gui::RecentStudies(settings_).entries();
@@ -138,6 +190,7 @@ private:
   gui::StudyViewer* viewer_ = nullptr;
   QSettings settings_{"motiontf", "motiontf"};
   QMenu* recentMenu_ = nullptr;
+  QAction* anonymiseAction_ = nullptr;
 };
 
 bool haveDisplay() {

@@ -10,6 +10,7 @@
 #include "HeartModel.h"
 #include "PhantomSimulator.h"
 #include "SessionFile.h"
+#include "Anonymiser.h"
 #include "StudyViewer.h"
 #include "SyntheticSeries.h"
 #include "QtTestMain.h"
@@ -595,6 +596,10 @@ private slots:
       for (int c = 0; c < table->model()->columnCount(); ++c) shown << table->model()->index(r, c).data().toString();
     for (const QString& t : shown) QVERIFY2(!t.contains("SCD0000101"), qPrintable(t));
     QVERIFY(shown.join(" ").contains("bpm"));  // the real heart rate from the trigger times
+    // The files still carry a patient name and ID: said in one sentence, naming neither.
+    const QString identity = real.identityWarning();
+    QVERIFY2(identity.contains("still carries a patient name or ID"), qPrintable(identity));
+    QVERIFY(!identity.contains("SCD0000101"));
     QTest::keyClick(&real, Qt::Key_Right);
     QCOMPARE(real.phase(), 1);
     QTest::keyClick(&real, Qt::Key_Left);
@@ -612,6 +617,12 @@ private slots:
     QTest::qWait(500);
     QVERIFY(real.currentFrame(0) != real.currentFrame(1));
     if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) real.grab().save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101-I-vs-muI.png");
+    // Its anonymised copy opens without the note.
+    motiontf::test::ScratchDir copy;
+    motiontf::dicom::Anonymiser().anonymiseFolder(dir, copy.path / "anonymised");
+    real.openStudy(QString::fromStdString((copy.path / "anonymised").string()));
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 2, 60000 * motiontf::test::kSlowdown);
+    QVERIFY2(real.identityWarning().isEmpty(), qPrintable(real.identityWarning()));
   }
 
   void aFolderWithNoCineIsRefusedInOneSentence() {

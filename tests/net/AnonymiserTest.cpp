@@ -13,6 +13,7 @@
 #include <dcmtk/dcmdata/dcitem.h>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cstring>
@@ -137,6 +138,14 @@ TEST(Anonymise, NoIdentityLeftAndTheStudyStillLoadsTheSame) {
   const std::size_t n = a.geometry().voxelsPerPhase() * a.geometry().size[3];
   ASSERT_EQ(n, b.geometry().voxelsPerPhase() * b.geometry().size[3]);
   EXPECT_EQ(std::memcmp(a.voxels(), b.voxels(), n * sizeof(float)), 0);
+
+  // And as `motiontf info --load` reports them.
+  auto [rcA, jsonA] = runCommand(shellQuote(MOTIONTF_BINARY) + " info --json --load " + shellQuote(in.string()));
+  auto [rcB, jsonB] = runCommand(shellQuote(MOTIONTF_BINARY) + " info --json --load " + shellQuote(out.string()));
+  ASSERT_EQ(rcA, 0) << jsonA;
+  ASSERT_EQ(rcB, 0) << jsonB;
+  const auto la = nlohmann::json::parse(jsonA).at("loaded"), lb = nlohmann::json::parse(jsonB).at("loaded");
+  for (const char* k : {"size", "spacingMm", "originMm", "direction", "triggerTimesMs", "rrIntervalMs", "intensityRange"}) EXPECT_EQ(la.at(k), lb.at(k)) << k;
 
   // UIDs: all new, one study, one series and as many frames of reference as before.
   const auto before = instances(in), after = instances(out);

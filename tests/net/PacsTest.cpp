@@ -217,6 +217,13 @@ TEST_F(Pacs, AnExportedSecondaryCaptureIsStoredAndListedByOrthanc) {
   const auto tags = server_->rest("/instances/" + j[0].at("ID").get<std::string>() + "/simplified-tags");
   EXPECT_EQ(tags.at("SOPClassUID"), "1.2.840.10008.5.1.4.1.1.7.4");
   EXPECT_EQ(tags.at("NumberOfFrames"), "3");
+  // Retrieved again by its study: complete in the store, and said in one sentence not to be a cine.
+  ScratchDir store;
+  auto [rc3, got] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs get " + shellQuote(studyUidOf(sc)) + " --called-aet ORTHANC --port " +
+                               std::to_string(server_->dicomPort()) + " --out " + shellQuote(store.path.string()) + " 2>&1 >/dev/null");
+  EXPECT_EQ(rc3, 2) << got;
+  EXPECT_NE(got.find("is not a cine study"), std::string::npos) << got;
+  EXPECT_EQ(filesBelow(store.path), 1u);
 }
 
 TEST_F(Pacs, AWrongCalledAeTitleIsRefusedInOneSentence) {
