@@ -290,6 +290,17 @@ std::vector<std::unique_ptr<DcmDataset>> find(const Node& node, const LocalEntit
   return out;
 }
 
+// The patient's name, ID and birth date are asked for only to withhold a
+// description that repeats them (StudyLabel.h); they are never kept.
+void askIdentity(DcmDataset& keys) {
+  keys.putAndInsertOFStringArray(DCM_PatientName, "");
+  keys.putAndInsertOFStringArray(DCM_PatientID, "");
+  keys.putAndInsertOFStringArray(DCM_PatientBirthDate, "");
+}
+std::string withheld(DcmItem& match, const std::string& text) {
+  return withholdIdentity(text, get(match, DCM_PatientName), get(match, DCM_PatientID), get(match, DCM_PatientBirthDate));
+}
+
 std::string dateRange(const StudyQuery& q) {
   if (q.dateFrom.empty() && q.dateTo.empty()) return {};
   for (const auto* d : {&q.dateFrom, &q.dateTo})
@@ -332,6 +343,7 @@ std::vector<StudyMatch> findStudies(const Node& node, const LocalEntity& local, 
   keys.putAndInsertOFStringArray(DCM_StudyDescription, q.description.empty() ? "" : ("*" + q.description + "*").c_str());
   keys.putAndInsertOFStringArray(DCM_NumberOfStudyRelatedSeries, "");
   keys.putAndInsertOFStringArray(DCM_NumberOfStudyRelatedInstances, "");
+  askIdentity(keys);
   std::vector<StudyMatch> out;
   for (auto& d : find(node, local, keys)) {
     StudyMatch m;
@@ -340,7 +352,7 @@ std::vector<StudyMatch> findStudies(const Node& node, const LocalEntity& local, 
     m.label = studyLabelFromUid(m.studyUid);
     m.date = get(*d, DCM_StudyDate);
     m.modalities = get(*d, DCM_ModalitiesInStudy);
-    m.description = get(*d, DCM_StudyDescription);
+    m.description = withheld(*d, get(*d, DCM_StudyDescription));
     m.series = getInt(*d, DCM_NumberOfStudyRelatedSeries);
     m.instances = getInt(*d, DCM_NumberOfStudyRelatedInstances);
     out.push_back(std::move(m));
@@ -360,6 +372,7 @@ std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, 
   keys.putAndInsertOFStringArray(DCM_SeriesDescription, "");
   keys.putAndInsertOFStringArray(DCM_SeriesNumber, "");
   keys.putAndInsertOFStringArray(DCM_NumberOfSeriesRelatedInstances, "");
+  askIdentity(keys);
   std::vector<SeriesMatch> out;
   for (auto& d : find(node, local, keys)) {
     SeriesMatch m;
@@ -371,7 +384,7 @@ std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, 
     m.date = get(*d, DCM_SeriesDate);
     if (m.date.empty()) m.date = get(*d, DCM_StudyDate);
     m.modality = get(*d, DCM_Modality);
-    m.description = get(*d, DCM_SeriesDescription);
+    m.description = withheld(*d, get(*d, DCM_SeriesDescription));
     m.number = getInt(*d, DCM_SeriesNumber);
     m.instances = getInt(*d, DCM_NumberOfSeriesRelatedInstances);
     out.push_back(std::move(m));

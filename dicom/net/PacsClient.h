@@ -5,9 +5,9 @@
 // storage of our results (C-STORE). Every failure is a PacsError with one
 // sentence that names the node and what went wrong.
 //
-// Identity: the queries ask for no patient attribute, so none comes back;
-// studies are shown and stored under their pseudonymous label
-// (StudyLabel.h).
+// Identity: studies are shown and stored under their pseudonymous label
+// (StudyLabel.h). No match carries a patient attribute; a description that
+// repeats the patient's name, ID or birth date is withheld.
 #include "Progress.h"
 
 #include <cstddef>

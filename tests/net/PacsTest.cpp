@@ -16,6 +16,11 @@
 #include <QElapsedTimer>
 #include <QSignalSpy>
 
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dcdeftag.h>
+#include <dcmtk/dcmdata/dcfilefo.h>
+#include <dcmtk/dcmdata/dcuid.h>
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -61,8 +66,27 @@ protected:
                                   shellQuote(sunnybrook(id).string()) + " 2>&1");
       ASSERT_EQ(rc, 0) << out;
     }
+    // One instance of a study whose descriptions repeat its patient's name and ID.
+    DcmFileFormat ff;
+    ASSERT_TRUE(ff.loadFile((sunnybrook("SCD0000301") / "1.dcm").c_str()).good());
+    DcmDataset& ds = *ff.getDataset();
+    char uid[3][100];
+    ds.putAndInsertString(DCM_StudyInstanceUID, dcmGenerateUniqueIdentifier(uid[0], SITE_STUDY_UID_ROOT));
+    ds.putAndInsertString(DCM_SeriesInstanceUID, dcmGenerateUniqueIdentifier(uid[1], SITE_SERIES_UID_ROOT));
+    ds.putAndInsertString(DCM_SOPInstanceUID, dcmGenerateUniqueIdentifier(uid[2], SITE_INSTANCE_UID_ROOT));
+    ds.putAndInsertString(DCM_PatientName, "DOE^JANE");
+    ds.putAndInsertString(DCM_PatientID, "MRN-7781");
+    ds.putAndInsertString(DCM_StudyDescription, "heart of MRN-7781");
+    ds.putAndInsertString(DCM_SeriesDescription, "cine DOE^JANE");
+    identified_ = new ScratchDir();
+    ASSERT_TRUE(ff.saveFile((identified_->path / "one.dcm").c_str(), ds.getOriginalXfer()).good());
+    auto [rc, out] = runCommand("storescu -aec ORTHANC 127.0.0.1 " + std::to_string(server_->dicomPort()) + " " +
+                                shellQuote((identified_->path / "one.dcm").string()) + " 2>&1");
+    ASSERT_EQ(rc, 0) << out;
   }
   static void TearDownTestSuite() {
+    delete identified_;
+    identified_ = nullptr;
     delete server_;
     server_ = nullptr;
   }
@@ -82,8 +106,10 @@ protected:
     return l;
   }
   static OrthancServer* server_;
+  static ScratchDir* identified_;
 };
 OrthancServer* Pacs::server_ = nullptr;
+ScratchDir* Pacs::identified_ = nullptr;
 
 } // namespace
 
@@ -91,7 +117,7 @@ TEST_F(Pacs, EchoAnswers) { EXPECT_NO_THROW(net::echo(node(), local())); }
 
 TEST_F(Pacs, FindListsTheStoredSeriesUnderTheirLabelsAndNoIdentity) {
   const auto studies = net::findStudies(node(), local(), {});
-  ASSERT_EQ(studies.size(), 2u);
+  ASSERT_EQ(studies.size(), 3u);
   for (const char* id : {"SCD0000101", "SCD0000301"}) {
     const std::string uid = studyUidOf(sunnybrook(id) / "1.dcm");
     ASSERT_FALSE(uid.empty());
@@ -109,9 +135,9 @@ TEST_F(Pacs, FindListsTheStoredSeriesUnderTheirLabelsAndNoIdentity) {
   auto [rc, out] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs find --json --called-aet ORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
   ASSERT_EQ(rc, 0) << out;
   const auto j = nlohmann::json::parse(out);
-  ASSERT_EQ(j.size(), 2u);
-  EXPECT_EQ(out.find("SCD0000101"), std::string::npos);
-  EXPECT_EQ(out.find("SCD0000301"), std::string::npos);
+  ASSERT_EQ(j.size(), 3u);
+  for (const char* identity : {"SCD0000101", "SCD0000301", "DOE", "JANE", "MRN-7781"}) EXPECT_EQ(out.find(identity), std::string::npos) << identity;
+  EXPECT_NE(out.find("(withheld)"), std::string::npos) << out;
   auto [rc2, table] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs find --called-aet ORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
   ASSERT_EQ(rc2, 0) << table;
   EXPECT_NE(table.find(dicom::studyLabelFromUid(studyUidOf(sunnybrook("SCD0000301") / "1.dcm"))), std::string::npos) << table;
@@ -293,7 +319,7 @@ TEST_F(Pacs, TheDialogFindsRetrievesAndHandsOverTheStudy) {
   dialog.search();
   ASSERT_TRUE(waitIdle(30)) << dialog.status().toStdString();
   ASSERT_EQ(searched.count(), 1);
-  ASSERT_EQ(dialog.resultCount(), 2) << dialog.status().toStdString();
+  ASSERT_EQ(dialog.resultCount(), 3) << dialog.status().toStdString();
   const QString want = QString::fromStdString(dicom::studyLabelFromUid(studyUidOf(sunnybrook("SCD0000301") / "1.dcm")));
   int row = -1;
   for (int r = 0; r < dialog.resultCount(); ++r)
@@ -321,7 +347,9 @@ TEST_F(Pacs, TheDialogFindsRetrievesAndHandsOverTheStudy) {
       QApplication::processEvents(QEventLoop::AllEvents, 50);
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
-    closing.selectRow(0);
+    const QString big = QString::fromStdString(dicom::studyLabelFromUid(studyUidOf(sunnybrook("SCD0000101") / "1.dcm")));
+    for (int r = 0; r < closing.resultCount(); ++r)
+      if (closing.label(r) == big) closing.selectRow(r);
     closing.retrieveSelected();
     // Until some instances have arrived (in the store's hidden folder), then Close.
     t.restart();
