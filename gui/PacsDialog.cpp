@@ -9,6 +9,7 @@
 #include <QFormLayout>
 #include <QHBoxLayout>
 #include <QHeaderView>
+#include <QInputDialog>
 #include <QLabel>
 #include <QLineEdit>
 #include <QProgressBar>
@@ -92,8 +93,10 @@ PacsDialog::PacsDialog(QWidget* parent) : QDialog(parent) {
   port_->setValue(4242);
   ourAet_ = new QLineEdit(QString::fromStdString(config.local.aeTitle));
   echoButton_ = new QPushButton(tr("Echo"));
+  auto* remember = new QPushButton(tr("Remember…"));
+  remember->setToolTip(tr("Keep this node in the PACS node list under a name"));
   auto* nodeRow = new QHBoxLayout;
-  for (QWidget* w : std::initializer_list<QWidget*>{new QLabel(tr("AE title")), aet_, new QLabel(tr("host")), host_, new QLabel(tr("port")), port_, echoButton_})
+  for (QWidget* w : std::initializer_list<QWidget*>{new QLabel(tr("AE title")), aet_, new QLabel(tr("host")), host_, new QLabel(tr("port")), port_, echoButton_, remember})
     nodeRow->addWidget(w);
 
   dateFrom_ = new QLineEdit;
@@ -168,6 +171,28 @@ PacsDialog::PacsDialog(QWidget* parent) : QDialog(parent) {
     if (work_) work_->progress.cancel();
   });
   connect(close, &QPushButton::clicked, this, &QDialog::reject);
+  connect(remember, &QPushButton::clicked, this, [this] {
+    bool ok = false;
+    const QString name = QInputDialog::getText(this, tr("Remember the node"), tr("Name"), QLineEdit::Normal,
+                                               nodes_->currentIndex() > 0 ? nodes_->currentText() : QString(), &ok).trimmed();
+    if (!ok || name.isEmpty()) return;
+    try {
+      net::NodeConfig c = net::loadNodeConfig();
+      net::Node n;
+      n.name = name.toStdString(), n.aeTitle = aet_->text().trimmed().toStdString(), n.host = host_->text().trimmed().toStdString(), n.port = port_->value();
+      bool replaced = false;
+      for (auto& k : c.nodes)
+        if (k.name == n.name) k = n, replaced = true;
+      if (!replaced) c.nodes.push_back(n);
+      c.local.aeTitle = ourAet_->text().trimmed().toStdString();
+      net::saveNodeConfig(c);
+      if (nodes_->findText(name) < 0) nodes_->addItem(name);
+      nodes_->setItemData(nodes_->findText(name), QStringList{aet_->text().trimmed(), host_->text().trimmed(), QString::number(port_->value())});
+      showStatus(tr("%1 is in the PACS node list.").arg(name));
+    } catch (const std::exception& e) {
+      showStatus(QString::fromStdString(e.what()));
+    }
+  });
   connect(browse, &QPushButton::clicked, this, [this] {
     const QString d = QFileDialog::getExistingDirectory(this, tr("Study store"), store_->text());
     if (!d.isEmpty()) store_->setText(d);

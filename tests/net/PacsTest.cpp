@@ -6,6 +6,7 @@
 // sentence with nothing half-stored.
 #include "CineLoader.h"
 #include "PacsDialog.h"
+#include "PacsNodes.h"
 #include "OrthancServer.h"
 #include "PacsClient.h"
 #include "SecondaryCapture.h"
@@ -27,6 +28,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
+#include <fstream>
 #include <thread>
 
 using namespace motiontf;
@@ -267,6 +269,34 @@ TEST_F(Pacs, AWrongCalledAeTitleIsRefusedInOneSentence) {
   auto [rc, out] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs echo --called-aet NOTORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
   EXPECT_EQ(rc, 2);
   EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+}
+
+TEST_F(Pacs, NodesAreKeptByNameInTheNodeList) {
+  ScratchDir config;
+  const fs::path file = config.path / "motiontf" / "pacs-nodes.json";
+  net::NodeConfig c;
+  c.local.aeTitle = "MOTIONTF";
+  net::Node n = node();
+  n.name = "research";
+  c.nodes.push_back(n);
+  net::saveNodeConfig(c, file);
+  const auto back = net::loadNodeConfig(file);
+  ASSERT_NE(back.find("research"), nullptr);
+  EXPECT_EQ(back.find("research")->port, server_->dicomPort());
+  EXPECT_EQ(back.find("elsewhere"), nullptr);
+  // The command finds it by name in $XDG_CONFIG_HOME/motiontf.
+  const std::string env = "XDG_CONFIG_HOME=" + shellQuote(config.path.string()) + " ";
+  auto [rc, out] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " pacs echo --node research 2>&1");
+  EXPECT_EQ(rc, 0) << out;
+  auto [rc2, out2] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " pacs echo --node elsewhere 2>&1");
+  EXPECT_EQ(rc2, 2);
+  EXPECT_NE(out2.find("it lists research"), std::string::npos) << out2;
+  EXPECT_EQ(std::count(out2.begin(), out2.end(), '\n'), 1) << out2;
+  // A list that is not JSON is named in one sentence.
+  std::ofstream(file) << "{ nodes: oops";
+  auto [rc3, out3] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " pacs echo --node research 2>&1");
+  EXPECT_EQ(rc3, 2);
+  EXPECT_NE(out3.find("pacs-nodes.json is not a valid PACS node list"), std::string::npos) << out3;
 }
 
 TEST_F(Pacs, ANodeThatIsNotThereIsOneSentence) {
