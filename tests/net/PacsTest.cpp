@@ -60,8 +60,8 @@ std::size_t filesBelow(const fs::path& p) {
 class Pacs : public ::testing::Test {
 protected:
   static void SetUpTestSuite() {
-    if (!fs::exists(sunnybrook("SCD0000101"))) return;
     server_ = new OrthancServer();
+    if (!fs::exists(sunnybrook("SCD0000101")) || !fs::exists(sunnybrook("SCD0000301"))) return;  // those tests skip
     // Stored by a peer, so that what we find and retrieve is not of our making.
     for (const char* id : {"SCD0000101", "SCD0000301"}) {
       auto [rc, out] = runCommand("storescu -aec ORTHANC +sd +r 127.0.0.1 " + std::to_string(server_->dicomPort()) + " " +
@@ -92,10 +92,7 @@ protected:
     delete server_;
     server_ = nullptr;
   }
-  void SetUp() override {
-    MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
-    ASSERT_NE(server_, nullptr);
-  }
+  void SetUp() override { ASSERT_NE(server_, nullptr); }
   net::Node node() const {
     net::Node n;
     n.aeTitle = OrthancServer::kAeTitle;
@@ -118,6 +115,7 @@ ScratchDir* Pacs::identified_ = nullptr;
 TEST_F(Pacs, EchoAnswers) { EXPECT_NO_THROW(net::echo(node(), local())); }
 
 TEST_F(Pacs, FindListsTheStoredSeriesUnderTheirLabelsAndNoIdentity) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
   const auto studies = net::findStudies(node(), local(), {});
   ASSERT_EQ(studies.size(), 3u);
   for (const char* id : {"SCD0000101", "SCD0000301"}) {
@@ -147,6 +145,7 @@ TEST_F(Pacs, FindListsTheStoredSeriesUnderTheirLabelsAndNoIdentity) {
 }
 
 TEST_F(Pacs, GetRetrievesAStudyThatLoadsWithTheOriginalVoxels) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
   ScratchDir store;
   const std::string uid = studyUidOf(sunnybrook("SCD0000301") / "1.dcm");
   double last = -1;
@@ -193,6 +192,7 @@ TEST_F(Pacs, GetRetrievesAStudyThatLoadsWithTheOriginalVoxels) {
 }
 
 TEST_F(Pacs, MoveRetrievesThroughOurOwnStorageScp) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
   ScratchDir store;
   const std::string uid = studyUidOf(sunnybrook("SCD0000301") / "1.dcm");
   net::LocalEntity l = local();
@@ -311,7 +311,34 @@ TEST_F(Pacs, ANodeThatIsNotThereIsOneSentence) {
   }
 }
 
+TEST_F(Pacs, ANodeThatNeverAnswersTimesOutInOneSentence) {
+  // A port that accepts the TCP connection (the kernel's backlog) and then says nothing.
+  const int s = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof a;
+  ASSERT_EQ(bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  ASSERT_EQ(listen(s, 4), 0);
+  ASSERT_EQ(getsockname(s, reinterpret_cast<sockaddr*>(&a), &len), 0);
+  net::Node silent = node();
+  silent.port = ntohs(a.sin_port);
+  net::LocalEntity quick = local();
+  quick.timeoutSeconds = 2;
+  const auto t0 = std::chrono::steady_clock::now();
+  try {
+    net::echo(silent, quick);
+    FAIL() << "a silent node answered";
+  } catch (const net::PacsError& e) {
+    EXPECT_TRUE(oneSentence(e.what())) << e.what();
+    EXPECT_NE(std::string(e.what()).find("in time"), std::string::npos) << e.what();
+  }
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(10));
+  close(s);
+}
+
 TEST_F(Pacs, ACancelledRetrieveKeepsNothing) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
   ScratchDir store;
   const std::string uid = studyUidOf(sunnybrook("SCD0000101") / "1.dcm");
   Progress* self = nullptr;
@@ -327,6 +354,7 @@ TEST_F(Pacs, ACancelledRetrieveKeepsNothing) {
 
 // File → Open from PACS…, driven as a user would: search, pick, retrieve.
 TEST_F(Pacs, TheDialogFindsRetrievesAndHandsOverTheStudy) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
   static int argc = 1;
   static char name[] = "pacs_tests";
   static char* argv[] = {name, nullptr};
@@ -398,6 +426,7 @@ TEST_F(Pacs, TheDialogFindsRetrievesAndHandsOverTheStudy) {
 
 // Last of the suite: the server is killed and started again.
 TEST_F(Pacs, TheServerKilledMidRetrieveLeavesNoPartialStudyAndSaysSo) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
   ScratchDir store;
   const std::string uid = studyUidOf(sunnybrook("SCD0000101") / "1.dcm");
   bool killed = false;
