@@ -10,7 +10,6 @@
 #include "MotionCache.h"
 #include "MotionFieldIO.h"
 #include "OpenCLContext.h"
-#include "Parallel.h"
 #include "PhantomSimulator.h"
 
 
@@ -54,11 +53,13 @@ int runFlow(const FlowArgs& a) {
     std::fprintf(stderr, "\n");
     const auto nt = m.field.geometry.size[3];
     writeFolderAtomically(a.out, [&](const fs::path& tmp) {
-      parallelFor(nt, [&](std::size_t t) {
+      // One after the other: ITK's writers set up process-wide singletons on
+      // first use, which two threads at once corrupt (a hang at exit).
+      for (std::size_t t = 0; t < nt; ++t) {
         char name[64];
         std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
         writeDisplacementMha(m.field, t, tmp / name);
-      });
+      }
     });
     std::printf("Motion of %zu phases (%s, %.2f s per phase pair%s) written to %s\n", nt, m.backend.c_str(), m.secondsPerPair,
                 fromCache ? ", from the cache" : "", a.out.c_str());

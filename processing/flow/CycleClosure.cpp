@@ -1,5 +1,6 @@
 #include "CycleClosure.h"
 
+#include "OpenCLContext.h"
 #include "Trilinear.h"
 
 #include <algorithm>
@@ -10,6 +11,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <mutex>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 
@@ -48,7 +50,35 @@ inline void sample3(const float* f, const std::array<std::size_t, 3>& n, const d
 
 } // namespace
 
-void closeCycle(MotionField4D& field, Progress& progress) {
+namespace {
+
+// The chains on the OpenCL device, phase by phase (progress and cancel
+// between phases); the fields are read in place where the device allows.
+void chainsOpenCL(ocl::Context& ctx, const MotionField4D& field, const std::vector<std::uint32_t>& movers, std::vector<float>& correction,
+                  Progress& progress) {
+  const auto& g = field.geometry;
+  const std::size_t nt = g.size[3], m = movers.size();
+  if (m == 0) return;
+  cl_program prog = ctx.program("kernels/cycle_closure.cl");
+  ocl::Kernel k(prog, "chain_corrections");
+  ocl::Buffer fields(ctx, field.data.size() * 4, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, field.data.data());
+  ocl::Buffer ids(ctx, m * 4, CL_MEM_READ_ONLY, movers.data());
+  ocl::Buffer out(ctx, m * 12, CL_MEM_WRITE_ONLY);
+  const auto& D = g.direction;
+  for (std::size_t t = 0; t < nt; ++t) {
+    progress.checkCancelled();
+    progress.report(double(t) / double(nt), "closing the cycle");
+    k.arg(0, fields).arg(1, ids).arg(2, int(m)).arg(3, int(t)).arg(4, int(nt)).arg(5, int(g.size[0])).arg(6, int(g.size[1])).arg(7, int(g.size[2]));
+    for (int e = 0; e < 9; ++e) k.arg(cl_uint(8 + e), float(D[std::size_t(e)]));
+    k.arg(17, float(g.spacingMm[0])).arg(18, float(g.spacingMm[1])).arg(19, float(g.spacingMm[2])).arg(20, out);
+    k.run(ctx, m);
+    out.read(ctx, correction.data() + 3 * m * t, m * 12);
+  }
+}
+
+} // namespace
+
+void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   const auto& g = field.geometry;
   const std::size_t nt = g.size[3], n = g.voxelsPerPhase();
   if (nt < 2 || n == 0) return;
@@ -66,6 +96,14 @@ void closeCycle(MotionField4D& field, Progress& progress) {
   for (std::size_t i = 0; i < n; ++i)
     if (moves[i]) movers.push_back(std::uint32_t(i));
   const std::size_t m = movers.size();
+  auto apply = [&](const std::vector<float>& correction) {
+    for (std::size_t t = 0; t < nt; ++t) {
+      float* u = field.phase(t);
+      const float* c = correction.data() + 3 * m * t;
+      for (std::size_t j = 0; j < m; ++j)
+        for (std::size_t k = 0; k < 3; ++k) u[3 * std::size_t(movers[j]) + k] -= c[3 * j + k];
+    }
+  };
   // Blocks of neighbouring voxels, each carried one step at a time through
   // all of them: independent samples the processor can overlap, where one
   // trajectory's steps wait on each other (the same sums per voxel).
@@ -79,6 +117,16 @@ void closeCycle(MotionField4D& field, Progress& progress) {
   // uncorrected fields (only the moving voxels' ones: a third of a study's
   // field, where a copy of all of it would double the peak memory).
   std::vector<float> correction(3 * m * nt);
+  ocl::Context* ctx = backend == Backend::Reference ? nullptr : ocl::Context::shared();
+  if (backend == Backend::OpenCL && !ctx) throw std::runtime_error("OpenCL is not available: " + ocl::Context::unavailableReason());
+  // Auto: the kernel on a GPU. On a CPU device the plain chains on every core
+  // are the faster (2 x on PoCL: docs/BENCHMARKS.md), so they run instead.
+  if (backend == Backend::Auto && ctx && ctx->info().type == "CPU") ctx = nullptr;
+  if (ctx) {
+    chainsOpenCL(*ctx, field, movers, correction, progress);
+    apply(correction);
+    return;
+  }
   const unsigned threads = std::max(1u, std::min(8u, std::thread::hardware_concurrency()));
   std::atomic<bool> stop{false};
   for (std::size_t t = 0; t < nt && !stop; ++t) {
@@ -131,12 +179,7 @@ void closeCycle(MotionField4D& field, Progress& progress) {
     }
   }
   progress.checkCancelled();
-  for (std::size_t t = 0; t < nt; ++t) {
-    float* u = field.phase(t);
-    const float* c = correction.data() + 3 * m * t;
-    for (std::size_t j = 0; j < m; ++j)
-      for (std::size_t k = 0; k < 3; ++k) u[3 * std::size_t(movers[j]) + k] -= c[3 * j + k];
-  }
+  apply(correction);
 }
 
 } // namespace motiontf::flow

@@ -6,13 +6,17 @@
 // fields from t round the cycle ends at y + d_t(y); the field of phase t is
 // corrected by -d_t(y) / phases. One pass removes the drift to first order
 // (the chain is re-sampled along moved trajectories only at second order).
-// Plain C++ on both cores; it reads the fields as they were before any
-// correction, so the result does not depend on the order of the phases.
+// It reads the fields as they were before any correction, so the result
+// does not depend on the order of the phases. Two implementations of the
+// same chains: resources/kernels/cycle_closure.cl (float; Auto's choice on a
+// GPU) and the plain C++ here (double, on every core; Auto's choice on a CPU
+// device, where it is the faster).
+#include "Backend.h"
 #include "MotionField4D.h"
 #include "Progress.h"
 
 namespace motiontf::flow {
 
-void closeCycle(MotionField4D& field, Progress& progress = Progress::none());
+void closeCycle(MotionField4D& field, Progress& progress = Progress::none(), Backend backend = Backend::Auto);
 
 } // namespace motiontf::flow

@@ -89,7 +89,7 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
   };
   auto mark = t0;
   r.seconds.pairs = since(mark);
-  if (params.cycleClosure) closeCycle(r.field, progress);
+  if (params.cycleClosure) closeCycle(r.field, progress, backend);
   r.seconds.closure = since(mark);
   if (params.motionEvidence) {
     // Per phase t, from both pairs that meet there: t -> t+1 (its own flow)

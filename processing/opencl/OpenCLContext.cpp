@@ -233,8 +233,9 @@ Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host)
   if (host && bytes < 4) {
     std::memcpy(pad, host, bytes);
     host = pad;
+    flags &= ~cl_mem_flags(CL_MEM_USE_HOST_PTR);  // the pad does not outlive this call
   }
-  if (host) flags |= CL_MEM_COPY_HOST_PTR;
+  if (host && !(flags & CL_MEM_USE_HOST_PTR)) flags |= CL_MEM_COPY_HOST_PTR;
   mem_ = clCreateBuffer(ctx.context(), flags, std::max<size_t>(bytes, 4), const_cast<void*>(host), &err);
   check(err, "clCreateBuffer");
 }

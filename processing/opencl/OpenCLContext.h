@@ -89,6 +89,8 @@ private:
 class Buffer {
 public:
   Buffer() = default;
+  // hostData is copied, unless flags has CL_MEM_USE_HOST_PTR: then the buffer
+  // is that memory (a CPU device reads it in place), which must outlive it.
   Buffer(Context& ctx, std::size_t bytes, cl_mem_flags flags = CL_MEM_READ_WRITE, const void* hostData = nullptr);
   ~Buffer();
   Buffer(Buffer&& o) noexcept : mem_(o.mem_), bytes_(o.bytes_) { o.mem_ = nullptr; }

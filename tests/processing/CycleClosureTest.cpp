@@ -1,6 +1,8 @@
 // Cycle closure: a chain of fields with a drift returns home once the drift
 // is spread over the cycle; a field that already closes is left as it is.
 #include "CycleClosure.h"
+#include "OpenCLContext.h"
+#include "TestData.h"
 #include "Trilinear.h"
 
 #include <gtest/gtest.h>
@@ -69,6 +71,12 @@ TEST(CycleClosure, ACycleThatClosesIsUnchanged) {
 // the generic sampler on the fields in image axes gives; the voxels that
 // never move are left as they were, bit for bit.
 TEST(CycleClosure, MatchesThePlainChainThroughTheGenericSampler) {
+ for (const Backend backend : {Backend::Reference, Backend::OpenCL}) {
+  SCOPED_TRACE(backendName(backend));
+  if (backend == Backend::OpenCL && !ocl::Context::shared()) {
+    test::openCLHalfSkipped(ocl::Context::unavailableReason());
+    continue;
+  }
   auto f = field(7);
   const auto& g = f.geometry;
   const std::size_t n = g.voxelsPerPhase();
@@ -85,7 +93,7 @@ TEST(CycleClosure, MatchesThePlainChainThroughTheGenericSampler) {
     }
   f.phase(3)[3 * (2 * 24 + 1)] = 0.7f;
   const auto original = f.data;
-  flow::closeCycle(f);
+  flow::closeCycle(f, Progress::none(), backend);
 
   const std::array<std::size_t, 3> size{g.size[0], g.size[1], g.size[2]};
   const auto& D = g.direction;
@@ -132,6 +140,7 @@ TEST(CycleClosure, MatchesThePlainChainThroughTheGenericSampler) {
       }
     }
   EXPECT_GT(correction, 0.05);  // mm: the corrections are not small beside the tolerance
-  EXPECT_LT(largest, 1e-4);
+  EXPECT_LT(largest, backend == Backend::Reference ? 1e-4 : 1e-3);  // the kernel chains in float
   EXPECT_EQ(stillChanged, 0u);
+ }
 }
