@@ -54,6 +54,8 @@ const std::set<Tag> kRemoved = {
     {0x0010, 0x1060}, {0x0010, 0x1080}, {0x0010, 0x1081}, {0x0010, 0x1090}, {0x0010, 0x2000}, {0x0010, 0x2110}, {0x0010, 0x2150},
     {0x0010, 0x2152}, {0x0010, 0x2154}, {0x0010, 0x2160}, {0x0010, 0x2180}, {0x0010, 0x21A0}, {0x0010, 0x21B0}, {0x0010, 0x21C0},
     {0x0010, 0x21D0}, {0x0010, 0x21F0}, {0x0010, 0x2203}, {0x0010, 0x2297}, {0x0010, 0x2299}, {0x0010, 0x4000},
+    // dates and times of capture, contrast and calibration
+    {0x0018, 0x1012}, {0x0018, 0x1014}, {0x0018, 0x1042}, {0x0018, 0x1043}, {0x0018, 0x1200}, {0x0018, 0x1201},
     // devices and acquisition text
     {0x0018, 0x1000}, {0x0018, 0x1004}, {0x0018, 0x1005}, {0x0018, 0x1007}, {0x0018, 0x1008}, {0x0018, 0x1030}, {0x0018, 0x1400},
     {0x0018, 0x4000}, {0x0018, 0x700A}, {0x0018, 0x9424}, {0x0018, 0xA003},
@@ -130,7 +132,7 @@ struct Anonymiser::Impl {
     return it->second;
   }
 
-  void clean(DcmItem& item) {
+  void clean(DcmItem& item, int depth = 0) {
     for (long i = long(item.card()) - 1; i >= 0; --i) {
       DcmElement* e = item.getElement(unsigned(i));
       const DcmTag& tag = e->getTag();
@@ -142,13 +144,16 @@ struct Anonymiser::Impl {
         delete item.remove(e);
         continue;
       }
-      if (kEmptied.count(key)) {
+      // Inside sequences the patient's name and ID are emptied too (the top
+      // level gets the pseudonym).
+      const bool nestedPatient = depth > 0 && g == 0x0010 && (el == 0x0010 || el == 0x0020);
+      if (kEmptied.count(key) || nestedPatient) {
         e->clear();
         continue;
       }
       if (e->ident() == EVR_SQ) {
         auto* sq = static_cast<DcmSequenceOfItems*>(e);
-        for (unsigned long k = 0; k < sq->card(); ++k) clean(*sq->getItem(k));
+        for (unsigned long k = 0; k < sq->card(); ++k) clean(*sq->getItem(k), depth + 1);
         continue;
       }
       if (tag.getEVR() == EVR_UI || e->ident() == EVR_UI) {
@@ -212,9 +217,15 @@ void Anonymiser::save() const {
   if (impl_->mappingFile.empty()) return;
   const nlohmann::json j = {{"uids", impl_->uids}, {"patients", impl_->patients}};
   writeFileAtomically(impl_->mappingFile, [&](const fs::path& tmp) {
+    {
+      std::ofstream touch(tmp);
+    }
+    // It re-identifies the data: readable by its owner only, before anything is in it.
+    std::error_code ec;
+    fs::permissions(tmp, fs::perms::owner_read | fs::perms::owner_write, ec);
     std::ofstream out(tmp);
     out << j.dump(1) << '\n';
-    return bool(out);
+    return bool(out) && !ec;
   });
 }
 

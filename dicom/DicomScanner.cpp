@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <tuple>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -320,9 +321,15 @@ ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions&
   if (fs::is_regular_file(root, ec)) {
     files.push_back(root);
   } else if (fs::is_directory(root, ec)) {
-    // Symlinks are not followed (no cycles); unreadable folders are skipped.
+    // Symlinks are not followed (no cycles); unreadable folders are skipped,
+    // and so are hidden entries below the root (a retrieval still under way
+    // or left by a crash, editor and system leftovers).
     for (auto it = fs::recursive_directory_iterator(root, fs::directory_options::skip_permission_denied, ec);
          !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+      if (it->path().filename().string().rfind('.', 0) == 0) {
+        if (it->is_directory(ec)) it.disable_recursion_pending();
+        continue;
+      }
       if (it->is_regular_file(ec)) files.push_back(it->path());
       if (files.size() > options.maxFiles)
         throw ImportError(root.string() + " holds more than " + std::to_string(options.maxFiles) + " files; scan a smaller folder.");
@@ -380,12 +387,16 @@ ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions&
   progress.report(1.0, "analysing series");
 
   for (auto& [uid, s] : bySeries) {
-    // Content order (instance number; the frames of one file stay in their
-    // order), not the order of the file names: the layout takes its reference
+    // Content order (instance number, then trigger time, position and frame),
+    // not the order of the file names: the layout takes its reference
     // geometry from the first image, so a renamed or retrieved copy of a
     // series gives the same geometry.
     std::stable_sort(s.images.begin(), s.images.end(), [](const ImageRecord& a, const ImageRecord& b) {
-      return a.instanceNumber.value_or(std::numeric_limits<int>::max()) < b.instanceNumber.value_or(std::numeric_limits<int>::max());
+      constexpr int none = std::numeric_limits<int>::max();
+      constexpr double never = std::numeric_limits<double>::max();
+      const std::array<double, 3> far{never, never, never};
+      return std::make_tuple(a.instanceNumber.value_or(none), a.triggerTimeMs.value_or(never), a.positionMm.value_or(far), a.frameIndex) <
+             std::make_tuple(b.instanceNumber.value_or(none), b.triggerTimeMs.value_or(never), b.positionMm.value_or(far), b.frameIndex);
     });
     s.layout = analyseCine(s.images, options.limits);
     result.series.push_back(std::move(s));

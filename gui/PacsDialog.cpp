@@ -243,6 +243,7 @@ void PacsDialog::retrieveSelected() {
   auto w = std::make_shared<Work>();
   w->kind = Work::Kind::Retrieve;
   w->uid = table_->item(rows.first().row(), 0)->data(Qt::UserRole).toString().toStdString();
+  w->options.studyUid = table_->item(rows.first().row(), 0)->data(Qt::UserRole + 1).toString().toStdString();
   w->store = store_->text().trimmed().toStdString();
   w->options.anonymise = anonymise_->isChecked();
   if (w->store.empty()) {
@@ -297,6 +298,7 @@ void PacsDialog::poll() {
                                  QString::fromStdString(s.description)};
       for (int c = 0; c < cells.size(); ++c) table_->setItem(r, c, new QTableWidgetItem(cells[c]));
       table_->item(r, 0)->setData(Qt::UserRole, QString::fromStdString(s.seriesUid));
+      table_->item(r, 0)->setData(Qt::UserRole + 1, QString::fromStdString(s.studyUid));
     }
     if (!w->series.empty()) table_->selectRow(0);
     showStatus(tr("%n series found.", nullptr, int(w->series.size())));

@@ -19,6 +19,7 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <set>
 #include <system_error>
@@ -201,10 +202,14 @@ private:
       return node_.describe() + " refused the association: check that it knows our AE title and that '" + node_.aeTitle +
              "' is its own.";
     const std::string text = oneLine(c.text());
-    if (text.find("onnection refused") != std::string::npos || text.find("TCP Initialization") != std::string::npos)
-      return "No DICOM node answers at " + node_.host + ":" + std::to_string(node_.port) + " (connection refused).";
+    const std::string at = node_.host + ":" + std::to_string(node_.port);
     if (text.find("imeout") != std::string::npos || text.find("timed out") != std::string::npos)
-      return "No DICOM node answered at " + node_.host + ":" + std::to_string(node_.port) + " in time (timeout).";
+      return "No DICOM node answered at " + at + " in time (timeout).";
+    if (text.find("onnection refused") != std::string::npos) return "No DICOM node answers at " + at + " (connection refused).";
+    if (text.find("nreachable") != std::string::npos || text.find("No route") != std::string::npos)
+      return "The network does not reach " + at + " (no route to the host).";
+    if (text.find("TCP Initialization") != std::string::npos || text.find("ost not found") != std::string::npos)
+      return "No DICOM node could be reached at " + at + ".";
     if (c == NET_EC_NoAcceptablePresentationContexts) return node_.describe() + " accepts none of the services asked for.";
     return "Could not open an association with " + node_.describe() + ": " + text + ".";
   }
@@ -217,7 +222,8 @@ private:
 // hands each instance to the same handler as C-GET's.
 class Receiver : public DcmSCP {
 public:
-  Receiver(const LocalEntity& local, std::function<Uint16(DcmDataset&)> onStore) : onStore_(std::move(onStore)) {
+  Receiver(const LocalEntity& local, std::string peerAeTitle, std::function<Uint16(DcmDataset&)> onStore)
+      : peer_(std::move(peerAeTitle)), onStore_(std::move(onStore)) {
     if (local.port <= 0 || local.port > 65535)
       throw PacsError("Retrieval by C-MOVE needs our own storage port (\"port\" of \"local\" in the PACS node list).");
     setPort(Uint16(local.port));
@@ -236,6 +242,8 @@ public:
   std::exception_ptr failure;
 
 protected:
+  // Only the node we asked may store to us.
+  OFBool checkCallingAETitleAccepted(const OFString& callingAE) override { return oneLine(callingAE.c_str()) == peer_; }
   OFBool stopAfterConnectionTimeout() override { return stop.load(); }
   OFBool stopAfterCurrentAssociation() override { return stop.load(); }
   OFCondition handleIncomingCommand(T_DIMSE_Message* msg, const DcmPresentationContextInfo& info) override {
@@ -257,6 +265,7 @@ protected:
   }
 
 private:
+  std::string peer_;
   std::function<Uint16(DcmDataset&)> onStore_;
 };
 
@@ -373,6 +382,17 @@ std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, 
   keys.putAndInsertOFStringArray(DCM_SeriesNumber, "");
   keys.putAndInsertOFStringArray(DCM_NumberOfSeriesRelatedInstances, "");
   askIdentity(keys);
+  // Patient attributes are study-level keys: a node may leave them out of
+  // series matches, so the study's are asked for once to withhold with.
+  std::unique_ptr<DcmDataset> studyIdentity;
+  if (!studyUid.empty()) {
+    DcmDataset q;
+    q.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, "STUDY");
+    q.putAndInsertOFStringArray(DCM_StudyInstanceUID, studyUid.c_str());
+    askIdentity(q);
+    auto matches = find(node, local, q);
+    if (!matches.empty()) studyIdentity = std::move(matches.front());
+  }
   std::vector<SeriesMatch> out;
   for (auto& d : find(node, local, keys)) {
     SeriesMatch m;
@@ -385,6 +405,7 @@ std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, 
     if (m.date.empty()) m.date = get(*d, DCM_StudyDate);
     m.modality = get(*d, DCM_Modality);
     m.description = withheld(*d, get(*d, DCM_SeriesDescription));
+    if (studyIdentity) m.description = withheld(*studyIdentity, m.description);
     m.number = getInt(*d, DCM_SeriesNumber);
     m.instances = getInt(*d, DCM_NumberOfSeriesRelatedInstances);
     out.push_back(std::move(m));
@@ -444,21 +465,27 @@ void replaceFolder(const fs::path& from, const fs::path& to) {
 RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::string& uid, const fs::path& store, Progress& progress,
                         const RetrieveOptions& options) {
   if (uid.empty()) throw PacsError("No Study or Series Instance UID was given to retrieve.");
-  // Which level the UID names, and what to expect.
-  std::string studyUid, level;
+  // Which level the UID names (asked hierarchically: a series under its
+  // study), and what to expect of each series.
+  std::string studyUid;
   std::vector<SeriesMatch> series;
-  {
+  bool wholeStudy = false;
+  if (!options.studyUid.empty()) {
+    studyUid = options.studyUid;
+    wholeStudy = options.studyUid == uid;
+    series = findSeries(node, local, studyUid, wholeStudy ? "" : uid);
+  } else {
     StudyQuery q;
     q.studyUid = uid;
     if (!findStudies(node, local, q).empty()) {
-      studyUid = uid, level = "STUDY";
+      studyUid = uid, wholeStudy = true;
       series = findSeries(node, local, uid);
     } else {
-      series = findSeries(node, local, "", uid);
-      if (series.empty()) throw PacsError(node.describe() + " holds no study or series with UID " + uid + ".");
-      studyUid = series.front().studyUid, level = "SERIES";
+      series = findSeries(node, local, "", uid);  // a relational query: some nodes refuse it (then pass studyUid)
+      if (!series.empty()) studyUid = series.front().studyUid;
     }
   }
+  if (series.empty()) throw PacsError(node.describe() + " holds no study or series with UID " + uid + ".");
   std::size_t expected = 0;
   std::map<std::string, std::string> folderOf;  // series UID -> its folder's name
   for (const auto& s : series) {
@@ -467,18 +494,26 @@ RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::s
   }
 
   Incoming incoming(store);
+  const fs::path staged = incoming.dir() / "study";
   std::unique_ptr<Anonymiser> anonymiser;
   if (options.anonymise) anonymiser = std::make_unique<Anonymiser>();
   std::size_t received = 0;
+  std::atomic<std::size_t> announced{0};
   std::set<std::string> seriesReceived;
   std::string newStudyUid;
   progress.report(0, "retrieving: 0 of " + std::to_string(expected) + " instances");
 
-  std::size_t announced = 0;
+  std::string wantedSeries;  // the series being transferred, under `wantedMutex` (C-MOVE stores on the receiver's thread)
+  std::mutex wantedMutex;
   auto onStore = [&](DcmDataset& ds) -> Uint16 {
     progress.checkCancelled();
     const std::string seriesUid = get(ds, DCM_SeriesInstanceUID), sop = get(ds, DCM_SOPInstanceUID);
     if (seriesUid.empty() || sop.empty()) return STATUS_STORE_Error_CannotUnderstand;
+    // Only what was asked for: anything else sent meanwhile is refused.
+    {
+      const std::lock_guard lock(wantedMutex);
+      if (get(ds, DCM_StudyInstanceUID) != studyUid || seriesUid != wantedSeries) return STATUS_STORE_Refused_OutOfResources;
+    }
     std::string folder = folderOf.count(seriesUid) ? folderOf[seriesUid] : seriesFolderName(getInt(ds, DCM_SeriesNumber), seriesUid);
     if (anonymiser) {
       anonymiser->apply(ds);
@@ -486,30 +521,26 @@ RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::s
       // The folder is named from the new UID, never the original one.
       folder = seriesFolderName(getInt(ds, DCM_SeriesNumber), get(ds, DCM_SeriesInstanceUID));
     }
-    const fs::path dir = incoming.dir() / folder;
+    const fs::path dir = staged / folder;
     std::error_code ec;
     fs::create_directories(dir, ec);
     const fs::path file = dir / (hex8(get(ds, DCM_SOPInstanceUID)) + "-" + std::to_string(received) + ".dcm");
     DcmFileFormat ff(&ds);  // a copy: the dataset stays with DCMTK
     const E_TransferSyntax xfer = ds.getOriginalXfer() == EXS_Unknown ? EXS_LittleEndianExplicit : ds.getOriginalXfer();
-    if (ff.saveFile(file.c_str(), xfer).bad()) throw PacsError("The retrieved instance could not be written to " + file.string() + ".");
+    if (ff.saveFile(file.c_str(), xfer).bad()) throw PacsError("a retrieved instance could not be written into the study store");
     ++received;
     seriesReceived.insert(folder);
-    progress.report(expected ? double(received) / double(expected) : 0,
-                    "retrieving: " + std::to_string(received) + " of " + std::to_string(std::max(expected, announced)) + " instances");
+    const std::size_t of = std::max(expected, announced.load());
+    progress.report(of ? double(received) / double(of) : 0, "retrieving: " + std::to_string(received) + " of " + std::to_string(of) + " instances");
     return STATUS_Success;
   };
-  DcmDataset keys;
-  keys.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, level.c_str());
-  keys.putAndInsertOFStringArray(DCM_StudyInstanceUID, studyUid.c_str());
-  if (level == "SERIES") keys.putAndInsertOFStringArray(DCM_SeriesInstanceUID, uid.c_str());
 
   const bool move = options.method == RetrieveOptions::Method::Move;
   const char* model = move ? UID_MOVEStudyRootQueryRetrieveInformationModel : UID_GETStudyRootQueryRetrieveInformationModel;
   std::unique_ptr<Receiver> receiver;
   std::thread listening;
   if (move) {
-    receiver = std::make_unique<Receiver>(local, onStore);
+    receiver = std::make_unique<Receiver>(local, node.aeTitle, onStore);
     listening = std::thread([&] { receiver->run(); });
   }
   auto stopListening = [&] {
@@ -525,43 +556,78 @@ RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::s
   Association a(node, local, {{model, uncompressed()}}, !move);
   const auto pc = a.context(model, move ? "retrieval by C-MOVE" : "retrieval by C-GET");
   if (!move) a.onStore = onStore;
-  OFList<RetrieveResponse*> responses;
-  const OFCondition c = move ? a.sendMOVERequest(pc, local.aeTitle.c_str(), &keys, &responses) : a.sendCGETRequest(pc, &keys, &responses);
-  for (auto* r : responses) delete r;
-  stopListening();
-  announced = a.announced;
-  std::exception_ptr storeFailure = move ? receiver->failure : a.storeFailure;
-  if (storeFailure) {
-    a.markAborted();
-    try {
-      std::rethrow_exception(storeFailure);
-    } catch (const Cancelled&) {
-      throw;
-    } catch (const std::exception& e) {
-      throw PacsError(std::string(e.what()) + " Nothing was kept.");
+  // Series by series (one association): a series of objects the workstation
+  // does not take (reports, presentation states, raw data) is left out, not a
+  // failure of the study.
+  std::vector<std::string> skipped;
+  std::size_t before = 0, announcedBefore = 0;
+  for (const auto& s : series) {
+    {
+      const std::lock_guard lock(wantedMutex);
+      wantedSeries = s.seriesUid;
     }
+    DcmDataset keys;
+    keys.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, "SERIES");
+    keys.putAndInsertOFStringArray(DCM_StudyInstanceUID, studyUid.c_str());
+    keys.putAndInsertOFStringArray(DCM_SeriesInstanceUID, s.seriesUid.c_str());
+    a.announced = 0, a.failed = 0, a.completed = 0, a.finalStatus = 0;
+    OFList<RetrieveResponse*> responses;
+    const OFCondition c = move ? a.sendMOVERequest(pc, local.aeTitle.c_str(), &keys, &responses) : a.sendCGETRequest(pc, &keys, &responses);
+    for (auto* r : responses) delete r;
+    announced = announcedBefore + a.announced;
+    std::exception_ptr storeFailure = move ? receiver->failure : a.storeFailure;
+    if (storeFailure) {
+      a.markAborted();
+      try {
+        std::rethrow_exception(storeFailure);
+      } catch (const Cancelled&) {
+        throw;
+      } catch (const std::exception& e) {
+        throw PacsError("The retrieval stopped: " + std::string(e.what()) + "; nothing was kept.");
+      }
+    }
+    const std::string of = std::to_string(received) + " of " + std::to_string(std::max(expected, announced.load()));
+    if (c.bad()) {
+      a.markAborted();
+      throw PacsError("The retrieval stopped after " + of + " instances: " + a.what(c) + "; nothing was kept.");
+    }
+    const std::size_t got = received - before;
+    // Refused before any sub-operation (0xA801 is "move destination unknown";
+    // nodes also answer with other failure codes): the usual cause is that it
+    // does not know where to send.
+    if (move && got == 0 && a.completed == 0 && a.failed == 0 && a.finalStatus != STATUS_Success) {
+      char code[16];
+      std::snprintf(code, sizeof code, "0x%04x", unsigned(a.finalStatus));
+      throw PacsError(node.describe() + " refused to move to us (status " + code + "): check that it knows our AE title '" + local.aeTitle +
+                      "' at port " + std::to_string(local.port) + " as a move destination; nothing was kept.");
+    }
+    if (got == 0 && a.failed > 0 && a.completed == 0) {
+      skipped.push_back(seriesFolderName(s.number, s.seriesUid));  // nothing of it is of a kind we take
+    } else if (a.failed > 0 || (a.finalStatus != STATUS_Success && (a.finalStatus & 0xf000) != 0xb000) ||
+               (s.instances > 0 && got < std::size_t(s.instances))) {
+      throw PacsError(node.describe() + " sent " + of + " instances" + (a.failed ? " (" + std::to_string(a.failed) + " failed)" : std::string()) +
+                      ": the retrieval is incomplete; nothing was kept.");
+    }
+    before = received, announcedBefore = announced;
   }
-  if (move && a.failed > 0 && received == 0)
-    throw PacsError(node.describe() + " could not send to us: check that it knows our AE title '" + local.aeTitle + "' at port " +
-                    std::to_string(local.port) + ". Nothing was kept.");
-  const std::string of = std::to_string(received) + " of " + std::to_string(std::max(expected, a.announced));
-  if (c.bad()) {
-    a.markAborted();
-    throw PacsError("The retrieval stopped after " + of + " instances: " + a.what(c) + ". Nothing was kept.");
-  }
-  if (a.failed > 0 || a.finalStatus != STATUS_Success || received == 0 || (expected && received < expected)) {
-    throw PacsError(node.describe() + " sent " + of + " instances" + (a.failed ? " (" + std::to_string(a.failed) + " failed)" : std::string()) +
-                    ": the retrieval is incomplete. Nothing was kept.");
-  }
+  stopListening();
+  if (received == 0)
+    throw PacsError(node.describe() + " sent no instance of a kind the workstation takes (images); nothing was kept.");
 
   RetrieveResult result;
   result.label = studyLabelFromUid(anonymiser ? newStudyUid : studyUid);
   result.folder = store / result.label;
   result.instances = received;
+  result.skippedSeries = skipped.size();
   std::error_code ec;
-  fs::create_directories(result.folder, ec);
-  if (ec) throw PacsError("The study folder " + result.folder.string() + " cannot be created: " + ec.message() + ".");
-  for (const auto& folder : seriesReceived) replaceFolder(incoming.dir() / folder, result.folder / folder);
+  if (!fs::exists(result.folder, ec)) {
+    // A new study: one rename, so it appears whole.
+    fs::rename(staged, result.folder, ec);
+    if (ec) throw PacsError("The retrieved study could not be moved into the study store: " + ec.message() + "; nothing was kept.");
+  } else {
+    // Series of a study already there: each replaces its namesake in one rename.
+    for (const auto& folder : seriesReceived) replaceFolder(staged / folder, result.folder / folder);
+  }
   progress.report(1, "retrieved " + std::to_string(received) + " instances");
   return result;
 }

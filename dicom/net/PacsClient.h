@@ -64,19 +64,22 @@ std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, 
 struct RetrieveOptions {
   enum class Method { Get, Move } method = Method::Get;
   bool anonymise = false;        // de-identify each instance on its way in (Anonymiser.h)
+  std::string studyUid;          // the study of the UID, when known (a series is then asked for under it)
 };
 
 struct RetrieveResult {
   std::filesystem::path folder;  // store/<label>: the study's folder
   std::string label;
   std::size_t instances = 0;     // received in this retrieval
+  std::size_t skippedSeries = 0; // series with nothing of a kind the workstation takes (reports, raw data)
 };
 
 // Retrieves a study or one series (`uid` is either; the node is asked which)
-// into store/<label>/<series folder>/. Nothing appears there until every
-// instance has arrived: instances land in a hidden folder of the store that
-// is renamed into place at the end, and removed on any failure or cancel.
-// Progress: instances received of expected.
+// into store/<label>/<series folder>/, series by series. Nothing appears
+// there until every instance has arrived: instances land in a hidden folder
+// of the store that is renamed into place at the end (a new study in one
+// rename), and removed on any failure or cancel. Only instances of the study
+// and series asked for are taken. Progress: instances received of expected.
 RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::string& uid,
                         const std::filesystem::path& store, Progress& progress = Progress::none(),
                         const RetrieveOptions& options = {});

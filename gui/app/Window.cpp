@@ -23,6 +23,7 @@
 #include <QDir>
 #include <QFileInfo>
 #include <QProgressDialog>
+#include <QRandomGenerator>
 #include <QDragEnterEvent>
 #include <QFileDialog>
 #include <QGuiApplication>
@@ -145,7 +146,8 @@ private:
     if (source.isEmpty() || !QFileInfo(source).isDir()) return;
     const QString parent = QFileDialog::getExistingDirectory(this, tr("Where the anonymised copy goes"));
     if (parent.isEmpty()) return;
-    const QString out = QDir(parent).filePath(viewer_->studyLabel() + "-anonymised");
+    // Not named from the study's label: that is a hash of the original UID, and would link the copy to it.
+    const QString out = QDir(parent).filePath(QString("anonymised-%1").arg(QRandomGenerator::global()->generate(), 8, 16, QChar('0')));
     auto fraction = std::make_shared<std::atomic<int>>(0);
     auto task = std::make_shared<Progress>([fraction](double f, const std::string&) { *fraction = int(f * 1000); });
     auto* dialog = new QProgressDialog(tr("Writing the anonymised copy…"), tr("Cancel"), 0, 1000, this);
@@ -163,14 +165,17 @@ private:
     }));
     connect(dialog, &QProgressDialog::canceled, this, [task] { task->cancel(); });
     auto* timer = new QTimer(dialog);
-    connect(timer, &QTimer::timeout, this, [this, timer, dialog, fraction, result, out] {
+    connect(timer, &QTimer::timeout, this, [this, timer, dialog, fraction, result, out, source] {
       dialog->setValue(*fraction);
       if (result->wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
       timer->stop();
       const std::string error = result->get();
       dialog->close();
       if (!error.empty()) {
-        statusBar()->showMessage(QString::fromStdString(error));
+        // The source folder's name can carry identity: never shown.
+        QString sentence = QString::fromStdString(error);
+        sentence.replace(source, tr("the study folder"));
+        statusBar()->showMessage(sentence);
         return;
       }
       open(out);

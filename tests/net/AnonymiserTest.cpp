@@ -93,6 +93,8 @@ std::map<int, Instance> instances(const fs::path& dir) {
 // dciodvfy's errors about a file, without the values they quote.
 std::set<std::string> errors(const fs::path& file) {
   auto [rc, out] = runCommand("dciodvfy " + shellQuote(file.string()) + " 2>&1");
+  // It ran and read the file: it always names the IOD it checked against.
+  if (rc == 127 || out.find("MR") == std::string::npos) throw std::runtime_error("dciodvfy did not check " + file.string() + ": " + out);
   std::set<std::string> e;
   std::istringstream lines(out);
   for (std::string line; std::getline(lines, line);)

@@ -215,8 +215,9 @@ TEST_F(Pacs, MoveRetrievesThroughOurOwnStorageScp) {
     FAIL() << "the node moved to an AE title it does not know";
   } catch (const net::PacsError& e) {
     EXPECT_TRUE(oneSentence(e.what())) << e.what();
+    EXPECT_NE(std::string(e.what()).find("STRANGER"), std::string::npos) << e.what();
   }
-  EXPECT_EQ(filesBelow(other.path), 0u);
+  EXPECT_TRUE(fs::is_empty(other.path));
 }
 
 TEST_F(Pacs, AnExportedSecondaryCaptureIsStoredAndListedByOrthanc) {
@@ -347,7 +348,7 @@ TEST_F(Pacs, ACancelledRetrieveKeepsNothing) {
   });
   self = &progress;
   EXPECT_THROW(net::retrieve(node(), local(), uid, store.path, progress), Cancelled);
-  EXPECT_EQ(filesBelow(store.path), 0u);
+  EXPECT_TRUE(fs::is_empty(store.path));
   // The node is still fine for the next association.
   EXPECT_NO_THROW(net::echo(node(), local()));
 }
@@ -443,11 +444,10 @@ TEST_F(Pacs, TheServerKilledMidRetrieveLeavesNoPartialStudyAndSaysSo) {
     const std::string m = e.what();
     EXPECT_TRUE(killed);
     EXPECT_TRUE(oneSentence(m)) << m;
-    EXPECT_NE(m.find("Nothing was kept"), std::string::npos) << m;
+    EXPECT_NE(m.find("nothing was kept"), std::string::npos) << m;
     EXPECT_NE(m.find(" of 240 instances"), std::string::npos) << m;
   }
-  EXPECT_EQ(filesBelow(store.path), 0u);
-  EXPECT_FALSE(fs::exists(store.path / dicom::studyLabelFromUid(uid)));
+  EXPECT_TRUE(fs::is_empty(store.path));
   server_->start();
   EXPECT_NO_THROW(net::echo(node(), local()));
 }
