@@ -3,6 +3,7 @@
 #include "PacsNodes.h"
 
 #include <QCheckBox>
+#include <QCoreApplication>
 #include <QComboBox>
 #include <QDir>
 #include <QFileDialog>
@@ -20,6 +21,7 @@
 #include <QTimer>
 #include <QVBoxLayout>
 
+#include <atomic>
 #include <mutex>
 #include <thread>
 
@@ -29,7 +31,7 @@ namespace net = motiontf::dicom::net;
 
 // One piece of network work on its own thread. The dialog polls it; the
 // thread holds the state too, so closing the dialog mid-work is safe (the
-// work is cancelled and finishes on its own).
+// work is cancelled and finishes on its own; see Workers below).
 struct PacsDialog::Work {
   enum class Kind { Echo, Search, Retrieve } kind;
   net::Node node;
@@ -72,7 +74,59 @@ struct PacsDialog::Work {
   }
 };
 
+namespace {
+
+// The work threads outlive their dialogs. They are joined, after a cancel,
+// when the application quits, or at the latest when this registry goes (a
+// function-local static: before DCMTK's own statics), so that none runs into
+// the libraries' teardown.
+class Workers {
+public:
+  static Workers& get() {
+    static Workers w;
+    return w;
+  }
+  void add(std::thread t, std::shared_ptr<Progress> cancel, std::shared_ptr<std::atomic<bool>> done) {
+    const std::lock_guard lock(mutex_);
+    for (auto it = list_.begin(); it != list_.end();) {  // the finished ones go
+      if (*it->done) {
+        it->thread.join();
+        it = list_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    list_.push_back({std::move(t), std::move(cancel), std::move(done)});
+  }
+  void stopAll() {
+    std::vector<Entry> all;
+    {
+      const std::lock_guard lock(mutex_);
+      all.swap(list_);
+    }
+    for (auto& e : all) e.cancel->cancel();
+    for (auto& e : all) e.thread.join();
+  }
+  ~Workers() { stopAll(); }
+
+private:
+  struct Entry {
+    std::thread thread;
+    std::shared_ptr<Progress> cancel;
+    std::shared_ptr<std::atomic<bool>> done;
+  };
+  std::mutex mutex_;
+  std::vector<Entry> list_;
+};
+
+} // namespace
+
 PacsDialog::PacsDialog(QWidget* parent) : QDialog(parent) {
+  static const bool joinOnQuit = [] {
+    if (QCoreApplication::instance()) QObject::connect(QCoreApplication::instance(), &QCoreApplication::aboutToQuit, [] { Workers::get().stopAll(); });
+    return true;
+  }();
+  (void)joinOnQuit;
   setWindowTitle(tr("Open from PACS"));
   net::NodeConfig config;
   QString configProblem;
@@ -264,7 +318,12 @@ void PacsDialog::start(std::shared_ptr<Work> w) {
   cancelButton_->setEnabled(w->kind == Work::Kind::Retrieve);
   bar_->setValue(0);
   showStatus(w->kind == Work::Kind::Search ? tr("Searching…") : w->kind == Work::Kind::Echo ? tr("Asking the node…") : tr("Retrieving…"));
-  std::thread([w] { w->run(); }).detach();
+  auto finished = std::make_shared<std::atomic<bool>>(false);
+  Workers::get().add(std::thread([w, finished] {
+                       w->run();
+                       *finished = true;
+                     }),
+                     std::shared_ptr<Progress>(w, &w->progress), finished);
   timer_->start();
 }
 

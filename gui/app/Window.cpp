@@ -164,6 +164,9 @@ private:
       }
     }));
     connect(dialog, &QProgressDialog::canceled, this, [task] { task->cancel(); });
+    // Closing the window mid-copy: cancel first, so that the wait for the
+    // task (the future goes with the dialog's timer) is at most one file.
+    connect(dialog, &QObject::destroyed, [task] { task->cancel(); });
     auto* timer = new QTimer(dialog);
     connect(timer, &QTimer::timeout, this, [this, timer, dialog, fraction, result, out, source] {
       dialog->setValue(*fraction);
