@@ -1,6 +1,7 @@
 #include "Anonymiser.h"
 
 #include "AtomicFile.h"
+#include "DicomValues.h"
 
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dcdeftag.h>
@@ -102,13 +103,7 @@ std::string hex8(std::uint64_t v) {
   return b;
 }
 
-std::string text(DcmItem& item, const DcmTagKey& tag) {
-  OFString v;
-  if (item.findAndGetOFStringArray(tag, v).bad()) return {};
-  std::string s = v.c_str();
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\0')) s.pop_back();
-  return s;
-}
+std::string text(DcmItem& item, const DcmTagKey& tag) { return textOf(item, tag); }
 
 } // namespace
 

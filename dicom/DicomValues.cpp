@@ -1,6 +1,7 @@
 #include "DicomValues.h"
 
 #include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dcitem.h>
 #include <dcmtk/dcmdata/dcuid.h>
 
 #include <cstdio>
@@ -21,6 +22,14 @@ std::string newUid() {
   char buf[100];
   dcmGenerateUniqueIdentifier(buf, SITE_INSTANCE_UID_ROOT);
   return buf;
+}
+
+std::string textOf(DcmItem& item, const DcmTagKey& tag) {
+  OFString v;
+  if (item.findAndGetOFStringArray(tag, v).bad()) return {};
+  std::string s = v.c_str();
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\0')) s.pop_back();
+  return s;
 }
 
 } // namespace motiontf::dicom

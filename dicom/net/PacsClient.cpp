@@ -1,6 +1,7 @@
 #include "PacsClient.h"
 
 #include "Anonymiser.h"
+#include "DicomValues.h"
 #include "StudyLabel.h"
 
 #include <dcmtk/config/osconfig.h>
@@ -63,13 +64,7 @@ OFList<OFString> decodable() {
   return ts;
 }
 
-std::string get(DcmItem& item, const DcmTagKey& tag) {
-  OFString v;
-  if (item.findAndGetOFStringArray(tag, v).bad()) return {};
-  std::string s = v.c_str();
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\0')) s.pop_back();
-  return s;
-}
+std::string get(DcmItem& item, const DcmTagKey& tag) { return textOf(item, tag); }
 
 int getInt(DcmItem& item, const DcmTagKey& tag) {
   const std::string s = get(item, tag);
@@ -178,22 +173,20 @@ protected:
     }
   }
   OFCondition handleCGETResponse(const T_ASC_PresentationContextID presID, RetrieveResponse* r, OFBool& continueSession) override {
-    if (r) {
-      announced = std::max<std::size_t>(announced, std::size_t(r->m_numberOfRemainingSubops) + r->m_numberOfCompletedSubops +
-                                                       r->m_numberOfFailedSubops + r->m_numberOfWarningSubops);
-      finalStatus = r->m_status;
-      completed = r->m_numberOfCompletedSubops, failed = r->m_numberOfFailedSubops, warnings = r->m_numberOfWarningSubops;
-    }
+    record(r);
     return DcmSCU::handleCGETResponse(presID, r, continueSession);
   }
   OFCondition handleMOVEResponse(const T_ASC_PresentationContextID presID, RetrieveResponse* r, OFBool& waitForNext) override {
-    if (r) {
-      announced = std::max<std::size_t>(announced, std::size_t(r->m_numberOfRemainingSubops) + r->m_numberOfCompletedSubops +
-                                                       r->m_numberOfFailedSubops + r->m_numberOfWarningSubops);
-      finalStatus = r->m_status;
-      completed = r->m_numberOfCompletedSubops, failed = r->m_numberOfFailedSubops, warnings = r->m_numberOfWarningSubops;
-    }
+    record(r);
     return DcmSCU::handleMOVEResponse(presID, r, waitForNext);
+  }
+  // The node's counts of its sub-operations, from any response.
+  void record(const RetrieveResponse* r) {
+    if (!r) return;
+    announced = std::max<std::size_t>(announced, std::size_t(r->m_numberOfRemainingSubops) + r->m_numberOfCompletedSubops +
+                                                     r->m_numberOfFailedSubops + r->m_numberOfWarningSubops);
+    finalStatus = r->m_status;
+    completed = r->m_numberOfCompletedSubops, failed = r->m_numberOfFailedSubops, warnings = r->m_numberOfWarningSubops;
   }
 
 private:
