@@ -22,10 +22,13 @@ add_compile_options(-Wall -Wextra -Wno-deprecated-copy)
 
 # Sanitizer builds, in a build folder of their own (make tsan):
 #   cmake -S . -B build-tsan -DMOTIONTF_SANITIZE=thread
-set(MOTIONTF_SANITIZE "" CACHE STRING "Build with a sanitizer: thread or address (empty: none)")
+set(MOTIONTF_SANITIZE "" CACHE STRING "Build with sanitizers: thread, or address,undefined (empty: none)")
 if(MOTIONTF_SANITIZE)
   add_compile_options(-fsanitize=${MOTIONTF_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${MOTIONTF_SANITIZE})
+  if(MOTIONTF_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)  # undefined behaviour fails the test that meets it
+  endif()
 endif()
 
 find_package(DCMTK REQUIRED CONFIG)

@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 STUDY ?= ../shared/data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101
 
-.PHONY: cli deps configure build run test bench clean tsan
+.PHONY: cli deps configure build run test bench clean tsan asan
 
 deps:
 	./tools/install-deps.sh
@@ -53,3 +53,12 @@ tsan: deps
 	@if [ ! -f build-tsan/CMakeCache.txt ]; then cmake -S . -B build-tsan $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=thread; fi
 	cmake --build build-tsan -j $(JOBS) --target motiontf render_tests gui_study_viewer_test gui_playback_test
 	cd build-tsan && TSAN_OPTIONS="suppressions=$(CURDIR)/tools/tsan.supp halt_on_error=1 second_deadlock_stack=1" QTEST_FUNCTION_TIMEOUT=1800000 ctest --output-on-failure -R "^(Ray|ReverseBuffer|MotionChain|FramePipeline|Tf|Expression|RenderCli|gui\.StudyViewer|gui\.Playback)"
+
+# The DICOM, PACS and anonymiser tests and the command-line tests under
+# AddressSanitizer and UndefinedBehaviorSanitizer (build-asan/): every
+# undefined behaviour stops the test. Leaks are not checked here (PoCL and
+# LLVM keep theirs until exit).
+asan: deps
+	@if [ ! -f build-asan/CMakeCache.txt ]; then cmake -S . -B build-asan $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=address,undefined; fi
+	cmake --build build-asan -j $(JOBS) --target motiontf dicom_tests pacs_tests
+	cd build-asan && ASAN_OPTIONS="detect_leaks=0 abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1 halt_on_error=1" ctest --output-on-failure -R "^(Scanner|Synthetic|RealSeries|OddFiles|Dcm2niix|Cli|CineLayout|pacs)"
