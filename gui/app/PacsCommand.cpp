@@ -112,6 +112,9 @@ int runPacs(const PacsArgs& a) {
       }
       std::printf("Retrieved %zu instances of %s%s into %s\n", r.instances, r.label.c_str(), a.anonymise ? " (anonymised)" : "",
                   r.folder.c_str());
+      if (r.skippedSeries)
+        std::printf("  %zu series held no image the workstation takes (reports, presentation states, raw data) and were left out\n",
+                    r.skippedSeries);
       const dicom::ScanResult scan = dicom::scanPath(r.folder);
       if (!scan.bestCine()) {
         std::cerr << "motiontf: " << r.label << " is in the store, but it is not a cine study: " << dicom::explainNoCine(scan) << "\n";
