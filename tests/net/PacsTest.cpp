@@ -82,9 +82,28 @@ protected:
     ds.putAndInsertString(DCM_SeriesDescription, "cine DOE^JANE");
     identified_ = new ScratchDir();
     ASSERT_TRUE(ff.saveFile((identified_->path / "one.dcm").c_str(), ds.getOriginalXfer()).good());
-    auto [rc, out] = runCommand("storescu -aec ORTHANC 127.0.0.1 " + std::to_string(server_->dicomPort()) + " " +
-                                shellQuote((identified_->path / "one.dcm").string()) + " 2>&1");
-    ASSERT_EQ(rc, 0) << out;
+    // Beside it in that study, a series of one object the workstation does not take (a text report).
+    DcmFileFormat sr;
+    DcmDataset& r = *sr.getDataset();
+    char srUid[2][100];
+    r.putAndInsertString(DCM_SOPClassUID, UID_BasicTextSRStorage);
+    r.putAndInsertString(DCM_SOPInstanceUID, dcmGenerateUniqueIdentifier(srUid[0], SITE_INSTANCE_UID_ROOT));
+    r.putAndInsertString(DCM_StudyInstanceUID, uid[0]);
+    r.putAndInsertString(DCM_SeriesInstanceUID, dcmGenerateUniqueIdentifier(srUid[1], SITE_SERIES_UID_ROOT));
+    r.putAndInsertString(DCM_Modality, "SR");
+    r.putAndInsertString(DCM_SeriesNumber, "99");
+    r.putAndInsertString(DCM_InstanceNumber, "1");
+    r.putAndInsertString(DCM_PatientName, "DOE^JANE");
+    r.putAndInsertString(DCM_PatientID, "MRN-7781");
+    r.putAndInsertString(DCM_ValueType, "CONTAINER");
+    ASSERT_TRUE(sr.saveFile((identified_->path / "report.dcm").c_str(), EXS_LittleEndianExplicit, EET_UndefinedLength, EGL_withoutGL,
+                            EPD_noChange, 0, 0, EWM_createNewMeta).good());
+    identifiedStudy_ = uid[0];
+    for (const char* f : {"one.dcm", "report.dcm"}) {
+      auto [rc, out] = runCommand("storescu -aec ORTHANC 127.0.0.1 " + std::to_string(server_->dicomPort()) + " " +
+                                  shellQuote((identified_->path / f).string()) + " 2>&1");
+      ASSERT_EQ(rc, 0) << out;
+    }
   }
   static void TearDownTestSuite() {
     delete identified_;
@@ -106,9 +125,11 @@ protected:
   }
   static OrthancServer* server_;
   static ScratchDir* identified_;
+  static std::string identifiedStudy_;
 };
 OrthancServer* Pacs::server_ = nullptr;
 ScratchDir* Pacs::identified_ = nullptr;
+std::string Pacs::identifiedStudy_;
 
 } // namespace
 
@@ -135,7 +156,7 @@ TEST_F(Pacs, FindListsTheStoredSeriesUnderTheirLabelsAndNoIdentity) {
   auto [rc, out] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs find --json --called-aet ORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
   ASSERT_EQ(rc, 0) << out;
   const auto j = nlohmann::json::parse(out);
-  ASSERT_EQ(j.size(), 3u);
+  ASSERT_EQ(j.size(), 4u);  // the report's series too
   for (const char* identity : {"SCD0000101", "SCD0000301", "DOE", "JANE", "MRN-7781"}) EXPECT_EQ(out.find(identity), std::string::npos) << identity;
   EXPECT_NE(out.find("(withheld)"), std::string::npos) << out;
   auto [rc2, table] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs find --called-aet ORTHANC --port " + std::to_string(server_->dicomPort()) + " 2>&1");
@@ -189,6 +210,16 @@ TEST_F(Pacs, GetRetrievesAStudyThatLoadsWithTheOriginalVoxels) {
   EXPECT_EQ(dump.find("SCD0000301"), std::string::npos) << dump;
   EXPECT_EQ(dump.find(uid), std::string::npos) << dump;
   EXPECT_NE(dump.find("[YES]"), std::string::npos) << dump;
+}
+
+TEST_F(Pacs, ASeriesOfObjectsWeDoNotTakeIsLeftOutOfTheStudy) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
+  ScratchDir store;
+  ASSERT_EQ(net::findSeries(node(), local(), identifiedStudy_).size(), 2u);
+  const auto r = net::retrieve(node(), local(), identifiedStudy_, store.path);
+  EXPECT_EQ(r.instances, 1u);
+  EXPECT_EQ(r.skippedSeries, 1u);
+  EXPECT_EQ(filesBelow(r.folder), 1u);
 }
 
 TEST_F(Pacs, MoveRetrievesThroughOurOwnStorageScp) {
