@@ -9,9 +9,27 @@
 #include <filesystem>
 #include <iostream>
 
+#include <pthread.h>
 #include <unistd.h>
 
 namespace motiontf::app {
+
+CancelOnSignals::CancelOnSignals(Progress& p) {
+  sigemptyset(&set_);
+  sigaddset(&set_, SIGINT);
+  sigaddset(&set_, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &set_, nullptr);
+  waiter_ = std::thread([this, &p] {
+    const timespec tick{0, 100'000'000};
+    while (!done_.load())
+      if (sigtimedwait(&set_, nullptr, &tick) > 0) p.cancel();
+  });
+}
+
+CancelOnSignals::~CancelOnSignals() {
+  done_.store(true);
+  waiter_.join();
+}
 
 int refusingBadInput(const std::function<int()>& body) {
   try {

@@ -5,8 +5,12 @@
 #include "StudyInput.h"
 #include "TfDesign.h"
 
+#include <atomic>
 #include <functional>
 #include <memory>
+#include <thread>
+
+#include <signal.h>
 
 class QGuiApplication;
 
@@ -20,6 +24,23 @@ int refusingBadInput(const std::function<int()>& body);
 
 // A design file, or the name of a preset (refused naming the presets).
 tf::TfDesign designFrom(const std::string& presetOrFile);
+
+// Ctrl-C and SIGTERM cancel `progress` while this lives. They are blocked in
+// every thread (set before any is started, so the OpenCL runtime's and the
+// kernel compiler's threads and handlers never see them) and taken by one
+// thread that cancels the work; the work then removes what it had written.
+class CancelOnSignals {
+public:
+  explicit CancelOnSignals(Progress& progress);
+  ~CancelOnSignals();
+  CancelOnSignals(const CancelOnSignals&) = delete;
+  CancelOnSignals& operator=(const CancelOnSignals&) = delete;
+
+private:
+  sigset_t set_;
+  std::atomic<bool> done_{false};
+  std::thread waiter_;
+};
 
 // A QGuiApplication on the offscreen platform, for commands that paint text
 // (fonts need one) where there may be no display.

@@ -14,42 +14,9 @@
 #include <cstdio>
 #include <thread>
 
-#include <pthread.h>
-#include <signal.h>
 
 namespace motiontf::app {
 
-namespace {
-
-// Ctrl-C and SIGTERM cancel the export. They are blocked in every thread
-// (set before any is started, so the OpenCL runtime's and the kernel
-// compiler's threads and handlers never see them) and taken by one thread
-// that cancels the work; the export then removes what it had written.
-class CancelOnSignals {
-public:
-  explicit CancelOnSignals(Progress& p) {
-    sigemptyset(&set_);
-    sigaddset(&set_, SIGINT);
-    sigaddset(&set_, SIGTERM);
-    pthread_sigmask(SIG_BLOCK, &set_, nullptr);
-    waiter_ = std::thread([this, &p] {
-      const timespec tick{0, 100'000'000};
-      while (!done_.load())
-        if (sigtimedwait(&set_, nullptr, &tick) > 0) p.cancel();
-    });
-  }
-  ~CancelOnSignals() {
-    done_.store(true);
-    waiter_.join();
-  }
-
-private:
-  sigset_t set_;
-  std::atomic<bool> done_{false};
-  std::thread waiter_;
-};
-
-} // namespace
 
 int runExport(const ExportArgs& a) {
   return refusingBadInput([&]() -> int {

@@ -2,6 +2,7 @@
 #include "Commands.h"
 
 #include "Anonymiser.h"
+#include "CommandSupport.h"
 #include "CineLoader.h"
 #include "DicomScanner.h"
 #include "PacsNodes.h"
@@ -52,6 +53,7 @@ public:
 
 private:
   bool shown_ = false, finished_ = false;
+  CancelOnSignals signals_{progress};  // Ctrl-C cancels: nothing is kept
 };
 
 std::string orDash(const std::string& s) { return s.empty() ? "-" : s; }
