@@ -157,8 +157,13 @@ TEST(Scanner, AbsurdDimensionsNeverAllocate) {
   pid_t pid = fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
+#ifndef __SANITIZE_ADDRESS__
+    // (AddressSanitizer reserves terabytes of address space for itself, so
+    // there is no cap under it; an absurd allocation then fails in its
+    // allocator instead, which crashes the child just the same.)
     rlimit lim{std::uint64_t(1) << 30, std::uint64_t(1) << 30};
     setrlimit(RLIMIT_AS, &lim);
+#endif
     auto scan = scanPath(dir.path);
     _exit(scan.problems.size() == 2 && scan.series.empty() ? 0 : 3);
   }
