@@ -203,7 +203,24 @@ TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
   // Ctrl-C (SIGINT): the export stops, says so, and removes what it had written.
   for (const auto& e : fs::directory_iterator(dir.path))
     if (e.path() != target) fs::remove_all(e.path());
-  const auto [crc, out] = runCommand("timeout --preserve-status -s INT 8 " + bare + " 2>&1; echo rc=$?");
+  // The interrupt comes once the export has begun writing, however fast the machine is.
+  const fs::path log = dir.path.parent_path() / (dir.path.filename().string() + "-interrupted.log");
+  const auto [irc, ipid] = runCommand("(" + bare + " > " + shellQuote(log.string()) + " 2>&1; echo rc=$? >> " + shellQuote(log.string()) +
+                                      ") > /dev/null 2>&1 & echo $!");
+  ASSERT_EQ(irc, 0);
+  bool writing = false;
+  for (int i = 0; i < 600 && !writing; ++i) {
+    for (const auto& e : fs::directory_iterator(dir.path)) writing = writing || e.path().filename().string().find("loop.webm.partial-") == 0;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_TRUE(writing) << "the second export never began writing";
+  runCommand("pkill -INT -P " + ipid);  // the export, child of the subshell
+  std::string out;
+  for (int i = 0; i < 600 && out.find("rc=") == std::string::npos; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    out = bytesOf(log);
+  }
+  fs::remove(log);
   EXPECT_NE(out.find("rc=130"), std::string::npos) << out;
   EXPECT_NE(out.find("cancelled"), std::string::npos) << out;
   EXPECT_EQ(bytesOf(target), "the previous loop");
