@@ -40,7 +40,7 @@ target_link_libraries(pacs_tests PRIVATE motiontf_pacs motiontf_dicom motiontf_g
 add_dependencies(pacs_tests motiontf)
 # One process for the suite: it starts one Orthanc and stores the real series once.
 add_test(NAME pacs COMMAND pacs_tests)
-set_tests_properties(pacs PROPERTIES TIMEOUT 900)
+set_tests_properties(pacs PROPERTIES TIMEOUT 900 ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 
 add_executable(processing_tests
   processing/SceneTest.cpp

@@ -1,7 +1,8 @@
 // DICOM networking against a real Orthanc started for these tests on
 // loopback: the shared real series stored with DCMTK's storescu, found and
-// retrieved by us, loaded with the voxels of the original folder; an exported
-// Secondary Capture pushed back and seen in Orthanc's own listing; a wrong AE
+// retrieved by us (the library and `motiontf pacs get`), loaded with the
+// voxels of the original folder; a Secondary Capture from `motiontf export`
+// pushed back with `motiontf pacs store` and seen in Orthanc's own listing; a wrong AE
 // title, an absent node, a server killed mid-retrieve and a cancel, each one
 // sentence with nothing half-stored.
 #include "CineLoader.h"
@@ -9,7 +10,6 @@
 #include "PacsNodes.h"
 #include "OrthancServer.h"
 #include "PacsClient.h"
-#include "SecondaryCapture.h"
 #include "StudyLabel.h"
 #include "TestData.h"
 
@@ -200,11 +200,19 @@ TEST_F(Pacs, GetRetrievesAStudyThatLoadsWithTheOriginalVoxels) {
   // By series UID, anonymised on the way in: under the label of its new study UID.
   const auto series = net::findSeries(node(), local(), uid);
   ASSERT_EQ(series.size(), 1u);
-  net::RetrieveOptions anon;
-  anon.anonymise = true;
-  const auto s = net::retrieve(node(), local(), series[0].seriesUid, store.path, Progress::none(), anon);
-  EXPECT_EQ(s.instances, 200u);
+  // This one as a user types it: `motiontf pacs get SERIES_UID --anonymise`.
+  auto [grc, gout] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs get " + series[0].seriesUid + " --anonymise --called-aet ORTHANC --port " +
+                                std::to_string(server_->dicomPort()) + " --out " + shellQuote(store.path.string()) + " 2>/dev/null");
+  ASSERT_EQ(grc, 0) << gout;
+  ASSERT_NE(gout.find("Retrieved 200 instances of "), std::string::npos) << gout;
+  net::RetrieveResult s;
+  s.label = gout.substr(gout.find("Retrieved 200 instances of ") + 27, 12);
+  s.folder = store.path / s.label;
   EXPECT_NE(s.label, r.label);
+  EXPECT_EQ(filesBelow(s.folder), 200u);
+  const Cine4D anonymised = dicom::loadCineFromPath(s.folder);
+  ASSERT_EQ(anonymised.geometry().size, a.size);
+  EXPECT_EQ(std::memcmp(original.voxels(), anonymised.voxels(), n * sizeof(float)), 0);
   auto [rc, dump] = runCommand("dcmdump -q +sd +r +P 0010,0010 +P 0012,0062 +P 0020,000d " + shellQuote((s.folder).string()) + " 2>&1 | sort -u");
   EXPECT_NE(dump.find("ANON-"), std::string::npos) << dump;
   EXPECT_EQ(dump.find("SCD0000301"), std::string::npos) << dump;
@@ -253,17 +261,19 @@ TEST_F(Pacs, MoveRetrievesThroughOurOwnStorageScp) {
 
 TEST_F(Pacs, AnExportedSecondaryCaptureIsStoredAndListedByOrthanc) {
   ScratchDir dir;
-  std::vector<std::vector<std::uint8_t>> frames(3, std::vector<std::uint8_t>(64 * 48 * 3));
-  for (std::size_t f = 0; f < frames.size(); ++f)
-    for (std::size_t i = 0; i < frames[f].size(); ++i) frames[f][i] = std::uint8_t((i * 7 + f * 50) & 0xff);
-  dicom::SecondaryCaptureInfo info;
-  info.pseudonym = "ST-TEST-0001";
-  info.seriesDescription = "pacs round trip";
-  info.frameTimesMs = {0, 40, 80};
+  // Exported as a user does it, one beat of the built-in phantom.
   const fs::path sc = dir.path / "loop.dcm";
-  dicom::writeSecondaryCapture(frames, 64, 48, info, sc);
+  auto [erc, eout] = runCommand(shellQuote(MOTIONTF_BINARY) + " export clean --design fig3a-intensity --size 128 96 --beats 1 --out " +
+                                shellQuote(sc.string()) + " 2>&1");
+  ASSERT_EQ(erc, 0) << eout;
+  auto [frc, framesDump] = runCommand("dcmdump -q +P 0028,0008 " + shellQuote(sc.string()));
+  const std::string frames = framesDump.substr(framesDump.find('[') + 1, framesDump.find(']') - framesDump.find('[') - 1);
+  ASSERT_FALSE(frames.empty()) << framesDump;
   const std::size_t before = server_->rest("/statistics").at("CountInstances").get<std::size_t>();
-  EXPECT_EQ(net::store(node(), local(), {sc}), 1u);
+  auto [src, sout] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs store " + shellQuote(sc.string()) + " --called-aet ORTHANC --port " +
+                                std::to_string(server_->dicomPort()) + " 2>&1");
+  EXPECT_EQ(src, 0) << sout;
+  EXPECT_NE(sout.find("Stored 1 instances"), std::string::npos) << sout;
   EXPECT_EQ(server_->rest("/statistics").at("CountInstances").get<std::size_t>(), before + 1);
   // Orthanc's own index, by the SOP Instance UID dcmdump reads from our file.
   auto [rc, out] = runCommand("dcmdump -q +P 0008,0018 " + shellQuote(sc.string()));
@@ -276,7 +286,7 @@ TEST_F(Pacs, AnExportedSecondaryCaptureIsStoredAndListedByOrthanc) {
   EXPECT_EQ(j[0].at("Type"), "Instance");
   const auto tags = server_->rest("/instances/" + j[0].at("ID").get<std::string>() + "/simplified-tags");
   EXPECT_EQ(tags.at("SOPClassUID"), "1.2.840.10008.5.1.4.1.1.7.4");
-  EXPECT_EQ(tags.at("NumberOfFrames"), "3");
+  EXPECT_EQ(tags.at("NumberOfFrames"), frames);
   // Retrieved again by its study: complete in the store, and said in one sentence not to be a cine.
   ScratchDir store;
   auto [rc3, got] = runCommand(shellQuote(MOTIONTF_BINARY) + " pacs get " + shellQuote(studyUidOf(sc)) + " --called-aet ORTHANC --port " +
