@@ -182,6 +182,16 @@ TEST(Export, ARealSeriesIdentityLeavesNoByteInAnyFormat) {
   }
 }
 
+// Waits (up to a minute) for an export's partial loop.webm in `dir`.
+bool waitForPartial(const fs::path& dir) {
+  for (int i = 0; i < 1200; ++i) {
+    for (const auto& e : fs::directory_iterator(dir))
+      if (e.path().filename().string().find("loop.webm.partial-") == 0) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
 TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
   test::ScratchDir dir;
   const auto target = dir.path / "loop.webm";
@@ -191,12 +201,7 @@ TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
   const std::string bare = run.substr(0, run.size() - 5);  // without " 2>&1": the background job must not hold our pipe
   const auto [prc, pid] = runCommand(bare + " > /dev/null 2>&1 & echo $!");
   ASSERT_EQ(prc, 0);
-  bool started = false;
-  for (int i = 0; i < 600 && !started; ++i) {
-    for (const auto& e : fs::directory_iterator(dir.path)) started = started || e.path().filename().string().find("loop.webm.partial-") == 0;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  ASSERT_TRUE(started) << "the export never began writing";
+  ASSERT_TRUE(waitForPartial(dir.path)) << "the export never began writing";
   runCommand("kill -9 " + pid);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   EXPECT_EQ(bytesOf(target), "the previous loop");
@@ -208,12 +213,7 @@ TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
   const auto [irc, ipid] = runCommand("(" + bare + " > " + shellQuote(log.string()) + " 2>&1; echo rc=$? >> " + shellQuote(log.string()) +
                                       ") > /dev/null 2>&1 & echo $!");
   ASSERT_EQ(irc, 0);
-  bool writing = false;
-  for (int i = 0; i < 600 && !writing; ++i) {
-    for (const auto& e : fs::directory_iterator(dir.path)) writing = writing || e.path().filename().string().find("loop.webm.partial-") == 0;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  ASSERT_TRUE(writing) << "the second export never began writing";
+  ASSERT_TRUE(waitForPartial(dir.path)) << "the second export never began writing";
   runCommand("pkill -INT -P " + ipid);  // the export, child of the subshell
   std::string out;
   for (int i = 0; i < 600 && out.find("rc=") == std::string::npos; ++i) {
