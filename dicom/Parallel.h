@@ -14,10 +14,8 @@
 namespace motiontf {
 
 template <typename Fn>
-void parallelFor(std::size_t count, Fn&& fn, unsigned maxThreads = 0) {
-  unsigned threads = std::max(1u, std::thread::hardware_concurrency());
-  if (maxThreads) threads = std::min(threads, maxThreads);
-  threads = unsigned(std::min<std::size_t>(threads, count));
+void parallelFor(std::size_t count, Fn&& fn) {
+  const unsigned threads = unsigned(std::min<std::size_t>(std::max(1u, std::thread::hardware_concurrency()), count));
   std::atomic<std::size_t> next{0};
   std::atomic<bool> stop{false};
   std::exception_ptr failure;

@@ -140,7 +140,7 @@ public:
   // Pending C-GET responses: the node's count of what it sends.
   std::size_t announced = 0;
   Uint16 finalStatus = 0;
-  std::size_t completed = 0, failed = 0, warnings = 0;
+  std::size_t completed = 0, failed = 0;
   std::exception_ptr storeFailure;
 
   std::string what(const OFCondition& c) const {
@@ -186,7 +186,7 @@ protected:
     announced = std::max<std::size_t>(announced, std::size_t(r->m_numberOfRemainingSubops) + r->m_numberOfCompletedSubops +
                                                      r->m_numberOfFailedSubops + r->m_numberOfWarningSubops);
     finalStatus = r->m_status;
-    completed = r->m_numberOfCompletedSubops, failed = r->m_numberOfFailedSubops, warnings = r->m_numberOfWarningSubops;
+    completed = r->m_numberOfCompletedSubops, failed = r->m_numberOfFailedSubops;
   }
 
 private:
