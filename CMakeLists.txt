@@ -31,6 +31,17 @@ if(MOTIONTF_SANITIZE)
   endif()
 endif()
 
+# Fuzz targets as libFuzzer binaries (make fuzz, build-fuzz/): clang only, with
+# ASan and UBSan; every library is built with coverage for the fuzzer.
+option(MOTIONTF_FUZZ "Build tests/fuzz as libFuzzer targets (clang; pair with MOTIONTF_SANITIZE=address,undefined)" OFF)
+if(MOTIONTF_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "MOTIONTF_FUZZ needs clang (CC=clang-14 CXX=clang++-14), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+  add_compile_options("$<$<COMPILE_LANGUAGE:CXX>:SHELL:-include ${CMAKE_SOURCE_DIR}/tests/fuzz/ItkWithClang.h>")
+endif()
+
 find_package(DCMTK REQUIRED CONFIG)
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIOMeta ITKIONIFTI ITKIOGDCM)
 include(${ITK_USE_FILE})

@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 STUDY ?= ../shared/data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101
 
-.PHONY: cli deps configure build run test bench clean tsan asan
+.PHONY: cli deps configure build run test bench clean tsan asan fuzz
 
 deps:
 	./tools/install-deps.sh
@@ -62,3 +62,17 @@ asan: deps
 	@if [ ! -f build-asan/CMakeCache.txt ]; then cmake -S . -B build-asan $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=address,undefined; fi
 	cmake --build build-asan -j $(JOBS) --target motiontf dicom_tests pacs_tests
 	cd build-asan && ASAN_OPTIONS="detect_leaks=0 abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1 halt_on_error=1" ctest --output-on-failure -R "^(Scanner|Synthetic|RealSeries|OddFiles|Dcm2niix|Cli|CineLayout|pacs)"
+
+# Every fuzz target (tests/fuzz) for FUZZ_SECONDS each, FUZZ_JOBS at a time,
+# in a clang libFuzzer build with ASan and UBSan (build-fuzz/). Corpora grow in
+# build-fuzz/corpus from run to run; a crash fails the target and leaves its
+# input in build-fuzz/artifacts. The normal test run does not fuzz: it replays
+# tests/fuzz/inputs through each target once.
+FUZZ_SECONDS ?= 60
+FUZZ_JOBS ?= 1
+FUZZ_TARGETS := fuzz_dicom_file fuzz_cine_folder fuzz_expression fuzz_design_session fuzz_scene
+fuzz: build
+	@if [ ! -f build-fuzz/CMakeCache.txt ]; then CC=clang-14 CXX=clang++-14 cmake -S . -B build-fuzz $(GENERATOR) \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=address,undefined -DMOTIONTF_FUZZ=ON; fi
+	cmake --build build-fuzz -j $(JOBS) --target $(FUZZ_TARGETS)
+	./tools/fuzz/run.sh build-fuzz $(BUILD_DIR)/gui/motiontf ../shared/data $(FUZZ_SECONDS) $(FUZZ_JOBS)

@@ -1,6 +1,7 @@
 #include "Anonymiser.h"
 
 #include "AtomicFile.h"
+#include "DicomFileRead.h"
 #include "DicomValues.h"
 
 #include <dcmtk/config/osconfig.h>
@@ -240,7 +241,7 @@ std::size_t Anonymiser::anonymiseFolder(const fs::path& in, const fs::path& out,
       progress.checkCancelled();
       progress.report(double(k) / double(files.size()), "anonymising: file " + std::to_string(k + 1) + " of " + std::to_string(files.size()));
       DcmFileFormat ff;
-      if (ff.loadFile(files[k].c_str()).bad()) continue;  // not DICOM
+      if (loadDicomFile(ff, files[k], DCM_MaxReadLength).bad()) continue;  // not DICOM
       DcmDataset& ds = *ff.getDataset();
       if (text(ds, DCM_SOPInstanceUID).empty()) continue;  // not an instance (a DICOMDIR, say)
       const E_TransferSyntax xfer = ds.getOriginalXfer();

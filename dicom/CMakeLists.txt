@@ -10,6 +10,7 @@ add_library(motiontf_dicom
   CineLoader.cpp
   CineSeriesWriter.cpp
   DicomCodecs.cpp
+  DicomFileRead.cpp
   DicomScanner.cpp
   SeriesReport.cpp
   StudyLabel.cpp

@@ -33,6 +33,8 @@ Vec3 cross(const Vec3& a, const Vec3& b) {
 // (Sunnybrook SCD0000301): compare with a tolerance, never as strings.
 constexpr double kOrientationTolerance = 1e-3;
 constexpr double kPixelSpacingRelTolerance = 1e-4;
+// A pixel of a metre is no image of a body: larger spacings are damage.
+constexpr double kMaxPixelSpacingMm = 1000;
 
 
 } // namespace
@@ -88,6 +90,8 @@ CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimit
   L.pixelSpacingMm = *first.pixelSpacingMm;
   if (!(L.pixelSpacingMm[0] > 0 && L.pixelSpacingMm[1] > 0))
     return fail(describe(first) + " has a Pixel Spacing that is not positive.");
+  if (!(L.pixelSpacingMm[0] <= kMaxPixelSpacingMm && L.pixelSpacingMm[1] <= kMaxPixelSpacingMm))
+    return fail(describe(first) + " has a Pixel Spacing over " + std::to_string(int(kMaxPixelSpacingMm)) + " mm, which no scanner's pixel has.");
   for (const auto& r : images) {
     if (!r.pixelSpacingMm) return fail(describe(r) + " has no Pixel Spacing (0028,0030).");
     for (int k = 0; k < 2; ++k)

@@ -1,6 +1,7 @@
 #include "CineLoader.h"
 
 #include "DicomCodecs.h"
+#include "DicomFileRead.h"
 
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dctk.h>
@@ -41,9 +42,9 @@ struct Decoder {
   }
 };
 
-void decodeFile(const FileJob& job) {
+void decodeFileUnguarded(const FileJob& job) {
   DcmFileFormat ff;
-  OFCondition st = ff.loadFile(OFFilename(job.path.c_str()), EXS_Unknown, EGL_noChange, DCM_MaxReadLength, ERM_autoDetect);
+  OFCondition st = loadDicomFile(ff, job.path, DCM_MaxReadLength);
   if (st.bad()) throw ImportError(job.path.string() + " could not be read again for its pixels (DCMTK: " + st.text() + ").");
   DcmDataset* ds = ff.getDataset();
   const PixelFormat& pf = job.frames.front().first->format;
@@ -94,6 +95,17 @@ void decodeFile(const FileJob& job) {
       }
       dst[i] = float(decode(raw) * slope + intercept);
     }
+  }
+}
+
+// DCMTK's decoders can throw on malformed input; that is this file's refusal too.
+void decodeFile(const FileJob& job) {
+  try {
+    decodeFileUnguarded(job);
+  } catch (const ImportError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw ImportError(job.path.string() + " could not be decoded (" + e.what() + ").");
   }
 }
 

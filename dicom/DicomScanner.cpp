@@ -1,6 +1,7 @@
 #include "DicomScanner.h"
 
 #include "DicomCodecs.h"
+#include "DicomFileRead.h"
 #include "ImportError.h"
 #include "StudyLabel.h"
 
@@ -14,6 +15,8 @@
 #include <limits>
 #include <tuple>
 #include <cmath>
+#include <array>
+#include <cstring>
 #include <fstream>
 #include <map>
 #include <set>
@@ -117,7 +120,9 @@ std::string head(const fs::path& p, size_t n) {
 
 } // namespace
 
-FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
+namespace {
+
+FileScan scanFileUnguarded(const fs::path& path, const LayoutLimits& limits) {
   ensureDicomCodecsRegistered();
   std::error_code ec;
   const auto fileSize = fs::file_size(path, ec);
@@ -140,7 +145,7 @@ FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
   }
 
   DcmFileFormat ff;
-  OFCondition st = ff.loadFile(OFFilename(path.c_str()), EXS_Unknown, EGL_noChange, kScanMaxReadLength, ERM_autoDetect);
+  OFCondition st = loadDicomFile(ff, path, kScanMaxReadLength);
   if (st == EC_StreamNotifyClient || st == EC_PrematureSequDelimitationItem || st == EC_ItemEnd)
     return problem(path, std::string("is truncated or damaged: it ends before its last element is complete (DCMTK: ") + st.text() + ").");
   if (st.bad()) return problem(path, std::string("is not a readable DICOM file (DCMTK: ") + st.text() + ").");
@@ -186,7 +191,18 @@ FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
   pf.highBit = u16(ds, DCM_HighBit).value_or(pf.bitsStored - 1);
   pf.pixelSigned = u16(ds, DCM_PixelRepresentation).value_or(0) == 1;
   pf.photometric = str(ds, DCM_PhotometricInterpretation);
-  const long frames = intValue(ds, DCM_NumberOfFrames).value_or(1);
+  long frames = 1;
+  if (ds->tagExistsWithValue(DCM_NumberOfFrames)) {
+    // An IS of digits only (PS3.5 6.2): "3.5" or "many" frames is no count.
+    std::string text = str(ds, DCM_NumberOfFrames);
+    while (!text.empty() && text.back() == ' ') text.pop_back();
+    while (!text.empty() && text.front() == ' ') text.erase(0, 1);
+    const bool digits = !text.empty() && text.size() <= 12 &&
+                        text.find_first_not_of("0123456789", text[0] == '+' || text[0] == '-' ? 1 : 0) == std::string::npos &&
+                        text.find_first_of("0123456789") != std::string::npos;
+    if (!digits) return problem(path, "has a Number of Frames (0028,0008) of '" + text.substr(0, 20) + "', which is not a whole number.");
+    frames = std::stol(text);
+  }
 
   if (pf.rows <= 0 || pf.columns <= 0)
     return problem(path, "has " + std::to_string(pf.rows) + " Rows and " + std::to_string(pf.columns) + " Columns; an image needs at least one of each.");
@@ -198,6 +214,9 @@ FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
     return problem(path, "has Bits Allocated " + std::to_string(pf.bitsAllocated) + "; only 8, 16 and 32 are supported.");
   if (pf.bitsStored < 1 || pf.bitsStored > pf.bitsAllocated)
     return problem(path, "has Bits Stored " + std::to_string(pf.bitsStored) + " outside 1.." + std::to_string(pf.bitsAllocated) + ".");
+  if (pf.highBit < pf.bitsStored - 1 || pf.highBit >= pf.bitsAllocated)
+    return problem(path, "has High Bit " + std::to_string(pf.highBit) + ", which does not fit Bits Stored " + std::to_string(pf.bitsStored) +
+                             " in Bits Allocated " + std::to_string(pf.bitsAllocated) + ".");
   pf.numberOfFrames = int(frames);
 
   const long double frameBytes = (long double)pf.rows * pf.columns * pf.samplesPerPixel * (pf.bitsAllocated / 8);
@@ -298,6 +317,31 @@ FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
   return out;
 }
 
+// Two files with the same bytes (a second copy of one instance).
+bool sameBytes(const fs::path& a, const fs::path& b) {
+  std::error_code ec;
+  if (fs::file_size(a, ec) != fs::file_size(b, ec) || ec) return false;
+  std::ifstream x(a, std::ios::binary), y(b, std::ios::binary);
+  std::array<char, 65536> bx, by;
+  while (x && y) {
+    x.read(bx.data(), bx.size());
+    y.read(by.data(), by.size());
+    if (x.gcount() != y.gcount() || std::memcmp(bx.data(), by.data(), std::size_t(x.gcount())) != 0) return false;
+  }
+  return x.eof() && y.eof();
+}
+
+} // namespace
+
+// DCMTK can throw while it reads a malformed data set; the file is refused.
+FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
+  try {
+    return scanFileUnguarded(path, limits);
+  } catch (const std::exception& e) {
+    return problem(path, std::string("is not a readable DICOM file (DCMTK: the parser gave up: ") + e.what() + ").");
+  }
+}
+
 const SeriesScan* ScanResult::bestCine() const {
   const SeriesScan* best = nullptr;
   for (const auto& s : series) {
@@ -362,7 +406,11 @@ ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions&
     if (!r0.sopInstanceUid.empty()) {
       auto [it, fresh] = seenInstances.emplace(r0.sopInstanceUid, files[i]);
       if (!fresh) {
-        result.skipped.push_back({files[i], "is a second copy of " + it->second.string() + " (same SOP Instance UID); skipped."});
+        if (sameBytes(files[i], it->second))
+          result.skipped.push_back({files[i], "is a second copy of " + it->second.string() + " (same SOP Instance UID); skipped."});
+        else
+          result.problems.push_back({files[i], "carries the SOP Instance UID of " + it->second.string() +
+                                                   " but different content, so one of the two is not the image its UID names; not read."});
         continue;
       }
     }

@@ -3,6 +3,8 @@
 #include <nlohmann/json.hpp>
 
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <filesystem>
 #include <stdexcept>
 
@@ -30,6 +32,19 @@ void checkCamera(const SessionCamera& c, std::size_t view) {
   if (!(c.viewAngle > 0 && c.viewAngle < 180)) refuse(where + ".viewAngle must be in (0, 180) degrees");
 }
 
+// An integer field, or `fallback` when absent; anything else (a fraction, a
+// string, a number past int) is refused by name.
+int integerField(const nlohmann::json& j, const char* key, int fallback, const std::string& where = {}) {
+  if (!j.contains(key)) return fallback;
+  const auto& v = j.at(key);
+  const std::string name = where + key;
+  if (!v.is_number_integer()) refuse(name + " must be a whole number");
+  if (v.is_number_unsigned() ? v.get<std::uint64_t>() > std::uint64_t(std::numeric_limits<int>::max())
+                             : (v.get<std::int64_t>() > std::numeric_limits<int>::max() || v.get<std::int64_t>() < std::numeric_limits<int>::min()))
+    refuse(name + " is out of range");
+  return int(v.get<std::int64_t>());
+}
+
 } // namespace
 
 std::string sessionToJson(const Session& s) {
@@ -53,13 +68,14 @@ std::string sessionToJson(const Session& s) {
 Session parseSession(const std::string& text, const std::string& source) {
   try {
     const nlohmann::json j = nlohmann::json::parse(text);
-    if (j.value("version", 0) != 1) throw std::invalid_argument("not a motiontf session (version 1)");
+    if (!j.is_object() || !j.contains("version") || !j["version"].is_number_integer() || j["version"].get<std::int64_t>() != 1)
+      throw std::invalid_argument("not a motiontf session (version 1)");
     Session s;
     s.study = j.at("study").get<std::string>();
-    s.viewports = j.value("viewports", 1);
+    s.viewports = integerField(j, "viewports", 1);
     s.camerasLinked = j.value("camerasLinked", true);
     s.phasesLinked = j.value("phasesLinked", true);
-    s.phase = j.value("phase", 0);
+    s.phase = integerField(j, "phase", 0);
     if (s.viewports != 1 && s.viewports != 2 && s.viewports != 4) refuse("viewports must be 1, 2 or 4, got " + std::to_string(s.viewports));
     if (s.phase < 0 || s.phase > kMaxPhases) refuse("phase must be 0.." + std::to_string(kMaxPhases) + ", got " + std::to_string(s.phase));
     const auto& views = j.at("views");
@@ -69,7 +85,7 @@ Session parseSession(const std::string& text, const std::string& source) {
       SessionView view;
       view.design = tf::parseDesign(v.at("design").dump(), source);
       view.standardDvr = v.value("standardDvr", false);
-      view.phaseOffset = v.value("phaseOffset", 0);
+      view.phaseOffset = integerField(v, "phaseOffset", 0, "views[" + std::to_string(s.views.size()) + "].");
       const auto& c = v.at("camera");
       view.camera.position = c.at("position").get<std::array<double, 3>>();
       view.camera.focalPoint = c.at("focalPoint").get<std::array<double, 3>>();

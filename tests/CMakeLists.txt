@@ -17,6 +17,8 @@ target_compile_definitions(motiontf_testsupport INTERFACE
   MOTIONTF_DCMDUMP="${DCMDUMP}"
   MOTIONTF_BINARY="$<TARGET_FILE:motiontf>")
 
+add_subdirectory(fuzz)
+
 add_executable(dicom_tests
   dicom/CineLayoutTest.cpp
   dicom/ScannerTest.cpp
@@ -25,6 +27,7 @@ add_executable(dicom_tests
   dicom/OddFilesTest.cpp
   dicom/Dcm2niixCrossCheckTest.cpp
   dicom/CliTest.cpp
+  dicom/BadInputTest.cpp
   support/SyntheticSeries.cpp
 )
 target_link_libraries(dicom_tests PRIVATE motiontf_dicom motiontf_testsupport GTest::gtest_main

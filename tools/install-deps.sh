@@ -25,6 +25,8 @@ PACKAGES=(
   # flow peers: ITK demons (FFT module links FFTW), OpenCV dense and sparse flow; plots
   libfftw3-dev libopencv-dev python3-matplotlib
   python3-numpy python3-opencv
+  # fuzzing (make fuzz): clang with libFuzzer and its sanitizer runtimes
+  clang-14 libclang-rt-14-dev
 )
 
 missing=()

@@ -1,6 +1,7 @@
 #include "PacsClient.h"
 
 #include "Anonymiser.h"
+#include "DicomFileRead.h"
 #include "DicomValues.h"
 #include "StudyLabel.h"
 
@@ -634,7 +635,7 @@ std::size_t store(const Node& node, const LocalEntity& local, const std::vector<
   std::vector<Item> items;
   auto add = [&](const fs::path& p) {
     DcmFileFormat ff;
-    if (ff.loadFile(p.c_str(), EXS_Unknown, EGL_noChange, 4096).bad()) return false;  // not DICOM: skipped in folders
+    if (loadDicomFile(ff, p, 4096).bad()) return false;  // not DICOM: skipped in folders
     Item it{p, get(*ff.getDataset(), DCM_SOPClassUID), {}};
     const E_TransferSyntax x = ff.getDataset()->getOriginalXfer();
     it.xfer = DcmXfer(x).getXferID();

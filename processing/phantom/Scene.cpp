@@ -184,6 +184,8 @@ Scene parseScene(const std::string& text, const std::string& source) {
     j = json::parse(text);
   } catch (const json::parse_error& e) {
     throw SceneError(source + ": not valid JSON (byte " + std::to_string(e.byte) + ").");
+  } catch (const json::exception&) {  // out_of_range: a number no double holds
+    throw SceneError(source + ": not valid JSON (a number is out of range).");
   }
   Scene s;
   Reader r(j, "", source);

@@ -108,7 +108,7 @@ Interval rangeOf(const Node& n, const std::array<Interval, 4>& in, bool check) {
       out = {*std::min_element(vals.begin(), vals.end()), *std::max_element(vals.begin(), vals.end())};
       break;
     }
-    case Op::Lut: out = {0, 1}; break;
+    case Op::Lut: (void)r(0); out = {0, 1}; break;  // its argument is checked like any other
   }
   if (check && (!(std::abs(out.lo) < kHuge) || !(std::abs(out.hi) < kHuge)))
     throw ExpressionError(n.pos, "this can overflow to infinity (range [" + fmt(out.lo) + ", " + fmt(out.hi) + "])");

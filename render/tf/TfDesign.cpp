@@ -127,13 +127,15 @@ TfDesign parseDesign(const std::string& text, const std::string& source) {
     j = json::parse(text);
   } catch (const json::parse_error& e) {
     throw std::invalid_argument(source + ": not valid JSON (byte " + std::to_string(e.byte) + ")");
+  } catch (const json::exception&) {  // out_of_range: a number no double holds
+    throw std::invalid_argument(source + ": not valid JSON (a number is out of range)");
   }
   if (!j.is_object()) throw std::invalid_argument(source + ": a design must be a JSON object");
   refuseUnknownKeys(j, {"version", "name", "description", "colour", "opacity", "colourMap", "opacityCurve"}, source);
   if (!j.contains("version") || !j["version"].is_number_integer())
     throw std::invalid_argument(source + ": 'version' is missing (this program writes version " + std::to_string(TfDesign::kVersion) + ")");
-  if (j["version"].get<int>() != TfDesign::kVersion)
-    throw std::invalid_argument(source + ": design version " + std::to_string(j["version"].get<int>()) + " is not supported (this program reads version " +
+  if (j["version"].get<std::int64_t>() != TfDesign::kVersion)
+    throw std::invalid_argument(source + ": design version " + std::to_string(j["version"].get<std::int64_t>()) + " is not supported (this program reads version " +
                                 std::to_string(TfDesign::kVersion) + ")");
   auto str = [&](const char* key, const std::string& def) {
     if (!j.contains(key)) return def;

@@ -1,0 +1,207 @@
+#include "DicomFileRead.h"
+
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dcfilefo.h>
+#include <dcmtk/dcmdata/dctag.h>
+
+#include <array>
+#include <exception>
+#include <fstream>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace motiontf::dicom {
+namespace {
+
+constexpr std::uint32_t kUndefinedLength = 0xffffffffu;
+constexpr std::uint64_t kOpenEnded = std::numeric_limits<std::uint64_t>::max();
+
+// Element headers from a file, little or big endian, with skips over values.
+class HeaderReader {
+public:
+  explicit HeaderReader(const std::filesystem::path& path) : in_(path, std::ios::binary) {
+    std::error_code ec;
+    size_ = std::filesystem::file_size(path, ec);
+    if (ec) size_ = 0;
+  }
+  bool good() const { return bool(in_) && pos_ <= size_; }
+  std::uint64_t pos() const { return pos_; }
+  std::uint64_t size() const { return size_; }
+  bool bytes(void* out, std::size_t n) {
+    if (pos_ + n > size_) return false;
+    in_.read(static_cast<char*>(out), std::streamsize(n));
+    pos_ += n;
+    return bool(in_);
+  }
+  bool u16(std::uint16_t& v) {
+    unsigned char b[2];
+    if (!bytes(b, 2)) return false;
+    v = bigEndian ? std::uint16_t(b[0] << 8 | b[1]) : std::uint16_t(b[1] << 8 | b[0]);
+    return true;
+  }
+  bool u32(std::uint32_t& v) {
+    unsigned char b[4];
+    if (!bytes(b, 4)) return false;
+    v = bigEndian ? std::uint32_t(b[0]) << 24 | std::uint32_t(b[1]) << 16 | std::uint32_t(b[2]) << 8 | b[3]
+                  : std::uint32_t(b[3]) << 24 | std::uint32_t(b[2]) << 16 | std::uint32_t(b[1]) << 8 | b[0];
+    return true;
+  }
+  bool skip(std::uint64_t n) {
+    if (n > size_ - pos_) return false;
+    pos_ += n;
+    in_.seekg(std::streamoff(pos_));
+    return bool(in_);
+  }
+  void seek(std::uint64_t at) {
+    pos_ = at;
+    in_.clear();
+    in_.seekg(std::streamoff(at));
+  }
+  bool bigEndian = false;
+
+private:
+  std::ifstream in_;
+  std::uint64_t size_ = 0, pos_ = 0;
+};
+
+// VRs whose explicit form has two reserved bytes and a 32-bit length (PS3.5 7.1.2).
+bool longForm(const char vr[2]) {
+  static const std::array<const char*, 13> vrs{"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
+  for (const char* v : vrs)
+    if (vr[0] == v[0] && vr[1] == v[1]) return true;
+  return false;
+}
+
+struct Container {
+  std::uint64_t end;   // kOpenEnded: undefined length, closed by a delimiter
+  bool sequence;       // a sequence (its items are the other kind)
+  bool fragments;      // encapsulated pixel data: items hold compressed bytes, not elements
+  bool implicitVr;     // how the elements inside are encoded
+};
+
+} // namespace
+
+int sequenceNesting(const std::filesystem::path& path, int limit) {
+  HeaderReader r(path);
+  if (!r.good() || r.size() < 8) return 0;
+  bool implicitVr = false;
+  std::array<char, 132> head{};
+  if (r.bytes(head.data(), head.size()) && std::string(head.data() + 128, 4) == "DICM") {
+    // The meta group is explicit VR little endian; it names the data set's transfer syntax.
+    std::string syntax;
+    for (;;) {
+      const std::uint64_t at = r.pos();
+      std::uint16_t group = 0, element = 0, shortLength = 0;
+      char vr[2];
+      if (!r.u16(group) || !r.u16(element)) return 0;
+      if (group != 0x0002) {
+        r.seek(at);
+        break;
+      }
+      if (!r.bytes(vr, 2)) return 0;
+      std::uint32_t length = 0;
+      if (longForm(vr)) {
+        if (!r.u16(shortLength) || !r.u32(length)) return 0;
+      } else {
+        if (!r.u16(shortLength)) return 0;
+        length = shortLength;
+      }
+      if (element == 0x0010 && length < 128) {
+        syntax.resize(length);
+        if (!r.bytes(syntax.data(), length)) return 0;
+        while (!syntax.empty() && (syntax.back() == '\0' || syntax.back() == ' ')) syntax.pop_back();
+      } else if (length == kUndefinedLength || !r.skip(length)) {
+        return 0;
+      }
+    }
+    if (syntax == "1.2.840.10008.1.2") implicitVr = true;
+    else if (syntax == "1.2.840.10008.1.2.2") r.bigEndian = true;
+    else if (syntax == "1.2.840.10008.1.2.1.99" || syntax == "1.2.840.10008.1.2.4.95") return 0;  // deflated
+  } else {
+    // A bare data set: explicit when its first element's VR is two capitals.
+    r.seek(0);
+    implicitVr = !(head[4] >= 'A' && head[4] <= 'Z' && head[5] >= 'A' && head[5] <= 'Z');
+  }
+
+  std::vector<Container> open;
+  int depth = 0, deepest = 0;
+  auto pop = [&] {
+    if (open.back().sequence && !open.back().fragments) --depth;
+    open.pop_back();
+  };
+  while (r.pos() + 8 <= r.size()) {
+    while (!open.empty() && open.back().end <= r.pos()) pop();
+    const bool implicitHere = open.empty() ? implicitVr : open.back().implicitVr;
+    std::uint16_t group = 0, element = 0;
+    if (!r.u16(group) || !r.u16(element)) return deepest;
+    if (group == 0xfffe) {  // items and delimiters: always a 32-bit length, no VR
+      std::uint32_t length = 0;
+      if (!r.u32(length)) return deepest;
+      if (element == 0xe000) {
+        if (open.empty() || !open.back().sequence) return deepest;  // an item outside a sequence: DCMTK's to judge
+        if (open.back().fragments) {
+          if (length == kUndefinedLength || !r.skip(length)) return deepest;
+          continue;
+        }
+        open.push_back({length == kUndefinedLength ? kOpenEnded : r.pos() + length, false, false, implicitHere});
+      } else if (element == 0xe00d) {
+        if (!open.empty() && !open.back().sequence) pop();
+      } else if (element == 0xe0dd) {
+        if (!open.empty() && !open.back().sequence) pop();
+        if (!open.empty() && open.back().sequence) pop();
+      }
+      continue;
+    }
+    std::uint32_t length = 0;
+    bool sequence = false, unknown = false;
+    if (implicitHere) {
+      if (!r.u32(length)) return deepest;
+      sequence = DcmTag(group, element).getEVR() == EVR_SQ;
+    } else {
+      char vr[2];
+      std::uint16_t shortLength = 0;
+      if (!r.bytes(vr, 2)) return deepest;
+      if (longForm(vr)) {
+        if (!r.u16(shortLength) || !r.u32(length)) return deepest;
+      } else {
+        if (!r.u16(shortLength)) return deepest;
+        length = shortLength;
+      }
+      sequence = vr[0] == 'S' && vr[1] == 'Q';
+      unknown = vr[0] == 'U' && vr[1] == 'N';
+    }
+    const bool pixelData = group == 0x7fe0 && element == 0x0010;
+    if (length == kUndefinedLength) {
+      // A sequence, or encapsulated pixel data; an undefined-length UN holds
+      // an implicit-VR sequence (PS3.5 6.2.2).
+      open.push_back({kOpenEnded, true, pixelData, implicitHere || unknown});
+    } else if (sequence) {
+      open.push_back({r.pos() + length, true, false, implicitHere});
+    } else {
+      if (!r.skip(length)) return deepest;
+      continue;
+    }
+    if (!open.back().fragments) {
+      deepest = std::max(deepest, ++depth);
+      if (deepest > limit) return deepest;
+    }
+  }
+  return deepest;
+}
+
+OFCondition loadDicomFile(DcmFileFormat& file, const std::filesystem::path& path, std::uint32_t maxReadLength) {
+  const int nesting = sequenceNesting(path);
+  if (nesting > kMaxSequenceNesting)
+    return makeOFCondition(OFM_dcmdata, 0xf01, OF_error,
+                           ("its sequences are nested more than " + std::to_string(kMaxSequenceNesting) +
+                            " levels deep, past what any DICOM object needs; not parsed").c_str());
+  try {
+    return file.loadFile(OFFilename(path.c_str()), EXS_Unknown, EGL_noChange, maxReadLength, ERM_autoDetect);
+  } catch (const std::exception& e) {
+    file.clear();
+    return makeOFCondition(OFM_dcmdata, 0xf00, OF_error, (std::string("the parser gave up: ") + e.what()).c_str());
+  }
+}
+
+} // namespace motiontf::dicom
