@@ -1,19 +1,47 @@
 #include "AtomicFile.h"
 
+#include <cerrno>
+#include <csignal>
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <unistd.h>
 
 namespace fs = std::filesystem;
 
 namespace motiontf {
 
+namespace {
+
+std::string temporaryPrefix(const fs::path& target) { return "." + target.filename().string() + ".partial-"; }
+
+} // namespace
+
 fs::path temporaryBeside(const fs::path& target) {
   static thread_local std::mt19937_64 rng{std::random_device{}()};
-  return target.string() + ".partial-" + std::to_string(rng() % 1000000000ull);
+  return target.parent_path() / (temporaryPrefix(target) + std::to_string(getpid()) + "-" + std::to_string(rng() % 1000000000ull));
+}
+
+void removeAbandonedTemporaries(const fs::path& target) {
+  const std::string prefix = temporaryPrefix(target);
+  std::error_code ec;
+  const fs::path folder = target.parent_path().empty() ? fs::path(".") : target.parent_path();
+  for (fs::directory_iterator it(folder, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.rfind(prefix, 0) != 0) continue;
+    const std::string rest = name.substr(prefix.size());
+    const auto dash = rest.find('-');
+    if (dash == 0 || dash == std::string::npos || rest.find_first_not_of("0123456789") != dash) continue;
+    const long pid = std::stol(rest.substr(0, dash));
+    if (pid <= 0 || (kill(pid_t(pid), 0) == -1 && errno == ESRCH)) {
+      std::error_code ignored;
+      fs::remove_all(it->path(), ignored);
+    }
+  }
 }
 
 void writeFileAtomically(const fs::path& target, const std::function<bool(const fs::path&)>& write) {
+  removeAbandonedTemporaries(target);
   const fs::path tmp = temporaryBeside(target);
   std::error_code ec;
   bool ok = false;
@@ -35,6 +63,7 @@ void writeFolderAtomically(const fs::path& target, const std::function<void(cons
   std::error_code ec;
   if (fs::exists(target, ec) && !(fs::is_directory(target, ec) && fs::is_empty(target, ec)))
     throw std::runtime_error(target.string() + " already exists and is not empty; choose a new folder");
+  removeAbandonedTemporaries(target);
   const fs::path tmp = temporaryBeside(target);
   try {
     fs::create_directories(tmp);

@@ -8,8 +8,14 @@
 
 namespace motiontf {
 
-// A unique name beside `target` for its temporary.
+// A unique name beside `target` for its temporary: hidden (folder scans skip
+// it), and naming the writing process, ".NAME.partial-PID-RANDOM".
 std::filesystem::path temporaryBeside(const std::filesystem::path& target);
+
+// Removes the temporaries of `target` whose writing process has ended (a
+// killed writer leaves its temporary behind); those of live writers stay.
+// Both writers below call it first.
+void removeAbandonedTemporaries(const std::filesystem::path& target);
 
 // `write` fills the file at the path it is given and returns false (or
 // throws) on failure. Throws std::runtime_error "TARGET: could not be written ...".

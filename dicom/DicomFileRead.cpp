@@ -82,9 +82,14 @@ struct Container {
 
 } // namespace
 
-int sequenceNesting(const std::filesystem::path& path, int limit) {
+constexpr unsigned short kDirectoryRefusal = 0xf02;
+
+bool isDirectoryRefusal(const OFCondition& condition) { return condition.module() == OFM_dcmdata && condition.code() == kDirectoryRefusal; }
+
+FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
+  FileShape shape;
   HeaderReader r(path);
-  if (!r.good() || r.size() < 8) return 0;
+  if (!r.good() || r.size() < 8) return shape;
   bool implicitVr = false;
   std::array<char, 132> head{};
   if (r.bytes(head.data(), head.size()) && std::string(head.data() + 128, 4) == "DICM") {
@@ -94,38 +99,42 @@ int sequenceNesting(const std::filesystem::path& path, int limit) {
       const std::uint64_t at = r.pos();
       std::uint16_t group = 0, element = 0, shortLength = 0;
       char vr[2];
-      if (!r.u16(group) || !r.u16(element)) return 0;
+      if (!r.u16(group) || !r.u16(element)) return shape;
       if (group != 0x0002) {
         r.seek(at);
         break;
       }
-      if (!r.bytes(vr, 2)) return 0;
+      if (!r.bytes(vr, 2)) return shape;
       std::uint32_t length = 0;
       if (longForm(vr)) {
-        if (!r.u16(shortLength) || !r.u32(length)) return 0;
+        if (!r.u16(shortLength) || !r.u32(length)) return shape;
       } else {
-        if (!r.u16(shortLength)) return 0;
+        if (!r.u16(shortLength)) return shape;
         length = shortLength;
       }
-      if (element == 0x0010 && length < 128) {
-        syntax.resize(length);
-        if (!r.bytes(syntax.data(), length)) return 0;
-        while (!syntax.empty() && (syntax.back() == '\0' || syntax.back() == ' ')) syntax.pop_back();
+      if ((element == 0x0010 || element == 0x0002) && length < 128) {
+        std::string uid(length, '\0');
+        if (!r.bytes(uid.data(), length)) return shape;
+        while (!uid.empty() && (uid.back() == '\0' || uid.back() == ' ')) uid.pop_back();
+        if (element == 0x0010) syntax = uid;
+        else if (uid == "1.2.840.10008.1.3.10") shape.directory = true;  // Media Storage Directory Storage
       } else if (length == kUndefinedLength || !r.skip(length)) {
-        return 0;
+        return shape;
       }
     }
     if (syntax == "1.2.840.10008.1.2") implicitVr = true;
     else if (syntax == "1.2.840.10008.1.2.2") r.bigEndian = true;
-    else if (syntax == "1.2.840.10008.1.2.1.99" || syntax == "1.2.840.10008.1.2.4.95") return 0;  // deflated
+    else if (syntax == "1.2.840.10008.1.2.1.99" || syntax == "1.2.840.10008.1.2.4.95") return shape;  // deflated
   } else {
     // A bare data set: explicit when its first element's VR is two capitals.
     r.seek(0);
     implicitVr = !(head[4] >= 'A' && head[4] <= 'Z' && head[5] >= 'A' && head[5] <= 'Z');
   }
 
+  if (shape.directory) return shape;
   std::vector<Container> open;
-  int depth = 0, deepest = 0;
+  int depth = 0;
+  int& deepest = shape.nesting;
   auto pop = [&] {
     if (open.back().sequence && !open.back().fragments) --depth;
     open.pop_back();
@@ -134,14 +143,14 @@ int sequenceNesting(const std::filesystem::path& path, int limit) {
     while (!open.empty() && open.back().end <= r.pos()) pop();
     const bool implicitHere = open.empty() ? implicitVr : open.back().implicitVr;
     std::uint16_t group = 0, element = 0;
-    if (!r.u16(group) || !r.u16(element)) return deepest;
+    if (!r.u16(group) || !r.u16(element)) return shape;
     if (group == 0xfffe) {  // items and delimiters: always a 32-bit length, no VR
       std::uint32_t length = 0;
-      if (!r.u32(length)) return deepest;
+      if (!r.u32(length)) return shape;
       if (element == 0xe000) {
-        if (open.empty() || !open.back().sequence) return deepest;  // an item outside a sequence: DCMTK's to judge
+        if (open.empty() || !open.back().sequence) return shape;  // an item outside a sequence: DCMTK's to judge
         if (open.back().fragments) {
-          if (length == kUndefinedLength || !r.skip(length)) return deepest;
+          if (length == kUndefinedLength || !r.skip(length)) return shape;
           continue;
         }
         open.push_back({length == kUndefinedLength ? kOpenEnded : r.pos() + length, false, false, implicitHere});
@@ -153,19 +162,23 @@ int sequenceNesting(const std::filesystem::path& path, int limit) {
       }
       continue;
     }
+    if (open.empty() && group == 0x0004 && element == 0x1220) {  // Directory Record Sequence
+      shape.directory = true;
+      return shape;
+    }
     std::uint32_t length = 0;
     bool sequence = false, unknown = false;
     if (implicitHere) {
-      if (!r.u32(length)) return deepest;
+      if (!r.u32(length)) return shape;
       sequence = DcmTag(group, element).getEVR() == EVR_SQ;
     } else {
       char vr[2];
       std::uint16_t shortLength = 0;
-      if (!r.bytes(vr, 2)) return deepest;
+      if (!r.bytes(vr, 2)) return shape;
       if (longForm(vr)) {
-        if (!r.u16(shortLength) || !r.u32(length)) return deepest;
+        if (!r.u16(shortLength) || !r.u32(length)) return shape;
       } else {
-        if (!r.u16(shortLength)) return deepest;
+        if (!r.u16(shortLength)) return shape;
         length = shortLength;
       }
       sequence = vr[0] == 'S' && vr[1] == 'Q';
@@ -179,20 +192,22 @@ int sequenceNesting(const std::filesystem::path& path, int limit) {
     } else if (sequence) {
       open.push_back({r.pos() + length, true, false, implicitHere});
     } else {
-      if (!r.skip(length)) return deepest;
+      if (!r.skip(length)) return shape;
       continue;
     }
     if (!open.back().fragments) {
       deepest = std::max(deepest, ++depth);
-      if (deepest > limit) return deepest;
+      if (deepest > limit) return shape;
     }
   }
-  return deepest;
+  return shape;
 }
 
 OFCondition loadDicomFile(DcmFileFormat& file, const std::filesystem::path& path, std::uint32_t maxReadLength) {
-  const int nesting = sequenceNesting(path);
-  if (nesting > kMaxSequenceNesting)
+  const FileShape shape = inspectDicomFile(path);
+  if (shape.directory)
+    return makeOFCondition(OFM_dcmdata, kDirectoryRefusal, OF_error, "it is a DICOMDIR (a directory index), not an image; not parsed");
+  if (shape.nesting > kMaxSequenceNesting)
     return makeOFCondition(OFM_dcmdata, 0xf01, OF_error,
                            ("its sequences are nested more than " + std::to_string(kMaxSequenceNesting) +
                             " levels deep, past what any DICOM object needs; not parsed").c_str());

@@ -13,18 +13,28 @@ namespace motiontf::dicom {
 // its own (later releases refuse past 64 levels too).
 inline constexpr int kMaxSequenceNesting = 64;
 
-// DcmFileFormat::loadFile with two guards:
+// DcmFileFormat::loadFile with three guards:
 // - a file whose sequences nest past kMaxSequenceNesting is refused unread;
+// - so is a DICOMDIR (isDirectoryRefusal tells that refusal apart): nothing
+//   here reads one, and DCMTK's reader of its records is where damaged input
+//   throws and leaks;
 // - DCMTK's parser can throw on malformed input (a standard-library exception
 //   from a damaged directory record, for one); that comes back as a failed
 //   condition with its text.
 // `maxReadLength`: longer values are read when first used.
 OFCondition loadDicomFile(DcmFileFormat& file, const std::filesystem::path& path, std::uint32_t maxReadLength);
 
-// The deepest sequence nesting of the file's data set, found by walking its
-// element headers without parsing values; stops counting at `limit` + 1.
-// Files it cannot walk (deflated, or too damaged to follow) give 0: DCMTK
-// then reads them and says what is wrong.
-int sequenceNesting(const std::filesystem::path& path, int limit = kMaxSequenceNesting);
+bool isDirectoryRefusal(const OFCondition& condition);
+
+// What walking a file's element headers (values are skipped, not parsed)
+// finds: the deepest sequence nesting (counting stops past `limit`), and
+// whether it is a DICOMDIR (its media storage class, or a Directory Record
+// Sequence). Files it cannot walk (deflated, or too damaged to follow) give
+// what was seen so far: DCMTK then reads them and says what is wrong.
+struct FileShape {
+  int nesting = 0;
+  bool directory = false;
+};
+FileShape inspectDicomFile(const std::filesystem::path& path, int limit = kMaxSequenceNesting);
 
 } // namespace motiontf::dicom

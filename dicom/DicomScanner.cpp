@@ -146,6 +146,12 @@ FileScan scanFileUnguarded(const fs::path& path, const LayoutLimits& limits) {
 
   DcmFileFormat ff;
   OFCondition st = loadDicomFile(ff, path, kScanMaxReadLength);
+  if (isDirectoryRefusal(st)) {
+    FileScan f;
+    f.isDicomDir = true;
+    f.problem = FileProblem{path, "is a DICOMDIR (a directory index); skipped, the files it lists are scanned directly."};
+    return f;
+  }
   if (st == EC_StreamNotifyClient || st == EC_PrematureSequDelimitationItem || st == EC_ItemEnd)
     return problem(path, std::string("is truncated or damaged: it ends before its last element is complete (DCMTK: ") + st.text() + ").");
   if (st.bad()) return problem(path, std::string("is not a readable DICOM file (DCMTK: ") + st.text() + ").");

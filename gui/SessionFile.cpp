@@ -1,11 +1,14 @@
 #include "SessionFile.h"
 
+#include "AtomicFile.h"
+
 #include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <filesystem>
+#include <fstream>
 #include <stdexcept>
 
 namespace motiontf::gui {
@@ -103,6 +106,15 @@ Session parseSession(const std::string& text, const std::string& source) {
   } catch (const std::exception& e) {
     throw std::invalid_argument(source + ": " + e.what());
   }
+}
+
+void writeSessionFile(const Session& s, const std::string& path) {
+  const std::string text = sessionToJson(s);
+  writeFileAtomically(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream out(tmp);
+    out << text;
+    return bool(out.flush());
+  });
 }
 
 std::string studyForSessionFile(const std::string& study, const std::string& sessionFile) {

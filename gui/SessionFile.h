@@ -39,6 +39,9 @@ std::string sessionToJson(const Session& s);
 // before anything in the viewer changes.
 constexpr int kMaxPhases = 10000;
 Session parseSession(const std::string& json, const std::string& source);
+// Writes `s` to `path` whole or not at all (AtomicFile.h): a process killed
+// while saving leaves the previous session. Throws std::runtime_error naming the file.
+void writeSessionFile(const Session& s, const std::string& path);
 
 // A study folder is stored relative to the session file's folder, so that a
 // project folder holding both can be moved or shared; scene names and paths

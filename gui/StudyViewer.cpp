@@ -1,6 +1,5 @@
 #include "StudyViewerImpl.h"
 
-#include "AtomicFile.h"
 #include "OpacityCurveEditor.h"
 #include "SeriesReport.h"
 #include "SeriesTableModel.h"
@@ -309,11 +308,7 @@ QString StudyViewer::saveSession(const QString& path) const {
   s.study = studyForSessionFile(d_->source, path.toStdString()), s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
   for (const auto& vp : d_->viewports) s.views.push_back({vp->design, vp->standardDvr, vp->scene->cameraState(), vp->phaseOffset});
   try {
-    writeFileAtomically(path.toStdString(), [&](const std::filesystem::path& tmp) {
-      std::ofstream out(tmp);
-      out << sessionToJson(s);
-      return bool(out.flush());
-    });
+    writeSessionFile(s, path.toStdString());
     return {};
   } catch (const std::exception& e) {
     return QString::fromUtf8(e.what());

@@ -62,6 +62,7 @@ struct WindowArgs {
   bool quitWhenReady = false;        // close as soon as the study, its motion and every viewport's frame are
                                      // there (pausing playback so that all are captured at one phase);
                                      // --quit-after-ms is then the deadline (exit 3 when not ready by it)
+  std::string saveSession;           // ... saving the session (study, layout, designs, cameras) here first
 };
 
 struct PacsArgs {

@@ -270,6 +270,13 @@ int runWindow(const WindowArgs& a) {
   // Scripted runs: the window, each viewport's own frame (the pipeline's
   // image, no overlays) and where each viewport sits in the window.
   auto finish = [&](int code) {  // by value: a failed write changes it
+    if (!a.saveSession.empty()) {
+      const QString err = w.viewer()->saveSession(QString::fromStdString(a.saveSession));
+      if (!err.isEmpty()) {
+        std::fprintf(stderr, "motiontf: %s\n", err.toUtf8().constData());
+        code = code ? code : 2;
+      }
+    }
     if (!a.screenshot.empty()) {
       const QImage shot = w.grab().toImage();
       shot.save(QString::fromStdString(a.screenshot));

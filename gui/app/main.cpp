@@ -20,7 +20,8 @@ int main(int argc, char** argv) {
   app.add_option("--quit-after-ms", window.quitAfterMs, "close the window after this many milliseconds (scripted runs)");
   app.add_option("--screenshot", window.screenshot, "with --quit-after-ms: save the window to this PNG first (with each "
                                                     "viewport's own frame and their places beside it)");
-  app.add_flag("--quit-when-ready", window.quitWhenReady, "with --quit-after-ms as the deadline: close once the study, its "
+  app.add_option("--save-session", window.saveSession, "with --quit-after-ms: save the session to this file first, as File > Save session does");
+    app.add_flag("--quit-when-ready", window.quitWhenReady, "with --quit-after-ms as the deadline: close once the study, its "
                                                           "motion and every viewport's frame are shown (exit 3 if not by then)");
 
   motiontf::app::InfoArgs info;

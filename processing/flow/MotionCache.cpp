@@ -23,7 +23,17 @@ std::string hex64(const std::string& s) {
   return b;
 }
 
-constexpr int kFormat = 2;  // 2: the evidence beside the field
+constexpr int kFormat = 3;  // 2: the evidence beside the field; 3: checksums of both
+
+// FNV-1a over a block of floats: a damaged or half-written file fails it.
+std::string checksum(const std::vector<float>& values) {
+  std::uint64_t h = 1469598103934665603ull;
+  const auto* bytes = reinterpret_cast<const unsigned char*>(values.data());
+  for (std::size_t i = 0; i < values.size() * sizeof(float); ++i) h = (h ^ bytes[i]) * 1099511628211ull;
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
+  return b;
+}
 
 nlohmann::json geometryJson(const CineGeometry& g) {
   return {{"size", g.size}, {"spacingMm", g.spacingMm}, {"originMm", g.originMm}, {"direction", g.direction}};
@@ -74,6 +84,7 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
     std::ifstream bin(e / "field.f32", std::ios::binary);
     bin.read(reinterpret_cast<char*>(r.field.data.data()), std::streamsize(r.field.data.size() * sizeof(float)));
     if (bin.gcount() != std::streamsize(r.field.data.size() * sizeof(float)) || bin.peek() != EOF) return std::nullopt;
+    if (j.at("fieldChecksum").get<std::string>() != checksum(r.field.data)) return std::nullopt;
     for (float x : r.field.data)
       if (!std::isfinite(x)) return std::nullopt;
     if (j.at("evidence").get<bool>()) {
@@ -81,6 +92,7 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
       std::ifstream ev(e / "evidence.f32", std::ios::binary);
       ev.read(reinterpret_cast<char*>(r.field.evidence.data()), std::streamsize(r.field.evidence.size() * sizeof(float)));
       if (ev.gcount() != std::streamsize(r.field.evidence.size() * sizeof(float)) || ev.peek() != EOF) return std::nullopt;
+      if (j.at("evidenceChecksum").get<std::string>() != checksum(r.field.evidence)) return std::nullopt;
       for (float x : r.field.evidence)
         if (!(x >= 0 && x <= 1)) return std::nullopt;
     }
@@ -112,7 +124,9 @@ void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionRes
         check(ev);
       }
       nlohmann::json j{{"format", kFormat}, {"params", p.key()}, {"evidence", !r.field.evidence.empty()}, {"geometry", geometryJson(cine.geometry())},
-                       {"unsolved", r.unsolved}, {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair}};
+                       {"unsolved", r.unsolved}, {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair},
+                       {"fieldChecksum", checksum(r.field.data)}};
+      if (!r.field.evidence.empty()) j["evidenceChecksum"] = checksum(r.field.evidence);
       std::ofstream meta(tmp / "meta.json");
       meta << j.dump(1);
       check(meta);

@@ -22,8 +22,9 @@ public:
   explicit MotionCache(std::filesystem::path root = motionCacheRoot());
   // The entry folder for a study and parameters.
   std::filesystem::path entry(const Cine4D& cine, const FlowParams& params) const;
-  // A cached result whose geometry matches `cine`, or nothing (missing,
-  // damaged or different: never an error).
+  // A cached result whose geometry and parameters match, or nothing: missing,
+  // different, or damaged (each file is checked against the checksum its
+  // entry records) is never an error, and the caller recomputes.
   std::optional<MotionResult> load(const Cine4D& cine, const FlowParams& params) const;
   // Written under a temporary name and renamed, so a reader never sees half an entry.
   void store(const Cine4D& cine, const FlowParams& params, const MotionResult& result) const;

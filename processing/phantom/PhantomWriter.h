@@ -5,7 +5,7 @@
 //   DIR/truth/displacement_tNN.mha     3-component float, mm, phase NN -> NN+1
 //   DIR/truth/labels.mha               4D uint8 (0 background, 1 static, 2 myocardium, 3 blood)
 //   DIR/truth/phantom.json             the scene, passes run, cavity volumes
-// Everything is written under DIR.partial-* and renamed to DIR when complete.
+// Everything is written under a hidden temporary beside DIR and renamed to DIR when complete.
 #include "PhantomSimulator.h"
 
 #include <filesystem>

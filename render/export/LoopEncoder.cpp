@@ -120,6 +120,7 @@ LoopEncoder::LoopEncoder(const fs::path& out, LoopFormat format, int width, int 
   std::error_code ec;
   if (format == LoopFormat::PngFrames && fs::exists(out, ec) && !(fs::is_directory(out, ec) && fs::is_empty(out, ec)))
     throw std::invalid_argument(out.string() + " already exists and is not an empty folder; choose a new folder for the PNG frames");
+  removeAbandonedTemporaries(out);
   s.tmp = temporaryBeside(out);
   const char* codecName = format == LoopFormat::Mp4 ? "libx264" : format == LoopFormat::WebM ? "libvpx-vp9" : format == LoopFormat::AnimatedPng ? "apng" : "png";
   const AVCodec* codec = avcodec_find_encoder_by_name(codecName);

@@ -26,6 +26,7 @@ struct Node {
   int attr = 0;           // Attr: 0 I, 1 gI, 2 mu, 3 gmu
   bool colour = false;    // RGB-valued
   std::size_t pos = 0;    // where it starts in the text
+  int depth = 1;          // of the tree below and including it
   std::vector<std::shared_ptr<const Node>> args;
 };
 
@@ -34,6 +35,9 @@ namespace {
 using NodeP = std::shared_ptr<const Node>;
 const char* kAttrNames[4] = {"I", "gI", "mu", "gmu"};
 constexpr double kHuge = 1e30;   // a range beyond this is refused as an overflow risk
+// Parsing and every later walk of the tree recurse once per level: a bound
+// far past any transfer function keeps them off the end of the stack.
+constexpr int kMaxDepth = 100;
 
 std::string fmt(double v) {
   char b[32];
@@ -143,8 +147,20 @@ private:
   static NodeP make(Op op, std::size_t pos, std::vector<NodeP> args, bool colour = false) {
     auto n = std::make_shared<Node>();
     n->op = op, n->pos = pos, n->args = std::move(args), n->colour = colour;
+    for (const NodeP& a : n->args) n->depth = std::max(n->depth, a->depth + 1);
+    if (n->depth > kMaxDepth)
+      throw ExpressionError(pos, "the expression nests more than " + std::to_string(kMaxDepth) + " operations deep");
     return n;
   }
+  // Counts the unary() frames on the stack (every recursion of the grammar passes one).
+  struct Nesting {
+    explicit Nesting(Parser& p) : p_(p) {
+      if (++p_.nesting_ > 2 * kMaxDepth)
+        throw ExpressionError(p_.i_, "the expression nests more than " + std::to_string(kMaxDepth) + " levels deep");
+    }
+    ~Nesting() { --p_.nesting_; }
+    Parser& p_;
+  };
   NodeP binary(Op op, std::size_t pos, NodeP a, NodeP b) {
     if (op == Op::Div && b->colour) throw ExpressionError(b->pos, "cannot divide by a colour");
     (void)pos;  // a binary node starts where its left operand starts
@@ -171,6 +187,7 @@ private:
     }
   }
   NodeP unary() {
+    const Nesting guard(*this);
     skip();
     const std::size_t p = i_;
     if (eat('-')) {
@@ -239,6 +256,7 @@ private:
 
   const std::string& s_;
   std::size_t i_ = 0;
+  int nesting_ = 0;
 };
 
 double attrOf(const AttributeSample& s, int k) { return k == 0 ? s.I : k == 1 ? s.gI : k == 2 ? s.mu : s.gmu; }

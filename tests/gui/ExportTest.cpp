@@ -186,7 +186,7 @@ TEST(Export, ARealSeriesIdentityLeavesNoByteInAnyFormat) {
 bool waitForPartial(const fs::path& dir) {
   for (int i = 0; i < 1200; ++i) {
     for (const auto& e : fs::directory_iterator(dir))
-      if (e.path().filename().string().find("loop.webm.partial-") == 0) return true;
+      if (e.path().filename().string().find(".loop.webm.partial-") == 0) return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   return false;

@@ -236,7 +236,8 @@ TEST(TfDesign, JsonRoundTripAndClearRefusals) {
   d.curve = OpacityCurve({{0, 0}, {0.3, 0.1}, {1, 0.9}});
   const auto path = (dir.path / "mine.json").string();
   saveDesign(d, path);
-  EXPECT_FALSE(std::filesystem::exists(path + ".partial"));
+  // Written whole under a temporary name and renamed: nothing else is left beside it.
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), std::filesystem::directory_iterator{}), 1);
   const TfDesign back = loadDesign(path);
   EXPECT_EQ(back.key(), d.key());
   EXPECT_EQ(back.name, "mine");

@@ -1,0 +1,106 @@
+// The privacy sweep: every command runs on a study whose headers carry a known
+// patient name, ID and birth date (in the patient module, and repeated in the
+// descriptions), with its home, settings, cache and logs in a scratch folder.
+// Afterwards every byte written there - outputs, the motion cache, the
+// window's settings and recent list, the saved session, each command's
+// stdout and stderr - is read, and none of those strings may appear.
+#include "SyntheticSeries.h"
+#include "TestData.h"
+
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dctk.h>
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+namespace fs = std::filesystem;
+using namespace motiontf;
+using motiontf::test::runCommand;
+using motiontf::test::ScratchDir;
+
+namespace {
+
+const char* kSecrets[] = {"QXNAME", "SECRETT", "QXID7731", "19230405", "1923-04-05"};
+
+std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
+
+std::string bytesOf(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+} // namespace
+
+TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
+  ScratchDir dir;
+  const fs::path study = dir.path / "input" / "study";
+  const auto written = dicom::writeCineSeries(test::makeSyntheticCine(), study);
+  for (const auto& f : written.files)
+    test::editDicomFile(f, [](DcmDataset& d) {
+      d.putAndInsertString(DCM_PatientName, "QXNAME^SECRETT");
+      d.putAndInsertString(DCM_PatientID, "QXID7731");
+      d.putAndInsertString(DCM_PatientBirthDate, "19230405");
+      d.putAndInsertString(DCM_SeriesDescription, "cine QXNAME SECRETT");
+      d.putAndInsertString(DCM_StudyDescription, "QXID7731 follow-up");
+      d.putAndInsertString(DCM_PatientComments, "born 1923-04-05");
+    });
+
+  // The search below finds what is there: every string is in the study's own files.
+  for (const char* secret : kSecrets) EXPECT_NE(bytesOf(written.files[0]).find(secret), std::string::npos) << secret;
+
+  // Where everything the program keeps goes: a home of its own.
+  const fs::path home = dir.path / "home", out = dir.path / "out", logs = dir.path / "logs";
+  fs::create_directories(home / "run");
+  fs::permissions(home / "run", fs::perms::owner_all);
+  fs::create_directories(out);
+  fs::create_directories(logs);
+  const std::string env = "HOME=" + quoted(home) + " XDG_CONFIG_HOME=" + quoted(home / ".config") + " XDG_CACHE_HOME=" +
+                          quoted(home / ".cache") + " XDG_DATA_HOME=" + quoted(home / ".local/share") + " XDG_RUNTIME_DIR=" +
+                          quoted(home / "run") + " POCL_CACHE_DIR=" + quoted(dir.path / "pocl") + " env -u MOTIONTF_CACHE_DIR ";
+  const std::string bin = std::string(MOTIONTF_BINARY), in = quoted(study);
+  const std::vector<std::pair<std::string, std::string>> commands = {
+      {"info", bin + " info " + in},
+      {"info-json", bin + " info --json --load " + in},
+      {"flow", bin + " flow " + in + " --out " + quoted(out / "flow")},
+      {"render", bin + " render " + in + " --phase 2 --design fig8c-motion-times-intensity --size 96 96 --out " + quoted(out / "frame.png") +
+                     " --motion-out " + quoted(out / "motion.mha")},
+      {"cine", bin + " render " + in + " --design fig3a-intensity --size 96 96 --cine " + quoted(out / "cine")},
+      {"export-mp4", bin + " export " + in + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "loop.mp4")},
+      {"export-apng", bin + " export " + in + " --design fig3c-motion --design fig3a-intensity --size 96 96 --out " + quoted(out / "loop.apng")},
+      {"export-dcm", bin + " export " + in + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "loop.dcm")},
+      {"export-frames", bin + " export " + in + " --design fig3a-intensity --size 96 96 --note 'for the group' --out " + quoted(out / "frames")},
+      // The window: it opens the study (adding it to the recent list in its
+      // settings), saves a session and a screenshot once everything is shown.
+      {"window", std::string(MOTIONTF_XVFB_RUN) + " -a -s '-screen 0 1280x1024x24' " + bin + " " + in +
+                     " --quit-when-ready --quit-after-ms 240000 --save-session " + quoted(out / "study.session.json") +
+                     " --screenshot " + quoted(out / "window.png")},
+  };
+  for (const auto& [name, command] : commands) {
+    const fs::path log = logs / (name + ".log");
+    const auto [rc, output] = runCommand(env + command + " > " + quoted(log) + " 2>&1; echo $?");
+    EXPECT_EQ(output, "0\n") << name << " failed:\n" << bytesOf(log);
+  }
+  // The window did write its recent list, and the session names the study.
+  bool sawSettings = false;
+  for (const auto& e : fs::recursive_directory_iterator(home / ".config"))
+    sawSettings = sawSettings || (e.is_regular_file() && bytesOf(e.path()).find("recent") != std::string::npos);
+  EXPECT_TRUE(sawSettings) << "the window's settings (recent studies) were not written under " << home / ".config";
+  ASSERT_TRUE(fs::exists(out / "study.session.json"));
+  EXPECT_NE(bytesOf(out / "study.session.json").find("study"), std::string::npos);
+  ASSERT_TRUE(fs::exists(home / ".cache" / "motiontf" / "motion")) << "the motion cache was not under the scratch home";
+
+  std::size_t files = 0, bytes = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir.path)) {
+    if (!e.is_regular_file()) continue;
+    const auto rel = e.path().lexically_relative(dir.path);
+    if (*rel.begin() == "input" || *rel.begin() == "pocl") continue;  // the study itself, and PoCL's kernel binaries
+    const std::string content = bytesOf(e.path());
+    ++files, bytes += content.size();
+    for (const char* secret : kSecrets) {
+      EXPECT_EQ(content.find(secret), std::string::npos) << rel << " holds " << secret;
+      EXPECT_EQ(rel.string().find(secret), std::string::npos) << "a file is named with " << secret << ": " << rel;
+    }
+  }
+  EXPECT_GT(files, 40u);
+  std::printf("swept %zu files, %zu bytes\n", files, bytes);
+}
