@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <fstream>
 #include <map>
 #include <numeric>
 #include <sstream>
@@ -38,6 +40,39 @@ constexpr double kMaxPixelSpacingMm = 1000;
 
 
 } // namespace
+
+namespace {
+
+// A number in a file such as /proc/meminfo's "MemTotal: 16318096 kB" or cgroup's memory.max.
+std::uint64_t firstNumber(const std::string& path, const std::string& key = {}) {
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (!key.empty() && line.rfind(key, 0) != 0) continue;
+    const auto at = line.find_first_of("0123456789");
+    if (at == std::string::npos) return 0;  // "max": no limit
+    return std::strtoull(line.c_str() + at, nullptr, 10) * (line.find("kB") != std::string::npos ? 1024 : 1);
+  }
+  return 0;
+}
+
+} // namespace
+
+MemoryLimit studyMemoryLimit() {
+  if (const char* forced = std::getenv("MOTIONTF_MEMORY_LIMIT_MB"); forced && *forced) {
+    const double mb = std::atof(forced);
+    if (mb > 0) return {std::uint64_t(mb * 1024 * 1024), "set by MOTIONTF_MEMORY_LIMIT_MB"};
+  }
+  const std::uint64_t physical = firstNumber("/proc/meminfo", "MemTotal:");
+  std::uint64_t group = firstNumber("/sys/fs/cgroup/memory.max");                       // cgroup v2
+  if (!group) group = firstNumber("/sys/fs/cgroup/memory/memory.limit_in_bytes");        // cgroup v1
+  if (group >= (std::uint64_t(1) << 60)) group = 0;                                      // v1's "unlimited"
+  const bool byGroup = group && (!physical || group < physical);
+  const std::uint64_t total = byGroup ? group : physical;
+  if (!total) return {0, "this machine's memory is unknown"};
+  return {total / 4 * 3, std::string("three quarters of ") + (byGroup ? "this control group's " : "this machine's ") +
+                             std::to_string((total + (1u << 29)) >> 30) + " GiB"};
+}
 
 CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimits& limits) {
   CineLayout L;
@@ -228,6 +263,11 @@ CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimit
   if (bytes > (long double)limits.maxVoxelBytes)
     return fail("the series would need " + mm(double(bytes / (1024.0L * 1024 * 1024)), 1) + " GiB as a 4D float image, more than the " +
                 mm(double(limits.maxVoxelBytes) / (1024.0 * 1024 * 1024), 1) + " GiB limit.");
+  const long double study = bytes * kStudyBytesPerImageByte;
+  if (limits.memory.bytes && study > (long double)limits.memory.bytes)
+    return fail("the series would need about " + mm(double(study / (1024.0L * 1024 * 1024)), 2) +
+                " GiB for its 4D image, motion and attributes, more than the " + mm(double(limits.memory.bytes) / (1024.0 * 1024 * 1024), 2) +
+                " GiB a study may take here (" + limits.memory.why + "); load a cropped series or fewer phases, or use a machine with more memory.");
 
   L.recordIndex.assign(positions.size(), {});
   if (L.triggerTimesPresent) L.triggerTimeMs.assign(positions.size(), {});

@@ -35,9 +35,25 @@ struct CineLayout {
   std::optional<double> triggerMinMs, triggerMaxMs;
 };
 
+// What a study costs in memory once loaded, per byte of its 4D float image:
+// the image itself, its motion field (3 floats a voxel), the motion evidence
+// (1), and the attributes gI, mu and gmu (3).
+inline constexpr int kStudyBytesPerImageByte = 8;
+
+// The memory a study may take on this machine: three quarters of the smaller
+// of its physical memory and its control group's limit, or what
+// MOTIONTF_MEMORY_LIMIT_MB says. `why` describes where the figure comes from.
+struct MemoryLimit {
+  std::uint64_t bytes = 0;
+  std::string why;
+};
+MemoryLimit studyMemoryLimit();
+
 struct LayoutLimits {
   // The whole 4D float image must stay below this (bounded memory for any input).
   std::uint64_t maxVoxelBytes = std::uint64_t(4) << 30;
+  // The study with its motion and attributes (kStudyBytesPerImageByte) must fit here.
+  MemoryLimit memory = studyMemoryLimit();
 };
 
 CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimits& limits = {});

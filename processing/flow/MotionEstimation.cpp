@@ -1,5 +1,7 @@
 #include "MotionEstimation.h"
 
+#include "OpenCLContext.h"
+
 #include "CycleClosure.h"
 #include "MotionEvidence.h"
 #include "Parallel.h"
@@ -75,7 +77,18 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     progress.checkCancelled();
     progress.report(double(t) / double(nt), "motion: phase " + std::to_string(t + 1) + " of " + std::to_string(nt));
     Volume next = phaseVolume(cine, (t + 1) % nt, scale);
-    PairFlow f = lucasKanade3D(cur, next, pairParams, backend);
+    PairFlow f;
+    try {
+      f = lucasKanade3D(cur, next, pairParams, backend);
+    } catch (const ocl::OpenCLError& e) {
+      // A device too small for this study, or one that cannot build the
+      // kernels: the reference computes the same motion, only slower.
+      if (backend != Backend::Auto) throw;
+      backend = Backend::Reference;
+      r.backend = "CPU reference (the OpenCL device failed)";
+      r.warnings.push_back(std::string(e.what()) + " The CPU reference computed the motion instead.");
+      f = lucasKanade3D(cur, next, pairParams, backend);
+    }
     // Flow runs along the image axes; the field is kept in patient axes.
     r.field.setPhaseFromImageAxes(t, f.displacementMm);
     r.unsolved.push_back(f.unsolved);

@@ -30,6 +30,8 @@ const char* errorName(cl_int c) {
 OpenCLError::OpenCLError(const std::string& call, cl_int code)
     : std::runtime_error("OpenCL call " + call + " failed: " + errorName(code) + " (" + std::to_string(code) + ")"), code_(code) {}
 
+OpenCLError::OpenCLError(cl_int code, const std::string& message) : std::runtime_error(message), code_(code) {}
+
 void check(cl_int code, const char* call) {
   if (code != CL_SUCCESS) throw OpenCLError(call, code);
 }
@@ -156,6 +158,17 @@ Context* Context::shared() {
   cl_ulong mem = 0;
   clGetDeviceInfo(pick->device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof mem, &mem, nullptr);
   i.globalMemoryBytes = size_t(mem);
+  cl_ulong maxAlloc = 0;
+  clGetDeviceInfo(pick->device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof maxAlloc, &maxAlloc, nullptr);
+  i.maxAllocationBytes = size_t(maxAlloc);
+  if (const char* forced = std::getenv("MOTIONTF_OPENCL_MEMORY_MB"); forced && *forced) {
+    const double mb = std::atof(forced);
+    if (mb > 0) {
+      i.globalMemoryBytes = std::min(i.globalMemoryBytes, size_t(mb * 1024 * 1024));
+      i.maxAllocationBytes = std::min(i.maxAllocationBytes, i.globalMemoryBytes);
+    }
+  }
+  if (const char* extra = std::getenv("MOTIONTF_OPENCL_BUILD_OPTIONS")) ctx->extraBuildOptions_ = extra;
   cl_uint cu = 0;
   clGetDeviceInfo(pick->device, CL_DEVICE_MAX_COMPUTE_UNITS, sizeof cu, &cu, nullptr);
   i.computeUnits = cu;
@@ -213,7 +226,7 @@ cl_program Context::buildProgram(const std::string& name, const std::string& sou
   check(err, "clCreateProgramWithSource");
   // Strict IEEE maths: results must not change with the device's fast paths,
   // and the reference comparison stays meaningful.
-  const std::string opts = "-cl-std=CL1.2 " + options;
+  const std::string opts = "-cl-std=CL1.2 " + options + (extraBuildOptions_.empty() ? "" : " " + extraBuildOptions_);
   err = clBuildProgram(p, 1, &device_, opts.c_str(), nullptr, nullptr);
   if (err != CL_SUCCESS) {
     size_t n = 0;
@@ -221,12 +234,46 @@ cl_program Context::buildProgram(const std::string& name, const std::string& sou
     std::string log(n, '\0');
     clGetProgramBuildInfo(p, device_, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
     clReleaseProgram(p);
-    throw std::runtime_error("building " + name + " failed (" + errorName(err) + "): " + log);
+    // The log's first error line names the problem; the rest is context.
+    std::string first;
+    for (std::size_t at = 0, end; at < log.size(); at = end + 1) {
+      end = log.find('\n', at);
+      if (end == std::string::npos) end = log.size();
+      const std::string line = log.substr(at, end - at);
+      if (first.empty() && line.find_first_not_of(" \t\r\0") != std::string::npos) first = line;
+      if (line.find("error") != std::string::npos) {
+        first = line;
+        break;
+      }
+    }
+    while (!first.empty() && (first.back() == '\0' || first.back() == ' ' || first.back() == '.')) first.pop_back();
+    throw OpenCLError(err, "the OpenCL kernel " + name + " could not be built on '" + info_.name + "' (" + errorName(err) + ": " +
+                               (first.empty() ? "no build log" : first) + ").");
   }
   return p;
 }
 
-Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host) : bytes_(bytes) {
+namespace {
+
+std::string megabytes(std::size_t bytes) {
+  char b[32];
+  if (bytes < 1024 * 1024) std::snprintf(b, sizeof b, "%.1f KB", double(bytes) / 1024.0);
+  else if (bytes < std::size_t(1) << 30) std::snprintf(b, sizeof b, "%.1f MB", double(bytes) / (1024.0 * 1024.0));
+  else std::snprintf(b, sizeof b, "%.2f GB", double(bytes) / (1024.0 * 1024.0 * 1024.0));
+  return b;
+}
+
+} // namespace
+
+Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host) : bytes_(bytes), ctx_(&ctx) {
+  const DeviceInfo& device = ctx.info();
+  if (device.maxAllocationBytes && bytes > device.maxAllocationBytes)
+    throw OpenCLError(CL_INVALID_BUFFER_SIZE, "the OpenCL device '" + device.name + "' cannot hold a buffer of " + megabytes(bytes) + " (at most " +
+                                                  megabytes(device.maxAllocationBytes) + " at once).");
+  if (device.globalMemoryBytes && ctx.bytesInUse_ + bytes > device.globalMemoryBytes)
+    throw OpenCLError(CL_MEM_OBJECT_ALLOCATION_FAILURE, "the OpenCL device '" + device.name + "' is out of memory: " + megabytes(bytes) +
+                                                            " more with " + megabytes(ctx.bytesInUse_) + " in use, of " +
+                                                            megabytes(device.globalMemoryBytes) + ".");
   cl_int err = CL_SUCCESS;
   // Never a zero-size buffer; a tiny host copy is padded, not over-read.
   unsigned char pad[4] = {0, 0, 0, 0};
@@ -238,15 +285,23 @@ Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host)
   if (host && !(flags & CL_MEM_USE_HOST_PTR)) flags |= CL_MEM_COPY_HOST_PTR;
   mem_ = clCreateBuffer(ctx.context(), flags, std::max<size_t>(bytes, 4), const_cast<void*>(host), &err);
   check(err, "clCreateBuffer");
+  ctx.bytesInUse_ += bytes;
 }
 Buffer::~Buffer() {
-  if (mem_) clReleaseMemObject(mem_);
+  if (mem_) {
+    clReleaseMemObject(mem_);
+    ctx_->bytesInUse_ -= bytes_;
+  }
 }
 Buffer& Buffer::operator=(Buffer&& o) noexcept {
   if (this != &o) {
-    if (mem_) clReleaseMemObject(mem_);
+    if (mem_) {
+      clReleaseMemObject(mem_);
+      ctx_->bytesInUse_ -= bytes_;
+    }
     mem_ = o.mem_;
     bytes_ = o.bytes_;
+    ctx_ = o.ctx_;
     o.mem_ = nullptr;
   }
   return *this;

@@ -3,9 +3,17 @@
 // else PoCL's CPU device; MOTIONTF_OPENCL_DEVICE overrides), embedded kernel
 // sources compiled once per process, and every OpenCL error turned into an
 // exception naming the call and the error.
+//
+// Buffers are checked against the device's limits before they are made: a
+// single buffer past its largest allocation, or more than its global memory in
+// all, is refused with a sentence saying so. Two variables force smaller
+// limits or failing builds, to see what a small or broken device does:
+//   MOTIONTF_OPENCL_MEMORY_MB      the device's memory (and largest buffer), in MB
+//   MOTIONTF_OPENCL_BUILD_OPTIONS  added to every kernel build
 #define CL_TARGET_OPENCL_VERSION 120
 #include <CL/cl.h>
 
+#include <atomic>
 #include <cstddef>
 #include <map>
 #include <memory>
@@ -18,6 +26,7 @@ namespace motiontf::ocl {
 class OpenCLError : public std::runtime_error {
 public:
   OpenCLError(const std::string& call, cl_int code);
+  OpenCLError(cl_int code, const std::string& message);  // a sentence of our own
   cl_int code() const { return code_; }
 
 private:
@@ -32,6 +41,7 @@ struct DeviceInfo {
   std::string platform, name, vendor, version, driver;
   std::string type;         // "GPU", "CPU", "accelerator"
   std::size_t globalMemoryBytes = 0;
+  std::size_t maxAllocationBytes = 0;   // the largest single buffer
   unsigned computeUnits = 0;
   bool doublePrecision = false;
 };
@@ -49,6 +59,8 @@ public:
   cl_device_id device() const { return device_; }
   const DeviceInfo& info() const { return info_; }
   std::size_t workGroupSize() const { return workGroupSize_; }
+  // Buffers made and not yet released, in bytes.
+  std::size_t bytesInUse() const { return bytesInUse_; }
 
   // The program built from an embedded source ("kernels/lucas_kanade_3d.cl")
   // with the given options; built once per (source, options) and cached.
@@ -83,6 +95,9 @@ private:
   bool profile_ = false;
   std::size_t workGroupSize_ = 64;
   std::map<std::string, double> kernelMs_;
+  std::atomic<std::size_t> bytesInUse_{0};
+  std::string extraBuildOptions_;
+  friend class Buffer;
 };
 
 // RAII buffer.
@@ -93,7 +108,7 @@ public:
   // is that memory (a CPU device reads it in place), which must outlive it.
   Buffer(Context& ctx, std::size_t bytes, cl_mem_flags flags = CL_MEM_READ_WRITE, const void* hostData = nullptr);
   ~Buffer();
-  Buffer(Buffer&& o) noexcept : mem_(o.mem_), bytes_(o.bytes_) { o.mem_ = nullptr; }
+  Buffer(Buffer&& o) noexcept : mem_(o.mem_), bytes_(o.bytes_), ctx_(o.ctx_) { o.mem_ = nullptr; }
   Buffer& operator=(Buffer&& o) noexcept;
   Buffer(const Buffer&) = delete;
   cl_mem get() const { return mem_; }
@@ -104,6 +119,7 @@ public:
 private:
   cl_mem mem_ = nullptr;
   std::size_t bytes_ = 0;
+  Context* ctx_ = nullptr;
 };
 
 // RAII kernel with typed arguments.

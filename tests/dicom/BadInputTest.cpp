@@ -218,8 +218,11 @@ TEST(BadInput, TruncationAtEveryTenthOfTheFile) {
       expectNamed(o, files[3].filename().string(), tenth == 0 ? "is empty" : "");
       // Several slices: the grid of slices x phases has a hole, and the study is refused.
       // One slice (the real case): the other 19 phases are a cine, and the damaged one is named.
-      if (label == "synthetic") EXPECT_FALSE(o.loaded) << "a study with one image missing was loaded: " << describe(o);
-      else if (o.loaded) EXPECT_EQ(o.size[3], 19u) << describe(o);
+      if (label == "synthetic") {
+        EXPECT_FALSE(o.loaded) << "a study with one image missing was loaded: " << describe(o);
+      } else if (o.loaded) {
+        EXPECT_EQ(o.size[3], 19u) << describe(o);
+      }
     }
   }
 }

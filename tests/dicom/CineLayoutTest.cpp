@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 
 using namespace motiontf::dicom;
 
@@ -169,4 +170,28 @@ TEST(CineLayout, StaticVolumeIsNotACine) {
   EXPECT_FALSE(L.usable);
   EXPECT_EQ(L.slicePositions, 5);
   EXPECT_NE(L.problem.find("static volume"), std::string::npos);
+}
+
+TEST(CineLayout, TheStudyMustFitTheMachinesMemoryWithItsMotionAndAttributes) {
+  // The default: three quarters of the machine's memory (or its control group's).
+  const MemoryLimit machine = studyMemoryLimit();
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key;
+  std::uint64_t kb = 0;
+  meminfo >> key >> kb;
+  ASSERT_EQ(key, "MemTotal:");
+  EXPECT_GT(machine.bytes, 0u);
+  EXPECT_LE(machine.bytes, kb * 1024 / 4 * 3 + 1);
+  EXPECT_NE(machine.why.find("three quarters"), std::string::npos) << machine.why;
+  // 10 x 8 x 2 positions x 2 phases of floats is 1280 bytes; with its motion and attributes 8 times that.
+  Stack s;
+  auto recs = s.make(2, 2);
+  LayoutLimits fits, tooSmall;
+  fits.memory = {1280 * kStudyBytesPerImageByte, "a test"};
+  tooSmall.memory = {1280 * kStudyBytesPerImageByte - 1, "a test"};
+  EXPECT_TRUE(analyseCine(recs, fits).usable) << analyseCine(recs, fits).problem;
+  const auto L = analyseCine(recs, tooSmall);
+  EXPECT_FALSE(L.usable);
+  EXPECT_NE(L.problem.find("for its 4D image, motion and attributes, more than the"), std::string::npos) << L.problem;
+  EXPECT_NE(L.problem.find("(a test)"), std::string::npos) << L.problem;
 }

@@ -81,6 +81,22 @@ TEST(Cli, NoCineGivesOneLineAndExitStatus2) {
   EXPECT_NE(out2.find("/no/such/folder"), std::string::npos) << out2;
 }
 
+// A study too large for the memory a study may take here is refused before a
+// byte of its pixels is read, in one sentence that says how much it needs and
+// where the limit comes from; within the limit it loads.
+TEST(Cli, AStudyTooLargeForThisMachineIsRefusedBeforeLoading) {
+  ScratchDir dir;
+  dicom::writeCineSeries(makeSyntheticCine(), dir.path);  // 24 x 20 x 5 x 6 floats: 57.6 kB, 461 kB with motion and attributes
+  auto [rc, out] = runCommand("MOTIONTF_MEMORY_LIMIT_MB=0.4 " + shellQuote(MOTIONTF_BINARY) + " info --load " + shellQuote(dir.path.string()) + " 2>&1");
+  EXPECT_EQ(rc, 2) << out;
+  const auto last = out.substr(out.rfind("motiontf: "));
+  EXPECT_EQ(std::count(last.begin(), last.end(), '\n'), 1) << last;
+  EXPECT_NE(last.find("0.00 GiB a study may take here (set by MOTIONTF_MEMORY_LIMIT_MB)"), std::string::npos) << last;
+  EXPECT_NE(last.find("for its 4D image, motion and attributes"), std::string::npos) << last;
+  auto [rc2, out2] = runCommand("MOTIONTF_MEMORY_LIMIT_MB=0.5 " + shellQuote(MOTIONTF_BINARY) + " info --load " + shellQuote(dir.path.string()) + " 2>&1");
+  EXPECT_EQ(rc2, 0) << out2;
+}
+
 TEST(Cli, PhantomWritesSeriesAndTruthThatInfoReads) {
   ScratchDir dir;
   const fs::path scene = dir.path / "small.json";

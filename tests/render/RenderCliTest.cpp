@@ -1,6 +1,7 @@
 // motiontf render end to end: a scene in, a PNG out, read back by OpenCV
 // (a reader no one here wrote); the motion buffer as MetaImage; bad input
 // refused in one sentence with exit status 2 and no file left behind.
+#include "OpenCLContext.h"
 #include "TestData.h"
 
 #include <gtest/gtest.h>
@@ -74,4 +75,37 @@ TEST(RenderCli, WritesTheComposedCycle) {
   auto [rc3, out3] = runCommand(base + "--cine " + shellQuote((dir.path / "x").string()) + " --out " + shellQuote((dir.path / "y.png").string()) + " 2>&1");
   EXPECT_EQ(rc3, 2);
   EXPECT_NE(out3.find("either --out"), std::string::npos) << out3;
+}
+
+// A device forced small (MOTIONTF_OPENCL_MEMORY_MB) or unable to build kernels
+// (MOTIONTF_OPENCL_BUILD_OPTIONS makes every build fail in the compiler):
+// motion falls back to the CPU reference and says why; a render that needs
+// the device stops with one sentence and writes nothing. Never a crash.
+TEST(RenderCli, OpenCLAllocationAndBuildFailuresAreReportedNeverCrash) {
+  if (!motiontf::ocl::Context::shared()) GTEST_SKIP() << "no OpenCL device";
+  ScratchDir dir;
+  const auto scene = dir.path / "small.json";
+  std::ofstream(scene) << R"({"version":1,"grid":{"size":[48,48,4],"spacingMm":[3,3,8],"phases":4},"anatomy":{"leftVentricle":{}}})";
+  const std::string bin = shellQuote(MOTIONTF_BINARY), in = shellQuote(scene.string());
+  const std::string small = "MOTIONTF_OPENCL_MEMORY_MB=0.05 ", broken = "MOTIONTF_OPENCL_BUILD_OPTIONS=-Dfloat=no_such_type ";
+  for (const std::string& env : {small, broken}) {
+    SCOPED_TRACE(env);
+    const auto flowOut = dir.path / ("flow-" + std::to_string(env.size()));
+    const auto [rc, out] = runCommand(env + bin + " flow " + in + " --no-cache --out " + shellQuote(flowOut.string()) + " 2>/dev/null");
+    EXPECT_EQ(rc, 0) << out;
+    EXPECT_NE(out.find("CPU reference (the OpenCL device failed)"), std::string::npos) << out;
+    EXPECT_NE(out.find(env == small ? "is out of memory" : "could not be built"), std::string::npos) << out;
+    EXPECT_NE(out.find("The CPU reference computed the motion instead."), std::string::npos) << out;
+    EXPECT_TRUE(std::filesystem::exists(flowOut / "displacement_t03.mha"));
+
+    const auto png = dir.path / "frame.png";
+    const auto [rrc, rout] = runCommand("MOTIONTF_CACHE_DIR=" + shellQuote((dir.path / "cache").string()) + " " + env + bin + " render " + in +
+                                        " --size 64 64 --out " + shellQuote(png.string()) + " 2>&1");
+    EXPECT_EQ(rrc, 1) << rout;  // a failure, not a crash (that would be 128 + its signal)
+    std::string last = rout.substr(0, rout.find_last_not_of('\n') + 1);
+    last = last.substr(last.find_last_of('\n') + 1);
+    EXPECT_EQ(last.rfind("motiontf: the OpenCL ", 0), 0u) << rout;
+    EXPECT_EQ(last.back(), '.') << last;
+    EXPECT_FALSE(std::filesystem::exists(png));
+  }
 }
