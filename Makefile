@@ -54,14 +54,18 @@ tsan: deps
 	cmake --build build-tsan -j $(JOBS) --target motiontf render_tests gui_study_viewer_test gui_playback_test
 	cd build-tsan && TSAN_OPTIONS="suppressions=$(CURDIR)/tools/tsan.supp halt_on_error=1 second_deadlock_stack=1" QTEST_FUNCTION_TIMEOUT=1800000 ctest --output-on-failure -R "^(Ray|ReverseBuffer|MotionChain|FramePipeline|Tf|Expression|RenderCli|gui\.StudyViewer|gui\.Playback)"
 
-# The DICOM, PACS and anonymiser tests and the command-line tests under
-# AddressSanitizer and UndefinedBehaviorSanitizer (build-asan/): every
-# undefined behaviour stops the test. Leaks are not checked here (PoCL and
+# The unit tests of import, PACS, anonymiser, the TF language and the command
+# line, the bad-input catalogue and the fuzz replays under AddressSanitizer and
+# UndefinedBehaviorSanitizer (build-asan/): every undefined behaviour stops the
+# test. Leaks are checked over one phantom study's whole path
+# (leaks.PhantomPipeline, tools/lsan.supp); elsewhere they are not (PoCL and
 # LLVM keep theirs until exit).
+ASAN_TARGETS := motiontf dicom_tests pacs_tests render_tests fuzz_dicom_file fuzz_cine_folder fuzz_expression fuzz_design_session fuzz_scene
 asan: deps
 	@if [ ! -f build-asan/CMakeCache.txt ]; then cmake -S . -B build-asan $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOTIONTF_SANITIZE=address,undefined; fi
-	cmake --build build-asan -j $(JOBS) --target motiontf dicom_tests pacs_tests
-	cd build-asan && ASAN_OPTIONS="detect_leaks=0 abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1 halt_on_error=1" ctest --output-on-failure -R "^(Scanner|Synthetic|RealSeries|OddFiles|Dcm2niix|Cli|CineLayout|pacs)"
+	cmake --build build-asan -j $(JOBS) --target $(ASAN_TARGETS)
+	cd build-asan && ASAN_OPTIONS="detect_leaks=0 abort_on_error=1" UBSAN_OPTIONS="print_stacktrace=1 halt_on_error=1" ctest --output-on-failure -j $(JOBS) \
+	  -R "^(Scanner|Synthetic|RealSeries|OddFiles|Dcm2niix|Cli|CineLayout|BadInput|pacs|TfDesign|Expression|RenderCli|fuzz\.replay|leaks)"
 
 # Every fuzz target (tests/fuzz) for FUZZ_SECONDS each, FUZZ_JOBS at a time,
 # in a clang libFuzzer build with ASan and UBSan (build-fuzz/). Corpora grow in

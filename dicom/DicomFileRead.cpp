@@ -3,6 +3,7 @@
 #include <dcmtk/config/osconfig.h>
 #include <dcmtk/dcmdata/dcfilefo.h>
 #include <dcmtk/dcmdata/dctag.h>
+#include <zlib.h>
 
 #include <array>
 #include <exception>
@@ -16,8 +17,13 @@ namespace {
 
 constexpr std::uint32_t kUndefinedLength = 0xffffffffu;
 constexpr std::uint64_t kOpenEnded = std::numeric_limits<std::uint64_t>::max();
+// A deflated data set inflating past this is a decompression bomb (DCMTK
+// would hold all of it in memory); the largest import is 4 GiB of floats.
+constexpr std::uint64_t kMaxInflatedBytes = std::uint64_t(2) << 30;
 
-// Element headers from a file, little or big endian, with skips over values.
+// Element headers from a file, little or big endian, with skips over values;
+// after inflate(), from the raw-deflated rest of the file (a deflated transfer
+// syntax), which it inflates as it goes, never more than kMaxInflatedBytes.
 class HeaderReader {
 public:
   explicit HeaderReader(const std::filesystem::path& path) : in_(path, std::ios::binary) {
@@ -25,10 +31,21 @@ public:
     size_ = std::filesystem::file_size(path, ec);
     if (ec) size_ = 0;
   }
+  ~HeaderReader() {
+    if (inflating_) inflateEnd(&z_);
+  }
+  HeaderReader(const HeaderReader&) = delete;
+  HeaderReader& operator=(const HeaderReader&) = delete;
+
   bool good() const { return bool(in_) && pos_ <= size_; }
   std::uint64_t pos() const { return pos_; }
-  std::uint64_t size() const { return size_; }
+  // More than a tag's worth left (deflated: until the stream has ended).
+  bool more() const { return inflating_ ? !streamEnd_ : pos_ + 8 <= size_; }
+  bool inflating() const { return inflating_; }
+  bool inflatedTooFar() const { return tooFar_; }
+
   bool bytes(void* out, std::size_t n) {
+    if (inflating_) return inflateInto(static_cast<unsigned char*>(out), n);
     if (pos_ + n > size_) return false;
     in_.read(static_cast<char*>(out), std::streamsize(n));
     pos_ += n;
@@ -48,6 +65,15 @@ public:
     return true;
   }
   bool skip(std::uint64_t n) {
+    if (inflating_) {
+      std::array<unsigned char, 65536> sink;
+      while (n > 0) {
+        const std::size_t step = std::size_t(std::min<std::uint64_t>(n, sink.size()));
+        if (!inflateInto(sink.data(), step)) return false;
+        n -= step;
+      }
+      return true;
+    }
     if (n > size_ - pos_) return false;
     pos_ += n;
     in_.seekg(std::streamoff(pos_));
@@ -58,11 +84,45 @@ public:
     in_.clear();
     in_.seekg(std::streamoff(at));
   }
+  // From here on the file is raw deflate (PS3.5 A.5); positions count inflated bytes.
+  bool inflate() {
+    z_ = {};
+    if (inflateInit2(&z_, -MAX_WBITS) != Z_OK) return false;
+    inflating_ = true;
+    pos_ = 0;
+    return true;
+  }
   bool bigEndian = false;
 
 private:
+  bool inflateInto(unsigned char* out, std::size_t n) {
+    z_.next_out = out;
+    z_.avail_out = uInt(n);
+    while (z_.avail_out > 0) {
+      if (streamEnd_) return false;
+      if (z_.avail_in == 0) {
+        in_.read(reinterpret_cast<char*>(input_.data()), std::streamsize(input_.size()));
+        z_.next_in = input_.data();
+        z_.avail_in = uInt(in_.gcount());
+        if (z_.avail_in == 0) return false;  // the file ends inside the stream
+      }
+      const int status = ::inflate(&z_, Z_NO_FLUSH);
+      if (status == Z_STREAM_END) streamEnd_ = true;
+      else if (status != Z_OK) return false;
+    }
+    pos_ += n;
+    if (pos_ > kMaxInflatedBytes) {
+      tooFar_ = true;
+      return false;
+    }
+    return true;
+  }
+
   std::ifstream in_;
   std::uint64_t size_ = 0, pos_ = 0;
+  bool inflating_ = false, streamEnd_ = false, tooFar_ = false;
+  z_stream z_{};
+  std::array<unsigned char, 65536> input_{};
 };
 
 // VRs whose explicit form has two reserved bytes and a 32-bit length (PS3.5 7.1.2).
@@ -82,14 +142,15 @@ struct Container {
 
 } // namespace
 
-constexpr unsigned short kDirectoryRefusal = 0xf02;
+constexpr unsigned short kDirectoryRefusal = 0xf02, kGuardRefusal = 0xf01;
 
 bool isDirectoryRefusal(const OFCondition& condition) { return condition.module() == OFM_dcmdata && condition.code() == kDirectoryRefusal; }
+bool isGuardRefusal(const OFCondition& condition) { return condition.module() == OFM_dcmdata && condition.code() == kGuardRefusal; }
 
 FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
   FileShape shape;
   HeaderReader r(path);
-  if (!r.good() || r.size() < 8) return shape;
+  if (!r.good() || !r.more()) return shape;
   bool implicitVr = false;
   std::array<char, 132> head{};
   if (r.bytes(head.data(), head.size()) && std::string(head.data() + 128, 4) == "DICM") {
@@ -124,7 +185,8 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
     }
     if (syntax == "1.2.840.10008.1.2") implicitVr = true;
     else if (syntax == "1.2.840.10008.1.2.2") r.bigEndian = true;
-    else if (syntax == "1.2.840.10008.1.2.1.99" || syntax == "1.2.840.10008.1.2.4.95") return shape;  // deflated
+    else if (syntax == "1.2.840.10008.1.2.1.99" && !r.inflate()) return shape;  // deflated explicit VR little endian
+    else if (syntax == "1.2.840.10008.1.2.4.95") return shape;                    // JPIP referenced deflate: not walked
   } else {
     // A bare data set: explicit when its first element's VR is two capitals.
     r.seek(0);
@@ -139,7 +201,7 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
     if (open.back().sequence && !open.back().fragments) --depth;
     open.pop_back();
   };
-  while (r.pos() + 8 <= r.size()) {
+  while (r.more()) {
     while (!open.empty() && open.back().end <= r.pos()) pop();
     const bool implicitHere = open.empty() ? implicitVr : open.back().implicitVr;
     std::uint16_t group = 0, element = 0;
@@ -150,7 +212,10 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
       if (element == 0xe000) {
         if (open.empty() || !open.back().sequence) return shape;  // an item outside a sequence: DCMTK's to judge
         if (open.back().fragments) {
-          if (length == kUndefinedLength || !r.skip(length)) return shape;
+          if (length == kUndefinedLength || !r.skip(length)) {
+            shape.inflatesTooFar = r.inflatedTooFar();
+            return shape;
+          }
           continue;
         }
         open.push_back({length == kUndefinedLength ? kOpenEnded : r.pos() + length, false, false, implicitHere});
@@ -192,7 +257,12 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
     } else if (sequence) {
       open.push_back({r.pos() + length, true, false, implicitHere});
     } else {
-      if (!r.skip(length)) return shape;
+      if (!r.skip(length)) {
+        // Deflated, DCMTK would allocate the declared length before it finds the stream too short.
+        if (r.inflatedTooFar()) shape.inflatesTooFar = true;
+        else if (r.inflating()) shape.overrunsTheData = true;
+        return shape;
+      }
       continue;
     }
     if (!open.back().fragments) {
@@ -205,17 +275,20 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
 
 OFCondition loadDicomFile(DcmFileFormat& file, const std::filesystem::path& path, std::uint32_t maxReadLength) {
   const FileShape shape = inspectDicomFile(path);
-  if (shape.directory)
-    return makeOFCondition(OFM_dcmdata, kDirectoryRefusal, OF_error, "it is a DICOMDIR (a directory index), not an image; not parsed");
+  auto refuse = [](unsigned short code, const std::string& text) { return makeOFCondition(OFM_dcmdata, code, OF_error, text.c_str()); };
+  if (shape.directory) return refuse(kDirectoryRefusal, "is a DICOMDIR (a directory index), not an image; not parsed");
   if (shape.nesting > kMaxSequenceNesting)
-    return makeOFCondition(OFM_dcmdata, 0xf01, OF_error,
-                           ("its sequences are nested more than " + std::to_string(kMaxSequenceNesting) +
-                            " levels deep, past what any DICOM object needs; not parsed").c_str());
+    return refuse(kGuardRefusal, "has sequences nested more than " + std::to_string(kMaxSequenceNesting) +
+                                     " levels deep, past what any DICOM object needs; not parsed");
+  if (shape.inflatesTooFar)
+    return refuse(kGuardRefusal, "has a deflated data set that inflates past " + std::to_string(kMaxInflatedBytes >> 30) + " GiB; not parsed");
+  if (shape.overrunsTheData)
+    return refuse(kGuardRefusal, "is truncated or damaged: an element of its deflated data set declares more bytes than the data set holds; not parsed");
   try {
     return file.loadFile(OFFilename(path.c_str()), EXS_Unknown, EGL_noChange, maxReadLength, ERM_autoDetect);
   } catch (const std::exception& e) {
     file.clear();
-    return makeOFCondition(OFM_dcmdata, 0xf00, OF_error, (std::string("the parser gave up: ") + e.what()).c_str());
+    return refuse(0xf00, std::string("the parser gave up: ") + e.what());
   }
 }
 

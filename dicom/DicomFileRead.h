@@ -13,8 +13,11 @@ namespace motiontf::dicom {
 // its own (later releases refuse past 64 levels too).
 inline constexpr int kMaxSequenceNesting = 64;
 
-// DcmFileFormat::loadFile with three guards:
+// DcmFileFormat::loadFile with these guards:
 // - a file whose sequences nest past kMaxSequenceNesting is refused unread;
+// - so is a deflated one that inflates past 2 GiB, or one of whose elements
+//   declares more bytes than its inflated data set holds (DCMTK would
+//   allocate that length first);
 // - so is a DICOMDIR (isDirectoryRefusal tells that refusal apart): nothing
 //   here reads one, and DCMTK's reader of its records is where damaged input
 //   throws and leaks;
@@ -25,6 +28,9 @@ inline constexpr int kMaxSequenceNesting = 64;
 OFCondition loadDicomFile(DcmFileFormat& file, const std::filesystem::path& path, std::uint32_t maxReadLength);
 
 bool isDirectoryRefusal(const OFCondition& condition);
+// One of the other guards: its text says what is wrong with the file, as a
+// predicate to follow the file's name ("has sequences nested ...").
+bool isGuardRefusal(const OFCondition& condition);
 
 // What walking a file's element headers (values are skipped, not parsed)
 // finds: the deepest sequence nesting (counting stops past `limit`), and
@@ -34,6 +40,8 @@ bool isDirectoryRefusal(const OFCondition& condition);
 struct FileShape {
   int nesting = 0;
   bool directory = false;
+  bool inflatesTooFar = false;     // deflated, inflating past 2 GiB
+  bool overrunsTheData = false;    // deflated, an element longer than the rest of the data set
 };
 FileShape inspectDicomFile(const std::filesystem::path& path, int limit = kMaxSequenceNesting);
 

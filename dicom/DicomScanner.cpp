@@ -146,6 +146,7 @@ FileScan scanFileUnguarded(const fs::path& path, const LayoutLimits& limits) {
 
   DcmFileFormat ff;
   OFCondition st = loadDicomFile(ff, path, kScanMaxReadLength);
+  if (isGuardRefusal(st)) return problem(path, std::string(st.text()) + ".");
   if (isDirectoryRefusal(st)) {
     FileScan f;
     f.isDicomDir = true;

@@ -151,3 +151,10 @@ target_link_libraries(hardening_tests PRIVATE motiontf_gui motiontf_testsupport 
 target_compile_definitions(hardening_tests PRIVATE MOTIONTF_XVFB_RUN="${XVFB_RUN}")
 add_dependencies(hardening_tests motiontf)
 gtest_discover_tests(hardening_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT})
+
+# LeakSanitizer over the whole path of one phantom study (ASan builds only).
+if(MOTIONTF_SANITIZE MATCHES "address")
+  add_test(NAME leaks.PhantomPipeline COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/hardening/pipeline_leaks.sh $<TARGET_FILE:motiontf>
+    ${CMAKE_SOURCE_DIR}/tools/lsan.supp)
+  set_tests_properties(leaks.PhantomPipeline PROPERTIES TIMEOUT 1200)
+endif()

@@ -7,7 +7,7 @@ set -euo pipefail
 PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config
   # DICOM, imaging, visualisation
-  libdcmtk-dev dcmtk
+  libdcmtk-dev dcmtk zlib1g-dev
   libinsighttoolkit5-dev
   libvtk9-dev libvtk9-qt-dev
   qtbase5-dev libqt5opengl5-dev qttools5-dev-tools

@@ -1,6 +1,6 @@
 #!/bin/bash
 # Runs every fuzz target of a libFuzzer build for a bounded time:
-#   tools/fuzz/run.sh FUZZ_BUILD MOTIONTF_BINARY SHARED_DATA SECONDS [JOBS]
+#   tools/fuzz/run.sh FUZZ_BUILD MOTIONTF_BINARY SHARED_DATA SECONDS [JOBS [TARGET...]]
 # Corpora grow in FUZZ_BUILD/corpus/<target> from run to run, seeded from
 # tests/fuzz/inputs and tools/fuzz/seeds.sh. A crash, leak, hang or
 # undefined behaviour leaves its input in FUZZ_BUILD/artifacts/<target>/ and
@@ -11,6 +11,7 @@ set -euo pipefail
 build=$(cd "$1" && pwd) motiontf=$2 shared=$3 seconds=$4 jobs=${5:-1}
 source=$(cd "$(dirname "$0")/../.." && pwd)
 targets=(dicom_file cine_folder expression design_session scene)
+[ $# -gt 5 ] && targets=("${@:6}")
 
 [ -d "$build/seeds" ] || "$source/tools/fuzz/seeds.sh" "$motiontf" "$shared" "$build/seeds"
 
