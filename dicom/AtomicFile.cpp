@@ -1,7 +1,11 @@
 #include "AtomicFile.h"
 
 #include <cerrno>
+#include <charconv>
 #include <csignal>
+#include <cstdint>
+#include <cstdio>
+#include <limits>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -15,15 +19,32 @@ namespace {
 
 std::string temporaryPrefix(const fs::path& target) { return "." + target.filename().string() + ".partial-"; }
 
+// This machine, as 8 hex digits of its host name: a process ID means nothing
+// on another machine sharing the folder.
+const std::string& hostTag() {
+  static const std::string tag = [] {
+    char name[256] = {};
+    gethostname(name, sizeof name - 1);
+    std::uint32_t h = 2166136261u;
+    for (const char* c = name; *c; ++c) h = (h ^ std::uint8_t(*c)) * 16777619u;
+    char b[9];
+    std::snprintf(b, sizeof b, "%08x", h);
+    return std::string(b);
+  }();
+  return tag;
+}
+
 } // namespace
 
 fs::path temporaryBeside(const fs::path& target) {
   static thread_local std::mt19937_64 rng{std::random_device{}()};
-  return target.parent_path() / (temporaryPrefix(target) + std::to_string(getpid()) + "-" + std::to_string(rng() % 1000000000ull));
+  return target.parent_path() / (temporaryPrefix(target) + hostTag() + "-" + std::to_string(getpid()) + "-" +
+                                 std::to_string(rng() % 1000000000ull));
 }
 
 void removeAbandonedTemporaries(const fs::path& target) {
-  const std::string prefix = temporaryPrefix(target);
+  // ".NAME.partial-HOST-PID-RANDOM": this machine's, of a process that has ended.
+  const std::string prefix = temporaryPrefix(target) + hostTag() + "-";
   std::error_code ec;
   const fs::path folder = target.parent_path().empty() ? fs::path(".") : target.parent_path();
   for (fs::directory_iterator it(folder, ec), end; !ec && it != end; it.increment(ec)) {
@@ -31,9 +52,11 @@ void removeAbandonedTemporaries(const fs::path& target) {
     if (name.rfind(prefix, 0) != 0) continue;
     const std::string rest = name.substr(prefix.size());
     const auto dash = rest.find('-');
-    if (dash == 0 || dash == std::string::npos || rest.find_first_not_of("0123456789") != dash) continue;
-    const long pid = std::stol(rest.substr(0, dash));
-    if (pid <= 0 || (kill(pid_t(pid), 0) == -1 && errno == ESRCH)) {
+    if (dash == 0 || dash == std::string::npos || dash > 10) continue;
+    long long pid = 0;
+    const auto [at, error] = std::from_chars(rest.data(), rest.data() + dash, pid);
+    if (error != std::errc() || at != rest.data() + dash || pid <= 0 || pid > std::numeric_limits<pid_t>::max()) continue;
+    if (kill(pid_t(pid), 0) == -1 && errno == ESRCH) {
       std::error_code ignored;
       fs::remove_all(it->path(), ignored);
     }

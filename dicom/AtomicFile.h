@@ -9,11 +9,12 @@
 namespace motiontf {
 
 // A unique name beside `target` for its temporary: hidden (folder scans skip
-// it), and naming the writing process, ".NAME.partial-PID-RANDOM".
+// it), and naming the writing machine and process, ".NAME.partial-HOST-PID-RANDOM".
 std::filesystem::path temporaryBeside(const std::filesystem::path& target);
 
-// Removes the temporaries of `target` whose writing process has ended (a
-// killed writer leaves its temporary behind); those of live writers stay.
+// Removes the temporaries of `target` written on this machine by a process
+// that has ended (a killed writer leaves its temporary behind); those of live
+// writers, and any written elsewhere, stay.
 // Both writers below call it first.
 void removeAbandonedTemporaries(const std::filesystem::path& target);
 

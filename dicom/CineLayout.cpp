@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <numeric>
@@ -61,10 +62,23 @@ std::uint64_t firstNumber(const std::string& path, const std::string& key = {}) 
 MemoryLimit studyMemoryLimit() {
   if (const char* forced = std::getenv("MOTIONTF_MEMORY_LIMIT_MB"); forced && *forced) {
     const double mb = std::atof(forced);
-    if (mb > 0) return {std::uint64_t(mb * 1024 * 1024), "set by MOTIONTF_MEMORY_LIMIT_MB"};
+    if (mb > 0 && mb < 1e12) return {std::uint64_t(mb * 1024 * 1024), "set by MOTIONTF_MEMORY_LIMIT_MB"};
   }
   const std::uint64_t physical = firstNumber("/proc/meminfo", "MemTotal:");
-  std::uint64_t group = firstNumber("/sys/fs/cgroup/memory.max");                       // cgroup v2
+  // cgroup v2: the tightest memory.max from this process's own group up to the root.
+  std::uint64_t group = 0;
+  {
+    std::ifstream self("/proc/self/cgroup");
+    std::string line;
+    while (std::getline(self, line))
+      if (line.rfind("0::", 0) == 0) {
+        for (std::filesystem::path g = line.substr(3);; g = g.parent_path()) {
+          const std::uint64_t max = firstNumber((std::filesystem::path("/sys/fs/cgroup") / g.relative_path() / "memory.max").string());
+          if (max && (!group || max < group)) group = max;
+          if (g.empty() || g == g.root_path()) break;
+        }
+      }
+  }
   if (!group) group = firstNumber("/sys/fs/cgroup/memory/memory.limit_in_bytes");        // cgroup v1
   if (group >= (std::uint64_t(1) << 60)) group = 0;                                      // v1's "unlimited"
   const bool byGroup = group && (!physical || group < physical);

@@ -125,19 +125,29 @@ private:
   std::array<unsigned char, 65536> input_{};
 };
 
-// VRs whose explicit form has two reserved bytes and a 32-bit length (PS3.5 7.1.2).
+// Whether an explicit VR has two reserved bytes and a 32-bit length (PS3.5
+// 7.1.2). As DCMTK reads them: a VR of two capitals it does not know takes
+// the long form too, any other unknown pair the short one.
 bool longForm(const char vr[2]) {
-  static const std::array<const char*, 13> vrs{"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
-  for (const char* v : vrs)
+  static const std::array<const char*, 13> longVrs{"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
+  static const std::array<const char*, 21> shortVrs{"AE", "AS", "AT", "CS", "DA", "DS", "DT", "FL", "FD", "IS", "LO",
+                                                    "LT", "PN", "SH", "SL", "SS", "ST", "TM", "UI", "UL", "US"};
+  for (const char* v : longVrs)
     if (vr[0] == v[0] && vr[1] == v[1]) return true;
-  return false;
+  for (const char* v : shortVrs)
+    if (vr[0] == v[0] && vr[1] == v[1]) return false;
+  return vr[0] >= 'A' && vr[0] <= 'Z' && vr[1] >= 'A' && vr[1] <= 'Z';
 }
+
+// Containers open at once past this are not a data set (each level costs 16 bytes or more).
+constexpr std::size_t kMaxOpenContainers = 4096;
 
 struct Container {
   std::uint64_t end;   // kOpenEnded: undefined length, closed by a delimiter
   bool sequence;       // a sequence (its items are the other kind)
   bool fragments;      // encapsulated pixel data: items hold compressed bytes, not elements
   bool implicitVr;     // how the elements inside are encoded
+  bool bigEndian;      // ... and in which byte order
 };
 
 } // namespace
@@ -191,9 +201,11 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
     // A bare data set: explicit when its first element's VR is two capitals.
     r.seek(0);
     implicitVr = !(head[4] >= 'A' && head[4] <= 'Z' && head[5] >= 'A' && head[5] <= 'Z');
+    r.bigEndian = head[0] == 0 && (head[1] == 0x08 || head[1] == 0x02);  // a group 0008 or 0002 tag, big endian
   }
 
   if (shape.directory) return shape;
+  const bool bigEndianDataSet = r.bigEndian;
   std::vector<Container> open;
   int depth = 0;
   int& deepest = shape.nesting;
@@ -201,9 +213,18 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
     if (open.back().sequence && !open.back().fragments) --depth;
     open.pop_back();
   };
+  auto failedSkip = [&] {
+    // Deflated, DCMTK would allocate the declared length before it finds the stream too short.
+    if (r.inflatedTooFar()) shape.inflatesTooFar = true;
+    else if (r.inflating()) shape.overrunsTheData = true;
+    return shape;
+  };
   while (r.more()) {
     while (!open.empty() && open.back().end <= r.pos()) pop();
+    if (open.size() > kMaxOpenContainers) return shape;
     const bool implicitHere = open.empty() ? implicitVr : open.back().implicitVr;
+    r.bigEndian = open.empty() ? bigEndianDataSet : open.back().bigEndian;
+    const bool inFragments = !open.empty() && open.back().fragments;
     std::uint16_t group = 0, element = 0;
     if (!r.u16(group) || !r.u16(element)) return shape;
     if (group == 0xfffe) {  // items and delimiters: always a 32-bit length, no VR
@@ -211,28 +232,28 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
       if (!r.u32(length)) return shape;
       if (element == 0xe000) {
         if (open.empty() || !open.back().sequence) return shape;  // an item outside a sequence: DCMTK's to judge
-        if (open.back().fragments) {
-          if (length == kUndefinedLength || !r.skip(length)) {
-            shape.inflatesTooFar = r.inflatedTooFar();
-            return shape;
-          }
+        if (inFragments) {
+          if (length == kUndefinedLength || !r.skip(length)) return failedSkip();
           continue;
         }
-        open.push_back({length == kUndefinedLength ? kOpenEnded : r.pos() + length, false, false, implicitHere});
+        open.push_back({length == kUndefinedLength ? kOpenEnded : r.pos() + length, false, false, implicitHere, r.bigEndian});
       } else if (element == 0xe00d) {
         if (!open.empty() && !open.back().sequence) pop();
       } else if (element == 0xe0dd) {
         if (!open.empty() && !open.back().sequence) pop();
         if (!open.empty() && open.back().sequence) pop();
+      } else {
+        return shape;  // no other element lives in group FFFE: DCMTK's to judge
       }
       continue;
     }
+    if (inFragments) return shape;  // encapsulated pixel data holds items only
     if (open.empty() && group == 0x0004 && element == 0x1220) {  // Directory Record Sequence
       shape.directory = true;
       return shape;
     }
     std::uint32_t length = 0;
-    bool sequence = false, unknown = false;
+    bool sequence = false, unknown = false, otherBytes = false;
     if (implicitHere) {
       if (!r.u32(length)) return shape;
       sequence = DcmTag(group, element).getEVR() == EVR_SQ;
@@ -248,21 +269,36 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
       }
       sequence = vr[0] == 'S' && vr[1] == 'Q';
       unknown = vr[0] == 'U' && vr[1] == 'N';
+      otherBytes = vr[0] == 'O' && (vr[1] == 'B' || vr[1] == 'W');
     }
-    const bool pixelData = group == 0x7fe0 && element == 0x0010;
+    // Only OB / OW (or implicit) Pixel Data of undefined length is encapsulated:
+    // under SQ or UN, DCMTK reads a sequence there like anywhere else.
+    const bool fragments = group == 0x7fe0 && element == 0x0010 && (implicitHere || otherBytes);
     if (length == kUndefinedLength) {
       // A sequence, or encapsulated pixel data; an undefined-length UN holds
-      // an implicit-VR sequence (PS3.5 6.2.2).
-      open.push_back({kOpenEnded, true, pixelData, implicitHere || unknown});
+      // an implicit-VR little-endian sequence (PS3.5 6.2.2).
+      open.push_back({kOpenEnded, true, fragments, implicitHere || unknown, unknown ? false : r.bigEndian});
     } else if (sequence) {
-      open.push_back({r.pos() + length, true, false, implicitHere});
-    } else {
-      if (!r.skip(length)) {
-        // Deflated, DCMTK would allocate the declared length before it finds the stream too short.
-        if (r.inflatedTooFar()) shape.inflatesTooFar = true;
-        else if (r.inflating()) shape.overrunsTheData = true;
-        return shape;
+      open.push_back({r.pos() + length, true, false, implicitHere, r.bigEndian});
+    } else if (implicitHere && length >= 8 && group % 2 == 1) {
+      // A private element of implicit VR: DCMTK knows vendors' private
+      // sequences from their creators. One whose value starts with an item is walked as one.
+      const std::uint64_t valueStart = r.pos();
+      std::uint16_t itemGroup = 0, itemElement = 0;
+      if (!r.u16(itemGroup) || !r.u16(itemElement)) return shape;
+      if (itemGroup != 0xfffe || itemElement != 0xe000) {
+        if (!r.skip(length - 4)) return failedSkip();
+        continue;
       }
+      open.push_back({valueStart + length, true, false, true, r.bigEndian});
+      deepest = std::max(deepest, ++depth);
+      if (deepest > limit) return shape;
+      std::uint32_t itemLength = 0;  // the item whose tag was just read
+      if (!r.u32(itemLength)) return shape;
+      open.push_back({itemLength == kUndefinedLength ? kOpenEnded : r.pos() + itemLength, false, false, true, r.bigEndian});
+      continue;
+    } else {
+      if (!r.skip(length)) return failedSkip();
       continue;
     }
     if (!open.back().fragments) {

@@ -15,25 +15,21 @@ namespace fs = std::filesystem;
 namespace motiontf::flow {
 namespace {
 
-std::string hex64(const std::string& s) {
+// FNV-1a of some bytes, as 16 hex digits.
+std::string hex64(const void* data, std::size_t bytes) {
   std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  const auto* p = static_cast<const unsigned char*>(data);
+  for (std::size_t i = 0; i < bytes; ++i) h = (h ^ p[i]) * 1099511628211ull;
   char b[17];
   std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
   return b;
 }
+std::string hex64(const std::string& s) { return hex64(s.data(), s.size()); }
 
 constexpr int kFormat = 3;  // 2: the evidence beside the field; 3: checksums of both
 
-// FNV-1a over a block of floats: a damaged or half-written file fails it.
-std::string checksum(const std::vector<float>& values) {
-  std::uint64_t h = 1469598103934665603ull;
-  const auto* bytes = reinterpret_cast<const unsigned char*>(values.data());
-  for (std::size_t i = 0; i < values.size() * sizeof(float); ++i) h = (h ^ bytes[i]) * 1099511628211ull;
-  char b[17];
-  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
-  return b;
-}
+// The checksum of a stored block: a damaged or half-written file fails it.
+std::string checksum(const std::vector<float>& values) { return hex64(values.data(), values.size() * sizeof(float)); }
 
 nlohmann::json geometryJson(const CineGeometry& g) {
   return {{"size", g.size}, {"spacingMm", g.spacingMm}, {"originMm", g.originMm}, {"direction", g.direction}};

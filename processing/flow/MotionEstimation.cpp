@@ -102,7 +102,17 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
   };
   auto mark = t0;
   r.seconds.pairs = since(mark);
-  if (params.cycleClosure) closeCycle(r.field, progress, backend);
+  if (params.cycleClosure) {
+    try {
+      closeCycle(r.field, progress, backend);
+    } catch (const ocl::OpenCLError& e) {
+      // The closure on the device holds the whole field at once; the field is untouched until it succeeds.
+      if (backend != Backend::Auto) throw;
+      backend = Backend::Reference;
+      r.warnings.push_back(std::string(e.what()) + " The CPU reference closed the cycle instead.");
+      closeCycle(r.field, progress, backend);
+    }
+  }
   r.seconds.closure = since(mark);
   if (params.motionEvidence) {
     // Per phase t, from both pairs that meet there: t -> t+1 (its own flow)

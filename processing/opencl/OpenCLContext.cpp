@@ -164,7 +164,8 @@ Context* Context::shared() {
   if (const char* forced = std::getenv("MOTIONTF_OPENCL_MEMORY_MB"); forced && *forced) {
     const double mb = std::atof(forced);
     if (mb > 0) {
-      i.globalMemoryBytes = std::min(i.globalMemoryBytes, size_t(mb * 1024 * 1024));
+      const double forced = mb * 1024 * 1024;  // compared as a double: no conversion of a huge value
+      if (forced < double(i.globalMemoryBytes)) i.globalMemoryBytes = size_t(forced);
       i.maxAllocationBytes = std::min(i.maxAllocationBytes, i.globalMemoryBytes);
     }
   }
@@ -270,10 +271,14 @@ Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host)
   if (device.maxAllocationBytes && bytes > device.maxAllocationBytes)
     throw OpenCLError(CL_INVALID_BUFFER_SIZE, "the OpenCL device '" + device.name + "' cannot hold a buffer of " + megabytes(bytes) + " (at most " +
                                                   megabytes(device.maxAllocationBytes) + " at once).");
-  if (device.globalMemoryBytes && ctx.bytesInUse_ + bytes > device.globalMemoryBytes)
-    throw OpenCLError(CL_MEM_OBJECT_ALLOCATION_FAILURE, "the OpenCL device '" + device.name + "' is out of memory: " + megabytes(bytes) +
-                                                            " more with " + megabytes(ctx.bytesInUse_) + " in use, of " +
-                                                            megabytes(device.globalMemoryBytes) + ".");
+  // Reserve the bytes before the buffer exists, so that threads allocating at once cannot all pass.
+  for (std::size_t inUse = ctx.bytesInUse_;;) {
+    if (device.globalMemoryBytes && bytes > device.globalMemoryBytes - std::min(inUse, device.globalMemoryBytes))
+      throw OpenCLError(CL_MEM_OBJECT_ALLOCATION_FAILURE, "the OpenCL device '" + device.name + "' is out of memory: " + megabytes(bytes) +
+                                                              " more with " + megabytes(inUse) + " in use, of " +
+                                                              megabytes(device.globalMemoryBytes) + ".");
+    if (ctx.bytesInUse_.compare_exchange_weak(inUse, inUse + bytes)) break;
+  }
   cl_int err = CL_SUCCESS;
   // Never a zero-size buffer; a tiny host copy is padded, not over-read.
   unsigned char pad[4] = {0, 0, 0, 0};
@@ -284,8 +289,8 @@ Buffer::Buffer(Context& ctx, size_t bytes, cl_mem_flags flags, const void* host)
   }
   if (host && !(flags & CL_MEM_USE_HOST_PTR)) flags |= CL_MEM_COPY_HOST_PTR;
   mem_ = clCreateBuffer(ctx.context(), flags, std::max<size_t>(bytes, 4), const_cast<void*>(host), &err);
+  if (err != CL_SUCCESS) ctx.bytesInUse_ -= bytes;
   check(err, "clCreateBuffer");
-  ctx.bytesInUse_ += bytes;
 }
 Buffer::~Buffer() {
   if (mem_) {

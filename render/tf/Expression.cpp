@@ -149,7 +149,7 @@ private:
     n->op = op, n->pos = pos, n->args = std::move(args), n->colour = colour;
     for (const NodeP& a : n->args) n->depth = std::max(n->depth, a->depth + 1);
     if (n->depth > kMaxDepth)
-      throw ExpressionError(pos, "the expression nests more than " + std::to_string(kMaxDepth) + " operations deep");
+      throw ExpressionError(pos, "the expression is more than " + std::to_string(kMaxDepth) + " operations deep (nested, or chained like a+b+c+...)");
     return n;
   }
   // Counts the unary() frames on the stack (every recursion of the grammar passes one).

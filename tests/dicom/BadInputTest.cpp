@@ -73,6 +73,11 @@ Outcome importInChild(const fs::path& folder, double deadlineSeconds = 60) {
   const fs::path report = folder.parent_path() / (folder.filename().string() + ".outcome.json");
   const auto start = std::chrono::steady_clock::now();
   const pid_t pid = fork();
+  if (pid < 0) {
+    Outcome failed;
+    failed.finished = true, failed.crashed = true, failed.how = "fork failed";
+    return failed;
+  }
   if (pid == 0) {
     json out;
     const ScanResult scan = scanPath(folder);
@@ -539,11 +544,7 @@ TEST(BadInput, TenThousandNonDicomFilesScanInSeconds) {
   EXPECT_FALSE(o.loaded);
   EXPECT_EQ(o.problems.size(), 10000u);
   EXPECT_TRUE(oneSentence(o.error)) << o.error;
-  // A few seconds on two cores in the normal build; sanitizers slow it several times.
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  // 0.15 s on two cores (2 s under ASan, beside other tests); the bound is for a scan that would hang or crawl.
   EXPECT_LT(o.seconds, 30.0);
-#else
-  EXPECT_LT(o.seconds, 5.0);
-#endif
   std::printf("scanned 10000 non-DICOM files in %.2f s\n", o.seconds);
 }

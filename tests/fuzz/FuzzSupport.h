@@ -22,8 +22,12 @@ inline const std::filesystem::path& scratchFolder() {
   static const std::filesystem::path folder = [] {
     std::filesystem::path base = std::filesystem::exists("/dev/shm") ? "/dev/shm" : std::filesystem::temp_directory_path();
     if (const char* tmp = std::getenv("MOTIONTF_FUZZ_SCRATCH")) base = tmp;
-    std::string pattern = (base / "motiontf-fuzz-XXXXXX").string();
+    static std::string pattern = (base / "motiontf-fuzz-XXXXXX").string();
     if (!mkdtemp(pattern.data())) std::abort();
+    std::atexit([] {
+      std::error_code ec;
+      std::filesystem::remove_all(pattern, ec);
+    });
     return std::filesystem::path(pattern);
   }();
   return folder;

@@ -199,15 +199,25 @@ TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
   // Long enough to be killed in the middle: four beats at 640 x 640.
   const std::string run = exportCmd("clean --design fig3a-intensity --out " + shellQuote(target.string()) + " --size 640 640 --beats 4");
   const std::string bare = run.substr(0, run.size() - 5);  // without " 2>&1": the background job must not hold our pipe
-  const auto [prc, pid] = runCommand(bare + " > /dev/null 2>&1 & echo $!");
-  ASSERT_EQ(prc, 0);
-  ASSERT_TRUE(waitForPartial(dir.path)) << "the export never began writing";
-  runCommand("kill -9 " + pid);
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  EXPECT_EQ(bytesOf(target), "the previous loop");
+  // Killed (SIGKILL) at three points of its writing: each time the previous loop stays.
+  for (int delayMs : {0, 300, 1000}) {
+    SCOPED_TRACE("killed " + std::to_string(delayMs) + " ms after it began writing");
+    const auto [prc, pid] = runCommand(bare + " > /dev/null 2>&1 & echo $!");
+    ASSERT_EQ(prc, 0);
+    ASSERT_TRUE(waitForPartial(dir.path)) << "the export never began writing";
+    std::this_thread::sleep_for(std::chrono::milliseconds(delayMs));
+    if (runCommand("kill -9 " + pid + " 2>/dev/null").first != 0) {
+      // A machine fast enough to finish first: the new loop replaced the old whole, never a part.
+      EXPECT_EQ(runCommand("ffprobe -v error " + shellQuote(target.string()) + " > /dev/null 2>&1").first, 0);
+      std::ofstream(target) << "the previous loop";
+      continue;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    EXPECT_EQ(bytesOf(target), "the previous loop");
+    for (const auto& e : fs::directory_iterator(dir.path))
+      if (e.path() != target) fs::remove_all(e.path());
+  }
   // Ctrl-C (SIGINT): the export stops, says so, and removes what it had written.
-  for (const auto& e : fs::directory_iterator(dir.path))
-    if (e.path() != target) fs::remove_all(e.path());
   // The interrupt comes once the export has begun writing, however fast the machine is.
   const fs::path log = dir.path.parent_path() / (dir.path.filename().string() + "-interrupted.log");
   const auto [irc, ipid] = runCommand("(" + bare + " > " + shellQuote(log.string()) + " 2>&1; echo rc=$? >> " + shellQuote(log.string()) +

@@ -80,6 +80,7 @@ std::set<std::string> names(const fs::path& folder, bool hiddenOnly = false) {
 // `motiontf flow SCENE --out OUT` with the cache in CACHE, as a child process of its own (no shell between).
 pid_t spawnFlow(const fs::path& scene, const fs::path& out, const fs::path& cache) {
   const pid_t pid = fork();
+  if (pid < 0) std::abort();  // never kill(-1, ...) below
   if (pid == 0) {
     setenv("MOTIONTF_CACHE_DIR", cache.c_str(), 1);
     const int null = open("/dev/null", O_WRONLY);
@@ -122,16 +123,17 @@ TEST(Kill, FlowKilledAnywhereLeavesNoHalfCacheEntryOrOutput) {
     SCOPED_TRACE("kill " + std::to_string(point));
     const fs::path out = dir.path / ("out-" + std::to_string(point));
     const auto before = names(cache / "motion");
-    const std::size_t temporariesBefore = names(cache / "motion", true).size();
     const pid_t pid = spawnFlow(scene, out, cache);
     if (point % 2 == 0) {
       // Anywhere in the run, spread over its length.
       std::this_thread::sleep_for(std::chrono::duration<double>(seconds * (0.05 + 0.9 * point / 16.0)));
     } else {
       // Once the run starts writing its cache entry (anything new appears there): in the middle of writing it.
-      for (int i = 0; i < 8000 && names(cache / "motion") == before; ++i) std::this_thread::sleep_for(std::chrono::microseconds(500));
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(3 * seconds + 5);
+      while (names(cache / "motion") == before && std::chrono::steady_clock::now() < deadline)
+        std::this_thread::sleep_for(std::chrono::microseconds(500));
       std::this_thread::sleep_for(std::chrono::microseconds(std::uniform_int_distribution<int>(0, 8000)(rng)));
-      killedWhileWritingTheCache += names(cache / "motion", true).size() > temporariesBefore;
+      for (const auto& name : names(cache / "motion", true)) killedWhileWritingTheCache += !before.count(name);
     }
     kill(pid, SIGKILL);
     int status = 0;
@@ -139,7 +141,7 @@ TEST(Kill, FlowKilledAnywhereLeavesNoHalfCacheEntryOrOutput) {
     EXPECT_TRUE(WIFSIGNALED(status) || (WIFEXITED(status) && WEXITSTATUS(status) == 0)) << "the run failed on its own";
     expectEveryCacheEntryWhole(cache);
     expectOutputWholeOrAbsent(out);
-    // Whole entries go, so that every run writes one; the dead runs' temporaries stay for the last run to clear.
+    // Whole entries go, so that every run writes one; a dead run's temporary stays for the next run to clear.
     if (fs::exists(cache / "motion"))
       for (const auto& e : fs::directory_iterator(cache / "motion"))
         if (e.path().filename().string().front() != '.') fs::remove_all(e.path());
@@ -147,7 +149,7 @@ TEST(Kill, FlowKilledAnywhereLeavesNoHalfCacheEntryOrOutput) {
   EXPECT_GT(killedWhileWritingTheCache, 0) << "no kill landed while the cache was being written";
   std::printf("%d of 8 kills landed while the cache entry was being written\n", killedWhileWritingTheCache);
 
-  // The next run completes, leaves one whole entry and no temporaries of the dead runs.
+  // The next run completes, leaves one whole entry and no temporary of the dead run before it.
   const auto [rc1, out1] = runCommand(flow(dir.path / "final", false));
   ASSERT_EQ(rc1, 0) << out1;
   EXPECT_EQ(expectEveryCacheEntryWhole(cache), 1);
@@ -197,6 +199,7 @@ TEST(Kill, SessionSaveKilledAnywhereLeavesTheLastWholeSession) {
   int sawB = 0;
   for (int point = 0; point < 60; ++point) {
     const pid_t pid = fork();
+    ASSERT_GE(pid, 0) << "fork failed";
     if (pid == 0) {
       for (int i = 0;; ++i) gui::writeSessionFile(i % 2 ? a : b, path.string());
     }

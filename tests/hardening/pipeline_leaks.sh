@@ -3,8 +3,8 @@
 # phantom written as DICOM, imported, its motion computed, and its cycle
 # rendered and composed through the chain of flow - once on the CPU
 # reference (nothing but our code and the libraries under it) and once on
-# the OpenCL device. Any leak fails the run; tools/lsan.supp names the only
-# leaks forgiven, all inside libraries we do not build.
+# the OpenCL device. Any leak fails the run; tools/lsan.supp would name leaks
+# forgiven inside libraries we do not build (it names none).
 #   pipeline_leaks.sh MOTIONTF_BINARY SUPPRESSIONS
 set -euo pipefail
 bin=$1 suppressions=$2
@@ -12,7 +12,6 @@ scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
 export ASAN_OPTIONS="detect_leaks=1:exitcode=23"
 export LSAN_OPTIONS="suppressions=$suppressions:print_suppressions=0"
-export MOTIONTF_CACHE_DIR="$scratch/cache"
 cat > "$scratch/scene.json" <<'SCENE'
 { "version": 1, "name": "leak-check", "seed": 5,
   "grid": { "size": [48, 48, 4], "spacingMm": [3.0, 3.0, 8.0], "phases": 4, "rrIntervalMs": 800 },
@@ -24,7 +23,7 @@ run() {
 }
 run "$bin" phantom "$scratch/scene.json" --out "$scratch/phantom"
 for device in none auto; do
-  export MOTIONTF_OPENCL_DEVICE=$device
+  export MOTIONTF_OPENCL_DEVICE=$device MOTIONTF_CACHE_DIR="$scratch/cache-$device"  # each pass computes its own motion
   run "$bin" info --load "$scratch/phantom/dicom"
   run "$bin" flow "$scratch/phantom/dicom" --out "$scratch/flow-$device"
   run "$bin" render "$scratch/phantom/dicom" --design fig8c-motion-times-intensity --size 96 96 --cine "$scratch/cine-$device"

@@ -27,9 +27,7 @@ run_one() {
   local seeds=("$source/tests/fuzz/inputs/$target")
   [ -d "$build/seeds/$target" ] && seeds+=("$build/seeds/$target")
   # -timeout: one input over 20 s is a hang; -rss_limit_mb: over 2 GiB resident is unbounded memory.
-  # -malloc_limit_mb: DCMTK allocates a deflated element's declared length (up to 4 GiB) before it
-  # finds the stream too short; that block is never touched and is freed with the refusal.
-  if MOTIONTF_FUZZ_SCRATCH=/dev/shm "$build/tests/fuzz/fuzz_$target" -max_total_time="$seconds" -timeout=20 -rss_limit_mb=2048 -malloc_limit_mb=4200 \
+  if MOTIONTF_FUZZ_SCRATCH=/dev/shm "$build/tests/fuzz/fuzz_$target" -max_total_time="$seconds" -timeout=20 -rss_limit_mb=2048 \
       -print_final_stats=1 -artifact_prefix="$artifacts/" "${extra[@]}" "$corpus" "${seeds[@]}" > "$log" 2>&1; then
     status=ok
   else
