@@ -164,14 +164,19 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
   bool implicitVr = false;
   std::array<char, 132> head{};
   if (r.bytes(head.data(), head.size()) && std::string(head.data() + 128, 4) == "DICM") {
-    // The meta group is explicit VR little endian; it names the data set's transfer syntax.
+    // The meta group is explicit VR little endian; it names the data set's
+    // transfer syntax. As DCMTK reads it: to the end its group length
+    // (0002,0000) gives, whatever tags lie inside; without one, to the first
+    // tag of another group.
     std::string syntax;
+    std::uint64_t metaEnd = kOpenEnded;
     for (;;) {
       const std::uint64_t at = r.pos();
+      if (at >= metaEnd) break;
       std::uint16_t group = 0, element = 0, shortLength = 0;
       char vr[2];
       if (!r.u16(group) || !r.u16(element)) return shape;
-      if (group != 0x0002) {
+      if (group != 0x0002 && metaEnd == kOpenEnded) {
         r.seek(at);
         break;
       }
@@ -183,7 +188,11 @@ FileShape inspectDicomFile(const std::filesystem::path& path, int limit) {
         if (!r.u16(shortLength)) return shape;
         length = shortLength;
       }
-      if ((element == 0x0010 || element == 0x0002) && length < 128) {
+      if (group == 0x0002 && element == 0x0000 && length == 4 && metaEnd == kOpenEnded) {
+        std::uint32_t groupLength = 0;
+        if (!r.u32(groupLength)) return shape;
+        metaEnd = r.pos() + groupLength;
+      } else if (group == 0x0002 && (element == 0x0010 || element == 0x0002) && length < 128) {
         std::string uid(length, '\0');
         if (!r.bytes(uid.data(), length)) return shape;
         while (!uid.empty() && (uid.back() == '\0' || uid.back() == ' ')) uid.pop_back();

@@ -27,7 +27,10 @@ run_one() {
   local seeds=("$source/tests/fuzz/inputs/$target")
   [ -d "$build/seeds/$target" ] && seeds+=("$build/seeds/$target")
   # -timeout: one input over 20 s is a hang; -rss_limit_mb: over 2 GiB resident is unbounded memory.
-  if MOTIONTF_FUZZ_SCRATCH=/dev/shm "$build/tests/fuzz/fuzz_$target" -max_total_time="$seconds" -timeout=20 -rss_limit_mb=2048 \
+  # -malloc_limit_mb: in a deflated stream DCMTK allocates an element's declared length (up to 4 GiB,
+  # never touched, freed with its refusal) before it finds the stream too short; the header walk
+  # (dicom/DicomFileRead.h) refuses the files it can follow, and this lets the rest be judged by RSS.
+  if MOTIONTF_FUZZ_SCRATCH=/dev/shm "$build/tests/fuzz/fuzz_$target" -max_total_time="$seconds" -timeout=20 -rss_limit_mb=2048 -malloc_limit_mb=4200 \
       -print_final_stats=1 -artifact_prefix="$artifacts/" "${extra[@]}" "$corpus" "${seeds[@]}" > "$log" 2>&1; then
     status=ok
   else
