@@ -6,6 +6,7 @@
 #include <zlib.h>
 
 #include <array>
+#include <cstring>
 #include <exception>
 #include <fstream>
 #include <limits>
@@ -47,9 +48,23 @@ public:
   bool bytes(void* out, std::size_t n) {
     if (inflating_) return inflateInto(static_cast<unsigned char*>(out), n);
     if (pos_ + n > size_) return false;
-    in_.read(static_cast<char*>(out), std::streamsize(n));
-    pos_ += n;
-    return bool(in_);
+    auto* to = static_cast<char*>(out);
+    while (n > 0) {
+      if (pos_ < bufferStart_ || pos_ >= bufferStart_ + bufferLength_) {
+        // One read of the next block: element headers are small and close together.
+        in_.clear();
+        in_.seekg(std::streamoff(pos_));
+        in_.read(buffer_.data(), std::streamsize(buffer_.size()));
+        bufferStart_ = pos_;
+        bufferLength_ = std::size_t(in_.gcount());
+        if (bufferLength_ == 0) return false;
+      }
+      const std::size_t offset = std::size_t(pos_ - bufferStart_);
+      const std::size_t take = std::min(n, bufferLength_ - offset);
+      std::memcpy(to, buffer_.data() + offset, take);
+      to += take, n -= take, pos_ += take;
+    }
+    return true;
   }
   bool u16(std::uint16_t& v) {
     unsigned char b[2];
@@ -75,17 +90,14 @@ public:
       return true;
     }
     if (n > size_ - pos_) return false;
-    pos_ += n;
-    in_.seekg(std::streamoff(pos_));
-    return bool(in_);
+    pos_ += n;  // the next read past the block seeks
+    return true;
   }
-  void seek(std::uint64_t at) {
-    pos_ = at;
-    in_.clear();
-    in_.seekg(std::streamoff(at));
-  }
+  void seek(std::uint64_t at) { pos_ = at; }
   // From here on the file is raw deflate (PS3.5 A.5); positions count inflated bytes.
   bool inflate() {
+    in_.clear();
+    in_.seekg(std::streamoff(pos_));
     z_ = {};
     if (inflateInit2(&z_, -MAX_WBITS) != Z_OK) return false;
     inflating_ = true;
@@ -120,6 +132,9 @@ private:
 
   std::ifstream in_;
   std::uint64_t size_ = 0, pos_ = 0;
+  std::array<char, 16384> buffer_;
+  std::uint64_t bufferStart_ = 0;
+  std::size_t bufferLength_ = 0;
   bool inflating_ = false, streamEnd_ = false, tooFar_ = false;
   z_stream z_{};
   std::array<unsigned char, 65536> input_{};
