@@ -349,6 +349,17 @@ FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
   }
 }
 
+std::string withholdIdentityOf(const fs::path& file, const std::string& text) {
+  try {
+    DcmFileFormat ff;
+    if (loadDicomFile(ff, file, kScanMaxReadLength).bad()) return text;
+    DcmDataset* ds = ff.getDataset();
+    return withholdIdentity(text, str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate));
+  } catch (const std::exception&) {
+    return text;
+  }
+}
+
 const SeriesScan* ScanResult::bestCine() const {
   const SeriesScan* best = nullptr;
   for (const auto& s : series) {

@@ -56,4 +56,10 @@ struct FileScan {
 };
 FileScan scanFile(const std::filesystem::path& file, const LayoutLimits& limits = {});
 
+// `text` unless it repeats the patient name, ID or birth date of `file`, then
+// "(withheld)" (StudyLabel.h): for text the user chose, such as a folder
+// name, before it goes into anything we write. A file that cannot be read
+// gives `text`.
+std::string withholdIdentityOf(const std::filesystem::path& file, const std::string& text);
+
 } // namespace motiontf::dicom

@@ -36,6 +36,7 @@ target_include_directories(motiontf_gui PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(motiontf_gui PUBLIC motiontf_render Qt5::Widgets PRIVATE motiontf_pacs ${VTK_LIBRARIES} nlohmann_json::nlohmann_json)
 vtk_module_autoinit(TARGETS motiontf_gui MODULES ${VTK_LIBRARIES})
 
-add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp app/ExportCommand.cpp app/PacsCommand.cpp app/Window.cpp)
+add_executable(motiontf app/main.cpp app/CommandSupport.cpp app/InfoCommand.cpp app/PhantomCommand.cpp app/FlowCommand.cpp app/RenderCommand.cpp app/ExportCommand.cpp app/ProcessCommand.cpp app/BatchCommand.cpp app/PacsCommand.cpp app/Window.cpp)
+target_compile_definitions(motiontf PRIVATE MOTIONTF_VERSION="${PROJECT_VERSION}")
 target_link_libraries(motiontf PRIVATE motiontf_gui motiontf_pacs CLI11::CLI11 nlohmann_json::nlohmann_json ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS motiontf MODULES ${VTK_LIBRARIES})

@@ -52,6 +52,33 @@ struct ExportArgs {
   bool noChain = false;
 };
 
+struct ProcessArgs {
+  std::string input;                 // a study folder, a scene file or a built-in scene name
+  std::vector<std::string> designs;  // preset names or design files: one loop each
+  std::filesystem::path out;         // the study's output folder
+  std::string name;                  // how summary.json names the input (default: its folder name)
+  std::string format = "mp4";        // mp4, webm, apng, dcm or png (a folder of frames)
+  int width = 512, height = 512;
+  int beats = 1, history = 4;
+  double azimuth = 30, elevation = 25;
+  bool noChain = false;
+};
+
+struct BatchArgs {
+  std::vector<std::filesystem::path> roots;  // folders searched for studies
+  std::vector<std::string> designs;
+  std::filesystem::path out;
+  int jobs = 1;
+  std::string format = "mp4";
+  int width = 512, height = 512, beats = 1;
+  bool noChain = false;
+  bool list = false;                 // print the studies found (JSON) and stop
+};
+
+struct SummariseArgs {
+  std::filesystem::path out;         // a cohort's output folder
+};
+
 struct WindowArgs {
   std::string study;                 // a folder or scene to open
   bool demo = false;
@@ -89,6 +116,9 @@ int runInfo(const InfoArgs& args);
 int runPhantom(const PhantomArgs& args);
 int runRender(const RenderArgs& args);
 int runExport(const ExportArgs& args);
+int runProcess(const ProcessArgs& args);  // exit codes: Cohort.h
+int runBatch(const BatchArgs& args);
+int runSummarise(const SummariseArgs& args);
 int runWindow(const WindowArgs& args);
 int runFlow(const FlowArgs& args);
 int runDevice();

@@ -10,7 +10,7 @@
 int main(int argc, char** argv) {
   motiontf::mapLargeBlocksApart();
   CLI::App app{"motiontf: motion-moderated volume rendering of 4D cardiac MRI"};
-  app.set_version_flag("--version", "motiontf 0.1.0");
+  app.set_version_flag("--version", "motiontf " MOTIONTF_VERSION);
   app.require_subcommand(0, 1);
   motiontf::app::WindowArgs window;
   app.add_option("study", window.study, "open this study folder or phantom scene in the window");
@@ -93,6 +93,47 @@ int main(int argc, char** argv) {
   exportCmd->add_option("--note", exportArgs.note, "a free-text note burned into every frame");
   exportCmd->add_option("--hide", exportArgs.hide, "annotations to leave out: phase, design, colourbar, scalebar, label, mark, all")->delimiter(',');
 
+  motiontf::app::ProcessArgs process;
+  auto* processCmd = app.add_subcommand("process", "One study of a cohort, idempotently: motion (or the cached motion), one annotated loop per design "
+                                                   "and summary.json into --out. Exit 0 done (or already up to date), 2 bad input, 3 internal failure, "
+                                                   "130 cancelled");
+  processCmd->add_option("input", process.input, "study folder, scene file or built-in scene name")->required();
+  processCmd->add_option("--design", process.designs, "a preset name or a design .json; one loop per design")->required();
+  processCmd->add_option("--out", process.out, "the study's output folder (replaced as a whole when inputs or parameters changed)")->required();
+  processCmd->add_option("--name", process.name, "how summary.json names the input (default: its folder name; withheld if it repeats the patient's identity)");
+  processCmd->add_option("--format", process.format, "mp4, webm, apng, dcm (DICOM secondary capture) or png (a folder of frames)")->capture_default_str();
+  processCmd->add_option("--size", [&process](const CLI::results_t& r) {
+    if (r.size() != 2) return false;
+    process.width = std::stoi(r[0]), process.height = std::stoi(r[1]);
+    return true;
+  }, "width and height of the loops in pixels (default 512 512)")->expected(2);
+  processCmd->add_option("--beats", process.beats, "cardiac cycles per loop")->capture_default_str();
+  processCmd->add_option("--history", process.history, "chain of flow: frames composed (1-16)")->capture_default_str();
+  processCmd->add_flag("--no-chain", process.noChain, "raw frames, not composed through the chain of flow");
+  processCmd->add_option("--azimuth", process.azimuth, "camera azimuth in degrees")->capture_default_str();
+  processCmd->add_option("--elevation", process.elevation, "camera elevation in degrees")->capture_default_str();
+
+  motiontf::app::BatchArgs batch;
+  auto* batchCmd = app.add_subcommand("batch", "Every cine study below some folders through `process`, N at a time, into OUT/<study label>, "
+                                               "with OUT/summary.csv at the end. Exit 0 all done, 1 some failed, 130 cancelled");
+  batchCmd->add_option("folders", batch.roots, "folders to search for studies (a study: the topmost folder holding DICOM files)")->required()->check(CLI::ExistingDirectory);
+  batchCmd->add_option("--design", batch.designs, "a preset name or a design .json; one loop per design");
+  batchCmd->add_option("--out", batch.out, "the cohort's output folder");
+  batchCmd->add_option("--jobs", batch.jobs, "studies at a time")->capture_default_str();
+  batchCmd->add_option("--format", batch.format, "as for process")->capture_default_str();
+  batchCmd->add_option("--size", [&batch](const CLI::results_t& r) {
+    if (r.size() != 2) return false;
+    batch.width = std::stoi(r[0]), batch.height = std::stoi(r[1]);
+    return true;
+  }, "width and height of the loops in pixels (default 512 512)")->expected(2);
+  batchCmd->add_option("--beats", batch.beats, "cardiac cycles per loop")->capture_default_str();
+  batchCmd->add_flag("--no-chain", batch.noChain, "raw frames, not composed through the chain of flow");
+  batchCmd->add_flag("--list", batch.list, "print the studies found, with their labels, as JSON, and stop (for workflow engines)");
+
+  motiontf::app::SummariseArgs summarise;
+  auto* summariseCmd = app.add_subcommand("summarise", "Write OUT/summary.csv from the summary.json of every study folder in OUT");
+  summariseCmd->add_option("out", summarise.out, "a cohort's output folder")->required();
+
   motiontf::app::PacsArgs pacs;
   auto* pacsCmd = app.add_subcommand("pacs", "Talk to a PACS node: echo, find, get (retrieve into a study store) or store");
   pacsCmd->add_option("action", pacs.action, "echo, find, get or store")->required()->check(CLI::IsMember({"echo", "find", "get", "store"}));
@@ -140,6 +181,9 @@ int main(int argc, char** argv) {
     if (*phantomCmd) return motiontf::app::runPhantom(phantom);
     if (*renderCmd) return motiontf::app::runRender(render);
     if (*exportCmd) return motiontf::app::runExport(exportArgs);
+    if (*processCmd) return motiontf::app::runProcess(process);
+    if (*batchCmd) return motiontf::app::runBatch(batch);
+    if (*summariseCmd) return motiontf::app::runSummarise(summarise);
     if (*pacsCmd) {
       if (pacs.action == "store") pacs.files.assign(pacsOperands.begin(), pacsOperands.end());
       else if (pacs.action == "get" && pacsOperands.size() == 1) pacs.uid = pacsOperands.front();

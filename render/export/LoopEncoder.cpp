@@ -6,6 +6,7 @@ extern "C" {
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
 #include <libavutil/imgutils.h>
+#include <libavutil/log.h>
 #include <libavutil/opt.h>
 #include <libswscale/swscale.h>
 }
@@ -110,6 +111,7 @@ struct LoopEncoder::State {
 
 LoopEncoder::LoopEncoder(const fs::path& out, LoopFormat format, int width, int height, int fpsNum, int fpsDen) : st_(std::make_unique<State>()) {
   State& s = *st_;
+  av_log_set_level(AV_LOG_ERROR);  // the encoders' statistics are not for our users; their errors are
   s.out = out, s.format = format, s.width = width, s.height = height;
   if (format == LoopFormat::DicomSecondaryCapture) throw std::invalid_argument("LoopEncoder: DICOM is written by dicom/SecondaryCapture.h");
   if (width < 1 || height < 1 || width > 16384 || height > 16384) throw std::invalid_argument(out.string() + ": the size must be 1 to 16384 pixels per side");

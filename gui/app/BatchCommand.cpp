@@ -1,0 +1,362 @@
+// motiontf batch: every study below some folders through `motiontf process`,
+// N at a time, each in a process of its own (a study that crashes its
+// process stops nothing else). Progress per study and overall; Ctrl-C or
+// SIGTERM stops the running studies (each leaves its folder as it was) and
+// what finished stays finished. At the end, OUT/summary.csv lists every
+// study, the failed ones with their reason. `motiontf summarise OUT` writes
+// the same table from the study folders alone (for workflow engines).
+#include "Cohort.h"
+#include "CommandSupport.h"
+#include "Commands.h"
+
+#include "AtomicFile.h"
+#include "DicomScanner.h"
+#include "StudyLabel.h"
+
+#include <nlohmann/json.hpp>
+
+#include <fcntl.h>
+#include <poll.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <deque>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <set>
+
+extern char** environ;
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace motiontf::app {
+namespace {
+
+bool hidden(const fs::path& p) { return !p.filename().empty() && p.filename().string()[0] == '.'; }
+
+bool looksLikeDicom(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  if (ext == ".dcm" || ext == ".ima" || ext == ".dicom") return true;
+  std::ifstream in(p, std::ios::binary);
+  char b[132];
+  return in.read(b, 132) && std::memcmp(b + 128, "DICM", 4) == 0;
+}
+
+std::string hex8(const std::string& s) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  char b[9];
+  std::snprintf(b, sizeof b, "%08llx", (unsigned long long)(h & 0xffffffffull));
+  return b;
+}
+
+// Topmost folders below `dir` (itself included) that directly hold DICOM files.
+void collectStudyFolders(const fs::path& dir, std::vector<fs::path>& found, int depth) {
+  std::error_code ec;
+  if (depth > 32) return;
+  std::vector<fs::path> subdirs;
+  bool holdsDicom = false;
+  for (auto it = fs::directory_iterator(dir, fs::directory_options::skip_permission_denied, ec); !ec && it != fs::directory_iterator();
+       it.increment(ec)) {
+    if (hidden(it->path())) continue;
+    if (it->is_directory(ec) && !it->is_symlink(ec)) subdirs.push_back(it->path());
+    else if (!holdsDicom && it->is_regular_file(ec) && looksLikeDicom(it->path())) holdsDicom = true;
+  }
+  if (holdsDicom) {
+    found.push_back(dir);
+    return;
+  }
+  std::sort(subdirs.begin(), subdirs.end());
+  for (const auto& s : subdirs) collectStudyFolders(s, found, depth + 1);
+}
+
+std::string csvField(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
+std::string number(const json& j, const char* fmt = "%.3f") {
+  if (!j.is_number()) return "";
+  char b[64];
+  std::snprintf(b, sizeof b, fmt, j.get<double>());
+  return b;
+}
+
+json readJson(const fs::path& p) {
+  std::ifstream in(p);
+  if (!in) return nullptr;
+  try {
+    return json::parse(in);
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+}
+
+fs::path selfExecutable() {
+  std::error_code ec;
+  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw std::runtime_error("cannot find the motiontf executable (/proc/self/exe): " + ec.message());
+  return p;
+}
+
+} // namespace
+
+std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots) {
+  std::vector<StudyFolder> studies;
+  std::map<std::string, int> seen;
+  for (const auto& root : roots) {
+    std::error_code ec;
+    if (!fs::is_directory(root, ec)) throw std::invalid_argument(root.string() + " is not a folder.");
+    std::vector<fs::path> folders;
+    collectStudyFolders(root, folders, 0);
+    for (const auto& f : folders) {
+      StudyFolder s;
+      s.folder = f;
+      const fs::path rel = f.lexically_relative(root);
+      s.name = (rel.empty() || rel == ".") ? fs::absolute(f).lexically_normal().filename().string() : rel.generic_string();
+      if (s.name.empty()) s.name = f.string();
+      // The label of the first DICOM file that has a Study Instance UID.
+      std::string uid;
+      for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator() && uid.empty(); it.increment(ec)) {
+        if (hidden(it->path()) || !it->is_regular_file(ec) || !looksLikeDicom(it->path())) continue;
+        const auto scan = dicom::scanFile(it->path());
+        if (!scan.images.empty() && !scan.images.front().studyInstanceUid.empty()) uid = scan.images.front().studyInstanceUid;
+      }
+      s.label = uid.empty() ? "unread-" + hex8(fs::absolute(f).lexically_normal().string()) : dicom::studyLabelFromUid(uid);
+      const int n = ++seen[s.label];
+      if (n > 1) s.label += "-" + std::to_string(n);
+      studies.push_back(std::move(s));
+    }
+  }
+  return studies;
+}
+
+std::string studyStatus(const fs::path& studyOut) {
+  const json j = readJson(studyOut / kSummaryFile);
+  return j.is_object() ? j.value("status", "") : "";
+}
+
+std::size_t writeCohortSummary(const fs::path& out) {
+  std::vector<std::pair<std::string, json>> rows;
+  std::error_code ec;
+  for (auto it = fs::directory_iterator(out, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+    if (hidden(it->path()) || !it->is_directory(ec)) continue;
+    json j = readJson(it->path() / kSummaryFile);
+    if (!j.is_object()) continue;
+    rows.emplace_back(it->path().filename().string(), std::move(j));
+  }
+  std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::string csv =
+      "study,label,name,status,reason,columns,rows,slices,phases,spacing_x_mm,spacing_y_mm,spacing_z_mm,heart_rate_bpm,"
+      "motion_mean_mm,motion_peak_mm,closure_mean_mm,closure_p95_mm,motion_backend,motion_from_cache,loops,"
+      "seconds_import,seconds_motion,seconds_loops,seconds_total,version\n";
+  for (const auto& [folder, j] : rows) {
+    const json geo = j.value("geometry", json::object()), mo = j.value("motion", json::object()), sec = j.value("seconds", json::object());
+    const json closure = mo.value("closure", json::object()), spacing = geo.value("spacingMm", json::array());
+    auto at = [](const json& o, const char* k) { return o.contains(k) ? o[k] : json(nullptr); };
+    auto integer = [&](const json& o, const char* k) { return o.contains(k) && o[k].is_number() ? std::to_string(o[k].get<long long>()) : std::string(); };
+    std::vector<std::string> f = {
+        folder,
+        j.contains("study") ? j["study"].value("label", "") : "",
+        j.value("name", ""),
+        j.value("status", ""),
+        j.value("reason", ""),
+        integer(geo, "columns"), integer(geo, "rows"), integer(geo, "slices"), integer(geo, "phases"),
+        spacing.size() == 3 ? number(spacing[0], "%.4f") : "", spacing.size() == 3 ? number(spacing[1], "%.4f") : "",
+        spacing.size() == 3 ? number(spacing[2], "%.4f") : "",
+        j.contains("heart") ? number(j["heart"]["heartRateBpm"], "%.1f") : "",
+        number(at(mo, "meanMm"), "%.4f"), number(at(mo, "peakMm"), "%.4f"),
+        number(at(closure, "meanMm"), "%.4f"), number(at(closure, "p95Mm"), "%.4f"),
+        mo.value("backend", ""),
+        mo.contains("fromCache") ? (mo["fromCache"].get<bool>() ? "yes" : "no") : "",
+        j.contains("loops") ? std::to_string(j["loops"].size()) : "",
+        number(at(sec, "import"), "%.2f"), number(at(sec, "motion"), "%.2f"), number(at(sec, "loops"), "%.2f"),
+        number(at(sec, "total"), "%.2f"),
+        j.contains("tool") ? j["tool"].value("version", "") : ""};
+    for (std::size_t k = 0; k < f.size(); ++k) csv += (k ? "," : "") + csvField(f[k]);
+    csv += "\n";
+  }
+  writeFileAtomically(out / "summary.csv", [&](const fs::path& tmp) {
+    std::ofstream o(tmp, std::ios::binary);
+    o << csv;
+    o.close();
+    return bool(o);
+  });
+  return rows.size();
+}
+
+int runSummarise(const SummariseArgs& a) {
+  return refusingBadInput([&]() -> int {
+    std::error_code ec;
+    if (!fs::is_directory(a.out, ec)) throw std::invalid_argument(a.out.string() + " is not a folder.");
+    const std::size_t n = writeCohortSummary(a.out);
+    std::printf("%zu stud%s in %s\n", n, n == 1 ? "y" : "ies", (a.out / "summary.csv").c_str());
+    return 0;
+  });
+}
+
+int runBatch(const BatchArgs& a) {
+  return refusingBadInput([&]() -> int {
+    const auto studies = findStudies(a.roots);
+    if (a.list) {
+      json j = json::array();
+      for (const auto& s : studies) j.push_back({{"folder", fs::absolute(s.folder).lexically_normal().string()}, {"name", s.name}, {"label", s.label}});
+      std::printf("%s\n", j.dump(2).c_str());
+      return 0;
+    }
+    if (a.out.empty()) throw std::invalid_argument("give --out, the folder the studies' results go into");
+    if (a.designs.empty()) throw std::invalid_argument("give at least one --design");
+    if (a.jobs < 1 || a.jobs > 256) throw std::invalid_argument("--jobs must be 1 to 256");
+    fs::create_directories(a.out);
+    const fs::path exe = selfExecutable();
+
+    Progress cancelled;
+    CancelOnSignals cancelOnSignals(cancelled);
+    const bool tty = isatty(STDERR_FILENO);
+    const std::size_t total = studies.size();
+    std::fprintf(stderr, "batch: %zu stud%s below %zu folder%s, %d at a time\n", total, total == 1 ? "y" : "ies", a.roots.size(),
+                 a.roots.size() == 1 ? "" : "s", a.jobs);
+
+    struct Running {
+      pid_t pid;
+      int fd;
+      std::string label, buffer, last;
+      std::chrono::steady_clock::time_point started;
+    };
+    std::deque<std::size_t> pending;
+    for (std::size_t k = 0; k < total; ++k) pending.push_back(k);
+    std::vector<Running> running;
+    std::size_t finished = 0, failed = 0, upToDate = 0;
+    std::vector<std::string> failures;
+
+    auto start = [&](std::size_t k) {
+      const StudyFolder& s = studies[k];
+      std::vector<std::string> args = {"motiontf", "process", s.folder.string(), "--out", (a.out / s.label).string(), "--name", s.name,
+                                       "--format", a.format, "--size", std::to_string(a.width), std::to_string(a.height),
+                                       "--beats", std::to_string(a.beats)};
+      for (const auto& d : a.designs) args.insert(args.end(), {"--design", d});
+      if (a.noChain) args.push_back("--no-chain");
+      std::vector<char*> argv;
+      for (auto& s2 : args) argv.push_back(s2.data());
+      argv.push_back(nullptr);
+      int p[2];
+      if (pipe2(p, O_CLOEXEC) != 0) throw std::runtime_error(std::string("cannot make a pipe: ") + std::strerror(errno));
+      posix_spawn_file_actions_t fa;
+      posix_spawn_file_actions_init(&fa);
+      posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+      posix_spawn_file_actions_adddup2(&fa, p[1], 1);
+      posix_spawn_file_actions_adddup2(&fa, p[1], 2);
+      posix_spawnattr_t attr;
+      posix_spawnattr_init(&attr);
+      sigset_t none;
+      sigemptyset(&none);
+      posix_spawnattr_setsigmask(&attr, &none);
+      posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK);
+      pid_t pid = 0;
+      const int rc = posix_spawn(&pid, exe.c_str(), &fa, &attr, argv.data(), environ);
+      posix_spawn_file_actions_destroy(&fa);
+      posix_spawnattr_destroy(&attr);
+      close(p[1]);
+      if (rc != 0) {
+        close(p[0]);
+        throw std::runtime_error(std::string("cannot start motiontf process: ") + std::strerror(rc));
+      }
+      fcntl(p[0], F_SETFL, O_NONBLOCK);
+      running.push_back({pid, p[0], s.label, "", "starting", std::chrono::steady_clock::now()});
+      if (!tty) std::fprintf(stderr, "%s: started\n", s.label.c_str());
+    };
+
+    auto drain = [&](Running& r) {
+      char b[4096];
+      for (;;) {
+        const ssize_t n = read(r.fd, b, sizeof b);
+        if (n <= 0) break;
+        r.buffer.append(b, std::size_t(n));
+      }
+      std::size_t cut;
+      while ((cut = r.buffer.find_first_of("\r\n")) != std::string::npos) {
+        std::string line = r.buffer.substr(0, cut);
+        r.buffer.erase(0, cut + 1);
+        while (!line.empty() && std::isspace((unsigned char)line.back())) line.pop_back();
+        if (!line.empty()) r.last = line;
+      }
+    };
+
+    auto lastPrint = std::chrono::steady_clock::now();
+    bool stopping = false;
+    while (!pending.empty() || !running.empty()) {
+      while (!cancelled.cancelled() && !pending.empty() && int(running.size()) < a.jobs) {
+        start(pending.front());
+        pending.pop_front();
+      }
+      std::vector<pollfd> fds;
+      for (const auto& r : running) fds.push_back({r.fd, POLLIN, 0});
+      poll(fds.data(), fds.size(), 200);
+      for (auto& r : running) drain(r);
+      if (cancelled.cancelled() && !stopping) {
+        stopping = true;
+        pending.clear();
+        for (const auto& r : running) kill(r.pid, SIGTERM);
+        std::fprintf(stderr, "\nbatch: cancelling the %zu running stud%s\n", running.size(), running.size() == 1 ? "y" : "ies");
+      }
+      for (auto it = running.begin(); it != running.end();) {
+        int status = 0;
+        if (waitpid(it->pid, &status, WNOHANG) != it->pid) {
+          ++it;
+          continue;
+        }
+        drain(*it);
+        close(it->fd);
+        const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - it->started).count();
+        const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        const json sj = readJson(a.out / it->label / kSummaryFile);
+        std::string line;
+        if (code == kProcessDone) {
+          const bool same = it->last.find("up to date") != std::string::npos;
+          upToDate += same;
+          line = it->label + ": " + (same ? "up to date" : "done") + " (" + std::to_string(int(secs + 0.5)) + " s)";
+        } else if (code == kProcessCancelled && cancelled.cancelled()) {
+          line = it->label + ": cancelled, left as it was";
+        } else {
+          ++failed;
+          std::string reason = sj.is_object() && sj.value("status", "").rfind("failed", 0) == 0 ? sj.value("reason", "") : it->last;
+          if (!WIFEXITED(status)) reason = "its process died of signal " + std::to_string(WTERMSIG(status)) + " (" + strsignal(WTERMSIG(status)) + ")";
+          const std::string status2 = sj.is_object() ? sj.value("status", "failed") : "failed";
+          line = it->label + ": " + status2 + ": " + reason;
+          failures.push_back(line);
+        }
+        ++finished;
+        std::fprintf(stderr, "%s[%zu/%zu] %s\n", tty ? "\r\033[K" : "", finished, total, line.c_str());
+        it = running.erase(it);
+      }
+      if (tty && std::chrono::steady_clock::now() - lastPrint > std::chrono::milliseconds(300)) {
+        lastPrint = std::chrono::steady_clock::now();
+        std::string s = "batch " + std::to_string(finished) + "/" + std::to_string(total) + " done";
+        if (failed) s += ", " + std::to_string(failed) + " failed";
+        for (const auto& r : running) s += " | " + r.label + " " + r.last;
+        if (s.size() > 150) s.resize(150);
+        std::fprintf(stderr, "\r\033[K%s", s.c_str());
+      }
+    }
+    const std::size_t rows = writeCohortSummary(a.out);
+    if (tty) std::fprintf(stderr, "\r\033[K");
+    std::printf("batch: %zu stud%s, %zu done (%zu already up to date), %zu failed%s; %zu rows in %s\n", total, total == 1 ? "y" : "ies",
+                finished - failed, upToDate, failed, cancelled.cancelled() ? ", cancelled" : "", rows, (a.out / "summary.csv").c_str());
+    for (const auto& f : failures) std::printf("  failed: %s\n", f.c_str());
+    if (cancelled.cancelled()) return kProcessCancelled;
+    return failed ? 1 : 0;
+  });
+}
+
+} // namespace motiontf::app

@@ -1,0 +1,48 @@
+#pragma once
+// Cohort runs: one study per `motiontf process` call (idempotent, its own
+// output folder with summary.json and a done-marker), many through
+// `motiontf batch` on one machine, or through a workflow engine or a
+// scheduler (workflow/) that calls `process` per study. What they share:
+// finding the studies below a folder, the exit codes, and the cohort's
+// summary.csv gathered from the studies' summary.json files.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace motiontf::app {
+
+// Exit codes of `motiontf process`.
+enum ProcessExit : int {
+  kProcessDone = 0,        // done now, or already done with the same inputs and parameters
+  kProcessBadInput = 2,    // the study (or an option) was refused; summary.json says why
+  kProcessInternal = 3,    // something failed that is not the input's fault; summary.json says what
+  kProcessCancelled = 130  // SIGINT or SIGTERM: nothing of this run is left behind
+};
+
+// The files a study's output folder holds besides its loops.
+inline constexpr const char* kSummaryFile = "summary.json";
+inline constexpr const char* kDoneMarker = ".motiontf-done.json";
+
+struct StudyFolder {
+  std::filesystem::path folder;   // what `process` is given
+  std::string name;               // the folder relative to its root, withheld when it repeats patient identity
+  std::string label;              // the output folder's name: the study's pseudonym, or unread-<hash>
+};
+
+// Every study below the roots: a study is the topmost folder that directly
+// holds DICOM files (a DICM marker at byte 128, or a .dcm/.ima name);
+// everything below it is part of it. Hidden folders are skipped. Studies of
+// one Study Instance UID found in several folders get -2, -3 ... after the
+// label; a folder whose files give no UID is labelled unread-<hash of its
+// path> and left for `process` to refuse with its reason.
+std::vector<StudyFolder> findStudies(const std::vector<std::filesystem::path>& roots);
+
+// OUT/summary.csv from OUT/*/summary.json, one row per study (sorted by
+// label), written atomically. Returns the number of rows.
+std::size_t writeCohortSummary(const std::filesystem::path& out);
+
+// A study folder's state in OUT: "done", "failed: bad input",
+// "failed: internal", or "" when it has no summary yet.
+std::string studyStatus(const std::filesystem::path& studyOut);
+
+} // namespace motiontf::app

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# A cohort on a Slurm cluster as one job array: task i runs `motiontf process`
+# on study i (found as `motiontf batch --list` finds them), and a last job,
+# once every task has ended, writes OUT/summary.csv with `motiontf summarise`.
+#
+#   workflow/slurm-array.sh [--wait] [--sbatch "OPTIONS"] OUT FOLDER... [-- PROCESS_OPTIONS...]
+#
+#   workflow/slurm-array.sh /data/cohort-out /data/cohort -- --design fig8c-motion-times-intensity --size 512 512
+#
+# OUT must be on a file system the nodes share. Prints the array's job ID and
+# the summary job's. --wait returns once the summary is written (exit 0 when
+# every task completed). MOTIONTF names the executable (default: motiontf on
+# PATH); the job's environment is the submitter's (sbatch --export=ALL).
+set -euo pipefail
+
+wait_flag=()
+sbatch_options=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+  --wait) wait_flag=(--wait); shift ;;
+  --sbatch) read -r -a sbatch_options <<<"$2"; shift 2 ;;
+  *) break ;;
+  esac
+done
+[ $# -ge 2 ] || { echo "usage: $0 [--wait] [--sbatch \"OPTIONS\"] OUT FOLDER... [-- PROCESS_OPTIONS...]" >&2; exit 2; }
+out=$(realpath -m "$1"); shift
+folders=()
+while [ $# -gt 0 ] && [ "$1" != "--" ]; do folders+=("$1"); shift; done
+[ "${1:-}" = "--" ] && shift
+process_options=("$@")
+[ ${#process_options[@]} -gt 0 ] || process_options=(--design fig8c-motion-times-intensity)
+
+motiontf=$(command -v "${MOTIONTF:-motiontf}") || { echo "slurm-array: ${MOTIONTF:-motiontf} not found" >&2; exit 2; }
+here=$(cd "$(dirname "$0")" && pwd)
+jobs="$out/.slurm"
+mkdir -p "$jobs"
+
+# One line per study: label, folder, name (tab-separated); the options one per line.
+"$motiontf" batch "${folders[@]}" --list | /usr/bin/python3 -c '
+import json, sys
+for s in json.load(sys.stdin):
+    print("\t".join((s["label"], s["folder"], s["name"])))' >"$jobs/studies.tsv"
+printf '%s\n' "${process_options[@]}" >"$jobs/options"
+count=$(wc -l <"$jobs/studies.tsv")
+[ "$count" -gt 0 ] || { echo "slurm-array: no studies below ${folders[*]}" >&2; exit 2; }
+
+array=$(sbatch --parsable --export=ALL,MOTIONTF="$motiontf" --job-name=motiontf-process --array="0-$((count - 1))" \
+  --output="$jobs/process-%A_%a.log" "${sbatch_options[@]}" "$here/slurm-task.sh" "$jobs" "$out")
+array=${array%%;*}
+summary=$(sbatch --parsable "${wait_flag[@]}" --export=ALL --job-name=motiontf-summary --dependency="afterany:$array" \
+  --output="$jobs/summary-%j.log" "${sbatch_options[@]}" --wrap "$(printf '%q summarise %q' "$motiontf" "$out")")
+summary=${summary%%;*}
+echo "array $array ($count studies), summary $summary"
