@@ -5,6 +5,7 @@
 #include <csignal>
 #include <cstdint>
 #include <cstdio>
+#include <string>
 #include <limits>
 #include <random>
 #include <stdexcept>
@@ -34,6 +35,22 @@ const std::string& hostTag() {
   return tag;
 }
 
+// Whether the process has ended: gone, or killed and not yet reaped (a
+// zombie, or exiting), which can write nothing more.
+bool processEnded(pid_t pid) {
+  if (kill(pid, 0) == -1 && errno == ESRCH) return true;
+  std::FILE* f = std::fopen(("/proc/" + std::to_string(pid) + "/stat").c_str(), "r");
+  if (!f) return false;
+  char line[512] = {};
+  const std::size_t n = std::fread(line, 1, sizeof line - 1, f);
+  std::fclose(f);
+  // "PID (COMMAND) STATE ...": the command may hold spaces and parentheses.
+  const char* close = nullptr;
+  for (std::size_t i = 0; i < n; ++i)
+    if (line[i] == ')') close = line + i;
+  return close && close + 2 < line + n && (close[2] == 'Z' || close[2] == 'X');
+}
+
 } // namespace
 
 fs::path temporaryBeside(const fs::path& target) {
@@ -56,7 +73,7 @@ void removeAbandonedTemporaries(const fs::path& target) {
     long long pid = 0;
     const auto [at, error] = std::from_chars(rest.data(), rest.data() + dash, pid);
     if (error != std::errc() || at != rest.data() + dash || pid <= 0 || pid > std::numeric_limits<pid_t>::max()) continue;
-    if (kill(pid_t(pid), 0) == -1 && errno == ESRCH) {
+    if (processEnded(pid_t(pid))) {
       std::error_code ignored;
       fs::remove_all(it->path(), ignored);
     }

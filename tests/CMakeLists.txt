@@ -158,3 +158,11 @@ if(MOTIONTF_SANITIZE MATCHES "address")
     ${CMAKE_SOURCE_DIR}/tools/lsan.supp)
   set_tests_properties(leaks.PhantomPipeline PROPERTIES TIMEOUT 1200)
 endif()
+
+# Cohort runs: process, batch (killed halfway and rerun) and Snakemake over the
+# same studies; and the same studies as a job array on a one-node Slurm
+# started on loopback for the test.
+add_test(NAME cohort.Batch COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cohort/batch_test.sh $<TARGET_FILE:motiontf> ${CMAKE_SOURCE_DIR} ${MOTIONTF_SHARED_DATA})
+set_tests_properties(cohort.Batch PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
+add_test(NAME cohort.Slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cohort/slurm_test.sh $<TARGET_FILE:motiontf> ${CMAKE_SOURCE_DIR} ${MOTIONTF_SHARED_DATA})
+set_tests_properties(cohort.Slurm PROPERTIES TIMEOUT 600)

@@ -20,6 +20,8 @@ PACKAGES=(
   dcm2niix ffmpeg dicom3tools
   # PACS tests: a real Orthanc on loopback, its REST API read with curl
   orthanc curl
+  # cohort runs: Snakemake, and a one-node Slurm (with munge) for its test
+  snakemake slurm-wlm munge
   # export: FFmpeg's libraries encode video, browser loops and PNG frames
   libavcodec-dev libavformat-dev libavutil-dev libswscale-dev
   # flow peers: ITK demons (FFT module links FFTW), OpenCV dense and sparse flow; plots

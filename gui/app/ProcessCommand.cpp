@@ -366,7 +366,10 @@ int runProcess(const ProcessArgs& a) {
     for (auto u : motion->unsolved) unsolved += u;
     json stats = motionStatistics(motion->field);
     stats["fromCache"] = cached;
-    stats["backend"] = motion->backend;
+    std::string backend = motion->backend;  // what computed it, whether or not it came from the cache
+    if (const std::string tag = " (cached)"; backend.size() > tag.size() && backend.compare(backend.size() - tag.size(), tag.size(), tag) == 0)
+      backend.resize(backend.size() - tag.size());
+    stats["backend"] = backend;
     stats["unsolvedPercent"] = motion->unsolved.empty() ? 0.0 : 100.0 * double(unsolved) / double(g.voxelsPerPhase() * g.size[3]);
     stats["warnings"] = motion->warnings;
     summary["motion"] = stats;

@@ -7,7 +7,8 @@
 #   tools/slurm/local-cluster.sh stop DIR
 #
 # Needs Debian's slurm-wlm and munge (tools/install-deps.sh). The daemons run
-# as the calling user; as root, munged needs --force, which is given.
+# as the calling user; as root, munged needs --force, which is given. Every
+# folder above DIR must be searchable by all (munge checks its socket's path).
 set -euo pipefail
 
 action=${1:?start or stop}
@@ -38,7 +39,7 @@ case "$action" in
 stop)
   stop_pid "$dir/slurmd.pid"
   stop_pid "$dir/slurmctld.pid"
-  stop_pid "$dir/munge/munged.pid"
+  stop_pid "$dir/munge-socket/munged.pid"
   exit 0
   ;;
 start) ;;
@@ -50,18 +51,20 @@ for tool in munged mungekey slurmctld slurmd sinfo; do
 done
 PATH=$PATH:/usr/sbin
 
-mkdir -p "$dir"/{munge,state,spool,log}
-chmod 0700 "$dir/munge"
-# munge refuses a key readable by others and a socket folder writable by them.
-if [ ! -f "$dir/munge/munge.key" ]; then
-  dd if=/dev/urandom of="$dir/munge/munge.key" bs=1024 count=1 status=none
-  chmod 0400 "$dir/munge/munge.key"
+# munge refuses a key readable by others, and a socket that others cannot
+# reach (every folder above it searchable by all) or could replace.
+mkdir -p "$dir"/{munge-key,munge-socket,state,spool,log}
+chmod 0755 "$dir" "$dir/munge-socket"
+chmod 0700 "$dir/munge-key" "$dir/log"
+if [ ! -f "$dir/munge-key/munge.key" ]; then
+  dd if=/dev/urandom of="$dir/munge-key/munge.key" bs=1024 count=1 status=none
+  chmod 0400 "$dir/munge-key/munge.key"
 fi
-sock="$dir/munge/munge.socket"
+sock="$dir/munge-socket/munge.socket"
 force=()
 [ "$(id -u)" -eq 0 ] && force=(--force)
-munged "${force[@]}" --key-file="$dir/munge/munge.key" --socket="$sock" --pid-file="$dir/munge/munged.pid" \
-  --log-file="$dir/log/munged.log" --seed-file="$dir/munge/munged.seed" \
+munged "${force[@]}" --key-file="$dir/munge-key/munge.key" --socket="$sock" --pid-file="$dir/munge-socket/munged.pid" \
+  --log-file="$dir/log/munged.log" --seed-file="$dir/munge-key/munged.seed" \
   || fail "munged did not start: $(tail -n 3 "$dir/log/munged.log" 2>/dev/null | tr '\n' ' ')"
 
 user=$(id -un)
@@ -95,7 +98,8 @@ JobCompType=jobcomp/filetxt
 JobCompLoc=$dir/jobcomp.txt
 SchedulerType=sched/backfill
 SelectType=select/cons_tres
-SelectTypeParameters=CR_CPU
+SelectTypeParameters=CR_CPU_Memory
+DefMemPerCPU=$((mem_mb / cpus))
 ReturnToService=2
 MpiDefault=none
 PlugStackConfig=$dir/plugstack.conf

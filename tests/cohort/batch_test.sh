@@ -1,0 +1,111 @@
+#!/bin/bash
+# Cohort runs on one machine: `motiontf process` is idempotent, `motiontf
+# batch` runs a folder of studies (phantoms, a broken study, a copy of a
+# real series) and survives being killed halfway, and Snakemake over the
+# same folder gives the same summaries.
+#   batch_test.sh MOTIONTF_BINARY SOURCE_DIR SHARED_DATA
+set -uo pipefail
+bin=$(realpath "$1") source=$(realpath "$2") data=$3
+. "$source/tests/cohort/cohort_common.sh"
+real="$data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101"
+[ -d "$real" ] || { echo "SKIP: $real is not here"; exit 77; }
+command -v snakemake > /dev/null || fail "snakemake is not installed (tools/install-deps.sh installs it)"
+command -v ffprobe > /dev/null || fail "ffprobe is not installed"
+scratch=$(mktemp -d)
+trap '[ "$batch_pid" != 0 ] && kill -KILL -- -$batch_pid 2> /dev/null; rm -rf "$scratch"' EXIT
+batch_pid=0
+export MOTIONTF_CACHE_DIR="$scratch/cache" HOME="$scratch/home"
+studies="$scratch/studies" out="$scratch/out"
+mkdir -p "$studies" "$HOME"
+make_phantoms "$bin" "$studies" heart-a heart-b heart-c
+make_broken "$real" "$studies/broken"
+cp -r "$real" "$studies/SCD0000101"   # named as it came: the folder name is the patient ID
+real_label=$("$bin" batch "$studies" --list | /usr/bin/python3 -c 'import json, sys; print(next(s["label"] for s in json.load(sys.stdin) if s["name"] == "SCD0000101"))')
+options=(--design fig8c-motion-times-intensity --design fig3a-intensity --size 128 128)
+
+echo "== process: done, then up to date, then redone when a parameter changes"
+"$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/one" > "$scratch/p1.log" 2>&1 || fail "process exited $?: $(tail -n 3 "$scratch/p1.log")"
+[ -f "$scratch/one/.motiontf-done.json" ] || fail "no done-marker after process"
+first=$(stat -c %Y.%y "$scratch/one/.motiontf-done.json")
+"$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/one" > "$scratch/p2.log" 2>&1 || fail "the rerun exited $?"
+grep -q "up to date" "$scratch/p2.log" || fail "the rerun did not find the study up to date: $(cat "$scratch/p2.log")"
+[ "$(stat -c %Y.%y "$scratch/one/.motiontf-done.json")" = "$first" ] || fail "the rerun rewrote the done-marker"
+"$bin" process "$studies/heart-a/dicom" --design fig8c-motion-times-intensity --size 96 96 --out "$scratch/one" > "$scratch/p3.log" 2>&1 || fail "the changed run exited $?"
+grep -q "up to date" "$scratch/p3.log" && fail "a changed size was taken as up to date"
+[ "$(ls "$scratch/one" | grep -c '^loop-')" = 1 ] || fail "the redone study kept the old loops: $(ls "$scratch/one")"
+"$bin" process "$studies/broken" "${options[@]}" --out "$scratch/bad" > "$scratch/p4.log" 2>&1
+code=$?
+[ $code = 2 ] || fail "a broken study exited $code, not 2 (bad input)"
+grep -q '"failed: bad input"' "$scratch/bad/summary.json" || fail "the broken study's summary does not say bad input"
+[ -f "$scratch/bad/.motiontf-done.json" ] && fail "a failed study got a done-marker"
+"$bin" process "$studies/heart-a/dicom" --design no-such-design --out "$scratch/bad-design" > /dev/null 2>&1
+[ $? = 2 ] || fail "an unknown design did not exit 2"
+mkdir -p "$scratch/foreign" && touch "$scratch/foreign/keep.txt"
+"$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/foreign" > /dev/null 2>&1
+[ $? = 2 ] && [ -f "$scratch/foreign/keep.txt" ] || fail "process replaced a folder it did not write"
+
+echo "== batch, killed halfway"
+setsid "$bin" batch "$studies" "${options[@]}" --out "$out" --jobs 2 > "$scratch/b1.log" 2>&1 &
+batch_pid=$!
+# Halfway: some studies finished, the real series (the longest) not yet.
+for _ in $(seq 600); do
+  done_now=$(ls "$out"/*/.motiontf-done.json 2> /dev/null | wc -l)
+  real_done=$(ls "$out/$real_label/summary.json" 2> /dev/null | wc -l)
+  [ "$done_now" -ge 1 ] && [ "$real_done" = 0 ] && break
+  [ "$real_done" != 0 ] && break
+  sleep 0.1
+done
+[ "$real_done" = 0 ] || { cat "$scratch/b1.log"; fail "the real series finished before the batch could be killed halfway"; }
+kill -KILL -- -$batch_pid
+wait $batch_pid 2> /dev/null
+batch_pid=0
+before=()
+for m in "$out"/*/.motiontf-done.json; do before+=("$m $(stat -c %Y.%y "$m")"); done
+echo "killed with ${#before[@]} of 5 studies done"
+[ ${#before[@]} -ge 1 ] && [ ${#before[@]} -lt 4 ] || fail "the kill was not halfway (${#before[@]} studies done)"
+
+echo "== batch, rerun"
+"$bin" batch "$studies" "${options[@]}" --out "$out" --jobs 2 > "$scratch/b2.log" 2>&1
+code=$?
+cat "$scratch/b2.log"
+[ $code = 1 ] || fail "the batch with a broken study exited $code, not 1"
+for entry in "${before[@]}"; do
+  m=${entry%% *}
+  [ "$(stat -c %Y.%y "$m")" = "${entry#* }" ] || fail "the rerun redid a study that was done: $m"
+  grep -q "$(basename "$(dirname "$m")"): up to date" "$scratch/b2.log" || fail "the rerun did not report $(basename "$(dirname "$m")") up to date"
+done
+csv="$out/summary.csv"
+[ "$(($(wc -l < "$csv") - 1))" = 5 ] || fail "summary.csv has $(($(wc -l < "$csv") - 1)) rows, not 5: $(cat "$csv")"
+[ "$(grep -c ',done,' "$csv")" = 4 ] || fail "not 4 studies done: $(cat "$csv")"
+broken_row=$(grep ',failed: bad input,' "$csv") || fail "the broken study is not listed as bad input"
+echo "$broken_row" | grep -q "cut-" || fail "the broken study's reason does not name its files: $broken_row"
+leftovers=$(find "$out" -name '.*partial*')
+[ -z "$leftovers" ] || fail "hidden temporaries left behind: $leftovers"
+grep -rl "SCD0000101" "$out" && fail "the patient ID (the real series' folder name) was written into the results"
+for d in "$out"/ST-*; do
+  phases=$(csv_field "$csv" "$(basename "$d")" phases)
+  for loop in "$d"/loop-*.mp4; do
+    frames=$(ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames -of csv=p=0 "$loop")
+    [ "$frames" = "$phases" ] || fail "$loop has $frames frames, not the study's $phases phases"
+  done
+  [ "$(ls "$d"/loop-*.mp4 | wc -l)" = 2 ] || fail "$d does not hold one loop per design"
+done
+for column in motion_mean_mm motion_peak_mm closure_mean_mm heart_rate_bpm; do
+  for d in "$out"/ST-*; do
+    v=$(csv_field "$csv" "$(basename "$d")" $column)
+    /usr/bin/python3 -c "import sys, math; v = float(sys.argv[1]); sys.exit(0 if math.isfinite(v) and v >= 0 else 1)" "$v" 2> /dev/null \
+      || fail "$(basename "$d"): $column is '$v'"
+  done
+done
+# The real series moves: its peak motion is millimetres, not zero.
+[ "$(csv_field "$csv" "$real_label" name)" = "(withheld)" ] || fail "the real series' name was not withheld"
+grep -q ',heart-a/dicom,done,' "$csv" || fail "a phantom's name is not its folder: $(cat "$csv")"
+/usr/bin/python3 -c "import sys; sys.exit(0 if 1 < float(sys.argv[1]) < 20 else 1)" "$(csv_field "$csv" "$real_label" motion_peak_mm)" \
+  || fail "the real series' peak motion is $(csv_field "$csv" "$real_label" motion_peak_mm) mm"
+
+echo "== Snakemake over the same folder"
+snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-work" \
+  --config motiontf="$bin" studies="$studies" out="$scratch/out-snake" designs=fig8c-motion-times-intensity,fig3a-intensity size="128 128" \
+  > "$scratch/snake.log" 2>&1 || { tail -n 30 "$scratch/snake.log"; fail "snakemake failed"; }
+diff <(comparable_csv "$csv") <(comparable_csv "$scratch/out-snake/summary.csv") || fail "Snakemake's summaries differ from the batch's"
+echo "batch_test: passed"
