@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 STUDY ?= ../shared/data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101
 
-.PHONY: cli deps configure build run test bench clean tsan asan fuzz
+.PHONY: cli deps configure build run test bench evaluation clean tsan asan fuzz
 
 deps:
 	./tools/install-deps.sh
@@ -41,6 +41,12 @@ test: build
 
 bench: build
 	./bench/run-benchmarks.sh $(BUILD_DIR)
+
+# docs/EVALUATION.md and docs/evaluation/ regenerated from scratch: the
+# paper's figures with numbers, on the phantoms and every series in
+# ../shared/data, on this machine (bench/evaluation.sh).
+evaluation: build
+	./bench/evaluation.sh $(BUILD_DIR)
 
 clean:
 	rm -rf $(BUILD_DIR)

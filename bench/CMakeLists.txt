@@ -36,3 +36,9 @@ add_executable(contour_bench ContourBench.cpp FlowPeers.cpp)
 target_link_libraries(contour_bench PRIVATE motiontf_contours motiontf_processing ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(contour_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(contour_bench PRIVATE MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")
+
+# The evaluation report's figure grids and heart-visibility tables (make evaluation).
+add_executable(evaluation_bench EvaluationBench.cpp)
+target_link_libraries(evaluation_bench PRIVATE motiontf_contours motiontf_render ${OpenCV_LIBS})
+target_include_directories(evaluation_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_compile_definitions(evaluation_bench PRIVATE MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")

@@ -22,6 +22,8 @@ PACKAGES=(
   orthanc curl
   # cohort runs: Snakemake, and a one-node Slurm (with munge) for its test
   snakemake slurm-wlm munge
+  # make evaluation: peak memory of whole commands
+  time
   # export: FFmpeg's libraries encode video, browser loops and PNG frames
   libavcodec-dev libavformat-dev libavutil-dev libswscale-dev
   # flow peers: ITK demons (FFT module links FFTW), OpenCV dense and sparse flow; plots
