@@ -26,6 +26,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -106,7 +107,9 @@ std::vector<std::string> allPresets() {
   return v;
 }
 
-// Shares of composited opacity per label at one phase and camera.
+// Shares of composited opacity per label at one phase and camera. A frame
+// whose opacity adds up to less than a thousandth of its pixels shows
+// nothing: its shares are NaN (told apart from a share of 0).
 std::map<std::uint8_t, double> shares(FramePipeline& pipeline, StudyInputs& in, const tf::TfDesign& d, const Camera& cam, std::size_t phase,
                                       const std::vector<std::uint8_t>& labels) {
   std::map<std::uint8_t, double> r;
@@ -115,7 +118,7 @@ std::map<std::uint8_t, double> shares(FramePipeline& pipeline, StudyInputs& in, 
     const FrameBuffers fb = pipeline.raycast({d, cam, RenderSettings{}}, phase);
     double total = 0, part = 0;
     for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], part += fb.labelOpacity[i];
-    r[l] = total > 0 ? part / total : 0;
+    r[l] = total >= 1e-3 * double(fb.opacity.size()) ? part / total : std::nan("");
   }
   return r;
 }
@@ -208,7 +211,8 @@ int main(int argc, char** argv) {
       std::printf("| %s | %zu (%s) | %.3f |", patient.c_str(), t, kind, volumeShare);
       for (const auto& p : presets) {
         const double s = shares(pipeline, *inputs, tf::preset(p), cam, t, {1})[1];
-        std::printf(" %.3f |", s);
+        if (std::isnan(s)) std::printf(" blank |");
+        else std::printf(" %.3f |", s);
         realCsv << patient << "," << p << "," << t << "," << kind << "," << s << "," << volumeShare << "\n";
       }
       std::printf("\n");
@@ -222,9 +226,10 @@ int main(int argc, char** argv) {
   std::printf("\n## Heart visibility on the phantoms, by label, over the whole cycle\n\n"
               "Share of composited opacity from myocardium, pose 30/25, %d x %d, every phase: the mean over the cycle, and the least and most "
               "with their phases (a design that pulses at end-diastole or end-systole shows as a wide range). Blood pool, static tissue and "
-              "background: means over the cycle. Per phase in `phantom_visibility.csv`, plotted in `phantom_visibility.png`.\n\n"
-              "| scene | design | myocardium mean | least (phase) | most (phase) | blood pool | static tissue | background |\n"
-              "|---|---|---|---|---|---|---|---|\n",
+              "background: means over the cycle. *Blank*: phases whose frame shows nothing (opacity summing to under a thousandth of the "
+              "pixels), left out of the shares. Per phase in `phantom_visibility.csv`, plotted in `phantom_visibility.png`.\n\n"
+              "| scene | design | myocardium mean | least (phase) | most (phase) | blood pool | static tissue | background | blank phases |\n"
+              "|---|---|---|---|---|---|---|---|---|\n",
               size, size);
   const int visSize = std::min(size, 256);
   for (const auto& scene : scenes) {
@@ -250,18 +255,27 @@ int main(int argc, char** argv) {
     for (const auto& p : presets) {
       const tf::TfDesign d = tf::preset(p);
       double sum[4] = {}, least = 2, most = -1;
-      std::size_t leastAt = 0, mostAt = 0;
+      std::size_t leastAt = 0, mostAt = 0, blank = 0;
       for (std::size_t t = 0; t < nt; ++t) {
         auto s = shares(pipeline, *inputs, d, cam, t, {phantom::Myocardium, phantom::BloodPool, phantom::StaticTissue});
         const double bg = std::max(0.0, 1 - s[phantom::Myocardium] - s[phantom::BloodPool] - s[phantom::StaticTissue]);
-        csv << scene << "," << p << "," << t << "," << s[phantom::Myocardium] << "," << s[phantom::BloodPool] << "," << s[phantom::StaticTissue] << "," << bg << "\n";
+        csv << scene << "," << p << "," << t << "," << s[phantom::Myocardium] << "," << s[phantom::BloodPool] << "," << s[phantom::StaticTissue] << ","
+            << (std::isnan(s[phantom::Myocardium]) ? std::nan("") : bg) << "\n";
+        if (std::isnan(s[phantom::Myocardium])) {
+          ++blank;
+          continue;
+        }
         sum[0] += s[phantom::Myocardium], sum[1] += s[phantom::BloodPool], sum[2] += s[phantom::StaticTissue], sum[3] += bg;
         if (s[phantom::Myocardium] < least) least = s[phantom::Myocardium], leastAt = t;
         if (s[phantom::Myocardium] > most) most = s[phantom::Myocardium], mostAt = t;
       }
-      const double T = double(nt);
-      std::printf("| %s | %s | **%.3f** | %.3f (%zu) | %.3f (%zu) | %.3f | %.3f | %.3f |\n", scene.c_str(), p.c_str(), sum[0] / T, least, leastAt, most, mostAt,
-                  sum[1] / T, sum[2] / T, sum[3] / T);
+      const double T = double(nt - blank);
+      if (blank == nt) {
+        std::printf("| %s | %s | - | - | - | - | - | - | %zu of %zu |\n", scene.c_str(), p.c_str(), blank, nt);
+        continue;
+      }
+      std::printf("| %s | %s | **%.3f** | %.3f (%zu) | %.3f (%zu) | %.3f | %.3f | %.3f | %zu of %zu |\n", scene.c_str(), p.c_str(), sum[0] / T, least, leastAt, most,
+                  mostAt, sum[1] / T, sum[2] / T, sum[3] / T, blank, nt);
       std::fflush(stdout);
     }
   }

@@ -55,9 +55,10 @@ if [ -d "$default_study" ]; then
 import json, sys
 w = sys.argv[1]
 s = json.load(open(f"{w}/e2e/summary.json"))
-wall, rss = open(f"{w}/process.time").read().split()
-fwall, frss = open(f"{w}/first.time").read().split()
-iwall, irss = open(f"{w}/info.time").read().split()
+# /usr/bin/time's last line (a first line says so when the command failed)
+wall, rss = open(f"{w}/process.time").read().split()[-2:]
+fwall, frss = open(f"{w}/first.time").read().split()[-2:]
+iwall, irss = open(f"{w}/info.time").read().split()[-2:]
 g = s["geometry"]
 voxels = g["columns"] * g["rows"] * g["slices"] * g["phases"]
 loop = s["loops"][0]
@@ -90,7 +91,7 @@ echo
 /usr/bin/time -f "%e" -o "$work/batch.time" "$BIN" batch "$DATA" --design fig8c-motion-times-intensity --size 256 256 \
   --out "$work/cohort" --jobs 1 > "$work/batch.log" 2>&1 || true
 cp "$work/cohort/summary.csv" "$OUT/cohort_summary.csv"
-/usr/bin/python3 - "$work/cohort/summary.csv" "$(cat "$work/batch.time")" <<'PY'
+/usr/bin/python3 - "$work/cohort/summary.csv" "$(tail -n 1 "$work/batch.time")" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 print("| study | name | status | grid | heart rate | motion mean / peak (mm) | closure mean / p95 (mm) | import + motion + loop (s) |")
@@ -155,8 +156,8 @@ stamp
 echo "End-point error against the phantoms' known motion (myocardium) and milliseconds per phase pair: our default, the previous"
 echo "default, the double-precision reference, ITK diffeomorphic demons, OpenCV Farneback and DIS per slice, on the same volumes."
 echo
-"$BUILD/bench/flow_accuracy" --essentials --csv "$OUT/flow_accuracy.csv" | sed 's/^## /### /'
-/usr/bin/python3 bench/plot_flow_accuracy.py "$OUT/flow_accuracy.csv" "$OUT/flow_accuracy.png"
+"$BUILD/bench/flow_accuracy" --essentials --csv "$OUT/flow_accuracy.csv" | sed 's/^## /### /' | grep -v '^CSV written'
+/usr/bin/python3 bench/plot_flow_accuracy.py "$OUT/flow_accuracy.csv" "$OUT/flow_accuracy.png" > /dev/null
 echo
 echo "![myocardium end-point error vs ms per phase pair](evaluation/flow_accuracy.png)"
 echo
@@ -172,7 +173,7 @@ echo
 patient_args=()
 for p in "${patients[@]}"; do patient_args+=(--patient "$p"); done
 if [ ${#patients[@]} -gt 0 ]; then
-  "$BUILD/bench/contour_bench" --data "$FINAL" "${patient_args[@]}" --no-demons --csv "$OUT/contour_propagation.csv" | sed 's/^## /### /'
+  "$BUILD/bench/contour_bench" --data "$FINAL" "${patient_args[@]}" --no-demons --csv "$OUT/contour_propagation.csv" | sed 's/^## /### /' | grep -v '^CSV written'
 else
   echo "Not run: no contoured series under \`$FINAL\`."
 fi
@@ -193,7 +194,7 @@ echo
 stamp
 "$BUILD/bench/compose_bench" --out "$OUT/compose" | sed 's/^## /### /' | grep -v '^CSV\|written to'
 "$BUILD/bench/compose_bench" --scene distractors --out "$OUT/compose" | sed 's/^## /### /' | grep -v '^CSV\|written to'
-/usr/bin/python3 bench/plot_flicker.py "$OUT/compose/flicker.csv" "$OUT/compose/flicker.png"
+/usr/bin/python3 bench/plot_flicker.py "$OUT/compose/flicker.csv" "$OUT/compose/flicker.png" > /dev/null
 echo
 echo "![flicker and compose time against history length (noisy phantom)](evaluation/compose/flicker.png)"
 echo

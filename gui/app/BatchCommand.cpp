@@ -60,9 +60,10 @@ std::string hex8(const std::string& s) {
 }
 
 // Topmost folders below `dir` (itself included) that directly hold DICOM files.
-void collectStudyFolders(const fs::path& dir, std::vector<fs::path>& found, int depth) {
+void collectStudyFolders(const fs::path& dir, std::vector<fs::path>& found, int depth, const fs::path& exclude) {
   std::error_code ec;
   if (depth > 32) return;
+  if (!exclude.empty() && fs::equivalent(dir, exclude, ec)) return;
   std::vector<fs::path> subdirs;
   bool holdsDicom = false;
   for (auto it = fs::directory_iterator(dir, fs::directory_options::skip_permission_denied, ec); !ec && it != fs::directory_iterator();
@@ -76,7 +77,7 @@ void collectStudyFolders(const fs::path& dir, std::vector<fs::path>& found, int 
     return;
   }
   std::sort(subdirs.begin(), subdirs.end());
-  for (const auto& s : subdirs) collectStudyFolders(s, found, depth + 1);
+  for (const auto& s : subdirs) collectStudyFolders(s, found, depth + 1, exclude);
 }
 
 std::string csvField(const std::string& s) {
@@ -112,14 +113,14 @@ fs::path selfExecutable() {
 
 } // namespace
 
-std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots) {
+std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const fs::path& exclude) {
   std::vector<StudyFolder> studies;
   std::map<std::string, int> seen;
   for (const auto& root : roots) {
     std::error_code ec;
     if (!fs::is_directory(root, ec)) throw std::invalid_argument(root.string() + " is not a folder.");
     std::vector<fs::path> folders;
-    collectStudyFolders(root, folders, 0);
+    collectStudyFolders(root, folders, 0, exclude);
     for (const auto& f : folders) {
       StudyFolder s;
       s.folder = f;
@@ -208,7 +209,7 @@ int runSummarise(const SummariseArgs& a) {
 
 int runBatch(const BatchArgs& a) {
   return refusingBadInput([&]() -> int {
-    const auto studies = findStudies(a.roots);
+    const auto studies = findStudies(a.roots, a.out);  // the results, when they lie below a searched folder, are no study
     if (a.list) {
       json j = json::array();
       for (const auto& s : studies) j.push_back({{"folder", fs::absolute(s.folder).lexically_normal().string()}, {"name", s.name}, {"label", s.label}});

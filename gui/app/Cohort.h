@@ -25,7 +25,7 @@ inline constexpr const char* kDoneMarker = ".motiontf-done.json";
 
 struct StudyFolder {
   std::filesystem::path folder;   // what `process` is given
-  std::string name;               // the folder relative to its root, withheld when it repeats patient identity
+  std::string name;               // the folder relative to its root (`process` withholds it when it repeats patient identity)
   std::string label;              // the output folder's name: the study's pseudonym, or unread-<hash>
 };
 
@@ -34,8 +34,9 @@ struct StudyFolder {
 // everything below it is part of it. Hidden folders are skipped. Studies of
 // one Study Instance UID found in several folders get -2, -3 ... after the
 // label; a folder whose files give no UID is labelled unread-<hash of its
-// path> and left for `process` to refuse with its reason.
-std::vector<StudyFolder> findStudies(const std::vector<std::filesystem::path>& roots);
+// path> and left for `process` to refuse with its reason. `exclude` (the
+// cohort's output folder) and everything below it is not searched.
+std::vector<StudyFolder> findStudies(const std::vector<std::filesystem::path>& roots, const std::filesystem::path& exclude = {});
 
 // OUT/summary.csv from OUT/*/summary.json, one row per study (sorted by
 // label), written atomically. Returns the number of rows.

@@ -105,6 +105,23 @@ fs::path firstDicomFile(const gui::LoadedInput& loaded) {
   return {};
 }
 
+// `name`, withheld when it repeats the patient identity of one of the first
+// DICOM files below `input` that can be read (for a study that failed before
+// its series was known).
+std::string withheldFromAnyFile(const std::string& input, const std::string& name) {
+  std::error_code ec;
+  int tried = 0;
+  if (fs::is_regular_file(input, ec)) return dicom::withholdIdentityOf(input, name);
+  for (auto it = fs::recursive_directory_iterator(input, fs::directory_options::skip_permission_denied, ec);
+       !ec && it != fs::recursive_directory_iterator() && tried < 32; it.increment(ec)) {
+    if (!it->is_regular_file(ec)) continue;
+    ++tried;
+    const std::string w = dicom::withholdIdentityOf(it->path(), name);
+    if (w != name) return w;
+  }
+  return name;
+}
+
 std::string replaceAll(std::string s, const std::string& from, const std::string& to) {
   if (from.empty()) return s;
   for (std::size_t at = s.find(from); at != std::string::npos; at = s.find(from, at + to.size())) s.replace(at, from.size(), to);
@@ -288,8 +305,10 @@ int runProcess(const ProcessArgs& a) {
     return replaceAll(s, a.input, name);
   };
 
+  bool nameChecked = false;
   auto fail = [&](int code, const std::string& status, const std::string& reason) {
     cleanStage();
+    if (!nameChecked) name = withheldFromAnyFile(a.input, name), summary["name"] = name;
     summary["status"] = status;
     summary["reason"] = sentence(reason);
     summary["finished"] = utcNow();
@@ -345,6 +364,7 @@ int runProcess(const ProcessArgs& a) {
     auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input, progress));
     const double importSeconds = since(tImport);
     if (const fs::path f = firstDicomFile(*loaded); !f.empty()) name = dicom::withholdIdentityOf(f, name);
+    nameChecked = true;
     summary["name"] = name;
     const Cine4D& cine = loaded->cine;
     const auto& g = cine.geometry();

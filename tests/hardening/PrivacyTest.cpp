@@ -57,6 +57,10 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   const std::string env = "HOME=" + quoted(home) + " XDG_CONFIG_HOME=" + quoted(home / ".config") + " XDG_CACHE_HOME=" +
                           quoted(home / ".cache") + " XDG_DATA_HOME=" + quoted(home / ".local/share") + " XDG_RUNTIME_DIR=" +
                           quoted(home / "run") + " POCL_CACHE_DIR=" + quoted(dir.path / "pocl") + " env -u MOTIONTF_CACHE_DIR ";
+  // A copy named by the patient ID, as research folders often are: the
+  // cohort commands must withhold that name too.
+  const fs::path namedById = dir.path / "input" / "QXID7731-cine";
+  fs::copy(study, namedById, fs::copy_options::recursive);
   const std::string bin = std::string(MOTIONTF_BINARY), in = quoted(study);
   const std::vector<std::pair<std::string, std::string>> commands = {
       {"info", bin + " info " + in},
@@ -69,6 +73,8 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
       {"export-apng", bin + " export " + in + " --design fig3c-motion --design fig3a-intensity --size 96 96 --out " + quoted(out / "loop.apng")},
       {"export-dcm", bin + " export " + in + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "loop.dcm")},
       {"export-frames", bin + " export " + in + " --design fig3a-intensity --size 96 96 --note 'for the group' --out " + quoted(out / "frames")},
+      {"process", bin + " process " + quoted(namedById) + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "process")},
+      {"batch", bin + " batch " + quoted(dir.path / "input") + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "cohort")},
       // The window: it opens the study (adding it to the recent list in its
       // settings), saves a session and a screenshot once everything is shown.
       {"window", std::string(MOTIONTF_XVFB_RUN) + " -a -s '-screen 0 1280x1024x24' " + bin + " " + in +
