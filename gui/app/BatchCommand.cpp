@@ -232,7 +232,7 @@ int runBatch(const BatchArgs& a) {
     struct Running {
       pid_t pid;
       int fd;
-      std::string label, buffer, last;
+      std::string label, buffer, last, stage;
       std::chrono::steady_clock::time_point started;
     };
     std::deque<std::size_t> pending;
@@ -274,7 +274,7 @@ int runBatch(const BatchArgs& a) {
         throw std::runtime_error(std::string("cannot start motiontf process: ") + std::strerror(rc));
       }
       fcntl(p[0], F_SETFL, O_NONBLOCK);
-      running.push_back({pid, p[0], s.label, "", "starting", std::chrono::steady_clock::now()});
+      running.push_back({pid, p[0], s.label, "", "starting", "", std::chrono::steady_clock::now()});
       if (!tty) std::fprintf(stderr, "%s: started\n", s.label.c_str());
     };
 
@@ -290,7 +290,15 @@ int runBatch(const BatchArgs& a) {
         std::string line = r.buffer.substr(0, cut);
         r.buffer.erase(0, cut + 1);
         while (!line.empty() && std::isspace((unsigned char)line.back())) line.pop_back();
-        if (!line.empty()) r.last = line;
+        if (line.empty()) continue;
+        r.last = line;
+        // Without a terminal (a log), each study's progress as it enters a
+        // stage: "ST-...: motion: phase 3 of 20 10%" once per stage.
+        std::string stage;
+        for (char c : line.substr(0, line.find(':')))
+          if (!std::isdigit((unsigned char)c)) stage += c;
+        if (!tty && stage != r.stage && line.back() == '%') std::fprintf(stderr, "%s: %s\n", r.label.c_str(), line.c_str());
+        r.stage = stage;
       }
     };
 
