@@ -60,6 +60,7 @@ add_subdirectory(dicom)
 add_subdirectory(processing)
 add_subdirectory(render)
 add_subdirectory(gui)
+add_subdirectory(plugins)
 add_subdirectory(bench)
 
 include(CTest)

@@ -166,3 +166,9 @@ add_test(NAME cohort.Batch COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cohort/batch_test
 set_tests_properties(cohort.Batch PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
 add_test(NAME cohort.Slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cohort/slurm_test.sh $<TARGET_FILE:motiontf> ${CMAKE_SOURCE_DIR} ${MOTIONTF_SHARED_DATA})
 set_tests_properties(cohort.Slurm PROPERTIES TIMEOUT 600)
+
+# The Orthanc plugin in a real Orthanc: routes, loops equal to the
+# workstation's, the secondary capture stored back, bad and killed requests.
+add_test(NAME plugin.Orthanc COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/plugins/orthanc_plugin_test.sh $<TARGET_FILE:motiontf>
+  $<TARGET_FILE:motiontf_orthanc> ${MOTIONTF_SHARED_DATA})
+set_tests_properties(plugin.Orthanc PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)

@@ -19,7 +19,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev xvfb xauth libgl1-mesa-dri mesa-utils
   dcm2niix ffmpeg dicom3tools
   # PACS tests: a real Orthanc on loopback, its REST API read with curl
-  orthanc curl
+  orthanc orthanc-dev curl
   # cohort runs: Snakemake, and a one-node Slurm (with munge) for its test
   snakemake slurm-wlm munge
   # make evaluation: peak memory of whole commands

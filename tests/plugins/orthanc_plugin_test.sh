@@ -1,0 +1,136 @@
+#!/bin/bash
+# The Orthanc plugin in a real Orthanc (loopback, a scratch folder): a shared
+# real series stored with storescu, the plugin's routes called with curl,
+# the loop checked with ffprobe and against the workstation's own export of
+# the same series, the secondary capture with dciodvfy and found in
+# Orthanc's listing of the study; bad requests and a killed render job leave
+# Orthanc answering.
+#   orthanc_plugin_test.sh MOTIONTF_BINARY PLUGIN SHARED_DATA
+set -uo pipefail
+bin=$(realpath "$1") plugin=$(realpath "$2") data=$3
+real="$data/sunnybrook_scd_sax/final_data/dicoms/SCD0000101"
+single="$data/pydicom_testfiles/src/pydicom/data/test_files/MR_small.dcm"
+[ -d "$real" ] || { echo "SKIP: $real is not here"; exit 77; }
+fail() { echo "FAIL: $*" >&2; [ -n "${scratch:-}" ] && tail -n 20 "$scratch/orthanc.log" >&2; exit 1; }
+for tool in /usr/sbin/Orthanc storescu curl ffprobe ffmpeg dciodvfy; do command -v "$tool" > /dev/null || fail "$tool is not installed"; done
+scratch=$(mktemp -d)
+orthanc_pid=0
+trap '[ "$orthanc_pid" != 0 ] && kill "$orthanc_pid" 2> /dev/null && wait "$orthanc_pid" 2> /dev/null; rm -rf "$scratch"' EXIT
+port() { /usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+http=$(port) dicom=$(port)
+url="http://127.0.0.1:$http"
+mkdir -p "$scratch/db"
+cat > "$scratch/orthanc.json" <<CONF
+{ "Name": "motiontf-plugin-test", "StorageDirectory": "$scratch/db", "IndexDirectory": "$scratch/db",
+  "HttpPort": $http, "DicomPort": $dicom, "DicomAet": "ORTHANC", "RemoteAccessAllowed": false,
+  "AuthenticationEnabled": false, "HttpDescribeErrors": true, "DicomAlwaysAllowStore": true,
+  "Plugins": ["$plugin"],
+  "MotionTF": { "Executable": "$bin", "WorkDirectory": "$scratch/work", "Workers": 2 } }
+CONF
+/usr/sbin/Orthanc --logfile="$scratch/orthanc.log" "$scratch/orthanc.json" > /dev/null 2>&1 &
+orthanc_pid=$!
+for _ in $(seq 150); do curl -sf "$url/system" > /dev/null && break; sleep 0.2; done
+curl -sf "$url/plugins/motiontf" > /dev/null || fail "Orthanc did not load the plugin"
+
+echo "== store the real series with storescu"
+storescu --scan-directories -aec ORTHANC 127.0.0.1 "$dicom" "$real" > "$scratch/storescu.log" 2>&1 || fail "storescu failed: $(tail -n 3 "$scratch/storescu.log")"
+series=$(curl -sf "$url/series" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)[0])')
+study=$(curl -sf "$url/series/$series" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)["ParentStudy"])')
+
+echo "== info"
+curl -sf "$url/motiontf/series/$series/info" -o "$scratch/info.json" || fail "info did not answer 200"
+/usr/bin/python3 - "$scratch/info.json" <<'PY' || fail "info does not describe the cine: $(head -c 400 "$scratch/info.json")"
+import json, sys
+j = json.load(open(sys.argv[1]))["motiontf"]
+s = j["loaded"]["size"]
+assert (s["columns"], s["rows"], s["slicePositions"], s["phases"]) == (256, 256, 12, 20), s
+assert j["loaded"]["studyLabel"].startswith("ST-"), j["loaded"]
+assert "SCD0000101" not in json.dumps(j), "the patient ID is in the answer"
+PY
+
+echo "== four loops at once: one motion, the workstation's frames"
+curls=()
+for k in 1 2 3 4; do
+  curl -s -o "$scratch/loop-$k.apng" -w "%{http_code}" "$url/motiontf/series/$series/loop?format=apng&size=128x128&design=fig8c-motion-times-intensity" > "$scratch/code-$k" &
+  curls+=($!)
+done
+wait "${curls[@]}"
+for k in 1 2 3 4; do [ "$(cat "$scratch/code-$k")" = 200 ] || fail "loop request $k answered $(cat "$scratch/code-$k")"; done
+jobs=$(curl -sf "$url/motiontf/jobs")
+computed=$(echo "$jobs" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)["motionComputed"])')
+[ "$computed" = 1 ] || fail "four concurrent requests computed the motion $computed times: $jobs"
+MOTIONTF_CACHE_DIR="$scratch/local-cache" "$bin" export "$real" --design fig8c-motion-times-intensity --size 128 128 \
+  --out "$scratch/workstation.apng" > /dev/null 2>&1 || fail "the workstation's export failed"
+ffmpeg -v error -i "$scratch/workstation.apng" -f framemd5 - > "$scratch/workstation.md5"
+[ "$(grep -vc '^#' "$scratch/workstation.md5")" = 20 ] || fail "the workstation's loop does not have 20 frames"
+for k in 1 2 3 4; do
+  ffmpeg -v error -i "$scratch/loop-$k.apng" -f framemd5 - > "$scratch/loop-$k.md5"
+  diff -q <(grep -v '^#' "$scratch/workstation.md5") <(grep -v '^#' "$scratch/loop-$k.md5") > /dev/null \
+    || fail "the plugin's frames (request $k) differ from the workstation's"
+done
+
+echo "== an MP4 loop, checked by ffprobe"
+curl -sf -o "$scratch/loop.mp4" "$url/motiontf/series/$series/loop?format=mp4&size=256x256&beats=2" || fail "the mp4 loop failed"
+codec=$(ffprobe -v error -select_streams v:0 -show_entries stream=codec_name,width,height -of csv=p=0 "$scratch/loop.mp4")
+frames=$(ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames -of csv=p=0 "$scratch/loop.mp4")
+[ "$codec" = "h264,256,256" ] || fail "the mp4 is $codec"
+[ "$frames" = 40 ] || fail "two beats of 20 phases gave $frames frames"
+
+echo "== the secondary capture, stored back into the study"
+curl -sf -X POST -o "$scratch/sc.json" "$url/motiontf/series/$series/secondary-capture?size=128x128" || fail "the secondary capture failed"
+new_series=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["series"])' "$scratch/sc.json")
+curl -sf "$url/studies/$study" | /usr/bin/python3 -c 'import json, sys; s = json.load(sys.stdin)["Series"]; sys.exit(0 if sys.argv[1] in s and len(s) == 2 else 1)' "$new_series" \
+  || fail "the new series $new_series is not in the study's listing"
+[ "$(curl -sf "$url/patients" | /usr/bin/python3 -c 'import json, sys; print(len(json.load(sys.stdin)))')" = 1 ] || fail "the upload left a second patient behind"
+instance=$(curl -sf "$url/series/$new_series" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)["Instances"][0])')
+curl -sf -o "$scratch/sc.dcm" "$url/instances/$instance/file"
+dciodvfy "$scratch/sc.dcm" > "$scratch/sc.dciodvfy" 2>&1
+# The source series' own Study Instance UID has a leading zero in a component,
+# which dciodvfy flags in the originals too; the copy must add nothing else.
+dciodvfy "$(ls "$real"/*.dcm | head -n 1)" > "$scratch/source.dciodvfy" 2>&1
+grep -q "Study Instance UID.*Leading zeroes" "$scratch/source.dciodvfy" || fail "the source no longer shows the UID dciodvfy flags"
+errors=$(grep '^Error' "$scratch/sc.dciodvfy" | grep -v 'Study Instance UID.*Leading zeroes' | grep -v 'Dicom dataset contains invalid data values')
+[ -z "$errors" ] || fail "dciodvfy: $errors"
+dcmdump "$scratch/sc.dcm" > "$scratch/sc.dump" 2>&1
+grep -q 'MultiframeTrueColorSecondaryCaptureImageStorage' "$scratch/sc.dump" || fail "the stored object is not a multi-frame secondary capture"
+grep -q '\[NO\].*PatientIdentityRemoved' "$scratch/sc.dump" || fail "the copy in the study still says its identity was removed"
+
+echo "== bad requests get a status and a sentence"
+expect() {  # expect STATUS METHOD PATH
+  local body code
+  code=$(curl -s -X "$2" -o "$scratch/answer" -w "%{http_code}" "$url$3")
+  body=$(cat "$scratch/answer")
+  [ "$code" = "$1" ] || fail "$2 $3 answered $code, not $1: $body"
+  echo "$body" | grep -q '"error"' || fail "$2 $3 gave no sentence: $body"
+  echo "  $code $3: $(echo "$body" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)["error"])')"
+}
+expect 404 GET "/motiontf/series/0000-no-such-series/loop"
+expect 400 GET "/motiontf/series/$series/loop?design=..%2F..%2Fetc%2Fpasswd"
+expect 400 GET "/motiontf/series/$series/loop?design=no-such-design&size=64x64"
+expect 400 GET "/motiontf/series/$series/loop?size=99999x2"
+expect 400 GET "/motiontf/series/$series/loop?format=gif"
+storescu -aec ORTHANC 127.0.0.1 "$dicom" "$single" > /dev/null 2>&1 || fail "storescu of one MR image failed"
+single_series=$(curl -sf "$url/series" | /usr/bin/python3 -c 'import json, sys; print("\n".join(json.load(sys.stdin)))' | grep -v -e "$series" -e "$new_series" | head -n 1)
+expect 400 GET "/motiontf/series/$single_series/loop?size=64x64"
+grep -q "refused\.\"" "$scratch/answer" && fail "the refusal of a single image does not say why: $(cat "$scratch/answer")"
+
+echo "== a render job killed halfway"
+curl -s -o "$scratch/killed" -w "%{http_code}" "$url/motiontf/series/$series/loop?format=mp4&size=1024x1024&beats=4&design=fig3a-intensity" > "$scratch/killed-code" &
+curl_pid=$!
+pid=""
+for _ in $(seq 300); do
+  pid=$(curl -sf "$url/motiontf/jobs" | /usr/bin/python3 -c 'import json, sys; j = [x["pid"] for x in json.load(sys.stdin)["jobs"] if x["pid"]]; print(j[0] if j else "")')
+  [ -n "$pid" ] && break
+  sleep 0.1
+done
+[ -n "$pid" ] || fail "the long render never showed as a job"
+sleep 0.5
+kill -KILL "$pid"
+wait $curl_pid
+[ "$(cat "$scratch/killed-code")" = 500 ] || fail "the killed job answered $(cat "$scratch/killed-code")"
+grep -q "killed" "$scratch/killed" || fail "the killed job's answer does not say so: $(cat "$scratch/killed")"
+curl -sf "$url/system" > /dev/null || fail "Orthanc stopped answering /system after the killed job"
+kill -0 "$orthanc_pid" || fail "Orthanc died"
+curl -sf -o /dev/null "$url/motiontf/series/$series/loop?format=apng&size=64x64" || fail "a request after the killed job failed"
+[ -z "$(ls "$scratch/work/tmp")" ] || fail "requests left temporaries: $(ls "$scratch/work/tmp")"
+echo "orthanc_plugin_test: passed"
