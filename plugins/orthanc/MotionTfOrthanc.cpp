@@ -265,6 +265,17 @@ RunResult runMotiontf(const std::vector<std::string>& args, JobScope& job) {
     if (l.find("motion: computed and cached") != std::string::npos) r.motionComputed = true;
     if (l.find("motion: from the cache") != std::string::npos) r.motionFromCache = true;
   }
+  // The plugin's work folder is nobody's business: a path into a series
+  // folder ("WORK/series/ID/VERSION/...") reads "series ID".
+  const std::string prefix = (config.work / "series").string() + "/";
+  for (std::size_t at = r.sentence.find(prefix); at != std::string::npos; at = r.sentence.find(prefix, at)) {
+    const std::size_t idStart = at + prefix.size(), idEnd = r.sentence.find('/', idStart);
+    std::size_t end = r.sentence.find(' ', idStart);
+    if (end == std::string::npos) end = r.sentence.size();
+    const std::string id = r.sentence.substr(idStart, std::min(idEnd, end) - idStart);
+    r.sentence.replace(at, end - at, "series " + id);
+    at += 7 + id.size();
+  }
   if (timedOut) throw HttpError(500, "the render job ran past " + std::to_string(config.timeoutSeconds) + " s and was stopped.");
   if (r.signal) throw HttpError(500, std::string("the render job was killed (signal ") + std::to_string(r.signal) + ", " + strsignal(r.signal) + "); nothing was made.");
   if (r.exitCode == 2) throw HttpError(400, r.sentence.empty() ? "the series or the request was refused." : r.sentence);

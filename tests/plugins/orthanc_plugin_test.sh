@@ -113,6 +113,7 @@ storescu -aec ORTHANC 127.0.0.1 "$dicom" "$single" > /dev/null 2>&1 || fail "sto
 single_series=$(curl -sf "$url/series" | /usr/bin/python3 -c 'import json, sys; print("\n".join(json.load(sys.stdin)))' | grep -v -e "$series" -e "$new_series" | head -n 1)
 expect 400 GET "/motiontf/series/$single_series/loop?size=64x64"
 grep -q "refused\.\"" "$scratch/answer" && fail "the refusal of a single image does not say why: $(cat "$scratch/answer")"
+grep -q "$scratch" "$scratch/answer" && fail "an answer names the plugin's work folder: $(cat "$scratch/answer")"
 
 echo "== a render job killed halfway"
 curl -s -o "$scratch/killed" -w "%{http_code}" "$url/motiontf/series/$series/loop?format=mp4&size=1024x1024&beats=4&design=fig3a-intensity" > "$scratch/killed-code" &
