@@ -61,6 +61,8 @@ add_subdirectory(processing)
 add_subdirectory(render)
 add_subdirectory(gui)
 add_subdirectory(plugins)
+# The desktop plugin (plugins/) links the libraries into a shared module.
+set_target_properties(motiontf_dicom motiontf_pacs motiontf_processing motiontf_render motiontf_resources PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_subdirectory(bench)
 
 include(CTest)

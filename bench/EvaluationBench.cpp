@@ -22,6 +22,8 @@
 #include "SunnybrookContours.h"
 #include "TfDesign.h"
 
+#include "BenchImages.h"
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -39,14 +41,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-cv::Mat toImage(const std::vector<float>& rgba, int w, int h) {
-  cv::Mat m(h, w, CV_8UC3);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x)
-      for (int c = 0; c < 3; ++c)
-        m.at<cv::Vec3b>(h - 1 - y, x)[2 - c] = cv::saturate_cast<uchar>(255.0f * std::clamp(rgba[4 * size_t(y * w + x) + size_t(c)], 0.0f, 1.0f));
-  return m;
-}
+using bench::toImage;
 
 void caption(cv::Mat& img, const std::string& text, int y) {
   cv::putText(img, text, {6, y}, cv::FONT_HERSHEY_SIMPLEX, 0.42, {0, 0, 0}, 3, cv::LINE_AA);

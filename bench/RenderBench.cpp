@@ -11,6 +11,8 @@
 #include "Scene.h"
 #include "VtkPeer.h"
 
+#include "BenchImages.h"
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -28,18 +30,11 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
+using bench::toImage;
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v[v.size() / 2];
-}
-
-cv::Mat toImage(const std::vector<float>& rgba, int w, int h) {
-  cv::Mat m(h, w, CV_8UC3);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x)
-      for (int c = 0; c < 3; ++c)
-        m.at<cv::Vec3b>(h - 1 - y, x)[2 - c] = cv::saturate_cast<uchar>(255.0f * std::clamp(rgba[4 * size_t(y * w + x) + size_t(c)], 0.0f, 1.0f));
-  return m;
 }
 
 // A phantom through the frame pipeline: its motion computed by our flow, its labels for the visibility share.

@@ -172,3 +172,13 @@ set_tests_properties(cohort.Slurm PROPERTIES TIMEOUT 600)
 add_test(NAME plugin.Orthanc COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/plugins/orthanc_plugin_test.sh $<TARGET_FILE:motiontf>
   $<TARGET_FILE:motiontf_orthanc> ${MOTIONTF_SHARED_DATA})
 set_tests_properties(plugin.Orthanc PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
+
+# An example desktop host that links Qt only and loads the viewer plugin by path.
+add_executable(qt_plugin_host plugins/QtPluginHost.cpp)
+set_target_properties(qt_plugin_host PROPERTIES AUTOMOC ON)
+target_include_directories(qt_plugin_host PRIVATE ${CMAKE_SOURCE_DIR}/plugins/qt)
+target_link_libraries(qt_plugin_host PRIVATE Qt5::Widgets Qt5::Test)
+target_compile_definitions(qt_plugin_host PRIVATE MOTIONTF_VIEWER_PLUGIN="$<TARGET_FILE:motiontf_viewer>" MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")
+add_dependencies(qt_plugin_host motiontf_viewer)
+add_test(NAME plugin.QtHost COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:qt_plugin_host>)
+set_tests_properties(plugin.QtHost PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT} ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")

@@ -94,16 +94,6 @@ std::string number(const json& j, const char* fmt = "%.3f") {
   return b;
 }
 
-json readJson(const fs::path& p) {
-  std::ifstream in(p);
-  if (!in) return nullptr;
-  try {
-    return json::parse(in);
-  } catch (const std::exception&) {
-    return nullptr;
-  }
-}
-
 fs::path selfExecutable() {
   std::error_code ec;
   const fs::path p = fs::read_symlink("/proc/self/exe", ec);
@@ -143,8 +133,18 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
   return studies;
 }
 
+json readJsonFile(const fs::path& p) {
+  std::ifstream in(p);
+  if (!in) return nullptr;
+  try {
+    return json::parse(in);
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+}
+
 std::string studyStatus(const fs::path& studyOut) {
-  const json j = readJson(studyOut / kSummaryFile);
+  const json j = readJsonFile(studyOut / kSummaryFile);
   return j.is_object() ? j.value("status", "") : "";
 }
 
@@ -153,7 +153,7 @@ std::size_t writeCohortSummary(const fs::path& out) {
   std::error_code ec;
   for (auto it = fs::directory_iterator(out, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
     if (hidden(it->path()) || !it->is_directory(ec)) continue;
-    json j = readJson(it->path() / kSummaryFile);
+    json j = readJsonFile(it->path() / kSummaryFile);
     if (!j.is_object()) continue;
     rows.emplace_back(it->path().filename().string(), std::move(j));
   }
@@ -329,7 +329,7 @@ int runBatch(const BatchArgs& a) {
         close(it->fd);
         const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - it->started).count();
         const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        const json sj = readJson(a.out / it->label / kSummaryFile);
+        const json sj = readJsonFile(a.out / it->label / kSummaryFile);
         std::string line;
         if (code == kProcessDone) {
           const bool same = it->last.find("up to date") != std::string::npos;

@@ -5,6 +5,8 @@
 // scheduler (workflow/) that calls `process` per study. What they share:
 // finding the studies below a folder, the exit codes, and the cohort's
 // summary.csv gathered from the studies' summary.json files.
+#include <nlohmann/json.hpp>
+
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -41,6 +43,9 @@ std::vector<StudyFolder> findStudies(const std::vector<std::filesystem::path>& r
 // OUT/summary.csv from OUT/*/summary.json, one row per study (sorted by
 // label), written atomically. Returns the number of rows.
 std::size_t writeCohortSummary(const std::filesystem::path& out);
+
+// A JSON file, or null when it is missing or not JSON.
+nlohmann::json readJsonFile(const std::filesystem::path& file);
 
 // A study folder's state in OUT: "done", "failed: bad input",
 // "failed: internal", or "" when it has no summary yet.

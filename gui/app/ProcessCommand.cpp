@@ -218,16 +218,6 @@ json motionStatistics(const MotionField4D& f) {
           {"closure", {{"chains", residual.size()}, {"meanMm", rmean}, {"p95Mm", percentile(residual, 0.95)}}}};
 }
 
-json readJson(const fs::path& p) {
-  std::ifstream in(p);
-  if (!in) return nullptr;
-  try {
-    return json::parse(in);
-  } catch (const std::exception&) {
-    return nullptr;
-  }
-}
-
 void writeJson(const fs::path& p, const json& j) {
   std::ofstream o(p);
   o << j.dump(2) << "\n";
@@ -348,7 +338,7 @@ int runProcess(const ProcessArgs& a) {
     const std::string key = hex64(inputs + "\n" + params.dump());
 
     // Nothing changed since the last finished run: nothing to do.
-    const json marker = readJson(out / kDoneMarker);
+    const json marker = readJsonFile(out / kDoneMarker);
     if (marker.is_object() && marker.value("key", "") == key && fs::exists(out / kSummaryFile, ec)) {
       bool whole = true;
       for (const auto& f : marker.value("outputs", json::array())) whole = whole && fs::exists(out / f.get<std::string>(), ec);
