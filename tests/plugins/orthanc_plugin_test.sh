@@ -95,6 +95,14 @@ dcmdump "$scratch/sc.dcm" > "$scratch/sc.dump" 2>&1
 grep -q 'MultiframeTrueColorSecondaryCaptureImageStorage' "$scratch/sc.dump" || fail "the stored object is not a multi-frame secondary capture"
 grep -q '\[NO\].*PatientIdentityRemoved' "$scratch/sc.dump" || fail "the copy in the study still says its identity was removed"
 
+echo "== the browser: the button in Orthanc Explorer and the player page"
+curl -sf "$url/plugins/explorer.js" -o "$scratch/explorer.js" || fail "Orthanc serves no plugin extension of its explorer"
+grep -q "motiontf-loop" "$scratch/explorer.js" || fail "the explorer has no motiontf button"
+curl -sf "$url/motiontf/series/$series/player" -o "$scratch/player.html" || fail "the player page did not answer"
+grep -q "<video" "$scratch/player.html" && grep -q "$series" "$scratch/player.html" || fail "the player page has no video for the series"
+curl -sf -o "$scratch/loop.webm" "$url/motiontf/series/$series/loop?format=webm&size=128x128" || fail "the player's WebM loop failed"
+[ "$(ffprobe -v error -select_streams v:0 -show_entries stream=codec_name -of csv=p=0 "$scratch/loop.webm")" = vp9 ] || fail "the player's loop is not VP9"
+
 echo "== bad requests get a status and a sentence"
 expect() {  # expect STATUS METHOD PATH
   local body code
@@ -134,4 +142,12 @@ curl -sf "$url/system" > /dev/null || fail "Orthanc stopped answering /system af
 kill -0 "$orthanc_pid" || fail "Orthanc died"
 curl -sf -o /dev/null "$url/motiontf/series/$series/loop?format=apng&size=64x64" || fail "a request after the killed job failed"
 [ -z "$(ls "$scratch/work/tmp")" ] || fail "requests left temporaries: $(ls "$scratch/work/tmp")"
+echo "== a series that changes is read again"
+before=$(ls "$scratch/work/series/$series")
+victim=$(curl -sf "$url/series/$series" | /usr/bin/python3 -c 'import json, sys; print(json.load(sys.stdin)["Instances"][0])')
+curl -sf -X DELETE "$url/instances/$victim" > /dev/null || fail "the instance could not be deleted"
+curl -s -o /dev/null "$url/motiontf/series/$series/info"
+after=$(ls "$scratch/work/series/$series")
+[ "$(echo "$after" | wc -l)" = 1 ] && [ "$after" != "$before" ] || fail "the changed series was not read again (before $before, after $after)"
+[ "$(ls "$scratch/work/series/$series/$after" | wc -l)" = 239 ] || fail "the new version does not hold the 239 remaining instances"
 echo "orthanc_plugin_test: passed"
