@@ -8,9 +8,12 @@
 #   workflow/slurm-array.sh /data/cohort-out /data/cohort -- --design fig8c-motion-times-intensity --size 512 512
 #
 # OUT must be on a file system the nodes share. Prints the array's job ID and
-# the summary job's. --wait returns once the summary is written (exit 0 when
-# every task completed). MOTIONTF names the executable (default: motiontf on
-# PATH); the job's environment is the submitter's (sbatch --export=ALL).
+# the summary job's. --wait returns once the summary is written; a task that
+# failed shows as FAILED in sacct, and its study as failed in summary.csv.
+# MOTIONTF names the executable (default: motiontf on PATH); the job's
+# environment is the submitter's (sbatch --export=ALL). OUT/.slurm (the
+# study list, which names the input folders, and the jobs' logs) is readable
+# by its owner only.
 set -euo pipefail
 
 wait_flag=()
@@ -34,9 +37,10 @@ motiontf=$(command -v "${MOTIONTF:-motiontf}") || { echo "slurm-array: ${MOTIONT
 here=$(cd "$(dirname "$0")" && pwd)
 jobs="$out/.slurm"
 mkdir -p "$jobs"
+chmod 0700 "$jobs"
 
 # One line per study: label, folder, name (tab-separated); the options one per line.
-"$motiontf" batch "${folders[@]}" --list | /usr/bin/python3 -c '
+"$motiontf" batch "${folders[@]}" --list --out "$out" | /usr/bin/python3 -c '
 import json, sys
 for s in json.load(sys.stdin):
     print("\t".join((s["label"], s["folder"], s["name"])))' >"$jobs/studies.tsv"

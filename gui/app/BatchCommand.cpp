@@ -155,6 +155,11 @@ std::size_t writeCohortSummary(const fs::path& out) {
     if (hidden(it->path()) || !it->is_directory(ec)) continue;
     json j = readJsonFile(it->path() / kSummaryFile);
     if (!j.is_object()) continue;
+    // Parts of another shape than ours are left out, not fatal.
+    for (const char* k : {"geometry", "motion", "seconds", "study", "heart", "tool"})
+      if (j.contains(k) && !j.at(k).is_object()) j.erase(k);
+    for (const char* k : {"name", "status", "reason"})
+      if (j.contains(k) && !j.at(k).is_string()) j.erase(k);
     rows.emplace_back(it->path().filename().string(), std::move(j));
   }
   std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
@@ -176,11 +181,11 @@ std::size_t writeCohortSummary(const fs::path& out) {
         integer(geo, "columns"), integer(geo, "rows"), integer(geo, "slices"), integer(geo, "phases"),
         spacing.size() == 3 ? number(spacing[0], "%.4f") : "", spacing.size() == 3 ? number(spacing[1], "%.4f") : "",
         spacing.size() == 3 ? number(spacing[2], "%.4f") : "",
-        j.contains("heart") ? number(j["heart"]["heartRateBpm"], "%.1f") : "",
+        j.contains("heart") && j.at("heart").is_object() ? number(j.at("heart").value("heartRateBpm", json()), "%.1f") : "",
         number(at(mo, "meanMm"), "%.4f"), number(at(mo, "peakMm"), "%.4f"),
         number(at(closure, "meanMm"), "%.4f"), number(at(closure, "p95Mm"), "%.4f"),
         mo.value("backend", ""),
-        mo.contains("fromCache") ? (mo["fromCache"].get<bool>() ? "yes" : "no") : "",
+        mo.contains("fromCache") && mo.at("fromCache").is_boolean() ? (mo.at("fromCache").get<bool>() ? "yes" : "no") : "",
         j.contains("loops") ? std::to_string(j["loops"].size()) : "",
         number(at(sec, "import"), "%.2f"), number(at(sec, "motion"), "%.2f"), number(at(sec, "loops"), "%.2f"),
         number(at(sec, "total"), "%.2f"),
@@ -243,7 +248,7 @@ int runBatch(const BatchArgs& a) {
 
     auto start = [&](std::size_t k) {
       const StudyFolder& s = studies[k];
-      std::vector<std::string> args = {"motiontf", "process", s.folder.string(), "--out", (a.out / s.label).string(), "--name", s.name,
+      std::vector<std::string> args = {"motiontf", "process", s.folder.string(), "--out", (a.out / s.label).string(), "--name=" + s.name,
                                        "--format", a.format, "--size", std::to_string(a.width), std::to_string(a.height),
                                        "--beats", std::to_string(a.beats)};
       for (const auto& d : a.designs) args.insert(args.end(), {"--design", d});

@@ -233,7 +233,12 @@ void replaceFolder(const fs::path& stage, const fs::path& out) {
   if (fs::exists(out, ec)) {
     const fs::path old = temporaryBeside(out);
     fs::rename(out, old);
-    fs::rename(stage, out);
+    try {
+      fs::rename(stage, out);
+    } catch (...) {
+      fs::rename(old, out, ec);  // the previous result stays
+      throw;
+    }
     fs::remove_all(old, ec);
   } else {
     fs::rename(stage, out);

@@ -17,8 +17,8 @@
 // workstation, headless), run as a child process: a render that crashes or
 // is killed fails its request and nothing else. Motion is cached in the work
 // folder by the motion cache, keyed by hashes of the series' content only.
-// At most `Workers` jobs run at once; requests for one series are served one
-// at a time, so that concurrent requests compute its motion once.
+// Requests for one series are served one at a time (so that concurrent
+// requests compute its motion once), and at most `Workers` jobs run at once.
 //
 // Configuration (Orthanc's JSON): "MotionTF": { "Executable": "/usr/bin/motiontf",
 //   "WorkDirectory": "/var/lib/orthanc/motiontf", "Workers": 2, "TimeoutSeconds": 900 }
@@ -30,6 +30,7 @@
 #include <poll.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -45,7 +46,7 @@
 #include <memory>
 #include <mutex>
 #include <random>
-#include <regex>
+#include <cctype>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -191,19 +192,28 @@ RunResult runMotiontf(const std::vector<std::string>& args, JobScope& job) {
   for (auto& e : env) cenv.push_back(e.data());
   cenv.push_back(nullptr);
 
-  int out[2], err[2];
-  if (pipe2(out, O_CLOEXEC) != 0 || pipe2(err, O_CLOEXEC) != 0) throw HttpError(500, "the plugin could not make a pipe.");
+  int out[2] = {-1, -1}, err[2] = {-1, -1};
+  if (pipe2(out, O_CLOEXEC) != 0 || pipe2(err, O_CLOEXEC) != 0) {
+    for (int fd : {out[0], out[1], err[0], err[1]})
+      if (fd >= 0) close(fd);
+    throw HttpError(500, "the plugin could not make a pipe.");
+  }
+  // The child runs in its own process group (a kill reaches whatever it
+  // started) and in an empty folder (a design name is never a file there).
+  const std::string cwd = (config.work / "tmp").string();
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
   posix_spawn_file_actions_adddup2(&fa, out[1], 1);
   posix_spawn_file_actions_adddup2(&fa, err[1], 2);
+  posix_spawn_file_actions_addchdir_np(&fa, cwd.c_str());
   posix_spawnattr_t attr;
   posix_spawnattr_init(&attr);
   sigset_t none;
   sigemptyset(&none);
   posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK);
+  posix_spawnattr_setpgroup(&attr, 0);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETPGROUP);
   pid_t pid = 0;
   const int rc = posix_spawnp(&pid, config.executable.c_str(), &fa, &attr, cargv.data(), cenv.data());
   posix_spawn_file_actions_destroy(&fa);
@@ -215,43 +225,66 @@ RunResult runMotiontf(const std::vector<std::string>& args, JobScope& job) {
     close(err[0]);
     throw HttpError(500, "the motiontf executable (" + config.executable + ") could not be started: " + std::strerror(rc) + ".");
   }
+  // Whatever happens below, the pipes are closed and the child is reaped.
+  struct Child {
+    pid_t pid;
+    int out, err;
+    int status = 0;
+    bool reaped = false;
+    ~Child() {
+      close(out);
+      close(err);
+      if (!reaped) {
+        kill(-pid, SIGKILL);
+        waitpid(pid, &status, 0);
+      }
+    }
+  } child{pid, out[0], err[0]};
   job.update([&](Job& j) { j.pid = pid, j.what = "starting"; });
   RunResult r;
   std::string errText, line;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(config.timeoutSeconds);
+  std::chrono::steady_clock::time_point killedAt{};
   bool outOpen = true, errOpen = true, timedOut = false;
   while (outOpen || errOpen) {
-    pollfd fds[2] = {{out[0], short(outOpen ? POLLIN : 0), 0}, {err[0], short(errOpen ? POLLIN : 0), 0}};
+    pollfd fds[2] = {{child.out, short(outOpen ? POLLIN : 0), 0}, {child.err, short(errOpen ? POLLIN : 0), 0}};
     poll(fds, 2, 500);
     char b[4096];
     if (outOpen && (fds[0].revents & (POLLIN | POLLHUP))) {
-      const ssize_t n = read(out[0], b, sizeof b);
+      const ssize_t n = read(child.out, b, sizeof b);
       if (n <= 0) outOpen = false;
       else r.output.append(b, std::size_t(n));
     }
     if (errOpen && (fds[1].revents & (POLLIN | POLLHUP))) {
-      const ssize_t n = read(err[0], b, sizeof b);
+      const ssize_t n = read(child.err, b, sizeof b);
       if (n <= 0) errOpen = false;
       else errText.append(b, std::size_t(n));
-      // Progress: the last complete line ending in a percentage.
-      std::size_t end = errText.find_last_of("\r\n");
-      if (end != std::string::npos) {
-        const std::size_t start = errText.find_last_of("\r\n", end == 0 ? 0 : end - 1);
-        std::string last = errText.substr(start == std::string::npos ? 0 : start + 1, end - (start == std::string::npos ? 0 : start + 1));
-        std::smatch m;
-        static const std::regex pct("^(.*?)\\s+([0-9]{1,3})%$");
-        if (std::regex_match(last, m, pct)) job.update([&](Job& j) { j.what = m[1], j.percent = std::stoi(m[2]); });
+      // Progress: the last complete line, when it ends in " NN%".
+      const std::size_t end = errText.find_last_of("\r\n");
+      if (end != std::string::npos && end > 0) {
+        const std::size_t start = errText.find_last_of("\r\n", end - 1);
+        const std::string last = errText.substr(start == std::string::npos ? 0 : start + 1, end - (start == std::string::npos ? 0 : start + 1));
+        const std::size_t pct = last.size() > 1 && last.back() == '%' ? last.find_last_of(' ') : std::string::npos;
+        if (pct != std::string::npos && pct + 2 < last.size() && pct + 5 >= last.size()) {
+          const std::string digits = last.substr(pct + 1, last.size() - pct - 2);
+          if (!digits.empty() && std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; }))
+            job.update([&](Job& j) { j.what = last.substr(0, pct), j.percent = std::stoi(digits); });
+        }
       }
+      if (errText.size() > (1u << 20)) errText.erase(0, errText.size() - (1u << 19));  // a chatty child stays bounded
     }
-    if (std::chrono::steady_clock::now() > deadline && !timedOut) {
+    const auto now = std::chrono::steady_clock::now();
+    if (now > deadline && !timedOut) {
       timedOut = true;
-      kill(pid, SIGKILL);
+      killedAt = now;
+      kill(-pid, SIGKILL);
     }
+    if (timedOut && now - killedAt > std::chrono::seconds(5)) break;  // something still holds the pipes
   }
-  close(out[0]);
-  close(err[0]);
-  int status = 0;
-  waitpid(pid, &status, 0);
+  if (timedOut) kill(-pid, SIGKILL);
+  waitpid(pid, &child.status, 0);
+  child.reaped = true;
+  const int status = child.status;
   if (WIFEXITED(status)) r.exitCode = WEXITSTATUS(status);
   else if (WIFSIGNALED(status)) r.signal = WTERMSIG(status);
   std::istringstream lines(errText);
@@ -317,25 +350,40 @@ fs::path materialise(const std::string& series, JobScope& job) {
     if (e.path().filename() != version) fs::remove_all(e.path(), ec);
   const fs::path tmp = temporaryName(root, version);
   fs::create_directories(tmp);
-  std::size_t k = 0;
-  for (const auto& i : instances) {
-    job.update([&](Job& j) { j.what = "reading instances from Orthanc", j.percent = int(100 * k / instances.size()); });
-    const std::string bytes = restGet("/instances/" + i + "/file");
-    std::ofstream o(tmp / (i + ".dcm"), std::ios::binary);
+  auto written = [&](const fs::path& file, const std::string& bytes) {
+    std::ofstream o(file, std::ios::binary);
     o.write(bytes.data(), std::streamsize(bytes.size()));
-    if (!o) {
-      fs::remove_all(tmp, ec);
-      throw HttpError(500, "the plugin's work folder " + config.work.string() + " could not be written (disk full?).");
+    o.close();
+    return bool(o);
+  };
+  try {
+    std::size_t k = 0;
+    for (const auto& i : instances) {
+      job.update([&](Job& j) { j.what = "reading instances from Orthanc", j.percent = int(100 * k / instances.size()); });
+      if (!written(tmp / (i + ".dcm"), restGet("/instances/" + i + "/file")))
+        throw HttpError(500, "the plugin's work folder could not be written (disk full?).");
+      ++k;
     }
-    ++k;
+    if (!written(tmp / ".complete", std::to_string(instances.size()) + "\n")) throw HttpError(500, "the plugin's work folder could not be written (disk full?).");
+  } catch (...) {
+    fs::remove_all(tmp, ec);
+    throw;
   }
-  std::ofstream(tmp / ".complete") << instances.size() << "\n";
   fs::rename(tmp, dir, ec);
   if (ec) fs::remove_all(tmp, ec);  // another request finished it first
   return dir;
 }
 
 // ---- Requests.
+
+// Names checked by hand (std::regex recurses per character on long input).
+bool isPresetName(const std::string& s) {
+  return !s.empty() && s.size() <= 64 && std::isalnum((unsigned char)s[0]) &&
+         std::all_of(s.begin(), s.end(), [](char c) { return std::isalnum((unsigned char)c) || c == '-' || c == '_'; });
+}
+bool isOrthancId(const std::string& s) {
+  return !s.empty() && s.size() <= 64 && std::all_of(s.begin(), s.end(), [](char c) { return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f') || c == '-'; });
+}
 
 std::string getArg(const OrthancPluginHttpRequest* r, const std::string& key, const std::string& fallback) {
   for (std::uint32_t i = 0; i < r->getCount; ++i)
@@ -361,7 +409,7 @@ LoopRequest parseLoop(const OrthancPluginHttpRequest* r, const std::string& defa
   LoopRequest q;
   q.design = getArg(r, "design", q.design);
   // Preset names only: a path would let a request read the server's files.
-  if (!std::regex_match(q.design, std::regex("[A-Za-z0-9][A-Za-z0-9_-]{0,63}"))) throw HttpError(400, "design must be a preset name (letters, digits, - and _).");
+  if (!isPresetName(q.design)) throw HttpError(400, "design must be a preset name (letters, digits, - and _).");
   q.format = getArg(r, "format", defaultFormat);
   if (q.format != "mp4" && q.format != "webm" && q.format != "apng" && q.format != "dcm") throw HttpError(400, "format must be mp4, webm, apng or dcm.");
   const std::string size = getArg(r, "size", "512x512");
@@ -433,14 +481,15 @@ template <typename F> OrthancPluginErrorCode guarded(OrthancPluginRestOutput* ou
 
 // A job on one series: a worker, then the series' own lock.
 template <typename F> void seriesJob(const std::string& series, const std::string& kind, F body) {
-  if (!std::regex_match(series, std::regex("[0-9a-f-]{1,64}"))) throw HttpError(404, "there is no series " + series + " in this Orthanc.");
+  if (!isOrthancId(series)) throw HttpError(404, "there is no series " + series + " in this Orthanc.");
   JobScope job(series, kind);
+  // The series first: requests waiting for their series hold no worker.
+  const auto lock = lockFor(series);
+  std::lock_guard<std::mutex> serial(*lock);
   workers.acquire();
   struct Release {
     ~Release() { workers.release(); }
   } release;
-  const auto lock = lockFor(series);
-  std::lock_guard<std::mutex> serial(*lock);
   body(job);
 }
 
@@ -534,7 +583,7 @@ OrthancPluginErrorCode onSecondaryCapture(OrthancPluginRestOutput* output, const
 OrthancPluginErrorCode onPlayer(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
   return guarded(output, url, [&] {
     const std::string series = r->groups[0];
-    if (!std::regex_match(series, std::regex("[0-9a-f-]{1,64}"))) throw HttpError(404, "there is no series " + series + " in this Orthanc.");
+    if (!isOrthancId(series)) throw HttpError(404, "there is no series " + series + " in this Orthanc.");
     const std::string page = R"(<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>motiontf loop</title>
 <style>body{background:#111;color:#ddd;font-family:sans-serif;margin:1.5em} video{display:block;margin-top:1em;max-width:100%}
@@ -620,6 +669,11 @@ ORTHANC_PLUGINS_API int32_t OrthancPluginInitialize(OrthancPluginContext* c) {
     config.workers = std::clamp(mine.value("Workers", config.workers), 1, 64);
     config.timeoutSeconds = std::clamp(mine.value("TimeoutSeconds", config.timeoutSeconds), 10, 24 * 3600);
     fs::create_directories(config.work / "tmp");
+    // It holds the series' instances: ours alone, and not a folder someone else made.
+    struct stat st {};
+    if (stat(config.work.c_str(), &st) != 0 || st.st_uid != geteuid())
+      throw std::runtime_error(config.work.string() + " is not owned by Orthanc's user");
+    fs::permissions(config.work, fs::perms::owner_all, fs::perm_options::replace);
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(config.work / "tmp", ec)) fs::remove_all(e.path(), ec);  // from a previous run
   } catch (const std::exception& e) {

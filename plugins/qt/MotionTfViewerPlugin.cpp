@@ -11,10 +11,12 @@
 #include <QEventLoop>
 #include <QFile>
 #include <QObject>
+#include <QPointer>
 #include <QTemporaryDir>
 #include <QTimer>
 
 #include <memory>
+#include <vector>
 
 namespace {
 
@@ -33,6 +35,8 @@ public:
       QFile f(QDir(dir->path()).filePath(QStringLiteral("%1.dcm").arg(k++, 5, 10, QLatin1Char('0'))));
       if (!f.open(QIODevice::WriteOnly) || f.write(bytes) != bytes.size()) return QStringLiteral("The files could not be written to a private folder (disk full?).");
     }
+    // The previous folder may still be loading: it goes with the viewer, not now.
+    if (files_) previous_.push_back(std::move(files_));
     files_ = std::move(dir);
     openStudy(files_->path());
     return {};
@@ -84,11 +88,18 @@ public:
       bool needsMotion = o.compose.chain;
       for (const auto& t : o.tiles) needsMotion = needsMotion || t.design.usesMotion();
       if (needsMotion && !hasMotion()) {
+        // The host may close the viewer or open another study meanwhile.
+        QPointer<Viewer> self(this);
         QEventLoop wait;
         QObject::connect(this, &StudyViewer::motionReady, &wait, &QEventLoop::quit);
+        QObject::connect(this, &StudyViewer::loadFailed, &wait, &QEventLoop::quit);
+        QObject::connect(this, &StudyViewer::studyLoaded, &wait, &QEventLoop::quit);
+        QObject::connect(this, &QObject::destroyed, &wait, &QEventLoop::quit);
         QTimer::singleShot(30 * 60 * 1000, &wait, &QEventLoop::quit);
         wait.exec();
-        if (!hasMotion()) return QStringLiteral("The study's motion was not ready within 30 minutes.");
+        if (!self) return QStringLiteral("The viewer was closed before its motion was ready.");
+        if (!hasMotion()) return QStringLiteral("The study's motion was not ready (another study was opened, or 30 minutes passed).");
+        o.tiles = exportTiles();
       }
       motiontf::gui::exportLoop(studyInputs(), o, out.toStdString());
       return {};
@@ -99,6 +110,7 @@ public:
 
 private:
   std::unique_ptr<QTemporaryDir> files_;
+  std::vector<std::unique_ptr<QTemporaryDir>> previous_;
 };
 
 } // namespace
