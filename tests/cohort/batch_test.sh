@@ -40,6 +40,11 @@ grep -q '"failed: bad input"' "$scratch/bad/summary.json" || fail "the broken st
 [ -f "$scratch/bad/.motiontf-done.json" ] && fail "a failed study got a done-marker"
 "$bin" process "$studies/heart-a/dicom" --design no-such-design --out "$scratch/bad-design" > /dev/null 2>&1
 [ $? = 2 ] || fail "an unknown design did not exit 2"
+touch "$scratch/a-file"
+"$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/a-file/out" > "$scratch/p5.log" 2>&1
+code=$?
+[ $code = 3 ] || fail "an output folder that cannot be made exited $code, not 3 (internal): $(cat "$scratch/p5.log")"
+grep -q "failed: internal" "$scratch/p5.log" || fail "the internal failure was not said: $(cat "$scratch/p5.log")"
 mkdir -p "$scratch/foreign" && touch "$scratch/foreign/keep.txt"
 "$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/foreign" > /dev/null 2>&1
 [ $? = 2 ] && [ -f "$scratch/foreign/keep.txt" ] || fail "process replaced a folder it did not write"
