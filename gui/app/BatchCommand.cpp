@@ -40,8 +40,6 @@ using nlohmann::json;
 namespace motiontf::app {
 namespace {
 
-bool hidden(const fs::path& p) { return !p.filename().empty() && p.filename().string()[0] == '.'; }
-
 bool looksLikeDicom(const fs::path& p) {
   std::string ext = p.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
@@ -52,10 +50,8 @@ bool looksLikeDicom(const fs::path& p) {
 }
 
 std::string hex8(const std::string& s) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
   char b[9];
-  std::snprintf(b, sizeof b, "%08llx", (unsigned long long)(h & 0xffffffffull));
+  std::snprintf(b, sizeof b, "%08llx", (unsigned long long)(fnv1a(s) & 0xffffffffull));
   return b;
 }
 
@@ -68,7 +64,7 @@ void collectStudyFolders(const fs::path& dir, std::vector<fs::path>& found, int 
   bool holdsDicom = false;
   for (auto it = fs::directory_iterator(dir, fs::directory_options::skip_permission_denied, ec); !ec && it != fs::directory_iterator();
        it.increment(ec)) {
-    if (hidden(it->path())) continue;
+    if (isHidden(it->path())) continue;
     if (it->is_directory(ec) && !it->is_symlink(ec)) subdirs.push_back(it->path());
     else if (!holdsDicom && it->is_regular_file(ec) && looksLikeDicom(it->path())) holdsDicom = true;
   }
@@ -120,7 +116,7 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
       // The label of the first DICOM file that has a Study Instance UID.
       std::string uid;
       for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator() && uid.empty(); it.increment(ec)) {
-        if (hidden(it->path()) || !it->is_regular_file(ec) || !looksLikeDicom(it->path())) continue;
+        if (isHidden(it->path()) || !it->is_regular_file(ec) || !looksLikeDicom(it->path())) continue;
         const auto scan = dicom::scanFile(it->path());
         if (!scan.images.empty() && !scan.images.front().studyInstanceUid.empty()) uid = scan.images.front().studyInstanceUid;
       }
@@ -152,7 +148,7 @@ std::size_t writeCohortSummary(const fs::path& out) {
   std::vector<std::pair<std::string, json>> rows;
   std::error_code ec;
   for (auto it = fs::directory_iterator(out, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
-    if (hidden(it->path()) || !it->is_directory(ec)) continue;
+    if (isHidden(it->path()) || !it->is_directory(ec)) continue;
     json j = readJsonFile(it->path() / kSummaryFile);
     if (!j.is_object()) continue;
     // Parts of another shape than ours are left out, not fatal.

@@ -7,6 +7,7 @@
 // summary.csv gathered from the studies' summary.json files.
 #include <nlohmann/json.hpp>
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -43,6 +44,16 @@ std::vector<StudyFolder> findStudies(const std::vector<std::filesystem::path>& r
 // OUT/summary.csv from OUT/*/summary.json, one row per study (sorted by
 // label), written atomically. Returns the number of rows.
 std::size_t writeCohortSummary(const std::filesystem::path& out);
+
+// A hidden file or folder (".name"): skipped when studies are searched and fingerprinted.
+inline bool isHidden(const std::filesystem::path& p) { return !p.filename().empty() && p.filename().string()[0] == '.'; }
+
+// FNV-1a of some text: fingerprints and labels of the cohort commands.
+inline std::uint64_t fnv1a(const std::string& s) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
 
 // A JSON file, or null when it is missing or not JSON.
 nlohmann::json readJsonFile(const std::filesystem::path& file);

@@ -47,10 +47,8 @@ using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 std::string hex64(const std::string& s) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
   char b[17];
-  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
+  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)fnv1a(s));
   return b;
 }
 
@@ -62,8 +60,6 @@ std::string utcNow() {
   std::strftime(b, sizeof b, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return b;
 }
-
-bool hidden(const fs::path& p) { return !p.filename().empty() && p.filename().string()[0] == '.'; }
 
 // What the study is read from, as names, sizes and modification times: a
 // changed, added or removed file changes it, and nothing needs to be read.
@@ -79,7 +75,7 @@ std::string inputsFingerprint(const std::string& input) {
   if (fs::is_directory(root, ec)) {
     for (auto it = fs::recursive_directory_iterator(root, fs::directory_options::skip_permission_denied, ec);
          !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
-      if (hidden(it->path())) {
+      if (isHidden(it->path())) {
         if (it->is_directory(ec)) it.disable_recursion_pending();
         continue;
       }
@@ -381,10 +377,7 @@ int runProcess(const ProcessArgs& a) {
     for (auto u : motion->unsolved) unsolved += u;
     json stats = motionStatistics(motion->field);
     stats["fromCache"] = cached;
-    std::string backend = motion->backend;  // what computed it, whether or not it came from the cache
-    if (const std::string tag = " (cached)"; backend.size() > tag.size() && backend.compare(backend.size() - tag.size(), tag.size(), tag) == 0)
-      backend.resize(backend.size() - tag.size());
-    stats["backend"] = backend;
+    stats["backend"] = motion->backend;
     stats["unsolvedPercent"] = motion->unsolved.empty() ? 0.0 : 100.0 * double(unsolved) / double(g.voxelsPerPhase() * g.size[3]);
     stats["warnings"] = motion->warnings;
     summary["motion"] = stats;

@@ -460,8 +460,14 @@ void answerJson(OrthancPluginRestOutput* output, const json& j) {
   OrthancPluginAnswerBuffer(context, output, s.data(), std::uint32_t(s.size()), "application/json");
 }
 
-// Every route: errors become their status with {"error": sentence}; nothing escapes into Orthanc.
-template <typename F> OrthancPluginErrorCode guarded(OrthancPluginRestOutput* output, const char* url, F body) {
+// Every route: another method than its own is refused, errors become their
+// status with {"error": sentence}; nothing escapes into Orthanc.
+template <typename F>
+OrthancPluginErrorCode guarded(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r, OrthancPluginHttpMethod method, F body) {
+  if (r->method != method) {
+    OrthancPluginSendMethodNotAllowed(context, output, method == OrthancPluginHttpMethod_Post ? "POST" : "GET");
+    return OrthancPluginErrorCode_Success;
+  }
   try {
     body();
     ++requestsServed;
@@ -494,11 +500,7 @@ template <typename F> void seriesJob(const std::string& series, const std::strin
 }
 
 OrthancPluginErrorCode onInfo(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
-  if (r->method != OrthancPluginHttpMethod_Get) {
-    OrthancPluginSendMethodNotAllowed(context, output, "GET");
-    return OrthancPluginErrorCode_Success;
-  }
-  return guarded(output, url, [&] {
+  return guarded(output, url, r, OrthancPluginHttpMethod_Get, [&] {
     const std::string series = r->groups[0];
     seriesJob(series, "info", [&](JobScope& job) {
       const fs::path dir = materialise(series, job);
@@ -518,11 +520,7 @@ const char* mimeOf(const std::string& format) {
 }
 
 OrthancPluginErrorCode onLoop(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
-  if (r->method != OrthancPluginHttpMethod_Get) {
-    OrthancPluginSendMethodNotAllowed(context, output, "GET");
-    return OrthancPluginErrorCode_Success;
-  }
-  return guarded(output, url, [&] {
+  return guarded(output, url, r, OrthancPluginHttpMethod_Get, [&] {
     const std::string series = r->groups[0];
     const LoopRequest q = parseLoop(r, "mp4");
     seriesJob(series, "loop", [&](JobScope& job) {
@@ -538,11 +536,7 @@ OrthancPluginErrorCode onLoop(OrthancPluginRestOutput* output, const char* url, 
 // patient and study attributes, made by Orthanc, replaces the upload. The
 // identity never leaves Orthanc.
 OrthancPluginErrorCode onSecondaryCapture(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
-  if (r->method != OrthancPluginHttpMethod_Post) {
-    OrthancPluginSendMethodNotAllowed(context, output, "POST");
-    return OrthancPluginErrorCode_Success;
-  }
-  return guarded(output, url, [&] {
+  return guarded(output, url, r, OrthancPluginHttpMethod_Post, [&] {
     const std::string series = r->groups[0];
     LoopRequest q = parseLoop(r, "dcm");
     q.format = "dcm";
@@ -581,7 +575,7 @@ OrthancPluginErrorCode onSecondaryCapture(OrthancPluginRestOutput* output, const
 }
 
 OrthancPluginErrorCode onPlayer(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
-  return guarded(output, url, [&] {
+  return guarded(output, url, r, OrthancPluginHttpMethod_Get, [&] {
     const std::string series = r->groups[0];
     if (!isOrthancId(series)) throw HttpError(404, "there is no series " + series + " in this Orthanc.");
     const std::string page = R"(<!DOCTYPE html>
@@ -621,8 +615,8 @@ document.getElementById('play').onclick = async () => {
   });
 }
 
-OrthancPluginErrorCode onJobs(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest*) {
-  return guarded(output, url, [&] {
+OrthancPluginErrorCode onJobs(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
+  return guarded(output, url, r, OrthancPluginHttpMethod_Get, [&] {
     json list = json::array();
     {
       std::lock_guard<std::mutex> l(jobsMutex);

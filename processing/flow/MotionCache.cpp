@@ -94,7 +94,7 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
     }
     r.unsolved = j.at("unsolved").get<std::vector<std::size_t>>();
     r.warnings = j.at("warnings").get<std::vector<std::string>>();
-    r.backend = j.at("backend").get<std::string>() + " (cached)";
+    r.backend = j.at("backend").get<std::string>();  // what computed it; cachedMotion's flag says it came from here
     r.secondsPerPair = j.at("secondsPerPair").get<double>();
     return r;
   } catch (...) {
