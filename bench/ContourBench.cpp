@@ -168,7 +168,7 @@ int main(int argc, char** argv) {
     auto concentration = [&](Attributes& a, Attribute which) {
       std::vector<double> c;
       for (const auto& s : study.slices)
-        if (!s.outer.empty()) c.push_back(bench::massConcentration(a.get(which, s.outerPhase), g, s.slice, s.outer));
+        if (!s.outer.empty()) c.push_back(bench::massConcentration(*a.get(which, s.outerPhase), g, s.slice, s.outer));
       return mean(c);
     };
     const double cI = concentration(still, Attribute::I), cGI = concentration(still, Attribute::gI);

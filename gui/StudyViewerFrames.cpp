@@ -153,7 +153,7 @@ void StudyViewer::renderViewport(int i) {
   if (v.design.usesMotion() && !d.motion) return v.scene->showMessage(QString::fromStdString(v.design.name + ": computing motion..."));
   if (v.standardDvr) {
     v.dirty = false;
-    v.scene->showStandardDvr(d.study->attributes().get(Attribute::I, size_t(vphase)), d.cine->geometry(), v.design,
+    v.scene->showStandardDvr(*d.study->attributes().get(Attribute::I, size_t(vphase)), d.cine->geometry(), v.design,
                              tr("standard DVR (VTK vtkSmartVolumeMapper)\nintensity through the %1 map\nphase %2 / %3")
                                  .arg(QString::fromStdString(v.design.colourMap.name()))
                                  .arg(vphase + 1)

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <stdexcept>
 
 namespace motiontf {
@@ -37,8 +38,16 @@ std::vector<double> phaseStepScale(const Cine4D& cine) {
   return scale;
 }
 
-Attributes::Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion)
-    : cine_(cine), motionProvider_(std::move(motion)), stepScale_(phaseStepScale(cine)) {
+std::size_t Attributes::defaultCacheBytes() {
+  if (const char* mb = std::getenv("MOTIONTF_ATTRIBUTE_CACHE_MB"); mb && *mb) {
+    const double v = std::atof(mb);
+    if (v > 0 && v < 1e9) return std::size_t(v * 1024 * 1024);
+  }
+  return std::size_t(128) << 20;
+}
+
+Attributes::Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion, std::size_t cacheBytes)
+    : cine_(cine), motionProvider_(std::move(motion)), stepScale_(phaseStepScale(cine)), cacheBudget_(cacheBytes) {
   const auto s = flow::robustScale(cine);
   low_ = s.low;
   high_ = s.high;
@@ -61,7 +70,8 @@ double Attributes::studyScale(Attribute a) {
   std::vector<float> sample;
   const bool motionOnly = a == Attribute::mu || a == Attribute::gmu;
   for (std::size_t t = 0; t < cine_.geometry().size[3]; ++t) {
-    const auto& v = get(a, t);
+    const auto volume = get(a, t);
+    const auto& v = *volume;
     // A fixed subsample: deterministic.
     for (std::size_t i = 0; i < v.size(); i += 7)
       if (std::isfinite(v[i]) && (!motionOnly || v[i] > 0)) sample.push_back(v[i]);
@@ -78,7 +88,8 @@ double Attributes::studyScale(Attribute a) {
 
 std::vector<float> Attributes::normalised(Attribute a, std::size_t phase) {
   const float inv = float(1.0 / studyScale(a));
-  const auto& v = get(a, phase);
+  const auto volume = get(a, phase);
+  const auto& v = *volume;
   std::vector<float> out(v.size());
   for (std::size_t i = 0; i < v.size(); ++i) out[i] = std::isfinite(v[i]) ? std::clamp(v[i] * inv, 0.0f, 1.0f) : 0.0f;
   return out;
@@ -107,13 +118,17 @@ std::vector<float> Attributes::gradientMagnitude(const std::vector<float>& v) co
   return out;
 }
 
-const std::vector<float>& Attributes::get(Attribute a, std::size_t phase) {
+AttributeVolume Attributes::get(Attribute a, std::size_t phase) {
   const auto& g = cine_.geometry();
   if (phase >= g.size[3]) throw std::out_of_range("phase " + std::to_string(phase) + " of " + std::to_string(g.size[3]));
+  const auto key = std::make_pair(int(a), phase);
   {
     std::lock_guard lock(mutex_);
-    auto it = cache_.find({int(a), phase});
-    if (it != cache_.end()) return it->second;
+    auto it = cache_.find(key);
+    if (it != cache_.end()) {
+      it->second.lastUse = ++useClock_;
+      return it->second.volume;
+    }
   }
   std::vector<float> v;
   const std::size_t n = g.voxelsPerPhase();
@@ -128,7 +143,7 @@ const std::vector<float>& Attributes::get(Attribute a, std::size_t phase) {
       }
       break;
     }
-    case Attribute::gI: v = gradientMagnitude(get(Attribute::I, phase)); break;
+    case Attribute::gI: v = gradientMagnitude(*get(Attribute::I, phase)); break;
     case Attribute::mu: {
       const MotionField4D& m = motion();
       const float* u = m.phase(phase);
@@ -141,20 +156,38 @@ const std::vector<float>& Attributes::get(Attribute a, std::size_t phase) {
       }
       break;
     }
-    case Attribute::gmu: v = gradientMagnitude(get(Attribute::mu, phase)); break;
+    case Attribute::gmu: v = gradientMagnitude(*get(Attribute::mu, phase)); break;
   }
+  auto volume = std::make_shared<const std::vector<float>>(std::move(v));
   std::lock_guard lock(mutex_);
-  return cache_.emplace(std::make_pair(int(a), phase), std::move(v)).first->second;
+  // Another thread may have computed the same volume meanwhile: the first one stays.
+  auto [it, inserted] = cache_.try_emplace(key, Entry{volume, 0});
+  it->second.lastUse = ++useClock_;
+  if (!inserted) return it->second.volume;
+  cacheBytes_ += volume->size() * sizeof(float);
+  while (cacheBytes_ > cacheBudget_ && cache_.size() > 1) {
+    auto oldest = cache_.end();
+    for (auto e = cache_.begin(); e != cache_.end(); ++e)
+      if (e->first != key && (oldest == cache_.end() || e->second.lastUse < oldest->second.lastUse)) oldest = e;
+    cacheBytes_ -= oldest->second.volume->size() * sizeof(float);
+    cache_.erase(oldest);
+  }
+  return volume;
 }
 
-bool Attributes::isComputed(Attribute a, std::size_t phase) const {
+bool Attributes::isCached(Attribute a, std::size_t phase) const {
   std::lock_guard lock(mutex_);
   return cache_.count({int(a), phase}) > 0;
 }
 
-std::size_t Attributes::computedCount() const {
+std::size_t Attributes::cachedCount() const {
   std::lock_guard lock(mutex_);
   return cache_.size();
+}
+
+std::size_t Attributes::cachedBytes() const {
+  std::lock_guard lock(mutex_);
+  return cacheBytes_;
 }
 
 } // namespace motiontf

@@ -7,14 +7,19 @@
 // its flow says (flow/MotionEvidence.h), and with the time each phase pair
 // spans taken from the trigger times and the R-R interval, so that the pair
 // across the gating gap (last phase to the first) is no spike. Computed lazily: only what a consumer asks
-// for is computed, once per phase; asking for I or gI never computes motion.
+// for is computed; asking for I or gI never computes motion. Computed volumes are kept in a cache of
+// bounded size: past its budget the least recently used are let go and computed again when next asked
+// (a few milliseconds each, from the study and the motion field), so a study's four attributes over
+// every phase are never all held at once.
 #include "AttributeSet.h"
 #include "Cine4D.h"
 #include "MotionField4D.h"
 
 #include <array>
 #include <functional>
+#include <cstdint>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <vector>
 
@@ -26,15 +31,21 @@ namespace motiontf {
 // quarter of the median step).
 std::vector<double> phaseStepScale(const Cine4D& cine);
 
+// One phase of one attribute; it stays valid after the cache lets it go.
+using AttributeVolume = std::shared_ptr<const std::vector<float>>;
+
 class Attributes {
 public:
+  // 128 MiB, or MOTIONTF_ATTRIBUTE_CACHE_MB where set to a positive number
+  // (a machine with memory to spare can keep every phase of every attribute).
+  static std::size_t defaultCacheBytes();
   // `motion` is called at most once, the first time mu or gmu is needed.
-  Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion);
+  Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion, std::size_t cacheBytes = defaultCacheBytes());
 
-  // Voxels of one phase (x fastest), computed on first request, in their own
+  // Voxels of one phase (x fastest), from the cache or computed, in their own
   // units: I normalised to the study's robust window, gI per mm, mu in mm
   // per typical phase step, gmu per mm of that.
-  const std::vector<float>& get(Attribute a, std::size_t phase);
+  AttributeVolume get(Attribute a, std::size_t phase);
   // The one place the transfer function's inputs are brought into [0,1]:
   // I as get() gives it; gI, mu and gmu divided by their 99th percentile
   // over the whole study (mu and gmu over the voxels that moved, so that
@@ -43,8 +54,9 @@ public:
   // computes it for every phase.
   std::vector<float> normalised(Attribute a, std::size_t phase);
   double studyScale(Attribute a);  // the divisor normalised() uses (1 for I)
-  bool isComputed(Attribute a, std::size_t phase) const;
-  std::size_t computedCount() const;
+  bool isCached(Attribute a, std::size_t phase) const;
+  std::size_t cachedCount() const;
+  std::size_t cachedBytes() const;
   bool motionRequested() const { return motionField_ != nullptr; }
   double intensityLow() const { return low_; }
   double intensityHigh() const { return high_; }
@@ -61,7 +73,14 @@ private:
   std::array<double, 4> scale_{1, 0, 0, 0};     // 0: not yet computed
   mutable std::mutex mutex_;
   std::mutex scaleMutex_;                        // held while a study scale is computed
-  std::map<std::pair<int, std::size_t>, std::vector<float>> cache_;
+  struct Entry {
+    AttributeVolume volume;
+    std::uint64_t lastUse = 0;
+  };
+  std::size_t cacheBudget_;
+  std::size_t cacheBytes_ = 0;                   // under mutex_
+  std::uint64_t useClock_ = 0;                   // under mutex_
+  std::map<std::pair<int, std::size_t>, Entry> cache_;
 };
 
 } // namespace motiontf

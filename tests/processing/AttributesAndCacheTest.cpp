@@ -31,15 +31,18 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
     field = estimateMotion(c, FlowParams{}).field;
     return field;
   });
-  const auto& I = a.get(Attribute::I, 1);
-  const auto& gI = a.get(Attribute::gI, 1);
+  const auto IVolume = a.get(Attribute::I, 1);
+  const auto& I = *IVolume;
+  const auto gIVolume = a.get(Attribute::gI, 1);
+  const auto& gI = *gIVolume;
   EXPECT_EQ(motionCalls, 0);
   EXPECT_FALSE(a.motionRequested());
-  EXPECT_EQ(a.computedCount(), 2u);
-  EXPECT_FALSE(a.isComputed(Attribute::I, 0));
+  EXPECT_EQ(a.cachedCount(), 2u);
+  EXPECT_FALSE(a.isCached(Attribute::I, 0));
   for (float v : I) ASSERT_TRUE(v >= 0 && v <= 1);
   EXPECT_GT(*std::max_element(gI.begin(), gI.end()), 0.0f);
-  const auto& mu = a.get(Attribute::mu, 1);
+  const auto muVolume = a.get(Attribute::mu, 1);
+  const auto& mu = *muVolume;
   (void)a.get(Attribute::gmu, 2);
   (void)a.get(Attribute::mu, 3);
   EXPECT_EQ(motionCalls, 1);  // once, however many phases ask
@@ -54,7 +57,30 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
     moving += mu[i] > 0;
   }
   EXPECT_GT(moving, 0u);
-  EXPECT_EQ(&a.get(Attribute::mu, 1), &mu);  // cached, not recomputed
+  EXPECT_EQ(a.get(Attribute::mu, 1), muVolume);  // cached, not recomputed
+}
+
+// The cache stays within its budget: the least recently used volumes go,
+// come back equal when asked again, and a volume handed out stays valid.
+TEST(Attributes, CacheStaysWithinItsBudget) {
+  Cine4D c = smallStudy(6);
+  const std::size_t volume = c.geometry().voxelsPerPhase() * sizeof(float);
+  Attributes a(c, nullptr, 2 * volume);
+  Attributes unbounded(c, nullptr, std::size_t(1) << 40);
+  const auto first = a.get(Attribute::gI, 0);  // I of phase 0 is computed for it
+  const std::vector<float> firstCopy = *first;
+  for (std::size_t t = 1; t < 6; ++t) {
+    (void)a.get(Attribute::I, t);
+    ASSERT_LE(a.cachedBytes(), 2 * volume);
+  }
+  EXPECT_EQ(a.cachedCount(), 2u);
+  EXPECT_TRUE(a.isCached(Attribute::I, 5));
+  EXPECT_TRUE(a.isCached(Attribute::I, 4));
+  EXPECT_FALSE(a.isCached(Attribute::gI, 0));
+  EXPECT_EQ(*first, firstCopy);                              // still valid after it was let go
+  EXPECT_EQ(*a.get(Attribute::gI, 0), *unbounded.get(Attribute::gI, 0));  // computed again, the same
+  EXPECT_EQ(a.studyScale(Attribute::gI), unbounded.studyScale(Attribute::gI));
+  EXPECT_LE(a.cachedBytes(), 2 * volume);
 }
 
 TEST(Attributes, GradientIsInPhysicalUnits) {
@@ -68,7 +94,8 @@ TEST(Attributes, GradientIsInPhysicalUnits) {
       for (size_t y = 0; y < 12; ++y)
         for (size_t x = 0; x < 16; ++x) c.phase(t)[(z * 12 + y) * 16 + x] = float(x);
   Attributes a(c, nullptr);
-  const auto& gI = a.get(Attribute::gI, 0);
+  const auto gIVolume = a.get(Attribute::gI, 0);
+  const auto& gI = *gIVolume;
   const double range = a.intensityHigh() - a.intensityLow();  // percentiles of 0..15
   EXPECT_NEAR(gI[(2 * 12 + 6) * 16 + 8], 1.0 / range / 0.5, 1e-5);
   EXPECT_THROW(a.get(Attribute::mu, 0), std::logic_error);

@@ -102,7 +102,8 @@ TEST(MotionEvidence, MovingRingInEmptySpaceHasNoHalo) {
       p.motionEvidence = evidence;
       const auto r = estimateMotion(c, p, Progress::none(), b);
       Attributes a(c, [&]() -> const MotionField4D& { return r.field; });
-      const auto& mu = a.get(Attribute::mu, 1);  // the ring grows from phase 1 to 2
+      const auto muVolume = a.get(Attribute::mu, 1);
+      const auto& mu = *muVolume;  // the ring grows from phase 1 to 2
       const double rIn = 13 + 1.5, half = 2.5;
       std::vector<double> ring, outside;
       for (std::size_t z = 1; z + 1 < 6; ++z)
@@ -146,7 +147,8 @@ TEST(MotionEvidence, StaticTissueBesideMotionGetsNoMu) {
         for (std::size_t x = 50; x < 62; ++x) c.phase(t)[(z * 64 + y) * 64 + x] = float(500 + 120 * std::sin(0.9 * double(x)) * std::cos(0.7 * double(y)));
   const auto r = estimateMotion(c, FlowParams{}, Progress::none(), Backend::Reference);
   Attributes a(c, [&]() -> const MotionField4D& { return r.field; });
-  const auto& mu = a.get(Attribute::mu, 1);
+  const auto muVolume = a.get(Attribute::mu, 1);
+  const auto& mu = *muVolume;
   double blockMax = 0;
   std::vector<double> ring;
   for (std::size_t z = 1; z + 1 < 6; ++z)
@@ -176,8 +178,8 @@ TEST(MotionEvidence, PhaseStepsComeFromTriggerTimesAndTheRRInterval) {
   MotionField4D f(c.geometry());
   for (std::size_t t = 0; t < 10; ++t) f.phase(t)[0] = t == 9 ? 5.0f : 1.0f;
   Attributes a(c, [&]() -> const MotionField4D& { return f; });
-  EXPECT_FLOAT_EQ(a.get(Attribute::mu, 3)[0], 1.0f);
-  EXPECT_FLOAT_EQ(a.get(Attribute::mu, 9)[0], 1.0f);
+  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 3))[0], 1.0f);
+  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 9))[0], 1.0f);
   // Unknown or inconsistent timing: all steps count the same.
   c.rrIntervalMs = 0;
   for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
