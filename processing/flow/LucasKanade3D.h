@@ -66,6 +66,11 @@ struct FlowParams {
                                              // finest level cannot undo it: it keeps what it cannot see. < 0 = off
   double noiseSigma = 0;                     // Rician noise scale in the units of the volumes given (0: estimated from I,
                                              // MotionEvidence.h); the static test's noise
+  bool medianFilter = true;                  // finest result: the separable 5-tap median of each component, along x
+                                             // then y (Narendra 1981; the robust step of Sun, Roth & Black's
+                                             // Classic+NL is a 5 x 5 median). Window flow is smooth; this removes
+                                             // its outliers (noise, a window straddling a moving and a static
+                                             // structure) without blurring motion edges
   bool cycleClosure = true;                  // estimateMotion spreads each trajectory's drift round the cycle over
                                              // its steps (CycleClosure.h)
   bool motionEvidence = true;                // estimateMotion also weighs every voxel by the evidence that it
@@ -143,6 +148,17 @@ constexpr double kSorOmega = 1.8;
 
 // Name of what Auto runs on: the OpenCL device, or why the reference is used.
 std::string backendDescription();
+
+// The median filter of both implementations (medianFilter), in place on a
+// finished field (3 per voxel, x fastest): per component the median of
+// kMedianTaps along x (every voxel), then of that along y, kept at the
+// voxels with confidence > 0 (the others keep their value). Windows are
+// clipped to the image; an even count takes the upper of the two middle
+// values. Neighbours count whatever their confidence.
+constexpr int kMedianTaps = 5;
+void medianFilterReference(std::vector<float>& displacementMm, const std::vector<float>& confidence, const std::array<std::size_t, 3>& size);
+// The same through the OpenCL kernels (median_x, median_y), on a field in host memory.
+void medianFilterOpenCL(std::vector<float>& displacementMm, const std::vector<float>& confidence, const std::array<std::size_t, 3>& size);
 
 // Replaces NaN/Inf by 0; returns how many were replaced.
 std::size_t sanitise(std::vector<float>& v);

@@ -25,6 +25,32 @@ int i32(std::size_t v) { return int(v); }
 
 } // namespace
 
+namespace {
+void runMedian(Context& ctx, const Buffer& v, const Buffer& none, const Buffer& conf, Buffer& out, const std::array<std::size_t, 3>& size) {
+  static_assert(kMedianTaps == 5, "median_x and median_y are written for 5 taps");
+  cl_program prog = ctx.program("kernels/lucas_kanade_3d.cl");
+  const std::size_t n = size[0] * size[1] * size[2];
+  Buffer tmp(ctx, n * 12);
+  Kernel kx(prog, "median_x"), ky(prog, "median_y");
+  kx.arg(0, v).arg(1, none).arg(2, tmp).arg(3, i32(size[0])).arg(4, i32(n));
+  kx.run(ctx, n);
+  ky.arg(0, tmp).arg(1, v).arg(2, conf).arg(3, out).arg(4, i32(size[0])).arg(5, i32(size[1])).arg(6, i32(n));
+  ky.run(ctx, n);
+}
+} // namespace
+
+void medianFilterOpenCL(std::vector<float>& v, const std::vector<float>& confidence, const std::array<std::size_t, 3>& size) {
+  Context* ctx = Context::shared();
+  if (!ctx) throw std::runtime_error("OpenCL is not available: " + Context::unavailableReason());
+  const std::size_t n = size[0] * size[1] * size[2];
+  if (n == 0 || v.size() != 3 * n || confidence.size() != n) throw std::invalid_argument("medianFilterOpenCL: sizes do not match the grid");
+  const std::vector<int> none(n, 0);
+  Buffer bv(*ctx, n * 12, CL_MEM_READ_ONLY, v.data()), bn(*ctx, n * 4, CL_MEM_READ_ONLY, none.data()), bc(*ctx, n * 4, CL_MEM_READ_ONLY, confidence.data()),
+      out(*ctx, n * 12);
+  runMedian(*ctx, bv, bn, bc, out, size);
+  out.read(*ctx, v.data(), n * 12);
+}
+
 PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParams& P) {
   P.validate();
   if (I0.size != J0.size || I0.data.size() != I0.count() || J0.data.size() != J0.count())
@@ -201,6 +227,11 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       conf0 = std::move(conf);
       none0 = std::move(none);
     }
+  }
+  if (P.medianFilter) {
+    Buffer med(*ctx, N * 12);
+    runMedian(*ctx, v, none0, conf0, med, I0.size);
+    v = std::move(med);
   }
   std::vector<float> vh(3 * N), ch(N);
   std::vector<int> nh(N);

@@ -149,6 +149,30 @@ std::optional<std::array<double, 3>> solveSpd3(const double* A, const double* r)
 
 } // namespace
 
+void medianFilterReference(std::vector<float>& v, const std::vector<float>& confidence, const std::array<std::size_t, 3>& size) {
+  const std::size_t nx = size[0], ny = size[1], nz = size[2], r = kMedianTaps / 2;
+  // Along `axis` (0: x, 1: y) of `in` into `out`, at every voxel where `where` says so.
+  auto pass = [&](const std::vector<float>& in, std::vector<float>& out, int axis, auto where) {
+    const std::size_t n = axis == 0 ? nx : ny, stride = axis == 0 ? 1 : nx;
+    std::vector<float> window;
+    for (std::size_t i = 0; i < nx * ny * nz; ++i) {
+      if (!where(i)) continue;
+      const std::size_t p = axis == 0 ? i % nx : (i / nx) % ny;
+      const std::size_t first = p < r ? 0 : p - r, last = std::min(n - 1, p + r);
+      for (std::size_t c = 0; c < 3; ++c) {
+        window.clear();
+        for (std::size_t q = first; q <= last; ++q) window.push_back(in[3 * (i + q * stride - p * stride) + c]);
+        const auto middle = window.begin() + long(window.size() / 2);
+        std::nth_element(window.begin(), middle, window.end());
+        out[3 * i + c] = *middle;
+      }
+    }
+  };
+  std::vector<float> alongX(v.size());
+  pass(v, alongX, 0, [](std::size_t) { return true; });
+  pass(alongX, v, 1, [&](std::size_t i) { return confidence[i] > 0; });
+}
+
 PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowParams& P) {
   P.validate();
   if (I0.size != J0.size || I0.data.size() != I0.count() || J0.data.size() != J0.count())
@@ -356,6 +380,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
     }
     out.confidence[i] = float(confidence.at(i, 0));
   }
+  if (P.medianFilter) medianFilterReference(out.displacementMm, out.confidence, I0.size);
   return out;
 }
 

@@ -381,6 +381,70 @@ __kernel void static_select(__global const float* E, __global float* v, int n, f
   if (!(E[3 * i] > threshold)) v[3 * i] = v[3 * i + 1] = v[3 * i + 2] = 0.0f;
 }
 
+// The finished field's separable median (medianFilter; medianFilterReference
+// is its twin): per component the 5-tap median along x, then along y of
+// that. Windows are clipped to the image; entries outside are padded, the
+// lower half of them with -inf and the rest with +inf, so the middle of the
+// five is the middle of the entries inside (the upper of two for an even
+// count). The x pass reads each neighbour as the host will copy it out: 0
+// where unsolved or not finite. Compares and selects only, no branch and no
+// library call (PoCL runs a work item that calls one, fmin included, on one
+// SIMD lane), so both passes vectorise across work items.
+inline float median5(float a0, float a1, float a2, float a3, float a4) {
+  float a[5] = {a0, a1, a2, a3, a4};
+#pragma unroll
+  for (int round = 0; round < 5; ++round)  // odd-even transposition: sorted after 5 rounds
+#pragma unroll
+    for (int j = round & 1; j + 1 < 5; j += 2) {
+      const float p = a[j], q = a[j + 1];
+      const int swap = q < p;
+      a[j] = swap ? q : p;
+      a[j + 1] = swap ? p : q;
+    }
+  return a[2];
+}
+
+// The five taps along one axis at position p of n, padded as above: the
+// outside slots in the order -2, -1, +1, +2, the first lowPads of them -inf.
+#define MEDIAN_TAPS(READ, p, n)                                                        \
+  const int lo = (p) < 2 ? (p) : 2, hi = (n) - 1 - (p) < 2 ? (n) - 1 - (p) : 2;     \
+  const int lowPads = (4 - lo - hi) / 2;                                              \
+  const float t0 = lo >= 2 ? READ(-2) : 0 < lowPads ? -INFINITY : INFINITY;           \
+  const float t1 = lo >= 1 ? READ(-1) : 1 < lowPads ? -INFINITY : INFINITY;           \
+  const float t2 = READ(0);                                                           \
+  const float t3 = hi >= 1 ? READ(1) : 2 - lo < lowPads ? -INFINITY : INFINITY;       \
+  const float t4 = hi >= 2 ? READ(2) : 2 - lo + (hi < 1) < lowPads ? -INFINITY : INFINITY;
+
+inline float copied_component(__global const float* v, __global const int* none, int j, int c) {
+  const float x = v[3 * j + c];
+  return none[j] || !((x - x) == 0.0f) ? 0.0f : x;  // inf - inf and NaN are NaN
+}
+
+__kernel void median_x(__global const float* v, __global const int* none, __global float* tmp, int nx, int n) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  const int x = i % nx;
+  for (int c = 0; c < 3; ++c) {
+#define READ_X(d) copied_component(v, none, i + (d), c)
+    MEDIAN_TAPS(READ_X, x, nx)
+#undef READ_X
+    tmp[3 * i + c] = median5(t0, t1, t2, t3, t4);
+  }
+}
+
+__kernel void median_y(__global const float* tmp, __global const float* v, __global const float* conf, __global float* out, int nx, int ny, int n) {
+  const int i = get_global_id(0);
+  if (i >= n) return;
+  const int y = (i / nx) % ny;
+  const int keep = !(conf[i] > 0.0f);
+  for (int c = 0; c < 3; ++c) {
+#define READ_Y(d) tmp[3 * (i + (d) * nx) + c]
+    MEDIAN_TAPS(READ_Y, y, ny)
+#undef READ_Y
+    out[3 * i + c] = keep ? v[3 * i + c] : median5(t0, t1, t2, t3, t4);
+  }
+}
+
 // Finest level only: v <- G+ G v, the part of the flow the data can see.
 // Directions a coarser level guessed but this level cannot observe (z across
 // thick slices, along an edge) are dropped rather than kept unchecked.

@@ -52,15 +52,14 @@ TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
-                         ::testing::Values(Documented{"clean", 0.364}, Documented{"noisy", 0.346}, Documented{"through-plane", 0.678}),
+                         ::testing::Values(Documented{"clean", 0.353}, Documented{"noisy", 0.335}, Documented{"through-plane", 0.650}),
                          [](const auto& info) { std::string s = info.param.scene; std::replace(s.begin(), s.end(), '-', '_'); return s; });
 
 // The finest level's sweeps weighted by the noise (FlowParams::finestPriorMm,
 // off by default: docs/BENCHMARKS.md measures them). Their weight
 // 2 sigma^2 / s^2 follows the noise: on the near noise-free `clean` scene
-// the myocardium's error stays where it is without them (0.364 -> 0.366 mm
-// in the benchmark), on `noisy` it falls (0.346 -> 0.270); both backends
-// agree. (Where a direction is unobservable, z across thick slices, even a
+// the myocardium's error stays within 5 % of where it is without them, on
+// `noisy` it falls by more than a tenth; both backends agree. (Where a direction is unobservable, z across thick slices, even a
 // small weight fills it in from the neighbours: the flow there does change.)
 TEST(FlowRegression, NoiseWeightedFinestSweepsActWhereThereIsNoise) {
   auto run = [](const char* scene, double priorMm, flow::Backend backend, double* myo) {

@@ -485,3 +485,61 @@ TEST(OpenCLMatchesReference, OnOddGridsAndWithoutTheSymmetricGradient) {
     for (size_t i = I.count() - 3; i < I.count(); ++i) EXPECT_NEAR(a.confidence[i], b.confidence[i], 1e-4) << "voxel " << i;
   }
 }
+
+// The median of the finished field: an outlier goes, a motion edge stays
+// where it is, a voxel with no confidence keeps its value, and the windows
+// are clipped at the image's edges (an even count takes the upper middle value).
+TEST(MedianFilter, RemovesAnOutlierKeepsAMotionEdgeAndClipsAtTheBorder) {
+  const std::array<size_t, 3> size{12, 10, 2};
+  const size_t n = size[0] * size[1] * size[2];
+  std::vector<float> v(3 * n, 0.0f), conf(n, 1.0f);
+  auto at = [&](size_t x, size_t y, size_t z) { return (z * size[1] + y) * size[0] + x; };
+  for (size_t z = 0; z < 2; ++z)
+    for (size_t y = 0; y < 10; ++y)
+      for (size_t x = 0; x < 6; ++x) v[3 * at(x, y, z)] = 1.0f;  // x < 6 moves 1 mm along x, the rest is still
+  v[3 * at(3, 4, 0)] = 9.0f, v[3 * at(3, 4, 0) + 1] = -9.0f;   // an outlier
+  v[3 * at(9, 8, 1) + 2] = 5.0f, conf[at(9, 8, 1)] = 0.0f;       // unsolved: kept, but counts for its neighbours
+  std::vector<std::vector<float>> results;
+  results.push_back(v);
+  medianFilterReference(results.back(), conf, size);
+  if (haveOpenCL()) {
+    results.push_back(v);
+    medianFilterOpenCL(results.back(), conf, size);
+  }
+  for (const auto& r : results) {
+    EXPECT_EQ(r[3 * at(3, 4, 0)], 1.0f);
+    EXPECT_EQ(r[3 * at(3, 4, 0) + 1], 0.0f);
+    for (size_t z = 0; z < 2; ++z)
+      for (size_t y = 0; y < 10; ++y)
+        for (size_t x = 0; x < 12; ++x) ASSERT_EQ(r[3 * at(x, y, z)], x < 6 ? 1.0f : 0.0f) << x << "," << y << "," << z;
+    EXPECT_EQ(r[3 * at(9, 8, 1) + 2], 5.0f);
+  }
+  if (results.size() == 2) EXPECT_EQ(results[0], results[1]);
+  // 2 x 2 x 1, x-components {0, 1} over {2, 3}: along x the upper middles are 1 and 3, then along y 3.
+  std::vector<float> tiny{0, 0, 0, 1, 0, 0, 2, 0, 0, 3, 0, 0}, tinyConf(4, 1.0f);
+  auto tinyRef = tiny;
+  medianFilterReference(tinyRef, tinyConf, {2, 2, 1});
+  for (size_t i = 0; i < 4; ++i) EXPECT_EQ(tinyRef[3 * i], 3.0f);
+  if (haveOpenCL()) {
+    auto tinyCl = tiny;
+    medianFilterOpenCL(tinyCl, tinyConf, {2, 2, 1});
+    EXPECT_EQ(tinyCl, tinyRef);
+  }
+}
+
+// The kernel and its twin select the same values on a random field, borders and all.
+TEST(MedianFilter, OpenCLSelectsWhatTheReferenceSelects) {
+  if (!haveOpenCL()) GTEST_SKIP() << "no OpenCL device: " << ocl::Context::unavailableReason();
+  const std::array<size_t, 3> size{31, 17, 3};
+  const size_t n = size[0] * size[1] * size[2];
+  std::mt19937 rng(7);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<float> v(3 * n), conf(n);
+  for (auto& x : v) x = std::round(g(rng) * 4) / 4;  // ties on purpose
+  for (auto& c : conf) c = rng() % 5 == 0 ? 0.0f : 1.0f;
+  auto ref = v, cl = v;
+  medianFilterReference(ref, conf, size);
+  medianFilterOpenCL(cl, conf, size);
+  EXPECT_EQ(ref, cl);
+  EXPECT_NE(ref, v);
+}
