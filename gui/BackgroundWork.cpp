@@ -44,7 +44,7 @@ void BackgroundWork::load(const std::string& input) {
       unsigned generation;
       ~Notify() { QMetaObject::invokeMethod(self, [s = self, g = generation] { s->finishLoad(g); }, Qt::QueuedConnection); }
     } notify{this, generation};
-    return loadStudyOrScene(input, *progress);
+    return loadStudyOrScene(input, *progress, false);  // the viewer shows the study, not the phantom's truth
   });
   progressTimer_->start();
 }

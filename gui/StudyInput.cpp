@@ -8,7 +8,7 @@
 
 namespace motiontf::gui {
 
-LoadedInput loadStudyOrScene(const std::string& input, Progress& progress) {
+LoadedInput loadStudyOrScene(const std::string& input, Progress& progress, bool keepTruth) {
   LoadedInput in;
   std::error_code ec;
   if (std::filesystem::is_directory(input, ec)) {
@@ -19,7 +19,8 @@ LoadedInput loadStudyOrScene(const std::string& input, Progress& progress) {
   } else {
     progress.report(0, "simulating the phantom");
     in.truth = phantom::simulatePhantom(phantom::loadScene(input));
-    in.cine = in.truth->image;
+    in.cine = std::move(in.truth->image);
+    if (!keepTruth) in.truth.reset();
     progress.report(1, "phantom ready");
   }
   return in;

@@ -211,7 +211,7 @@ bool haveDisplay() {
 // tiles with their design written on them.
 int renderDemoHeadless(const std::filesystem::path& out) {
   HeadlessGui headless;
-  auto in = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(kDemoScene));
+  auto in = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(kDemoScene, Progress::none(), false));
   auto study = std::make_shared<render::StudyInputs>(in->cine, in);
   auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(in->cine, flow::FlowParams{}));
   study->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));

@@ -89,6 +89,7 @@ PhantomResult simulatePhantom(const Scene& scene, Progress& progress, const Simu
   const size_t nx = g.size[0], ny = g.size[1], nz = g.size[2], nt = g.size[3];
   const size_t perPhase = g.voxelsPerPhase();
   res.labels.assign(perPhase * nt, 0);
+  res.voxelsPerPhase = perPhase;
   const Vec3 lvCentre = scene.leftVentricle.centreOffsetMm;
   const HeartModel heart(scene, lvCentre);
   CycleShape cycle;

@@ -21,8 +21,9 @@ struct PhantomResult {
   std::vector<std::string> passesRun; // effect passes in the order they ran
   std::vector<double> contraction;    // per phase (nominal timing), 0 end-diastole .. 1 end-systole
   std::vector<double> cavityVolumeMm3;// LV cavity volume per phase as the scene defines it (analytic)
+  std::size_t voxelsPerPhase = 0;     // of the grid, kept when the image is moved out
 
-  const std::uint8_t* labelsOf(std::size_t t) const { return labels.data() + t * image.geometry().voxelsPerPhase(); }
+  const std::uint8_t* labelsOf(std::size_t t) const { return labels.data() + t * voxelsPerPhase; }
 };
 
 struct SimulateOptions {
