@@ -42,7 +42,7 @@ int runExport(const ExportArgs& a) {
     CancelOnSignals cancelOnSignals(progress);
     HeadlessGui headless;
     try {
-      auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input, progress));
+      auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input, progress, false));
       auto study = std::make_shared<render::StudyInputs>(loaded->cine, loaded);
       bool needsMotion = o.compose.chain;
       for (const auto& t : o.tiles) needsMotion = needsMotion || t.design.usesMotion();

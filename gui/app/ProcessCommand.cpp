@@ -352,7 +352,7 @@ int runProcess(const ProcessArgs& a) {
 
     fs::create_directories(stage);
     const auto tImport = Clock::now();
-    auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input, progress));
+    auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input, progress, false));
     const double importSeconds = since(tImport);
     if (const fs::path f = firstDicomFile(*loaded); !f.empty()) name = dicom::withholdIdentityOf(f, name);
     nameChecked = true;

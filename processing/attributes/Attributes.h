@@ -9,8 +9,8 @@
 // across the gating gap (last phase to the first) is no spike. Computed lazily: only what a consumer asks
 // for is computed; asking for I or gI never computes motion. Computed volumes are kept in a cache of
 // bounded size: past its budget the least recently used are let go and computed again when next asked
-// (a few milliseconds each, from the study and the motion field), so a study's four attributes over
-// every phase are never all held at once.
+// (from the study and the motion field), so that what they hold stays within the budget whatever the
+// study's size.
 #include "AttributeSet.h"
 #include "Cine4D.h"
 #include "MotionField4D.h"

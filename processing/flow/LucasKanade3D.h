@@ -154,7 +154,7 @@ std::string backendDescription();
 // kMedianTaps along x (every voxel), then of that along y, kept at the
 // voxels with confidence > 0 (the others keep their value). Windows are
 // clipped to the image; an even count takes the upper of the two middle
-// values. Neighbours count whatever their confidence.
+// values. Neighbours count whatever their confidence; non-finite values count as 0.
 constexpr int kMedianTaps = 5;
 void medianFilterReference(std::vector<float>& displacementMm, const std::vector<float>& confidence, const std::array<std::size_t, 3>& size);
 // The same through the OpenCL kernels (median_x, median_y), on a field in host memory.

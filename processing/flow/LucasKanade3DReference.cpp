@@ -168,8 +168,11 @@ void medianFilterReference(std::vector<float>& v, const std::vector<float>& conf
       }
     }
   };
-  std::vector<float> alongX(v.size());
-  pass(v, alongX, 0, [](std::size_t) { return true; });
+  // Non-finite values count as 0, as the field is copied out of both implementations.
+  std::vector<float> copied = v, alongX(v.size());
+  for (float& x : copied)
+    if (!std::isfinite(x)) x = 0.0f;
+  pass(copied, alongX, 0, [](std::size_t) { return true; });
   pass(alongX, v, 1, [&](std::size_t i) { return confidence[i] > 0; });
 }
 

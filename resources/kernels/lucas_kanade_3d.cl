@@ -387,9 +387,9 @@ __kernel void static_select(__global const float* E, __global float* v, int n, f
 // lower half of them with -inf and the rest with +inf, so the middle of the
 // five is the middle of the entries inside (the upper of two for an even
 // count). The x pass reads each neighbour as the host will copy it out: 0
-// where unsolved or not finite. Compares and selects only, no branch and no
-// library call (PoCL runs a work item that calls one, fmin included, on one
-// SIMD lane), so both passes vectorise across work items.
+// where unsolved or not finite. Compares and selects, with no library call
+// (PoCL runs a work item that calls one, fmin included, on one SIMD lane);
+// only the loads of the border taps are guarded.
 inline float median5(float a0, float a1, float a2, float a3, float a4) {
   float a[5] = {a0, a1, a2, a3, a4};
 #pragma unroll

@@ -498,7 +498,7 @@ TEST(MedianFilter, RemovesAnOutlierKeepsAMotionEdgeAndClipsAtTheBorder) {
     for (size_t y = 0; y < 10; ++y)
       for (size_t x = 0; x < 6; ++x) v[3 * at(x, y, z)] = 1.0f;  // x < 6 moves 1 mm along x, the rest is still
   v[3 * at(3, 4, 0)] = 9.0f, v[3 * at(3, 4, 0) + 1] = -9.0f;   // an outlier
-  v[3 * at(9, 8, 1) + 2] = 5.0f, conf[at(9, 8, 1)] = 0.0f;       // unsolved: kept, but counts for its neighbours
+  v[3 * at(9, 8, 1) + 2] = 5.0f, conf[at(9, 8, 1)] = 0.0f;       // no confidence: kept, but counts for its neighbours
   std::vector<std::vector<float>> results;
   results.push_back(v);
   medianFilterReference(results.back(), conf, size);
