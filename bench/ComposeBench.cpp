@@ -199,6 +199,21 @@ int main(int argc, char** argv) {
       if (!m.empty())
         std::printf("| `%s` | (true screen motion of covered pixels: median %.2f px, 90th percentile %.2f px per frame; KDE window %.1f px) | | | | | |\n",
                     design.opacity.text().c_str(), m[m.size() / 2], m[size_t(0.9 * double(m.size() - 1))], kde);
+      // Our motion buffer against the truth's where both are covered.
+      std::vector<double> err;
+      double ours = 0, truthLen = 0;
+      for (std::size_t t = 0; t < T; ++t)
+        for (std::size_t p = 0; p < truth[t].opacity.size(); ++p)
+          if (truth[t].opacity[p] > 0.05f && frames[t].opacity[p] > 0.05f) {
+            const double ex = frames[t].motion[2 * p] - truth[t].motion[2 * p], ey = frames[t].motion[2 * p + 1] - truth[t].motion[2 * p + 1];
+            err.push_back(std::hypot(ex, ey));
+            ours += std::hypot(frames[t].motion[2 * p], frames[t].motion[2 * p + 1]);
+            truthLen += std::hypot(truth[t].motion[2 * p], truth[t].motion[2 * p + 1]);
+          }
+      std::sort(err.begin(), err.end());
+      if (!err.empty())
+        std::printf("| `%s` | (our motion buffer against the truth's where both are covered: error median %.2f px, 90th percentile %.2f px; mean length %.2f against %.2f px) | | | | | |\n",
+                    design.opacity.text().c_str(), err[err.size() / 2], err[size_t(0.9 * double(err.size() - 1))], ours / double(err.size()), truthLen / double(err.size()));
     }
     std::vector<ReverseBuffer> trueReverse(T);  // from frame t's true motion: lives in frame t+1's pixels
     for (std::size_t t = 0; t < T; ++t) trueReverse[t] = reverseMotion(truth[t], kde, Backend::Auto);

@@ -16,13 +16,14 @@ started=$(date +%s)
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 export MOTIONTF_CACHE_DIR="$work/cache"
+# The commit before this script clears its own output, which would read as a change.
+commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+git diff --quiet HEAD 2>/dev/null || commit="$commit (with uncommitted changes)"
 rm -rf "$OUT"
 mkdir -p "$OUT"
 
 machine="$(lscpu | sed -n 's/^Model name:[[:space:]]*//p') ($(nproc) cores), $(free -g | awk '/Mem:/{print $2}') GiB RAM, $(uname -sr)"
 device=$("$BIN" info --device | head -n 1)
-commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
-git diff --quiet HEAD 2>/dev/null || commit="$commit (with uncommitted changes)"
 stamp() { printf '*Machine: %s. %s. Commit %s.*\n\n' "$machine" "$device" "$commit"; }
 log() { echo "evaluation: $*" >&2; }
 seconds() { /usr/bin/python3 -c "import sys; print(f'{float(sys.argv[1]):.2f}')" "$1"; }
