@@ -3,9 +3,10 @@
 // first frame on screen (the half-size preview) and to its full frame, for
 // curve, colour-map and expression edits; a drag (edits faster than frames);
 // how long the GUI thread is ever blocked meanwhile; and, given a study
-// folder, the time from opening it to its first frame. Run under xvfb-run
-// (VTK shows the frame through Mesa).
-//   viewer_latency [--edits N] [--study FOLDER]
+// folder, the time from opening it to its first frame, to the end of its
+// flow in the background, and to beating from the cached flow. Run under
+// xvfb-run (VTK shows the frame through Mesa).
+//   viewer_latency [--edits N] [--study FOLDER [--open-only]]
 #include "Allocator.h"
 #include "RayCaster.h"
 #include "StudyViewer.h"
@@ -16,6 +17,7 @@
 #include <QElapsedTimer>
 #include <QSignalSpy>
 #include <QSurfaceFormat>
+#include <QTemporaryDir>
 #include <QTimer>
 #include <QVTKOpenGLNativeWidget.h>
 #include <QtTest/QtTest>
@@ -86,8 +88,14 @@ int main(int argc, char** argv) {
   int edits = 20;
   std::string study;
   cli.add_option("--edits", edits, "edits per row")->check(CLI::Range(4, 1000));
-  cli.add_option("--study", study, "a study folder: also time opening it to its first frame");
+  bool openOnly = false;
+  cli.add_option("--study", study,
+                 "a study folder: also time opening it (its flow not cached: this run's own cache folder) to its first frame, to the end of its flow "
+                 "in the background, and, opened again with the flow cached, to the first frame composed from the full history");
+  cli.add_flag("--open-only", openOnly, "with --study: time the opening only, not the edits");
   CLI11_PARSE(cli, argc, argv);
+  QTemporaryDir motionCache;  // with --study: the study's flow is not in the cache when it first opens
+  if (!study.empty()) qputenv("MOTIONTF_CACHE_DIR", motionCache.path().toUtf8());
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
   QApplication app(argc, argv);
   StudyViewer viewer;
@@ -108,131 +116,182 @@ int main(int argc, char** argv) {
   pause(500);
   const int fullW = viewer.renderCamera(0).width;
   StallProbe stalls;
-  QSignalSpy frames(&viewer, &StudyViewer::frameRendered);
-  const std::vector<std::vector<std::pair<double, double>>> curves = {
-      {{0, 0}, {0.15, 0}, {1, 0.5}}, {{0, 0}, {0.2, 0}, {1, 0.6}}, {{0, 0}, {0.1, 0}, {1, 0.4}}, {{0, 0}, {0.25, 0}, {1, 0.55}}};
-  const std::vector<const char*> maps = {"viridis", "rainbow", "greyscale", "red-green"};
-  int unique = 0;  // expressions no earlier run built (PoCL's kernel cache is on disk): a constant of this run's own
-  const std::string stamp = std::to_string(QDateTime::currentMSecsSinceEpoch() % 100000);
+  if (!openOnly) {
+    QSignalSpy frames(&viewer, &StudyViewer::frameRendered);
+    const std::vector<std::vector<std::pair<double, double>>> curves = {
+        {{0, 0}, {0.15, 0}, {1, 0.5}}, {{0, 0}, {0.2, 0}, {1, 0.6}}, {{0, 0}, {0.1, 0}, {1, 0.4}}, {{0, 0}, {0.25, 0}, {1, 0.55}}};
+    const std::vector<const char*> maps = {"viridis", "rainbow", "greyscale", "red-green"};
+    int unique = 0;  // expressions no earlier run built (PoCL's kernel cache is on disk): a constant of this run's own
+    const std::string stamp = std::to_string(QDateTime::currentMSecsSinceEpoch() % 100000);
 
-  std::printf("\n| edit | design | first frame (half-size preview) median ms | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
-  struct Design {
-    const char* preset;
-    std::vector<std::string> opacities;  // already built after their first use
-    std::string base;                    // a fresh constant is appended for kernels never built
-  };
-  const std::vector<Design> designs = {{"fig3a-intensity", {"I*0.9", "I", "I*0.8", "pow(I, 1.2)"}, "I*0.9"},
-                                       {"fig8c-motion-times-intensity", {"mu*I*0.9", "mu*I", "mu*I*0.8", "min(mu, I)"}, "mu*I*0.9"}};
-  for (const Design& d : designs) {
-    const std::vector<Edit> kinds = {
-        {"opacity curve", [&](StudyViewer& v, int k) { v.setOpacityCurve(curves[size_t(k) % curves.size()]); }},
-        {"colour map", [&](StudyViewer& v, int k) { v.setColourMap(maps[size_t(k) % maps.size()]); }},
-        {"opacity expression, kernel built before", [&](StudyViewer& v, int k) { v.setOpacityExpression(QString::fromStdString(d.opacities[size_t(k) % d.opacities.size()])); }},
-        {"opacity expression, kernel never built",
-         [&](StudyViewer& v, int) { v.setOpacityExpression(QString::fromStdString(d.base + stamp + std::to_string(++unique))); },
-         true},
+    std::printf("\n| edit | design | first frame (half-size preview) median ms | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
+    struct Design {
+      const char* preset;
+      std::vector<std::string> opacities;  // already built after their first use
+      std::string base;                    // a fresh constant is appended for kernels never built
     };
-    for (const Edit& e : kinds) {
+    const std::vector<Design> designs = {{"fig3a-intensity", {"I*0.9", "I", "I*0.8", "pow(I, 1.2)"}, "I*0.9"},
+                                         {"fig8c-motion-times-intensity", {"mu*I*0.9", "mu*I", "mu*I*0.8", "min(mu, I)"}, "mu*I*0.9"}};
+    for (const Design& d : designs) {
+      const std::vector<Edit> kinds = {
+          {"opacity curve", [&](StudyViewer& v, int k) { v.setOpacityCurve(curves[size_t(k) % curves.size()]); }},
+          {"colour map", [&](StudyViewer& v, int k) { v.setColourMap(maps[size_t(k) % maps.size()]); }},
+          {"opacity expression, kernel built before", [&](StudyViewer& v, int k) { v.setOpacityExpression(QString::fromStdString(d.opacities[size_t(k) % d.opacities.size()])); }},
+          {"opacity expression, kernel never built",
+           [&](StudyViewer& v, int) { v.setOpacityExpression(QString::fromStdString(d.base + stamp + std::to_string(++unique))); },
+           true},
+      };
+      for (const Edit& e : kinds) {
+        viewer.setPreset(d.preset);
+        if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+        // Warm-up: the expressions the "built before" row cycles through.
+        if (!e.firstUseOnly)
+          for (int k = 0; k < 4; ++k) {
+            e.apply(viewer, k);
+            if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+          }
+        std::vector<double> first, full;
+        const int n = e.firstUseOnly ? std::max(4, edits / 4) : edits;
+        for (int k = 0; k < n; ++k) {
+          const int before = frames.count();
+          QElapsedTimer t;
+          t.start();
+          e.apply(viewer, k);
+          const std::string key = viewer.designKey(0);
+          if (!waitFor([&] { return frames.count() > before; }, 30000)) return 1;
+          first.push_back(double(t.nsecsElapsed()) * 1e-6);
+          if (!waitFor([&] { return viewer.shownFrame(0).width == fullW && viewer.shownFrame(0).designKey == key; }, 30000)) return 1;
+          full.push_back(double(t.nsecsElapsed()) * 1e-6);
+          if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+          pause(120);  // a separate edit, not part of a drag (edits under 100 ms apart are previewed at a quarter of the size)
+        }
+        std::printf("| %s | %s | %.1f | %.1f | %.1f | %.1f | %zu |\n", e.what, d.preset, at(first, 0.5), at(first, 0.9), at(full, 0.5), at(full, 0.9), first.size());
+        std::fflush(stdout);
+      }
+    }
+
+    // A drag: a curve edit every 16 ms for a second, as the curve editor sends them.
+    std::printf("\n| drag (curve edits every 16 ms, 1 s) | design | edits | frames shown | edit to a frame at least as new, median ms | p90 | last edit to its full frame ms | stale frames |\n"
+                "|---|---|---|---|---|---|---|---|\n");
+    for (const Design& d : designs) {
       viewer.setPreset(d.preset);
       if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
-      // Warm-up: the expressions the "built before" row cycles through.
-      if (!e.firstUseOnly)
-        for (int k = 0; k < 4; ++k) {
-          e.apply(viewer, k);
-          if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
-        }
-      std::vector<double> first, full;
-      const int n = e.firstUseOnly ? std::max(4, edits / 4) : edits;
-      for (int k = 0; k < n; ++k) {
-        const int before = frames.count();
-        QElapsedTimer t;
-        t.start();
-        e.apply(viewer, k);
-        const std::string key = viewer.designKey(0);
-        if (!waitFor([&] { return frames.count() > before; }, 30000)) return 1;
-        first.push_back(double(t.nsecsElapsed()) * 1e-6);
-        if (!waitFor([&] { return viewer.shownFrame(0).width == fullW && viewer.shownFrame(0).designKey == key; }, 30000)) return 1;
-        full.push_back(double(t.nsecsElapsed()) * 1e-6);
-        if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
-        pause(120);  // a separate edit, not part of a drag (edits under 100 ms apart are previewed at a quarter of the size)
+      std::vector<std::string> keys;        // the design of each edit, in order
+      std::vector<qint64> editAt;           // when each edit was made
+      std::vector<std::pair<qint64, StudyViewer::ShownFrame>> shown;
+      QElapsedTimer t;
+      t.start();
+      auto c = QObject::connect(&viewer, &StudyViewer::frameRendered, [&] { shown.push_back({t.nsecsElapsed(), viewer.shownFrame(0)}); });
+      for (int k = 0; k < 62; ++k) {
+        editAt.push_back(t.nsecsElapsed());
+        viewer.setOpacityCurve({{0, 0}, {0.1 + 0.002 * k, 0}, {1, 0.4 + 0.003 * k}});
+        keys.push_back(viewer.designKey(0));
+        const qint64 next = qint64(k + 1) * 16000000;
+        waitFor([&] { return t.nsecsElapsed() >= next; }, 1000);
       }
-      std::printf("| %s | %s | %.1f | %.1f | %.1f | %.1f | %zu |\n", e.what, d.preset, at(first, 0.5), at(first, 0.9), at(full, 0.5), at(full, 0.9), first.size());
+      const qint64 lastEdit = editAt.back();
+      if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
+      QObject::disconnect(c);
+      // Per edit: the first frame that lands after it showing it or a later edit.
+      auto editOf = [&](const std::string& key) { return int(std::find(keys.begin(), keys.end(), key) - keys.begin()); };
+      std::vector<double> answer;
+      for (std::size_t e = 0; e < editAt.size(); ++e)
+        for (const auto& [when, f] : shown)
+          if (when > editAt[e] && editOf(f.designKey) >= int(e) && editOf(f.designKey) < int(keys.size())) {
+            answer.push_back(double(when - editAt[e]) * 1e-6);
+            break;
+          }
+      int stale = 0, latest = -1;
+      double lastFull = -1;
+      for (const auto& [when, f] : shown) {
+        const int e = editOf(f.designKey);
+        if (e < latest) ++stale;  // an older design after a newer one
+        latest = std::max(latest, e);
+        if (e == int(keys.size()) - 1 && f.width == fullW && lastFull < 0) lastFull = double(when - lastEdit) * 1e-6;
+      }
+      std::printf("| | %s | %zu | %zu | %.1f | %.1f | %.1f | %d |\n", d.preset, keys.size(), shown.size(), at(answer, 0.5), at(answer, 0.9), lastFull, stale);
       std::fflush(stdout);
     }
+    std::printf("\nGUI thread during all the edits above: longest block %.1f ms, 99th percentile gap %.1f ms between 1 ms timer ticks (%zu ticks)\n",
+                at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), stalls.gaps.size());
   }
-
-  // A drag: a curve edit every 16 ms for a second, as the curve editor sends them.
-  std::printf("\n| drag (curve edits every 16 ms, 1 s) | design | edits | frames shown | edit to a frame at least as new, median ms | p90 | last edit to its full frame ms | stale frames |\n"
-              "|---|---|---|---|---|---|---|---|\n");
-  for (const Design& d : designs) {
-    viewer.setPreset(d.preset);
-    if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
-    std::vector<std::string> keys;        // the design of each edit, in order
-    std::vector<qint64> editAt;           // when each edit was made
-    std::vector<std::pair<qint64, StudyViewer::ShownFrame>> shown;
-    QElapsedTimer t;
-    t.start();
-    auto c = QObject::connect(&viewer, &StudyViewer::frameRendered, [&] { shown.push_back({t.nsecsElapsed(), viewer.shownFrame(0)}); });
-    for (int k = 0; k < 62; ++k) {
-      editAt.push_back(t.nsecsElapsed());
-      viewer.setOpacityCurve({{0, 0}, {0.1 + 0.002 * k, 0}, {1, 0.4 + 0.003 * k}});
-      keys.push_back(viewer.designKey(0));
-      const qint64 next = qint64(k + 1) * 16000000;
-      waitFor([&] { return t.nsecsElapsed() >= next; }, 1000);
-    }
-    const qint64 lastEdit = editAt.back();
-    if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
-    QObject::disconnect(c);
-    // Per edit: the first frame that lands after it showing it or a later edit.
-    auto editOf = [&](const std::string& key) { return int(std::find(keys.begin(), keys.end(), key) - keys.begin()); };
-    std::vector<double> answer;
-    for (std::size_t e = 0; e < editAt.size(); ++e)
-      for (const auto& [when, f] : shown)
-        if (when > editAt[e] && editOf(f.designKey) >= int(e) && editOf(f.designKey) < int(keys.size())) {
-          answer.push_back(double(when - editAt[e]) * 1e-6);
-          break;
-        }
-    int stale = 0, latest = -1;
-    double lastFull = -1;
-    for (const auto& [when, f] : shown) {
-      const int e = editOf(f.designKey);
-      if (e < latest) ++stale;  // an older design after a newer one
-      latest = std::max(latest, e);
-      if (e == int(keys.size()) - 1 && f.width == fullW && lastFull < 0) lastFull = double(when - lastEdit) * 1e-6;
-    }
-    std::printf("| | %s | %zu | %zu | %.1f | %.1f | %.1f | %d |\n", d.preset, keys.size(), shown.size(), at(answer, 0.5), at(answer, 0.9), lastFull, stale);
-    std::fflush(stdout);
-  }
-  std::printf("\nGUI thread during all the edits above: longest block %.1f ms, 99th percentile gap %.1f ms between 1 ms timer ticks (%zu ticks)\n",
-              at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), stalls.gaps.size());
 
   if (!study.empty()) {
-    // Opening a study to its first frame with the intensity design (kernels
-    // in PoCL's cache from the runs above or before).
-    StudyViewer other;
-    other.show();
-    other.resize(viewer.size());
-    pause(300);
-    other.setPreset("fig3a-intensity");
-    QSignalSpy otherLoaded(&other, &StudyViewer::studyLoaded), otherFrames(&other, &StudyViewer::frameRendered);
-    stalls.gaps.clear();
-    stalls.last = -1;
+    // Opening the study, each time in a viewer of its own, the GUI thread
+    // watched throughout (kernels in PoCL's cache from the runs above or
+    // before; the study's flow in this run's own, empty, motion cache):
+    //   1. the intensity design: to the loaded study and its first frame;
+    //      the chain is on, so the flow of the whole cycle starts in the
+    //      background as the study opens;
+    //   2. on in the same viewer: to the end of that flow;
+    //   3. opened again, the flow now cached, `mu*I`, playing: to the first
+    //      frame composed from the full history.
+    auto fresh = [&](StudyViewer& v, const char* preset) {
+      v.show();
+      v.resize(viewer.size());
+      pause(300);
+      v.setPreset(preset);
+      stalls.gaps.clear();
+      stalls.last = -1;
+    };
+    auto ms = [](const QElapsedTimer& t) { return double(t.nsecsElapsed()) * 1e-6; };
+    waitFor([&] { return viewer.cycleComplete(0); }, 120000);  // the demo's viewer idle first
     QElapsedTimer t;
-    t.start();
-    other.openStudy(QString::fromStdString(study));
-    if (!waitFor([&] { return otherLoaded.count() > 0; }, 120000)) {
-      std::printf("\nopen %s: not loaded within 2 minutes\n", study.c_str());
+    {
+      StudyViewer other;
+      fresh(other, "fig3a-intensity");
+      QSignalSpy otherLoaded(&other, &StudyViewer::studyLoaded), otherFrames(&other, &StudyViewer::frameRendered);
+      t.start();
+      other.openStudy(QString::fromStdString(study));
+      if (!waitFor([&] { return otherLoaded.count() > 0; }, 120000)) {
+        std::printf("\nopen the study: not loaded within 2 minutes\n");
+        return 1;
+      }
+      const double loadedMs = ms(t);
+      if (!waitFor([&] { return otherFrames.count() > 0; }, 120000)) return 1;
+      const double firstMs = ms(t);
+      const double firstStall = at(stalls.gaps, 1.0);
+      if (!waitFor([&] { return other.hasMotion(); }, 300000)) {
+        std::printf("\nopen the study: its flow did not finish within 5 minutes\n");
+        return 1;
+      }
+      const double motionMs = ms(t);
+      std::printf("\n| opening the study | ms from the call | GUI thread meanwhile: longest block ms | 99th percentile gap ms |\n|---|---|---|---|\n");
+      std::printf("| `fig3a-intensity`: study loaded | %.0f | | |\n", loadedMs);
+      std::printf("| `fig3a-intensity`: first frame | %.0f | %.1f | |\n", firstMs, firstStall);
+      std::printf("| the flow of the whole cycle (not cached) in the background, to its end | %.0f | %.1f | %.1f |\n", motionMs, at(stalls.gaps, 1.0),
+                  at(stalls.gaps, 0.99));
+      std::fflush(stdout);
+    }  // that viewer closes: the next one has the cores to itself
+
+    StudyViewer beat;
+    fresh(beat, "fig8c-motion-times-intensity");
+    QSignalSpy beatLoaded(&beat, &StudyViewer::studyLoaded), beatFrames(&beat, &StudyViewer::frameRendered);
+    t.restart();
+    beat.openStudy(QString::fromStdString(study));
+    if (!waitFor([&] { return beatLoaded.count() > 0; }, 120000)) return 1;
+    const double beatLoadedMs = ms(t);
+    beat.play();
+    if (!waitFor([&] { return beatFrames.count() > 0; }, 120000)) return 1;
+    const double beatFirstMs = ms(t);
+    if (!waitFor([&] {
+          const auto f = beat.shownFrame(0);
+          return f.fullHistory > 1 && f.history == f.fullHistory;
+        }, 120000)) {
+      std::printf("\nopen the study again: no frame composed from the full history within 2 minutes\n");
       return 1;
     }
-    const double loadedMs = double(t.nsecsElapsed()) * 1e-6;
-    if (!waitFor([&] { return otherFrames.count() > 0; }, 120000)) return 1;
-    const double firstMs = double(t.nsecsElapsed()) * 1e-6;
-    std::printf("\nopen %s (design fig3a-intensity): loaded in %.0f ms, first frame at %.0f ms; GUI thread meanwhile: longest block %.1f ms\n", study.c_str(),
-                loadedMs, firstMs, at(stalls.gaps, 1.0));
+    const double fullMs = ms(t);
+    const int n = beat.shownFrame(0).fullHistory;
+    std::printf("| `mu*I`, flow cached, playing: study and its motion loaded | %.0f | | |\n", beatLoadedMs);
+    std::printf("| `mu*I`, flow cached, playing: first frame | %.0f | | |\n", beatFirstMs);
+    std::printf("| `mu*I`, flow cached, playing: first frame composed from the full history (n = %d) | %.0f | %.1f | %.1f |\n", n, fullMs,
+                at(stalls.gaps, 1.0), at(stalls.gaps, 0.99));
+    beat.pause();
   }
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
-  std::printf("\npeak resident memory of this process (the viewer with the demo study and its motion%s): %.0f MB\n", study.empty() ? "" : ", then the second study",
+  std::printf("\npeak resident memory of this process (the viewer with the demo study and its motion%s): %.0f MB\n", study.empty() ? "" : ", then the study opened twice",
               double(ru.ru_maxrss) / 1024.0);
   return 0;
 }

@@ -2,6 +2,8 @@
 # cache, pyramidal 3D Lucas-Kanade flow, attributes I/gI/mu/gmu, motion evidence, cycle closure) and
 # the scene-driven phantom with known motion (phantom/).
 find_package(OpenCL REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET GLOBAL libxxhash)  # the motion cache's checksums
 add_library(motiontf_processing
   MotionFieldIO.cpp
   opencl/OpenCLContext.cpp
@@ -22,4 +24,4 @@ add_library(motiontf_processing
 )
 target_include_directories(motiontf_processing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/phantom
   ${CMAKE_CURRENT_SOURCE_DIR}/flow ${CMAKE_CURRENT_SOURCE_DIR}/opencl ${CMAKE_CURRENT_SOURCE_DIR}/attributes)
-target_link_libraries(motiontf_processing PUBLIC motiontf_dicom motiontf_resources OpenCL::OpenCL PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(motiontf_processing PUBLIC motiontf_dicom motiontf_resources OpenCL::OpenCL PRIVATE nlohmann_json::nlohmann_json PkgConfig::XXHASH)

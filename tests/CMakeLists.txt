@@ -147,7 +147,7 @@ gtest_discover_tests(gui_export_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900
 # Hardening: processes killed while they write, and the privacy sweep of
 # every command (the window included, under its own xvfb-run).
 add_executable(hardening_tests hardening/KillTest.cpp hardening/PrivacyTest.cpp support/SyntheticSeries.cpp)
-target_link_libraries(hardening_tests PRIVATE motiontf_gui motiontf_testsupport GTest::gtest_main DCMTK::dcmdata nlohmann_json::nlohmann_json)
+target_link_libraries(hardening_tests PRIVATE motiontf_gui motiontf_testsupport GTest::gtest_main DCMTK::dcmdata nlohmann_json::nlohmann_json PkgConfig::XXHASH)
 target_compile_definitions(hardening_tests PRIVATE MOTIONTF_XVFB_RUN="${XVFB_RUN}")
 add_dependencies(hardening_tests motiontf)
 gtest_discover_tests(hardening_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT})

@@ -14,7 +14,7 @@ PACKAGES=(
   # OpenCL: loader, headers and the PoCL CPU device (needs ld at kernel build)
   ocl-icd-opencl-dev opencl-headers opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo binutils
   # libraries we use instead of writing our own
-  nlohmann-json3-dev libcli11-dev
+  nlohmann-json3-dev libcli11-dev libxxhash-dev
   # tests: GoogleTest, X server and Mesa for GUI/VTK tests, peers
   libgtest-dev libgmock-dev xvfb xauth libgl1-mesa-dri mesa-utils
   dcm2niix ffmpeg dicom3tools

@@ -3,6 +3,7 @@
 #include "AtomicFile.h"
 
 #include <nlohmann/json.hpp>
+#include <xxhash.h>
 
 #include <cstdint>
 #include <cstdlib>
@@ -15,21 +16,19 @@ namespace fs = std::filesystem;
 namespace motiontf::flow {
 namespace {
 
-// FNV-1a of some bytes, as 16 hex digits.
-std::string hex64(const void* data, std::size_t bytes) {
-  std::uint64_t h = 1469598103934665603ull;
-  const auto* p = static_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < bytes; ++i) h = (h ^ p[i]) * 1099511628211ull;
+constexpr int kFormat = 4;  // 2: the evidence beside the field; 3: checksums of both; 4: the checksums and the content key in XXH3
+
+std::string hex(std::uint64_t h) {
   char b[17];
   std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
   return b;
 }
-std::string hex64(const std::string& s) { return hex64(s.data(), s.size()); }
-
-constexpr int kFormat = 3;  // 2: the evidence beside the field; 3: checksums of both
+std::string hex64(const std::string& s) { return hex(XXH3_64bits(s.data(), s.size())); }
 
 // The checksum of a stored block: a damaged or half-written file fails it.
-std::string checksum(const std::vector<float>& values) { return hex64(values.data(), values.size() * sizeof(float)); }
+// XXH3 (libxxhash): these blocks are hundreds of megabytes, read on every
+// cached open, where a byte-at-a-time hash costs a third of a second.
+std::string checksum(const std::vector<float>& values) { return hex(XXH3_64bits(values.data(), values.size() * sizeof(float))); }
 
 nlohmann::json geometryJson(const CineGeometry& g) {
   return {{"size", g.size}, {"spacingMm", g.spacingMm}, {"originMm", g.originMm}, {"direction", g.direction}};
@@ -48,20 +47,15 @@ MotionCache::MotionCache(fs::path root) : root_(std::move(root)) {}
 
 std::string contentKey(const Cine4D& cine) {
   const auto& g = cine.geometry();
-  std::uint64_t h = 1469598103934665603ull;
-  auto mix = [&h](std::uint64_t w) { h = (h ^ w) * 1099511628211ull; };
-  const float* v = cine.voxels();
-  const std::size_t n = g.voxelsPerPhase() * g.size[3];
-  for (std::size_t i = 0; i < n; ++i) {
-    std::uint32_t bits;
-    std::memcpy(&bits, v + i, 4);
-    mix(bits);
-  }
+  XXH3_state_t* state = XXH3_createState();
+  if (!state) throw std::bad_alloc();
+  XXH3_64bits_reset(state);
+  XXH3_64bits_update(state, cine.voxels(), g.voxelsPerPhase() * g.size[3] * sizeof(float));
   const std::string grid = geometryJson(g).dump() + nlohmann::json(cine.triggerTimesMs).dump() + std::to_string(cine.rrIntervalMs);
-  for (unsigned char c : grid) mix(c);
-  char b[17];
-  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
-  return b;
+  XXH3_64bits_update(state, grid.data(), grid.size());
+  const std::uint64_t h = XXH3_64bits_digest(state);
+  XXH3_freeState(state);
+  return hex(h);
 }
 
 fs::path MotionCache::entry(const Cine4D& cine, const FlowParams& p) const {

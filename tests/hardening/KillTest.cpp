@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <xxhash.h>
 
 #include <chrono>
 #include <csignal>
@@ -32,9 +33,9 @@ std::string bytesOf(const fs::path& p) {
 std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
 
 // FNV-1a of a file's bytes, as the cache records it (hex).
-std::string fnv(const std::string& bytes) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ull;
+// The checksum the cache records, computed here from the file's bytes by libxxhash itself.
+std::string xxh3(const std::string& bytes) {
+  const std::uint64_t h = XXH3_64bits(bytes.data(), bytes.size());
   char b[17];
   std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
   return b;
@@ -52,9 +53,9 @@ int expectEveryCacheEntryWhole(const fs::path& cache) {
     const auto meta = nlohmann::json::parse(bytesOf(e.path() / "meta.json"), nullptr, false);
     EXPECT_FALSE(meta.is_discarded()) << "meta.json is not whole";
     if (meta.is_discarded()) continue;
-    EXPECT_EQ(fnv(bytesOf(e.path() / "field.f32")), meta.at("fieldChecksum").get<std::string>());
+    EXPECT_EQ(xxh3(bytesOf(e.path() / "field.f32")), meta.at("fieldChecksum").get<std::string>());
     if (meta.at("evidence").get<bool>()) {
-      EXPECT_EQ(fnv(bytesOf(e.path() / "evidence.f32")), meta.at("evidenceChecksum").get<std::string>());
+      EXPECT_EQ(xxh3(bytesOf(e.path() / "evidence.f32")), meta.at("evidenceChecksum").get<std::string>());
     }
   }
   return entries;

@@ -145,6 +145,17 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   std::ofstream(cache.entry(c, FlowParams{}) / "field.f32", std::ios::app | std::ios::binary) << "more";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
+  // So is one with a byte changed in place (the same size: only the checksum can tell).
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  {
+    std::fstream f(cache.entry(c, FlowParams{}) / "field.f32", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekg(4 * 1000 + 1);
+    const char b = char(f.get());
+    f.seekp(4 * 1000 + 1);
+    f.put(char(b ^ 0x10));
+  }
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
+  EXPECT_FALSE(hit) << "a damaged field was trusted";
   // So is an entry whose evidence was cut short.
   std::ofstream(cache.entry(c, FlowParams{}) / "evidence.f32", std::ios::trunc) << "junk";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
