@@ -62,6 +62,16 @@ const MotionField4D& Attributes::motion() {
   return *motionField_;
 }
 
+namespace {
+
+// mu at voxel i: the speed, per unit of the phase step, times the voxel's evidence (where there is one).
+inline float muAt(const float* u, const float* evidence, double stepScale, std::size_t i) {
+  const double speed = std::sqrt(double(u[3 * i]) * u[3 * i] + double(u[3 * i + 1]) * u[3 * i + 1] + double(u[3 * i + 2]) * u[3 * i + 2]);
+  return float(speed * stepScale * (evidence ? double(evidence[i]) : 1.0));
+}
+
+} // namespace
+
 double Attributes::studyScale(Attribute a) {
   if (a == Attribute::I) return 1.0;
   std::lock_guard scaleLock(scaleMutex_);
@@ -69,12 +79,24 @@ double Attributes::studyScale(Attribute a) {
   if (scale_[k] > 0) return scale_[k];
   std::vector<float> sample;
   const bool motionOnly = a == Attribute::mu || a == Attribute::gmu;
+  // A fixed subsample (every 7th voxel): deterministic. mu is evaluated at
+  // those voxels alone, as get() would (the same expression), rather than
+  // made and kept as whole volumes of every phase.
+  constexpr std::size_t kStride = 7;
+  auto keep = [&](float x) {
+    if (std::isfinite(x) && (!motionOnly || x > 0)) sample.push_back(x);
+  };
   for (std::size_t t = 0; t < cine_.geometry().size[3]; ++t) {
+    if (a == Attribute::mu) {
+      const MotionField4D& m = motion();
+      const float* u = m.phase(t);
+      const float* e = m.evidenceOf(t);
+      for (std::size_t i = 0; i < cine_.geometry().voxelsPerPhase(); i += kStride) keep(muAt(u, e, stepScale_[t], i));
+      continue;
+    }
     const auto volume = get(a, t);
     const auto& v = *volume;
-    // A fixed subsample: deterministic.
-    for (std::size_t i = 0; i < v.size(); i += 7)
-      if (std::isfinite(v[i]) && (!motionOnly || v[i] > 0)) sample.push_back(v[i]);
+    for (std::size_t i = 0; i < v.size(); i += kStride) keep(v[i]);
   }
   double p = 0;
   if (!sample.empty()) {
@@ -148,12 +170,8 @@ AttributeVolume Attributes::get(Attribute a, std::size_t phase) {
       const MotionField4D& m = motion();
       const float* u = m.phase(phase);
       const float* e = m.evidenceOf(phase);
-      const double k = stepScale_[phase];
       v.resize(n);
-      for (std::size_t i = 0; i < n; ++i) {
-        const double speed = std::sqrt(double(u[3 * i]) * u[3 * i] + double(u[3 * i + 1]) * u[3 * i + 1] + double(u[3 * i + 2]) * u[3 * i + 2]);
-        v[i] = float(speed * k * (e ? double(e[i]) : 1.0));
-      }
+      for (std::size_t i = 0; i < n; ++i) v[i] = muAt(u, e, stepScale_[phase], i);
       break;
     }
     case Attribute::gmu: v = gradientMagnitude(*get(Attribute::mu, phase)); break;

@@ -83,6 +83,29 @@ TEST(Attributes, CacheStaysWithinItsBudget) {
   EXPECT_LE(a.cachedBytes(), 2 * volume);
 }
 
+// mu's study scale (the divisor of its normalised form) is the 99th
+// percentile of its moving voxels' values over every phase, read here from
+// the whole volumes get() makes; the scale is found without keeping them.
+TEST(Attributes, MotionScaleIsThePercentileOfTheWholeVolumes) {
+  Cine4D c = smallStudy(4);
+  const MotionField4D field = estimateMotion(c, FlowParams{}).field;
+  Attributes a(c, [&]() -> const MotionField4D& { return field; });
+  const double scale = a.studyScale(Attribute::mu);
+  EXPECT_EQ(a.cachedCount(), 0u);
+  std::vector<float> sample;
+  for (std::size_t t = 0; t < 4; ++t) {
+    const auto mu = a.get(Attribute::mu, t);
+    for (std::size_t i = 0; i < mu->size(); i += 7)
+      if ((*mu)[i] > 0) sample.push_back((*mu)[i]);
+  }
+  ASSERT_GT(sample.size(), 100u);
+  std::sort(sample.begin(), sample.end());
+  EXPECT_EQ(scale, double(sample[std::size_t(0.99 * double(sample.size() - 1))]));
+  const auto n = a.normalised(Attribute::mu, 2);
+  const auto mu2 = a.get(Attribute::mu, 2);
+  for (std::size_t i = 0; i < n.size(); i += 13) ASSERT_NEAR(n[i], std::min(1.0, (*mu2)[i] / scale), 1e-6);
+}
+
 TEST(Attributes, GradientIsInPhysicalUnits) {
   CineGeometry g;
   g.size = {16, 12, 5, 2};
