@@ -34,12 +34,16 @@ using motiontf::gui::StudyViewer;
 
 namespace {
 
+// Waits in the event loop (asleep between events, as a user's session is:
+// a loop that polls would take a core from the viewer's own workers).
 bool waitFor(const std::function<bool()>& done, int ms) {
   QElapsedTimer t;
   t.start();
+  QTimer tick;  // wakes the wait at least every 2 ms to look at `done`
+  tick.start(2);
   while (!done()) {
     if (t.elapsed() > ms) return false;
-    QCoreApplication::processEvents(QEventLoop::AllEvents, 2);
+    QCoreApplication::processEvents(QEventLoop::AllEvents | QEventLoop::WaitForMoreEvents);
   }
   return true;
 }
@@ -283,7 +287,7 @@ int main(int argc, char** argv) {
     }
     const double fullMs = ms(t);
     const int n = beat.shownFrame(0).fullHistory;
-    std::printf("| `mu*I`, flow cached, playing: study and its motion loaded | %.0f | | |\n", beatLoadedMs);
+    std::printf("| `mu*I`, flow cached, playing: study loaded | %.0f | | |\n", beatLoadedMs);
     std::printf("| `mu*I`, flow cached, playing: first frame | %.0f | | |\n", beatFirstMs);
     std::printf("| `mu*I`, flow cached, playing: first frame composed from the full history (n = %d) | %.0f | %.1f | %.1f |\n", n, fullMs,
                 at(stalls.gaps, 1.0), at(stalls.gaps, 0.99));

@@ -219,9 +219,13 @@ void StudyViewer::pollFrames() {
       continue;
     }
     if (i >= d.visible || !d.cine) continue;
+    // The chain's cycle is made again once the motion lands (its frames then
+    // carry motion buffers), so while the flow runs a fill would only take
+    // the cores from it.
+    const bool motionComing = d.compose.chain && !d.motion && d.work->computingMotion();
     if (v.dirty) {
       renderViewport(i);
-    } else if (!d.interactive && !v.standardDvr && !v.worker.cycleComplete() && !(v.design.usesMotion() && !d.motion)) {
+    } else if (!d.interactive && !v.standardDvr && !v.worker.cycleComplete() && !(v.design.usesMotion() && !d.motion) && !motionComing) {
       // The view rests: fill the cycle in the background, from this phase on.
       if (std::chrono::steady_clock::now() - d.lastShowRequest < Impl::kFillAfterRest) {
         busy = true;  // look again shortly
