@@ -2,6 +2,7 @@
 # phases x slice positions, loads Cine4D, writes series. Depends on nothing of ours.
 add_library(motiontf_dicom
   Anonymiser.cpp
+  Allocator.cpp
   AtomicFile.cpp
   DicomValues.cpp
   SecondaryCapture.cpp

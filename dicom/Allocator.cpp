@@ -1,0 +1,60 @@
+#include "Allocator.h"
+
+#include <atomic>
+#include <cstdint>
+#include <cstdlib>
+#include <new>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define MOTIONTF_ADVISING_NEW 0
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
+#define MOTIONTF_ADVISING_NEW 0
+#endif
+#endif
+#if !defined(MOTIONTF_ADVISING_NEW) && defined(__linux__) && defined(MADV_HUGEPAGE)
+#define MOTIONTF_ADVISING_NEW 1
+#endif
+#if !defined(MOTIONTF_ADVISING_NEW)
+#define MOTIONTF_ADVISING_NEW 0
+#endif
+
+namespace motiontf {
+namespace {
+
+std::atomic<bool> adviseHugePages{false};
+
+} // namespace
+
+void adviseHugePagesForLargeBlocks() {
+  adviseHugePages.store(true, std::memory_order_relaxed);
+}
+
+} // namespace motiontf
+
+#if MOTIONTF_ADVISING_NEW
+// The replaceable global operator new (the array and nothrow forms call it;
+// every delete frees with free(), as the default ones do): malloc, and for a
+// block of 8 MiB or more the whole 2 MiB pages inside it advised before any
+// of them is written.
+void* operator new(std::size_t bytes) {
+  if (bytes == 0) bytes = 1;
+  void* p;
+  while (!(p = std::malloc(bytes))) {
+    const std::new_handler h = std::get_new_handler();
+    if (!h) throw std::bad_alloc();
+    h();
+  }
+  constexpr std::uintptr_t kHuge = std::uintptr_t(2) << 20;
+  if (bytes >= 4 * kHuge && motiontf::adviseHugePages.load(std::memory_order_relaxed)) {
+    const auto a = reinterpret_cast<std::uintptr_t>(p);
+    const std::uintptr_t lo = (a + kHuge - 1) & ~(kHuge - 1), hi = (a + bytes) & ~(kHuge - 1);
+    if (hi > lo) madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);
+  }
+  return p;
+}
+#endif
