@@ -71,8 +71,9 @@ void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   d_->error.clear();
   d_->ui.errorLabel->clear();
   v.preview = true;
+  v.refineDue = false;  // a drag's pending refine was for the design before this one
   const auto now = std::chrono::steady_clock::now();
-  v.dragging = now - v.lastEdit < std::chrono::milliseconds(100);
+  v.dragging = now - v.lastEdit < Impl::kDragPause;
   v.lastEdit = now;
   startMotionIfNeeded();
   requestRender();

@@ -108,7 +108,7 @@ QImage StudyViewer::currentFrame(int i) const { return d_->viewports[size_t(i < 
 bool StudyViewer::isRendering() const {
   if (d_->renderPending) return true;
   for (const auto& vp : d_->viewports)
-    if ((vp->showing && vp->worker.busy()) || vp->dirty) return true;
+    if ((vp->showing && vp->worker.busy()) || vp->dirty || vp->refineDue) return true;
   return false;
 }
 
@@ -207,10 +207,28 @@ void StudyViewer::pollFrames() {
                                .arg(QString::fromStdString(d.cine->studyLabel)));
         v.shown = {int(f.phase), f.history, r->fullHistory, f.fromCache, int(f.width), int(f.height), r->job.serial, r->job.view.design.key()};
         shown = true;
-        // An edit's preview landed with nothing newer waiting: refine it now.
+        // An edit's preview landed with nothing newer waiting: refine it,
+        // now, or in a drag once the edits pause (the next one is due
+        // within 100 ms, and a full frame in flight would hold up its
+        // preview).
         if (v.preview && !v.dirty) {
-          v.preview = false;
-          v.dirty = true;
+          if (!v.dragging) {
+            v.preview = false;
+            v.dirty = true;
+          } else {
+            const auto edit = v.lastEdit;
+            const auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(edit + Impl::kDragPause - std::chrono::steady_clock::now());
+            v.refineDue = true;
+            QTimer::singleShot(std::max<int>(0, int(wait.count())), this, [this, i, edit] {
+              Viewport& w = *d_->viewports[size_t(i)];
+              if (w.lastEdit != edit) return;  // edited again: that edit's preview decides
+              w.refineDue = false;
+              if (!w.preview || w.dirty) return;  // refined already, or a frame is asked for anyway
+              w.preview = false;
+              w.dirty = true;
+              requestRender();
+            });
+          }
         }
       }
     }

@@ -33,9 +33,11 @@ struct Viewport {
   bool dirty = false;          // a frame was asked for while the worker was busy
   bool showing = false;        // the job in flight is one to show (not a background fill)
   // Its design was edited: the next frame is a preview at half the size (a
-  // quarter while `dragging`: the edit came under 100 ms after the one
-  // before), refined as soon as it lands with no newer edit waiting.
+  // quarter while `dragging`: the edit came under kDragPause after the one
+  // before), refined as soon as it lands with no newer edit waiting (in a
+  // drag, once kDragPause has passed since the last edit).
   bool preview = false, dragging = false;
+  bool refineDue = false;  // a drag's preview landed: its full frame waits for the edits to pause
   std::chrono::steady_clock::time_point lastEdit{};
   StudyViewer::ShownFrame shown;
 };
@@ -57,6 +59,8 @@ struct StudyViewer::Impl {
   // The cycle fills only once the viewer has rested this long after the last frame asked for
   // (an edit, a step, a camera move): the next edit then finds the worker free.
   static constexpr std::chrono::milliseconds kFillAfterRest{300};
+  // Edits closer together than this are a drag (or typing).
+  static constexpr std::chrono::milliseconds kDragPause{100};
   std::chrono::steady_clock::time_point lastShowRequest{};
   QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr, *histogramPoll = nullptr;
   std::future<std::vector<double>> histogram;  // the opacity histogram being computed
