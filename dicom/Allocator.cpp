@@ -9,18 +9,16 @@
 #include <sys/mman.h>
 #endif
 
+// Sanitizer builds keep their own operator new.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define MOTIONTF_ADVISING_NEW 0
+#define MOTIONTF_SANITIZED
 #elif defined(__has_feature)
 #if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
-#define MOTIONTF_ADVISING_NEW 0
+#define MOTIONTF_SANITIZED
 #endif
 #endif
-#if !defined(MOTIONTF_ADVISING_NEW) && defined(__linux__) && defined(MADV_HUGEPAGE)
-#define MOTIONTF_ADVISING_NEW 1
-#endif
-#if !defined(MOTIONTF_ADVISING_NEW)
-#define MOTIONTF_ADVISING_NEW 0
+#if defined(__linux__) && defined(MADV_HUGEPAGE) && !defined(MOTIONTF_SANITIZED)
+#define MOTIONTF_ADVISING_NEW
 #endif
 
 namespace motiontf {
@@ -36,7 +34,7 @@ void adviseHugePagesForLargeBlocks() {
 
 } // namespace motiontf
 
-#if MOTIONTF_ADVISING_NEW
+#if defined(MOTIONTF_ADVISING_NEW)
 // The replaceable global operator new (the array and nothrow forms call it;
 // every delete frees with free(), as the default ones do): malloc, and for a
 // block of 8 MiB or more the whole 2 MiB pages inside it advised before any

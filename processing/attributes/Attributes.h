@@ -16,8 +16,8 @@
 #include "MotionField4D.h"
 
 #include <array>
-#include <functional>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>

@@ -23,9 +23,6 @@ struct LevelBuffers {
 
 int i32(std::size_t v) { return int(v); }
 
-} // namespace
-
-namespace {
 void runMedian(Context& ctx, const Buffer& v, const Buffer& none, const Buffer& conf, Buffer& out, const std::array<std::size_t, 3>& size) {
   static_assert(kMedianTaps == 5, "median_x and median_y are written for 5 taps");
   cl_program prog = ctx.program("kernels/lucas_kanade_3d.cl");
@@ -37,6 +34,7 @@ void runMedian(Context& ctx, const Buffer& v, const Buffer& none, const Buffer& 
   ky.arg(0, tmp).arg(1, v).arg(2, conf).arg(3, out).arg(4, i32(size[0])).arg(5, i32(size[1])).arg(6, i32(n));
   ky.run(ctx, n);
 }
+
 } // namespace
 
 void medianFilterOpenCL(std::vector<float>& v, const std::vector<float>& confidence, const std::array<std::size_t, 3>& size) {

@@ -7,7 +7,6 @@
 
 #include <cstdint>
 #include <cstdlib>
-#include <cstring>
 #include <fstream>
 #include <random>
 
@@ -47,15 +46,9 @@ MotionCache::MotionCache(fs::path root) : root_(std::move(root)) {}
 
 std::string contentKey(const Cine4D& cine) {
   const auto& g = cine.geometry();
-  XXH3_state_t* state = XXH3_createState();
-  if (!state) throw std::bad_alloc();
-  XXH3_64bits_reset(state);
-  XXH3_64bits_update(state, cine.voxels(), g.voxelsPerPhase() * g.size[3] * sizeof(float));
+  const std::uint64_t voxels = XXH3_64bits(cine.voxels(), g.voxelsPerPhase() * g.size[3] * sizeof(float));
   const std::string grid = geometryJson(g).dump() + nlohmann::json(cine.triggerTimesMs).dump() + std::to_string(cine.rrIntervalMs);
-  XXH3_64bits_update(state, grid.data(), grid.size());
-  const std::uint64_t h = XXH3_64bits_digest(state);
-  XXH3_freeState(state);
-  return hex(h);
+  return hex(XXH3_64bits_withSeed(grid.data(), grid.size(), voxels));
 }
 
 fs::path MotionCache::entry(const Cine4D& cine, const FlowParams& p) const {
