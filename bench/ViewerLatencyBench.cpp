@@ -2,7 +2,7 @@
 // demo's study (the distractors phantom): the time from a TF edit to its
 // first frame on screen (the half-size preview) and to its full frame, for
 // curve, colour-map and expression edits; a drag (edits faster than frames);
-// how long the GUI thread is ever blocked meanwhile; and, given a study
+// how long the GUI thread is ever blocked meanwhile, and by what; and, given a study
 // folder, the time from opening it to its first frame, to the end of its
 // flow in the background, and to beating from the cached flow. Run under
 // xvfb-run (VTK shows the frame through Mesa).
@@ -78,6 +78,41 @@ struct StallProbe {
   }
 };
 
+// The GUI thread's events, each timed: the longest blocks name their cause
+// (the receiver's object name or class, and the event's type).
+struct TimedApplication : QApplication {
+  using QApplication::QApplication;
+  std::vector<std::pair<double, std::string>> slow;  // top-level events over 8 ms since cleared
+  int depth = 0;
+  bool notify(QObject* o, QEvent* e) override {
+    QElapsedTimer t;
+    t.start();
+    ++depth;
+    const bool r = QApplication::notify(o, e);
+    --depth;
+    const double ms = double(t.nsecsElapsed()) * 1e-6;
+    if (depth == 0 && ms > 8) {
+      const QString who = o->objectName().isEmpty() ? QString(o->metaObject()->className()) : o->objectName();
+      const char* what = e->type() == QEvent::Timer ? "timer" : e->type() == QEvent::MetaCall ? "queued call" : e->type() == QEvent::UpdateRequest ? "repaint"
+                         : e->type() == QEvent::Resize ? "resize" : e->type() == QEvent::Expose ? "expose" : "event";
+      slow.emplace_back(ms, who.toStdString() + " " + what + " " + std::to_string(e->type()));
+    }
+    return r;
+  }
+  // The k longest since the last call, "12.3 ms framePoll timer; ..."
+  std::string longest(std::size_t k) {
+    std::sort(slow.begin(), slow.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    std::string s;
+    for (std::size_t i = 0; i < std::min(k, slow.size()); ++i) {
+      char b[32];
+      std::snprintf(b, sizeof b, "%.1f ms ", slow[i].first);
+      s += (i ? "; " : "") + std::string(b) + slow[i].second;
+    }
+    slow.clear();
+    return s.empty() ? "none over 8 ms" : s;
+  }
+};
+
 struct Edit {
   const char* what;
   std::function<void(StudyViewer&, int)> apply;  // the k-th edit
@@ -101,7 +136,7 @@ int main(int argc, char** argv) {
   QTemporaryDir motionCache;  // with --study: the study's flow is not in the cache when it first opens
   if (!study.empty()) qputenv("MOTIONTF_CACHE_DIR", motionCache.path().toUtf8());
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
-  QApplication app(argc, argv);
+  TimedApplication app(argc, argv);
   StudyViewer viewer;
   viewer.show();
   auto* view = viewer.findChild<QVTKOpenGLNativeWidget*>("viewport0");
@@ -120,6 +155,7 @@ int main(int argc, char** argv) {
   pause(500);
   const int fullW = viewer.renderCamera(0).width;
   StallProbe stalls;
+  app.longest(0);  // from here on
   if (!openOnly) {
     QSignalSpy frames(&viewer, &StudyViewer::frameRendered);
     const std::vector<std::vector<std::pair<double, double>>> curves = {
@@ -216,8 +252,8 @@ int main(int argc, char** argv) {
       std::printf("| | %s | %zu | %zu | %.1f | %.1f | %.1f | %d |\n", d.preset, keys.size(), shown.size(), at(answer, 0.5), at(answer, 0.9), lastFull, stale);
       std::fflush(stdout);
     }
-    std::printf("\nGUI thread during all the edits above: longest block %.1f ms, 99th percentile gap %.1f ms between 1 ms timer ticks (%zu ticks)\n",
-                at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), stalls.gaps.size());
+    std::printf("\nGUI thread during all the edits above: longest block %.1f ms, 99th percentile gap %.1f ms between 1 ms timer ticks (%zu ticks); the longest events: %s\n",
+                at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), stalls.gaps.size(), app.longest(3).c_str());
   }
 
   if (!study.empty()) {
@@ -230,20 +266,32 @@ int main(int argc, char** argv) {
     //   2. on in the same viewer: to the end of that flow;
     //   3. opened again, the flow now cached, `mu*I`, playing: to the first
     //      frame composed from the full history.
+    // A new viewer shown (its first paints: what its window costs before
+    // any study), then the GUI thread watched afresh.
+    struct Shown {
+      double longest;
+      std::string what;
+    };
     auto fresh = [&](StudyViewer& v, const char* preset) {
+      stalls.gaps.clear();
+      stalls.last = -1;
+      app.longest(0);
       v.show();
       v.resize(viewer.size());
       pause(300);
       v.setPreset(preset);
+      pause(50);
+      const Shown shown{at(stalls.gaps, 1.0), app.longest(2)};
       stalls.gaps.clear();
       stalls.last = -1;
+      return shown;
     };
     auto ms = [](const QElapsedTimer& t) { return double(t.nsecsElapsed()) * 1e-6; };
     waitFor([&] { return viewer.cycleComplete(0); }, 120000);  // the demo's viewer idle first
     QElapsedTimer t;
     {
       StudyViewer other;
-      fresh(other, "fig3a-intensity");
+      const Shown shown = fresh(other, "fig3a-intensity");
       QSignalSpy otherLoaded(&other, &StudyViewer::studyLoaded), otherFrames(&other, &StudyViewer::frameRendered);
       t.start();
       other.openStudy(QString::fromStdString(study));
@@ -255,21 +303,23 @@ int main(int argc, char** argv) {
       if (!waitFor([&] { return otherFrames.count() > 0; }, 120000)) return 1;
       const double firstMs = ms(t);
       const double firstStall = at(stalls.gaps, 1.0);
+      const std::string firstWhat = app.longest(2);
       if (!waitFor([&] { return other.hasMotion(); }, 300000)) {
         std::printf("\nopen the study: its flow did not finish within 5 minutes\n");
         return 1;
       }
       const double motionMs = ms(t);
-      std::printf("\n| opening the study | ms from the call | GUI thread meanwhile: longest block ms | 99th percentile gap ms |\n|---|---|---|---|\n");
-      std::printf("| `fig3a-intensity`: study loaded | %.0f | | |\n", loadedMs);
-      std::printf("| `fig3a-intensity`: first frame | %.0f | %.1f | |\n", firstMs, firstStall);
-      std::printf("| the flow of the whole cycle (not cached) in the background, to its end | %.0f | %.1f | %.1f |\n", motionMs, at(stalls.gaps, 1.0),
-                  at(stalls.gaps, 0.99));
+      std::printf("\n| opening the study | ms from the call | GUI thread meanwhile: longest block ms | 99th percentile gap ms | the longest events |\n|---|---|---|---|---|\n");
+      std::printf("| a new viewer shown, before the call | | %.1f | | %s |\n", shown.longest, shown.what.c_str());
+      std::printf("| `fig3a-intensity`: study loaded | %.0f | | | |\n", loadedMs);
+      std::printf("| `fig3a-intensity`: first frame | %.0f | %.1f | | %s |\n", firstMs, firstStall, firstWhat.c_str());
+      std::printf("| the flow of the whole cycle (not cached) in the background, to its end | %.0f | %.1f | %.1f | %s |\n", motionMs, at(stalls.gaps, 1.0),
+                  at(stalls.gaps, 0.99), app.longest(2).c_str());
       std::fflush(stdout);
     }  // that viewer closes: the next one has the cores to itself
 
     StudyViewer beat;
-    fresh(beat, "fig8c-motion-times-intensity");
+    const Shown beatShown = fresh(beat, "fig8c-motion-times-intensity");
     QSignalSpy beatLoaded(&beat, &StudyViewer::studyLoaded), beatFrames(&beat, &StudyViewer::frameRendered);
     t.restart();
     beat.openStudy(QString::fromStdString(study));
@@ -287,10 +337,11 @@ int main(int argc, char** argv) {
     }
     const double fullMs = ms(t);
     const int n = beat.shownFrame(0).fullHistory;
-    std::printf("| `mu*I`, flow cached, playing: study loaded | %.0f | | |\n", beatLoadedMs);
-    std::printf("| `mu*I`, flow cached, playing: first frame | %.0f | | |\n", beatFirstMs);
-    std::printf("| `mu*I`, flow cached, playing: first frame composed from the full history (n = %d) | %.0f | %.1f | %.1f |\n", n, fullMs,
-                at(stalls.gaps, 1.0), at(stalls.gaps, 0.99));
+    std::printf("| a new viewer shown, before the call | | %.1f | | %s |\n", beatShown.longest, beatShown.what.c_str());
+    std::printf("| `mu*I`, flow cached, playing: study loaded | %.0f | | | |\n", beatLoadedMs);
+    std::printf("| `mu*I`, flow cached, playing: first frame | %.0f | | | |\n", beatFirstMs);
+    std::printf("| `mu*I`, flow cached, playing: first frame composed from the full history (n = %d) | %.0f | %.1f | %.1f | %s |\n", n, fullMs,
+                at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), app.longest(2).c_str());
     beat.pause();
   }
   rusage ru{};

@@ -6,6 +6,7 @@ namespace motiontf::gui {
 
 BackgroundWork::BackgroundWork(QObject* parent) : QObject(parent) {
   progressTimer_ = new QTimer(this);
+  progressTimer_->setObjectName("progress");
   progressTimer_->setInterval(50);
   connect(progressTimer_, &QTimer::timeout, this, [this] {
     if (load_.valid()) {

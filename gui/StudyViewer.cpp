@@ -65,12 +65,15 @@ void StudyViewer::buildUi() {
   layout->addWidget(viewArea, 1);
 
   d.framePoll = new QTimer(this);
+  d.framePoll->setObjectName("framePoll");  // named for the benchmarks' record of what held the GUI thread
   d.framePoll->setInterval(4);
   connect(d.framePoll, &QTimer::timeout, this, [this] { pollFrames(); });
   d.histogramPoll = new QTimer(this);
+  d.histogramPoll->setObjectName("histogramPoll");  // named for the benchmarks' record of what held the GUI thread
   d.histogramPoll->setInterval(10);
   connect(d.histogramPoll, &QTimer::timeout, this, [this] { pollHistogram(); });
   d.refine = new QTimer(this);
+  d.refine->setObjectName("refine");  // named for the benchmarks' record of what held the GUI thread
   d.refine->setSingleShot(true);
   d.refine->setInterval(250);
   connect(d.refine, &QTimer::timeout, this, [this] {
@@ -78,6 +81,7 @@ void StudyViewer::buildUi() {
     requestRender();
   });
   d.playTimer = new QTimer(this);
+  d.playTimer->setObjectName("playTimer");  // named for the benchmarks' record of what held the GUI thread
   d.playTimer->setTimerType(Qt::PreciseTimer);
   connect(d.playTimer, &QTimer::timeout, this, [this] { advancePlayback(); });
   setFramesPerSecond(15);

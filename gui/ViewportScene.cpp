@@ -33,6 +33,9 @@
 #include <vtkVolume.h>
 #include <vtkVolumeProperty.h>
 
+#include <QOpenGLWidget>
+#include <QTimer>
+
 #include <algorithm>
 #include <cstring>
 
@@ -59,6 +62,7 @@ struct ViewportScene::Vtk {
   std::vector<float> dvrData;
   std::function<void()> moved;
   bool ours = false;  // camera changes we make ourselves (fitting the background) are not moves
+  bool warm = false;  // warmUp() has run
   vtkCamera* camera() const { return scene->GetActiveCamera(); }
 };
 
@@ -132,6 +136,47 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
     if (!self->ours && self->moved) self->moved();
   });
   v.camera()->AddObserver(vtkCommand::ModifiedEvent, cb);
+  // Once the widget has its GL context (its first frame on screen), draw
+  // every kind of prop a study's frame shows: see warmUp().
+  QObject::connect(v.view, &QOpenGLWidget::frameSwapped, v.view, [this] {
+    if (!vtk_->warm) QTimer::singleShot(0, vtk_->view, [this] { warmUp(); });
+  });
+}
+
+void ViewportScene::warmUp() {
+  // A GL context compiles a program for each kind of prop the first time it
+  // draws one; through llvmpipe the outline, image, text, colour bar, scale
+  // bar and orientation cube of a study's first frame cost 30-60 ms on the
+  // GUI thread. The empty viewport draws each once, hidden again before the
+  // widget next paints, so that opening a study does not wait for them.
+  Vtk& v = *vtk_;
+  if (v.warm) return;
+  v.warm = true;
+  const bool hadStudy = v.outline->GetVisibility();
+  if (v.colourBarKey.empty()) v.colourBarMap->AddRGBPoint(0, 0, 0, 0), v.colourBarMap->AddRGBPoint(1, 1, 1, 1);
+  v.ours = true;
+  if (!hadStudy) v.outlineSource->SetBounds(0, 1, 0, 1, 0, 1);
+  const bool hadImage = v.image->GetVisibility();
+  v.outline->SetVisibility(true);
+  v.image->SetVisibility(true);
+  v.colourBar->SetVisibility(true);
+  v.scaleBar->SetVisibility(true);
+  vtkRenderWindowInteractor* in = v.window->GetInteractor();
+  in->EnableRenderOff();
+  v.orientation->SetEnabled(1);
+  v.orientation->InteractiveOff();
+  in->EnableRenderOn();
+  v.window->Render();
+  if (!hadStudy) {
+    v.outline->SetVisibility(false);
+    v.colourBar->SetVisibility(false);
+    v.scaleBar->SetVisibility(false);
+    v.orientation->SetEnabled(0);
+    v.image->SetVisibility(hadImage);
+    if (v.colourBarKey.empty()) v.colourBarMap->RemoveAllPoints();
+    v.window->Render();
+  }
+  v.ours = false;
 }
 
 ViewportScene::~ViewportScene() { vtk_->camera()->RemoveAllObservers(); }
@@ -155,7 +200,12 @@ void ViewportScene::setStudy(const render::VolumeGrid& grid) {
   v.colourBar->SetVisibility(true);
   v.scaleBar->SetVisibility(true);
   v.orientation->SetEnabled(1);
+  // VTK 9.1's SetInteractive renders the window there and then (30-60 ms
+  // through llvmpipe on the GUI thread); the frame shown next renders it anyway.
+  vtkRenderWindowInteractor* in = v.window->GetInteractor();
+  in->EnableRenderOff();
   v.orientation->InteractiveOff();
+  in->EnableRenderOn();
   // VTK's own mapper renders in world space through the volume's matrix.
   vtkNew<vtkMatrix4x4> m;
   for (int r = 0; r < 3; ++r) {

@@ -63,6 +63,7 @@ public:
   std::array<double, 3> cameraPosition() const;
 
 private:
+  void warmUp();
   struct Vtk;
   std::unique_ptr<Vtk> vtk_;
   QImage frame_;

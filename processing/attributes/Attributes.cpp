@@ -48,9 +48,16 @@ std::size_t Attributes::defaultCacheBytes() {
 
 Attributes::Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion, std::size_t cacheBytes)
     : cine_(cine), motionProvider_(std::move(motion)), stepScale_(phaseStepScale(cine)), cacheBudget_(cacheBytes) {
-  const auto s = flow::robustScale(cine);
-  low_ = s.low;
-  high_ = s.high;
+}
+
+void Attributes::intensityWindow() const {
+  // On first use, not in the constructor: a viewer builds its study's
+  // attributes on the GUI thread, and the percentiles read every voxel.
+  std::call_once(windowOnce_, [this] {
+    const auto s = flow::robustScale(cine_);
+    low_ = s.low;
+    high_ = s.high;
+  });
 }
 
 const MotionField4D& Attributes::motion() {
@@ -158,6 +165,7 @@ AttributeVolume Attributes::get(Attribute a, std::size_t phase) {
     case Attribute::I: {
       v.resize(n);
       const float* src = cine_.phase(phase);
+      intensityWindow();
       const double inv = 1.0 / (high_ - low_);
       for (std::size_t i = 0; i < n; ++i) {
         const double x = std::isfinite(src[i]) ? (double(src[i]) - low_) * inv : 0.0;

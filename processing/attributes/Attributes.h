@@ -58,8 +58,8 @@ public:
   std::size_t cachedCount() const;
   std::size_t cachedBytes() const;
   bool motionRequested() const { return motionField_ != nullptr; }
-  double intensityLow() const { return low_; }
-  double intensityHigh() const { return high_; }
+  double intensityLow() const { return intensityWindow(), low_; }
+  double intensityHigh() const { return intensityWindow(), high_; }
 
 private:
   std::vector<float> gradientMagnitude(const std::vector<float>& v) const;
@@ -68,7 +68,9 @@ private:
   const Cine4D& cine_;
   std::function<const MotionField4D&()> motionProvider_;
   const MotionField4D* motionField_ = nullptr;  // set once, under mutex_
-  double low_ = 0, high_ = 1;
+  void intensityWindow() const;                  // sets low_ and high_ once
+  mutable std::once_flag windowOnce_;
+  mutable double low_ = 0, high_ = 1;
   std::vector<double> stepScale_;
   std::array<double, 4> scale_{1, 0, 0, 0};     // 0: not yet computed
   mutable std::mutex mutex_;
