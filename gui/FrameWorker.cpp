@@ -31,6 +31,7 @@ bool FrameWorker::start(FrameJob job) {
   inFlight_ = std::async(std::launch::async, [p, job = std::move(job)]() {
     FrameResult r;
     r.job = job;
+    const auto t0 = std::chrono::steady_clock::now();
     try {
       if (job.kind == FrameJob::Kind::Fill) {
         p->fillCycle(job.view, job.phase);
@@ -43,6 +44,7 @@ bool FrameWorker::start(FrameJob job) {
     } catch (const std::exception& e) {
       r.error = e.what();
     }
+    r.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     return r;
   });
   return true;

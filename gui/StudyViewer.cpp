@@ -22,6 +22,7 @@
 #include <QVTKOpenGLNativeWidget.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <fstream>
 #include <optional>
@@ -187,6 +188,7 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
     vp->worker.setStudy(d.study, d.compose);  // waits for the frame in flight on the old study
     vp->dirty = vp->showing = false;
     vp->shown = {};
+    vp->fullFrameMs = Viewport::kNotMeasured;  // on this study
     vp->scene->setStudy(d.study->grid());
   }
   d.phase = 0;
@@ -235,6 +237,12 @@ QString StudyViewer::identityWarning() const {
 QString StudyViewer::studyLabel() const { return d_->cine ? QString::fromStdString(d_->cine->studyLabel) : QString(); }
 QString StudyViewer::studySource() const { return QString::fromStdString(d_->source); }
 bool StudyViewer::hasMotion() const { return d_->motion != nullptr; }
+void StudyViewer::setEditBudgetMs(double ms) { d_->editBudgetMs = std::max(0.0, ms); }
+double StudyViewer::editBudgetMs() const { return d_->editBudgetMs; }
+double StudyViewer::lastFullFrameMs(int i) const {
+  const double ms = d_->viewports[size_t(std::clamp(i, 0, 3))]->fullFrameMs;
+  return ms >= Viewport::kNotMeasured ? std::numeric_limits<double>::infinity() : ms;
+}
 
 int StudyViewer::phase() const { return d_->phase; }
 int StudyViewer::phaseCount() const { return d_->cine ? int(d_->cine->geometry().size[3]) : 0; }

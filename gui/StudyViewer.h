@@ -101,6 +101,16 @@ public:
     std::string designKey;          // the design it shows (TfDesign::key)
   };
   ShownFrame shownFrame(int viewport) const;
+  // An edit's first frame is a preview (half the size; a quarter in a drag)
+  // unless it is a single edit and the viewport's last full frame took no
+  // longer than this from the worker to the screen: then the full frame
+  // comes as soon as a preview would, and the preview would only delay it.
+  // 50 ms by default; 0: every edit previews first.
+  void setEditBudgetMs(double ms);
+  double editBudgetMs() const;
+  // The viewport's last full frame cast for the screen: its time in the
+  // worker and on screen (ms; infinite before the first).
+  double lastFullFrameMs(int viewport) const;
   // The viewport's whole cycle is composed for its current view (filled in
   // the background once the camera rests): playback from here on needs no casting.
   bool cycleComplete(int viewport) const;

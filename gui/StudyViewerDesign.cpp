@@ -70,11 +70,11 @@ void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   if (opacityChanged) QTimer::singleShot(0, this, [this] { updateHistogram(); });  // after the render request: the frame comes first
   d_->error.clear();
   d_->ui.errorLabel->clear();
-  v.preview = true;
   v.refineDue = false;  // a drag's pending refine was for the design before this one
   const auto now = std::chrono::steady_clock::now();
   v.dragging = now - v.lastEdit < Impl::kDragPause;
   v.lastEdit = now;
+  v.preview = v.dragging || v.fullFrameMs > d_->editBudgetMs;
   startMotionIfNeeded();
   requestRender();
 }

@@ -198,6 +198,7 @@ void StudyViewer::pollFrames() {
         // A still frame stays as it was made; the cycle's composed frames show once it plays or steps.
         const auto& f = *r->frame;
         const double t = d.cine->triggerTimesMs.size() > f.phase ? d.cine->triggerTimesMs[f.phase] : 0.0;
+        const auto shownAt = std::chrono::steady_clock::now();
         v.scene->showFrame(f, r->job.fullW, r->job.fullH,
                            tr("%1\nopacity %2\nphase %3 / %4   %5 ms   %6")
                                .arg(QString::fromStdString(r->job.view.design.name), QString::fromStdString(r->job.view.design.opacity.text()))
@@ -207,6 +208,8 @@ void StudyViewer::pollFrames() {
                                .arg(QString::fromStdString(d.cine->studyLabel)));
         v.shown = {int(f.phase), f.history, r->fullHistory, f.fromCache, int(f.width), int(f.height), r->job.serial, r->job.view.design.key()};
         shown = true;
+        if (!reduced && !f.fromCache)  // what the next edit's full frame will take (Viewport::fullFrameMs)
+          v.fullFrameMs = r->ms + std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - shownAt).count();
         // An edit's preview landed with nothing newer waiting: refine it,
         // now, or in a drag once the edits pause (the next one is due
         // within 100 ms, and a full frame in flight would hold up its

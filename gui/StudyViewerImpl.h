@@ -35,8 +35,12 @@ struct Viewport {
   // Its design was edited: the next frame is a preview at half the size (a
   // quarter while `dragging`: the edit came under kDragPause after the one
   // before), refined as soon as it lands with no newer edit waiting (in a
-  // drag, once kDragPause has passed since the last edit).
+  // drag, once kDragPause has passed since the last edit). A single edit
+  // whose full frame comes within the edit budget goes straight to it
+  // (StudyViewer::setEditBudgetMs).
   bool preview = false, dragging = false;
+  double fullFrameMs = kNotMeasured;  // the last full-size frame shown: its time in the worker plus on screen
+  static constexpr double kNotMeasured = 1e300;
   bool refineDue = false;  // a drag's preview landed: its full frame waits for the edits to pause
   std::chrono::steady_clock::time_point lastEdit{};
   StudyViewer::ShownFrame shown;
@@ -61,6 +65,7 @@ struct StudyViewer::Impl {
   static constexpr std::chrono::milliseconds kFillAfterRest{300};
   // Edits closer together than this are a drag (or typing).
   static constexpr std::chrono::milliseconds kDragPause{100};
+  double editBudgetMs = 50;  // StudyViewer::setEditBudgetMs
   std::chrono::steady_clock::time_point lastShowRequest{};
   QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr, *histogramPoll = nullptr;
   std::future<std::vector<double>> histogram;  // the opacity histogram being computed

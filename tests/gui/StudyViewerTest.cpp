@@ -30,6 +30,8 @@
 #include <QVTKOpenGLNativeWidget.h>
 #include <QtTest/QtTest>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -154,6 +156,8 @@ private slots:
   void anEditShowsAHalfSizePreviewThenTheFullFrameAndNeverAStaleOne() {
     QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
     const int fullW = viewer->renderCamera(0).width;
+    const double budget = viewer->editBudgetMs();
+    viewer->setEditBudgetMs(0);  // the drag's first edit previews too, however fast this machine's full frames
     std::vector<StudyViewer::ShownFrame> frames;
     auto c = connect(viewer, &StudyViewer::frameRendered, viewer, [&] { frames.push_back(viewer->shownFrame(0)); });
     // A drag: curve edits faster than frames land. Each edit's curve has a
@@ -184,6 +188,38 @@ private slots:
     QVERIFY(viewer->opacityCurve() == curves.back());
     QCOMPARE(frames.back().designKey, viewer->designKey(0));
     QVERIFY2(keys.size() <= curves.size(), "at most one design per edit");
+    viewer->setEditBudgetMs(budget);
+  }
+
+  void aSingleEditGoesStraightToTheFullFrameWhenThatIsFastEnough() {
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
+    const int fullW = viewer->renderCamera(0).width;
+    QVERIFY2(std::isfinite(viewer->lastFullFrameMs(0)) && viewer->lastFullFrameMs(0) > 0, "the last full frame's time was measured");
+    const double budget = viewer->editBudgetMs();
+    const auto before = viewer->opacityCurve();
+    auto editOnce = [&](double budgetMs, double middle) {
+      viewer->setEditBudgetMs(budgetMs);
+      QTest::qWait(150);  // longer than a drag's pause: a single edit
+      std::vector<StudyViewer::ShownFrame> frames;
+      auto c = connect(viewer, &StudyViewer::frameRendered, viewer, [&] { frames.push_back(viewer->shownFrame(0)); });
+      viewer->setOpacityCurve({{0, 0}, {middle, 0}, {1, 0.6}});
+      [&] { QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 20000 * motiontf::test::kSlowdown); }();
+      disconnect(c);
+      return frames;
+    };
+    // Any full frame within the budget: no preview, the one frame is the full one.
+    const auto direct = editOnce(1e9, 0.21);
+    QCOMPARE(direct.size(), std::size_t(1));
+    QCOMPARE(direct.front().width, fullW);
+    // No full frame within it: the half-size preview first, then the full frame.
+    const auto previewed = editOnce(0, 0.23);
+    QVERIFY(previewed.size() >= 2);
+    QCOMPARE(previewed.front().width, fullW / 2);
+    QCOMPARE(previewed.back().width, fullW);
+    QCOMPARE(previewed.back().designKey, viewer->designKey(0));
+    viewer->setEditBudgetMs(budget);
+    viewer->setOpacityCurve(before);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 20000 * motiontf::test::kSlowdown);
   }
 
   void anInvalidExpressionShowsTheErrorAndTheImageStays() {
