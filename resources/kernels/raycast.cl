@@ -116,26 +116,32 @@ __attribute__((always_inline)) inline Corners corners_at(int nx, int ny, int nz,
   return c;
 }
 
-// Corners 0..7 in order. A zero weight adds an exact zero (the volumes
-// hold finite values), so no branch is needed to skip it.
+// Summed pairwise, so that the eight loads and products feed three levels
+// of additions instead of one chain of eight dependent ones (the loads'
+// latency is most of a sample's time). A zero weight adds an exact zero
+// (the volumes hold finite values), so no branch is needed to skip it.
+#define GATHER_PAIRWISE(LOAD)                                                                                  \
+  ((c->w[0] * LOAD(c->i[0]) + c->w[1] * LOAD(c->i[1])) + (c->w[2] * LOAD(c->i[2]) + c->w[3] * LOAD(c->i[3]))) + \
+      ((c->w[4] * LOAD(c->i[4]) + c->w[5] * LOAD(c->i[5])) + (c->w[6] * LOAD(c->i[6]) + c->w[7] * LOAD(c->i[7])))
+
 __attribute__((always_inline)) inline float gather1(__global const float* v, const Corners* c) {
-  float r = 0.0f;
-  for (int k = 0; k < 8; ++k) r += c->w[k] * v[c->i[k]];
-  return r;
+#define LOAD1(i) v[i]
+  return GATHER_PAIRWISE(LOAD1);
+#undef LOAD1
 }
 
 // Three components per voxel (the displacement), the same corners.
 __attribute__((always_inline)) inline float3 gather3(__global const float* v, const Corners* c) {
-  float3 r = (float3)(0.0f);
-  for (int k = 0; k < 8; ++k) r += c->w[k] * vload3(c->i[k], v);
-  return r;
+#define LOAD3(i) vload3((i), v)
+  return GATHER_PAIRWISE(LOAD3);
+#undef LOAD3
 }
 
 // Four components per voxel (pre-classified RGBA), the same corners.
 __attribute__((always_inline)) inline float4 gather4(__global const float* v, const Corners* c) {
-  float4 r = (float4)(0.0f);
-  for (int k = 0; k < 8; ++k) r += c->w[k] * vload4(c->i[k], v);
-  return r;
+#define LOAD4(i) vload4((i), v)
+  return GATHER_PAIRWISE(LOAD4);
+#undef LOAD4
 }
 
 inline float sample1(__global const float* v, int nx, int ny, int nz, float3 p) {
