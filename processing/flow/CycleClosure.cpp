@@ -107,7 +107,7 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   // Blocks of neighbouring voxels, each carried one step at a time through
   // all of them: independent samples the processor can overlap, where one
   // trajectory's steps wait on each other (the same sums per voxel).
-  constexpr std::size_t kBlock = 1024;
+  constexpr std::size_t kBlock = 256;
   const std::size_t blocks = (m + kBlock - 1) / kBlock;
   auto start = [&](std::size_t i, double* p) {
     p[0] = double(i % size[0]), p[1] = double((i / size[0]) % size[1]), p[2] = double(i / (size[0] * size[1]));
@@ -129,16 +129,20 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   }
   const unsigned threads = std::max(1u, std::min(8u, std::thread::hardware_concurrency()));
   std::atomic<bool> stop{false};
-  for (std::size_t t = 0; t < nt && !stop; ++t) {
-    std::atomic<std::size_t> nextBlock{0};
-    std::size_t done = 0;  // under `mutex`
-    std::mutex mutex;
-    std::condition_variable finished;
-    auto work = [&] {
-      std::vector<double> P(3 * kBlock);
-      float* c = correction.data() + 3 * m * t;
-      for (std::size_t blk; !stop && (blk = nextBlock++) < blocks;) {
-        const std::size_t b = blk * kBlock, e = std::min(m, b + kBlock);
+  std::atomic<std::size_t> nextBlock{0};
+  std::size_t done = 0;  // under `mutex`
+  std::mutex mutex;
+  std::condition_variable finished;
+  auto work = [&] {
+    std::vector<double> P(3 * kBlock);
+    for (std::size_t blk; !stop && (blk = nextBlock++) < blocks;) {
+      const std::size_t b = blk * kBlock, e = std::min(m, b + kBlock);
+      // Every starting phase of this block before the next block: its
+      // trajectories read the same neighbourhood of every phase's field,
+      // which then stays in the cache (phase by phase over the whole study,
+      // each block's neighbourhood would come from memory nt times).
+      for (std::size_t t = 0; t < nt; ++t) {
+        float* c = correction.data() + 3 * m * t;
         for (std::size_t j = b; j < e; ++j) start(movers[j], &P[3 * (j - b)]);
         for (std::size_t k = 0; k < nt; ++k) {
           const float* f = field.phase((t + k) % nt);
@@ -159,10 +163,12 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
           for (int k = 0; k < 3; ++k)
             c[3 * j + size_t(k)] = float((D[size_t(k) * 3] * d[0] + D[size_t(k) * 3 + 1] * d[1] + D[size_t(k) * 3 + 2] * d[2]) / double(nt));
         }
-        const std::lock_guard lock(mutex);
-        if (++done == blocks) finished.notify_one();
       }
-    };
+      const std::lock_guard lock(mutex);
+      if (++done == blocks) finished.notify_one();
+    }
+  };
+  {
     std::vector<std::jthread> pool;  // joined when it goes out of scope, also on an exception
     for (unsigned k = 0; k < threads; ++k) pool.emplace_back(work);
     // This thread reports and watches for a cancel, every 50 ms.
@@ -174,7 +180,7 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
       }
       const double part = double(done) / double(blocks);
       lock.unlock();
-      progress.report((double(t) + part) / double(nt), "closing the cycle");
+      progress.report(part, "closing the cycle");
       lock.lock();
     }
   }
