@@ -76,7 +76,7 @@ void BackgroundWork::finishMotion(unsigned generation) {
   if (generation != motionGeneration_ || !motion_) return;
   auto task = std::move(motion_);
   try {
-    auto m = std::make_shared<const flow::MotionResult>(task->result());
+    auto m = task->result();
     const bool cached = task->fromCache();
     task.reset();
     emit motionReady(std::move(m), cached);

@@ -5,7 +5,12 @@
 #include <nlohmann/json.hpp>
 #include <xxhash.h>
 
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <thread>
 #include <cstdlib>
 #include <fstream>
 #include <random>
@@ -89,8 +94,11 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
   }
 }
 
-void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionResult& r) const {
-  const fs::path e = entry(cine, p);
+namespace {
+
+// An entry's files: the field, the evidence and their metadata (`meta`
+// already holds what comes from the study).
+void writeEntry(const fs::path& e, nlohmann::json meta, const MotionResult& r) {
   std::error_code ec;
   fs::remove_all(e, ec);  // a stale or damaged entry
   auto check = [](const std::ofstream& o) {
@@ -106,18 +114,83 @@ void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionRes
         ev.write(reinterpret_cast<const char*>(r.field.evidence.data()), std::streamsize(r.field.evidence.size() * sizeof(float)));
         check(ev);
       }
-      nlohmann::json j{{"format", kFormat}, {"params", p.key()}, {"evidence", !r.field.evidence.empty()}, {"geometry", geometryJson(cine.geometry())},
-                       {"unsolved", r.unsolved}, {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair},
-                       {"fieldChecksum", checksum(r.field.data)}};
-      if (!r.field.evidence.empty()) j["evidenceChecksum"] = checksum(r.field.evidence);
-      std::ofstream meta(tmp / "meta.json");
-      meta << j.dump(1);
-      check(meta);
+      meta["fieldChecksum"] = checksum(r.field.data);
+      if (!r.field.evidence.empty()) meta["evidenceChecksum"] = checksum(r.field.evidence);
+      std::ofstream out(tmp / "meta.json");
+      out << meta.dump(1);
+      check(out);
     });
   } catch (const std::exception&) {
     // A cache that cannot be written is only slower.
   }
 }
+
+nlohmann::json entryMeta(const Cine4D& cine, const FlowParams& p, const MotionResult& r) {
+  return {{"format", kFormat}, {"params", p.key()}, {"evidence", !r.field.evidence.empty()}, {"geometry", geometryJson(cine.geometry())},
+          {"unsolved", r.unsolved}, {"warnings", r.warnings}, {"backend", r.backend}, {"secondsPerPair", r.secondsPerPair}};
+}
+
+// The thread that writes entries for storeInBackground, one at a time. A
+// static object: its destructor, as the process exits, lets the pending
+// writes finish.
+class Writer {
+public:
+  static Writer& get() {
+    static Writer w;
+    return w;
+  }
+  void add(std::function<void()> job) {
+    std::lock_guard lock(mutex_);
+    jobs_.push_back(std::move(job));
+    if (!thread_.joinable()) thread_ = std::thread([this] { run(); });
+    wake_.notify_all();
+  }
+  void waitIdle() {
+    std::unique_lock lock(mutex_);
+    idle_.wait(lock, [this] { return jobs_.empty() && !busy_; });
+  }
+  ~Writer() {
+    {
+      std::lock_guard lock(mutex_);
+      stop_ = true;
+      wake_.notify_all();
+    }
+    if (thread_.joinable()) thread_.join();
+  }
+
+private:
+  void run() {
+    std::unique_lock lock(mutex_);
+    for (;;) {
+      wake_.wait(lock, [this] { return stop_ || !jobs_.empty(); });
+      if (jobs_.empty()) return;  // stopping, nothing left
+      auto job = std::move(jobs_.front());
+      jobs_.pop_front();
+      busy_ = true;
+      lock.unlock();
+      job();
+      lock.lock();
+      busy_ = false;
+      idle_.notify_all();
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable wake_, idle_;
+  std::deque<std::function<void()>> jobs_;
+  bool busy_ = false, stop_ = false;
+  std::thread thread_;
+};
+
+} // namespace
+
+void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionResult& r) const { writeEntry(entry(cine, p), entryMeta(cine, p, r), r); }
+
+void MotionCache::storeInBackground(const Cine4D& cine, const FlowParams& p, std::shared_ptr<const MotionResult> r) const {
+  if (!r) return;
+  Writer::get().add([e = entry(cine, p), meta = entryMeta(cine, p, *r), r] { writeEntry(e, meta, *r); });
+}
+
+void MotionCache::waitForPendingWrites() { Writer::get().waitIdle(); }
 
 MotionResult cachedMotion(const Cine4D& cine, const FlowParams& params, Progress& progress, bool* fromCache, const MotionCache& cache) {
   if (auto r = cache.load(cine, params)) {

@@ -10,6 +10,7 @@
 #include "MotionEstimation.h"
 
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -28,6 +29,14 @@ public:
   std::optional<MotionResult> load(const Cine4D& cine, const FlowParams& params) const;
   // Written under a temporary name and renamed, so a reader never sees half an entry.
   void store(const Cine4D& cine, const FlowParams& params, const MotionResult& result) const;
+  // The same, but the files (hundreds of megabytes) are written by the
+  // cache's own thread: this returns at once, and the result is used
+  // meanwhile. What depends on `cine` is read before it returns, so the
+  // study may go. Writes run one at a time, in the order asked; a process
+  // waits for those pending as it exits.
+  void storeInBackground(const Cine4D& cine, const FlowParams& params, std::shared_ptr<const MotionResult> result) const;
+  // Returns once every write asked of storeInBackground so far has finished.
+  static void waitForPendingWrites();
 
 private:
   std::filesystem::path root_;

@@ -17,7 +17,14 @@ MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache,
         if (f) f();
       }
     } notify{onDone};
-    return cachedMotion(cine, params, progress_, &fromCache_, cache);
+    if (auto hit = cache.load(cine, params)) {
+      fromCache_ = true;
+      progress_.report(1.0, "motion from cache");
+      return std::make_shared<const MotionResult>(std::move(*hit));
+    }
+    auto r = std::make_shared<const MotionResult>(estimateMotion(cine, params, progress_));
+    cache.storeInBackground(cine, params, r);
+    return r;
   });
 }
 
@@ -35,6 +42,6 @@ std::string MotionTask::status() const {
 
 bool MotionTask::done() const { return future_.wait_for(std::chrono::seconds(0)) == std::future_status::ready; }
 
-MotionResult MotionTask::result() { return future_.get(); }
+std::shared_ptr<const MotionResult> MotionTask::result() { return future_.get(); }
 
 } // namespace motiontf::flow

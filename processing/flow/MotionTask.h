@@ -2,11 +2,14 @@
 // Study motion in a background thread: progress (fraction, "phase i of n")
 // can be read at any time, cancel() stops it at the next phase, and
 // `onDone` (when given) is called from the task's thread once it has
-// finished, however it finished.
+// finished, however it finished. Motion it computes goes into the cache in
+// the background (MotionCache::storeInBackground): the result is there at
+// once.
 #include "MotionCache.h"
 
 #include <atomic>
 #include <functional>
+#include <memory>
 #include <future>
 #include <mutex>
 #include <string>
@@ -25,7 +28,7 @@ public:
   void cancel() { progress_.cancel(); }
   bool done() const;
   // Waits; rethrows Cancelled or the error that stopped it.
-  MotionResult result();
+  std::shared_ptr<const MotionResult> result();
   bool fromCache() const { return fromCache_; }
 
 private:
@@ -34,7 +37,7 @@ private:
   mutable std::mutex mutex_;
   std::string status_ = "waiting";
   bool fromCache_ = false;
-  std::future<MotionResult> future_;
+  std::future<std::shared_ptr<const MotionResult>> future_;
 };
 
 } // namespace motiontf::flow

@@ -192,9 +192,11 @@ TEST(MotionTask, ReportsProgressAndCanBeCancelled) {
   {
     MotionTask task(c, FlowParams{}, MotionCache(dir.path));
     auto r = task.result();
-    EXPECT_EQ(r.field.geometry.size[3], 8u);
+    EXPECT_EQ(r->field.geometry.size[3], 8u);
     EXPECT_DOUBLE_EQ(task.fraction(), 1.0);
   }
+  // The result came before its cache entry was written (in the background); once written, the entry is whole.
+  MotionCache::waitForPendingWrites();
   {
     MotionTask again(c, FlowParams{}, MotionCache(dir.path));
     (void)again.result();
