@@ -164,7 +164,7 @@ int main(int argc, char** argv) {
     int unique = 0;  // expressions no earlier run built (PoCL's kernel cache is on disk): a constant of this run's own
     const std::string stamp = std::to_string(QDateTime::currentMSecsSinceEpoch() % 100000);
 
-    std::printf("\n| edit | design | first frame (half-size preview) median ms | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
+    std::printf("\n| edit | design | first frame median ms (a half-size preview unless the last full frame came within the edit budget) | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
     struct Design {
       const char* preset;
       std::vector<std::string> opacities;  // already built after their first use
