@@ -235,10 +235,10 @@ int main(int argc, char** argv) {
       std::fflush(stdout);
       csv << design.opacity.text() << "," << (n ? 1 : 0) << "," << n << "," << c.flicker << "," << c.deviation << "," << ms << "\n";
     }
-    auto contrast = [&](const char* what, const char* csvName, auto change) {
+    auto contrast = [&](const char* what, const char* csvName, auto change, ComposeSettings settings = {}) {
       std::vector<FrameBuffers> f = frames;
       for (std::size_t t = 0; t < T; ++t) change(f[t], t);
-      const Coherence c = coherence(composeCycle(f, ComposeSettings{}, kde), frames, trueReverse, size);
+      const Coherence c = coherence(composeCycle(f, settings, kde), frames, trueReverse, size);
       std::printf("| `%s` | %s | 4 | %.5f | %.2f × | %.5f | |\n", design.opacity.text().c_str(), what, c.flicker, c.flicker / offFlicker, c.deviation);
       csv << design.opacity.text() << "," << csvName << ",4," << c.flicker << "," << c.deviation << ",\n";
     };
@@ -247,6 +247,10 @@ int main(int argc, char** argv) {
     // scatter (the background's zero vectors diluting the silhouette).
     contrast("blend without motion", "blend-no-motion", [](FrameBuffers& b, std::size_t) { std::fill(b.motion.begin(), b.motion.end(), 0.0f); });
     contrast("on, reverse scatter not weighted by opacity", "unweighted-scatter", [](FrameBuffers& b, std::size_t) { b.opacity.clear(); });
+    // And with every step following its vector, also from pixels that show nothing (the hole filling's vectors there).
+    ComposeSettings followEmpty;
+    followEmpty.holdEmpty = false;
+    contrast("on, following vectors from empty pixels too", "follow-empty", [](FrameBuffers&, std::size_t) {}, followEmpty);
     // The ceiling of the compose stage: the same frames followed along the phantom's true motion buffer.
     contrast("on, the phantom's true motion buffer", "true-motion", [&](FrameBuffers& b, std::size_t t) { b.motion = truth[t].motion; });
     std::printf("| `%s` | (ray casting, colour + motion buffers) | | | | | %.1f |\n", design.opacity.text().c_str(), renderMs / double(T));

@@ -113,7 +113,7 @@ std::vector<float> composeChain(const std::vector<const FrameBuffers*>& frames, 
   if (frames.empty()) return {};
   if (!s.chain || frames.size() == 1) return frames.front()->colour;
   const auto w = chainWeights(s, frames.size());
-  return composeOnOpenCL(backend) ? motionChainOpenCL(frames, reverse, w) : motionChainReference(frames, reverse, w);
+  return composeOnOpenCL(backend) ? motionChainOpenCL(frames, reverse, w, s.holdEmpty) : motionChainReference(frames, reverse, w, s.holdEmpty);
 }
 
 } // namespace motiontf::render

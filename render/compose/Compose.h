@@ -27,6 +27,8 @@ struct ComposeSettings {
   double kdeRadiusPx = 0;            // Epanechnikov window radius; 0: from the largest vector of each frame
                                      // (FramePipeline sets it from the flow window: fixed per study and view)
   bool chain = true;                 // false: the composed frame is the raw colour buffer
+  bool holdEmpty = true;             // a chain step does not move from a pixel where the newer frame shows
+                                     // nothing (motionChainReference)
   void validate() const;             // throws std::invalid_argument naming the field
 };
 
@@ -60,9 +62,14 @@ ReverseBuffer reverseMotionReference(const std::vector<float>& motion, int width
 // (reverse[i] is built from frames[i]'s motion and lives in frame i-1's
 // pixels; reverse[0] is unused). Premultiplied RGBA out. A chain step that
 // leaves the image ends the chain; the weights are renormalised over the
-// steps taken.
+// steps taken. With `holdEmpty`, a step from a pixel where frame i-1 shows
+// nothing (alpha 0 at the nearest pixel) does not move: motion is the motion
+// of what a pixel shows, and the vectors there are the hole filling's, spread
+// from tissue nearby; followed, they would carry that tissue's past colour
+// into empty background. The step then reads the older frame in place, as a
+// blend does.
 std::vector<float> motionChainReference(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
-                                        const std::vector<double>& weights);
+                                        const std::vector<double>& weights, bool holdEmpty = true);
 
 // The KDE window for motion that comes from our flow (paper §5.2.1: "the
 // optical flow window size"): the in-plane half-window projected to pixels
@@ -110,6 +117,6 @@ private:
 // OpenCL twins (used by Composer; exposed for tests).
 ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, int height, double radiusPx, std::span<const float> opacity = {});
 std::vector<float> motionChainOpenCL(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
-                                     const std::vector<double>& weights);
+                                     const std::vector<double>& weights, bool holdEmpty = true);
 
 } // namespace motiontf::render

@@ -68,7 +68,7 @@ ReverseBuffer reverseMotionOpenCL(const std::vector<float>& motion, int width, i
 }
 
 std::vector<float> motionChainOpenCL(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
-                                     const std::vector<double>& weights) {
+                                     const std::vector<double>& weights, bool holdEmpty) {
   if (frames.empty()) return {};
   const int w = frames[0]->width, h = frames[0]->height;
   const std::size_t N = std::size_t(w) * std::size_t(h);
@@ -86,7 +86,7 @@ std::vector<float> motionChainOpenCL(const std::vector<const FrameBuffers*>& fra
   Kernel kChain(prog, "motion_chain");
   Buffer C(ctx, colours.size() * 4, CL_MEM_READ_ONLY, colours.data()), R(ctx, rev.size() * 4, CL_MEM_READ_ONLY, rev.data()),
       W(ctx, wt.size() * 4, CL_MEM_READ_ONLY, wt.data()), out(ctx, N * 16);
-  kChain.arg(0, C).arg(1, R).arg(2, W).arg(3, int(k)).arg(4, w).arg(5, h).arg(6, out);
+  kChain.arg(0, C).arg(1, R).arg(2, W).arg(3, int(k)).arg(4, w).arg(5, h).arg(6, out).arg(7, int(holdEmpty));
   kChain.run(ctx, N);
   std::vector<float> result(N * 4);
   out.read(ctx, result.data(), N * 16);

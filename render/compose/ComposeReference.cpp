@@ -76,7 +76,7 @@ void bilinear(const std::vector<float>& buf, int comps, int w, int h, double x, 
 } // namespace
 
 std::vector<float> motionChainReference(const std::vector<const FrameBuffers*>& frames, const std::vector<const ReverseBuffer*>& reverse,
-                                        const std::vector<double>& weights) {
+                                        const std::vector<double>& weights, bool holdEmpty) {
   if (frames.empty()) return {};
   const int w = frames[0]->width, h = frames[0]->height;
   const std::size_t N = std::size_t(w) * std::size_t(h);
@@ -91,8 +91,9 @@ std::vector<float> motionChainReference(const std::vector<const FrameBuffers*>& 
       const float* c0 = &frames[0]->colour[4 * p];
       std::size_t steps = 1;
       for (std::size_t i = 1; i < k; ++i) {
-        double r[2];
-        bilinear(reverse[i]->r, 2, w, h, px, py, r);
+        double r[2] = {0, 0};
+        const int qx = std::clamp(int(std::lrint(px)), 0, w - 1), qy = std::clamp(int(std::lrint(py)), 0, h - 1);
+        if (!holdEmpty || frames[i - 1]->colour[4 * (std::size_t(qy) * std::size_t(w) + std::size_t(qx)) + 3] > 0.0f) bilinear(reverse[i]->r, 2, w, h, px, py, r);
         px += r[0], py += r[1];
         if (!(px >= -0.5 && py >= -0.5 && px <= w - 0.5 && py <= h - 0.5)) break;  // the chain left the image
         double c[4];

@@ -162,7 +162,7 @@ void FramePipeline::selectCycle(const View& view) {
   const auto motion = study_->motion();
   std::ostringstream key;
   key << study_->cine().seriesInstanceUid << "|" << view.design.key() << "|" << settingsKey(view.settings) << "|" << cameraKey(view.camera) << "|"
-      << (motion ? "motion" : "no motion") << "|" << settings_.chain << "/" << settings_.history << "/" << study_->heartLabel();
+      << (motion ? "motion" : "no motion") << "|" << settings_.chain << "/" << settings_.history << "/" << settings_.holdEmpty << "/" << study_->heartLabel();
   for (double w : settings_.weights) key << "," << w;
   if (key.str() == cycle_.key()) return;
   ComposeSettings s = settings_;

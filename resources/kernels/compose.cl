@@ -115,9 +115,11 @@ inline void bilinear(__global const float* buf, int comps, int w, int h, float x
 }
 
 // Algorithm 1: colours (k frames x N x 4, newest first), reverse (k x N x 2;
-// reverse[i] in frame i-1's pixels), weights (k, sum 1).
+// reverse[i] in frame i-1's pixels), weights (k, sum 1). holdEmpty: a step
+// from a pixel where frame i-1 shows nothing (alpha 0 at the nearest pixel)
+// does not move (Compose.h).
 __kernel void motion_chain(__global const float* colours, __global const float* reverse, __global const float* weights, int k, int w, int h,
-                           __global float* out) {
+                           __global float* out, int holdEmpty) {
   const int p = get_global_id(0);
   const int N = w * h;
   if (p >= N) return;
@@ -126,8 +128,9 @@ __kernel void motion_chain(__global const float* colours, __global const float* 
   float acc[4] = {0.0f, 0.0f, 0.0f, 0.0f};
   int steps = 1;
   for (int i = 1; i < k; ++i) {
-    float r[2];
-    bilinear(reverse + (size_t)i * N * 2, 2, w, h, px, py, r);
+    float r[2] = {0.0f, 0.0f};
+    const int qx = clamp((int)rint(px), 0, w - 1), qy = clamp((int)rint(py), 0, h - 1);
+    if (!holdEmpty || colours[(size_t)(i - 1) * N * 4 + 4 * (qy * w + qx) + 3] > 0.0f) bilinear(reverse + (size_t)i * N * 2, 2, w, h, px, py, r);
     px += r[0]; py += r[1];
     if (!(px >= -0.5f && py >= -0.5f && px <= w - 0.5f && py <= h - 0.5f)) break;
     float c[4];

@@ -300,6 +300,54 @@ TEST(MotionChain, OpenCLMatchesReferenceAndRunsAreBitIdentical) {
   std::printf("OpenCL vs reference: reverse buffers within %.2e px, composed colour within %.2e\n", maxDiff, chainDiff);
 }
 
+TEST(MotionChain, AStepFromAPixelThatShowsNothingDoesNotMove) {
+  // A square moves 2 px right between the older frame and the current one,
+  // but its motion buffer says 4 px: in the current frame, vectors land two
+  // columns past its right edge, on background. Followed from there, they
+  // would bring the square's past colour into pixels that show nothing.
+  const int w = 24, h = 16;
+  auto square = [](int x0) { return [x0](int x, int y, int) { return x >= x0 && x < x0 + 6 && y >= 5 && y < 11 ? 1.0f : 0.0f; }; };
+  FrameBuffers older = frame(w, h, square(6), 0, 0), current = frame(w, h, square(8), 0, 0);
+  older.opacity.assign(std::size_t(w * h), 0.0f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const std::size_t p = std::size_t(y * w + x);
+      older.opacity[p] = older.colour[4 * p + 3];
+      if (older.opacity[p] > 0) older.motion[2 * p] = 4;
+    }
+  const std::vector<double> weights{0.5, 0.5};
+  std::vector<std::pair<const char*, std::function<std::vector<float>(bool)>>> impls;
+  const ReverseBuffer ref = reverseMotionReference(older.motion, w, h, 3, older.opacity);
+  const std::vector<const FrameBuffers*> frames{&current, &older};
+  impls.push_back({"reference", [&](bool hold) { return motionChainReference(frames, {&ref, &ref}, weights, hold); }});
+  if (haveCL()) {
+    impls.push_back({"OpenCL", [&](bool hold) {
+                       const ReverseBuffer r = reverseMotionOpenCL(older.motion, w, h, 3, older.opacity);
+                       return motionChainOpenCL(frames, {&r, &r}, weights, hold);
+                     }});
+  } else {
+    motiontf::test::openCLHalfSkipped("no OpenCL device with 64-bit atomics");
+  }
+  for (const auto& [name, chain] : impls) {
+    SCOPED_TRACE(name);
+    const auto held = chain(true), followed = chain(false);
+    for (int y = 5; y < 11; ++y) {
+      // Columns 14 and 15: background now, where the vectors landed. Held, the
+      // step reads the older frame in place (background there too): nothing.
+      for (int x : {14, 15}) {
+        const std::size_t p = std::size_t(y * w + x);
+        EXPECT_EQ(held[4 * p + 3], 0.0f) << x << "," << y;
+        EXPECT_GT(followed[4 * p + 3], 0.4f) << x << "," << y << ": followed, the vector reaches the older square";
+      }
+      // Inside the square both follow the same vectors.
+      for (int x = 8; x < 14; ++x) {
+        const std::size_t p = std::size_t(y * w + x);
+        for (int c = 0; c < 4; ++c) EXPECT_EQ(held[4 * p + std::size_t(c)], followed[4 * p + std::size_t(c)]) << x << "," << y;
+      }
+    }
+  }
+}
+
 TEST(ReverseBuffer, KdeWindowFromTheFlowWindowScalesWithTheView) {
   VolumeGrid g;
   g.size = {256, 256, 12};
