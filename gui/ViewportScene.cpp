@@ -63,6 +63,7 @@ struct ViewportScene::Vtk {
   std::function<void()> moved;
   bool ours = false;  // camera changes we make ourselves (fitting the background) are not moves
   bool warm = false;  // warmUp() has run
+  QObject guard;      // the context of queued calls to this scene: they die with it, not with the widget
   vtkCamera* camera() const { return scene->GetActiveCamera(); }
 };
 
@@ -138,8 +139,8 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   v.camera()->AddObserver(vtkCommand::ModifiedEvent, cb);
   // Once the widget has its GL context (its first frame on screen), draw
   // every kind of prop a study's frame shows: see warmUp().
-  QObject::connect(v.view, &QOpenGLWidget::frameSwapped, v.view, [this] {
-    if (!vtk_->warm) QTimer::singleShot(0, vtk_->view, [this] { warmUp(); });
+  QObject::connect(v.view, &QOpenGLWidget::frameSwapped, &v.guard, [this] {
+    if (!vtk_->warm) QTimer::singleShot(0, &vtk_->guard, [this] { warmUp(); });
   });
 }
 
