@@ -120,18 +120,31 @@ void StudyViewer::updateHistogram() {
   const tf::TfDesign& des = d.current().design;
   if (!d.study || (des.usesMotion() && !d.motion)) return d.ui.curve->setHistogram({});
   // Off the GUI thread (the first use of an attribute computes it); one at a
-  // time, asked again when it lands if the design changed meanwhile.
+  // time, asked again when it lands if the design changed meanwhile. Not
+  // while the viewports make the frames an edit asked for: it would take a
+  // core from them, and the frame comes first.
   if (d.histogram.valid()) {
     d.histogramAgain = true;
     return;
   }
+  if (isRendering()) {
+    d.histogramDeferred = true;
+    d.histogramPoll->start();
+    return;
+  }
+  d.histogramDeferred = false;
   d.histogram = std::async(std::launch::async, [study = d.study, des, phase = std::size_t(d.phase)] { return opacityHistogram(*study, des, phase); });
   d.histogramPoll->start();
 }
 
 void StudyViewer::pollHistogram() {
   Impl& d = *d_;
-  if (!d.histogram.valid() || d.histogram.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+  if (!d.histogram.valid()) {
+    if (!d.histogramDeferred) d.histogramPoll->stop();
+    else if (!isRendering()) updateHistogram();
+    return;
+  }
+  if (d.histogram.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
   d.histogramPoll->stop();
   try {
     d.ui.curve->setHistogram(d.histogram.get());

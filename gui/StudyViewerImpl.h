@@ -70,6 +70,7 @@ struct StudyViewer::Impl {
   QTimer *refine = nullptr, *framePoll = nullptr, *playTimer = nullptr, *histogramPoll = nullptr;
   std::future<std::vector<double>> histogram;  // the opacity histogram being computed
   bool histogramAgain = false;                 // the design changed while it was
+  bool histogramDeferred = false;              // asked for while frames were being made: made once they are
   QString error;
   std::string source;                  // what openStudy was given (for sessions)
   std::optional<Session> pendingSession;  // applied once the study has loaded
