@@ -22,7 +22,6 @@
 #include <QVTKOpenGLNativeWidget.h>
 
 #include <algorithm>
-#include <limits>
 #include <cmath>
 #include <fstream>
 #include <optional>
@@ -65,16 +64,17 @@ void StudyViewer::buildUi() {
   layout->addWidget(scroll);
   layout->addWidget(viewArea, 1);
 
+  // The timers are named for the benchmarks' record of what held the GUI thread.
   d.framePoll = new QTimer(this);
-  d.framePoll->setObjectName("framePoll");  // named for the benchmarks' record of what held the GUI thread
+  d.framePoll->setObjectName("framePoll");
   d.framePoll->setInterval(4);
   connect(d.framePoll, &QTimer::timeout, this, [this] { pollFrames(); });
   d.histogramPoll = new QTimer(this);
-  d.histogramPoll->setObjectName("histogramPoll");  // named for the benchmarks' record of what held the GUI thread
+  d.histogramPoll->setObjectName("histogramPoll");
   d.histogramPoll->setInterval(10);
   connect(d.histogramPoll, &QTimer::timeout, this, [this] { pollHistogram(); });
   d.refine = new QTimer(this);
-  d.refine->setObjectName("refine");  // named for the benchmarks' record of what held the GUI thread
+  d.refine->setObjectName("refine");
   d.refine->setSingleShot(true);
   d.refine->setInterval(250);
   connect(d.refine, &QTimer::timeout, this, [this] {
@@ -82,7 +82,7 @@ void StudyViewer::buildUi() {
     requestRender();
   });
   d.playTimer = new QTimer(this);
-  d.playTimer->setObjectName("playTimer");  // named for the benchmarks' record of what held the GUI thread
+  d.playTimer->setObjectName("playTimer");
   d.playTimer->setTimerType(Qt::PreciseTimer);
   connect(d.playTimer, &QTimer::timeout, this, [this] { advancePlayback(); });
   setFramesPerSecond(15);
@@ -239,10 +239,7 @@ QString StudyViewer::studySource() const { return QString::fromStdString(d_->sou
 bool StudyViewer::hasMotion() const { return d_->motion != nullptr; }
 void StudyViewer::setEditBudgetMs(double ms) { d_->editBudgetMs = std::max(0.0, ms); }
 double StudyViewer::editBudgetMs() const { return d_->editBudgetMs; }
-double StudyViewer::lastFullFrameMs(int i) const {
-  const double ms = d_->viewports[size_t(std::clamp(i, 0, 3))]->fullFrameMs;
-  return ms >= Viewport::kNotMeasured ? std::numeric_limits<double>::infinity() : ms;
-}
+double StudyViewer::lastFullFrameMs(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->fullFrameMs; }
 
 int StudyViewer::phase() const { return d_->phase; }
 int StudyViewer::phaseCount() const { return d_->cine ? int(d_->cine->geometry().size[3]) : 0; }

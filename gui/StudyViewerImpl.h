@@ -14,6 +14,7 @@
 #include <QTimer>
 
 #include <chrono>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -40,7 +41,7 @@ struct Viewport {
   // (StudyViewer::setEditBudgetMs).
   bool preview = false, dragging = false;
   double fullFrameMs = kNotMeasured;  // the last full-size frame shown: its time in the worker plus on screen
-  static constexpr double kNotMeasured = 1e300;
+  static constexpr double kNotMeasured = std::numeric_limits<double>::infinity();
   bool refineDue = false;  // a drag's preview landed: its full frame waits for the edits to pause
   std::chrono::steady_clock::time_point lastEdit{};
   StudyViewer::ShownFrame shown;

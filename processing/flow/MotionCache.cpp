@@ -192,15 +192,29 @@ void MotionCache::storeInBackground(const Cine4D& cine, const FlowParams& p, std
 
 void MotionCache::waitForPendingWrites() { Writer::get().waitIdle(); }
 
+namespace {
+
+std::optional<MotionResult> loadReported(const Cine4D& cine, const FlowParams& params, Progress& progress, bool* fromCache, const MotionCache& cache) {
+  auto r = cache.load(cine, params);
+  if (fromCache) *fromCache = r.has_value();
+  if (r) progress.report(1.0, "motion from cache");
+  return r;
+}
+
+} // namespace
+
 MotionResult cachedMotion(const Cine4D& cine, const FlowParams& params, Progress& progress, bool* fromCache, const MotionCache& cache) {
-  if (auto r = cache.load(cine, params)) {
-    if (fromCache) *fromCache = true;
-    progress.report(1.0, "motion from cache");
-    return std::move(*r);
-  }
-  if (fromCache) *fromCache = false;
+  if (auto r = loadReported(cine, params, progress, fromCache, cache)) return std::move(*r);
   MotionResult r = estimateMotion(cine, params, progress);
   cache.store(cine, params, r);
+  return r;
+}
+
+std::shared_ptr<const MotionResult> cachedMotionStoredInBackground(const Cine4D& cine, const FlowParams& params, Progress& progress, bool* fromCache,
+                                                                  const MotionCache& cache) {
+  if (auto r = loadReported(cine, params, progress, fromCache, cache)) return std::make_shared<const MotionResult>(std::move(*r));
+  auto r = std::make_shared<const MotionResult>(estimateMotion(cine, params, progress));
+  cache.storeInBackground(cine, params, r);
   return r;
 }
 

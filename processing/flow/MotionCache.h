@@ -49,5 +49,9 @@ std::string contentKey(const Cine4D& cine);
 // estimateMotion through the cache: reused when present, computed and stored otherwise.
 MotionResult cachedMotion(const Cine4D& cine, const FlowParams& params, Progress& progress = Progress::none(),
                           bool* fromCache = nullptr, const MotionCache& cache = MotionCache());
+// The same for work whose result is wanted at once: shared, and a computed
+// result is stored by the cache's own thread (MotionCache::storeInBackground).
+std::shared_ptr<const MotionResult> cachedMotionStoredInBackground(const Cine4D& cine, const FlowParams& params, Progress& progress, bool* fromCache,
+                                                                  const MotionCache& cache);
 
 } // namespace motiontf::flow

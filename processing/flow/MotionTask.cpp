@@ -17,14 +17,7 @@ MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache,
         if (f) f();
       }
     } notify{onDone};
-    if (auto hit = cache.load(cine, params)) {
-      fromCache_ = true;
-      progress_.report(1.0, "motion from cache");
-      return std::make_shared<const MotionResult>(std::move(*hit));
-    }
-    auto r = std::make_shared<const MotionResult>(estimateMotion(cine, params, progress_));
-    cache.storeInBackground(cine, params, r);
-    return r;
+    return cachedMotionStoredInBackground(cine, params, progress_, &fromCache_, cache);
   });
 }
 

@@ -3,7 +3,7 @@
 // can be read at any time, cancel() stops it at the next phase, and
 // `onDone` (when given) is called from the task's thread once it has
 // finished, however it finished. Motion it computes goes into the cache in
-// the background (MotionCache::storeInBackground): the result is there at
+// the background (cachedMotionStoredInBackground): the result is there at
 // once.
 #include "MotionCache.h"
 
