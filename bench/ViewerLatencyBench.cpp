@@ -19,7 +19,7 @@
 #include <QSurfaceFormat>
 #include <QTemporaryDir>
 #include <QTimer>
-#include <QVTKOpenGLNativeWidget.h>
+#include <QVTKOpenGLStereoWidget.h>
 #include <QtTest/QtTest>
 
 #include <algorithm>
@@ -135,11 +135,11 @@ int main(int argc, char** argv) {
   CLI11_PARSE(cli, argc, argv);
   QTemporaryDir motionCache;  // with --study: the study's flow is not in the cache when it first opens
   if (!study.empty()) qputenv("MOTIONTF_CACHE_DIR", motionCache.path().toUtf8());
-  QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
+  QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   TimedApplication app(argc, argv);
   StudyViewer viewer;
   viewer.show();
-  auto* view = viewer.findChild<QVTKOpenGLNativeWidget*>("viewport0");
+  auto* view = viewer.findChild<QVTKOpenGLStereoWidget*>("viewport0");
   // Size the window so that the viewport is 512 x 512 device pixels.
   viewer.resize(900, 560);
   pause(200);
@@ -164,7 +164,7 @@ int main(int argc, char** argv) {
     int unique = 0;  // expressions no earlier run built (PoCL's kernel cache is on disk): a constant of this run's own
     const std::string stamp = std::to_string(QDateTime::currentMSecsSinceEpoch() % 100000);
 
-    std::printf("\n| edit | design | first frame median ms (a half-size preview unless the last full frame came within the edit budget) | p90 | full frame median ms | p90 | n |\n|---|---|---|---|---|---|---|\n");
+    std::printf("\n| edit | design | first frame median ms (a half-size preview unless the last full frame came within the edit budget) | p90 | full frame median ms | p90 | n | its last full frame in the worker + on screen ms (against the edit budget) |\n|---|---|---|---|---|---|---|---|\n");
     struct Design {
       const char* preset;
       std::vector<std::string> opacities;  // already built after their first use
@@ -205,7 +205,8 @@ int main(int argc, char** argv) {
           if (!waitFor([&] { return !viewer.isRendering(); }, 30000)) return 1;
           pause(120);  // a separate edit, not part of a drag (edits under 100 ms apart are previewed at a quarter of the size)
         }
-        std::printf("| %s | %s | %.1f | %.1f | %.1f | %.1f | %zu |\n", e.what, d.preset, at(first, 0.5), at(first, 0.9), at(full, 0.5), at(full, 0.9), first.size());
+        std::printf("| %s | %s | %.1f | %.1f | %.1f | %.1f | %zu | %.1f |\n", e.what, d.preset, at(first, 0.5), at(first, 0.9), at(full, 0.5), at(full, 0.9), first.size(),
+                    viewer.lastFullFrameMs(0));
         std::fflush(stdout);
       }
     }

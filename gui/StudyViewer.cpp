@@ -19,7 +19,7 @@
 #include <QSlider>
 #include <QTableView>
 #include <QTimer>
-#include <QVTKOpenGLNativeWidget.h>
+#include <QVTKOpenGLStereoWidget.h>
 
 #include <algorithm>
 #include <cmath>
@@ -49,7 +49,7 @@ void StudyViewer::buildUi() {
   grid->setSpacing(2);
   for (int i = 0; i < 4; ++i) {
     auto vp = std::make_unique<Viewport>();
-    vp->scene = std::make_unique<ViewportScene>(viewArea, i, [this, i] { cameraMoved(i); });
+    vp->scene = std::make_unique<ViewportScene>(viewArea, i, [this, i] { cameraMoved(i); }, [this] { requestRender(); });
     grid->addWidget(vp->scene->widget(), i / 2, i % 2);
     d.viewports.push_back(std::move(vp));
   }

@@ -1,7 +1,7 @@
 #pragma once
 // The study viewer a host workstation embeds: one
 // widget that takes a study folder, a phantom scene or a loaded Cine4D and
-// brings its own viewport (QVTKOpenGLNativeWidget: VTK's camera and
+// brings its own viewport (QVTKOpenGLStereoWidget: VTK's camera and
 // interaction drive our ray caster, whose composed frame VTK shows), TF
 // editor (preset, colour and opacity expressions with inline validation; the
 // last valid design stays rendered) and cine playback. Loading and flow run

@@ -9,7 +9,7 @@
 #include "OpacityCurveEditor.h"
 #include "SeriesTableModel.h"
 
-#include <QVTKOpenGLNativeWidget.h>
+#include <QVTKOpenGLStereoWidget.h>
 #include <QCheckBox>
 #include <QResizeEvent>
 #include <QComboBox>

@@ -2,7 +2,7 @@
 
 #include "Cine4D.h"
 
-#include <QVTKOpenGLNativeWidget.h>
+#include <QVTKOpenGLStereoWidget.h>
 
 #include <vtkActor.h>
 #include <vtkAnnotatedCubeActor.h>
@@ -33,7 +33,7 @@
 #include <vtkVolume.h>
 #include <vtkVolumeProperty.h>
 
-#include <QOpenGLWidget>
+#include <QOpenGLWindow>
 #include <QTimer>
 
 #include <algorithm>
@@ -42,7 +42,7 @@
 namespace motiontf::gui {
 
 struct ViewportScene::Vtk {
-  QVTKOpenGLNativeWidget* view = nullptr;
+  QVTKOpenGLStereoWidget* view = nullptr;
   std::string colourBarKey;  // what the colour bar shows (rebuilt only when it changes)
   vtkNew<vtkGenericOpenGLRenderWindow> window;
   vtkNew<vtkRenderer> background, scene;
@@ -60,17 +60,19 @@ struct ViewportScene::Vtk {
   vtkNew<vtkVolume> dvrVolume;
   vtkNew<vtkVolumeProperty> dvrProperty;
   std::vector<float> dvrData;
-  std::function<void()> moved;
+  std::function<void()> moved, resized;
   bool ours = false;  // camera changes we make ourselves (fitting the background) are not moves
   bool warm = false;  // warmUp() has run
   QObject guard;      // the context of queued calls to this scene: they die with it, not with the widget
   vtkCamera* camera() const { return scene->GetActiveCamera(); }
 };
 
-ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> cameraMoved) : vtk_(std::make_unique<Vtk>()) {
+ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> cameraMoved, std::function<void()> resized)
+    : vtk_(std::make_unique<Vtk>()) {
   Vtk& v = *vtk_;
   v.moved = std::move(cameraMoved);
-  v.view = new QVTKOpenGLNativeWidget(parent);
+  v.resized = std::move(resized);
+  v.view = new QVTKOpenGLStereoWidget(parent);
   v.view->setObjectName(QString("viewport%1").arg(index));
   v.view->setRenderWindow(v.window);
   v.window->SetNumberOfLayers(2);
@@ -137,9 +139,18 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
     if (!self->ours && self->moved) self->moved();
   });
   v.camera()->AddObserver(vtkCommand::ModifiedEvent, cb);
+  // The render window takes its new size in its own resize event, after
+  // the widgets' layout has run: a frame asked for then used the old size.
+  auto resizedCb = vtkSmartPointer<vtkCallbackCommand>::New();
+  resizedCb->SetClientData(vtk_.get());
+  resizedCb->SetCallback([](vtkObject*, unsigned long, void* client, void*) {
+    auto* self = static_cast<Vtk*>(client);
+    if (self->resized) self->resized();
+  });
+  v.window->AddObserver(vtkCommand::WindowResizeEvent, resizedCb);
   // Once the widget has its GL context (its first frame on screen), draw
   // every kind of prop a study's frame shows: see warmUp().
-  QObject::connect(v.view, &QOpenGLWidget::frameSwapped, &v.guard, [this] {
+  QObject::connect(v.view->embeddedOpenGLWindow(), &QOpenGLWindow::frameSwapped, &v.guard, [this] {
     if (!vtk_->warm) QTimer::singleShot(0, &vtk_->guard, [this] { warmUp(); });
   });
 }
@@ -182,7 +193,7 @@ void ViewportScene::warmUp() {
 
 ViewportScene::~ViewportScene() { vtk_->camera()->RemoveAllObservers(); }
 
-QVTKOpenGLNativeWidget* ViewportScene::widget() const { return vtk_->view; }
+QVTKOpenGLStereoWidget* ViewportScene::widget() const { return vtk_->view; }
 
 void ViewportScene::setStudy(const render::VolumeGrid& grid) {
   Vtk& v = *vtk_;

@@ -1,5 +1,5 @@
 #pragma once
-// The VTK scene of one viewport: a QVTKOpenGLNativeWidget whose background
+// The VTK scene of one viewport: a QVTKOpenGLStereoWidget whose background
 // layer shows our composed frame and whose scene layer holds the camera the
 // user moves, the volume outline, the text overlay, colour bar, scale bar
 // and orientation cube, and VTK's own volume mapper for the standard DVR
@@ -18,7 +18,7 @@
 #include <vector>
 
 class QWidget;
-class QVTKOpenGLNativeWidget;
+class QVTKOpenGLStereoWidget;
 
 namespace motiontf {
 struct CineGeometry;
@@ -28,13 +28,14 @@ namespace motiontf::gui {
 
 class ViewportScene {
 public:
-  // `cameraMoved` is called whenever the scene's camera changes.
-  ViewportScene(QWidget* parent, int index, std::function<void()> cameraMoved);
+  // `cameraMoved` is called whenever the scene's camera changes, `resized`
+  // once the render window has taken a new size.
+  ViewportScene(QWidget* parent, int index, std::function<void()> cameraMoved, std::function<void()> resized);
   ~ViewportScene();
   ViewportScene(const ViewportScene&) = delete;
   ViewportScene& operator=(const ViewportScene&) = delete;
 
-  QVTKOpenGLNativeWidget* widget() const;
+  QVTKOpenGLStereoWidget* widget() const;
   // Outline, overlays and camera fitted to the study's volume (world mm).
   void setStudy(const render::VolumeGrid& grid);
   // Our camera for the scene's camera, at the window's size (halved when `half`).

@@ -37,7 +37,7 @@
 #include <QStatusBar>
 #include <QSurfaceFormat>
 #include <QTimer>
-#include <QVTKOpenGLNativeWidget.h>
+#include <QVTKOpenGLStereoWidget.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -251,7 +251,7 @@ int runWindow(const WindowArgs& a) {
     const std::filesystem::path out = a.demoImage.empty() ? std::filesystem::path("motiontf-demo.png") : a.demoImage;
     return renderDemoHeadless(out);
   }
-  QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
+  QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   int argc = 1;
   char arg0[] = "motiontf";
   char* argv[] = {arg0, nullptr};

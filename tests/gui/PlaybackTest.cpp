@@ -15,7 +15,7 @@
 #include <QElapsedTimer>
 #include <QSignalSpy>
 #include <QSurfaceFormat>
-#include <QVTKOpenGLNativeWidget.h>
+#include <QVTKOpenGLStereoWidget.h>
 #include <QtTest/QtTest>
 
 using motiontf::gui::StudyViewer;
@@ -92,7 +92,7 @@ private slots:
 };
 
 int main(int argc, char** argv) {
-  QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
+  QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   QApplication app(argc, argv);
   PlaybackTest t;
   return QTest::qExec(&t, argc, argv);

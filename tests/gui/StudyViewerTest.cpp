@@ -27,7 +27,7 @@
 #include <QSignalSpy>
 #include <QSurfaceFormat>
 #include <QTableView>
-#include <QVTKOpenGLNativeWidget.h>
+#include <QVTKOpenGLStereoWidget.h>
 #include <QtTest/QtTest>
 
 #include <algorithm>
@@ -66,7 +66,7 @@ private slots:
     QCOMPARE(viewer->phaseCount(), 25);
     // The volume is on screen: the viewport's own pixels (not our buffer) are lit.
     QTest::qWait(300);
-    auto* view = viewer->findChild<QVTKOpenGLNativeWidget*>();
+    auto* view = viewer->findChild<QVTKOpenGLStereoWidget*>();
     QVERIFY(view);
     const QImage shown = view->grabFramebuffer(), ours = viewer->currentFrame();
     QCOMPARE(shown.size(), ours.size());
@@ -276,7 +276,7 @@ private slots:
     viewer->setViewportCount(1);
     QVERIFY(viewer->setViewportPreset(0, "fig10-standard-dvr"));
     QTest::qWait(500);
-    auto* view = viewer->findChild<QVTKOpenGLNativeWidget*>("viewport0");
+    auto* view = viewer->findChild<QVTKOpenGLStereoWidget*>("viewport0");
     const QImage ours = view->grabFramebuffer();
     viewer->setStandardDvr(0, true);
     QTest::qWait(800);
@@ -677,7 +677,7 @@ private slots:
 };
 
 int main(int argc, char** argv) {
-  QSurfaceFormat::setDefaultFormat(QVTKOpenGLNativeWidget::defaultFormat());
+  QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   QApplication app(argc, argv);
   StudyViewerTest t;
   return motiontf::test::runQtTests(t, argc, argv);
