@@ -122,7 +122,7 @@ struct Edit {
 } // namespace
 
 int main(int argc, char** argv) {
-  motiontf::adviseHugePagesForLargeBlocks();
+  motiontf::tuneAllocatorForLargeBlocks();
   CLI::App cli{"Time from a TF edit to the updated frame in the study viewer"};
   int edits = 20;
   std::string study;

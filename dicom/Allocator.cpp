@@ -8,6 +8,9 @@
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 // Sanitizer builds keep their own operator new.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
@@ -28,8 +31,19 @@ std::atomic<bool> adviseHugePages{false};
 
 } // namespace
 
-void adviseHugePagesForLargeBlocks() {
+void tuneAllocatorForLargeBlocks() {
   adviseHugePages.store(true, std::memory_order_relaxed);
+#if defined(__GLIBC__) && !defined(MOTIONTF_SANITIZED)
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_ARENA_MAX, 1);
+#endif
+}
+
+void releaseFreedMemory() {
+#if defined(__GLIBC__) && !defined(MOTIONTF_SANITIZED)
+  malloc_trim(0);
+#endif
 }
 
 } // namespace motiontf

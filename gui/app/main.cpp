@@ -8,7 +8,7 @@
 #include <iostream>
 
 int main(int argc, char** argv) {
-  motiontf::adviseHugePagesForLargeBlocks();
+  motiontf::tuneAllocatorForLargeBlocks();
   CLI::App app{"motiontf: motion-moderated volume rendering of 4D cardiac MRI"};
   app.set_version_flag("--version", "motiontf " MOTIONTF_VERSION);
   app.require_subcommand(0, 1);

@@ -1,5 +1,7 @@
 #include "MotionTask.h"
 
+#include "Allocator.h"
+
 #include <chrono>
 
 namespace motiontf::flow {
@@ -17,7 +19,9 @@ MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache,
         if (f) f();
       }
     } notify{onDone};
-    return cachedMotionStoredInBackground(cine, params, progress_, &fromCache_, cache);
+    auto result = cachedMotionStoredInBackground(cine, params, progress_, &fromCache_, cache);
+    releaseFreedMemory();  // the flow's working buffers, kept in the heap while it ran
+    return result;
   });
 }
 
