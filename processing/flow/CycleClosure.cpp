@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -18,34 +19,45 @@
 namespace motiontf::flow {
 namespace {
 
-// sampleTrilinear<3> without its branches: all eight corners are read, the
-// zero-weight ones adding exact zeros, so for finite fields the sums are the
-// same, in the same order.
-inline void sample3(const float* f, const std::array<std::size_t, 3>& n, const double* p, double* out) {
+// Four floats, the three of a voxel's displacement and one more, loaded as
+// one vector (the fourth lane is never used). The last voxel of the field
+// has no float after it: it is read one by one.
+typedef float Float4 __attribute__((vector_size(16)));
+
+inline Float4 load3(const float* v, const float* end) {
+  Float4 r;
+  if (v + 4 <= end) std::memcpy(&r, v, sizeof r);
+  else r = Float4{v[0], v[1], v[2], 0.0f};
+  return r;
+}
+
+// sampleTrilinear<3> in float, without its branches: all eight corners are
+// read, the zero-weight ones adding exact zeros, the three components of a
+// corner in one vector.
+inline Float4 sample3(const float* f, const float* end, const std::array<std::size_t, 3>& n, const float* p) {
   long i0[3], step[3];
-  double t[3];
+  float t[3];
   const long stride[3] = {3, 3 * long(n[0]), 3 * long(n[0] * n[1])};
   for (int d = 0; d < 3; ++d) {
     const long last = long(n[std::size_t(d)]) - 1;
-    const double c = std::isfinite(p[d]) ? std::clamp(p[d], 0.0, double(last)) : 0.0;
+    const float c = std::isfinite(p[d]) ? std::clamp(p[d], 0.0f, float(last)) : 0.0f;
     i0[d] = std::min(long(c), last);  // c >= 0: truncation is floor
     step[d] = i0[d] < last ? stride[d] : 0;
-    t[d] = c - double(i0[d]);
+    t[d] = c - float(i0[d]);
   }
   const float* base = f + i0[0] * stride[0] + i0[1] * stride[1] + i0[2] * stride[2];
-  out[0] = out[1] = out[2] = 0;
+  Float4 out = {0.0f, 0.0f, 0.0f, 0.0f};
   for (int kz = 0; kz < 2; ++kz) {
-    const double wz = kz ? t[2] : 1 - t[2];
+    const float wz = kz ? t[2] : 1 - t[2];
     for (int ky = 0; ky < 2; ++ky) {
-      const double wy = ky ? t[1] : 1 - t[1];
+      const float wy = ky ? t[1] : 1 - t[1];
       const float* row = base + (kz ? step[2] : 0) + (ky ? step[1] : 0);
-      for (int kx = 0; kx < 2; ++kx) {
-        const double w = (kx ? t[0] : 1 - t[0]) * wy * wz;
-        const float* v = row + (kx ? step[0] : 0);
-        out[0] += w * double(v[0]), out[1] += w * double(v[1]), out[2] += w * double(v[2]);
-      }
+      const float w0 = (1 - t[0]) * wy * wz, w1 = t[0] * wy * wz;
+      out += w0 * load3(row, end);
+      out += w1 * load3(row + step[0], end);
     }
   }
+  return out;
 }
 
 } // namespace
@@ -109,10 +121,14 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   // trajectory's steps wait on each other (the same sums per voxel).
   constexpr std::size_t kBlock = 256;
   const std::size_t blocks = (m + kBlock - 1) / kBlock;
-  auto start = [&](std::size_t i, double* p) {
-    p[0] = double(i % size[0]), p[1] = double((i / size[0]) % size[1]), p[2] = double(i / (size[0] * size[1]));
+  auto start = [&](std::size_t i, float* p) {
+    p[0] = float(i % size[0]), p[1] = float((i / size[0]) % size[1]), p[2] = float(i / (size[0] * size[1]));
   };
-  const double invSpacing[3] = {1 / g.spacingMm[0], 1 / g.spacingMm[1], 1 / g.spacingMm[2]};
+  // D^T and the spacing in one: a displacement in mm along LPS to voxels along the image axes.
+  float toVoxels[9];
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) toVoxels[3 * a + b] = float(D[std::size_t(3 * b + a)] / g.spacingMm[std::size_t(a)]);
+  const float* fieldEnd = field.data.data() + field.data.size();
   // Each phase's correction is kept aside until every chain has read the
   // uncorrected fields (only the moving voxels' ones: a third of a study's
   // field, where a copy of all of it would double the peak memory).
@@ -134,7 +150,7 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   std::mutex mutex;
   std::condition_variable finished;
   auto work = [&] {
-    std::vector<double> P(3 * kBlock);
+    std::vector<float> P(3 * kBlock);
     for (std::size_t blk; !stop && (blk = nextBlock++) < blocks;) {
       const std::size_t b = blk * kBlock, e = std::min(m, b + kBlock);
       // Every starting phase of this block before the next block: its
@@ -147,17 +163,16 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
         for (std::size_t k = 0; k < nt; ++k) {
           const float* f = field.phase((t + k) % nt);
           for (std::size_t j = b; j < e; ++j) {
-            double* p = &P[3 * (j - b)];
-            double v[3];
-            sample3(f, size, p, v);  // mm along LPS; the image axes are D's columns, so D^T takes v to them
-            for (int a = 0; a < 3; ++a) p[a] += (D[a] * v[0] + D[3 + a] * v[1] + D[6 + a] * v[2]) * invSpacing[a];
+            float* p = &P[3 * (j - b)];
+            const Float4 v = sample3(f, fieldEnd, size, p);  // mm along LPS; the image axes are D's columns, so D^T takes v to them
+            for (int a = 0; a < 3; ++a) p[a] += toVoxels[3 * a] * v[0] + toVoxels[3 * a + 1] * v[1] + toVoxels[3 * a + 2] * v[2];
           }
         }
         for (std::size_t j = b; j < e; ++j) {
           const std::size_t i = movers[j];
-          double p0[3];
+          float p0[3];
           start(i, p0);
-          const double* p = &P[3 * (j - b)];
+          const float* p = &P[3 * (j - b)];
           // Drift in mm along the image axes, then to patient axes.
           const double d[3] = {(p[0] - p0[0]) * g.spacingMm[0], (p[1] - p0[1]) * g.spacingMm[1], (p[2] - p0[2]) * g.spacingMm[2]};
           for (int k = 0; k < 3; ++k)

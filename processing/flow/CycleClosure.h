@@ -8,9 +8,10 @@
 // (the chain is re-sampled along moved trajectories only at second order).
 // It reads the fields as they were before any correction, so the result
 // does not depend on the order of the phases. Two implementations of the
-// same chains: resources/kernels/cycle_closure.cl (float; Auto's choice on a
-// GPU) and the plain C++ here (double, on every core; Auto's choice on a CPU
-// device, where it is the faster).
+// same chains, both in float: resources/kernels/cycle_closure.cl (Auto's
+// choice on a GPU) and the plain C++ here (on every core, a voxel's three
+// components as one vector; Auto's choice on a CPU device, where it is the
+// faster).
 #include "Backend.h"
 #include "MotionField4D.h"
 #include "Progress.h"
