@@ -6,6 +6,8 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
+#include <mutex>
 #include <stdexcept>
 
 namespace motiontf::flow {
@@ -22,6 +24,41 @@ struct LevelBuffers {
 };
 
 int i32(std::size_t v) { return int(v); }
+
+// A pair's second volume is the next pair's first (phase t + 1 in t -> t + 1
+// and in t + 1 -> t + 2), so its pyramid is kept for one pair and taken
+// when the next pair's first volume is the same, voxel for voxel, on the
+// same grid and levels: each phase's pyramid is built once, not twice.
+struct KeptPyramid {
+  std::mutex mutex;
+  const Context* ctx = nullptr;
+  std::vector<float> voxels;  // the volume it was built from (non-finite voxels replaced)
+  std::array<std::size_t, 3> size{};
+  std::array<double, 3> spacing{};
+  int levels = 0;
+  std::vector<Buffer> pyramid;  // level 0 (the volume) up
+};
+
+KeptPyramid& keptPyramid() {
+  static KeptPyramid k;
+  return k;
+}
+
+std::vector<Buffer> takeKeptPyramid(const Context& ctx, const std::vector<float>& voxels, const Volume& v, int levels) {
+  KeptPyramid& k = keptPyramid();
+  const std::lock_guard lock(k.mutex);
+  if (k.ctx != &ctx || k.size != v.size || k.spacing != v.spacingMm || k.levels != levels || k.voxels.size() != voxels.size() ||
+      std::memcmp(k.voxels.data(), voxels.data(), voxels.size() * sizeof(float)) != 0)
+    return {};
+  k.ctx = nullptr, k.voxels.clear();
+  return std::move(k.pyramid);
+}
+
+void keepPyramid(const Context& ctx, std::vector<float> voxels, const Volume& v, int levels, std::vector<Buffer> pyramid) {
+  KeptPyramid& k = keptPyramid();
+  const std::lock_guard lock(k.mutex);
+  k.ctx = &ctx, k.voxels = std::move(voxels), k.size = v.size, k.spacing = v.spacingMm, k.levels = levels, k.pyramid = std::move(pyramid);
+}
 
 void runMedian(Context& ctx, const Buffer& v, const Buffer& none, const Buffer& conf, Buffer& out, const std::array<std::size_t, 3>& size) {
   static_assert(kMedianTaps == 5, "median_x and median_y are written for 5 taps");
@@ -73,14 +110,18 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       kStaticRes(prog, "static_residuals"), kStaticSel(prog, "static_select"), kGradPacked(prog, "gradient_packed");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
+  std::vector<Buffer> keptI = takeKeptPyramid(*ctx, a, I0, P.levels);
+  if (keptI.size() != levels.size()) keptI.clear();
+  const bool builtI = !keptI.empty();
   std::vector<LevelBuffers> pyr;
-  pyr.push_back({levels[0], N, Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, a.data()), Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, b.data())});
+  pyr.push_back({levels[0], N, builtI ? std::move(keptI[0]) : Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, a.data()),
+                 Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, b.data())});
   for (std::size_t l = 1; l < levels.size(); ++l) {
     const PyramidLevel& C = levels[l];
     const PyramidLevel& F = levels[l - 1];
     const std::size_t nf = pyr[l - 1].n, nc = C.size[0] * C.size[1] * C.size[2];
-    LevelBuffers lb{C, nc, Buffer(*ctx, nc * 4), Buffer(*ctx, nc * 4)};
-    for (int which = 0; which < 2; ++which) {
+    LevelBuffers lb{C, nc, builtI ? std::move(keptI[l]) : Buffer(*ctx, nc * 4), Buffer(*ctx, nc * 4)};
+    for (int which = builtI ? 1 : 0; which < 2; ++which) {
       const Buffer& src = which ? pyr[l - 1].J : pyr[l - 1].I;
       Buffer t0(*ctx, nf * 4), t1(*ctx, nf * 4);
       const Buffer* cur = &src;
@@ -234,6 +275,11 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
   std::vector<float> vh(3 * N), ch(N);
   std::vector<int> nh(N);
   v.read(*ctx, vh.data(), vh.size() * 4);
+  {
+    std::vector<Buffer> pyramidJ;  // the kernels only read the pyramids
+    for (LevelBuffers& lb : pyr) pyramidJ.push_back(std::move(lb.J));
+    keepPyramid(*ctx, std::move(b), J0, P.levels, std::move(pyramidJ));
+  }
   conf0.read(*ctx, ch.data(), N * 4);
   none0.read(*ctx, nh.data(), N * 4);
   for (std::size_t i = 0; i < N; ++i) {

@@ -543,3 +543,31 @@ TEST(MedianFilter, OpenCLSelectsWhatTheReferenceSelects) {
   EXPECT_EQ(ref, cl);
   EXPECT_NE(ref, v);
 }
+
+// A pair's second volume keeps its pyramid for the next pair: reused where
+// that pair's first volume is the same, built afresh where it differs, even
+// by one voxel; either way the flow is the flow of a first pair, bit for bit.
+TEST(LucasKanade3D, ThePyramidKeptFromTheLastPairIsUsedOnlyForTheSameVolume) {
+  if (!haveOpenCL()) GTEST_SKIP() << ocl::Context::unavailableReason();
+  auto shifted = [](double dx) {
+    return makeVolume({32, 32, 12}, {1, 1, 2}, [dx](double x, double y, double z) { return blobs(x - dx, y + 0.5 * dx, z); });
+  };
+  const Volume A = shifted(0), B = shifted(0.6), C = shifted(1.1), other = shifted(2.0);
+  Volume nearlyB = B;
+  nearlyB.data[nearlyB.data.size() / 2] += 0.25f;
+  auto same = [](const PairFlow& a, const PairFlow& b) {
+    return a.displacementMm.size() == b.displacementMm.size() &&
+           std::memcmp(a.displacementMm.data(), b.displacementMm.data(), a.displacementMm.size() * sizeof(float)) == 0 &&
+           std::memcmp(a.confidence.data(), b.confidence.data(), a.confidence.size() * sizeof(float)) == 0 && a.unsolved == b.unsolved;
+  };
+  const FlowParams p;
+  (void)lucasKanade3D(A, other, p, Backend::OpenCL);  // keeps the pyramid of `other`
+  const PairFlow first = lucasKanade3D(B, C, p, Backend::OpenCL);
+  (void)lucasKanade3D(A, B, p, Backend::OpenCL);  // keeps B's
+  EXPECT_TRUE(same(lucasKanade3D(B, C, p, Backend::OpenCL), first));  // B's pyramid reused
+  (void)lucasKanade3D(A, B, p, Backend::OpenCL);
+  const PairFlow changed = lucasKanade3D(nearlyB, C, p, Backend::OpenCL);  // not B: built afresh
+  (void)lucasKanade3D(A, other, p, Backend::OpenCL);
+  EXPECT_TRUE(same(changed, lucasKanade3D(nearlyB, C, p, Backend::OpenCL)));
+  EXPECT_FALSE(same(changed, first));  // the voxel that differs does change the flow
+}
