@@ -28,6 +28,7 @@ add_executable(dicom_tests
   dicom/Dcm2niixCrossCheckTest.cpp
   dicom/CliTest.cpp
   dicom/BadInputTest.cpp
+  dicom/AllocatorTest.cpp
   support/SyntheticSeries.cpp
 )
 target_link_libraries(dicom_tests PRIVATE motiontf_dicom motiontf_testsupport GTest::gtest_main
