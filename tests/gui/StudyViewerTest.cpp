@@ -279,9 +279,13 @@ private slots:
     auto* view = viewer->findChild<QVTKOpenGLStereoWidget*>("viewport0");
     const QImage ours = view->grabFramebuffer();
     viewer->setStandardDvr(0, true);
-    QTest::qWait(800);
-    const QImage vtk = view->grabFramebuffer();
-    QVERIFY(vtk != ours);
+    struct Back {  // the later tests need our frames again, also when this one fails
+      StudyViewer* v;
+      ~Back() { v->setStandardDvr(0, false); }
+    } back{viewer};
+    // The viewport's window draws in its own paint: wait for VTK's picture.
+    QImage vtk;
+    QTRY_VERIFY_WITH_TIMEOUT((vtk = view->grabFramebuffer()) != ours, 10000 * motiontf::test::kSlowdown);
     int lit = 0;
     for (int y = 0; y < vtk.height(); y += 2)
       for (int x = 0; x < vtk.width(); x += 2) lit += qGray(vtk.pixel(x, y)) > 40;
