@@ -2,7 +2,7 @@
 // Twin of processing/flow/CycleClosure.cpp: each work item carries one moving
 // voxel of phase t once round the cycle through the uncorrected fields and
 // writes the correction of its phase, -drift / phases in patient axes. In
-// float where the reference sums in double.
+// float, as the reference is.
 
 // Trilinear sample of 3 values per voxel at continuous voxel index p, clamped
 // to the grid (a non-finite coordinate reads as 0, as in the reference).
