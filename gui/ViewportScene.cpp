@@ -169,6 +169,16 @@ void ViewportScene::warmUp() {
   v.ours = true;
   if (!hadStudy) v.outlineSource->SetBounds(0, 1, 0, 1, 0, 1);
   const bool hadImage = v.image->GetVisibility();
+  if (!hadStudy) {
+    // The image at the window's size: the first texture of a frame's size
+    // costs llvmpipe 6-9 ms more than the ones after it.
+    const auto [w, h] = windowSize();
+    v.imageData->SetDimensions(w, h, 1);
+    v.imageData->SetSpacing(1, 1, 1);
+    v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
+    std::memset(v.imageData->GetScalarPointer(), 0, size_t(w) * size_t(h) * 3);
+    v.imageData->Modified();
+  }
   v.outline->SetVisibility(true);
   v.image->SetVisibility(true);
   v.colourBar->SetVisibility(true);
