@@ -22,7 +22,6 @@
 
 class QImage;
 class QKeyEvent;
-class QResizeEvent;
 
 namespace motiontf {
 class Cine4D;
@@ -177,7 +176,6 @@ signals:
 
 protected:
   void keyPressEvent(QKeyEvent* e) override;
-  void resizeEvent(QResizeEvent* e) override;  // frames are cast at the viewport's size
 
 private:
   struct Impl;

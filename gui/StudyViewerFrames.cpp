@@ -11,7 +11,6 @@
 
 #include <QVTKOpenGLStereoWidget.h>
 #include <QCheckBox>
-#include <QResizeEvent>
 #include <QComboBox>
 #include <QDoubleSpinBox>
 #include <QLabel>
@@ -119,11 +118,6 @@ void StudyViewer::cameraMoved(int i) {
   if (d.linked)
     for (int k = 0; k < 4; ++k)
       if (k != i) d.viewports[size_t(k)]->scene->copyCameraFrom(*d.viewports[size_t(i)]->scene);
-  requestRender();
-}
-
-void StudyViewer::resizeEvent(QResizeEvent* e) {
-  QWidget::resizeEvent(e);
   requestRender();
 }
 

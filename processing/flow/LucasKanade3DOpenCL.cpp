@@ -110,8 +110,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       kStaticRes(prog, "static_residuals"), kStaticSel(prog, "static_select"), kGradPacked(prog, "gradient_packed");
 
   const auto levels = pyramidLevels(I0.size, I0.spacingMm, P.levels);
-  std::vector<Buffer> keptI = takeKeptPyramid(*ctx, a, I0, P.levels);
-  if (keptI.size() != levels.size()) keptI.clear();
+  std::vector<Buffer> keptI = takeKeptPyramid(*ctx, a, I0, P.levels);  // the same grid and levels: the same level count
   const bool builtI = !keptI.empty();
   std::vector<LevelBuffers> pyr;
   pyr.push_back({levels[0], N, builtI ? std::move(keptI[0]) : Buffer(*ctx, N * 4, CL_MEM_READ_WRITE, a.data()),
