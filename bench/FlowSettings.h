@@ -1,7 +1,7 @@
 #pragma once
 // Flow settings named on a benchmark's command line, so that a candidate can
 // be measured beside the defaults in the same run:
-//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,static=1,evidence=1,median=1"
+//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,finestInPlane=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,static=1,evidence=1,median=1"
 // Keys not given keep the defaults. `inplane=1` (where the caller passes
 // `inPlaneOnly`) asks it to drop the through-plane component afterwards.
 #include "LucasKanade3D.h"
@@ -38,6 +38,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     } else if (k == "symmetric") p.symmetricGradient = std::stoi(v) != 0;
     else if (k == "smoothFinest") p.smoothFinestLevel = std::stoi(v) != 0;
     else if (k == "finestWindowZ") p.finestWindowZ = std::stoi(v);
+    else if (k == "finestInPlane") p.finestInPlane = std::stoi(v) != 0;
     else if (k == "median") p.medianFilter = std::stoi(v) != 0;
     else if (k == "prior") p.finestPriorMm = std::stod(v);
     else if (k == "inplane" && inPlaneOnly) *inPlaneOnly = std::stoi(v) != 0;
@@ -49,8 +50,8 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
-                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.iterations, p.smoothness, p.smoothSweeps,
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d%s) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
+                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.finestInPlane ? ", in-plane" : "", p.iterations, p.smoothness, p.smoothSweeps,
                 p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", p.staticTest, int(p.motionEvidence), int(p.cycleClosure), int(p.medianFilter));
   std::string out = s;
   if (p.finestPriorMm > 0 && !p.smoothFinestLevel) out += ", finest sweeps under a " + std::to_string(p.finestPriorMm).substr(0, 5) + " mm prior";

@@ -32,9 +32,9 @@ void FlowParams::validate() const {
 std::string FlowParams::key() const {
   std::ostringstream o;
   o.precision(17);
-  o << "lk3d-v4 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
+  o << "lk3d-v5 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
-    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient << " finestPriorMm=" << finestPriorMm << " finestWindowZ=" << finestWindowZ << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure << " median=" << medianFilter;
+    << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient << " finestPriorMm=" << finestPriorMm << " finestWindowZ=" << finestWindowZ << " finestInPlane=" << finestInPlane << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure << " median=" << medianFilter;
   return o.str();
 }
 
@@ -49,6 +49,7 @@ FlowParams FlowParams::previousDefault() {
   p.smoothFinestLevel = true;
   p.symmetricGradient = false;
   p.finestWindowZ = 0;
+  p.finestInPlane = false;
   p.motionEvidence = false;
   p.cycleClosure = false;
   p.staticTest = -1;
@@ -82,6 +83,14 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
     out.push_back(next);
   }
   return out;
+}
+
+bool solvesInPlane(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {
+  return P.finestInPlane && level == 0 && levelCount > 1 && h[2] >= 2 * std::min(h[0], h[1]) && P.windowAt(0, h)[2] == 1;
+}
+
+double gradientSpacingZ(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {
+  return solvesInPlane(P, level, levelCount, h) ? 0.0 : h[2];
 }
 
 FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& P) {

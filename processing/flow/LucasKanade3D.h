@@ -58,6 +58,13 @@ struct FlowParams {
                                              // 0 = windowVoxels[2]).
                                              // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
                                              // anatomy 20-30 mm apart, so the finest level looks in-plane
+  bool finestInPlane = true;                 // where the finest window is one slice thick (finestWindowZ) and a
+                                             // coarser level exists: the finest level solves the in-plane
+                                             // components only and keeps the coarser levels' through-plane one
+                                             // (solvesInPlane). A one-slice window's z gradient is a central
+                                             // difference across two slice gaps (16-20 mm), beyond the anatomy
+                                             // its window sees; at the base, where the wall leaves a slice
+                                             // between two phases, the nearest match is a whole slice away
   double staticTest = 1.0;                   // finest level: a voxel keeps its flow only where its window changed
                                              // between the two phases by more than noise does, by this many
                                              // deviations (staticTestThreshold); else its flow is 0. Coarse levels
@@ -102,6 +109,15 @@ struct PyramidLevel {
   std::array<bool, 3> halved;                // halved from the next finer level
 };
 std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, const std::array<double, 3>& spacingMm, int levels);
+
+// Whether a level solves the in-plane components only (finestInPlane): the
+// finest of two or more levels, whose window is one slice thick on a
+// thick-slice grid (FlowParams::windowAt).
+bool solvesInPlane(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
+// The z spacing a level's image gradients divide by; 0 where it solves
+// in-plane: the z gradient is then 0, so z is unobserved, the solve leaves
+// it alone and the level keeps the z it started from.
+double gradientSpacingZ(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
 
 // Bounds both implementations apply at a level: one update moves at most
 // the window's half-width (what the step was measured over), and the total

@@ -183,7 +183,9 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     }
     Buffer g(*ctx, n * 12), G(*ctx, n * 24), tmp(*ctx, n * 24);
     kGrad.arg(0, lb.I).arg(1, g).arg(2, G).arg(3, i32(L.size[0])).arg(4, i32(L.size[1])).arg(5, i32(L.size[2]));
-    kGrad.arg(6, float(L.spacingMm[0])).arg(7, float(L.spacingMm[1])).arg(8, float(L.spacingMm[2]));
+    const bool inPlane = solvesInPlane(P, size_t(l), pyr.size(), L.spacingMm);
+    const float gradHz = float(gradientSpacingZ(P, size_t(l), pyr.size(), L.spacingMm));
+    kGrad.arg(6, float(L.spacingMm[0])).arg(7, float(L.spacingMm[1])).arg(8, gradHz);
     kGrad.run(*ctx, n);
     Buffer Ginv(*ctx, n * 24), conf(*ctx, n * 4), none(*ctx, n * 4), converged(*ctx, n);
     {
@@ -210,7 +212,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     if (P.symmetricGradient) {
       Jg = Buffer(*ctx, n * 16);
       kGradPacked.arg(0, lb.J).arg(1, Jg).arg(2, i32(L.size[0])).arg(3, i32(L.size[1])).arg(4, i32(L.size[2]));
-      kGradPacked.arg(5, float(L.spacingMm[0])).arg(6, float(L.spacingMm[1])).arg(7, float(L.spacingMm[2]));
+      kGradPacked.arg(5, float(L.spacingMm[0])).arg(6, float(L.spacingMm[1])).arg(7, gradHz);
       kGradPacked.run(*ctx, n);
     }
     for (int it = 0; it < P.iterations; ++it) {
@@ -259,7 +261,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     if (l == 0) {
       if (P.symmetricGradient) solve(true);  // the same inverse again, with the confidence of the last tensor
       if (!smoothing) {
-        kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n));
+        kProject.arg(0, G).arg(1, Ginv).arg(2, v).arg(3, i32(n)).arg(4, int(inPlane));
         kProject.run(*ctx, n);
       }
       conf0 = std::move(conf);

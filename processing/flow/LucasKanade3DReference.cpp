@@ -88,7 +88,8 @@ double sampleAt(const Field& f, int c, double fx, double fy, double fz) {
   return acc;
 }
 
-// Central differences in physical units; one-sided at borders; 0 across an axis of size 1.
+// Central differences in physical units; one-sided at borders; 0 across an
+// axis of size 1 or of spacing 0 (z of a level that solves in-plane).
 Field gradient(const Field& I, const std::array<double, 3>& h) {
   const Grid& s = I.size;
   Field g(s, 3);
@@ -98,7 +99,7 @@ Field gradient(const Field& I, const std::array<double, 3>& h) {
         const std::size_t p[3] = {x, y, z};
         for (int d = 0; d < 3; ++d) {
           const std::size_t n = s[size_t(d)];
-          if (n == 1) continue;
+          if (n == 1 || !(h[size_t(d)] > 0)) continue;
           std::size_t a[3] = {x, y, z}, b[3] = {x, y, z};
           a[d] = p[d] == 0 ? 0 : p[d] - 1;
           b[d] = p[d] + 1 == n ? n - 1 : p[d] + 1;
@@ -222,7 +223,9 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
                                                      C.halved[2] ? 0.5 * double(z) : double(z));
       v = std::move(fine);
     }
-    const Field g = gradient(pi[size_t(l)], L.spacingMm);
+    const bool inPlane = solvesInPlane(P, size_t(l), levels.size(), L.spacingMm);
+    const std::array<double, 3> gradH{L.spacingMm[0], L.spacingMm[1], gradientSpacingZ(P, size_t(l), levels.size(), L.spacingMm)};
+    const Field g = gradient(pi[size_t(l)], gradH);
     Field G(s, 6);
     Field Ginv(s, 6);
     Field conf(s, 1);
@@ -246,7 +249,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
       G = boxSum(std::move(prod), window);
       solveAll();
     }
-    const Field gJ = P.symmetricGradient ? gradient(pj[size_t(l)], L.spacingMm) : Field(Grid{0, 0, 0}, 3);
+    const Field gJ = P.symmetricGradient ? gradient(pj[size_t(l)], gradH) : Field(Grid{0, 0, 0}, 3);
     std::vector<char> converged(n, 0);
     const auto bounds = flowBounds(levels, size_t(l), P);
     const double* lim = bounds.reachMm.data();
@@ -357,7 +360,8 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
     }
     if (l == 0) {
       if (!smoothing) {
-        // Keep only what this level observes: v <- G+ G v (see the kernel).
+        // Keep only what this level observes: v <- G+ G v (see the kernel), z
+        // too unless the level solves in-plane.
         for (std::size_t i = 0; i < n; ++i) {
           const double* S = &G.v[i * 6];
           const double* M = &Ginv.v[i * 6];
@@ -365,7 +369,7 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
           const double gx = S[0] * vx + S[1] * vy + S[2] * vz, gy = S[1] * vx + S[3] * vy + S[4] * vz, gz = S[2] * vx + S[4] * vy + S[5] * vz;
           v.at(i, 0) = M[0] * gx + M[1] * gy + M[2] * gz;
           v.at(i, 1) = M[1] * gx + M[3] * gy + M[4] * gz;
-          v.at(i, 2) = M[2] * gx + M[4] * gy + M[5] * gz;
+          if (!inPlane) v.at(i, 2) = M[2] * gx + M[4] * gy + M[5] * gz;
         }
       }
       confidence = conf;

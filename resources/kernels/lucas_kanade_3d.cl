@@ -103,12 +103,13 @@ __kernel void upsample_flow(__global const float* coarse, __global float* fine, 
 }
 
 // Central differences in mm at voxel (x, y, z); one-sided at borders; 0
-// across an axis of size 1.
+// across an axis of size 1, and along z when hz is 0 (a level that solves
+// in-plane).
 inline float3 central_gradient(__global const float* I, int x, int y, int z, int nx, int ny, int nz, float hx, float hy, float hz) {
   float gx = 0.0f, gy = 0.0f, gz = 0.0f;
   if (nx > 1) { int a = max(x - 1, 0), b = min(x + 1, nx - 1); gx = (I[idx3(b, y, z, nx, ny)] - I[idx3(a, y, z, nx, ny)]) / ((b - a) * hx); }
   if (ny > 1) { int a = max(y - 1, 0), b = min(y + 1, ny - 1); gy = (I[idx3(x, b, z, nx, ny)] - I[idx3(x, a, z, nx, ny)]) / ((b - a) * hy); }
-  if (nz > 1) { int a = max(z - 1, 0), b = min(z + 1, nz - 1); gz = (I[idx3(x, y, b, nx, ny)] - I[idx3(x, y, a, nx, ny)]) / ((b - a) * hz); }
+  if (nz > 1 && hz > 0.0f) { int a = max(z - 1, 0), b = min(z + 1, nz - 1); gz = (I[idx3(x, y, b, nx, ny)] - I[idx3(x, y, a, nx, ny)]) / ((b - a) * hz); }
   return (float3)(gx, gy, gz);
 }
 
@@ -447,8 +448,10 @@ __kernel void median_y(__global const float* tmp, __global const float* v, __glo
 
 // Finest level only: v <- G+ G v, the part of the flow the data can see.
 // Directions a coarser level guessed but this level cannot observe (z across
-// thick slices, along an edge) are dropped rather than kept unchecked.
-__kernel void project_observable(__global const float* G, __global const float* Ginv, __global float* v, int n) {
+// thick slices, along an edge) are dropped rather than kept unchecked;
+// keepZ (a level that solves in-plane): z is the coarser levels' on purpose
+// and is kept.
+__kernel void project_observable(__global const float* G, __global const float* Ginv, __global float* v, int n, int keepZ) {
   const int i = get_global_id(0);
   if (i >= n) return;
   __global const float* S = G + 6 * i;
@@ -459,7 +462,7 @@ __kernel void project_observable(__global const float* G, __global const float* 
   const float gz = S[2] * vx + S[4] * vy + S[5] * vz;
   v[3 * i] = M[0] * gx + M[1] * gy + M[2] * gz;
   v[3 * i + 1] = M[1] * gx + M[3] * gy + M[4] * gz;
-  v[3 * i + 2] = M[2] * gx + M[4] * gy + M[5] * gz;
+  if (!keepZ) v[3 * i + 2] = M[2] * gx + M[4] * gy + M[5] * gz;
 }
 
 // Combined local-global flow (Bruhn, Weickert & Schnorr 2005), one red-black

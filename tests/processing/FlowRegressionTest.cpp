@@ -52,7 +52,7 @@ TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
-                         ::testing::Values(Documented{"clean", 0.353}, Documented{"noisy", 0.335}, Documented{"through-plane", 0.650}),
+                         ::testing::Values(Documented{"clean", 0.373}, Documented{"noisy", 0.308}, Documented{"through-plane", 0.580}),
                          [](const auto& info) { std::string s = info.param.scene; std::replace(s.begin(), s.end(), '-', '_'); return s; });
 
 // The finest level's sweeps weighted by the noise (FlowParams::finestPriorMm,
@@ -60,7 +60,8 @@ INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
 // 2 sigma^2 / s^2 follows the noise: on the near noise-free `clean` scene
 // the myocardium's error stays within 5 % of where it is without them, on
 // `noisy` it falls by more than a tenth; both backends agree. (Where a direction is unobservable, z across thick slices, even a
-// small weight fills it in from the neighbours: the flow there does change.)
+// small weight fills it in from the neighbours: the flow there does change. So the finest level here solves z
+// too, as it does without finestInPlane; solving in-plane, it leaves z to the sweeps whatever the noise.)
 TEST(FlowRegression, NoiseWeightedFinestSweepsActWhereThereIsNoise) {
   auto run = [](const char* scene, double priorMm, flow::Backend backend, double* myo) {
     const auto ph = phantom::simulatePhantom(phantom::loadScene(scene));
@@ -68,6 +69,7 @@ TEST(FlowRegression, NoiseWeightedFinestSweepsActWhereThereIsNoise) {
     flow::FlowParams p;
     p.noiseSigma = bench::normalisedNoise(ph.image, scale);
     p.finestPriorMm = priorMm;
+    p.finestInPlane = false;
     const size_t t = bench::benchmarkPairs().front();
     auto f = flow::lucasKanade3D(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), p, backend);
     if (myo) *myo = bench::measurePhantomFlow(f.displacementMm, ph, t).myoMedian;

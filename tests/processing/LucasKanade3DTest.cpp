@@ -248,6 +248,57 @@ TEST(LucasKanade3D, SmoothnessCarriesThroughPlaneMotionIntoSlicesThatCannotSeeIt
   }
 }
 
+TEST(LucasKanade3D, AThickSliceFinestLevelSolvesInPlaneAndKeepsTheCoarserThroughPlaneMotion) {
+  // Thick slices: coarse anatomy that does not change along z, and a fine
+  // in-plane pattern (wavelength 3 voxels: the coarse level's smoothing all
+  // but removes it) whose strength varies along z and moves 2 mm through
+  // the plane. Only the finest level sees that motion. Solving in-plane
+  // (the default), it leaves z to the coarser level, which saw none.
+  EXPECT_TRUE(solvesInPlane(FlowParams{}, 0, 2, {1.4, 1.4, 8}));
+  EXPECT_FALSE(solvesInPlane(FlowParams{}, 1, 2, {1.4, 1.4, 8}));    // coarse levels look across three slices
+  EXPECT_FALSE(solvesInPlane(FlowParams{}, 0, 1, {1.4, 1.4, 8}));    // with no coarser level z would never be solved
+  EXPECT_FALSE(solvesInPlane(FlowParams{}, 0, 2, {1.4, 1.4, 2.0}));  // slices close enough for a 3-slice window
+  EXPECT_EQ(gradientSpacingZ(FlowParams{}, 0, 2, {1.4, 1.4, 8}), 0.0);
+  EXPECT_EQ(gradientSpacingZ(FlowParams{}, 1, 2, {2.8, 2.8, 8}), 8.0);
+  const double k = 2 * M_PI / (3 * 1.4), dz = 2.0;
+  auto f = [&](double x, double y, double z, double shift) {
+    return 0.5 + 0.2 * std::sin(0.3 * x + 0.1 * y) * std::cos(0.25 * y) + 0.15 * std::sin(k * x) * std::sin(k * y) * (0.5 + 0.5 * std::cos(0.2 * (z - shift)));
+  };
+  auto I = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, [&](double x, double y, double z) { return f(x, y, z, 0); });
+  auto J = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, [&](double x, double y, double z) { return f(x, y, z, dz); });
+  auto medianAbsZ = [&](const PairFlow& r) {
+    std::vector<double> e;
+    for (size_t z = 3; z < 9; ++z)
+      for (size_t y = 12; y < 36; ++y)
+        for (size_t x = 12; x < 36; ++x) e.push_back(std::abs(r.displacementMm[3 * ((z * 48 + y) * 48 + x) + 2]));
+    std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
+    return e[e.size() / 2];
+  };
+  for (Backend b : backends()) {
+    FlowParams p;
+    p.medianFilter = false;
+    p.minEigenRatio = 1e-4;  // z varies slowly beside the fine in-plane pattern: let the finest level see it
+    p.minEigenvalue = 1e-6;
+    p.finestInPlane = false;
+    const double solved = medianAbsZ(lucasKanade3D(I, J, p, b));
+    p.finestInPlane = true;
+    auto r = lucasKanade3D(I, J, p, b);
+    expectFinite(r);
+    const double kept = medianAbsZ(r);
+    std::printf("%s: median |z| where only the finest level sees the %.1f mm shift: solving z %.3f mm, in-plane %.3f mm\n", name(b), dz, solved, kept);
+    EXPECT_GT(solved, 0.5 * dz) << name(b);
+    EXPECT_LT(kept, 0.1 * dz) << name(b);
+    // Coarse anatomy that varies along z and moves with it: the coarser
+    // level sees the shift, and the finest level keeps it.
+    auto g = [&](double x, double y, double z) { return f(x, y, z, 0) + 0.15 * std::cos(0.15 * z + 0.2 * std::sin(0.1 * x)); };
+    auto I2 = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, g);
+    auto J2 = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, [&](double x, double y, double z) { return g(x, y, z - dz); });
+    const double carried = medianAbsZ(lucasKanade3D(I2, J2, p, b));
+    std::printf("%s: the whole anatomy shifted: median |z| %.3f mm\n", name(b), carried);
+    EXPECT_GT(carried, 0.5 * dz) << name(b);
+  }
+}
+
 TEST(LucasKanade3D, StaticTissueBesideMotionKeepsNoFlow) {
   // A textured disc moves 2.8 mm; a large block of uniform tissue (a liver)
   // sits still 4 mm from it, both in noise (sigma 0.05, an SNR of 12 in the block). The coarse level's

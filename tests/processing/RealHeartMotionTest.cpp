@@ -51,8 +51,8 @@ struct Documented {
   double meanContourMm, muConcentration;
 };
 Documented documented(const std::string& patient) {
-  if (patient == "SCD0000101") return {1.47, 19.35};
-  if (patient == "SCD0000301") return {1.31, 5.66};
+  if (patient == "SCD0000101") return {1.46, 20.82};
+  if (patient == "SCD0000301") return {1.28, 6.51};
   return {0, 0};
 }
 
