@@ -58,8 +58,8 @@ struct FlowParams {
                                              // 0 = windowVoxels[2]).
                                              // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
                                              // anatomy 20-30 mm apart, so the finest level looks in-plane
-  bool finestInPlane = true;                 // where the finest window is one slice thick (finestWindowZ) and a
-                                             // coarser level exists: the finest level solves the in-plane
+  bool finestInPlane = true;                 // where the finest window is one slice thick on a thick-slice grid
+                                             // (windowAt) and a coarser level exists: the finest level solves the in-plane
                                              // components only and keeps the coarser levels' through-plane one
                                              // (solvesInPlane). A one-slice window's z gradient is a central
                                              // difference across two slice gaps (16-20 mm), beyond the anatomy
