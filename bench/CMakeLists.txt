@@ -9,18 +9,18 @@ find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKPDEDeformableRegistration 
 include(${ITK_USE_FILE})
 find_package(OpenCV REQUIRED COMPONENTS core imgproc video imgcodecs)
 add_executable(flow_accuracy FlowAccuracy.cpp FlowPeers.cpp)
-target_link_libraries(flow_accuracy PRIVATE motiontf_processing ${ITK_LIBRARIES} ${OpenCV_LIBS})
+target_link_libraries(flow_accuracy PRIVATE motiontf_processing CLI11::CLI11 ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(flow_accuracy PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # Ray casting vs VTK's mappers, and heart visibility (run under xvfb-run).
 # The VTK peer lives in tests/support (shared with the comparison test).
 add_executable(render_bench RenderBench.cpp)
-target_link_libraries(render_bench PRIVATE motiontf_vtkpeer ${OpenCV_LIBS})
+target_link_libraries(render_bench PRIVATE motiontf_vtkpeer CLI11::CLI11 ${OpenCV_LIBS})
 target_include_directories(render_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # Temporal coherence of the chain of flow (flicker vs history length).
 add_executable(compose_bench ComposeBench.cpp)
-target_link_libraries(compose_bench PRIVATE motiontf_render)
+target_link_libraries(compose_bench PRIVATE motiontf_render CLI11::CLI11)
 
 # Interaction latency of the viewer widget (run under xvfb-run).
 find_package(VTK REQUIRED COMPONENTS GUISupportQt RenderingOpenGL2 InteractionStyle RenderingFreeType)
@@ -33,12 +33,12 @@ add_library(motiontf_contours STATIC SunnybrookContours.cpp)
 target_link_libraries(motiontf_contours PUBLIC motiontf_processing)
 target_include_directories(motiontf_contours PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 add_executable(contour_bench ContourBench.cpp FlowPeers.cpp)
-target_link_libraries(contour_bench PRIVATE motiontf_contours motiontf_processing ${ITK_LIBRARIES} ${OpenCV_LIBS})
+target_link_libraries(contour_bench PRIVATE motiontf_contours motiontf_processing CLI11::CLI11 ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(contour_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(contour_bench PRIVATE MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")
 
 # The evaluation report's figure grids and heart-visibility tables (make evaluation).
 add_executable(evaluation_bench EvaluationBench.cpp)
-target_link_libraries(evaluation_bench PRIVATE motiontf_contours motiontf_render ${OpenCV_LIBS})
+target_link_libraries(evaluation_bench PRIVATE motiontf_contours motiontf_render CLI11::CLI11 ${OpenCV_LIBS})
 target_include_directories(evaluation_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(evaluation_bench PRIVATE MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")

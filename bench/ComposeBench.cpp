@@ -17,11 +17,11 @@
 #include "PhantomSimulator.h"
 #include "Scene.h"
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -147,12 +147,12 @@ int main(int argc, char** argv) {
   std::size_t cropHalf = 48;  // voxels: a 134 mm square around the heart (0: the whole field of view)
   std::string scene = "noisy";
   std::filesystem::path out = "docs/compose";
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--size") && i + 1 < argc) size = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
-    else if (!std::strcmp(argv[i], "--crop") && i + 1 < argc) cropHalf = std::size_t(std::atoi(argv[++i]));
-    else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) scene = argv[++i];
-  }
+  CLI::App cli{"Flicker with and without the chain of flow, against the phantom's true screen motion"};
+  cli.add_option("--size", size, "image size in pixels")->check(CLI::Range(32, 4096))->capture_default_str();
+  cli.add_option("--out", out, "where the CSVs and images go")->capture_default_str();
+  cli.add_option("--crop", cropHalf, "half-width of the square around the heart, voxels (0: the whole field of view)")->capture_default_str();
+  cli.add_option("--scene", scene, "the phantom scene")->capture_default_str();
+  CLI11_PARSE(cli, argc, argv);
   std::filesystem::create_directories(out);
   if (!ocl::Context::shared()) {
     std::printf("no OpenCL device: %s\n", ocl::Context::unavailableReason().c_str());

@@ -13,11 +13,11 @@
 #include "FlowSettings.h"
 #include "SunnybrookContours.h"
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -78,17 +78,15 @@ int main(int argc, char** argv) {
   std::vector<std::string> patients, ours;
   bool demons = true;
   std::string csvPath = "contour_propagation.csv";
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--data") && i + 1 < argc) data = argv[++i];
-    else if (!std::strcmp(argv[i], "--patient") && i + 1 < argc) patients.push_back(argv[++i]);
-    else if (!std::strcmp(argv[i], "--ours") && i + 1 < argc) ours.push_back(argv[++i]);
-    else if (!std::strcmp(argv[i], "--no-demons")) demons = false;
-    else if (!std::strcmp(argv[i], "--csv") && i + 1 < argc) csvPath = argv[++i];
-    else {
-      std::fprintf(stderr, "contour_bench: unknown argument %s\n", argv[i]);
-      return 2;
-    }
-  }
+  CLI::App cli{"Expert contours carried through the chain of fields on real series, beside OpenCV and ITK demons"};
+  bool noDemons = false;
+  cli.add_option("--data", data, "the Sunnybrook final_data folder")->capture_default_str();
+  cli.add_option("--patient", patients, "a patient folder name (default: SCD0000101, SCD0000301); repeatable");
+  cli.add_option("--ours", ours, "another row of ours, NAME:key=value,... (bench/FlowSettings.h); repeatable");
+  cli.add_flag("--no-demons", noDemons, "leave ITK demons out (about 10 s per phase pair)");
+  cli.add_option("--csv", csvPath, "where the CSV goes")->capture_default_str();
+  CLI11_PARSE(cli, argc, argv);
+  demons = !noDemons;
   if (patients.empty()) patients = {"SCD0000101", "SCD0000301"};
 
   std::vector<Method> methods;

@@ -24,13 +24,13 @@
 
 #include "BenchImages.h"
 
+#include <CLI/CLI.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -143,13 +143,13 @@ int main(int argc, char** argv) {
   fs::path out = "docs/evaluation", data = fs::path(MOTIONTF_SHARED_DATA) / "sunnybrook_scd_sax" / "final_data";
   int size = 320;
   std::vector<std::string> scenes, patients;
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
-    else if (!std::strcmp(argv[i], "--data") && i + 1 < argc) data = argv[++i];
-    else if (!std::strcmp(argv[i], "--size") && i + 1 < argc) size = std::max(64, std::atoi(argv[++i]));
-    else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) scenes.push_back(argv[++i]);
-    else if (!std::strcmp(argv[i], "--patient") && i + 1 < argc) patients.push_back(argv[++i]);
-  }
+  CLI::App cli{"The evaluation report's figure grids and heart-visibility tables (make evaluation)"};
+  cli.add_option("--out", out, "where the images and CSVs go")->capture_default_str();
+  cli.add_option("--data", data, "the Sunnybrook final_data folder")->capture_default_str();
+  cli.add_option("--size", size, "image size in pixels")->check(CLI::Range(64, 4096))->capture_default_str();
+  cli.add_option("--scene", scenes, "a phantom scene (default: all six); repeatable");
+  cli.add_option("--patient", patients, "a patient folder name (default: every one under --data); repeatable");
+  CLI11_PARSE(cli, argc, argv);
   if (scenes.empty()) scenes = {"clean", "noisy", "distractors", "strain-intensity", "through-plane", "hard"};
   if (patients.empty()) patients = patientsIn(data);
   fs::create_directories(out);

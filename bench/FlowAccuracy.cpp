@@ -13,11 +13,11 @@
 #include "PhantomFlowMetrics.h"
 #include "PhantomSimulator.h"
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 #include <functional>
 #include <string>
@@ -42,13 +42,13 @@ int main(int argc, char** argv) {
   bool quick = false, essentials = false;
   std::string csvPath = "flow_accuracy.csv";
   std::vector<std::string> scenes, extra;
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--quick")) quick = true;
-    else if (!std::strcmp(argv[i], "--essentials")) essentials = true;
-    else if (!std::strcmp(argv[i], "--ours") && i + 1 < argc) extra.push_back(argv[++i]);
-    else if (!std::strcmp(argv[i], "--csv") && i + 1 < argc) csvPath = argv[++i];
-    else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) scenes.push_back(argv[++i]);
-  }
+  CLI::App cli{"3D flow on the phantoms against their true displacement, beside ITK demons and OpenCV"};
+  cli.add_flag("--quick", quick, "fewer settings in the grid");
+  cli.add_flag("--essentials", essentials, "the defaults and the peers only, no grid of settings");
+  cli.add_option("--ours", extra, "another row of ours, NAME:key=value,... (bench/FlowSettings.h); repeatable");
+  cli.add_option("--csv", csvPath, "where the CSV goes")->capture_default_str();
+  cli.add_option("--scene", scenes, "a phantom scene (default: clean, noisy, through-plane, hard); repeatable");
+  CLI11_PARSE(cli, argc, argv);
   if (scenes.empty()) scenes = {"clean", "noisy", "through-plane", "hard"};
   std::vector<Method> methods;
   const flow::FlowParams defaults;

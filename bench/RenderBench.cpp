@@ -13,13 +13,13 @@
 
 #include "BenchImages.h"
 
+#include <CLI/CLI.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -59,11 +59,11 @@ int main(int argc, char** argv) {
   bool quick = false;
   std::string only;  // "timing" or "visibility"; empty: both
   std::filesystem::path out = "docs/render";
-  for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--quick")) quick = true;
-    else if (!std::strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
-    else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) only = argv[++i];
-  }
+  CLI::App cli{"Our ray caster beside VTK's mappers, and the heart's share of the paper's designs (run under xvfb-run)"};
+  cli.add_flag("--quick", quick, "fewer rounds");
+  cli.add_option("--out", out, "where the CSVs and images go")->capture_default_str();
+  cli.add_option("--only", only, "one part only")->check(CLI::IsMember({"timing", "speed", "visibility"}));
+  CLI11_PARSE(cli, argc, argv);
   std::filesystem::create_directories(out);
   if (!ocl::Context::shared()) {
     std::printf("no OpenCL device: %s\n", ocl::Context::unavailableReason().c_str());
