@@ -18,6 +18,7 @@
 #include "Scene.h"
 
 #include <CLI/CLI.hpp>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>

@@ -14,6 +14,7 @@
 #include "SunnybrookContours.h"
 
 #include <CLI/CLI.hpp>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>

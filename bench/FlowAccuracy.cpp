@@ -14,6 +14,7 @@
 #include "PhantomSimulator.h"
 
 #include <CLI/CLI.hpp>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>

@@ -14,6 +14,7 @@
 #include "BenchImages.h"
 
 #include <CLI/CLI.hpp>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
