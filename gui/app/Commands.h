@@ -25,6 +25,7 @@ struct FlowArgs {
   std::array<int, 3> window{13, 13, 3};
   double smoothness = 1e-3;
   int sweeps = 6;
+  bool finestSolvesZ = false;  // FlowParams::finestInPlane off
   bool reference = false, noCache = false;
 };
 

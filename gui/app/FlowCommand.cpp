@@ -42,6 +42,7 @@ int runFlow(const FlowArgs& a) {
     p.windowVoxels = a.window;
     p.smoothness = a.smoothness;
     p.smoothSweeps = a.sweeps;
+    p.finestInPlane = !a.finestSolvesZ;
     p.validate();
     auto [cine, truth, scan] = loadStudyOrScene(a.input);
     std::error_code ec;

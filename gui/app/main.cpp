@@ -47,6 +47,9 @@ int main(int argc, char** argv) {
   flowCmd->add_option("--window", flow.window, "window in voxels per axis (x y z, odd)");
   flowCmd->add_option("--smoothness", flow.smoothness, "weight of the combined local-global smoothness term (0: plain Lucas-Kanade)")->capture_default_str();
   flowCmd->add_option("--sweeps", flow.sweeps, "smoothness sweeps per pyramid level")->capture_default_str();
+  flowCmd->add_flag("--finest-solves-z", flow.finestSolvesZ,
+                    "the finest level of a thick-slice grid solves the through-plane component too (by default it keeps the coarse level's, "
+                    "found with windows of three slices: docs/BENCHMARKS.md)");
   flowCmd->add_flag("--reference", flow.reference, "use the double-precision CPU reference (implies --no-cache)");
   flowCmd->add_flag("--no-cache", flow.noCache, "neither read nor write the motion cache");
 

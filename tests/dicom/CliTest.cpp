@@ -136,6 +136,11 @@ TEST(Cli, FlowOnASceneWritesFieldsAndComparesWithTruth) {
                                  shellQuote((dir.path / "flow2").string()) + " 2>&1");
   ASSERT_EQ(rc2, 0) << again;
   EXPECT_NE(again.find("from the cache"), std::string::npos) << again;
+  // Another flow setting is another cache entry.
+  auto [rc5, solvesZ] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " flow " + shellQuote(scene.string()) + " --finest-solves-z --out " +
+                                   shellQuote((dir.path / "flow3").string()) + " 2>&1");
+  ASSERT_EQ(rc5, 0) << solvesZ;
+  EXPECT_EQ(solvesZ.find("from the cache"), std::string::npos) << solvesZ;
   auto [rc3, bad] = motiontfCli("flow " + shellQuote(scene.string()) + " --window 4 4 3 --out " + shellQuote((dir.path / "x").string()));
   EXPECT_EQ(rc3, 2);
   EXPECT_NE(bad.find("windowVoxels[0] must be odd"), std::string::npos) << bad;
