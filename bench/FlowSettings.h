@@ -51,7 +51,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char s[256];
   std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d%s) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
-                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.finestInPlane ? ", in-plane" : "", p.iterations, p.smoothness, p.smoothSweeps,
+                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.finestInPlane ? ", in-plane on thick slices" : "", p.iterations, p.smoothness, p.smoothSweeps,
                 p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", p.staticTest, int(p.motionEvidence), int(p.cycleClosure), int(p.medianFilter));
   std::string out = s;
   if (p.finestPriorMm > 0 && !p.smoothFinestLevel) out += ", finest sweeps under a " + std::to_string(p.finestPriorMm).substr(0, 5) + " mm prior";

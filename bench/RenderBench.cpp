@@ -58,7 +58,7 @@ Study makeStudy(const std::string& scene) {
 
 int main(int argc, char** argv) {
   bool quick = false;
-  std::string only;  // "timing" or "visibility"; empty: both
+  std::string only;  // "timing", "speed" or "visibility"; empty: timing and visibility
   std::filesystem::path out = "docs/render";
   CLI::App cli{"Our ray caster beside VTK's mappers, and the heart's share of the paper's designs (run under xvfb-run)"};
   cli.add_flag("--quick", quick, "fewer rounds");

@@ -86,7 +86,7 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 }
 
 bool solvesInPlane(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {
-  return P.finestInPlane && level == 0 && levelCount > 1 && h[2] >= 2 * std::min(h[0], h[1]) && P.windowAt(0, h)[2] == 1;
+  return P.finestInPlane && P.apertureNormalFlow && level == 0 && levelCount > 1 && h[2] >= 2 * std::min(h[0], h[1]) && P.windowAt(0, h)[2] == 1;
 }
 
 double gradientSpacingZ(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {

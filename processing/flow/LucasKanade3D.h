@@ -59,12 +59,14 @@ struct FlowParams {
                                              // CMR slices are 8-10 mm apart: a window of 3 slices there mixes
                                              // anatomy 20-30 mm apart, so the finest level looks in-plane
   bool finestInPlane = true;                 // where the finest window is one slice thick on a thick-slice grid
-                                             // (windowAt) and a coarser level exists: the finest level solves the in-plane
-                                             // components only and keeps the coarser levels' through-plane one
-                                             // (solvesInPlane). A one-slice window's z gradient is a central
-                                             // difference across two slice gaps (16-20 mm), beyond the anatomy
-                                             // its window sees; at the base, where the wall leaves a slice
-                                             // between two phases, the nearest match is a whole slice away
+                                             // (windowAt), a coarser level exists and apertureNormalFlow is on: the
+                                             // finest level solves the in-plane components only and carries the
+                                             // coarser levels' through-plane one (solvesInPlane). A one-slice
+                                             // window's z gradient is a central difference across two slice gaps
+                                             // (16-20 mm), beyond the anatomy its window sees; at the base, where
+                                             // the wall leaves a slice between two phases, the nearest match is a
+                                             // whole slice away. A voxel with no in-plane structure in its window is
+                                             // then unsolved (no flow), as where a level sees nothing at all
   double staticTest = 1.0;                   // finest level: a voxel keeps its flow only where its window changed
                                              // between the two phases by more than noise does, by this many
                                              // deviations (staticTestThreshold); else its flow is 0. Coarse levels
@@ -95,7 +97,8 @@ struct FlowParams {
 
 struct PairFlow {
   std::vector<float> displacementMm;         // 3 per voxel (x, y, z), I(x) ~ J(x + v)
-  std::vector<float> confidence;             // per voxel in [0,1]; 0 where unsolved
+  std::vector<float> confidence;             // per voxel in [0,1]; 0 where unsolved (directions solved / 3: at most
+                                             // 2/3 where the finest level solves in-plane)
   std::size_t unsolved = 0;                  // voxels where no direction was observable
   std::vector<std::string> warnings;         // e.g. non-finite input voxels replaced
 };
@@ -112,11 +115,14 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 
 // Whether a level solves the in-plane components only (finestInPlane): the
 // finest of two or more levels, whose window is one slice thick on a
-// thick-slice grid (FlowParams::windowAt).
+// thick-slice grid (FlowParams::windowAt), with aperture normal flow (under
+// Bouguet's rule a voxel needs all three directions, which an in-plane
+// level never has).
 bool solvesInPlane(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
 // The z spacing a level's image gradients divide by; 0 where it solves
-// in-plane: the z gradient is then 0, so z is unobserved, the solve leaves
-// it alone and the level keeps the z it started from.
+// in-plane: the z gradient is then 0, so z is unobserved and the solve does
+// not update it; z goes on as the level started it, through the same static
+// test, sweeps and median as the other components.
 double gradientSpacingZ(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
 
 // Bounds both implementations apply at a level: one update moves at most

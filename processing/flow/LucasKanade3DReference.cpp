@@ -89,7 +89,8 @@ double sampleAt(const Field& f, int c, double fx, double fy, double fz) {
 }
 
 // Central differences in physical units; one-sided at borders; 0 across an
-// axis of size 1 or of spacing 0 (z of a level that solves in-plane).
+// axis of size 1, and along z when its spacing is given as 0 (a level that
+// solves in-plane).
 Field gradient(const Field& I, const std::array<double, 3>& h) {
   const Grid& s = I.size;
   Field g(s, 3);
@@ -99,7 +100,7 @@ Field gradient(const Field& I, const std::array<double, 3>& h) {
         const std::size_t p[3] = {x, y, z};
         for (int d = 0; d < 3; ++d) {
           const std::size_t n = s[size_t(d)];
-          if (n == 1 || !(h[size_t(d)] > 0)) continue;
+          if (n == 1 || (d == 2 && !(h[2] > 0))) continue;
           std::size_t a[3] = {x, y, z}, b[3] = {x, y, z};
           a[d] = p[d] == 0 ? 0 : p[d] - 1;
           b[d] = p[d] + 1 == n ? n - 1 : p[d] + 1;

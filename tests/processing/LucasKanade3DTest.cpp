@@ -258,6 +258,9 @@ TEST(LucasKanade3D, AThickSliceFinestLevelSolvesInPlaneAndKeepsTheCoarserThrough
   EXPECT_FALSE(solvesInPlane(FlowParams{}, 1, 2, {1.4, 1.4, 8}));    // coarse levels look across three slices
   EXPECT_FALSE(solvesInPlane(FlowParams{}, 0, 1, {1.4, 1.4, 8}));    // with no coarser level z would never be solved
   EXPECT_FALSE(solvesInPlane(FlowParams{}, 0, 2, {1.4, 1.4, 2.0}));  // slices close enough for a 3-slice window
+  FlowParams bouguet;
+  bouguet.apertureNormalFlow = false;
+  EXPECT_FALSE(solvesInPlane(bouguet, 0, 2, {1.4, 1.4, 8}));         // all three directions or none: z must be solvable
   EXPECT_EQ(gradientSpacingZ(FlowParams{}, 0, 2, {1.4, 1.4, 8}), 0.0);
   EXPECT_EQ(gradientSpacingZ(FlowParams{}, 1, 2, {2.8, 2.8, 8}), 8.0);
   const double k = 2 * M_PI / (3 * 1.4), dz = 2.0;
@@ -294,8 +297,12 @@ TEST(LucasKanade3D, AThickSliceFinestLevelSolvesInPlaneAndKeepsTheCoarserThrough
     auto I2 = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, g);
     auto J2 = makeVolume({48, 48, 12}, {1.4, 1.4, 8}, [&](double x, double y, double z) { return g(x, y, z - dz); });
     const double carried = medianAbsZ(lucasKanade3D(I2, J2, p, b));
-    std::printf("%s: the whole anatomy shifted: median |z| %.3f mm\n", name(b), carried);
+    // Plain Lucas-Kanade: the finest level keeps only what it observes, and z as the coarser level found it.
+    p.smoothness = 0;
+    const double carriedPlain = medianAbsZ(lucasKanade3D(I2, J2, p, b));
+    std::printf("%s: the whole anatomy shifted: median |z| %.3f mm (plain Lucas-Kanade %.3f mm)\n", name(b), carried, carriedPlain);
     EXPECT_GT(carried, 0.5 * dz) << name(b);
+    EXPECT_GT(carriedPlain, 0.5 * dz) << name(b);
   }
 }
 
