@@ -77,7 +77,6 @@ Estimate perPair(const Cine4D& cine, const std::function<std::vector<float>(cons
 int main(int argc, char** argv) {
   std::string data = MOTIONTF_SHARED_DATA "/sunnybrook_scd_sax/final_data";
   std::vector<std::string> patients, ours;
-  bool demons = true;
   std::string csvPath = "contour_propagation.csv";
   CLI::App cli{"Expert contours carried through the chain of fields on real series, beside OpenCV and ITK demons"};
   bool noDemons = false;
@@ -87,7 +86,6 @@ int main(int argc, char** argv) {
   cli.add_flag("--no-demons", noDemons, "leave ITK demons out (about 10 s per phase pair)");
   cli.add_option("--csv", csvPath, "where the CSV goes")->capture_default_str();
   CLI11_PARSE(cli, argc, argv);
-  demons = !noDemons;
   if (patients.empty()) patients = {"SCD0000101", "SCD0000301"};
 
   std::vector<Method> methods;
@@ -118,7 +116,7 @@ int main(int argc, char** argv) {
   methods.push_back({"OpenCV Farneback per slice", "pyr 0.5 x3, win 15, 3 it, poly 5/1.2",
                      [](const Cine4D& c) { return perPair(c, bench::opencvFarnebackPerSlice); }});
   methods.push_back({"OpenCV DIS per slice", "PRESET_MEDIUM", [](const Cine4D& c) { return perPair(c, bench::opencvDisPerSlice); }});
-  if (demons)
+  if (!noDemons)
     methods.push_back({"ITK diffeomorphic demons", "single level, sigma 2 voxels, 30 iterations", [](const Cine4D& c) {
                          return perPair(c, [](const flow::Volume& a, const flow::Volume& b) { return bench::itkDiffeomorphicDemons(a, b, 30, 2.0); });
                        }});
