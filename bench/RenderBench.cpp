@@ -157,22 +157,35 @@ int main(int argc, char** argv) {
     fine.stepFraction = 0.05;
     const auto fineI = pipeline.raycast({intensity, cam, fine}, phase);
     std::printf("\n## The intensity design at 512², interleaved with vtkFixedPointVolumeRayCastMapper (median of %d)\n\n", rounds);
-    std::printf("| step (x min spacing) | ours ms | VTK ms | ours / VTK | ours PSNR (dB) | VTK PSNR (dB) |\n|---|---|---|---|---|---|\n");
+    // "ours" is the pipeline's frame (colour and motion buffers); "colour
+    // only" the same caster without the displacement, the job VTK's mapper does.
+    RenderInputs colourOnly = in;
+    colourOnly.displacementMm = {};
+    colourOnly.labels = {};
+    OpenCLRayCaster plain;
+    std::printf("| step (x min spacing) | ours ms | VTK ms | ours / VTK | colour only ms | colour only / VTK | ours PSNR (dB) | VTK PSNR (dB) |\n"
+                "|---|---|---|---|---|---|---|---|\n");
     for (double stepF : {0.25, 0.5, 1.0, 1.5, 2.0}) {
       fp.setSampleDistance(stepF * minSpacing);
       RenderSettings s;
       s.stepFraction = stepF;
-      std::vector<double> ours, vtk;
+      plain.setInputs(intensity, colourOnly, s);
+      std::vector<double> ours, vtk, colourMs;
       std::vector<float> vimg;
-      FrameBuffers fb;
+      FrameBuffers fb, fc;
       for (int r = 0; r < rounds + 1; ++r) {
         vimg = fp.render();
-        const auto t0 = Clock::now();
+        if (r) vtk.push_back(fp.lastRenderMs());
+        auto t0 = Clock::now();
         fb = pipeline.raycast({intensity, cam, s}, phase);
-        if (r) ours.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count()), vtk.push_back(fp.lastRenderMs());
+        if (r) ours.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        t0 = Clock::now();
+        fc = plain.render(cam);
+        if (r) colourMs.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
       }
-      std::printf("| %.2f | %.1f | %.1f | %.2f | %.1f | %.1f |\n", stepF, median(ours), median(vtk), median(ours) / median(vtk), psnrRgb(fb.colour, fineI.colour),
-                  psnrRgb(vimg, fineI.colour));
+      if (psnrRgb(fc.colour, fb.colour) < 99) throw std::logic_error("the colour-only frame differs from the pipeline's: " + std::to_string(psnrRgb(fc.colour, fb.colour)));
+      std::printf("| %.2f | %.1f | %.1f | %.2f | %.1f | %.2f | %.1f | %.1f |\n", stepF, median(ours), median(vtk), median(ours) / median(vtk), median(colourMs),
+                  median(colourMs) / median(vtk), psnrRgb(fb.colour, fineI.colour), psnrRgb(vimg, fineI.colour));
       std::fflush(stdout);
     }
     // The interpreter (a design whose kernel is not built yet, in the

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstring>
 #include <future>
+#include <numeric>
 #include <stdexcept>
 
 #include <sys/resource.h>
@@ -22,6 +23,14 @@ using ocl::Context;
 using ocl::Kernel;
 
 namespace {
+
+constexpr std::size_t kIntParams = 26;  // Q's length (raycast.cl)
+// The kernel finds a sample's block by multiplying with 1 / size, exact for powers of two only.
+static_assert([] {
+  for (int b : detail::kBlock)
+    if (b <= 0 || (b & (b - 1)) != 0) return false;
+  return true;
+}(), "empty-space block sizes must be powers of two");
 
 std::string withDesign(const std::string& gen) {
   auto tmpl = resources::find("kernels/raycast.cl");
@@ -55,7 +64,7 @@ std::vector<float> programOf(const tf::Expression& e) {
 // Runs the ray-casting kernel once over no pixels, so that the runtime
 // compiles it for our work-group size now (PoCL does so at the first run).
 void warmUp(Context& ctx, cl_program program) {
-  std::vector<int> q(24, 0);
+  std::vector<int> q(kIntParams, 0);
   Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data()), dummy(ctx, 64);
   Kernel k(program, "raycast");
   for (cl_uint a = 0; a < 18; ++a) k.arg(a, a == 12 ? Q : dummy);
@@ -91,6 +100,7 @@ struct OpenCLRayCaster::State {
   detail::RaySetup setup;
   cl_program program = nullptr;
   bool interpretWhileBuilding = false;
+  int tilesPerGroupSide = 0;  // 0: by the device
   bool interpreted = false;  // `program` is the interpreter; the design's own kernel is being built
   // A program built in the background (one at a time): the interpreter, or a design's own kernel.
   std::string buildingName;
@@ -180,7 +190,7 @@ void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings
   auto orDummy = [&](const Buffer& b) -> const Buffer& { return b.get() ? b : S.dummy; };
   const std::size_t n = S.grid.count();
   if (s.classification == Classification::Pre) {
-    std::vector<int> q(24, 0);
+    std::vector<int> q(kIntParams, 0);
     q[0] = int(S.grid.size[0]), q[1] = int(S.grid.size[1]), q[2] = int(S.grid.size[2]);
     q[14] = int(design.curve.points().size()), q[15] = int(design.colourMap.points().size());
     programArgs(q);
@@ -262,6 +272,11 @@ void OpenCLRayCaster::adoptBuiltProgram() {
 
 bool OpenCLRayCaster::interpreting() const { return st_->interpreted; }
 
+void OpenCLRayCaster::setTilesPerGroupSide(int side) {
+  if (side < 0 || side > 16) throw std::invalid_argument("tiles per work-group side must be 0 to 16, got " + std::to_string(side));
+  st_->tilesPerGroupSide = side;
+}
+
 void OpenCLRayCaster::setInterpretWhileBuilding(bool on) {
   State& S = *st_;
   S.interpretWhileBuilding = on;
@@ -289,7 +304,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   for (int i = 0; i < 9; ++i) p[size_t(56 + i)] = float(g.direction[size_t(i)]);
   for (int d = 0; d < 3; ++d) p[size_t(65 + d)] = float(R.occupiedLo[size_t(d)]), p[size_t(68 + d)] = float(R.occupiedHi[size_t(d)]);
   adoptBuiltProgram();
-  std::vector<int> q(24, 0);
+  std::vector<int> q(kIntParams, 0);
   q[0] = int(g.size[0]), q[1] = int(g.size[1]), q[2] = int(g.size[2]), q[3] = cam.width, q[4] = cam.height;
   q[5] = R.blocks[0], q[6] = R.blocks[1], q[7] = R.blocks[2];
   q[8] = S.settings.classification == Classification::Pre ? 1 : 0;
@@ -301,6 +316,16 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   q[14] = int(S.design.curve.points().size()), q[15] = int(S.design.colourMap.points().size());
   q[16] = detail::kBlock[0], q[17] = detail::kBlock[1], q[18] = detail::kBlock[2];
   q[19] = R.anyOccupied ? 1 : 0;
+  // The work-groups' blocks (raycast.cl): 2 x 2 tiles on a CPU, where a
+  // work-group runs its items one after another and each group costs its
+  // runtime a dispatch; one tile on a GPU, where they run side by side.
+  // Their rows are visited with a stride near the golden section of their
+  // count, coprime with it.
+  const int side = S.tilesPerGroupSide > 0 ? S.tilesPerGroupSide : S.ctx->info().type == "CPU" ? 2 : 1;
+  const int blockRows = (cam.height + 8 * side - 1) / (8 * side);
+  int stride = std::max(1, int(blockRows * 0.618));
+  while (std::gcd(stride, blockRows) != 1) ++stride;
+  q[24] = stride, q[25] = side;
   programArgs(q);
   Buffer P(ctx, p.size() * 4, CL_MEM_READ_ONLY, p.data()), Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
   const std::size_t npix = std::size_t(cam.width) * std::size_t(cam.height);
@@ -310,7 +335,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
   k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.emptyRadius).arg(8, S.curve).arg(9, S.correction);
   k.arg(10, S.colours).arg(11, P).arg(12, Q).arg(13, colour).arg(14, motion).arg(15, lab).arg(16, S.opacityProgram).arg(17, S.colourProgram);
-  k.run(ctx, std::size_t((cam.width + 7) / 8) * std::size_t((cam.height + 7) / 8) * 64);  // 8 x 8 tiles (raycast.cl)
+  k.run(ctx, std::size_t((cam.width + 8 * side - 1) / (8 * side)) * std::size_t(blockRows) * 64);
   FrameBuffers fb;
   fb.width = cam.width, fb.height = cam.height;
   fb.colour.resize(npix * 4);

@@ -34,6 +34,10 @@ public:
   // design's kernel is built in setDesign.
   void setInterpretWhileBuilding(bool on);
   bool interpreting() const;  // the frames come from the interpreter now
+  // Each work-group casts a block of side x side tiles of 8 x 8 pixels
+  // (raycast.cl). 0, the default, lets the device decide: 2 on a CPU, 1 on
+  // a GPU. The image does not depend on it.
+  void setTilesPerGroupSide(int side);
 
 private:
   void chooseProgram(const tf::TfDesign& design);

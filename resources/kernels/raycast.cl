@@ -16,7 +16,9 @@
 // 13 heart label, 14 curve points, 15 colour map points, 16..18 block size,
 // 19 any block occupied; for the interpreter: 20 attributes read (bits I,
 // gI, mu, gmu), 21 / 22 opacity / colour program lengths, 23 the colour
-// program is RGB-valued. classify reads 0..2, 14, 15 and 20..23.
+// program is RGB-valued; 24 the row stride of the work-groups' blocks,
+// 25 tiles per block side (see raycast). classify reads 0..2, 14, 15 and
+// 20..23.
 
 inline float unit_clamp(float v) { return fmin(fmax(v, 0.0f), 1.0f); }  // NaN -> 0
 
@@ -154,15 +156,20 @@ inline float4 xform(__global const float* m, float4 p) {
                   m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11] * p.w, m[12] * p.x + m[13] * p.y + m[14] * p.z + m[15] * p.w);
 }
 
-inline int slab(float3 o, float3 d, float3 lo, float3 hi, float* t0, float* t1) {
+// The ray's parameter interval inside the box [lo, hi], from the ray's
+// origin and the reciprocal of its direction (computed once per ray: a
+// ray crosses many blocks). An axis the ray runs parallel to (inv_d
+// infinite) bounds nothing when the origin lies within the box's extent
+// along it, and excludes the ray otherwise.
+inline int slab(float3 o, float3 inv_d, float3 lo, float3 hi, float* t0, float* t1) {
   float a = -INFINITY, b = INFINITY;
-  const float oo[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z}, ll[3] = {lo.x, lo.y, lo.z}, hh[3] = {hi.x, hi.y, hi.z};
+  const float oo[3] = {o.x, o.y, o.z}, id[3] = {inv_d.x, inv_d.y, inv_d.z}, ll[3] = {lo.x, lo.y, lo.z}, hh[3] = {hi.x, hi.y, hi.z};
   for (int k = 0; k < 3; ++k) {
-    if (fabs(dd[k]) < 1e-30f) {
+    if (isinf(id[k])) {
       if (oo[k] < ll[k] || oo[k] > hh[k]) return 0;
       continue;
     }
-    float u = (ll[k] - oo[k]) / dd[k], v = (hh[k] - oo[k]) / dd[k];
+    float u = (ll[k] - oo[k]) * id[k], v = (hh[k] - oo[k]) * id[k];
     if (u > v) { const float s = u; u = v; v = s; }
     a = fmax(a, u), b = fmin(b, v);
   }
@@ -184,18 +191,16 @@ __kernel void classify(__global const float* vI, __global const float* vGI, __gl
   out[4 * i] = c.x * alpha; out[4 * i + 1] = c.y * alpha; out[4 * i + 2] = c.z * alpha; out[4 * i + 3] = alpha;
 }
 
-__kernel void raycast(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
-                      __global const float* pre, __global const float* disp, __global const uchar* labels, __global const uchar* emptyRadius,
-                      __global const float* curve, __global const float* correction, __global const float4* colours,
-                      __global const float* P, __global const int* Q, __global float* colour, __global float* motion, __global float* labelOpacity,
-                      __global const float2* opacityProgram, __global const float2* colourProgram) {
+#define RAY_ARGS                                                                                                              \
+  __global const float *vI, __global const float *vGI, __global const float *vMu, __global const float *vGMu,               \
+      __global const float *pre, __global const float *disp, __global const uchar *labels, __global const uchar *emptyRadius, \
+      __global const float *curve, __global const float *correction, __global const float4 *colours, __global const float *P, \
+      __global const int *Q, __global float *colour, __global float *motion, __global float *labelOpacity,                   \
+      __global const float2 *opacityProgram, __global const float2 *colourProgram
+#define RAY_PASS vI, vGI, vMu, vGMu, pre, disp, labels, emptyRadius, curve, correction, colours, P, Q, colour, motion, labelOpacity, opacityProgram, colourProgram
+
+__attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
   const int W = Q[3], H = Q[4];
-  // Work items run over 8 x 8 pixel tiles (neighbouring rays read the same
-  // voxels), tiles in rows.
-  if (W <= 0 || H <= 0) return;
-  const int g = get_global_id(0), tile = g >> 6, tilesX = (W + 7) >> 3;
-  const int px = (tile % tilesX) * 8 + (g & 7), py = (tile / tilesX) * 8 + ((g >> 3) & 7);
-  if (px >= W || py >= H) return;
   const int pix = py * W + px;
   const int nx = Q[0], ny = Q[1], nz = Q[2];
   colour[4 * pix] = 0.0f; colour[4 * pix + 1] = 0.0f; colour[4 * pix + 2] = 0.0f; colour[4 * pix + 3] = 0.0f;
@@ -212,20 +217,26 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
                             M[8] * nearW.x + M[9] * nearW.y + M[10] * nearW.z + M[11]);
   const float3 d = (float3)(M[0] * segW.x + M[1] * segW.y + M[2] * segW.z, M[4] * segW.x + M[5] * segW.y + M[6] * segW.z,
                             M[8] * segW.x + M[9] * segW.y + M[10] * segW.z);
+  // 1 / d, infinite along an axis the ray does not advance on (|d| < 1e-30).
+  const float3 inv_d = (float3)(fabs(d.x) < 1e-30f ? INFINITY : 1.0f / d.x, fabs(d.y) < 1e-30f ? INFINITY : 1.0f / d.y, fabs(d.z) < 1e-30f ? INFINITY : 1.0f / d.z);
   float t0, t1;
-  if (!slab(o, d, (float3)(P[44], P[45], P[46]), (float3)(P[47], P[48], P[49]), &t0, &t1)) return;
+  if (!slab(o, inv_d, (float3)(P[44], P[45], P[46]), (float3)(P[47], P[48], P[49]), &t0, &t1)) return;
   t0 = fmax(t0, 0.0f), t1 = fmin(t1, 1.0f);
   if (t0 > t1) return;
   const float dt = P[50] / L, early = P[52];
   const float3 light = -segW / L;
-  const int B0 = Q[16], B1 = Q[17], B2 = Q[18];
+  // The frame's switches and sizes, read once (the loop below would
+  // otherwise reload them from global memory at every sample).
+  const int B0 = Q[16], B1 = Q[17], B2 = Q[18], nbx = Q[5], nby = Q[6], nbz = Q[7];
+  const float invB0 = 1.0f / B0, invB1 = 1.0f / B1, invB2 = 1.0f / B2;  // exact: the block sizes are powers of two
+  const int preClassified = Q[8], shading = Q[9], skipping = Q[10], hasMotion = Q[11], hasLabels = Q[12], heartLabel = Q[13], curvePoints = Q[14];
   float T = 1.0f, Wsum = 0.0f, Lab = 0.0f;
   float3 C = (float3)(0.0f), M3 = (float3)(0.0f), P3 = (float3)(0.0f);
   int steps = (int)floor((t1 - t0) / dt) + 1, first = 0;
-  if (Q[10]) {
+  if (skipping) {
     // March only across the occupied box, on the same sample positions.
     float u0, u1;
-    if (!Q[19] || !slab(o, d, (float3)(P[65], P[66], P[67]), (float3)(P[68], P[69], P[70]), &u0, &u1)) steps = 0;
+    if (!Q[19] || !slab(o, inv_d, (float3)(P[65], P[66], P[67]), (float3)(P[68], P[69], P[70]), &u0, &u1)) steps = 0;
     else {
       first = max(0, (int)ceil((u0 - t0) / dt - 1e-3f));
       steps = min(steps, (int)floor((u1 - t0) / dt + 1e-3f) + 1);
@@ -235,23 +246,23 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
   for (int k = first; k < steps; ++k) {
     const float t = t0 + k * dt;
     const float3 p = o + t * d;
-    if (Q[10] && k >= inBlockUntil) {
-      const int bx = clamp((int)floor(clamp(p.x, 0.0f, (float)(nx - 1)) / B0), 0, Q[5] - 1);
-      const int by = clamp((int)floor(clamp(p.y, 0.0f, (float)(ny - 1)) / B1), 0, Q[6] - 1);
-      const int bz = clamp((int)floor(clamp(p.z, 0.0f, (float)(nz - 1)) / B2), 0, Q[7] - 1);
-      const int empty = emptyRadius[(bz * Q[6] + by) * Q[5] + bx];
+    if (skipping && k >= inBlockUntil) {
+      const int bx = clamp((int)floor(clamp(p.x, 0.0f, (float)(nx - 1)) * invB0), 0, nbx - 1);
+      const int by = clamp((int)floor(clamp(p.y, 0.0f, (float)(ny - 1)) * invB1), 0, nby - 1);
+      const int bz = clamp((int)floor(clamp(p.z, 0.0f, (float)(nz - 1)) * invB2), 0, nbz - 1);
+      const int empty = emptyRadius[(bz * nby + by) * nbx + bx];
       if (empty) {
         // Leap to where the ray leaves the empty cube around this block.
         const int e = empty - 1;
         float u0, u1;
-        if (slab(o, d, (float3)((bx - e) * B0, (by - e) * B1, (bz - e) * B2), (float3)((bx + e + 1) * B0, (by + e + 1) * B1, (bz + e + 1) * B2), &u0, &u1)) {
+        if (slab(o, inv_d, (float3)((bx - e) * B0, (by - e) * B1, (bz - e) * B2), (float3)((bx + e + 1) * B0, (by + e + 1) * B1, (bz + e + 1) * B2), &u0, &u1)) {
           const int next = (int)ceil((u1 - t0) / dt - 1e-3f);
           if (next > k + 1) k = next - 1;
         }
         continue;
       }
       float u0, u1;  // occupied: no lookups until the ray leaves this block
-      if (slab(o, d, (float3)(bx * B0, by * B1, bz * B2), (float3)((bx + 1) * B0, (by + 1) * B1, (bz + 1) * B2), &u0, &u1))
+      if (slab(o, inv_d, (float3)(bx * B0, by * B1, bz * B2), (float3)((bx + 1) * B0, (by + 1) * B1, (bz + 1) * B2), &u0, &u1))
         inBlockUntil = (int)floor((u1 - t0) / dt);
       else
         inBlockUntil = k + 1;
@@ -259,7 +270,7 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
     float alpha;
     float3 rgb;
     const Corners cr = corners_at(nx, ny, nz, p);
-    if (Q[8]) {
+    if (preClassified) {
       const float4 c4 = gather4(pre, &cr);
       alpha = c4.w;
       if (!(alpha > 0.0f)) continue;
@@ -269,11 +280,11 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
       const float a_gI = USES_GI ? unit_clamp(gather1(vGI, &cr)) : 0.0f;
       const float a_mu = USES_MU ? unit_clamp(gather1(vMu, &cr)) : 0.0f;
       const float a_gmu = USES_GMU ? unit_clamp(gather1(vGMu, &cr)) : 0.0f;
-      alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu));
+      alpha = curve_at(curve, curvePoints, tf_opacity(a_I, a_gI, a_mu, a_gmu));
       if (!(alpha > 0.0f)) continue;
       rgb = tf_colour(a_I, a_gI, a_mu, a_gmu, colours);
     }
-    if (Q[9]) {
+    if (shading) {
       const float pp[3] = {p.x, p.y, p.z};
       const int nn[3] = {nx, ny, nz};
       float gi[3];
@@ -298,27 +309,46 @@ __kernel void raycast(__global const float* vI, __global const float* vGI, __glo
     const float as = corrected_opacity(correction, alpha);
     const float w = T * as;
     C += w * rgb;
-    if (Q[11]) {
+    if (hasMotion) {
       const float3 v = gather3(disp, &cr);
       M3 += w * (float3)(isfinite(v.x) ? v.x : 0.0f, isfinite(v.y) ? v.y : 0.0f, isfinite(v.z) ? v.z : 0.0f);
     }
     P3 += w * (nearW + t * segW);
     Wsum += w;
-    if (Q[12]) {
+    if (hasLabels) {
       const int qx = clamp((int)rint(p.x), 0, nx - 1), qy = clamp((int)rint(p.y), 0, ny - 1), qz = clamp((int)rint(p.z), 0, nz - 1);
-      if (labels[(qz * ny + qy) * nx + qx] == Q[13]) Lab += w;
+      if (labels[(qz * ny + qy) * nx + qx] == heartLabel) Lab += w;
     }
     T *= 1.0f - as;
     if (1.0f - T >= early) break;
   }
   colour[4 * pix] = C.x; colour[4 * pix + 1] = C.y; colour[4 * pix + 2] = C.z; colour[4 * pix + 3] = 1.0f - T;
-  if (Q[12]) labelOpacity[pix] = Lab;
-  if (Wsum > 1e-6f && Q[11]) {
+  if (hasLabels) labelOpacity[pix] = Lab;
+  if (Wsum > 1e-6f && hasMotion) {
     const float3 pm = P3 / Wsum, pn = pm + M3 / Wsum;
     const float4 ca = xform(P + 16, (float4)(pm, 1.0f)), cb = xform(P + 16, (float4)(pn, 1.0f));
     if (ca.w > 1e-12f && cb.w > 1e-12f) {
       const float mx = (cb.x / cb.w - ca.x / ca.w) * 0.5f * W, my = (cb.y / cb.w - ca.y / ca.w) * 0.5f * H;
       if (isfinite(mx) && isfinite(my)) { motion[2 * pix] = mx; motion[2 * pix + 1] = my; }
     }
+  }
+}
+
+// Each work item casts one pixel of an 8 x 8 tile (neighbouring rays read
+// the same voxels) in each tile of a block of Q[25] x Q[25] tiles; a
+// work-group of 64 items covers the block. Blocks are handed out row by
+// row, but the rows are spread over the image (block row r is the image's
+// row r * Q[24] mod the number of rows, Q[24] coprime with it), so that
+// any run of consecutive work-groups, which a CPU runtime deals to one
+// thread at a time, costs about the same: the rays through the heart's
+// middle rows are many times longer than those at the top and bottom.
+__kernel void raycast(RAY_ARGS) {
+  const int W = Q[3], H = Q[4], S = Q[25];
+  if (W <= 0 || H <= 0 || S <= 0) return;
+  const int g = get_global_id(0), group = g >> 6, blocksX = (W + 8 * S - 1) / (8 * S), blocksY = (H + 8 * S - 1) / (8 * S);
+  const int bx = group % blocksX, by = ((group / blocksX) * Q[24]) % blocksY;
+  for (int j = 0; j < S * S; ++j) {
+    const int px = (bx * S + j % S) * 8 + (g & 7), py = (by * S + j / S) * 8 + ((g >> 3) & 7);
+    if (px < W && py < H) cast_ray(px, py, RAY_PASS);
   }
 }

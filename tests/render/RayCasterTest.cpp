@@ -133,6 +133,34 @@ TEST(RayCaster, TheInterpreterRendersAsTheDesignsOwnKernelDoes) {
   }
 }
 
+TEST(RayCaster, EveryWorkGroupLayoutCastsEachPixelOnceAndTheSameImage) {
+  // Work-groups cast blocks of tiles, their rows visited out of order; the
+  // block's size must change nothing, whatever the image's size (partial
+  // tiles and blocks at the edges, fewer rows than the stride).
+  if (!haveOpenCL()) GTEST_SKIP() << ocl::Context::unavailableReason();
+  const FrameVolumes& f = phantomFrame();
+  const auto d = design("lut(I)", "mu*I");
+  for (auto [w, h] : {std::pair{97, 61}, std::pair{64, 64}, std::pair{8, 8}, std::pair{1, 1}, std::pair{13, 130}}) {
+    const Camera cam = orbitCamera(f.grid, w, h, 40, 25);
+    const FrameBuffers ref = raycastReference(d, f.inputs(), cam, RenderSettings{});
+    std::vector<FrameBuffers> frames;
+    for (int side : {1, 2, 3}) {
+      OpenCLRayCaster rc;
+      rc.setTilesPerGroupSide(side);
+      rc.setInputs(d, f.inputs(), RenderSettings{});
+      frames.push_back(rc.render(cam));
+      expectFinite(frames.back());
+      EXPECT_GE(psnrRgb(frames.back().colour, ref.colour), 45.0) << w << " x " << h << ", " << side << " x " << side << " tiles per group";
+    }
+    for (std::size_t k = 1; k < frames.size(); ++k) {
+      EXPECT_EQ(std::memcmp(frames[0].colour.data(), frames[k].colour.data(), frames[0].colour.size() * 4), 0) << w << " x " << h;
+      EXPECT_EQ(std::memcmp(frames[0].motion.data(), frames[k].motion.data(), frames[0].motion.size() * 4), 0) << w << " x " << h;
+    }
+  }
+  OpenCLRayCaster rc;
+  EXPECT_THROW(rc.setTilesPerGroupSide(-1), std::invalid_argument);
+}
+
 TEST(RayCaster, EmptySpaceSkippingDoesNotChangeTheImage) {
   const FrameVolumes& f = phantomFrame();
   const auto d = design("lut(I)", "mu*I");
