@@ -152,42 +152,47 @@ int main(int argc, char** argv) {
     const double minSpacing = std::min({g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]});
     const int size = 512, rounds = quick ? 7 : 21;
     test::VtkVolumeRenderer fp(in.grid, fv.attributes[0], intensity, test::VtkMapper::FixedPoint, 0.5 * minSpacing, size, size);
-    const Camera cam = fp.setOrbit(30, 25);
-    RenderSettings fine;
-    fine.stepFraction = 0.05;
-    const auto fineI = pipeline.raycast({intensity, cam, fine}, phase);
-    std::printf("\n## The intensity design at 512², interleaved with vtkFixedPointVolumeRayCastMapper (median of %d)\n\n", rounds);
     // "ours" is the pipeline's frame (colour and motion buffers); "colour
     // only" the same caster without the displacement, the job VTK's mapper does.
     RenderInputs colourOnly = in;
     colourOnly.displacementMm = {};
     colourOnly.labels = {};
     OpenCLRayCaster plain;
-    std::printf("| step (x min spacing) | ours ms | VTK ms | ours / VTK | colour only ms | colour only / VTK | ours PSNR (dB) | VTK PSNR (dB) |\n"
-                "|---|---|---|---|---|---|---|---|\n");
-    for (double stepF : {0.25, 0.5, 1.0, 1.5, 2.0}) {
-      fp.setSampleDistance(stepF * minSpacing);
-      RenderSettings s;
-      s.stepFraction = stepF;
-      plain.setInputs(intensity, colourOnly, s);
-      std::vector<double> ours, vtk, colourMs;
-      std::vector<float> vimg;
-      FrameBuffers fb, fc;
-      for (int r = 0; r < rounds + 1; ++r) {
-        vimg = fp.render();
-        if (r) vtk.push_back(fp.lastRenderMs());
-        auto t0 = Clock::now();
-        fb = pipeline.raycast({intensity, cam, s}, phase);
-        if (r) ours.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
-        t0 = Clock::now();
-        fc = plain.render(cam);
-        if (r) colourMs.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+    // Two poses: oblique, and down the slice axis (the viewer's opening
+    // view: every ray crosses the stack, many samples per cell).
+    for (auto [az, el] : {std::pair{30.0, 25.0}, std::pair{0.0, 90.0}}) {
+      const Camera cam = fp.setOrbit(az, el);
+      RenderSettings fine;
+      fine.stepFraction = 0.05;
+      const auto fineI = pipeline.raycast({intensity, cam, fine}, phase);
+      std::printf("\n## The intensity design at 512², pose %.0f/%.0f, interleaved with vtkFixedPointVolumeRayCastMapper (median of %d)\n\n", az, el, rounds);
+      std::printf("| step (x min spacing) | ours ms | VTK ms | ours / VTK | colour only ms | colour only / VTK | ours PSNR (dB) | VTK PSNR (dB) |\n"
+                  "|---|---|---|---|---|---|---|---|\n");
+      for (double stepF : {0.25, 0.5, 1.0, 1.5, 2.0}) {
+        fp.setSampleDistance(stepF * minSpacing);
+        RenderSettings s;
+        s.stepFraction = stepF;
+        plain.setInputs(intensity, colourOnly, s);
+        std::vector<double> ours, vtk, colourMs;
+        std::vector<float> vimg;
+        FrameBuffers fb, fc;
+        for (int r = 0; r < rounds + 1; ++r) {
+          vimg = fp.render();
+          if (r) vtk.push_back(fp.lastRenderMs());
+          auto t0 = Clock::now();
+          fb = pipeline.raycast({intensity, cam, s}, phase);
+          if (r) ours.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+          t0 = Clock::now();
+          fc = plain.render(cam);
+          if (r) colourMs.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        }
+        if (psnrRgb(fc.colour, fb.colour) < 99) throw std::logic_error("the colour-only frame differs from the pipeline's");
+        std::printf("| %.2f | %.1f | %.1f | %.2f | %.1f | %.2f | %.1f | %.1f |\n", stepF, median(ours), median(vtk), median(ours) / median(vtk), median(colourMs),
+                    median(colourMs) / median(vtk), psnrRgb(fb.colour, fineI.colour), psnrRgb(vimg, fineI.colour));
+        std::fflush(stdout);
       }
-      if (psnrRgb(fc.colour, fb.colour) < 99) throw std::logic_error("the colour-only frame differs from the pipeline's: " + std::to_string(psnrRgb(fc.colour, fb.colour)));
-      std::printf("| %.2f | %.1f | %.1f | %.2f | %.1f | %.2f | %.1f | %.1f |\n", stepF, median(ours), median(vtk), median(ours) / median(vtk), median(colourMs),
-                  median(colourMs) / median(vtk), psnrRgb(fb.colour, fineI.colour), psnrRgb(vimg, fineI.colour));
-      std::fflush(stdout);
     }
+    const Camera cam = fp.setOrbit(30, 25);
     // The interpreter (a design whose kernel is not built yet, in the
     // viewer) against the design's own kernel, the same design and frame.
     std::printf("\n## The interpreter against the design's own kernel, 512², step 0.5 (median of 5 each)\n\n");
