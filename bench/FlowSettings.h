@@ -6,6 +6,7 @@
 // `inPlaneOnly`) asks it to drop the through-plane component afterwards.
 #include "LucasKanade3D.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <sstream>
 #include <stdexcept>
@@ -26,6 +27,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     const std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
     if (k == "levels") p.levels = std::stoi(v);
     else if (k == "iterations") p.iterations = std::stoi(v);
+    else if (k == "throughPlaneIterations") p.throughPlaneIterations = std::stoi(v);
     else if (k == "smoothness") p.smoothness = std::stod(v);
     else if (k == "sweeps") p.smoothSweeps = std::stoi(v);
     else if (k == "minEigenvalue") p.minEigenvalue = std::stod(v);
@@ -50,8 +52,8 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d%s) iterations=%d smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
-                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.finestInPlane ? ", in-plane on thick slices" : "", p.iterations, p.smoothness, p.smoothSweeps,
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d%s) iterations=%d (%d where solving z) smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
+                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.finestInPlane ? ", in-plane on thick slices" : "", p.iterations, p.throughPlaneIterations ? std::min(p.iterations, p.throughPlaneIterations) : p.iterations, p.smoothness, p.smoothSweeps,
                 p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", p.staticTest, int(p.motionEvidence), int(p.cycleClosure), int(p.medianFilter));
   std::string out = s;
   if (p.finestPriorMm > 0 && !p.smoothFinestLevel) out += ", finest sweeps under a " + std::to_string(p.finestPriorMm).substr(0, 5) + " mm prior";

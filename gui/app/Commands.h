@@ -21,7 +21,7 @@ struct PhantomArgs {
 struct FlowArgs {
   std::string input;          // a study folder, a scene file or a built-in scene name
   std::filesystem::path out;
-  int levels = 2, iterations = 3;            // FlowParams defaults
+  int levels = 2, iterations = 3, throughPlaneIterations = 1;  // FlowParams defaults
   std::array<int, 3> window{13, 13, 3};
   double smoothness = 1e-3;
   int sweeps = 6;

@@ -39,6 +39,7 @@ int runFlow(const FlowArgs& a) {
     flow::FlowParams p;
     p.levels = a.levels;
     p.iterations = a.iterations;
+    p.throughPlaneIterations = a.throughPlaneIterations;
     p.windowVoxels = a.window;
     p.smoothness = a.smoothness;
     p.smoothSweeps = a.sweeps;

@@ -44,6 +44,9 @@ int main(int argc, char** argv) {
   flowCmd->add_option("--out", flow.out, "output folder (must not exist or be empty)")->required();
   flowCmd->add_option("--levels", flow.levels, "pyramid levels")->capture_default_str();
   flowCmd->add_option("--iterations", flow.iterations, "iterations per level")->capture_default_str();
+  flowCmd->add_option("--through-plane-iterations", flow.throughPlaneIterations,
+                      "at most this many at a level that solves the through-plane component on a thick-slice grid (0: --iterations)")
+      ->capture_default_str();
   flowCmd->add_option("--window", flow.window, "window in voxels per axis (x y z, odd)");
   flowCmd->add_option("--smoothness", flow.smoothness, "weight of the combined local-global smoothness term (0: plain Lucas-Kanade)")->capture_default_str();
   flowCmd->add_option("--sweeps", flow.sweeps, "smoothness sweeps per pyramid level")->capture_default_str();

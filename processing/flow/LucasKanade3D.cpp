@@ -19,6 +19,7 @@ void FlowParams::validate() const {
   if (!(smoothness >= 0 && smoothness < 1e3)) bad("smoothness must be in [0, 1000)");
   if (smoothSweeps < 0 || smoothSweeps > 1000) bad("smoothSweeps must be 0..1000, got " + std::to_string(smoothSweeps));
   if (iterations < 1 || iterations > 50) bad("iterations must be 1..50, got " + std::to_string(iterations));
+  if (throughPlaneIterations < 0 || throughPlaneIterations > 50) bad("throughPlaneIterations must be 0..50, got " + std::to_string(throughPlaneIterations));
   if (!(epsilonMm > 0 && epsilonMm < 10)) bad("epsilonMm must be in (0, 10)");
   if (!(minEigenvalue > 0 && minEigenvalue < 1e3)) bad("minEigenvalue must be in (0, 1000)");
   if (finestWindowZ < 0 || finestWindowZ > 31 || (finestWindowZ > 0 && finestWindowZ % 2 == 0))
@@ -32,8 +33,8 @@ void FlowParams::validate() const {
 std::string FlowParams::key() const {
   std::ostringstream o;
   o.precision(17);
-  o << "lk3d-v5 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
-    << " iterations=" << iterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
+  o << "lk3d-v6 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
+    << " iterations=" << iterations << " throughPlaneIterations=" << throughPlaneIterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
     << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient << " finestPriorMm=" << finestPriorMm << " finestWindowZ=" << finestWindowZ << " finestInPlane=" << finestInPlane << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure << " median=" << medianFilter;
   return o.str();
 }
@@ -43,6 +44,7 @@ FlowParams FlowParams::previousDefault() {
   p.levels = 2;
   p.windowVoxels = {13, 13, 3};
   p.iterations = 1;
+  p.throughPlaneIterations = 0;
   p.minEigenvalue = 2e-4;
   p.smoothness = 1e-3;
   p.smoothSweeps = 6;
@@ -87,6 +89,12 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 
 bool solvesInPlane(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {
   return P.finestInPlane && P.apertureNormalFlow && level == 0 && levelCount > 1 && h[2] >= 2 * std::min(h[0], h[1]) && P.windowAt(0, h)[2] == 1;
+}
+
+int iterationsAt(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {
+  const bool thick = h[2] >= 2 * std::min(h[0], h[1]);
+  if (!thick || solvesInPlane(P, level, levelCount, h) || P.throughPlaneIterations == 0) return P.iterations;
+  return std::min(P.iterations, P.throughPlaneIterations);
 }
 
 double gradientSpacingZ(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {

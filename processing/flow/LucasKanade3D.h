@@ -28,7 +28,14 @@ struct FlowParams {
   // bench/flow_accuracy (docs/BENCHMARKS.md).
   int levels = 2;                            // pyramid levels (1 = single level)
   std::array<int, 3> windowVoxels{13, 13, 3};// odd window per axis (in-plane ~18 mm at 1.4 mm); see finestWindowZ
-  int iterations = 3;                        // per level, at most (paper: 5)
+  int iterations = 3;                        // per level, at most (paper: 5); see throughPlaneIterations
+  int throughPlaneIterations = 1;            // at most, at a level that solves through-plane motion on a thick-slice
+                                             // grid (iterationsAt; 0 = iterations). Its z data term is the slices'
+                                             // linear interpolation, 8-10 mm between samples: one Gauss-Newton step
+                                             // from the coarser estimate moves z by what the three slices' gradient
+                                             // says; re-linearising at the moved estimate and stepping again walks
+                                             // on to the nearest match, a whole slice away where the wall leaves a
+                                             // slice. In-plane levels iterate as usual
   double epsilonMm = 0.01;                   // a voxel stops once its update is below this
   double minEigenvalue = 1e-4;               // per window voxel, (normalised intensity / mm)^2: intensities are
                                              // normalised to the study's 1st-99th percentiles, so this is a share
@@ -119,6 +126,11 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 // Bouguet's rule a voxel needs all three directions, which an in-plane
 // level never has).
 bool solvesInPlane(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
+// The iterations of a level: throughPlaneIterations (when > 0, and below
+// iterations) where the level solves z on a thick-slice grid (its slices at
+// least twice as far apart as its pixels, and not solvesInPlane), else
+// iterations.
+int iterationsAt(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
 // The z spacing a level's image gradients divide by; 0 where it solves
 // in-plane: the z gradient is then 0, so z is unobserved and the solve does
 // not update it; z goes on as the level started it, through the same static

@@ -215,7 +215,8 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       kGradPacked.arg(5, float(L.spacingMm[0])).arg(6, float(L.spacingMm[1])).arg(7, gradHz);
       kGradPacked.run(*ctx, n);
     }
-    for (int it = 0; it < P.iterations; ++it) {
+    const int iterations = iterationsAt(P, size_t(l), pyr.size(), L.spacingMm);
+    for (int it = 0; it < iterations; ++it) {
       if (P.symmetricGradient) {
         kSym.arg(0, lb.I).arg(1, Jg).arg(2, g).arg(3, v).arg(4, G).arg(5, mis).arg(6, i32(L.size[0])).arg(7, i32(L.size[1])).arg(8, i32(L.size[2]));
         kSym.arg(9, float(L.spacingMm[0])).arg(10, float(L.spacingMm[1])).arg(11, float(L.spacingMm[2]));

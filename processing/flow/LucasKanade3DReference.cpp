@@ -255,7 +255,8 @@ PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowPa
     const auto bounds = flowBounds(levels, size_t(l), P);
     const double* lim = bounds.reachMm.data();
     const double* step = bounds.stepMm.data();
-    for (int it = 0; it < P.iterations; ++it) {
+    const int iterations = iterationsAt(P, size_t(l), levels.size(), L.spacingMm);
+    for (int it = 0; it < iterations; ++it) {
       Field mis(s, 3);
       if (P.symmetricGradient) {
         // Symmetric gradient: the tensor is rebuilt at the current estimate (see the kernel symmetric_products).

@@ -141,6 +141,13 @@ TEST(Cli, FlowOnASceneWritesFieldsAndComparesWithTruth) {
                                    shellQuote((dir.path / "flow3").string()) + " 2>&1");
   ASSERT_EQ(rc5, 0) << solvesZ;
   EXPECT_EQ(solvesZ.find("from the cache"), std::string::npos) << solvesZ;
+  auto [rc6, iterated] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " flow " + shellQuote(scene.string()) + " --through-plane-iterations 0 --out " +
+                                    shellQuote((dir.path / "flow4").string()) + " 2>&1");
+  ASSERT_EQ(rc6, 0) << iterated;
+  EXPECT_EQ(iterated.find("from the cache"), std::string::npos) << iterated;
+  auto [rc7, badIterations] = motiontfCli("flow " + shellQuote(scene.string()) + " --through-plane-iterations -2 --out " + shellQuote((dir.path / "y").string()));
+  EXPECT_EQ(rc7, 2);
+  EXPECT_NE(badIterations.find("throughPlaneIterations must be 0..50"), std::string::npos) << badIterations;
   auto [rc3, bad] = motiontfCli("flow " + shellQuote(scene.string()) + " --window 4 4 3 --out " + shellQuote((dir.path / "x").string()));
   EXPECT_EQ(rc3, 2);
   EXPECT_NE(bad.find("windowVoxels[0] must be odd"), std::string::npos) << bad;

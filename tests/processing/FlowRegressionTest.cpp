@@ -52,8 +52,35 @@ TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
-                         ::testing::Values(Documented{"clean", 0.373}, Documented{"noisy", 0.308}, Documented{"through-plane", 0.580}),
+                         ::testing::Values(Documented{"clean", 0.268}, Documented{"noisy", 0.296}, Documented{"through-plane", 0.557}),
                          [](const auto& info) { std::string s = info.param.scene; std::replace(s.begin(), s.end(), '-', '_'); return s; });
+
+// A level that solves z on thick slices takes one step
+// (FlowParams::throughPlaneIterations): iterating there, as the in-plane
+// level does, gives a larger myocardium error on `clean` (by more than a
+// sixth) and on `through-plane`.
+TEST(FlowRegression, OneStepWhereZIsSolvedOnThickSlicesBeatsIterating) {
+  const flow::Backend backend = ocl::Context::shared() ? flow::Backend::OpenCL : flow::Backend::Reference;
+  auto myoMedian = [&](const char* scene, int throughPlaneIterations) {
+    const auto ph = phantom::simulatePhantom(phantom::loadScene(scene));
+    const auto scale = flow::robustScale(ph.image);
+    flow::FlowParams p;
+    p.noiseSigma = bench::normalisedNoise(ph.image, scale);
+    p.throughPlaneIterations = throughPlaneIterations;
+    double sum = 0;
+    for (size_t t : bench::benchmarkPairs()) {
+      const auto f = flow::lucasKanade3D(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), p, backend);
+      sum += bench::measurePhantomFlow(f.displacementMm, ph, t).myoMedian;
+    }
+    return sum / double(bench::benchmarkPairs().size());
+  };
+  const double cleanOne = myoMedian("clean", 1), cleanIterated = myoMedian("clean", 0);
+  const double tpOne = myoMedian("through-plane", 1), tpIterated = myoMedian("through-plane", 0);
+  std::printf("myocardium EPE median, one step / iterated where z is solved: clean %.3f / %.3f mm, through-plane %.3f / %.3f mm\n", cleanOne, cleanIterated,
+              tpOne, tpIterated);
+  EXPECT_LT(cleanOne, 0.85 * cleanIterated);
+  EXPECT_LT(tpOne, tpIterated);
+}
 
 // The finest level's sweeps weighted by the noise (FlowParams::finestPriorMm,
 // off by default: docs/BENCHMARKS.md measures them). Their weight

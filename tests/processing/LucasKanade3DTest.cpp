@@ -306,6 +306,31 @@ TEST(LucasKanade3D, AThickSliceFinestLevelSolvesInPlaneAndKeepsTheCoarserThrough
   }
 }
 
+TEST(LucasKanade3D, ALevelSolvingZOnThickSlicesTakesOneStep) {
+  // A CMR grid of two levels: the coarse one (2.8 x 2.8 x 8 mm) solves z
+  // across three slices and steps once; the finest solves in-plane and
+  // iterates. Without the in-plane solve the finest level steps once too.
+  const FlowParams p;
+  EXPECT_EQ(p.iterations, 3);
+  EXPECT_EQ(iterationsAt(p, 1, 2, {2.8, 2.8, 8}), 1);
+  EXPECT_EQ(iterationsAt(p, 0, 2, {1.4, 1.4, 8}), 3);
+  FlowParams solvesZ;
+  solvesZ.finestInPlane = false;
+  EXPECT_EQ(iterationsAt(solvesZ, 0, 2, {1.4, 1.4, 8}), 1);
+  EXPECT_EQ(iterationsAt(p, 0, 2, {1.4, 1.4, 2.0}), 3);  // slices close enough: not thick
+  EXPECT_EQ(iterationsAt(p, 1, 2, {2.0, 2.0, 2.0}), 3);  // isotropic
+  FlowParams off;
+  off.throughPlaneIterations = 0;
+  EXPECT_EQ(iterationsAt(off, 1, 2, {2.8, 2.8, 8}), 3);
+  FlowParams few;
+  few.iterations = 1, few.throughPlaneIterations = 2;
+  EXPECT_EQ(iterationsAt(few, 1, 2, {2.8, 2.8, 8}), 1);  // never more than iterations
+  FlowParams bad;
+  bad.throughPlaneIterations = -1;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  EXPECT_NE(FlowParams{}.key(), off.key());
+}
+
 TEST(LucasKanade3D, StaticTissueBesideMotionKeepsNoFlow) {
   // A textured disc moves 2.8 mm; a large block of uniform tissue (a liver)
   // sits still 4 mm from it, both in noise (sigma 0.05, an SNR of 12 in the block). The coarse level's

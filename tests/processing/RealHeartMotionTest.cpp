@@ -51,8 +51,8 @@ struct Documented {
   double meanContourMm, muConcentration;
 };
 Documented documented(const std::string& patient) {
-  if (patient == "SCD0000101") return {1.46, 20.82};
-  if (patient == "SCD0000301") return {1.28, 6.51};
+  if (patient == "SCD0000101") return {1.47, 20.92};
+  if (patient == "SCD0000301") return {1.28, 6.57};
   return {0, 0};
 }
 
