@@ -525,7 +525,10 @@ INSTANTIATE_TEST_SUITE_P(Scenes, OpenCLMatchesReference,
 // multiples of four (61 x 45 x 7, coarse 31 x 23 x 7) exercise the last,
 // partial group; the grad-I form (no symmetric gradient) solves its tensor
 // once per level on another path. Both agree with the reference as the
-// phantom scenes do.
+// phantom scenes do. A voxel whose last update sits at the stopping
+// threshold (epsilonMm) may take one step more in one implementation than
+// in the other, so a single voxel may differ by up to that step; with the
+// threshold at 1e-6 mm every voxel agrees to rounding.
 TEST(OpenCLMatchesReference, OnOddGridsAndWithoutTheSymmetricGradient) {
   if (!haveOpenCL()) GTEST_SKIP() << "no OpenCL device: " << ocl::Context::unavailableReason();
   const auto ph = phantom::simulatePhantom(phantom::loadScene("noisy"));
@@ -546,7 +549,9 @@ TEST(OpenCLMatchesReference, OnOddGridsAndWithoutTheSymmetricGradient) {
   ASSERT_EQ(I.count() % 4, 3u);
   FlowParams grad;
   grad.symmetricGradient = false;
-  for (const FlowParams& p : {FlowParams{}, grad}) {
+  FlowParams gradToConvergence = grad;
+  gradToConvergence.epsilonMm = 1e-6;
+  for (const FlowParams& p : {FlowParams{}, grad, gradToConvergence}) {
     const auto a = lucasKanade3D(I, J, p, Backend::OpenCL), b = lucasKanade3D(I, J, p, Backend::Reference);
     std::vector<double> d;
     for (size_t i = 0; i < I.count(); ++i)
@@ -563,8 +568,10 @@ TEST(OpenCLMatchesReference, OnOddGridsAndWithoutTheSymmetricGradient) {
     EXPECT_LT(maxConf, 1e-3);
     EXPECT_LE(std::max(a.unsolved, b.unsolved) - std::min(a.unsolved, b.unsolved), I.count() / 1000 + 1);
     // Every voxel, those of the partial groups included (on this block no
-    // eigenvalue sits at a threshold: the largest difference is rounding).
-    EXPECT_LT(d.back(), 1e-3);
+    // eigenvalue sits at a threshold: beyond the stopping step, the largest
+    // difference is rounding).
+    EXPECT_LT(d.back(), std::max(1e-3, p.epsilonMm));
+    if (p.epsilonMm < 1e-3) EXPECT_LT(d.back(), 1e-4);
     for (size_t i = I.count() - 3; i < I.count(); ++i) EXPECT_NEAR(a.confidence[i], b.confidence[i], 1e-4) << "voxel " << i;
   }
 }
