@@ -52,7 +52,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d%s) iterations=%d (%d where solving z) smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
+  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d%s) iterations=%d (at most %d where a level solves z on thick slices) smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
                 p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.finestInPlane ? ", in-plane on thick slices" : "", p.iterations, p.throughPlaneIterations ? std::min(p.iterations, p.throughPlaneIterations) : p.iterations, p.smoothness, p.smoothSweeps,
                 p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", p.staticTest, int(p.motionEvidence), int(p.cycleClosure), int(p.medianFilter));
   std::string out = s;

@@ -59,9 +59,11 @@ FlowParams FlowParams::previousDefault() {
   return p;
 }
 
+bool thickSlices(const std::array<double, 3>& h) { return h[2] >= 2 * std::min(h[0], h[1]); }
+
 std::array<int, 3> FlowParams::windowAt(std::size_t level, const std::array<double, 3>& h) const {
   std::array<int, 3> w = windowVoxels;
-  if (level == 0 && finestWindowZ > 0 && h[2] >= 2 * std::min(h[0], h[1])) w[2] = finestWindowZ;
+  if (level == 0 && finestWindowZ > 0 && thickSlices(h)) w[2] = finestWindowZ;
   return w;
 }
 
@@ -88,12 +90,11 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 }
 
 bool solvesInPlane(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {
-  return P.finestInPlane && P.apertureNormalFlow && level == 0 && levelCount > 1 && h[2] >= 2 * std::min(h[0], h[1]) && P.windowAt(0, h)[2] == 1;
+  return P.finestInPlane && P.apertureNormalFlow && level == 0 && levelCount > 1 && thickSlices(h) && P.windowAt(0, h)[2] == 1;
 }
 
 int iterationsAt(const FlowParams& P, std::size_t level, std::size_t levelCount, const std::array<double, 3>& h) {
-  const bool thick = h[2] >= 2 * std::min(h[0], h[1]);
-  if (!thick || solvesInPlane(P, level, levelCount, h) || P.throughPlaneIterations == 0) return P.iterations;
+  if (!thickSlices(h) || solvesInPlane(P, level, levelCount, h) || P.throughPlaneIterations == 0) return P.iterations;
   return std::min(P.iterations, P.throughPlaneIterations);
 }
 

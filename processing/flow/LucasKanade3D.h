@@ -95,7 +95,7 @@ struct FlowParams {
   // The defaults before real-heart contours judged them (kept for the benchmarks' side-by-side rows).
   static FlowParams previousDefault();
   // The window used at a pyramid level (0 = finest) of the given spacing:
-  // finestWindowZ applies where slices are at least twice as far apart as pixels.
+  // finestWindowZ applies on thick-slice grids (thickSlices).
   std::array<int, 3> windowAt(std::size_t level, const std::array<double, 3>& spacingMm) const;
 
   void validate() const;                     // throws std::invalid_argument naming the field
@@ -120,6 +120,8 @@ struct PyramidLevel {
 };
 std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, const std::array<double, 3>& spacingMm, int levels);
 
+// A thick-slice grid: slices at least twice as far apart as pixels.
+bool thickSlices(const std::array<double, 3>& spacingMm);
 // Whether a level solves the in-plane components only (finestInPlane): the
 // finest of two or more levels, whose window is one slice thick on a
 // thick-slice grid (FlowParams::windowAt), with aperture normal flow (under
@@ -127,9 +129,8 @@ std::vector<PyramidLevel> pyramidLevels(const std::array<std::size_t, 3>& size, 
 // level never has).
 bool solvesInPlane(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
 // The iterations of a level: throughPlaneIterations (when > 0, and below
-// iterations) where the level solves z on a thick-slice grid (its slices at
-// least twice as far apart as its pixels, and not solvesInPlane), else
-// iterations.
+// iterations) where the level solves z on a thick-slice grid (thickSlices of
+// the level's spacing, and not solvesInPlane), else iterations.
 int iterationsAt(const FlowParams& params, std::size_t level, std::size_t levelCount, const std::array<double, 3>& spacingMm);
 // The z spacing a level's image gradients divide by; 0 where it solves
 // in-plane: the z gradient is then 0, so z is unobserved and the solve does

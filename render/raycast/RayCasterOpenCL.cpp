@@ -25,7 +25,7 @@ using ocl::Kernel;
 namespace {
 
 constexpr std::size_t kIntParams = 26;  // Q's length (raycast.cl)
-// The kernel finds a sample's block by multiplying with 1 / size, exact for powers of two only.
+// The kernel finds a sample's block by shifting its voxel index.
 static_assert([] {
   for (int b : detail::kBlock)
     if (b <= 0 || (b & (b - 1)) != 0) return false;

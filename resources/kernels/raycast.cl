@@ -228,7 +228,8 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
   // The frame's switches and sizes, read once (the loop below would
   // otherwise reload them from global memory at every sample).
   const int B0 = Q[16], B1 = Q[17], B2 = Q[18], nbx = Q[5], nby = Q[6], nbz = Q[7];
-  const float invB0 = 1.0f / B0, invB1 = 1.0f / B1, invB2 = 1.0f / B2;  // exact: the block sizes are powers of two
+  // A sample's block by shifting its voxel index: the block sizes are powers of two.
+  const int shift0 = 31 - clz(B0), shift1 = 31 - clz(B1), shift2 = 31 - clz(B2);
   const int preClassified = Q[8], shading = Q[9], skipping = Q[10], hasMotion = Q[11], hasLabels = Q[12], heartLabel = Q[13], curvePoints = Q[14];
   float T = 1.0f, Wsum = 0.0f, Lab = 0.0f;
   float3 C = (float3)(0.0f), M3 = (float3)(0.0f), P3 = (float3)(0.0f);
@@ -247,9 +248,9 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
     const float t = t0 + k * dt;
     const float3 p = o + t * d;
     if (skipping && k >= inBlockUntil) {
-      const int bx = clamp((int)floor(clamp(p.x, 0.0f, (float)(nx - 1)) * invB0), 0, nbx - 1);
-      const int by = clamp((int)floor(clamp(p.y, 0.0f, (float)(ny - 1)) * invB1), 0, nby - 1);
-      const int bz = clamp((int)floor(clamp(p.z, 0.0f, (float)(nz - 1)) * invB2), 0, nbz - 1);
+      const int bx = min((int)clamp(p.x, 0.0f, (float)(nx - 1)) >> shift0, nbx - 1);
+      const int by = min((int)clamp(p.y, 0.0f, (float)(ny - 1)) >> shift1, nby - 1);
+      const int bz = min((int)clamp(p.z, 0.0f, (float)(nz - 1)) >> shift2, nbz - 1);
       const int empty = emptyRadius[(bz * nby + by) * nbx + bx];
       if (empty) {
         // Leap to where the ray leaves the empty cube around this block.
@@ -346,6 +347,7 @@ __kernel void raycast(RAY_ARGS) {
   const int W = Q[3], H = Q[4], S = Q[25];
   if (W <= 0 || H <= 0 || S <= 0) return;
   const int g = get_global_id(0), group = g >> 6, blocksX = (W + 8 * S - 1) / (8 * S), blocksY = (H + 8 * S - 1) / (8 * S);
+  if (group >= blocksX * blocksY) return;  // work items the runtime's group size rounded up to
   const int bx = group % blocksX, by = ((group / blocksX) * Q[24]) % blocksY;
   for (int j = 0; j < S * S; ++j) {
     const int px = (bx * S + j % S) * 8 + (g & 7), py = (by * S + j / S) * 8 + ((g >> 3) & 7);

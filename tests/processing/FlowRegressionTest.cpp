@@ -30,22 +30,28 @@ void PrintTo(const Documented& d, std::ostream* os) { *os << d.scene << " " << d
 
 class FlowRegression : public ::testing::TestWithParam<Documented> {};
 
-} // namespace
-
-TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
-  const Documented d = GetParam();
-  const auto ph = phantom::simulatePhantom(phantom::loadScene(d.scene));
+// The benchmark's measure: the myocardium's median end-point error, mean
+// over its phase pairs, of the flow with `p` (given the scene's noise).
+// The benchmark's figures are OpenCL's; the reference gives the same
+// medians (the table's reference rows).
+double myocardiumMedian(const char* scene, flow::FlowParams p) {
+  const auto ph = phantom::simulatePhantom(phantom::loadScene(scene));
   const auto scale = flow::robustScale(ph.image);
-  flow::FlowParams p;
   p.noiseSigma = bench::normalisedNoise(ph.image, scale);
-  // The benchmark's figures are OpenCL's; the reference gives the same medians (the table's reference rows).
   const flow::Backend backend = ocl::Context::shared() ? flow::Backend::OpenCL : flow::Backend::Reference;
   double sum = 0;
   for (size_t t : bench::benchmarkPairs()) {
     const auto f = flow::lucasKanade3D(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), p, backend);
     sum += bench::measurePhantomFlow(f.displacementMm, ph, t).myoMedian;
   }
-  const double got = sum / double(bench::benchmarkPairs().size());
+  return sum / double(bench::benchmarkPairs().size());
+}
+
+} // namespace
+
+TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
+  const Documented d = GetParam();
+  const double got = myocardiumMedian(d.scene, flow::FlowParams{});
   std::printf("%s: myocardium EPE median %.3f mm (documented %.3f)\n", d.scene, got, d.myoMedianMm);
   EXPECT_LE(got, 1.1 * d.myoMedianMm) << d.scene << ": the default flow got worse than docs/BENCHMARKS.md says";
   EXPECT_GE(got, 0.9 * d.myoMedianMm) << d.scene << ": better than docs/BENCHMARKS.md says; rerun bench/flow_accuracy and update it";
@@ -60,22 +66,10 @@ INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
 // level does, gives a larger myocardium error on `clean` (by more than a
 // sixth) and on `through-plane`.
 TEST(FlowRegression, OneStepWhereZIsSolvedOnThickSlicesBeatsIterating) {
-  const flow::Backend backend = ocl::Context::shared() ? flow::Backend::OpenCL : flow::Backend::Reference;
-  auto myoMedian = [&](const char* scene, int throughPlaneIterations) {
-    const auto ph = phantom::simulatePhantom(phantom::loadScene(scene));
-    const auto scale = flow::robustScale(ph.image);
-    flow::FlowParams p;
-    p.noiseSigma = bench::normalisedNoise(ph.image, scale);
-    p.throughPlaneIterations = throughPlaneIterations;
-    double sum = 0;
-    for (size_t t : bench::benchmarkPairs()) {
-      const auto f = flow::lucasKanade3D(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), p, backend);
-      sum += bench::measurePhantomFlow(f.displacementMm, ph, t).myoMedian;
-    }
-    return sum / double(bench::benchmarkPairs().size());
-  };
-  const double cleanOne = myoMedian("clean", 1), cleanIterated = myoMedian("clean", 0);
-  const double tpOne = myoMedian("through-plane", 1), tpIterated = myoMedian("through-plane", 0);
+  flow::FlowParams iterating;
+  iterating.throughPlaneIterations = 0;
+  const double cleanOne = myocardiumMedian("clean", {}), cleanIterated = myocardiumMedian("clean", iterating);
+  const double tpOne = myocardiumMedian("through-plane", {}), tpIterated = myocardiumMedian("through-plane", iterating);
   std::printf("myocardium EPE median, one step / iterated where z is solved: clean %.3f / %.3f mm, through-plane %.3f / %.3f mm\n", cleanOne, cleanIterated,
               tpOne, tpIterated);
   EXPECT_LT(cleanOne, 0.85 * cleanIterated);

@@ -549,9 +549,9 @@ TEST(OpenCLMatchesReference, OnOddGridsAndWithoutTheSymmetricGradient) {
   ASSERT_EQ(I.count() % 4, 3u);
   FlowParams grad;
   grad.symmetricGradient = false;
-  FlowParams gradToConvergence = grad;
-  gradToConvergence.epsilonMm = 1e-6;
-  for (const FlowParams& p : {FlowParams{}, grad, gradToConvergence}) {
+  FlowParams toConvergence, gradToConvergence = grad;
+  toConvergence.epsilonMm = gradToConvergence.epsilonMm = 1e-6;
+  for (const FlowParams& p : {FlowParams{}, grad, toConvergence, gradToConvergence}) {
     const auto a = lucasKanade3D(I, J, p, Backend::OpenCL), b = lucasKanade3D(I, J, p, Backend::Reference);
     std::vector<double> d;
     for (size_t i = 0; i < I.count(); ++i)

@@ -133,24 +133,40 @@ TEST(RayCaster, TheInterpreterRendersAsTheDesignsOwnKernelDoes) {
   }
 }
 
-TEST(RayCaster, EveryWorkGroupLayoutCastsEachPixelOnceAndTheSameImage) {
+TEST(RayCaster, EveryWorkGroupLayoutCastsEveryPixelAndTheSameImage) {
   // Work-groups cast blocks of tiles, their rows visited out of order; the
   // block's size must change nothing, whatever the image's size (partial
-  // tiles and blocks at the edges, fewer rows than the stride).
+  // tiles and blocks at the edges, one or two block rows). Each caster
+  // first renders another pose, so that an output buffer handed back by
+  // the runtime holds another image where a pixel would be left uncast;
+  // and a view where the volume fills the frame must be opaque at every
+  // pixel.
   if (!haveOpenCL()) GTEST_SKIP() << ocl::Context::unavailableReason();
   const FrameVolumes& f = phantomFrame();
   const auto d = design("lut(I)", "mu*I");
-  for (auto [w, h] : {std::pair{97, 61}, std::pair{64, 64}, std::pair{8, 8}, std::pair{1, 1}, std::pair{13, 130}}) {
-    const Camera cam = orbitCamera(f.grid, w, h, 40, 25);
+  const auto opaque = design("lut(I)", "I", "rainbow", {{0, 0.5}, {1, 0.5}});
+  for (auto [w, h] : {std::pair{97, 61}, std::pair{64, 64}, std::pair{20, 20}, std::pair{8, 8}, std::pair{1, 1}, std::pair{13, 130}}) {
+    const Camera cam = orbitCamera(f.grid, w, h, 40, 25), other = orbitCamera(f.grid, w, h, 200, -30);
+    // Parallel rays down the slices, zoomed on the middle 1/20 of the fitted view: every ray crosses the stack.
+    Camera inside = orbitCamera(f.grid, w, h, 0, 90, false);
+    inside.projection[0] *= 20, inside.projection[5] *= 20;
     const FrameBuffers ref = raycastReference(d, f.inputs(), cam, RenderSettings{});
     std::vector<FrameBuffers> frames;
     for (int side : {1, 2, 3}) {
       OpenCLRayCaster rc;
       rc.setTilesPerGroupSide(side);
       rc.setInputs(d, f.inputs(), RenderSettings{});
+      (void)rc.render(other);
       frames.push_back(rc.render(cam));
       expectFinite(frames.back());
       EXPECT_GE(psnrRgb(frames.back().colour, ref.colour), 45.0) << w << " x " << h << ", " << side << " x " << side << " tiles per group";
+      OpenCLRayCaster full;
+      full.setTilesPerGroupSide(side);
+      full.setInputs(opaque, f.inputs(), RenderSettings{});
+      const FrameBuffers o = full.render(inside);
+      int dark = 0;
+      for (float a : o.opacity) dark += !(a > 0.5f);
+      EXPECT_EQ(dark, 0) << w << " x " << h << ", " << side << " x " << side << " tiles per group: pixels left uncast";
     }
     for (std::size_t k = 1; k < frames.size(); ++k) {
       EXPECT_EQ(std::memcmp(frames[0].colour.data(), frames[k].colour.data(), frames[0].colour.size() * 4), 0) << w << " x " << h;
