@@ -105,8 +105,11 @@ typedef struct { int i[8]; float w[8]; } Corners;
 
 __attribute__((always_inline)) inline Corners corners_at(int nx, int ny, int nz, float3 p) {
   Corners c;
-  const float qx = clamp(p.x, 0.0f, (float)(nx - 1)), qy = clamp(p.y, 0.0f, (float)(ny - 1)), qz = clamp(p.z, 0.0f, (float)(nz - 1));
-  const int x0 = min((int)floor(qx), nx - 1), y0 = min((int)floor(qy), ny - 1), z0 = min((int)floor(qz), nz - 1);
+  // fmin / fmax and a cast rather than clamp and floor: PoCL inlines the
+  // former, while the latter are calls into its library at every sample.
+  // The cast of a non-negative value is its floor.
+  const float qx = fmin(fmax(p.x, 0.0f), (float)(nx - 1)), qy = fmin(fmax(p.y, 0.0f), (float)(ny - 1)), qz = fmin(fmax(p.z, 0.0f), (float)(nz - 1));
+  const int x0 = min((int)qx, nx - 1), y0 = min((int)qy, ny - 1), z0 = min((int)qz, nz - 1);
   const float tx = qx - x0, ty = qy - y0, tz = qz - z0;
   const int x1 = min(x0 + 1, nx - 1), y1 = min(y0 + 1, ny - 1), z1 = min(z0 + 1, nz - 1);
   const int r00 = (z0 * ny + y0) * nx, r01 = (z0 * ny + y1) * nx, r10 = (z1 * ny + y0) * nx, r11 = (z1 * ny + y1) * nx;
