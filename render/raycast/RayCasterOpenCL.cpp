@@ -67,7 +67,7 @@ void warmUp(Context& ctx, cl_program program) {
   std::vector<int> q(kIntParams, 0);
   Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data()), dummy(ctx, 64);
   Kernel k(program, "raycast");
-  for (cl_uint a = 0; a < 18; ++a) k.arg(a, a == 12 ? Q : dummy);
+  for (cl_uint a = 0; a < 19; ++a) k.arg(a, a == 12 ? Q : dummy);
   k.run(ctx, 1);
   ocl::check(clFinish(ctx.queue()), "clFinish");
 }
@@ -107,7 +107,7 @@ struct OpenCLRayCaster::State {
   std::future<cl_program> building;
   std::chrono::steady_clock::time_point designSince;  // when the interpreted design was set
   std::size_t opacityProgramLength = 0, colourProgramLength = 0;  // the design's programs (0: too long to interpret)
-  Buffer attr[4], pre, disp, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
+  Buffer attr[4], pre, disp, blockMoves, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
   detail::BlockRanges ranges;
   unsigned uses = 0;
   bool hasMotion = false, hasLabels = false, volumesReady = false, ready = false;
@@ -156,6 +156,12 @@ void OpenCLRayCaster::setVolumes(const RenderInputs& in, unsigned uses) {
     S.attr[a] = (uses & (1u << a)) ? Buffer(ctx, n * 4, CL_MEM_READ_ONLY, in.attributes[size_t(a)].data()) : Buffer();
   S.hasMotion = !in.displacementMm.empty();
   S.disp = S.hasMotion ? Buffer(ctx, n * 12, CL_MEM_READ_ONLY, in.displacementMm.data()) : Buffer();
+  if (S.hasMotion) {
+    const auto moves = detail::blockMotion(in, detail::blockCounts(in.grid));
+    S.blockMoves = Buffer(ctx, moves.size(), CL_MEM_READ_ONLY, moves.data());
+  } else {
+    S.blockMoves = Buffer();
+  }
   S.hasLabels = !in.labels.empty();
   S.labels = S.hasLabels ? Buffer(ctx, n, CL_MEM_READ_ONLY, in.labels.data()) : Buffer();
   S.heartLabel = in.heartLabel;
@@ -335,6 +341,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
   k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.emptyRadius).arg(8, S.curve).arg(9, S.correction);
   k.arg(10, S.colours).arg(11, P).arg(12, Q).arg(13, colour).arg(14, motion).arg(15, lab).arg(16, S.opacityProgram).arg(17, S.colourProgram);
+  k.arg(18, orDummy(S.blockMoves));
   k.run(ctx, std::size_t((cam.width + 8 * side - 1) / (8 * side)) * std::size_t(blockRows) * 64);
   FrameBuffers fb;
   fb.width = cam.width, fb.height = cam.height;

@@ -49,6 +49,11 @@ using BlockRanges = std::vector<std::array<tf::Interval, 4>>;
 std::array<int, 3> blockCounts(const VolumeGrid& g);
 void setupGrid(RaySetup& r, const VolumeGrid& g, const RenderSettings& s);  // all blocks occupied
 BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<int, 3>& blocks);
+// Per block: 1 where some voxel its samples interpolate from has a finite,
+// non-zero displacement; elsewhere every sample's displacement is 0 (or
+// non-finite, which the casters count as 0), so the motion buffer's gather
+// may be skipped there without changing a bit of it.
+std::vector<std::uint8_t> blockMotion(const RenderInputs& in, const std::array<int, 3>& blocks);
 void classifyBlocks(RaySetup& r, const tf::TfDesign& design, const BlockRanges& ranges, const RenderSettings& s);
 
 // emptyRadius from the occupied flags of a block grid of n blocks per axis.

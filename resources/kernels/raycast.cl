@@ -199,8 +199,8 @@ __kernel void classify(__global const float* vI, __global const float* vGI, __gl
       __global const float *pre, __global const float *disp, __global const uchar *labels, __global const uchar *emptyRadius, \
       __global const float *curve, __global const float *correction, __global const float4 *colours, __global const float *P, \
       __global const int *Q, __global float *colour, __global float *motion, __global float *labelOpacity,                   \
-      __global const float2 *opacityProgram, __global const float2 *colourProgram
-#define RAY_PASS vI, vGI, vMu, vGMu, pre, disp, labels, emptyRadius, curve, correction, colours, P, Q, colour, motion, labelOpacity, opacityProgram, colourProgram
+      __global const float2 *opacityProgram, __global const float2 *colourProgram, __global const uchar *blockMoves
+#define RAY_PASS vI, vGI, vMu, vGMu, pre, disp, labels, emptyRadius, curve, correction, colours, P, Q, colour, motion, labelOpacity, opacityProgram, colourProgram, blockMoves
 
 __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
   const int W = Q[3], H = Q[4];
@@ -247,6 +247,7 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
     }
   }
   int inBlockUntil = -1;  // samples before this index lie in a block known to be occupied
+  int blockMovesHere = 1;  // that block holds some motion (detail::blockMotion); without skipping, assumed
   for (int k = first; k < steps; ++k) {
     const float t = t0 + k * dt;
     const float3 p = o + t * d;
@@ -254,7 +255,7 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
       const int bx = min((int)clamp(p.x, 0.0f, (float)(nx - 1)) >> shift0, nbx - 1);
       const int by = min((int)clamp(p.y, 0.0f, (float)(ny - 1)) >> shift1, nby - 1);
       const int bz = min((int)clamp(p.z, 0.0f, (float)(nz - 1)) >> shift2, nbz - 1);
-      const int empty = emptyRadius[(bz * nby + by) * nbx + bx];
+      const int block = (bz * nby + by) * nbx + bx, empty = emptyRadius[block];
       if (empty) {
         // Leap to where the ray leaves the empty cube around this block.
         const int e = empty - 1;
@@ -265,6 +266,7 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
         }
         continue;
       }
+      if (hasMotion) blockMovesHere = blockMoves[block];
       float u0, u1;  // occupied: no lookups until the ray leaves this block
       if (slab(o, inv_d, (float3)(bx * B0, by * B1, bz * B2), (float3)((bx + 1) * B0, (by + 1) * B1, (bz + 1) * B2), &u0, &u1))
         inBlockUntil = (int)floor((u1 - t0) / dt);
@@ -313,7 +315,7 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
     const float as = corrected_opacity(correction, alpha);
     const float w = T * as;
     C += w * rgb;
-    if (hasMotion) {
+    if (hasMotion && blockMovesHere) {  // elsewhere the displacement is 0: it adds nothing
       const float3 v = gather3(disp, &cr);
       M3 += w * (float3)(isfinite(v.x) ? v.x : 0.0f, isfinite(v.y) ? v.y : 0.0f, isfinite(v.z) ? v.z : 0.0f);
     }

@@ -15,6 +15,7 @@
 #include <thread>
 #include <chrono>
 #include <cstring>
+#include <limits>
 
 using namespace motiontf;
 using namespace motiontf::render;
@@ -188,6 +189,12 @@ TEST(RayCaster, EmptySpaceSkippingDoesNotChangeTheImage) {
   if (!haveOpenCL()) GTEST_SKIP() << "the OpenCL half did not run: " << ocl::Context::unavailableReason();
   auto c = raycastOpenCL(d, f.inputs(), cam, on), e = raycastOpenCL(d, f.inputs(), cam, off), c2 = raycastOpenCL(d, f.inputs(), cam, on);
   EXPECT_EQ(std::memcmp(c.colour.data(), e.colour.data(), c.colour.size() * 4), 0);
+  // With skipping the motion buffer's gather is also skipped in blocks without motion: the same bytes.
+  EXPECT_EQ(std::memcmp(c.motion.data(), e.motion.data(), c.motion.size() * 4), 0);
+  const auto moves = detail::blockMotion(f.inputs(), detail::blockCounts(f.grid));
+  const auto still = std::count(moves.begin(), moves.end(), std::uint8_t(0));
+  EXPECT_GT(still, std::ptrdiff_t(moves.size() / 4)) << "the phantom's static tissue and background have blocks without motion";
+  EXPECT_LT(still, std::ptrdiff_t(moves.size())) << "the heart's blocks move";
   EXPECT_EQ(std::memcmp(c.colour.data(), c2.colour.data(), c.colour.size() * 4), 0) << "two runs must give identical bytes";
   EXPECT_EQ(std::memcmp(c.motion.data(), c2.motion.data(), c.motion.size() * 4), 0);
 }
@@ -224,6 +231,35 @@ TEST(RayCaster, SkippingNeverChangesTheImageOfRandomDesignsAndPoses) {
     }
   }
   EXPECT_GE(withEmptyBlocks, cases / 2) << "the block table marks almost nothing empty";
+}
+
+TEST(RayCaster, BlocksWithMotionAreThoseWhoseSamplesReadIt) {
+  // One voxel moves, on the lower x face of a block (x = 8): its block and
+  // the one before along x read it (a sample in [7, 8) interpolates from
+  // x = 8); nothing else moves. A non-finite displacement, which the casters
+  // count as 0, is no motion.
+  VolumeGrid g;
+  g.size = {24, 16, 4};
+  g.spacingMm = {1, 1, 4};
+  std::vector<float> d(3 * g.count(), 0.0f);
+  const auto at = [&](std::size_t x, std::size_t y, std::size_t z) { return 3 * ((z * g.size[1] + y) * g.size[0] + x); };
+  d[at(8, 3, 1) + 1] = 0.5f;
+  d[at(20, 12, 3)] = std::numeric_limits<float>::quiet_NaN();
+  RenderInputs in;
+  in.grid = g;
+  in.displacementMm = d;
+  const auto blocks = detail::blockCounts(g);
+  ASSERT_EQ(blocks, (std::array<int, 3>{3, 2, 2}));
+  const auto moves = detail::blockMotion(in, blocks);
+  for (int bz = 0; bz < 2; ++bz)
+    for (int by = 0; by < 2; ++by)
+      for (int bx = 0; bx < 3; ++bx) {
+        const bool expected = bz == 0 && by == 0 && (bx == 0 || bx == 1);
+        EXPECT_EQ(moves[size_t((bz * 2 + by) * 3 + bx)], expected ? 1 : 0) << bx << "," << by << "," << bz;
+      }
+  in.displacementMm = {};
+  const auto none = detail::blockMotion(in, blocks);
+  EXPECT_EQ(std::count(none.begin(), none.end(), std::uint8_t(1)), 0);
 }
 
 TEST(RayCaster, EmptyCubesHoldNoOccupiedBlock) {
