@@ -355,26 +355,17 @@ BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<
 std::vector<std::uint8_t> blockMotion(const RenderInputs& in, const std::array<int, 3>& blocks) {
   std::vector<std::uint8_t> moves(std::size_t(blocks[0]) * size_t(blocks[1]) * size_t(blocks[2]), 0);
   if (in.displacementMm.empty()) return moves;
-  const auto& sz = in.grid.size;
+  // 1 where a voxel moves, ranged over the voxels each block's samples read as blockRanges ranges an attribute.
+  std::vector<float> moving(in.grid.count(), 0.0f);
   const float* d = in.displacementMm.data();
-  auto moving = [&](std::size_t i) {
+  for (std::size_t i = 0; i < moving.size(); ++i)
     for (int c = 0; c < 3; ++c)
-      if (std::isfinite(d[3 * i + size_t(c)]) && d[3 * i + size_t(c)] != 0.0f) return true;
-    return false;
-  };
-  // The voxels a block's samples read: as blockRanges, its own and the first of the next block along each axis.
-  for (std::size_t z = 0; z < sz[2]; ++z)
-    for (std::size_t y = 0; y < sz[1]; ++y)
-      for (std::size_t x = 0; x < sz[0]; ++x) {
-        if (!moving((z * sz[1] + y) * sz[0] + x)) continue;
-        const std::size_t b[3] = {x / size_t(kBlock[0]), y / size_t(kBlock[1]), z / size_t(kBlock[2])};
-        const std::size_t p[3] = {x, y, z};
-        std::size_t lo[3];
-        for (int a = 0; a < 3; ++a) lo[a] = (p[a] % size_t(kBlock[size_t(a)]) == 0 && p[a] > 0) ? b[a] - 1 : b[a];
-        for (std::size_t bz = lo[2]; bz <= b[2]; ++bz)
-          for (std::size_t by = lo[1]; by <= b[1]; ++by)
-            for (std::size_t bx = lo[0]; bx <= b[0]; ++bx) moves[(bz * size_t(blocks[1]) + by) * size_t(blocks[0]) + bx] = 1;
-      }
+      if (std::isfinite(d[3 * i + size_t(c)]) && d[3 * i + size_t(c)] != 0.0f) moving[i] = 1.0f;
+  RenderInputs mask;
+  mask.grid = in.grid;
+  mask.attributes[0] = moving;
+  const BlockRanges r = blockRanges(mask, tf::UsesI, blocks);
+  for (std::size_t b = 0; b < moves.size(); ++b) moves[b] = r[b][0].hi > 0 ? 1 : 0;
   return moves;
 }
 
