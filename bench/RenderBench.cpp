@@ -1,7 +1,7 @@
 // Ray casting: accuracy costs time, beside VTK's volume mappers in the same
 // run and on the same volume and camera; and heart visibility of the
 // paper's designs on the phantoms with static distractors.
-//   render_bench [--quick] [--out DIR] [--only timing|visibility|speed]   (under xvfb-run: VTK needs GL)
+//   render_bench [--quick] [--out DIR] [--only timing|visibility|speed] [--steps S...] [--rounds N]   (under xvfb-run: VTK needs GL)
 #include "FramePipeline.h"
 #include "HeartModel.h"
 #include "MotionEstimation.h"
@@ -64,6 +64,10 @@ int main(int argc, char** argv) {
   cli.add_flag("--quick", quick, "fewer rounds");
   cli.add_option("--out", out, "where the CSVs and images go")->capture_default_str();
   cli.add_option("--only", only, "one part only")->check(CLI::IsMember({"timing", "speed", "visibility"}));
+  std::vector<double> speedSteps = {0.25, 0.5, 1.0, 1.5, 2.0};
+  int speedRounds = 0;
+  cli.add_option("--steps", speedSteps, "the steps of the speed part (x min spacing)")->capture_default_str();
+  cli.add_option("--rounds", speedRounds, "rounds per step of the speed part (default 21, 7 with --quick)")->check(CLI::PositiveNumber);
   CLI11_PARSE(cli, argc, argv);
   std::filesystem::create_directories(out);
   if (!ocl::Context::shared()) {
@@ -150,7 +154,7 @@ int main(int argc, char** argv) {
     FramePipeline pipeline(st.inputs, Backend::OpenCL);
     const tf::TfDesign intensity = tf::preset("fig3a-intensity");
     const double minSpacing = std::min({g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]});
-    const int size = 512, rounds = quick ? 7 : 21;
+    const int size = 512, rounds = speedRounds > 0 ? speedRounds : quick ? 7 : 21;
     test::VtkVolumeRenderer fp(in.grid, fv.attributes[0], intensity, test::VtkMapper::FixedPoint, 0.5 * minSpacing, size, size);
     // "ours" is the pipeline's frame (colour and motion buffers); "colour
     // only" the same caster without the displacement, the job VTK's mapper does.
@@ -168,7 +172,7 @@ int main(int argc, char** argv) {
       std::printf("\n## The intensity design at 512², pose %.0f/%.0f, interleaved with vtkFixedPointVolumeRayCastMapper (median of %d)\n\n", az, el, rounds);
       std::printf("| step (x min spacing) | ours ms | VTK ms | ours / VTK | colour only ms | colour only / VTK | ours PSNR (dB) | VTK PSNR (dB) |\n"
                   "|---|---|---|---|---|---|---|---|\n");
-      for (double stepF : {0.25, 0.5, 1.0, 1.5, 2.0}) {
+      for (double stepF : speedSteps) {
         fp.setSampleDistance(stepF * minSpacing);
         RenderSettings s;
         s.stepFraction = stepF;
