@@ -6,6 +6,7 @@
 // (the cardiac cycle is periodic).
 #include "Cine4D.h"
 
+#include <algorithm>
 #include <array>
 #include <cstddef>
 #include <vector>
@@ -34,13 +35,21 @@ struct MotionField4D {
       for (std::size_t k = 0; k < 3; ++k)
         dst[3 * i + k] = float(D[k * 3 + 0] * v[3 * i] + D[k * 3 + 1] * v[3 * i + 1] + D[k * 3 + 2] * v[3 * i + 2]);
   }
-  // Phase t along the image axes (mm), times `scale` (-1: the reverse).
-  std::vector<float> phaseInImageAxes(std::size_t t, double scale = 1) const {
+  // Voxel i of phase t along the image axes (mm), times `scale` (-1: the reverse).
+  std::array<float, 3> inImageAxes(std::size_t t, std::size_t i, double scale = 1) const {
     const auto& D = geometry.direction;
-    const float* u = phase(t);
+    const float* u = phase(t) + 3 * i;
+    std::array<float, 3> v;
+    for (std::size_t a = 0; a < 3; ++a) v[a] = float(scale * (D[a] * u[0] + D[3 + a] * u[1] + D[6 + a] * u[2]));
+    return v;
+  }
+  // All of phase t so.
+  std::vector<float> phaseInImageAxes(std::size_t t, double scale = 1) const {
     std::vector<float> v(3 * geometry.voxelsPerPhase());
-    for (std::size_t i = 0; i < geometry.voxelsPerPhase(); ++i)
-      for (std::size_t a = 0; a < 3; ++a) v[3 * i + a] = float(scale * (D[a] * u[3 * i] + D[3 + a] * u[3 * i + 1] + D[6 + a] * u[3 * i + 2]));
+    for (std::size_t i = 0; i < geometry.voxelsPerPhase(); ++i) {
+      const auto w = inImageAxes(t, i, scale);
+      std::copy(w.begin(), w.end(), v.begin() + std::ptrdiff_t(3 * i));
+    }
     return v;
   }
   std::array<float, 3> at(std::size_t x, std::size_t y, std::size_t z, std::size_t t) const {

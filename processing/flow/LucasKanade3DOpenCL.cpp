@@ -141,6 +141,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     }
     pyr.push_back(std::move(lb));
   }
+  std::vector<float>().swap(a);  // on the device now; `b` is kept for the next pair's comparison
 
   const float eps2 = float(P.epsilonMm * P.epsilonMm);
   Buffer v(*ctx, pyr.back().n * 12);
@@ -150,7 +151,8 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
   }
   Buffer conf0, none0;
   auto boxFilterW = [&](Buffer& data, Buffer& tmp, const PyramidLevel& L, std::size_t n, int comps, const std::array<int, 3>& window) {
-    // Three passes (x, y, z); the result ends in `data`.
+    // Up to three passes (x, y, z); the result ends in `data`. `tmp` is a
+    // scratch at least as large (one for the tensor and the mismatch).
     Buffer* src = &data;
     Buffer* dst = &tmp;
     for (int d = 0; d < 3; ++d) {
@@ -161,7 +163,9 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       k.run(*ctx, n / L.size[size_t(d)]);  // one work item per grid line along d
       std::swap(src, dst);
     }
-    if (src != &data) std::swap(data, tmp);
+    if (src == &data) return;
+    if (data.bytes() == tmp.bytes()) std::swap(data, tmp);
+    else ocl::check(clEnqueueCopyBuffer(ctx->queue(), tmp.get(), data.get(), 0, 0, n * std::size_t(comps) * 4, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
   };
 
   for (long l = long(pyr.size()) - 1; l >= 0; --l) {
@@ -204,7 +208,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       solve(l == 0);
     }
 
-    Buffer moving(*ctx, 4), mis(*ctx, n * 12), mtmp(*ctx, n * 12);
+    Buffer moving(*ctx, 4), mis(*ctx, n * 12);
     const auto bounds = flowBounds(levels, size_t(l), P);
     const float lim[3] = {float(bounds.reachMm[0]), float(bounds.reachMm[1]), float(bounds.reachMm[2])};
     const float step[3] = {float(bounds.stepMm[0]), float(bounds.stepMm[1]), float(bounds.stepMm[2])};
@@ -228,7 +232,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       kMis.arg(8, float(L.spacingMm[0])).arg(9, float(L.spacingMm[1])).arg(10, float(L.spacingMm[2]));
       kMis.run(*ctx, n);
       }
-      boxFilter(mis, mtmp, L, n, 3);
+      boxFilter(mis, tmp, L, n, 3);
       const int zero = 0;
       moving.write(*ctx, &zero, 4);
       kUpdate.arg(0, G).arg(1, Ginv).arg(2, mis).arg(3, v).arg(4, converged).arg(5, moving).arg(6, i32(n)).arg(7, eps2);
@@ -241,7 +245,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     const bool smoothing = P.smoothness > 0 && P.smoothSweeps > 0;
     const double alphaLevel = levelSmoothness(P, size_t(l), levels.size(), window, l == 0 && P.finestPriorMm > 0 ? flowNoiseSigma(I0, P) : 0);
     if (alphaLevel > 0) {
-      Buffer vd(*ctx, n * 12);
+      Buffer& vd = mis;  // the data term's flow; the mismatch is not needed again until the static test remakes it
       ocl::check(clEnqueueCopyBuffer(ctx->queue(), v.get(), vd.get(), 0, 0, n * 12, 0, nullptr, nullptr), "clEnqueueCopyBuffer");
       const float alpha = float(alphaLevel);
       for (int sweep = 0; sweep < P.smoothSweeps; ++sweep)
@@ -255,7 +259,7 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
       const double sigma = flowNoiseSigma(I0, P);
       kStaticRes.arg(0, lb.I).arg(1, lb.J).arg(2, mis).arg(3, i32(n));
       kStaticRes.run(*ctx, n);
-      boxFilter(mis, mtmp, L, n, 3);
+      boxFilter(mis, tmp, L, n, 3);
       kStaticSel.arg(0, mis).arg(1, v).arg(2, i32(n)).arg(3, float(staticTestThreshold(P, sigma, window)));
       kStaticSel.run(*ctx, n);
     }
@@ -274,23 +278,24 @@ PairFlow lucasKanade3DOpenCL(const Volume& I0, const Volume& J0, const FlowParam
     runMedian(*ctx, v, none0, conf0, med, I0.size);
     v = std::move(med);
   }
-  std::vector<float> vh(3 * N), ch(N);
-  std::vector<int> nh(N);
-  v.read(*ctx, vh.data(), vh.size() * 4);
+  // Read straight into the result; unsolved and non-finite voxels are then set to 0.
+  v.read(*ctx, out.displacementMm.data(), N * 12);
   {
     std::vector<Buffer> pyramidJ;  // the kernels only read the pyramids
     for (LevelBuffers& lb : pyr) pyramidJ.push_back(std::move(lb.J));
     keepPyramid(*ctx, std::move(b), J0, P.levels, std::move(pyramidJ));
   }
-  conf0.read(*ctx, ch.data(), N * 4);
+  conf0.read(*ctx, out.confidence.data(), N * 4);
+  std::vector<int> nh(N);
   none0.read(*ctx, nh.data(), N * 4);
   for (std::size_t i = 0; i < N; ++i) {
+    float* u = &out.displacementMm[3 * i];
     if (nh[i]) {
       ++out.unsolved;
+      u[0] = u[1] = u[2] = out.confidence[i] = 0.0f;
       continue;
     }
-    for (int c = 0; c < 3; ++c) out.displacementMm[3 * i + size_t(c)] = std::isfinite(vh[3 * i + size_t(c)]) ? vh[3 * i + size_t(c)] : 0.0f;
-    out.confidence[i] = ch[i];
+    for (int c = 0; c < 3; ++c) u[c] = std::isfinite(u[c]) ? u[c] : 0.0f;
   }
   return out;
 }

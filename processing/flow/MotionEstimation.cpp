@@ -129,8 +129,8 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     parallelFor(nt, [&](std::size_t t) {
       progress.checkCancelled();
       const Volume here = phaseVolume(cine, t, scale);
-      const std::vector<float> fwd = motionEvidence(here, phaseVolume(cine, (t + 1) % nt, scale), r.field.phaseInImageAxes(t), noise);
-      const std::vector<float> bwd = motionEvidence(here, phaseVolume(cine, (t + nt - 1) % nt, scale), r.field.phaseInImageAxes((t + nt - 1) % nt, -1), noise);
+      const std::vector<float> fwd = motionEvidence(here, phaseVolume(cine, (t + 1) % nt, scale), r.field, t, 1, noise);
+      const std::vector<float> bwd = motionEvidence(here, phaseVolume(cine, (t + nt - 1) % nt, scale), r.field, (t + nt - 1) % nt, -1, noise);
       float* e = r.field.evidence.data() + t * n;
       for (std::size_t i = 0; i < n; ++i) e[i] = 0.5f * (fwd[i] + bwd[i]);
     });

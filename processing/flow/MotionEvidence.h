@@ -21,6 +21,7 @@
 // the finished flow, one sample per voxel.
 #include "Cine4D.h"
 #include "LucasKanade3D.h"
+#include "MotionField4D.h"
 
 #include <vector>
 
@@ -58,8 +59,10 @@ NoiseEstimate estimateNoise(const float* values, std::size_t count);
 // The middle of the tissue ramp (3 sigma): raw units.
 double noiseFloor(const Cine4D& cine);
 
-// I, J: one phase pair (any common intensity units, those of `noise`);
-// v: 3 per voxel, mm along the image axes. Returns one weight per voxel in [0, 1].
-std::vector<float> motionEvidence(const Volume& I, const Volume& J, const std::vector<float>& v, const NoiseEstimate& noise);
+// I, J: one phase pair (any common intensity units, those of `noise`) on
+// the grid of `field`; the displacement is phase t's of `field` times
+// `scale` (-1: the pair that runs back, t -> t - 1, under phase t - 1's
+// field reversed), read voxel by voxel. Returns one weight per voxel in [0, 1].
+std::vector<float> motionEvidence(const Volume& I, const Volume& J, const MotionField4D& field, std::size_t t, double scale, const NoiseEstimate& noise);
 
 } // namespace motiontf::flow
