@@ -24,7 +24,7 @@ using ocl::Kernel;
 
 namespace {
 
-constexpr std::size_t kIntParams = 26;  // Q's length (raycast.cl)
+constexpr std::size_t kIntParams = 27;  // Q's length (raycast.cl)
 // The kernel finds a sample's block by shifting its voxel index.
 static_assert([] {
   for (int b : detail::kBlock)
@@ -67,7 +67,7 @@ void warmUp(Context& ctx, cl_program program) {
   std::vector<int> q(kIntParams, 0);
   Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data()), dummy(ctx, 64);
   Kernel k(program, "raycast");
-  for (cl_uint a = 0; a < 19; ++a) k.arg(a, a == 12 ? Q : dummy);
+  for (cl_uint a = 0; a < 20; ++a) k.arg(a, a == 12 ? Q : dummy);
   k.run(ctx, 1);
   ocl::check(clFinish(ctx.queue()), "clFinish");
 }
@@ -332,7 +332,10 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   int stride = std::max(1, int(blockRows * 0.618));
   while (std::gcd(stride, blockRows) != 1) ++stride;
   q[24] = stride, q[25] = side;
+  q[26] = (cam.width + detail::kTileSide - 1) / detail::kTileSide;
   programArgs(q);
+  const std::vector<float> tiles = S.settings.emptySpaceSkipping ? detail::tileRanges(R, cam.width, cam.height) : std::vector<float>(2, 0.0f);
+  Buffer tileRange(ctx, tiles.size() * 4, CL_MEM_READ_ONLY, tiles.data());
   Buffer P(ctx, p.size() * 4, CL_MEM_READ_ONLY, p.data()), Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data());
   const std::size_t npix = std::size_t(cam.width) * std::size_t(cam.height);
   Buffer colour(ctx, npix * 16), motion(ctx, npix * 8), lab(ctx, S.hasLabels ? npix * 4 : 4);
@@ -341,7 +344,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
   k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.emptyRadius).arg(8, S.curve).arg(9, S.correction);
   k.arg(10, S.colours).arg(11, P).arg(12, Q).arg(13, colour).arg(14, motion).arg(15, lab).arg(16, S.opacityProgram).arg(17, S.colourProgram);
-  k.arg(18, orDummy(S.blockMoves));
+  k.arg(18, orDummy(S.blockMoves)).arg(19, tileRange);
   k.run(ctx, std::size_t((cam.width + 8 * side - 1) / (8 * side)) * std::size_t(blockRows) * 64);
   FrameBuffers fb;
   fb.width = cam.width, fb.height = cam.height;

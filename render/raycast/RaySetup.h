@@ -56,6 +56,18 @@ BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<
 std::vector<std::uint8_t> blockMotion(const RenderInputs& in, const std::array<int, 3>& blocks);
 void classifyBlocks(RaySetup& r, const tf::TfDesign& design, const BlockRanges& ranges, const RenderSettings& s);
 
+// Per tile of kTileSide x kTileSide pixels of a width x height image (row
+// by row, the last tiles of a row or column partial), the interval (lo, hi)
+// of the ray parameter t (0 on the near plane, 1 on the far one) outside
+// which a ray through the centre of one of its pixels meets no occupied
+// block; lo > hi where it meets none at all. From the blocks' boxes
+// projected through the camera: conservative (a pixel's margin, and the
+// whole of [0, 1] for every tile when a block reaches behind the eye or
+// the projection's depth varies across the image). Without skipping (every
+// block occupied) every tile gets the whole.
+constexpr int kTileSide = 8;
+std::vector<float> tileRanges(const RaySetup& r, int width, int height);
+
 // emptyRadius from the occupied flags of a block grid of n blocks per axis.
 std::vector<std::uint8_t> emptyRadii(const std::vector<std::uint8_t>& occupied, const std::array<int, 3>& n);
 

@@ -17,8 +17,8 @@
 // 19 any block occupied; for the interpreter: 20 attributes read (bits I,
 // gI, mu, gmu), 21 / 22 opacity / colour program lengths, 23 the colour
 // program is RGB-valued; 24 the row stride of the work-groups' blocks,
-// 25 tiles per block side (see raycast). classify reads 0..2, 14, 15 and
-// 20..23.
+// 25 tiles per block side (see raycast); 26 tiles per row of tileRange
+// (kTileSide pixels a side). classify reads 0..2, 14, 15 and 20..23.
 
 inline float unit_clamp(float v) { return fmin(fmax(v, 0.0f), 1.0f); }  // NaN -> 0
 
@@ -199,8 +199,10 @@ __kernel void classify(__global const float* vI, __global const float* vGI, __gl
       __global const float *pre, __global const float *disp, __global const uchar *labels, __global const uchar *emptyRadius, \
       __global const float *curve, __global const float *correction, __global const float4 *colours, __global const float *P, \
       __global const int *Q, __global float *colour, __global float *motion, __global float *labelOpacity,                   \
-      __global const float2 *opacityProgram, __global const float2 *colourProgram, __global const uchar *blockMoves
-#define RAY_PASS vI, vGI, vMu, vGMu, pre, disp, labels, emptyRadius, curve, correction, colours, P, Q, colour, motion, labelOpacity, opacityProgram, colourProgram, blockMoves
+      __global const float2 *opacityProgram, __global const float2 *colourProgram, __global const uchar *blockMoves,    \
+      __global const float2 *tileRange
+#define RAY_PASS vI, vGI, vMu, vGMu, pre, disp, labels, emptyRadius, curve, correction, colours, P, Q, colour, motion, labelOpacity, opacityProgram, colourProgram, blockMoves, tileRange
+#define kTileSide 8  // RaySetup.h
 
 __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
   const int W = Q[3], H = Q[4];
@@ -209,6 +211,13 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
   colour[4 * pix] = 0.0f; colour[4 * pix + 1] = 0.0f; colour[4 * pix + 2] = 0.0f; colour[4 * pix + 3] = 0.0f;
   motion[2 * pix] = 0.0f; motion[2 * pix + 1] = 0.0f;
   if (Q[12]) labelOpacity[pix] = 0.0f;
+  // Where the ray can meet an occupied block (detail::tileRanges): a ray that
+  // meets none ends here, before its setup.
+  float2 range = (float2)(0.0f, 1.0f);
+  if (Q[10]) {
+    range = tileRange[(py / kTileSide) * Q[26] + px / kTileSide];
+    if (!(range.x <= range.y)) return;
+  }
   const float ndx = 2.0f * (px + 0.5f) / W - 1.0f, ndy = 2.0f * (py + 0.5f) / H - 1.0f;
   const float4 n4 = xform(P, (float4)(ndx, ndy, -1.0f, 1.0f)), f4 = xform(P, (float4)(ndx, ndy, 1.0f, 1.0f));
   const float3 nearW = n4.xyz / n4.w, farW = f4.xyz / f4.w;
@@ -242,8 +251,8 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
     float u0, u1;
     if (!Q[19] || !slab(o, inv_d, (float3)(P[65], P[66], P[67]), (float3)(P[68], P[69], P[70]), &u0, &u1)) steps = 0;
     else {
-      first = max(0, (int)ceil((u0 - t0) / dt - 1e-3f));
-      steps = min(steps, (int)floor((u1 - t0) / dt + 1e-3f) + 1);
+      first = max(0, (int)ceil((fmax(u0, range.x) - t0) / dt - 1e-3f));
+      steps = min(steps, (int)floor((fmin(u1, range.y) - t0) / dt + 1e-3f) + 1);
     }
   }
   int inBlockUntil = -1;  // samples before this index lie in a block known to be occupied
