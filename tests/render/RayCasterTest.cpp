@@ -199,6 +199,95 @@ TEST(RayCaster, EmptySpaceSkippingDoesNotChangeTheImage) {
   EXPECT_EQ(std::memcmp(c.motion.data(), c2.motion.data(), c.motion.size() * 4), 0);
 }
 
+TEST(RayCaster, TileRangesHoldEverySampleOfAnOccupiedBlock) {
+  // Each 8 x 8 pixel tile's ray interval (detail::tileRanges) must contain
+  // every point of every ray through one of its pixel centres that lies in
+  // an occupied block, as the kernel assigns points to blocks; and it must
+  // cut: some tiles meet nothing, and the others' intervals are short.
+  // Then the OpenCL caster gives the same bytes with skipping on and off.
+  // Cameras: perspective and parallel orbits, a parallel view zoomed down
+  // the slices, and a perspective eye inside the volume (blocks behind it).
+  const FrameVolumes& f = phantomFrame();
+  const auto d = design("lut(I)", "mu*I");
+  const int W = 150, H = 122;  // a block spans several pixels: a tile is not covered by its neighbours alone
+  Camera inside = orbitCamera(f.grid, W, H, 70, 30);
+  {
+    // The eye moved along its axis to just short of the volume's centre.
+    const auto& g = f.grid;
+    double c[3];
+    for (int r = 0; r < 3; ++r) {
+      c[r] = g.originMm[size_t(r)];
+      for (int a = 0; a < 3; ++a) c[r] += g.direction[size_t(3 * r + a)] * g.spacingMm[size_t(a)] * 0.5 * double(g.size[size_t(a)] - 1);
+    }
+    const double ze = inside.view[8] * c[0] + inside.view[9] * c[1] + inside.view[10] * c[2] + inside.view[11];
+    inside.view[11] -= ze + 30;
+    const double n = 1, far = 1000;  // planes that keep the volume in view
+    inside.projection[10] = -(far + n) / (far - n), inside.projection[11] = -2 * far * n / (far - n);
+  }
+  Camera zoomed = orbitCamera(f.grid, W, H, 0, 90, false);
+  zoomed.projection[0] *= 6, zoomed.projection[5] *= 6;
+  const Camera cameras[] = {orbitCamera(f.grid, W, H, 40, 25), orbitCamera(f.grid, W, H, 200, -30, false), zoomed, inside};
+  for (std::size_t k = 0; k < std::size(cameras); ++k) {
+    const Camera& cam = cameras[k];
+    const detail::RaySetup R = detail::makeRaySetup(d, f.inputs(), cam, RenderSettings{});
+    const std::vector<float> tiles = detail::tileRanges(R, W, H);
+    const int tilesX = (W + detail::kTileSide - 1) / detail::kTileSide;
+    ASSERT_EQ(tiles.size(), 2u * std::size_t(tilesX) * std::size_t((H + detail::kTileSide - 1) / detail::kTileSide));
+    const auto& M = R.invPV;
+    const auto& X = R.worldToIndex;
+    std::size_t inOccupied = 0;
+    for (int py = 0; py < H; ++py)
+      for (int px = 0; px < W; ++px) {
+        const double ndx = 2.0 * (px + 0.5) / W - 1.0, ndy = 2.0 * (py + 0.5) / H - 1.0;
+        double wp[2][3];
+        for (int e = 0; e < 2; ++e) {
+          const double q[4] = {ndx, ndy, e ? 1.0 : -1.0, 1.0};
+          double h[4] = {0, 0, 0, 0};
+          for (int i = 0; i < 4; ++i)
+            for (int j = 0; j < 4; ++j) h[i] += M[size_t(4 * i + j)] * q[j];
+          for (int i = 0; i < 3; ++i) wp[e][i] = h[i] / h[3];
+        }
+        const float* range = &tiles[2 * (std::size_t(py / detail::kTileSide) * std::size_t(tilesX) + std::size_t(px / detail::kTileSide))];
+        for (int s = 0; s <= 1500; ++s) {
+          const double t = s / 1500.0;
+          double p[3], world[3];
+          for (int i = 0; i < 3; ++i) world[i] = wp[0][i] + t * (wp[1][i] - wp[0][i]);
+          bool inBox = true;
+          int b[3];
+          for (int i = 0; i < 3; ++i) {
+            p[i] = X[size_t(4 * i)] * world[0] + X[size_t(4 * i + 1)] * world[1] + X[size_t(4 * i + 2)] * world[2] + X[size_t(4 * i + 3)];
+            inBox = inBox && p[i] >= R.boxLo[size_t(i)] && p[i] <= R.boxHi[size_t(i)];
+            const int n = int(f.grid.size[size_t(i)]);
+            b[i] = std::min(int(std::clamp(p[i], 0.0, double(n - 1))) / detail::kBlock[size_t(i)], R.blocks[size_t(i)] - 1);
+          }
+          if (!inBox || !R.occupied[size_t((b[2] * R.blocks[1] + b[1]) * R.blocks[0] + b[0])]) continue;
+          ++inOccupied;
+          ASSERT_TRUE(t >= double(range[0]) - 1e-6 && t <= double(range[1]) + 1e-6)
+              << "camera " << k << ", pixel " << px << ", " << py << ": t " << t << " outside [" << range[0] << ", " << range[1] << "]";
+        }
+      }
+    EXPECT_GT(inOccupied, 1000u) << "camera " << k << ": the rays must cross occupied blocks";
+    if (k < 2) {  // the orbits see the volume whole, beside empty space
+      int none = 0;
+      double width = 0, met = 0;
+      for (std::size_t i = 0; i < tiles.size(); i += 2)
+        if (tiles[i] > tiles[i + 1]) ++none;
+        else width += tiles[i + 1] - tiles[i], ++met;
+      EXPECT_GT(none, 0) << "camera " << k << ": tiles beside the volume meet no block";
+      EXPECT_LT(width / met, 0.5) << "camera " << k << ": a tile's interval is a fraction of the ray";
+    }
+    if (!haveOpenCL()) continue;
+    RenderSettings off;
+    off.emptySpaceSkipping = false;
+    const FrameBuffers a = raycastOpenCL(d, f.inputs(), cam, RenderSettings{}), c = raycastOpenCL(d, f.inputs(), cam, off);
+    EXPECT_EQ(std::memcmp(a.colour.data(), c.colour.data(), a.colour.size() * 4), 0) << "camera " << k;
+    EXPECT_EQ(std::memcmp(a.motion.data(), c.motion.data(), a.motion.size() * 4), 0) << "camera " << k;
+    double opacity = 0;
+    for (float v : a.opacity) opacity += v;
+    EXPECT_GT(opacity, 1.0) << "camera " << k << ": the view shows something";
+  }
+}
+
 TEST(RayCaster, SkippingNeverChangesTheImageOfRandomDesignsAndPoses) {
   // Property: for random designs (expressions and curves that zero their low
   // end at a random threshold) from random poses, skipping on and off give
