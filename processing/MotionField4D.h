@@ -43,7 +43,7 @@ struct MotionField4D {
     for (std::size_t a = 0; a < 3; ++a) v[a] = float(scale * (D[a] * u[0] + D[3 + a] * u[1] + D[6 + a] * u[2]));
     return v;
   }
-  // All of phase t so.
+  // Every voxel of phase t along the image axes, times `scale`.
   std::vector<float> phaseInImageAxes(std::size_t t, double scale = 1) const {
     std::vector<float> v(3 * geometry.voxelsPerPhase());
     for (std::size_t i = 0; i < geometry.voxelsPerPhase(); ++i) {

@@ -148,11 +148,12 @@ double noiseFloor(const Cine4D& cine) {
   return e.zero + 3 * e.sigma;
 }
 
-std::vector<float> motionEvidence(const Volume& I, const Volume& J, const MotionField4D& field, std::size_t t, double scale, const NoiseEstimate& noise) {
+std::vector<float> motionEvidence(const Volume& I, const Volume& J, const MotionField4D& field, std::size_t fieldPhase, double scale, const NoiseEstimate& noise) {
   const std::size_t nx = I.size[0], ny = I.size[1], nz = I.size[2], n = I.count();
   std::vector<float> out(n, 0.0f);
   const auto& g = field.geometry;
-  if (n == 0 || J.count() != n || g.size[0] != nx || g.size[1] != ny || g.size[2] != nz || t >= g.size[3]) return out;
+  if (n == 0 || J.count() != n || g.size[0] != nx || g.size[1] != ny || g.size[2] != nz || fieldPhase >= g.size[3] || field.data.size() != 3 * n * g.size[3])
+    return out;
   std::vector<double> r0(n), rv(n);
   for (std::size_t z = 0; z < nz; ++z)
     for (std::size_t y = 0; y < ny; ++y)
@@ -161,7 +162,7 @@ std::vector<float> motionEvidence(const Volume& I, const Volume& J, const Motion
         const double a = std::isfinite(I.data[i]) ? I.data[i] : 0.0;
         const double b = std::isfinite(J.data[i]) ? J.data[i] : 0.0;
         r0[i] = (a - b) * (a - b);
-        const std::array<float, 3> u = field.inImageAxes(t, i, scale);
+        const std::array<float, 3> u = field.inImageAxes(fieldPhase, i, scale);
         if (u[0] == 0 && u[1] == 0 && u[2] == 0) {
           rv[i] = r0[i];  // the sample at the voxel itself: J there
           continue;

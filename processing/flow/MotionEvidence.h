@@ -60,9 +60,10 @@ NoiseEstimate estimateNoise(const float* values, std::size_t count);
 double noiseFloor(const Cine4D& cine);
 
 // I, J: one phase pair (any common intensity units, those of `noise`) on
-// the grid of `field`; the displacement is phase t's of `field` times
-// `scale` (-1: the pair that runs back, t -> t - 1, under phase t - 1's
-// field reversed), read voxel by voxel. Returns one weight per voxel in [0, 1].
-std::vector<float> motionEvidence(const Volume& I, const Volume& J, const MotionField4D& field, std::size_t t, double scale, const NoiseEstimate& noise);
+// the grid of `field`. The displacement from I to J is the field of phase
+// `fieldPhase` times `scale`, read voxel by voxel: for the pair t -> t + 1
+// phase t's, scale 1; for t -> t - 1 phase t - 1's reversed, scale -1.
+// Returns one weight per voxel in [0, 1].
+std::vector<float> motionEvidence(const Volume& I, const Volume& J, const MotionField4D& field, std::size_t fieldPhase, double scale, const NoiseEstimate& noise);
 
 } // namespace motiontf::flow

@@ -228,18 +228,25 @@ std::vector<float> tileRanges(const RaySetup& r, int width, int height) {
   // A ray's points are near + t (far - near), near and far the pixel's
   // points on the two planes: in clip space (1 - t) a (x, y, -1, 1) + t b
   // (x, y, 1, 1), with a, b the reciprocals of the w of the inverse
-  // projection there (wa, wb). So a point whose normalised depth is z lies at
-  // t = a (1 + z) / (a (1 + z) + b (1 - z)) on the ray through it. Where a and b
-  // do not depend on the pixel (any affine view under a perspective or
-  // parallel projection), t grows with z alone, and over a block it ranges
+  // projection there. So a point with clip coordinates C lies at
+  // t = (C_z + C_w) / (2 b) on the ray through it, whichever side of the eye
+  // it is. Where a and b do not depend on the pixel (any affine view under
+  // a perspective or parallel projection: the inverse's last row is
+  // (0, 0, ., .)), t is affine in the point, and over a block it ranges
   // between its corners' values on every ray through it.
   const auto& M = r.invPV;
   const double wScale = std::abs(M[14]) + std::abs(M[15]);
-  if (!(wScale > 0) || std::abs(M[12]) > 1e-9 * wScale || std::abs(M[13]) > 1e-9 * wScale) {
+  const double a = 1 / (M[15] - M[14]), b = 1 / (M[15] + M[14]);
+  if (!(wScale > 0) || std::abs(M[12]) > 1e-9 * wScale || std::abs(M[13]) > 1e-9 * wScale || !std::isfinite(a) || !std::isfinite(b)) {
     fill(0, 1);
     return out;
   }
-  const double wa = 1 / (M[15] - M[14]), wb = 1 / (M[15] + M[14]);
+  // The kernel builds its rays from these matrices in float: a and b are
+  // differences of nearly equal terms when the far plane is much further
+  // than the near one, and its t is off by a few float steps times far /
+  // near. The interval is widened by that, and by two samples in the
+  // kernel.
+  const double margin = 1e-6 + 1e-6 * std::max(std::abs(a / b), std::abs(b / a));
   std::array<double, 16> toIndex{};
   for (int i = 0; i < 12; ++i) toIndex[size_t(i)] = r.worldToIndex[size_t(i)];
   toIndex[15] = 1;
@@ -252,32 +259,41 @@ std::vector<float> tileRanges(const RaySetup& r, int width, int height) {
         // The block's samples: those whose clamped voxel index shifts to it
         // (the first and last blocks reach the sampled box's faces), a
         // thousandth of a voxel wider.
-        const int b[3] = {bx, by, bz};
+        const int bi[3] = {bx, by, bz};
         double lo[3], hi[3];
         for (int d = 0; d < 3; ++d) {
-          lo[d] = (b[d] == 0 ? r.boxLo[size_t(d)] : double(b[d] * kBlock[size_t(d)])) - 1e-3;
-          hi[d] = (b[d] == r.blocks[size_t(d)] - 1 ? r.boxHi[size_t(d)] : double((b[d] + 1) * kBlock[size_t(d)])) + 1e-3;
+          lo[d] = (bi[d] == 0 ? r.boxLo[size_t(d)] : double(bi[d] * kBlock[size_t(d)])) - 1e-3;
+          hi[d] = (bi[d] == r.blocks[size_t(d)] - 1 ? r.boxHi[size_t(d)] : double((bi[d] + 1) * kBlock[size_t(d)])) + 1e-3;
         }
-        double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300, t0 = 1e300, t1 = -1e300;
+        double q[8][4], t0 = 1e300, t1 = -1e300;
+        bool projects = true;
         for (int c = 0; c < 8; ++c) {
           const double p[4] = {c & 1 ? hi[0] : lo[0], c & 2 ? hi[1] : lo[1], c & 4 ? hi[2] : lo[2], 1};
-          double q[4] = {0, 0, 0, 0};
-          for (int i = 0; i < 4; ++i)
-            for (int j = 0; j < 4; ++j) q[i] += clipOfIndex[size_t(4 * i + j)] * p[j];
-          if (!(q[3] > 1e-12)) {  // at or behind the eye: no projection to bound it
-            fill(0, 1);
-            return out;
+          for (int i = 0; i < 4; ++i) {
+            q[c][i] = 0;
+            for (int j = 0; j < 4; ++j) q[c][i] += clipOfIndex[size_t(4 * i + j)] * p[j];
           }
-          const double px = (q[0] / q[3] + 1) * 0.5 * width - 0.5, py = (q[1] / q[3] + 1) * 0.5 * height - 0.5, z = q[2] / q[3];
-          const double t = wa * (1 + z) / (wa * (1 + z) + wb * (1 - z));
-          x0 = std::min(x0, px), x1 = std::max(x1, px), y0 = std::min(y0, py), y1 = std::max(y1, py);
+          const double t = (q[c][2] + q[c][3]) / (2 * b);
           t0 = std::min(t0, t), t1 = std::max(t1, t);
+          projects = projects && q[c][3] > 1e-12;
         }
-        if (!(t1 >= 0 && t0 <= 1)) continue;  // wholly before the near plane or past the far one
-        const int ix0 = std::max(0, int(std::floor(x0)) - 1), ix1 = std::min(width - 1, int(std::ceil(x1)) + 1);
-        const int iy0 = std::max(0, int(std::floor(y0)) - 1), iy1 = std::min(height - 1, int(std::ceil(y1)) + 1);
+        t0 -= margin, t1 += margin;
+        if (!(t1 >= 0 && t0 <= 1)) continue;  // wholly before the near plane (or behind the eye) or past the far one
+        if (!projects) {  // it reaches the eye's plane: no rectangle on the screen bounds it
+          fill(0, 1);
+          return out;
+        }
+        double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+        for (const auto& c : q) {
+          const double px = (c[0] / c[3] + 1) * 0.5 * width - 0.5, py = (c[1] / c[3] + 1) * 0.5 * height - 0.5;
+          x0 = std::min(x0, px), x1 = std::max(x1, px), y0 = std::min(y0, py), y1 = std::max(y1, py);
+        }
+        // Clamped before the conversion: a corner near the eye's plane projects far off the screen.
+        auto pixel = [](double v, int n) { return int(std::clamp(v, -2.0, double(n) + 1)); };
+        const int ix0 = std::max(0, pixel(std::floor(x0), width) - 1), ix1 = std::min(width - 1, pixel(std::ceil(x1), width) + 1);
+        const int iy0 = std::max(0, pixel(std::floor(y0), height) - 1), iy1 = std::min(height - 1, pixel(std::ceil(y1), height) + 1);
         if (ix0 > ix1 || iy0 > iy1) continue;
-        const float lo_t = float(std::max(0.0, t0 - 1e-6)), hi_t = float(std::min(1.0, t1 + 1e-6));
+        const float lo_t = float(std::max(0.0, t0)), hi_t = float(std::min(1.0, t1));
         for (int y = iy0 / kTileSide; y <= iy1 / kTileSide; ++y)
           for (int x = ix0 / kTileSide; x <= ix1 / kTileSide; ++x) {
             float* e = &out[2 * (std::size_t(y) * std::size_t(tx) + std::size_t(x))];

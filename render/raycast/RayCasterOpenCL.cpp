@@ -31,6 +31,7 @@ static_assert([] {
     if (b <= 0 || (b & (b - 1)) != 0) return false;
   return true;
 }(), "empty-space block sizes must be powers of two");
+static_assert(detail::kTileSide == 8, "raycast.cl reads tileRange by 8 x 8 pixel tiles");
 
 std::string withDesign(const std::string& gen) {
   auto tmpl = resources::find("kernels/raycast.cl");

@@ -62,10 +62,10 @@ void classifyBlocks(RaySetup& r, const tf::TfDesign& design, const BlockRanges& 
 // which a ray through the centre of one of its pixels meets no occupied
 // block; lo > hi where it meets none at all. From the blocks' boxes
 // projected through the camera: conservative (a pixel's margin, and the
-// whole of [0, 1] for every tile when a block reaches behind the eye or
-// the projection's depth varies across the image). Without skipping (every
-// block occupied) every tile gets the whole.
-constexpr int kTileSide = 8;
+// whole of [0, 1] for every tile when a block in view reaches the eye's
+// plane or the projection's depth varies across the image). The casters
+// use it only with skipping on.
+constexpr int kTileSide = 8;  // raycast.cl's kTileSide
 std::vector<float> tileRanges(const RaySetup& r, int width, int height);
 
 // emptyRadius from the occupied flags of a block grid of n blocks per axis.

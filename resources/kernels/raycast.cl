@@ -251,8 +251,12 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
     float u0, u1;
     if (!Q[19] || !slab(o, inv_d, (float3)(P[65], P[66], P[67]), (float3)(P[68], P[69], P[70]), &u0, &u1)) steps = 0;
     else {
-      first = max(0, (int)ceil((fmax(u0, range.x) - t0) / dt - 1e-3f));
-      steps = min(steps, (int)floor((fmin(u1, range.y) - t0) / dt + 1e-3f) + 1);
+      first = max(0, (int)ceil((u0 - t0) / dt - 1e-3f));
+      steps = min(steps, (int)floor((u1 - t0) / dt + 1e-3f) + 1);
+      // The tile's interval, two samples wider (its ends come from the
+      // camera in double; this ray from it in float).
+      first = max(first, (int)ceil((range.x - t0) / dt) - 2);
+      steps = min(steps, (int)floor((range.y - t0) / dt) + 3);
     }
   }
   int inBlockUntil = -1;  // samples before this index lie in a block known to be occupied

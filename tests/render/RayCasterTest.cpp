@@ -206,7 +206,8 @@ TEST(RayCaster, TileRangesHoldEverySampleOfAnOccupiedBlock) {
   // cut: some tiles meet nothing, and the others' intervals are short.
   // Then the OpenCL caster gives the same bytes with skipping on and off.
   // Cameras: perspective and parallel orbits, a parallel view zoomed down
-  // the slices, and a perspective eye inside the volume (blocks behind it).
+  // the slices, a perspective eye inside the volume (blocks behind it and
+  // beside it), and one close above the stack.
   const FrameVolumes& f = phantomFrame();
   const auto d = design("lut(I)", "mu*I");
   const int W = 150, H = 122;  // a block spans several pixels: a tile is not covered by its neighbours alone
@@ -226,7 +227,24 @@ TEST(RayCaster, TileRangesHoldEverySampleOfAnOccupiedBlock) {
   }
   Camera zoomed = orbitCamera(f.grid, W, H, 0, 90, false);
   zoomed.projection[0] *= 6, zoomed.projection[5] *= 6;
-  const Camera cameras[] = {orbitCamera(f.grid, W, H, 40, 25), orbitCamera(f.grid, W, H, 200, -30, false), zoomed, inside};
+  // Down the slices from just above the stack, the far plane 1000 times the
+  // near one's distance (as VTK's clipping range puts them close up): the
+  // blocks' faces at single depths, and the kernel's float rays furthest
+  // from the host's double ones.
+  Camera close = orbitCamera(f.grid, W, H, 0, 90);
+  {
+    const auto& g = f.grid;
+    double c[3];
+    for (int r = 0; r < 3; ++r) {
+      c[r] = g.originMm[size_t(r)];
+      for (int a = 0; a < 3; ++a) c[r] += g.direction[size_t(3 * r + a)] * g.spacingMm[size_t(a)] * 0.5 * double(g.size[size_t(a)] - 1);
+    }
+    const double ze = close.view[8] * c[0] + close.view[9] * c[1] + close.view[10] * c[2] + close.view[11];
+    close.view[11] -= ze + 0.5 * double(g.size[2] - 1) * g.spacingMm[2] + 12;  // the eye 12 mm above the top slice
+    const double n = 0.1, far = 100;
+    close.projection[10] = -(far + n) / (far - n), close.projection[11] = -2 * far * n / (far - n);
+  }
+  const Camera cameras[] = {orbitCamera(f.grid, W, H, 40, 25), orbitCamera(f.grid, W, H, 200, -30, false), zoomed, inside, close};
   for (std::size_t k = 0; k < std::size(cameras); ++k) {
     const Camera& cam = cameras[k];
     const detail::RaySetup R = detail::makeRaySetup(d, f.inputs(), cam, RenderSettings{});
