@@ -211,39 +211,29 @@ TEST(RayCaster, TileRangesHoldEverySampleOfAnOccupiedBlock) {
   const FrameVolumes& f = phantomFrame();
   const auto d = design("lut(I)", "mu*I");
   const int W = 150, H = 122;  // a block spans several pixels: a tile is not covered by its neighbours alone
-  Camera inside = orbitCamera(f.grid, W, H, 70, 30);
-  {
-    // The eye moved along its axis to just short of the volume's centre.
+  // A perspective camera moved along its axis until the grid's centre is
+  // `depth` mm in front of the eye, its planes at `nearMm` and `farMm`.
+  auto moved = [&](Camera cam, double depth, double nearMm, double farMm) {
     const auto& g = f.grid;
     double c[3];
     for (int r = 0; r < 3; ++r) {
       c[r] = g.originMm[size_t(r)];
       for (int a = 0; a < 3; ++a) c[r] += g.direction[size_t(3 * r + a)] * g.spacingMm[size_t(a)] * 0.5 * double(g.size[size_t(a)] - 1);
     }
-    const double ze = inside.view[8] * c[0] + inside.view[9] * c[1] + inside.view[10] * c[2] + inside.view[11];
-    inside.view[11] -= ze + 30;
-    const double n = 1, far = 1000;  // planes that keep the volume in view
-    inside.projection[10] = -(far + n) / (far - n), inside.projection[11] = -2 * far * n / (far - n);
-  }
+    const double ze = cam.view[8] * c[0] + cam.view[9] * c[1] + cam.view[10] * c[2] + cam.view[11];
+    cam.view[11] -= ze + depth;
+    cam.projection[10] = -(farMm + nearMm) / (farMm - nearMm), cam.projection[11] = -2 * farMm * nearMm / (farMm - nearMm);
+    return cam;
+  };
+  // The eye just short of the volume's centre.
+  const Camera inside = moved(orbitCamera(f.grid, W, H, 70, 30), 30, 1, 1000);
   Camera zoomed = orbitCamera(f.grid, W, H, 0, 90, false);
   zoomed.projection[0] *= 6, zoomed.projection[5] *= 6;
-  // Down the slices from just above the stack, the far plane 1000 times the
+  // Down the slices from 12 mm above the stack, the far plane 1000 times the
   // near one's distance (as VTK's clipping range puts them close up): the
   // blocks' faces at single depths, and the kernel's float rays furthest
   // from the host's double ones.
-  Camera close = orbitCamera(f.grid, W, H, 0, 90);
-  {
-    const auto& g = f.grid;
-    double c[3];
-    for (int r = 0; r < 3; ++r) {
-      c[r] = g.originMm[size_t(r)];
-      for (int a = 0; a < 3; ++a) c[r] += g.direction[size_t(3 * r + a)] * g.spacingMm[size_t(a)] * 0.5 * double(g.size[size_t(a)] - 1);
-    }
-    const double ze = close.view[8] * c[0] + close.view[9] * c[1] + close.view[10] * c[2] + close.view[11];
-    close.view[11] -= ze + 0.5 * double(g.size[2] - 1) * g.spacingMm[2] + 12;  // the eye 12 mm above the top slice
-    const double n = 0.1, far = 100;
-    close.projection[10] = -(far + n) / (far - n), close.projection[11] = -2 * far * n / (far - n);
-  }
+  const Camera close = moved(orbitCamera(f.grid, W, H, 0, 90), 0.5 * double(f.grid.size[2] - 1) * f.grid.spacingMm[2] + 12, 0.1, 100);
   const Camera cameras[] = {orbitCamera(f.grid, W, H, 40, 25), orbitCamera(f.grid, W, H, 200, -30, false), zoomed, inside, close};
   for (std::size_t k = 0; k < std::size(cameras); ++k) {
     const Camera& cam = cameras[k];
