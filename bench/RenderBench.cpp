@@ -1,6 +1,7 @@
 // Ray casting: accuracy costs time, beside VTK's volume mappers in the same
 // run and on the same volume and camera; and heart visibility of the
-// paper's designs on the phantoms with static distractors.
+// paper's designs on the phantoms with static distractors, on our motion
+// and on the phantom's exact motion of its tissue.
 //   render_bench [--quick] [--out DIR] [--only timing|visibility|speed] [--steps S...] [--rounds N]   (under xvfb-run: VTK needs GL)
 #include "FramePipeline.h"
 #include "HeartModel.h"
@@ -243,21 +244,42 @@ int main(int argc, char** argv) {
       Study st = makeStudy(scene);
       const std::size_t phase = 4;
       FramePipeline pipeline(st.inputs, Backend::OpenCL);
+      // The same scene on the phantom's own motion of its tissue (zero in the
+      // background, which the phantom's map also moves; no evidence: every
+      // voxel counts fully): what the motion designs give when the motion is exact.
+      auto truthField = std::make_shared<MotionField4D>(st.ph->displacement);
+      for (std::size_t t = 0; t < truthField->geometry.size[3]; ++t) {
+        const std::uint8_t* labels = st.ph->labelsOf(t);
+        float* u = truthField->phase(t);
+        for (std::size_t i = 0; i < truthField->geometry.voxelsPerPhase(); ++i)
+          if (labels[i] == phantom::Background) u[3 * i] = u[3 * i + 1] = u[3 * i + 2] = 0;
+      }
+      auto truthInputs = std::make_shared<StudyInputs>(st.ph->image, st.ph);
+      truthInputs->setMotion(truthField);
+      truthInputs->setLabels([ph = st.ph](std::size_t t) { return ph->labelsOf(t); }, phantom::Myocardium);
+      FramePipeline truthPipeline(truthInputs, Backend::OpenCL);
       std::vector<cv::Mat> tiles;
-      for (const auto& name : presets) {
+      std::vector<std::string> runs = presets;
+      for (const auto& name : presets)
+        if (tf::preset(name).usesMotion()) runs.push_back(name + " (true motion)");
+      for (const auto& run : runs) {
+        const bool truth = run.size() > presets.front().size() && run.ends_with(" (true motion)");
+        const std::string name = truth ? run.substr(0, run.size() - std::string(" (true motion)").size()) : run;
         const tf::TfDesign d = tf::preset(name);
+        StudyInputs& inputs = truth ? *truthInputs : *st.inputs;
+        FramePipeline& pipe = truth ? truthPipeline : pipeline;
         RenderSettings s;
         // share[label][pose]
         double share[4][3] = {};
         for (std::uint8_t label : {phantom::Background, phantom::StaticTissue, phantom::Myocardium, phantom::BloodPool}) {
-          st.inputs->setHeartLabel(label);
+          inputs.setHeartLabel(label);
           for (std::size_t k = 0; k < poses.size(); ++k) {
-            const Camera cam = orbitCamera(st.inputs->grid(), 384, 384, poses[k].first, poses[k].second);
-            const FrameBuffers fb = pipeline.raycast({d, cam, s}, phase);
+            const Camera cam = orbitCamera(inputs.grid(), 384, 384, poses[k].first, poses[k].second);
+            const FrameBuffers fb = pipe.raycast({d, cam, s}, phase);
             double total = 0, part = 0;
             for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], part += fb.labelOpacity[i];
             share[label][k] = total > 0 ? part / total : 0;
-            if (label == phantom::Myocardium && k == 0) {
+            if (label == phantom::Myocardium && k == 0 && !truth) {
               cv::Mat img = toImage(fb.colour, fb.width, fb.height);
               cv::putText(img, d.opacity.text(), {8, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.7, {255, 255, 255}, 2);
               cv::imwrite((out / ("visibility-" + scene + "-" + name + ".png")).string(), img);
@@ -267,9 +289,9 @@ int main(int argc, char** argv) {
         }
         auto mean = [&](int l) { return (share[l][0] + share[l][1] + share[l][2]) / 3; };
         for (std::size_t k = 0; k < poses.size(); ++k)
-          csv << scene << "," << name << "," << d.opacity.text() << "," << poses[k].first << "," << poses[k].second << "," << share[phantom::Myocardium][k] << ","
+          csv << scene << "," << run << "," << d.opacity.text() << "," << poses[k].first << "," << poses[k].second << "," << share[phantom::Myocardium][k] << ","
               << share[phantom::BloodPool][k] << "," << share[phantom::StaticTissue][k] << "," << share[phantom::Background][k] << "\n";
-        std::printf("| %s | %s | `%s` | %.3f | %.3f | %.3f | **%.3f** | %.3f | %.3f | %.3f |\n", scene.c_str(), name.c_str(), d.opacity.text().c_str(),
+        std::printf("| %s | %s | `%s` | %.3f | %.3f | %.3f | **%.3f** | %.3f | %.3f | %.3f |\n", scene.c_str(), run.c_str(), d.opacity.text().c_str(),
                     share[phantom::Myocardium][0], share[phantom::Myocardium][1], share[phantom::Myocardium][2], mean(phantom::Myocardium),
                     mean(phantom::BloodPool), mean(phantom::StaticTissue), mean(phantom::Background));
         std::fflush(stdout);
