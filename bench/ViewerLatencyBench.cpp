@@ -15,6 +15,7 @@
 
 #include <QApplication>
 #include <QElapsedTimer>
+#include <QFile>
 #include <QSignalSpy>
 #include <QSurfaceFormat>
 #include <QTemporaryDir>
@@ -50,6 +51,15 @@ bool waitFor(const std::function<bool()>& done, int ms) {
 
 void pause(int ms) {
   waitFor([] { return false; }, ms);
+}
+
+// The process's resident memory now (MB), from /proc.
+double residentMb() {
+  QFile f("/proc/self/status");
+  if (!f.open(QIODevice::ReadOnly)) return 0;
+  for (const QByteArray& line : f.readAll().split('\n'))
+    if (line.startsWith("VmRSS:")) return line.mid(6).trimmed().split(' ').front().toDouble() / 1024.0;
+  return 0;
 }
 
 double at(std::vector<double> v, double q) {
@@ -146,12 +156,17 @@ int main(int argc, char** argv) {
   viewer.resize(viewer.width() + (512 - view->width()), viewer.height() + (512 - view->height()));
   pause(200);
   std::printf("viewport %d x %d\n", view->width(), view->height());
+  // With --open-only the first viewer stays empty: it sizes the others, and
+  // the memory measured is that of the study's own viewer.
+  const bool demo = !openOnly || study.empty();
   QSignalSpy loaded(&viewer, &StudyViewer::studyLoaded);
-  viewer.openStudy("distractors");
-  if (!waitFor([&] { return loaded.count() > 0; }, 120000)) return 1;
-  viewer.setPreset("fig8c-motion-times-intensity");
-  if (!waitFor([&] { return viewer.hasMotion(); }, 300000)) return 1;  // the chain asks for it as the study opens
-  viewer.setPhase(4);
+  if (demo) {
+    viewer.openStudy("distractors");
+    if (!waitFor([&] { return loaded.count() > 0; }, 120000)) return 1;
+    viewer.setPreset("fig8c-motion-times-intensity");
+    if (!waitFor([&] { return viewer.hasMotion(); }, 300000)) return 1;  // the chain asks for it as the study opens
+    viewer.setPhase(4);
+  }
   pause(500);
   const int fullW = viewer.renderCamera(0).width;
   StallProbe stalls;
@@ -288,7 +303,9 @@ int main(int argc, char** argv) {
       return shown;
     };
     auto ms = [](const QElapsedTimer& t) { return double(t.nsecsElapsed()) * 1e-6; };
-    waitFor([&] { return viewer.cycleComplete(0); }, 120000);  // the demo's viewer idle first
+    if (demo) waitFor([&] { return viewer.cycleComplete(0); }, 120000);  // the demo's viewer idle first
+    const double residentBefore = residentMb();
+    double residentHolding = 0;
     QElapsedTimer t;
     {
       StudyViewer other;
@@ -305,16 +322,20 @@ int main(int argc, char** argv) {
       const double firstMs = ms(t);
       const double firstStall = at(stalls.gaps, 1.0);
       const std::string firstWhat = app.longest(2);
+      stalls.gaps.clear();  // the flow's row: from the first frame on
+      stalls.last = -1;
       if (!waitFor([&] { return other.hasMotion(); }, 300000)) {
         std::printf("\nopen the study: its flow did not finish within 5 minutes\n");
         return 1;
       }
       const double motionMs = ms(t);
+      pause(1000);  // the cycle's frames on the new motion
+      residentHolding = residentMb();
       std::printf("\n| opening the study | ms from the call | GUI thread meanwhile: longest block ms | 99th percentile gap ms | the longest events |\n|---|---|---|---|---|\n");
       std::printf("| a new viewer shown, before the call | | %.1f | | %s |\n", shown.longest, shown.what.c_str());
       std::printf("| `fig3a-intensity`: study loaded | %.0f | | | |\n", loadedMs);
       std::printf("| `fig3a-intensity`: first frame | %.0f | %.1f | | %s |\n", firstMs, firstStall, firstWhat.c_str());
-      std::printf("| the flow of the whole cycle (not cached) in the background, to its end | %.0f | %.1f | %.1f | %s |\n", motionMs, at(stalls.gaps, 1.0),
+      std::printf("| the flow of the whole cycle (not cached) in the background, to its end (GUI thread: from the first frame on) | %.0f | %.1f | %.1f | %s |\n", motionMs, at(stalls.gaps, 1.0),
                   at(stalls.gaps, 0.99), app.longest(2).c_str());
       std::fflush(stdout);
     }  // that viewer closes: the next one has the cores to itself
@@ -344,10 +365,12 @@ int main(int argc, char** argv) {
     std::printf("| `mu*I`, flow cached, playing: first frame composed from the full history (n = %d) | %.0f | %.1f | %.1f | %s |\n", n, fullMs,
                 at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), app.longest(2).c_str());
     beat.pause();
+    std::printf("\nresident memory: %.0f MB before the study opened (%s), %.0f MB with its viewer holding it and its whole-cycle flow, 1 s after the flow ended\n",
+                residentBefore, demo ? "the demo's viewer with its study and motion" : "an empty viewer", residentHolding);
   }
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
-  std::printf("\npeak resident memory of this process (the viewer with the demo study and its motion%s): %.0f MB\n", study.empty() ? "" : ", then the study opened twice",
-              double(ru.ru_maxrss) / 1024.0);
+  std::printf("\npeak resident memory of this process (%s%s): %.0f MB\n", demo ? "the viewer with the demo study and its motion" : "an empty viewer",
+              study.empty() ? "" : ", then the study opened twice, one viewer at a time", double(ru.ru_maxrss) / 1024.0);
   return 0;
 }

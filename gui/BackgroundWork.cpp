@@ -1,6 +1,8 @@
 #include "BackgroundWork.h"
 
 #include "ImportError.h"
+#include "OpenCLContext.h"
+#include "ThreadPriority.h"
 
 namespace motiontf::gui {
 
@@ -45,6 +47,15 @@ void BackgroundWork::load(const std::string& input) {
       unsigned generation;
       ~Notify() { QMetaObject::invokeMethod(self, [s = self, g = generation] { s->finishLoad(g); }, Qt::QueuedConnection); }
     } notify{this, generation};
+    lowerThisThreadPriority();
+    // The OpenCL device opens beside the load (loading its driver and
+    // compiler takes tens of ms): the study's frame pipeline, made on the
+    // GUI thread once the study is in, then finds it open. Opened here, its
+    // worker threads start below the GUI thread's priority.
+    auto device = std::async(std::launch::async, [] {
+      lowerThisThreadPriority();
+      ocl::Context::shared();
+    });
     return loadStudyOrScene(input, *progress, false);  // the viewer shows the study, not the phantom's truth
   });
   progressTimer_->start();
@@ -66,9 +77,10 @@ void BackgroundWork::computeMotion(std::shared_ptr<const Cine4D> cine) {
   dropMotion();
   motionCine_ = std::move(cine);
   const unsigned generation = ++motionGeneration_;
-  motion_ = std::make_unique<flow::MotionTask>(*motionCine_, flow::FlowParams{}, flow::MotionCache(), [this, generation] {
-    QMetaObject::invokeMethod(this, [this, generation] { finishMotion(generation); }, Qt::QueuedConnection);
-  });
+  motion_ = std::make_unique<flow::MotionTask>(
+      *motionCine_, flow::FlowParams{}, flow::MotionCache(),
+      [this, generation] { QMetaObject::invokeMethod(this, [this, generation] { finishMotion(generation); }, Qt::QueuedConnection); },
+      [] { lowerThisThreadPriority(); });
   progressTimer_->start();
 }
 

@@ -1,4 +1,5 @@
 #include "ExportDialog.h"
+#include "ThreadPriority.h"
 
 #include "LoopExport.h"
 #include "StudyViewer.h"
@@ -144,7 +145,10 @@ bool ExportDialog::start() {
   work_->out = out_->text();
   const std::filesystem::path out = work_->out.toStdString();
   Work* w = work_.get();
-  w->result = std::async(std::launch::async, [study, o, out, w] { return exportLoop(study, o, out, w->progress); });
+  w->result = std::async(std::launch::async, [study, o, out, w] {
+    lowerThisThreadPriority();
+    return exportLoop(study, o, out, w->progress);
+  });
   export_->setEnabled(false);
   status_->setText(tr("Exporting…"));
   timer_->start();

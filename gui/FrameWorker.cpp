@@ -1,4 +1,5 @@
 #include "FrameWorker.h"
+#include "ThreadPriority.h"
 
 #include <chrono>
 
@@ -29,6 +30,7 @@ bool FrameWorker::start(FrameJob job) {
   if (busy() || !pipeline_) return false;
   render::FramePipeline* p = pipeline_.get();
   inFlight_ = std::async(std::launch::async, [p, job = std::move(job)]() {
+    lowerThisThreadPriority();
     FrameResult r;
     r.job = job;
     const auto t0 = std::chrono::steady_clock::now();

@@ -1,6 +1,7 @@
 // The study viewer's design editor: expressions, presets, colour map,
 // opacity curve and its histogram, undo and redo, design files.
 #include "StudyViewerImpl.h"
+#include "ThreadPriority.h"
 
 #include "OpacityCurveEditor.h"
 #include "SeriesTableModel.h"
@@ -133,7 +134,10 @@ void StudyViewer::updateHistogram() {
     return;
   }
   d.histogramDeferred = false;
-  d.histogram = std::async(std::launch::async, [study = d.study, des, phase = std::size_t(d.phase)] { return opacityHistogram(*study, des, phase); });
+  d.histogram = std::async(std::launch::async, [study = d.study, des, phase = std::size_t(d.phase)] {
+    lowerThisThreadPriority();
+    return opacityHistogram(*study, des, phase);
+  });
   d.histogramPoll->start();
 }
 

@@ -6,19 +6,20 @@
 
 namespace motiontf::flow {
 
-MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache, std::function<void()> onDone)
+MotionTask::MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache, std::function<void()> onDone, std::function<void()> onStart)
     : progress_([this](double f, const std::string& what) {
         fraction_.store(f);
         std::lock_guard lock(mutex_);
         status_ = what;
       }) {
-  future_ = std::async(std::launch::async, [this, &cine, params, cache, onDone = std::move(onDone)]() {
+  future_ = std::async(std::launch::async, [this, &cine, params, cache, onDone = std::move(onDone), onStart = std::move(onStart)]() {
     struct Notify {
       const std::function<void()>& f;
       ~Notify() {
         if (f) f();
       }
     } notify{onDone};
+    if (onStart) onStart();
     auto result = cachedMotionStoredInBackground(cine, params, progress_, &fromCache_, cache);
     releaseFreedMemory();  // the flow's working buffers, kept in the heap while it ran
     return result;

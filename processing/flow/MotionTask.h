@@ -18,8 +18,12 @@ namespace motiontf::flow {
 
 class MotionTask {
 public:
-  // `cine` is read by the task thread: it must outlive the task.
-  MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache = MotionCache(), std::function<void()> onDone = {});
+  // `cine` is read by the task thread: it must outlive the task. `onStart`
+  // (when given) runs first on the task's thread, before any work: a front
+  // end lowers that thread's priority there, and the threads it starts
+  // inherit it.
+  MotionTask(const Cine4D& cine, FlowParams params, MotionCache cache = MotionCache(), std::function<void()> onDone = {},
+             std::function<void()> onStart = {});
   ~MotionTask();  // cancels and waits
   MotionTask(const MotionTask&) = delete;
 

@@ -1,0 +1,100 @@
+// The viewer's GUI thread outranks its workers: while a study loads and its
+// motion is computed (the flow on OpenCL's worker threads, the closure and
+// the evidence on threads of their own), every thread that does a tenth of a
+// second of work or more, other than the GUI thread and the GL rasteriser it
+// drives, runs at a lower priority than the GUI thread. A process of its own:
+// the OpenCL device must first open inside the viewer, as in the application.
+#include "StudyViewer.h"
+#include "TestData.h"
+
+#include <QApplication>
+#include <QFile>
+#include <QDir>
+#include <QSignalSpy>
+#include <QSurfaceFormat>
+#include <QTimer>
+#include <QVTKOpenGLStereoWidget.h>
+#include <QtTest/QtTest>
+
+#include <map>
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+using motiontf::gui::StudyViewer;
+
+namespace {
+
+struct ThreadUse {
+  QString name;
+  double cpuSeconds = 0;  // the most seen
+  int nice = 0;           // while it worked
+};
+
+// Every thread of this process now: its name, CPU time and nice value (/proc/self/task/*/stat).
+void sample(std::map<long, ThreadUse>& seen) {
+  const long tick = sysconf(_SC_CLK_TCK);
+  for (const QString& tid : QDir("/proc/self/task").entryList(QDir::Dirs | QDir::NoDotAndDotDot)) {
+    QFile f("/proc/self/task/" + tid + "/stat");
+    if (!f.open(QIODevice::ReadOnly)) continue;  // it ended meanwhile
+    const QByteArray line = f.readAll();
+    const int open = line.indexOf('('), close = line.lastIndexOf(')');
+    if (open < 0 || close < open) continue;
+    // After the name: state is field 3; utime 14, stime 15, nice 19.
+    const QList<QByteArray> rest = line.mid(close + 2).split(' ');
+    if (rest.size() < 17) continue;
+    ThreadUse& u = seen[tid.toLong()];
+    u.name = QString::fromUtf8(line.mid(open + 1, close - open - 1));
+    const double cpu = double(rest[11].toLongLong() + rest[12].toLongLong()) / double(tick);
+    if (cpu > u.cpuSeconds) u.cpuSeconds = cpu, u.nice = rest[16].toInt();
+  }
+}
+
+} // namespace
+
+class WorkerPriorityTest : public QObject {
+  Q_OBJECT
+private slots:
+  void workersRunBelowTheGuiThread() {
+    motiontf::test::ScratchDir cache;  // the motion is computed, not read from an earlier run's cache
+    qputenv("MOTIONTF_CACHE_DIR", QByteArray::fromStdString(cache.path.string()));
+    const int guiNice = getpriority(PRIO_PROCESS, id_t(gettid()));
+    StudyViewer viewer;
+    viewer.resize(700, 500);
+    viewer.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&viewer));
+    std::map<long, ThreadUse> seen, before;
+    sample(before);
+    QTimer poll;
+    QObject::connect(&poll, &QTimer::timeout, [&] { sample(seen); });
+    poll.start(20);
+    QSignalSpy loaded(&viewer, &StudyViewer::studyLoaded);
+    viewer.openStudy("clean");
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    viewer.setPreset("fig8c-motion-times-intensity");  // reads mu: the flow starts
+    QTRY_VERIFY_WITH_TIMEOUT(viewer.hasMotion(), 180000 * motiontf::test::kSlowdown);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer.isRendering(), 30000 * motiontf::test::kSlowdown);
+    poll.stop();
+    sample(seen);
+    QCOMPARE(getpriority(PRIO_PROCESS, id_t(gettid())), guiNice);
+    int workers = 0;
+    for (const auto& [tid, u] : seen) {
+      const double worked = u.cpuSeconds - (before.count(tid) ? before[tid].cpuSeconds : 0.0);
+      if (worked < 0.1 || tid == long(gettid()) || u.name.startsWith("llvmpipe")) continue;
+      ++workers;
+      QVERIFY2(u.nice > guiNice, qPrintable(QString("thread %1 '%2' worked %3 s at nice %4, the GUI thread's is %5")
+                                                .arg(tid).arg(u.name).arg(worked, 0, 'f', 2).arg(u.nice).arg(guiNice)));
+    }
+    // The load, OpenCL's pool and the closure at least.
+    QVERIFY2(workers >= 3, qPrintable(QString("only %1 worker threads seen working").arg(workers)));
+  }
+};
+
+int main(int argc, char** argv) {
+  QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
+  QApplication app(argc, argv);
+  WorkerPriorityTest t;
+  return QTest::qExec(&t, argc, argv);
+}
+
+#include "WorkerPriorityTest.moc"
