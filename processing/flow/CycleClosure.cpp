@@ -8,6 +8,9 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
+#include <string>
+#include <utility>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -19,45 +22,81 @@
 namespace motiontf::flow {
 namespace {
 
-// Four floats, the three of a voxel's displacement and one more, loaded as
-// one vector (the fourth lane is never used). The last voxel of the field
-// has no float after it: it is read one by one.
-typedef float Float4 __attribute__((vector_size(16)));
-
-inline Float4 load3(const float* v, const float* end) {
-  Float4 r;
-  if (v + 4 <= end) std::memcpy(&r, v, sizeof r);
-  else r = Float4{v[0], v[1], v[2], 0.0f};
-  return r;
+// One step of a block of trajectories through one phase's field: each
+// position (voxels along the image axes, one array per axis) moves by the
+// field trilinearly sampled there (mm along LPS), taken to voxels by
+// `toVoxels`. The sample is clamped to the grid and reads all eight corners,
+// those of zero weight adding exact zeros, so that every trajectory runs the
+// same instructions: the loop runs across trajectories in the processor's
+// vector lanes (gathering the corners) where it has them, with the same
+// operations in the same order as one at a time, hence the same bits on
+// every processor (this file is built without fused multiply-adds).
+// One body, built once per instruction set below.
+__attribute__((always_inline)) inline void stepBody(const float* __restrict f, int nx, int ny, int nz, const float* __restrict toVoxels, float* __restrict X,
+                                                    float* __restrict Y, float* __restrict Z, int count) {
+  const int lastX = nx - 1, lastY = ny - 1, lastZ = nz - 1;
+  const float lastXf = float(lastX), lastYf = float(lastY), lastZf = float(lastZ);
+  const int strideY = 3 * nx, strideZ = 3 * nx * ny;
+  const float m00 = toVoxels[0], m01 = toVoxels[1], m02 = toVoxels[2], m10 = toVoxels[3], m11 = toVoxels[4], m12 = toVoxels[5], m20 = toVoxels[6],
+              m21 = toVoxels[7], m22 = toVoxels[8];
+  // Selects, not branches, throughout: std::clamp to [0, last] (NaN and
+  // infinity to 0), then truncation (floor, as c >= 0).
+  auto clampTo = [](float v, float last) {
+    const float lo = v < 0.0f ? 0.0f : v;
+    const float c = last < lo ? last : lo;
+    return std::isfinite(v) ? c : 0.0f;
+  };
+  for (int j = 0; j < count; ++j) {
+    const float x = X[j], y = Y[j], z = Z[j];
+    const float cx = clampTo(x, lastXf), cy = clampTo(y, lastYf), cz = clampTo(z, lastZf);
+    const int ix0 = int(cx), iy0 = int(cy), iz0 = int(cz);
+    const int ix = ix0 < lastX ? ix0 : lastX, iy = iy0 < lastY ? iy0 : lastY, iz = iz0 < lastZ ? iz0 : lastZ;
+    const int sx = ix < lastX ? 3 : 0, sy = iy < lastY ? strideY : 0, sz = iz < lastZ ? strideZ : 0;
+    const float tx = cx - float(ix), ty = cy - float(iy), tz = cz - float(iz);
+    const int base = 3 * ix + strideY * iy + strideZ * iz;
+    float v0 = 0.0f, v1 = 0.0f, v2 = 0.0f;
+    // Rows (y, z) in the order (0, 0), (1, 0), (0, 1), (1, 1); in each, x then x + 1.
+    const float wz0 = 1 - tz, wy0 = 1 - ty;
+    const int rows[4] = {base, base + sy, base + sz, base + sz + sy};
+    const float wys[4] = {wy0, ty, wy0, ty}, wzs[4] = {wz0, wz0, tz, tz};
+#pragma GCC unroll 4
+    for (int r = 0; r < 4; ++r) {
+      const int row = rows[r];
+      const float w0 = (1 - tx) * wys[r] * wzs[r], w1 = tx * wys[r] * wzs[r];
+      v0 += w0 * f[row], v1 += w0 * f[row + 1], v2 += w0 * f[row + 2];
+      v0 += w1 * f[row + sx], v1 += w1 * f[row + sx + 1], v2 += w1 * f[row + sx + 2];
+    }
+    X[j] = x + (m00 * v0 + m01 * v1 + m02 * v2);
+    Y[j] = y + (m10 * v0 + m11 * v1 + m12 * v2);
+    Z[j] = z + (m20 * v0 + m21 * v1 + m22 * v2);
+  }
 }
 
-// sampleTrilinear<3> in float, without its branches: all eight corners are
-// read, the zero-weight ones adding exact zeros, the three components of a
-// corner in one vector.
-inline Float4 sample3(const float* f, const float* end, const std::array<std::size_t, 3>& n, const float* p) {
-  long i0[3], step[3];
-  float t[3];
-  const long stride[3] = {3, 3 * long(n[0]), 3 * long(n[0] * n[1])};
-  for (int d = 0; d < 3; ++d) {
-    const long last = long(n[std::size_t(d)]) - 1;
-    const float c = std::isfinite(p[d]) ? std::clamp(p[d], 0.0f, float(last)) : 0.0f;
-    i0[d] = std::min(long(c), last);  // c >= 0: truncation is floor
-    step[d] = i0[d] < last ? stride[d] : 0;
-    t[d] = c - float(i0[d]);
-  }
-  const float* base = f + i0[0] * stride[0] + i0[1] * stride[1] + i0[2] * stride[2];
-  Float4 out = {0.0f, 0.0f, 0.0f, 0.0f};
-  for (int kz = 0; kz < 2; ++kz) {
-    const float wz = kz ? t[2] : 1 - t[2];
-    for (int ky = 0; ky < 2; ++ky) {
-      const float wy = ky ? t[1] : 1 - t[1];
-      const float* row = base + (kz ? step[2] : 0) + (ky ? step[1] : 0);
-      const float w0 = (1 - t[0]) * wy * wz, w1 = t[0] * wy * wz;
-      out += w0 * load3(row, end);
-      out += w1 * load3(row + step[0], end);
-    }
-  }
-  return out;
+#define MOTIONTF_STEP_ARGS const float *f, int nx, int ny, int nz, const float *toVoxels, float *X, float *Y, float *Z, int count
+void stepBaseline(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
+#if (defined(__GNUC__) || defined(__clang__)) && (defined(__x86_64__) || defined(__i386__))
+#define MOTIONTF_STEP_VARIANTS
+__attribute__((target("avx2"))) void stepAvx2(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
+__attribute__((target("avx512f"))) void stepAvx512(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
+#endif
+#undef MOTIONTF_STEP_ARGS
+
+using StepFunction = void (*)(const float*, int, int, int, const float*, float*, float*, float*, int);
+
+// The variants this processor runs, the widest first.
+std::vector<std::pair<std::string, StepFunction>> stepVariants() {
+  std::vector<std::pair<std::string, StepFunction>> v;
+#if defined(MOTIONTF_STEP_VARIANTS)
+  if (__builtin_cpu_supports("avx512f")) v.emplace_back("avx512f", stepAvx512);
+  if (__builtin_cpu_supports("avx2")) v.emplace_back("avx2", stepAvx2);
+#endif
+  v.emplace_back("baseline", stepBaseline);
+  return v;
+}
+
+StepFunction stepBlock() {
+  static const StepFunction best = stepVariants().front().second;
+  return best;
 }
 
 } // namespace
@@ -104,6 +143,7 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
     const float* f = field.phase(t);
     for (std::size_t i = 0; i < n; ++i) moves[i] |= f[3 * i] != 0 || f[3 * i + 1] != 0 || f[3 * i + 2] != 0;
   }
+  if (3 * n > std::size_t(std::numeric_limits<int>::max())) throw std::length_error("closeCycle: a phase's field is larger than 2^31 floats");
   std::vector<std::uint32_t> movers;
   for (std::size_t i = 0; i < n; ++i)
     if (moves[i]) movers.push_back(std::uint32_t(i));
@@ -128,7 +168,6 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   float toVoxels[9];
   for (int a = 0; a < 3; ++a)
     for (int b = 0; b < 3; ++b) toVoxels[3 * a + b] = float(D[std::size_t(3 * b + a)] / g.spacingMm[std::size_t(a)]);
-  const float* fieldEnd = field.data.data() + field.data.size();
   // Each phase's correction is kept aside until every chain has read the
   // uncorrected fields (only the moving voxels' ones: a third of a study's
   // field, where a copy of all of it would double the peak memory).
@@ -149,8 +188,9 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   std::size_t done = 0;  // under `mutex`
   std::mutex mutex;
   std::condition_variable finished;
+  const StepFunction step = stepBlock();
   auto work = [&] {
-    std::vector<float> P(3 * kBlock);
+    std::vector<float> X(kBlock), Y(kBlock), Z(kBlock);
     for (std::size_t blk; !stop && (blk = nextBlock++) < blocks;) {
       const std::size_t b = blk * kBlock, e = std::min(m, b + kBlock);
       // Every starting phase of this block before the next block: its
@@ -159,20 +199,18 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
       // each block's neighbourhood would come from memory nt times).
       for (std::size_t t = 0; t < nt; ++t) {
         float* c = correction.data() + 3 * m * t;
-        for (std::size_t j = b; j < e; ++j) start(movers[j], &P[3 * (j - b)]);
-        for (std::size_t k = 0; k < nt; ++k) {
-          const float* f = field.phase((t + k) % nt);
-          for (std::size_t j = b; j < e; ++j) {
-            float* p = &P[3 * (j - b)];
-            const Float4 v = sample3(f, fieldEnd, size, p);  // mm along LPS; the image axes are D's columns, so D^T takes v to them
-            for (int a = 0; a < 3; ++a) p[a] += toVoxels[3 * a] * v[0] + toVoxels[3 * a + 1] * v[1] + toVoxels[3 * a + 2] * v[2];
-          }
+        for (std::size_t j = b; j < e; ++j) {
+          float p[3];
+          start(movers[j], p);
+          X[j - b] = p[0], Y[j - b] = p[1], Z[j - b] = p[2];
         }
+        for (std::size_t k = 0; k < nt; ++k)  // mm along LPS; the image axes are D's columns, so D^T takes v to them
+          step(field.phase((t + k) % nt), int(size[0]), int(size[1]), int(size[2]), toVoxels, X.data(), Y.data(), Z.data(), int(e - b));
         for (std::size_t j = b; j < e; ++j) {
           const std::size_t i = movers[j];
           float p0[3];
           start(i, p0);
-          const float* p = &P[3 * (j - b)];
+          const float p[3] = {X[j - b], Y[j - b], Z[j - b]};
           // Drift in mm along the image axes, then to patient axes.
           const double d[3] = {(p[0] - p0[0]) * g.spacingMm[0], (p[1] - p0[1]) * g.spacingMm[1], (p[2] - p0[2]) * g.spacingMm[2]};
           for (int k = 0; k < 3; ++k)
@@ -202,5 +240,22 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   progress.checkCancelled();
   apply(correction);
 }
+
+namespace detail {
+
+std::vector<std::string> closureStepVariants() {
+  std::vector<std::string> names;
+  for (const auto& v : stepVariants()) names.push_back(v.first);
+  return names;
+}
+
+void closureStep(const std::string& variant, const float* field, const std::array<std::size_t, 3>& size, const float* toVoxels, std::vector<float>& X,
+                 std::vector<float>& Y, std::vector<float>& Z) {
+  for (const auto& v : stepVariants())
+    if (v.first == variant) return v.second(field, int(size[0]), int(size[1]), int(size[2]), toVoxels, X.data(), Y.data(), Z.data(), int(X.size()));
+  throw std::invalid_argument("closureStep: this processor has no variant '" + variant + "'");
+}
+
+} // namespace detail
 
 } // namespace motiontf::flow

@@ -10,6 +10,11 @@
 #include <cmath>
 #include <algorithm>
 #include <cstring>
+#include <cstdint>
+#include <cstdio>
+#include <limits>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 using namespace motiontf;
@@ -143,4 +148,61 @@ TEST(CycleClosure, MatchesThePlainChainThroughTheGenericSampler) {
   EXPECT_LT(largest, backend == Backend::Reference ? 1e-4 : 1e-3);  // the kernel chains in float
   EXPECT_EQ(stillChanged, 0u);
  }
+}
+
+// The chains' step is built for each instruction set (AVX-512, AVX2, the
+// baseline) and the widest the processor runs is used: every variant this
+// processor runs gives the baseline's bits, for positions inside, on and
+// outside the grid, on its last voxels, and not finite; over a count that
+// no vector width divides.
+TEST(CycleClosure, EveryInstructionSetGivesTheSameBits) {
+  const std::array<std::size_t, 3> size{23, 19, 5};
+  const std::size_t n = size[0] * size[1] * size[2];
+  std::vector<float> f(3 * n);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t a = 0; a < 3; ++a) f[3 * i + a] = float(1.3 * std::sin(0.37 * double(i) + 1.1 * double(a)) + 0.2 * double(a));
+  const float toVoxels[9] = {0.61f, -0.27f, 0.013f, 0.29f, 0.58f, -0.04f, 0.002f, 0.031f, 0.121f};
+  std::vector<float> X, Y, Z;
+  std::uint32_t state = 12345;
+  auto uniform = [&](float lo, float hi) {
+    state = state * 1664525u + 1013904223u;
+    return lo + (hi - lo) * float(state >> 8) / float(1u << 24);
+  };
+  for (int j = 0; j < 4093; ++j) {
+    X.push_back(uniform(-2, 25)), Y.push_back(uniform(-2, 21)), Z.push_back(uniform(-1, 6));
+    if (j % 7 == 0) X.back() = std::round(X.back());  // on grid planes
+    if (j % 11 == 0) Y.back() = float(size[1] - 1);     // on the last row
+    if (j % 13 == 0) Z.back() = float(size[2] - 1);
+  }
+  X[0] = std::numeric_limits<float>::quiet_NaN(), Y[1] = std::numeric_limits<float>::infinity(), Z[2] = -std::numeric_limits<float>::infinity();
+  X[3] = -0.0f, Y[3] = -0.0f, Z[3] = -0.0f;
+  X[4] = 1e30f, Y[4] = -1e30f;
+  const auto variants = flow::detail::closureStepVariants();
+  ASSERT_EQ(variants.back(), "baseline");
+  std::vector<float> bx = X, by = Y, bz = Z;
+  for (int k = 0; k < 3; ++k) flow::detail::closureStep("baseline", f.data(), size, toVoxels, bx, by, bz);
+  // The baseline moves the points as the generic sampler does.
+  {
+    double largest = 0;
+    for (std::size_t j = 5; j < X.size(); ++j) {
+      double p[3] = {X[j], Y[j], Z[j]};
+      for (int k = 0; k < 3; ++k) {
+        double v[3];
+        flow::sampleTrilinear<3>(f.data(), size, p[0], p[1], p[2], v);
+        for (int a = 0; a < 3; ++a) p[a] += toVoxels[3 * a] * v[0] + toVoxels[3 * a + 1] * v[1] + toVoxels[3 * a + 2] * v[2];
+      }
+      largest = std::max({largest, std::abs(p[0] - bx[j]), std::abs(p[1] - by[j]), std::abs(p[2] - bz[j])});
+    }
+    EXPECT_LT(largest, 1e-4);
+  }
+  for (const auto& v : variants) {
+    SCOPED_TRACE(v);
+    std::vector<float> x = X, y = Y, z = Z;
+    for (int k = 0; k < 3; ++k) flow::detail::closureStep(v, f.data(), size, toVoxels, x, y, z);
+    EXPECT_EQ(std::memcmp(x.data(), bx.data(), 4 * x.size()), 0);
+    EXPECT_EQ(std::memcmp(y.data(), by.data(), 4 * y.size()), 0);
+    EXPECT_EQ(std::memcmp(z.data(), bz.data(), 4 * z.size()), 0);
+  }
+  std::printf("closure step variants run here: %zu (the widest: %s)\n", variants.size(), variants.front().c_str());
+  EXPECT_THROW(flow::detail::closureStep("no-such-isa", f.data(), size, toVoxels, X, Y, Z), std::invalid_argument);
 }
