@@ -45,13 +45,19 @@ struct Study {
   std::shared_ptr<StudyInputs> inputs;
 };
 
+// The phantom's image with `motion`, its labels for the share.
+std::shared_ptr<StudyInputs> inputsFor(const std::shared_ptr<const phantom::PhantomResult>& ph, std::shared_ptr<const MotionField4D> motion) {
+  auto inputs = std::make_shared<StudyInputs>(ph->image, ph);
+  inputs->setMotion(std::move(motion));
+  inputs->setLabels([ph](std::size_t t) { return ph->labelsOf(t); }, phantom::Myocardium);
+  return inputs;
+}
+
 Study makeStudy(const std::string& scene) {
   Study s;
   s.ph = std::make_shared<const phantom::PhantomResult>(phantom::simulatePhantom(phantom::loadScene(scene)));
-  s.inputs = std::make_shared<StudyInputs>(s.ph->image, s.ph);
   auto motion = std::make_shared<const flow::MotionResult>(flow::estimateMotion(s.ph->image, flow::FlowParams{}));
-  s.inputs->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
-  s.inputs->setLabels([ph = s.ph](std::size_t t) { return ph->labelsOf(t); }, phantom::Myocardium);
+  s.inputs = inputsFor(s.ph, std::shared_ptr<const MotionField4D>(motion, &motion->field));
   return s;
 }
 
@@ -254,17 +260,16 @@ int main(int argc, char** argv) {
         for (std::size_t i = 0; i < truthField->geometry.voxelsPerPhase(); ++i)
           if (labels[i] == phantom::Background) u[3 * i] = u[3 * i + 1] = u[3 * i + 2] = 0;
       }
-      auto truthInputs = std::make_shared<StudyInputs>(st.ph->image, st.ph);
-      truthInputs->setMotion(truthField);
-      truthInputs->setLabels([ph = st.ph](std::size_t t) { return ph->labelsOf(t); }, phantom::Myocardium);
+      auto truthInputs = inputsFor(st.ph, truthField);
       FramePipeline truthPipeline(truthInputs, Backend::OpenCL);
       std::vector<cv::Mat> tiles;
-      std::vector<std::string> runs = presets;
+      // Each preset on our motion, then those that read motion on the exact one.
+      std::vector<std::pair<std::string, bool>> runs;
+      for (const auto& name : presets) runs.emplace_back(name, false);
       for (const auto& name : presets)
-        if (tf::preset(name).usesMotion()) runs.push_back(name + " (true motion)");
-      for (const auto& run : runs) {
-        const bool truth = run.size() > presets.front().size() && run.ends_with(" (true motion)");
-        const std::string name = truth ? run.substr(0, run.size() - std::string(" (true motion)").size()) : run;
+        if (tf::preset(name).usesMotion()) runs.emplace_back(name, true);
+      for (const auto& [name, truth] : runs) {
+        const std::string run = truth ? name + " (true motion)" : name;
         const tf::TfDesign d = tf::preset(name);
         StudyInputs& inputs = truth ? *truthInputs : *st.inputs;
         FramePipeline& pipe = truth ? truthPipeline : pipeline;

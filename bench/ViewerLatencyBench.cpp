@@ -86,6 +86,10 @@ struct StallProbe {
     clock.start();
     timer.start();
   }
+  void reset() {  // watch afresh from here on
+    gaps.clear();
+    last = -1;
+  }
 };
 
 // The GUI thread's events, each timed: the longest blocks name their cause
@@ -274,8 +278,10 @@ int main(int argc, char** argv) {
 
   if (!study.empty()) {
     // Opening the study, each time in a viewer of its own, the GUI thread
-    // watched throughout (kernels in PoCL's cache from the runs above or
-    // before; the study's flow in this run's own, empty, motion cache):
+    // watched throughout (kernels in PoCL's cache from earlier runs; with
+    // --open-only the OpenCL device first opens as the study loads, as in
+    // a fresh application; the study's flow in this run's own, empty,
+    // motion cache):
     //   1. the intensity design: to the loaded study and its first frame;
     //      the chain is on, so the flow of the whole cycle starts in the
     //      background as the study opens;
@@ -289,8 +295,7 @@ int main(int argc, char** argv) {
       std::string what;
     };
     auto fresh = [&](StudyViewer& v, const char* preset) {
-      stalls.gaps.clear();
-      stalls.last = -1;
+      stalls.reset();
       app.longest(0);
       v.show();
       v.resize(viewer.size());
@@ -298,8 +303,7 @@ int main(int argc, char** argv) {
       v.setPreset(preset);
       pause(50);
       const Shown shown{at(stalls.gaps, 1.0), app.longest(2)};
-      stalls.gaps.clear();
-      stalls.last = -1;
+      stalls.reset();
       return shown;
     };
     auto ms = [](const QElapsedTimer& t) { return double(t.nsecsElapsed()) * 1e-6; };
@@ -322,8 +326,7 @@ int main(int argc, char** argv) {
       const double firstMs = ms(t);
       const double firstStall = at(stalls.gaps, 1.0);
       const std::string firstWhat = app.longest(2);
-      stalls.gaps.clear();  // the flow's row: from the first frame on
-      stalls.last = -1;
+      stalls.reset();  // the flow's row: from the first frame on
       if (!waitFor([&] { return other.hasMotion(); }, 300000)) {
         std::printf("\nopen the study: its flow did not finish within 5 minutes\n");
         return 1;

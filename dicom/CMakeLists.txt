@@ -3,6 +3,7 @@
 add_library(motiontf_dicom
   Anonymiser.cpp
   Allocator.cpp
+  ThreadPriority.cpp
   AtomicFile.cpp
   DicomValues.cpp
   SecondaryCapture.cpp

@@ -49,13 +49,17 @@ void BackgroundWork::load(const std::string& input) {
     } notify{this, generation};
     lowerThisThreadPriority();
     // The OpenCL device opens beside the load (loading its driver and
-    // compiler takes tens of ms): the study's frame pipeline, made on the
-    // GUI thread once the study is in, then finds it open. Opened here, its
-    // worker threads start below the GUI thread's priority.
+    // compiler takes tens of ms), and is open before `notify` tells the GUI
+    // thread: the study's frame pipeline, made there, then finds it open.
+    // Opened here, its worker threads start below the GUI thread's priority.
     auto device = std::async(std::launch::async, [] {
       lowerThisThreadPriority();
       ocl::Context::shared();
     });
+    struct DeviceOpen {
+      std::future<void>& f;
+      ~DeviceOpen() { f.wait(); }  // also when the load throws; declared after `notify`, so it runs first
+    } deviceOpen{device};
     return loadStudyOrScene(input, *progress, false);  // the viewer shows the study, not the phantom's truth
   });
   progressTimer_->start();

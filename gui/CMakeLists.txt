@@ -15,8 +15,6 @@ add_library(motiontf_gui
   StudyInput.cpp
   BackgroundWork.cpp
   BackgroundWork.h
-  ThreadPriority.cpp
-  ThreadPriority.h
   DesignHistory.cpp
   FrameWorker.cpp
   LoopExport.cpp

@@ -1,6 +1,7 @@
 #include "PacsDialog.h"
 
 #include "PacsNodes.h"
+#include "ThreadPriority.h"
 
 #include <QCheckBox>
 #include <QCoreApplication>
@@ -320,6 +321,7 @@ void PacsDialog::start(std::shared_ptr<Work> w) {
   showStatus(w->kind == Work::Kind::Search ? tr("Searching…") : w->kind == Work::Kind::Echo ? tr("Asking the node…") : tr("Retrieving…"));
   auto finished = std::make_shared<std::atomic<bool>>(false);
   Workers::get().add(std::thread([w, finished] {
+                       lowerThisThreadPriority();
                        w->run();
                        *finished = true;
                      }),

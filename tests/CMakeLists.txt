@@ -114,11 +114,13 @@ set_tests_properties(gui.StudyViewer.realSeries PROPERTIES TIMEOUT ${MOTIONTF_GU
   ENVIRONMENT "MOTIONTF_SCREENSHOTS=${CMAKE_BINARY_DIR}/screenshots;MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/screenshots)
 
-add_executable(gui_worker_priority_test gui/WorkerPriorityTest.cpp)
-target_link_libraries(gui_worker_priority_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
-vtk_module_autoinit(TARGETS gui_worker_priority_test MODULES ${VTK_LIBRARIES})
-add_test(NAME gui.WorkerPriority COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_worker_priority_test>)
-set_tests_properties(gui.WorkerPriority PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT})
+if(CMAKE_SYSTEM_NAME STREQUAL "Linux")  # threads' own nice values
+  add_executable(gui_worker_priority_test gui/WorkerPriorityTest.cpp)
+  target_link_libraries(gui_worker_priority_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
+  vtk_module_autoinit(TARGETS gui_worker_priority_test MODULES ${VTK_LIBRARIES})
+  add_test(NAME gui.WorkerPriority COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_worker_priority_test>)
+  set_tests_properties(gui.WorkerPriority PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT})
+endif()
 
 add_executable(gui_playback_test gui/PlaybackTest.cpp)
 target_link_libraries(gui_playback_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})

@@ -18,6 +18,7 @@
 #include "StudyInput.h"
 #include "StudyViewer.h"
 #include "TfDesign.h"
+#include "ThreadPriority.h"
 
 #include <QApplication>
 #include <QDir>
@@ -154,6 +155,7 @@ private:
     dialog->setAttribute(Qt::WA_DeleteOnClose);
     dialog->setMinimumDuration(0);
     auto result = std::make_shared<std::future<std::string>>(std::async(std::launch::async, [task, source, out] {
+      lowerThisThreadPriority();
       try {
         dicom::Anonymiser().anonymiseFolder(source.toStdString(), out.toStdString(), *task);
         return std::string();

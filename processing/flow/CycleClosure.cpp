@@ -31,6 +31,13 @@ namespace {
 // vector lanes (gathering the corners) where it has them, with the same
 // operations in the same order as one at a time, hence the same bits on
 // every processor (this file is built without fused multiply-adds).
+// std::clamp to [0, last], NaN and infinity to 0, with selects only.
+__attribute__((always_inline)) inline float clampTo(float v, float last) {
+  const float lo = v < 0.0f ? 0.0f : v;
+  const float c = last < lo ? last : lo;
+  return std::isfinite(v) ? c : 0.0f;
+}
+
 // One body, built once per instruction set below.
 __attribute__((always_inline)) inline void stepBody(const float* __restrict f, int nx, int ny, int nz, const float* __restrict toVoxels, float* __restrict X,
                                                     float* __restrict Y, float* __restrict Z, int count) {
@@ -39,13 +46,7 @@ __attribute__((always_inline)) inline void stepBody(const float* __restrict f, i
   const int strideY = 3 * nx, strideZ = 3 * nx * ny;
   const float m00 = toVoxels[0], m01 = toVoxels[1], m02 = toVoxels[2], m10 = toVoxels[3], m11 = toVoxels[4], m12 = toVoxels[5], m20 = toVoxels[6],
               m21 = toVoxels[7], m22 = toVoxels[8];
-  // Selects, not branches, throughout: std::clamp to [0, last] (NaN and
-  // infinity to 0), then truncation (floor, as c >= 0).
-  auto clampTo = [](float v, float last) {
-    const float lo = v < 0.0f ? 0.0f : v;
-    const float c = last < lo ? last : lo;
-    return std::isfinite(v) ? c : 0.0f;
-  };
+  // Selects, not branches, throughout; truncation is floor, as c >= 0.
   for (int j = 0; j < count; ++j) {
     const float x = X[j], y = Y[j], z = Z[j];
     const float cx = clampTo(x, lastXf), cy = clampTo(y, lastYf), cz = clampTo(z, lastZf);
@@ -74,7 +75,7 @@ __attribute__((always_inline)) inline void stepBody(const float* __restrict f, i
 
 #define MOTIONTF_STEP_ARGS const float *f, int nx, int ny, int nz, const float *toVoxels, float *X, float *Y, float *Z, int count
 void stepBaseline(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
-#if (defined(__GNUC__) || defined(__clang__)) && (defined(__x86_64__) || defined(__i386__))
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)  // (on i386 the baseline is x87, of other precision)
 #define MOTIONTF_STEP_VARIANTS
 __attribute__((target("avx2"))) void stepAvx2(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
 __attribute__((target("avx512f"))) void stepAvx512(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
@@ -94,6 +95,7 @@ std::vector<std::pair<std::string, StepFunction>> stepVariants() {
   return v;
 }
 
+// Chosen on the first call.
 StepFunction stepBlock() {
   static const StepFunction best = stepVariants().front().second;
   return best;
@@ -133,6 +135,8 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
   const auto& g = field.geometry;
   const std::size_t nt = g.size[3], n = g.voxelsPerPhase();
   if (nt < 2 || n == 0) return;
+  // Both implementations index a phase's field with 32-bit integers.
+  if (3 * n > std::size_t(std::numeric_limits<int>::max())) throw std::length_error("closeCycle: a phase's field is larger than 2^31 floats");
   const std::array<std::size_t, 3> size{g.size[0], g.size[1], g.size[2]};
   const auto& D = g.direction;  // columns are the image axes in LPS
   // A voxel whose flow is zero in every phase starts a trajectory that stays
@@ -143,7 +147,6 @@ void closeCycle(MotionField4D& field, Progress& progress, Backend backend) {
     const float* f = field.phase(t);
     for (std::size_t i = 0; i < n; ++i) moves[i] |= f[3 * i] != 0 || f[3 * i + 1] != 0 || f[3 * i + 2] != 0;
   }
-  if (3 * n > std::size_t(std::numeric_limits<int>::max())) throw std::length_error("closeCycle: a phase's field is larger than 2^31 floats");
   std::vector<std::uint32_t> movers;
   for (std::size_t i = 0; i < n; ++i)
     if (moves[i]) movers.push_back(std::uint32_t(i));
@@ -251,6 +254,7 @@ std::vector<std::string> closureStepVariants() {
 
 void closureStep(const std::string& variant, const float* field, const std::array<std::size_t, 3>& size, const float* toVoxels, std::vector<float>& X,
                  std::vector<float>& Y, std::vector<float>& Z) {
+  if (Y.size() != X.size() || Z.size() != X.size()) throw std::invalid_argument("closureStep: X, Y and Z differ in length");
   for (const auto& v : stepVariants())
     if (v.first == variant) return v.second(field, int(size[0]), int(size[1]), int(size[2]), toVoxels, X.data(), Y.data(), Z.data(), int(X.size()));
   throw std::invalid_argument("closureStep: this processor has no variant '" + variant + "'");

@@ -7,14 +7,13 @@
 #include "EmbeddedResources.h"
 #include "OpenCLContext.h"
 #include "RaySetup.h"
+#include "ThreadPriority.h"
 
 #include <chrono>
 #include <cstring>
 #include <future>
 #include <numeric>
 #include <stdexcept>
-
-#include <sys/resource.h>
 
 namespace motiontf::render {
 
@@ -224,8 +223,8 @@ void OpenCLRayCaster::startBuild(const std::string& name, const std::string& sou
   Context& ctx = *S.ctx;
   S.buildingName = name;
   S.building = std::async(std::launch::async, [&ctx, name, source] {
-    // Below the frames' priority (Linux: per thread): the compiler runs in this thread.
-    (void)setpriority(PRIO_PROCESS, 0, 10);
+    // Below the frames' priority: the compiler runs in this thread.
+    lowerThisThreadPriority(10);
     cl_program p = ctx.programFromSource(name, source);
     warmUp(ctx, p);
     return p;

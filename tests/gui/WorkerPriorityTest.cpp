@@ -1,9 +1,11 @@
 // The viewer's GUI thread outranks its workers: while a study loads and its
 // motion is computed (the flow on OpenCL's worker threads, the closure and
-// the evidence on threads of their own), every thread that does a tenth of a
-// second of work or more, other than the GUI thread and the GL rasteriser it
-// drives, runs at a lower priority than the GUI thread. A process of its own:
-// the OpenCL device must first open inside the viewer, as in the application.
+// the evidence on threads of their own) and its frames are made, every
+// thread started meanwhile that does any measurable work (a clock tick)
+// runs at a lower priority than the GUI thread. A process of its own: the
+// OpenCL device must first open inside the viewer, as in the application.
+#include "MotionCache.h"
+#include "OpenCLContext.h"
 #include "StudyViewer.h"
 #include "TestData.h"
 
@@ -28,7 +30,7 @@ namespace {
 struct ThreadUse {
   QString name;
   double cpuSeconds = 0;  // the most seen
-  int nice = 0;           // while it worked
+  int nice = 0;           // when it was seen so
 };
 
 // Every thread of this process now: its name, CPU time and nice value (/proc/self/task/*/stat).
@@ -58,7 +60,8 @@ private slots:
   void workersRunBelowTheGuiThread() {
     motiontf::test::ScratchDir cache;  // the motion is computed, not read from an earlier run's cache
     qputenv("MOTIONTF_CACHE_DIR", QByteArray::fromStdString(cache.path.string()));
-    const int guiNice = getpriority(PRIO_PROCESS, id_t(gettid()));
+    const int guiNice = getpriority(PRIO_PROCESS, 0);  // Linux: the calling thread's
+    if (guiNice >= 19) QSKIP("the process runs at nice 19: no lower priority is left for its workers");
     StudyViewer viewer;
     viewer.resize(700, 500);
     viewer.show();
@@ -76,17 +79,23 @@ private slots:
     QTRY_VERIFY_WITH_TIMEOUT(!viewer.isRendering(), 30000 * motiontf::test::kSlowdown);
     poll.stop();
     sample(seen);
-    QCOMPARE(getpriority(PRIO_PROCESS, id_t(gettid())), guiNice);
+    motiontf::flow::MotionCache::waitForPendingWrites();  // before the cache folder goes
+    QCOMPARE(getpriority(PRIO_PROCESS, 0), guiNice);
+    // The threads that were there before the study (the GUI thread, Qt's and
+    // the GL driver's) are not the viewer's workers.
     int workers = 0;
     for (const auto& [tid, u] : seen) {
-      const double worked = u.cpuSeconds - (before.count(tid) ? before[tid].cpuSeconds : 0.0);
-      if (worked < 0.1 || tid == long(gettid()) || u.name.startsWith("llvmpipe")) continue;
+      if (before.count(tid) || u.cpuSeconds <= 0) continue;
       ++workers;
       QVERIFY2(u.nice > guiNice, qPrintable(QString("thread %1 '%2' worked %3 s at nice %4, the GUI thread's is %5")
-                                                .arg(tid).arg(u.name).arg(worked, 0, 'f', 2).arg(u.nice).arg(guiNice)));
+                                                .arg(tid).arg(u.name).arg(u.cpuSeconds, 0, 'f', 2).arg(u.nice).arg(guiNice)));
     }
-    // The load, OpenCL's pool and the closure at least.
-    QVERIFY2(workers >= 3, qPrintable(QString("only %1 worker threads seen working").arg(workers)));
+    // The load and the motion task's threads at least; with an OpenCL device
+    // (open by now: asking does not open it here) also the device's opening
+    // and its pool, which the flow ran on.
+    const bool device = motiontf::ocl::Context::shared() != nullptr;
+    qInfo("%d worker threads seen working, OpenCL device: %s", workers, device ? "yes" : "no");
+    QVERIFY2(workers >= (device ? 5 : 3), qPrintable(QString("only %1 worker threads seen working").arg(workers)));
   }
 };
 
