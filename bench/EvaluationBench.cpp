@@ -54,13 +54,15 @@ struct Figure {
   std::vector<std::string> presets;
 };
 
-// The paper's figures by the attribute combinations they compare.
+// The paper's figures by the attribute combinations they compare, and the
+// evidence design beside the one it varies.
 const std::vector<Figure> kFigures = {
     {"fig3", {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion"}},
     {"fig8", {"fig3a-intensity", "fig3c-motion", "fig8c-motion-times-intensity"}},
     {"fig9", {"fig9-colour-motion", "fig9-colour-motion-times-intensity", "fig9-colour-motion-times-lut"}},
     {"fig10", {"fig10-standard-dvr", "fig10-motion-red-green"}},
     {"fig11", {"fig3b-intensity-gradient", "fig11-motion-gradient"}},
+    {"evidence", {"fig8c-motion-times-intensity", "evidence-times-intensity"}},  // ev, beside Figure 8's mu*I
 };
 
 struct Study {

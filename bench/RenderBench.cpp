@@ -244,7 +244,8 @@ int main(int argc, char** argv) {
     std::printf("\n## Heart visibility: share of composited opacity by the label of the voxel it came from\n\n");
     std::printf("| scene | design (preset) | opacity | myocardium, pose 0/20 | pose 90/20 | pose 200/-20 | myocardium mean | blood pool mean | static tissue mean | background mean |\n"
                 "|---|---|---|---|---|---|---|---|---|---|\n");
-    const std::vector<std::string> presets = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity", "fig11-motion-gradient"};
+    const std::vector<std::string> presets = {"fig3a-intensity", "fig3b-intensity-gradient", "fig3c-motion", "fig8c-motion-times-intensity", "fig11-motion-gradient",
+                                              "evidence-times-intensity"};
     const std::vector<std::pair<double, double>> poses = {{0.0, 20.0}, {90.0, 20.0}, {200.0, -20.0}};
     for (const std::string scene : {"distractors", "strain-intensity"}) {
       Study st = makeStudy(scene);
@@ -263,16 +264,24 @@ int main(int argc, char** argv) {
       auto truthInputs = inputsFor(st.ph, truthField);
       FramePipeline truthPipeline(truthInputs, Backend::OpenCL);
       std::vector<cv::Mat> tiles;
-      // Each preset on our motion, then those that read motion on the exact one.
-      std::vector<std::pair<std::string, bool>> runs;
-      for (const auto& name : presets) runs.emplace_back(name, false);
+      // Each preset on our motion; then those that read mu or gmu on the
+      // exact one (which carries no evidence: ev is 1 there).
+      struct Run {
+        std::string name, label;
+        StudyInputs* inputs;
+        FramePipeline* pipe;
+      };
+      std::vector<Run> runs;
+      for (const auto& name : presets) runs.push_back({name, name, st.inputs.get(), &pipeline});
       for (const auto& name : presets)
-        if (tf::preset(name).usesMotion()) runs.emplace_back(name, true);
-      for (const auto& [name, truth] : runs) {
-        const std::string run = truth ? name + " (true motion)" : name;
+        if (tf::preset(name).attributes() & (tf::UsesMu | tf::UsesGMu)) runs.push_back({name, name + " (true motion)", truthInputs.get(), &truthPipeline});
+      for (const Run& r : runs) {
+        const std::string& name = r.name;
+        const std::string& run = r.label;
+        const bool ours = r.pipe == &pipeline;
         const tf::TfDesign d = tf::preset(name);
-        StudyInputs& inputs = truth ? *truthInputs : *st.inputs;
-        FramePipeline& pipe = truth ? truthPipeline : pipeline;
+        StudyInputs& inputs = *r.inputs;
+        FramePipeline& pipe = *r.pipe;
         RenderSettings s;
         // share[label][pose]
         double share[4][3] = {};
@@ -284,7 +293,7 @@ int main(int argc, char** argv) {
             double total = 0, part = 0;
             for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], part += fb.labelOpacity[i];
             share[label][k] = total > 0 ? part / total : 0;
-            if (label == phantom::Myocardium && k == 0 && !truth) {
+            if (label == phantom::Myocardium && k == 0 && ours) {
               cv::Mat img = toImage(fb.colour, fb.width, fb.height);
               cv::putText(img, d.opacity.text(), {8, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.7, {255, 255, 255}, 2);
               cv::imwrite((out / ("visibility-" + scene + "-" + name + ".png")).string(), img);

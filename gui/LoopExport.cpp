@@ -122,7 +122,7 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   const std::size_t T = study->phases();
   for (const auto& t : o.tiles)
     if (t.design.usesMotion() && !study->motion())
-      throw std::invalid_argument("export: the design '" + t.design.name + "' reads mu or gmu, but no motion was computed for this study");
+      throw std::invalid_argument("export: the design '" + t.design.name + "' reads motion (mu, gmu or ev), but no motion was computed for this study");
   const int cols = o.tiles.size() == 1 ? 1 : 2, rows = o.tiles.size() == 4 ? 2 : 1;
   const int tileW = o.width / cols, tileH = o.height / rows;
   std::vector<std::unique_ptr<render::FramePipeline>> pipelines;

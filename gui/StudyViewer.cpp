@@ -165,7 +165,7 @@ void StudyViewer::connectWork() {
   });
   connect(d.work, &BackgroundWork::motionCancelled, this, [this, idle] {
     idle();
-    d_->ui.status->setText(tr("Motion cancelled; designs that read mu or gmu cannot be shown."));
+    d_->ui.status->setText(tr("Motion cancelled; designs that read mu, gmu or ev cannot be shown."));
   });
 }
 

@@ -109,6 +109,7 @@ std::vector<double> opacityHistogram(render::StudyInputs& study, const tf::TfDes
     if (uses & tf::UsesGI) a.gI = fv.attributes[1][i];
     if (uses & tf::UsesMu) a.mu = fv.attributes[2][i];
     if (uses & tf::UsesGMu) a.gmu = fv.attributes[3][i];
+    if (uses & tf::UsesEv) a.ev = fv.attributes[4][i];
     bins[std::min<std::size_t>(63, std::size_t(std::clamp(des.opacity.evaluate(a), 0.0, 1.0) * 64))] += 1;
   }
   return bins;

@@ -1,7 +1,7 @@
 // motiontf render: one frame of a TF design, written as PNG (and the motion
 // buffer as a two-component float .mha when asked), or the whole cycle
 // composed through the chain of flow. Flow is computed, through the cache,
-// only when the design reads mu or gmu or the chain needs it.
+// only when the design reads motion (mu, gmu or ev) or the chain needs it.
 #include "Commands.h"
 
 #include "CommandSupport.h"

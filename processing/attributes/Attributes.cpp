@@ -15,6 +15,7 @@ const char* attributeName(Attribute a) {
     case Attribute::gI: return "gI";
     case Attribute::mu: return "mu";
     case Attribute::gmu: return "gmu";
+    case Attribute::ev: return "ev";
   }
   return "?";
 }
@@ -63,7 +64,7 @@ void Attributes::intensityWindow() const {
 const MotionField4D& Attributes::motion() {
   std::lock_guard lock(mutex_);
   if (!motionField_) {
-    if (!motionProvider_) throw std::logic_error("mu/gmu asked for, but no motion source was given");
+    if (!motionProvider_) throw std::logic_error("mu, gmu or ev asked for, but no motion source was given");
     motionField_ = &motionProvider_();
   }
   return *motionField_;
@@ -80,7 +81,7 @@ inline float muAt(const float* u, const float* evidence, double stepScale, std::
 } // namespace
 
 double Attributes::studyScale(Attribute a) {
-  if (a == Attribute::I) return 1.0;
+  if (a == Attribute::I || a == Attribute::ev) return 1.0;
   std::lock_guard scaleLock(scaleMutex_);
   const std::size_t k = std::size_t(a);
   if (scale_[k] > 0) return scale_[k];
@@ -183,6 +184,11 @@ AttributeVolume Attributes::get(Attribute a, std::size_t phase) {
       break;
     }
     case Attribute::gmu: v = gradientMagnitude(*get(Attribute::mu, phase)); break;
+    case Attribute::ev: {
+      const float* e = motion().evidenceOf(phase);
+      v = e ? std::vector<float>(e, e + n) : std::vector<float>(n, 1.0f);
+      break;
+    }
   }
   auto volume = std::make_shared<const std::vector<float>>(std::move(v));
   std::lock_guard lock(mutex_);

@@ -1,7 +1,9 @@
 #pragma once
 // The transfer function's inputs per phase (paper §4): I (intensity
 // normalised to [0,1] per study with robust percentiles), gI = |grad I|,
-// mu and gmu = |grad mu|, gradients by central differences in physical units.
+// mu and gmu = |grad mu|, gradients by central differences in physical units;
+// ev, the motion's per-voxel evidence in [0, 1] (1 where the field carries
+// none: every voxel counts fully, as it does in mu).
 // mu = |v| * evidence * (typical phase step / this phase's step): mm per
 // typical phase step, counted only where the voxel is tissue that moved as
 // its flow says (flow/MotionEvidence.h), and with the time each phase pair
@@ -39,21 +41,21 @@ public:
   // 128 MiB, or MOTIONTF_ATTRIBUTE_CACHE_MB where set to a positive number
   // (a machine with memory to spare can keep every phase of every attribute).
   static std::size_t defaultCacheBytes();
-  // `motion` is called at most once, the first time mu or gmu is needed.
+  // `motion` is called at most once, the first time mu, gmu or ev is needed.
   Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion, std::size_t cacheBytes = defaultCacheBytes());
 
   // Voxels of one phase (x fastest), from the cache or computed, in their own
   // units: I normalised to the study's robust window, gI per mm, mu in mm
-  // per typical phase step, gmu per mm of that.
+  // per typical phase step, gmu per mm of that, ev in [0, 1].
   AttributeVolume get(Attribute a, std::size_t phase);
   // The one place the transfer function's inputs are brought into [0,1]:
-  // I as get() gives it; gI, mu and gmu divided by their 99th percentile
+  // I and ev as get() gives them; gI, mu and gmu divided by their 99th percentile
   // over the whole study (mu and gmu over the voxels that moved, so that
   // empty space does not set the scale), so that a value means the same in
   // every phase. Non-finite values give 0. The first call for an attribute
   // computes it for every phase.
   std::vector<float> normalised(Attribute a, std::size_t phase);
-  double studyScale(Attribute a);  // the divisor normalised() uses (1 for I)
+  double studyScale(Attribute a);  // the divisor normalised() uses (1 for I and ev)
   bool isCached(Attribute a, std::size_t phase) const;
   std::size_t cachedCount() const;
   std::size_t cachedBytes() const;
@@ -72,7 +74,7 @@ private:
   mutable std::once_flag windowOnce_;
   mutable double low_ = 0, high_ = 1;
   std::vector<double> stepScale_;
-  std::array<double, 4> scale_{1, 0, 0, 0};     // 0: not yet computed
+  std::array<double, kAttributeCount> scale_{1, 0, 0, 0, 1};  // 0: not yet computed (I and ev: 1)
   mutable std::mutex mutex_;
   std::mutex scaleMutex_;                        // held while a study scale is computed
   struct Entry {

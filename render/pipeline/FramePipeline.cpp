@@ -14,7 +14,7 @@ namespace motiontf::render {
 StudyInputs::StudyInputs(const Cine4D& cine, std::shared_ptr<const void> keepAlive) : cine_(cine), keepAlive_(std::move(keepAlive)) {
   attributes_ = std::make_unique<Attributes>(cine_, [this]() -> const MotionField4D& {
     std::lock_guard lock(mutex_);
-    if (!motion_) throw std::logic_error("mu or gmu asked for before the study's motion was computed");
+    if (!motion_) throw std::logic_error("mu, gmu or ev asked for before the study's motion was computed");
     return *motion_;
   });
 }
@@ -118,7 +118,7 @@ FrameBuffers FramePipeline::raycast(const View& view, std::size_t phase) {
   const AttributeSet uses = view.design.attributes() | (view.settings.shading ? AttributeSet(tf::UsesI) : 0u);
   const auto motion = study_->motion();
   if ((uses & kMotionAttributes) && !motion)
-    throw std::invalid_argument("the design '" + view.design.name + "' reads mu or gmu, but no motion was computed for this study; compute the flow first");
+    throw std::invalid_argument("the design '" + view.design.name + "' reads motion (mu, gmu or ev), but no motion was computed for this study; compute the flow first");
   if (rayCast_ == Backend::Reference) {
     const FrameVolumes fv = study_->volumes(phase, uses);
     return raycastReference(view.design, fv.inputs(), view.camera, view.settings);

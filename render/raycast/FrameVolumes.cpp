@@ -5,7 +5,7 @@ namespace motiontf::render {
 RenderInputs FrameVolumes::inputs() const {
   RenderInputs in;
   in.grid = grid;
-  for (int a = 0; a < 4; ++a) in.attributes[size_t(a)] = attributes[size_t(a)];
+  for (std::size_t a = 0; a < kAttributeCount; ++a) in.attributes[a] = attributes[a];
   in.displacementMm = displacementMm;
   in.labels = labels;
   in.heartLabel = heartLabel;

@@ -13,7 +13,7 @@ namespace motiontf::render {
 
 struct FrameVolumes {
   VolumeGrid grid;
-  std::array<std::vector<float>, 4> attributes;  // I, gI, mu, gmu; empty when not asked for
+  std::array<std::vector<float>, kAttributeCount> attributes;  // I, gI, mu, gmu, ev; empty when not asked for
   std::vector<float> displacementMm;             // empty when not asked for
   std::vector<std::uint8_t> labels;
   std::uint8_t heartLabel = 1;

@@ -20,7 +20,7 @@ void RenderSettings::validate() const {
 namespace detail {
 
 namespace {
-const char* const kAttributeNames[4] = {"I", "gI", "mu", "gmu"};
+const char* const kAttributeNames[kAttributeCount] = {"I", "gI", "mu", "gmu", "ev"};
 }
 
 void checkGrid(const VolumeGrid& g) {
@@ -33,9 +33,9 @@ void checkGrid(const VolumeGrid& g) {
 void checkDesign(const tf::TfDesign& design, const RenderSettings& s, unsigned available) {
   if (design.opacity.isColour()) throw std::invalid_argument("the design '" + design.name + "' has a colour (lut) as its opacity; opacity must be a number");
   const unsigned need = design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u);
-  for (int a = 0; a < 4; ++a)
+  for (int a = 0; a < int(kAttributeCount); ++a)
     if ((need & (1u << a)) && !(available & (1u << a))) {
-      if (a >= 2)
+      if (kMotionAttributes & (1u << a))
         throw std::invalid_argument("the design '" + design.name + "' reads " + kAttributeNames[a] +
                                     ", but no motion was computed for this study; compute the flow first");
       throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + kAttributeNames[a] + ", which was not supplied");
@@ -45,7 +45,7 @@ void checkDesign(const tf::TfDesign& design, const RenderSettings& s, unsigned a
 void checkVolumes(const RenderInputs& in, unsigned uses) {
   checkGrid(in.grid);
   const std::size_t n = in.grid.count();
-  for (int a = 0; a < 4; ++a)
+  for (int a = 0; a < int(kAttributeCount); ++a)
     if ((uses & (1u << a)) && in.attributes[size_t(a)].size() != n)
       throw std::invalid_argument(std::string("attribute ") + kAttributeNames[a] + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
                                   std::to_string(n) + " voxels");
@@ -63,7 +63,7 @@ void checkInputs(const tf::TfDesign& design, const RenderInputs& in, const Camer
   if (cam.width < 1 || cam.height < 1 || cam.width > 16384 || cam.height > 16384)
     throw std::invalid_argument("the output must be 1 to 16384 pixels per side, got " + std::to_string(cam.width) + " x " + std::to_string(cam.height));
   unsigned present = 0;
-  for (int a = 0; a < 4; ++a)
+  for (int a = 0; a < int(kAttributeCount); ++a)
     if (!in.attributes[size_t(a)].empty()) present |= 1u << a;
   detail::checkDesign(design, s, present);
   detail::checkVolumes(in, design.attributes() | (s.shading ? unsigned(tf::UsesI) : 0u));
@@ -414,7 +414,7 @@ BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<
   for (auto& b : ranges)
     for (auto& iv : b) iv = {1e30, -1e30};
   const auto& sz = g.size;
-  for (int a = 0; a < 4; ++a) {
+  for (int a = 0; a < int(kAttributeCount); ++a) {
     if (!(uses & (1u << a))) continue;
     const float* v = in.attributes[size_t(a)].data();
     for (std::size_t z = 0; z < sz[2]; ++z)
@@ -467,7 +467,7 @@ void classifyBlocks(RaySetup& r, const tf::TfDesign& design, const BlockRanges& 
   const unsigned uses = design.opacity.attributes();
   for (std::size_t b = 0; b < nb; ++b) {
     auto iv = ranges[b];
-    for (int a = 0; a < 4; ++a)
+    for (int a = 0; a < int(kAttributeCount); ++a)
       if (!(uses & (1u << a))) iv[size_t(a)] = {0, 0};
       else if (iv[size_t(a)].lo > iv[size_t(a)].hi) throw std::logic_error("classifyBlocks: no range of an attribute the design reads");
     const tf::Interval o = design.opacity.rangeOver(iv);

@@ -27,7 +27,7 @@ using VolumeGrid = Grid3;
 // fastest; only those the design names (and I when shading) are needed.
 struct RenderInputs {
   VolumeGrid grid;
-  std::array<std::span<const float>, 4> attributes;  // I, gI, mu, gmu
+  std::array<std::span<const float>, kAttributeCount> attributes;  // I, gI, mu, gmu, ev
   std::span<const float> displacementMm;             // 3 per voxel (this phase -> next); empty: motion buffer is 0
   std::span<const std::uint8_t> labels;              // optional: per-pixel opacity share of `heartLabel`
   std::uint8_t heartLabel = 1;

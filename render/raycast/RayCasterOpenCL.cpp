@@ -47,8 +47,9 @@ std::string withDesign(const std::string& gen) {
 const std::string& interpreterSource() {
   static const std::string source = withDesign(
       "#define USES_I ((Q[20] & 1) != 0)\n#define USES_GI ((Q[20] & 2) != 0)\n#define USES_MU ((Q[20] & 4) != 0)\n#define USES_GMU ((Q[20] & 8) != 0)\n"
-      "#define tf_opacity(a_I, a_gI, a_mu, a_gmu) run_scalar(opacityProgram, Q[21], (a_I), (a_gI), (a_mu), (a_gmu), colours)\n"
-      "#define tf_colour(a_I, a_gI, a_mu, a_gmu, colours) program_colour(colourProgram, Q[22], Q[23], (a_I), (a_gI), (a_mu), (a_gmu), (colours))\n");
+      "#define USES_EV ((Q[20] & 16) != 0)\n"
+      "#define tf_opacity(a_I, a_gI, a_mu, a_gmu, a_ev) run_scalar(opacityProgram, Q[21], (a_I), (a_gI), (a_mu), (a_gmu), (a_ev), colours)\n"
+      "#define tf_colour(a_I, a_gI, a_mu, a_gmu, a_ev, colours) program_colour(colourProgram, Q[22], Q[23], (a_I), (a_gI), (a_mu), (a_gmu), (a_ev), (colours))\n");
   return source;
 }
 
@@ -67,7 +68,7 @@ void warmUp(Context& ctx, cl_program program) {
   std::vector<int> q(kIntParams, 0);
   Buffer Q(ctx, q.size() * 4, CL_MEM_READ_ONLY, q.data()), dummy(ctx, 64);
   Kernel k(program, "raycast");
-  for (cl_uint a = 0; a < 20; ++a) k.arg(a, a == 12 ? Q : dummy);
+  for (cl_uint a = 0; a < 21; ++a) k.arg(a, a == 12 ? Q : dummy);
   k.run(ctx, 1);
   ocl::check(clFinish(ctx.queue()), "clFinish");
 }
@@ -81,10 +82,11 @@ std::string raycastKernelSource(const tf::TfDesign& d) {
   gen += "#define USES_GI " + std::to_string((u & tf::UsesGI) ? 1 : 0) + "\n";
   gen += "#define USES_MU " + std::to_string((u & tf::UsesMu) ? 1 : 0) + "\n";
   gen += "#define USES_GMU " + std::to_string((u & tf::UsesGMu) ? 1 : 0) + "\n";
+  gen += "#define USES_EV " + std::to_string((u & tf::UsesEv) ? 1 : 0) + "\n";
   gen += "// opacity: " + d.opacity.text() + "\n";
-  gen += "inline float tf_opacity(float a_I, float a_gI, float a_mu, float a_gmu) { return " + d.opacity.toOpenCL("LUT") + "; }\n";
+  gen += "inline float tf_opacity(float a_I, float a_gI, float a_mu, float a_gmu, float a_ev) { return " + d.opacity.toOpenCL("LUT") + "; }\n";
   gen += "// colour: " + d.colour.text() + "\n";
-  gen += "inline float3 tf_colour(float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) {\n";
+  gen += "inline float3 tf_colour(float a_I, float a_gI, float a_mu, float a_gmu, float a_ev, __global const float4* colours) {\n";
   gen += "#define LUT(x) cmap_table(colours, (x))\n";
   if (d.colour.isColour()) gen += "  return clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f);\n";
   else gen += "  return LUT(clamp(" + d.colour.toOpenCL("LUT") + ", 0.0f, 1.0f));\n";
@@ -107,7 +109,7 @@ struct OpenCLRayCaster::State {
   std::future<cl_program> building;
   std::chrono::steady_clock::time_point designSince;  // when the interpreted design was set
   std::size_t opacityProgramLength = 0, colourProgramLength = 0;  // the design's programs (0: too long to interpret)
-  Buffer attr[4], pre, disp, blockMoves, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
+  Buffer attr[kAttributeCount], pre, disp, blockMoves, labels, emptyRadius, curve, colours, correction, opacityProgram, colourProgram, dummy;
   detail::BlockRanges ranges;
   unsigned uses = 0;
   bool hasMotion = false, hasLabels = false, volumesReady = false, ready = false;
@@ -146,14 +148,14 @@ void OpenCLRayCaster::setVolumes(const RenderInputs& in, unsigned uses) {
   S.volumesReady = S.ready = false;
   detail::checkVolumes(in, uses);
   RenderInputs used = in;  // only what was asked for is uploaded and ranged
-  for (int a = 0; a < 4; ++a)
-    if (!(uses & (1u << a))) used.attributes[size_t(a)] = {};
+  for (std::size_t a = 0; a < kAttributeCount; ++a)
+    if (!(uses & (1u << a))) used.attributes[a] = {};
   if (in.grid.count() > (std::size_t(1) << 28)) throw std::invalid_argument("the volume is too large for the ray caster (over 2^28 voxels)");
   S.grid = in.grid;
   S.uses = uses;
   const std::size_t n = in.grid.count();
-  for (int a = 0; a < 4; ++a)
-    S.attr[a] = (uses & (1u << a)) ? Buffer(ctx, n * 4, CL_MEM_READ_ONLY, in.attributes[size_t(a)].data()) : Buffer();
+  for (std::size_t a = 0; a < kAttributeCount; ++a)
+    S.attr[a] = (uses & (1u << a)) ? Buffer(ctx, n * 4, CL_MEM_READ_ONLY, in.attributes[a].data()) : Buffer();
   S.hasMotion = !in.displacementMm.empty();
   S.disp = S.hasMotion ? Buffer(ctx, n * 12, CL_MEM_READ_ONLY, in.displacementMm.data()) : Buffer();
   if (S.hasMotion) {
@@ -204,7 +206,7 @@ void OpenCLRayCaster::setDesign(const tf::TfDesign& design, const RenderSettings
     S.pre = Buffer(ctx, n * 16);
     Kernel k(S.program, "classify");
     k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
-    k.arg(4, S.curve).arg(5, S.colours).arg(6, Q).arg(7, S.pre).arg(8, S.opacityProgram).arg(9, S.colourProgram);
+    k.arg(4, S.curve).arg(5, S.colours).arg(6, Q).arg(7, S.pre).arg(8, S.opacityProgram).arg(9, S.colourProgram).arg(10, orDummy(S.attr[4]));
     k.run(ctx, n);
     ocl::check(clFinish(ctx.queue()), "clFinish");
   } else {
@@ -344,7 +346,7 @@ FrameBuffers OpenCLRayCaster::render(const Camera& cam) {
   k.arg(0, orDummy(S.attr[0])).arg(1, orDummy(S.attr[1])).arg(2, orDummy(S.attr[2])).arg(3, orDummy(S.attr[3]));
   k.arg(4, orDummy(S.pre)).arg(5, orDummy(S.disp)).arg(6, orDummy(S.labels)).arg(7, S.emptyRadius).arg(8, S.curve).arg(9, S.correction);
   k.arg(10, S.colours).arg(11, P).arg(12, Q).arg(13, colour).arg(14, motion).arg(15, lab).arg(16, S.opacityProgram).arg(17, S.colourProgram);
-  k.arg(18, orDummy(S.blockMoves)).arg(19, tileRange);
+  k.arg(18, orDummy(S.blockMoves)).arg(19, tileRange).arg(20, orDummy(S.attr[4]));
   k.run(ctx, std::size_t((cam.width + 8 * side - 1) / (8 * side)) * std::size_t(blockRows) * 64);
   FrameBuffers fb;
   fb.width = cam.width, fb.height = cam.height;

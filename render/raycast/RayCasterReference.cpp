@@ -88,6 +88,7 @@ FrameBuffers raycastReference(const tf::TfDesign& D, const RenderInputs& in, con
     if (uses & tf::UsesGI) sampleAt(in.attributes[1], 1, n, p, &v), a.gI = unit(v);
     if (uses & tf::UsesMu) sampleAt(in.attributes[2], 1, n, p, &v), a.mu = unit(v);
     if (uses & tf::UsesGMu) sampleAt(in.attributes[3], 1, n, p, &v), a.gmu = unit(v);
+    if (uses & tf::UsesEv) sampleAt(in.attributes[4], 1, n, p, &v), a.ev = unit(v);
     return a;
   };
   // Pre-classification: the design per voxel, premultiplied, then interpolated.
@@ -100,6 +101,7 @@ FrameBuffers raycastReference(const tf::TfDesign& D, const RenderInputs& in, con
       if (uses & tf::UsesGI) a.gI = unit(in.attributes[1][i]);
       if (uses & tf::UsesMu) a.mu = unit(in.attributes[2][i]);
       if (uses & tf::UsesGMu) a.gmu = unit(in.attributes[3][i]);
+      if (uses & tf::UsesEv) a.ev = unit(in.attributes[4][i]);
       const double alpha = D.curve.at(D.opacity.evaluate(a));
       const tf::Rgb c = alpha > 0 ? D.colour.evaluateColour(a, lut) : tf::Rgb{0, 0, 0};
       for (int k = 0; k < 3; ++k) classified[4 * i + size_t(k)] = float(c[size_t(k)] * alpha);

@@ -30,7 +30,7 @@ struct RaySetup {
 
 // checkInputs in parts, for a caster that takes volumes and designs apart
 // (each throws std::invalid_argument, one sentence): the grid; a design
-// against the attributes `available` (bits I, gI, mu, gmu); the attributes
+// against the attributes `available` (bits I, gI, mu, gmu, ev); the attributes
 // in `uses`, the displacement and the labels against the grid.
 void checkGrid(const VolumeGrid& g);
 void checkDesign(const tf::TfDesign& design, const RenderSettings& s, unsigned available);
@@ -42,10 +42,10 @@ void setupVolume(RaySetup& r, const tf::TfDesign& design, const RenderInputs& in
 void setupCamera(RaySetup& r, const Camera& cam);
 
 // The volume part in two steps, so that a design edit redoes only the
-// second: per block, the range of each attribute (I, gI, mu, gmu; empty
+// second: per block, the range of each attribute (I, gI, mu, gmu, ev; empty
 // where not asked for) over the voxels its samples read, which depends on
 // the volumes alone; then the blocks' occupancy under a design.
-using BlockRanges = std::vector<std::array<tf::Interval, 4>>;
+using BlockRanges = std::vector<std::array<tf::Interval, kAttributeCount>>;
 std::array<int, 3> blockCounts(const VolumeGrid& g);
 void setupGrid(RaySetup& r, const VolumeGrid& g, const RenderSettings& s);  // all blocks occupied
 BlockRanges blockRanges(const RenderInputs& in, unsigned uses, const std::array<int, 3>& blocks);

@@ -23,7 +23,7 @@ enum class Op { Number, Attr, Neg, Add, Sub, Mul, Div, Min, Max, Clamp, Pow, Lut
 struct Node {
   Op op;
   double value = 0;       // Number
-  int attr = 0;           // Attr: 0 I, 1 gI, 2 mu, 3 gmu
+  int attr = 0;           // Attr: 0 I, 1 gI, 2 mu, 3 gmu, 4 ev
   bool colour = false;    // RGB-valued
   std::size_t pos = 0;    // where it starts in the text
   int depth = 1;          // of the tree below and including it
@@ -33,7 +33,7 @@ struct Node {
 namespace {
 
 using NodeP = std::shared_ptr<const Node>;
-const char* kAttrNames[4] = {"I", "gI", "mu", "gmu"};
+const char* kAttrNames[kAttributeCount] = {"I", "gI", "mu", "gmu", "ev"};
 constexpr double kHuge = 1e30;   // a range beyond this is refused as an overflow risk
 // Parsing and every later walk of the tree recurse once per level: a bound
 // far past any transfer function keeps them off the end of the stack.
@@ -51,7 +51,7 @@ Interval mul(Interval a, Interval b) {
 }
 
 // Interval of a node; throws where a value could be non-finite.
-Interval rangeOf(const Node& n, const std::array<Interval, 4>& in, bool check) {
+Interval rangeOf(const Node& n, const std::array<Interval, kAttributeCount>& in, bool check) {
   auto r = [&](std::size_t k) { return rangeOf(*n.args[k], in, check); };
   Interval out;
   switch (n.op) {
@@ -228,7 +228,7 @@ private:
       while (e < s_.size() && (std::isalnum(static_cast<unsigned char>(s_[e])) || s_[e] == '_')) ++e;
       const std::string name = s_.substr(i_, e - i_);
       i_ = e;
-      for (int k = 0; k < 4; ++k)
+      for (int k = 0; k < int(kAttributeCount); ++k)
         if (name == kAttrNames[k]) {
           auto n = std::make_shared<Node>();
           n->op = Op::Attr, n->attr = k, n->pos = p;
@@ -249,7 +249,7 @@ private:
           if (a->colour) throw ExpressionError(a->pos, std::string(f.name) + " takes numbers; lut(...) gives a colour");
         return make(f.op, p, args, f.op == Op::Lut);
       }
-      throw ExpressionError(p, "unknown name '" + name + "' (attributes: I, gI, mu, gmu; functions: min, max, clamp, pow, lut)");
+      throw ExpressionError(p, "unknown name '" + name + "' (attributes: I, gI, mu, gmu, ev; functions: min, max, clamp, pow, lut)");
     }
     throw ExpressionError(p, std::string("unexpected '") + c + "'");
   }
@@ -259,7 +259,7 @@ private:
   int nesting_ = 0;
 };
 
-double attrOf(const AttributeSample& s, int k) { return k == 0 ? s.I : k == 1 ? s.gI : k == 2 ? s.mu : s.gmu; }
+double attrOf(const AttributeSample& s, int k) { return k == 0 ? s.I : k == 1 ? s.gI : k == 2 ? s.mu : k == 3 ? s.gmu : s.ev; }
 
 // Evaluates per component (c = 0, 1, 2); scalars ignore c.
 double eval(const Node& n, const AttributeSample& s, const std::function<Rgb(double)>* lut, int c) {
@@ -340,7 +340,7 @@ unsigned usesOf(const Node& n) {
   return m;
 }
 
-const std::array<Interval, 4> kUnit = {Interval{0, 1}, Interval{0, 1}, Interval{0, 1}, Interval{0, 1}};
+const std::array<Interval, kAttributeCount> kUnit = {Interval{0, 1}, Interval{0, 1}, Interval{0, 1}, Interval{0, 1}, Interval{0, 1}};
 
 } // namespace
 
@@ -357,7 +357,7 @@ Expression Expression::parse(const std::string& text) {
 bool Expression::isColour() const { return root_ && root_->colour; }
 unsigned Expression::attributes() const { return root_ ? usesOf(*root_) : 0u; }
 Interval Expression::range() const { return rangeOf(*root_, kUnit, false); }
-Interval Expression::rangeOver(const std::array<Interval, 4>& in) const { return rangeOf(*root_, in, false); }
+Interval Expression::rangeOver(const std::array<Interval, kAttributeCount>& in) const { return rangeOf(*root_, in, false); }
 
 double Expression::evaluate(const AttributeSample& s, const std::function<Rgb(double)>* lut) const {
   if (!root_->colour) return eval(*root_, s, nullptr, 0);

@@ -1,6 +1,7 @@
 #pragma once
-// The transfer-function language (paper §4): an expression over the four
-// attributes I, gI, mu, gmu (each normalised to [0,1] per study), numbers,
+// The transfer-function language (paper §4): an expression over the
+// attributes I, gI, mu, gmu (each normalised to [0,1] per study) and ev (the
+// motion's evidence, in [0,1]; AttributeSet.h), numbers,
 // + - * /, min, max, clamp, pow, and lut(x) for the colour map.
 //
 //   opacity  mu*I          colour  lut(I)          colour  mu*lut(I)
@@ -27,7 +28,8 @@ enum AttributeBit : AttributeSet {
   UsesI = attributeBit(Attribute::I),
   UsesGI = attributeBit(Attribute::gI),
   UsesMu = attributeBit(Attribute::mu),
-  UsesGMu = attributeBit(Attribute::gmu)
+  UsesGMu = attributeBit(Attribute::gmu),
+  UsesEv = attributeBit(Attribute::ev)
 };
 
 // A refused expression: `position` is the 0-based character the message is
@@ -49,7 +51,7 @@ struct Interval {
 
 // The values the expression reads at one sample, each in [0,1].
 struct AttributeSample {
-  double I = 0, gI = 0, mu = 0, gmu = 0;
+  double I = 0, gI = 0, mu = 0, gmu = 0, ev = 0;
 };
 
 using Rgb = std::array<double, 3>;
@@ -67,7 +69,7 @@ public:
   // Range over every input in [0,1] (per component for a colour).
   Interval range() const;
   // Range when each attribute lies in the given interval (block skipping).
-  Interval rangeOver(const std::array<Interval, 4>& inputs) const;
+  Interval rangeOver(const std::array<Interval, kAttributeCount>& inputs) const;
 
   // Scalar value; for a colour expression, its mean of R, G, B.
   double evaluate(const AttributeSample& s, const std::function<Rgb(double)>* lut = nullptr) const;
@@ -75,14 +77,14 @@ public:
   Rgb evaluateColour(const AttributeSample& s, const std::function<Rgb(double)>& lut) const;
 
   // OpenCL C: a float expression (scalar) or float3 (colour), reading
-  // variables a_I, a_gI, a_mu, a_gmu and calling `lutName(x)` for lut.
+  // variables a_I, a_gI, a_mu, a_gmu, a_ev and calling `lutName(x)` for lut.
   std::string toOpenCL(const std::string& lutName) const;
 
   // The same steps as a postfix program for the ray caster's interpreter
   // (resources/kernels/raycast.cl, run_program): one instruction per node,
   // operands first; the opcodes' numbers are the kernel's. Empty when it
   // needs more than kMaxProgram instructions or kMaxStack stack entries.
-  enum class ProgramOp : int { Number = 0, I, gI, mu, gmu, Neg, Add, Sub, Mul, Div, Min, Max, Clamp, Pow, Lut };
+  enum class ProgramOp : int { Number = 0, I, gI, mu, gmu, ev, Neg, Add, Sub, Mul, Div, Min, Max, Clamp, Pow, Lut };
   struct Instruction {
     ProgramOp op;
     float value;  // Number's constant

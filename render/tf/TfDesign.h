@@ -1,6 +1,6 @@
 #pragma once
 // A transfer-function design (paper §4): what drives colour and what drives
-// opacity, each an Expression over I, gI, mu, gmu; the opacity value goes
+// opacity, each an Expression over I, gI, mu, gmu, ev; the opacity value goes
 // through an editable piecewise-linear curve, the colour through a colour
 // map. Saved as JSON with a version field; presets and colour maps are data
 // files embedded from resources/presets and resources/colormaps.
@@ -55,7 +55,7 @@ struct TfDesign {
   OpacityCurve curve;
 
   unsigned attributes() const { return colour.attributes() | opacity.attributes(); }
-  bool usesMotion() const { return (attributes() & (UsesMu | UsesGMu)) != 0; }
+  bool usesMotion() const { return (attributes() & (UsesMu | UsesGMu | UsesEv)) != 0; }
   // Stable text of everything that changes the rendered image (kernel cache key).
   std::string key() const;
 };

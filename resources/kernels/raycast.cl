@@ -2,9 +2,9 @@
 // of a TF design, writing the colour buffer (premultiplied RGBA) and the
 // motion buffer (composited 3D motion projected to pixels per frame).
 // Twin of render/raycast/RayCasterReference.cpp: the same steps in float.
-// The host prepends the design (RayCasterOpenCL.cpp): USES_I/GI/MU/GMU,
-// tf_opacity(a_I, a_gI, a_mu, a_gmu) and tf_colour(..., colours), whose
-// lut() reads the colour map's table.
+// The host prepends the design (RayCasterOpenCL.cpp): USES_I/GI/MU/GMU/EV,
+// tf_opacity(a_I, a_gI, a_mu, a_gmu, a_ev) and tf_colour(..., colours),
+// whose lut() reads the colour map's table.
 //
 // P (floats): 0 invPV[16], 16 PV[16], 32 worldToIndex[12], 44 boxLo[3],
 // 47 boxHi[3], 50 stepMm, 51 opacity exponent (step / unit; applied through
@@ -15,7 +15,7 @@
 // 8 pre-classified, 9 shading, 10 skipping, 11 has motion, 12 has labels,
 // 13 heart label, 14 curve points, 15 colour map points, 16..18 block size,
 // 19 any block occupied; for the interpreter: 20 attributes read (bits I,
-// gI, mu, gmu), 21 / 22 opacity / colour program lengths, 23 the colour
+// gI, mu, gmu, ev), 21 / 22 opacity / colour program lengths, 23 the colour
 // program is RGB-valued; 24 the row stride of the work-groups' blocks,
 // 25 tiles per block side (see raycast); 26 tiles per row of tileRange
 // (kTileSide pixels a side). classify reads 0..2, 14, 15 and 20..23.
@@ -58,31 +58,32 @@ inline float3 cmap_table(__global const float4* tab, float x) {
 // The interpreter: a design's expression as a postfix program (float2:
 // opcode, constant; tf::Expression::toProgram), for designs whose kernel is
 // not built yet. The same operations in the same order as the generated
-// code. Opcodes: 0 number, 1 I, 2 gI, 3 mu, 4 gmu, 5 neg, 6 +, 7 -, 8 *,
-// 9 /, 10 min, 11 max, 12 clamp, 13 pow, 14 lut.
+// code. Opcodes: 0 number, 1 I, 2 gI, 3 mu, 4 gmu, 5 ev, 6 neg, 7 +, 8 -,
+// 9 *, 10 /, 11 min, 12 max, 13 clamp, 14 pow, 15 lut.
 // One interpreter, written once for a scalar stack (opacity, scalar
 // colours) and for an RGB one (colour programs: scalars are carried as
 // (v, v, v), lut gives the map's RGB; a scalar program has no lut).
 #define DEFINE_INTERPRETER(NAME, T, LUT)                                                                                      \
-  inline T NAME(__global const float2* prog, int n, float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) { \
+  inline T NAME(__global const float2* prog, int n, float a_I, float a_gI, float a_mu, float a_gmu, float a_ev,               \
+                __global const float4* colours) {                                                                             \
     T st[16];                                                                                                                  \
     int sp = 0;                                                                                                                \
     for (int k = 0; k < n; ++k) {                                                                                              \
       const float2 ins = prog[k];                                                                                              \
       const int op = (int)ins.x;                                                                                               \
-      if (op <= 4) {                                                                                                           \
-        st[sp++] = (T)(op == 0 ? ins.y : op == 1 ? a_I : op == 2 ? a_gI : op == 3 ? a_mu : a_gmu);                            \
-      } else if (op == 5) {                                                                                                    \
+      if (op <= 5) {                                                                                                           \
+        st[sp++] = (T)(op == 0 ? ins.y : op == 1 ? a_I : op == 2 ? a_gI : op == 3 ? a_mu : op == 4 ? a_gmu : a_ev);           \
+      } else if (op == 6) {                                                                                                    \
         st[sp - 1] = -st[sp - 1];                                                                                              \
-      } else if (op == 12) {                                                                                                   \
+      } else if (op == 13) {                                                                                                   \
         sp -= 2;                                                                                                               \
         st[sp - 1] = fmin(fmax(st[sp - 1], st[sp]), st[sp + 1]);                                                               \
-      } else if (op == 14) {                                                                                                   \
+      } else if (op == 15) {                                                                                                   \
         st[sp - 1] = LUT(st[sp - 1]);                                                                                          \
       } else {                                                                                                                 \
         --sp;                                                                                                                  \
         const T a = st[sp - 1], b = st[sp];                                                                                    \
-        st[sp - 1] = op == 6 ? a + b : op == 7 ? a - b : op == 8 ? a * b : op == 9 ? a / b : op == 10 ? fmin(a, b) : op == 11 ? fmax(a, b) : pow(a, b); \
+        st[sp - 1] = op == 7 ? a + b : op == 8 ? a - b : op == 9 ? a * b : op == 10 ? a / b : op == 11 ? fmin(a, b) : op == 12 ? fmax(a, b) : pow(a, b); \
       }                                                                                                                        \
     }                                                                                                                          \
     return st[0];                                                                                                              \
@@ -92,9 +93,10 @@ inline float3 cmap_table(__global const float4* tab, float x) {
 DEFINE_INTERPRETER(run_scalar, float, SCALAR_LUT)
 DEFINE_INTERPRETER(run_colour, float3, COLOUR_LUT)
 
-inline float3 program_colour(__global const float2* prog, int n, int isColour, float a_I, float a_gI, float a_mu, float a_gmu, __global const float4* colours) {
-  if (isColour) return clamp(run_colour(prog, n, a_I, a_gI, a_mu, a_gmu, colours), 0.0f, 1.0f);
-  return cmap_table(colours, clamp(run_scalar(prog, n, a_I, a_gI, a_mu, a_gmu, colours), 0.0f, 1.0f));
+inline float3 program_colour(__global const float2* prog, int n, int isColour, float a_I, float a_gI, float a_mu, float a_gmu, float a_ev,
+                             __global const float4* colours) {
+  if (isColour) return clamp(run_colour(prog, n, a_I, a_gI, a_mu, a_gmu, a_ev, colours), 0.0f, 1.0f);
+  return cmap_table(colours, clamp(run_scalar(prog, n, a_I, a_gI, a_mu, a_gmu, a_ev, colours), 0.0f, 1.0f));
 }
 
 @DESIGN@
@@ -183,14 +185,15 @@ inline int slab(float3 o, float3 inv_d, float3 lo, float3 hi, float* t0, float* 
 // Pre-classification: the design per voxel, premultiplied RGBA.
 __kernel void classify(__global const float* vI, __global const float* vGI, __global const float* vMu, __global const float* vGMu,
                        __global const float* curve, __global const float4* colours, __global const int* Q, __global float* out,
-                       __global const float2* opacityProgram, __global const float2* colourProgram) {
+                       __global const float2* opacityProgram, __global const float2* colourProgram, __global const float* vEv) {
   const int i = get_global_id(0);
   if (i >= Q[0] * Q[1] * Q[2]) return;
   const float a_I = USES_I ? unit_clamp(vI[i]) : 0.0f, a_gI = USES_GI ? unit_clamp(vGI[i]) : 0.0f;
   const float a_mu = USES_MU ? unit_clamp(vMu[i]) : 0.0f, a_gmu = USES_GMU ? unit_clamp(vGMu[i]) : 0.0f;
-  const float alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu));
+  const float a_ev = USES_EV ? unit_clamp(vEv[i]) : 0.0f;
+  const float alpha = curve_at(curve, Q[14], tf_opacity(a_I, a_gI, a_mu, a_gmu, a_ev));
   float3 c = (float3)(0.0f);
-  if (alpha > 0.0f) c = tf_colour(a_I, a_gI, a_mu, a_gmu, colours);
+  if (alpha > 0.0f) c = tf_colour(a_I, a_gI, a_mu, a_gmu, a_ev, colours);
   out[4 * i] = c.x * alpha; out[4 * i + 1] = c.y * alpha; out[4 * i + 2] = c.z * alpha; out[4 * i + 3] = alpha;
 }
 
@@ -200,8 +203,8 @@ __kernel void classify(__global const float* vI, __global const float* vGI, __gl
       __global const float *curve, __global const float *correction, __global const float4 *colours, __global const float *P, \
       __global const int *Q, __global float *colour, __global float *motion, __global float *labelOpacity,                   \
       __global const float2 *opacityProgram, __global const float2 *colourProgram, __global const uchar *blockMoves,    \
-      __global const float2 *tileRange
-#define RAY_PASS vI, vGI, vMu, vGMu, pre, disp, labels, emptyRadius, curve, correction, colours, P, Q, colour, motion, labelOpacity, opacityProgram, colourProgram, blockMoves, tileRange
+      __global const float2 *tileRange, __global const float *vEv
+#define RAY_PASS vI, vGI, vMu, vGMu, pre, disp, labels, emptyRadius, curve, correction, colours, P, Q, colour, motion, labelOpacity, opacityProgram, colourProgram, blockMoves, tileRange, vEv
 #define kTileSide 8  // RaySetup.h
 
 __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
@@ -299,9 +302,10 @@ __attribute__((always_inline)) inline void cast_ray(int px, int py, RAY_ARGS) {
       const float a_gI = USES_GI ? unit_clamp(gather1(vGI, &cr)) : 0.0f;
       const float a_mu = USES_MU ? unit_clamp(gather1(vMu, &cr)) : 0.0f;
       const float a_gmu = USES_GMU ? unit_clamp(gather1(vGMu, &cr)) : 0.0f;
-      alpha = curve_at(curve, curvePoints, tf_opacity(a_I, a_gI, a_mu, a_gmu));
+      const float a_ev = USES_EV ? unit_clamp(gather1(vEv, &cr)) : 0.0f;
+      alpha = curve_at(curve, curvePoints, tf_opacity(a_I, a_gI, a_mu, a_gmu, a_ev));
       if (!(alpha > 0.0f)) continue;
-      rgb = tf_colour(a_I, a_gI, a_mu, a_gmu, colours);
+      rgb = tf_colour(a_I, a_gI, a_mu, a_gmu, a_ev, colours);
     }
     if (shading) {
       const float pp[3] = {p.x, p.y, p.z};

@@ -58,6 +58,23 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
   }
   EXPECT_GT(moving, 0u);
   EXPECT_EQ(a.get(Attribute::mu, 1), muVolume);  // cached, not recomputed
+  // ev is the field's evidence itself, already in [0, 1]: normalised() leaves it as it is.
+  const auto evVolume = a.get(Attribute::ev, 1);
+  ASSERT_EQ(evVolume->size(), mu.size());
+  std::size_t partial = 0;
+  for (size_t i = 0; i < mu.size(); ++i) {
+    ASSERT_EQ((*evVolume)[i], e[i]);
+    partial += e[i] > 0 && e[i] < 1;
+  }
+  EXPECT_GT(partial, 0u);
+  EXPECT_DOUBLE_EQ(a.studyScale(Attribute::ev), 1.0);
+  EXPECT_EQ(a.normalised(Attribute::ev, 1), *evVolume);
+  EXPECT_EQ(motionCalls, 1);
+  // A field that carries no evidence counts every voxel fully, as mu does.
+  MotionField4D bare = field;
+  bare.evidence.clear();
+  Attributes b(c, [&]() -> const MotionField4D& { return bare; });
+  for (float x : *b.get(Attribute::ev, 2)) ASSERT_EQ(x, 1.0f);
 }
 
 // The cache stays within its budget: the least recently used volumes go,

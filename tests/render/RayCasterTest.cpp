@@ -42,8 +42,20 @@ void expectFinite(const FrameBuffers& f) {
 }
 
 const FrameVolumes& phantomFrame() {
-  static const FrameVolumes f = motiontf::test::phantomFrameVolumes(
-      R"({"grid":{"size":[96,96,10],"spacingMm":[2.8,2.8,8],"phases":6},"anatomy":{"leftVentricle":{},"distractors":[{"kind":"chestWall","intensity":780},{"kind":"liver","intensity":260}]}})", 1);
+  static const FrameVolumes f = [] {
+    FrameVolumes g = motiontf::test::phantomFrameVolumes(
+        R"({"grid":{"size":[96,96,10],"spacingMm":[2.8,2.8,8],"phases":6},"anatomy":{"leftVentricle":{},"distractors":[{"kind":"chestWall","intensity":780},{"kind":"liver","intensity":260}]}})", 1);
+    // The phantom's true motion carries no evidence, so ev is 1 everywhere:
+    // a smooth pattern in [0, 1] instead, for the casters to disagree on if
+    // they read it differently.
+    auto& ev = g.attributes[std::size_t(Attribute::ev)];
+    const auto& s = g.grid.size;
+    for (std::size_t i = 0; i < ev.size(); ++i) {
+      const double x = double(i % s[0]), y = double((i / s[0]) % s[1]), z = double(i / (s[0] * s[1]));
+      ev[i] = float(0.5 + 0.5 * std::sin(0.21 * x + 0.4 * z) * std::cos(0.17 * y));
+    }
+    return g;
+  }();
   return f;
 }
 
@@ -61,7 +73,8 @@ TEST(RayCaster, OpenCLMatchesTheReference) {
   };
   const Case cases[] = {{"lut(I)", "I", Classification::Post, false, true, 30, 20},     {"lut(I)", "mu*I", Classification::Post, false, true, 120, -10},
                         {"mu*lut(I)", "gmu", Classification::Post, true, false, 200, 40}, {"lut(mu)", "mu", Classification::Pre, false, true, 300, 15},
-                        {"lut(I)", "gI", Classification::Pre, true, true, 10, 70}};
+                        {"lut(I)", "gI", Classification::Pre, true, true, 10, 70},        {"lut(ev)", "ev*I", Classification::Post, false, true, 75, 25},
+                        {"ev*lut(I)", "ev", Classification::Pre, false, false, 160, 10}};
   for (const Case& c : cases) {
     const auto d = design(c.colour, c.opacity);
     RenderSettings s;
@@ -100,7 +113,8 @@ TEST(RayCaster, TheInterpreterRendersAsTheDesignsOwnKernelDoes) {
   const Case cases[] = {{"mu*lut(I)", "clamp(I*1.3 - 0.2, 0, 1)*min(mu + 0.1, 1)", Classification::Post, false},
                         {"lut(-I + 1)", "pow(gI, 0.7) + 0.2*max(I, gmu)", Classification::Post, true},
                         {"lut(mu)*0.5 + lut(I)*0.5", "I/(1 + mu) - 0.05", Classification::Pre, false},
-                        {"max(mu, gI)", "I*0.8", Classification::Post, false}};  // a scalar colour: through the map
+                        {"max(mu, gI)", "I*0.8", Classification::Post, false},  // a scalar colour: through the map
+                        {"ev*lut(I)", "min(ev*1.2, 1)*I + 0.1*gmu", Classification::Post, false}};
   for (const Case& c : cases) {
     const auto d = design(c.colour, c.opacity);
     RenderSettings s;

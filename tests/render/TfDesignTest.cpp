@@ -42,8 +42,9 @@ const std::function<Rgb(double)> kGrey = [](double x) { return Rgb{x, x, x}; };
 } // namespace
 
 TEST(Expression, EvaluatesThePapersDesigns) {
-  AttributeSample s{0.8, 0.3, 0.5, 0.1};
+  AttributeSample s{0.8, 0.3, 0.5, 0.1, 0.7};
   EXPECT_DOUBLE_EQ(Expression::parse("mu").evaluate(s), 0.5);
+  EXPECT_DOUBLE_EQ(Expression::parse("ev*I").evaluate(s), 0.7 * 0.8);
   EXPECT_DOUBLE_EQ(Expression::parse("mu*I").evaluate(s), 0.4);
   EXPECT_DOUBLE_EQ(Expression::parse("gmu").evaluate(s), 0.1);
   EXPECT_DOUBLE_EQ(Expression::parse(" 2 * (I - gI) / (mu + 1) ").evaluate(s), 2 * (0.8 - 0.3) / 1.5);
@@ -64,6 +65,7 @@ TEST(Expression, KnowsWhatItReads) {
   EXPECT_EQ(Expression::parse("I").attributes(), unsigned(UsesI));
   EXPECT_EQ(Expression::parse("mu*I").attributes(), unsigned(UsesI | UsesMu));
   EXPECT_EQ(Expression::parse("lut(gmu) * gI").attributes(), unsigned(UsesGMu | UsesGI));
+  EXPECT_EQ(Expression::parse("ev*I").attributes(), unsigned(UsesEv | UsesI));
   EXPECT_EQ(Expression::parse("0.5").attributes(), 0u);
 }
 
@@ -110,10 +112,13 @@ TEST(Expression, RefusesDivisionsAndPowersThatCanBeInfinite) {
 
 TEST(Expression, RangeOverBlocksIsConservative) {
   const auto e = Expression::parse("mu*I - 0.2*gI");
-  const std::array<Interval, 4> in = {Interval{0.2, 0.4}, Interval{0.0, 0.5}, Interval{0.1, 0.3}, Interval{0, 0}};
+  const std::array<Interval, motiontf::kAttributeCount> in = {Interval{0.2, 0.4}, Interval{0.0, 0.5}, Interval{0.1, 0.3}, Interval{0, 0}, Interval{0.5, 0.6}};
   const Interval r = e.rangeOver(in);
   EXPECT_NEAR(r.lo, 0.2 * 0.1 - 0.1, 1e-12);
   EXPECT_NEAR(r.hi, 0.4 * 0.3, 1e-12);
+  const Interval q = Expression::parse("ev*I").rangeOver(in);
+  EXPECT_NEAR(q.lo, 0.5 * 0.2, 1e-12);
+  EXPECT_NEAR(q.hi, 0.6 * 0.4, 1e-12);
 }
 
 TEST(Expression, RandomExpressionsStayInsideTheirBoundsOverRandomBlocks) {
@@ -123,11 +128,11 @@ TEST(Expression, RandomExpressionsStayInsideTheirBoundsOverRandomBlocks) {
   // that is too tight would let the ray caster skip a block that is not empty.
   std::mt19937 rng(20261217);
   std::uniform_real_distribution<double> u(0, 1);
-  const char* names[4] = {"I", "gI", "mu", "gmu"};
+  const char* names[motiontf::kAttributeCount] = {"I", "gI", "mu", "gmu", "ev"};
   std::function<std::string(int)> gen = [&](int depth) -> std::string {
     const int pick = depth <= 0 ? int(u(rng) * 2) : int(u(rng) * 9);
     switch (pick) {
-    case 0: return names[int(u(rng) * 4) % 4];
+    case 0: return names[int(u(rng) * motiontf::kAttributeCount) % motiontf::kAttributeCount];
     case 1: return std::to_string(std::round(u(rng) * 200) / 100.0 - 0.5).substr(0, 5);
     case 2: return "(" + gen(depth - 1) + " + " + gen(depth - 1) + ")";
     case 3: return "(" + gen(depth - 1) + " - " + gen(depth - 1) + ")";
@@ -135,7 +140,7 @@ TEST(Expression, RandomExpressionsStayInsideTheirBoundsOverRandomBlocks) {
     case 5: return "(" + gen(depth - 1) + " / (" + gen(depth - 1) + " + 1.5))";
     case 6: return "min(" + gen(depth - 1) + ", " + gen(depth - 1) + ")";
     case 7: return "max(" + gen(depth - 1) + ", " + gen(depth - 1) + ")";
-    default: return u(rng) < 0.5 ? "clamp(" + gen(depth - 1) + ", 0.1, 0.6)" : std::string("pow(") + names[int(u(rng) * 4) % 4] + ", " + std::to_string(1 + int(u(rng) * 3)) + ")";
+    default: return u(rng) < 0.5 ? "clamp(" + gen(depth - 1) + ", 0.1, 0.6)" : std::string("pow(") + names[int(u(rng) * motiontf::kAttributeCount) % motiontf::kAttributeCount] + ", " + std::to_string(1 + int(u(rng) * 3)) + ")";
     }
   };
   int checked = 0, refused = 0;
@@ -149,7 +154,7 @@ TEST(Expression, RandomExpressionsStayInsideTheirBoundsOverRandomBlocks) {
       continue;
     }
     for (int b = 0; b < 5; ++b) {
-      std::array<Interval, 4> box;
+      std::array<Interval, motiontf::kAttributeCount> box;
       for (auto& in : box) {
         const double a = u(rng), c = u(rng);
         in = u(rng) < 0.2 ? Interval{a, a} : Interval{std::min(a, c), std::max(a, c)};
@@ -164,12 +169,12 @@ TEST(Expression, RandomExpressionsStayInsideTheirBoundsOverRandomBlocks) {
         ASSERT_GE(v, all.lo - 1e-9) << text;
         ASSERT_LE(v, all.hi + 1e-9) << text;
       };
-      for (int corner = 0; corner < 16; ++corner)
+      for (int corner = 0; corner < 32; ++corner)
         check({corner & 1 ? box[0].hi : box[0].lo, corner & 2 ? box[1].hi : box[1].lo, corner & 4 ? box[2].hi : box[2].lo,
-               corner & 8 ? box[3].hi : box[3].lo});
+               corner & 8 ? box[3].hi : box[3].lo, corner & 16 ? box[4].hi : box[4].lo});
       for (int n = 0; n < 300; ++n) {
         auto at = [&](const Interval& i) { return i.lo + u(rng) * (i.hi - i.lo); };
-        check({at(box[0]), at(box[1]), at(box[2]), at(box[3])});
+        check({at(box[0]), at(box[1]), at(box[2]), at(box[3]), at(box[4])});
       }
       ++checked;
     }
@@ -226,6 +231,7 @@ TEST(TfDesign, PresetsCoverThePapersFigures) {
   for (const char* c : {"lut(I)", "mu", "mu*I", "mu*lut(I)", "lut(mu)", "lut(gmu)"}) EXPECT_TRUE(colours.count(c)) << c;
   EXPECT_EQ(preset("fig10-motion-red-green").colourMap.name(), "red-green");
   EXPECT_TRUE(preset("fig3c-motion").usesMotion());
+  EXPECT_TRUE(preset("evidence-times-intensity").usesMotion());  // ev comes with the motion
   EXPECT_FALSE(preset("fig10-standard-dvr").usesMotion());
 }
 
