@@ -172,7 +172,7 @@ int main(int argc, char** argv) {
 
     std::printf("\n| method | ms/pair | systole mean / HD / Dice | diastole mean / HD / Dice | **mean** | base | mid | apex | mu concentration | closure myo median / p95 | closure tissue median / p95 |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
-    std::string evConcentrations;  // of the methods whose fields carry an evidence
+    std::vector<std::pair<std::string, double>> evConcentrations;  // of the methods whose fields carry an evidence
     for (const auto& m : methods) {
       Estimate est = m.run(study.cine);
       const auto fields = bench::imageAxisFields(est.field);
@@ -190,11 +190,7 @@ int main(int argc, char** argv) {
       const MotionField4D* fieldPtr = &est.field;
       Attributes attrs(study.cine, [fieldPtr]() -> const MotionField4D& { return *fieldPtr; });
       const double cMu = m.name == "no motion" ? NAN : concentration(attrs, Attribute::mu);
-      if (!est.field.evidence.empty()) {
-        char b[160];
-        std::snprintf(b, sizeof b, "%s%s %.2f", evConcentrations.empty() ? "" : ", ", m.name.c_str(), concentration(attrs, Attribute::ev));
-        evConcentrations += b;
-      }
+      if (!est.field.evidence.empty()) evConcentrations.emplace_back(m.name, concentration(attrs, Attribute::ev));
       const auto cm = bench::cycleClosureMm(myo, closurePhase, fields, g);
       const auto ct = bench::cycleClosureMm(tissue, closurePhase, fields, g);
       std::printf("| %s | %.0f | %.2f / %.2f / %.3f | %.2f / %.2f / %.3f | **%.2f** | %.2f | %.2f | %.2f | %.2f | %.2f / %.2f | %.2f / %.2f |\n", m.name.c_str(),
@@ -207,9 +203,16 @@ int main(int argc, char** argv) {
           << "," << mean(byRegion["apex"]) << "," << cMu << "," << percentile(cm, 0.5) << "," << percentile(cm, 0.95) << "," << percentile(ct, 0.5)
           << "," << percentile(ct, 0.95) << "\n";
     }
+    std::string ev;
+    for (const auto& [name, c] : evConcentrations) {
+      char b[160];
+      std::snprintf(b, sizeof b, "%s%s %.2f", ev.empty() ? "" : ", ", name.c_str(), c);
+      ev += b;
+    }
     std::printf("\nMass concentration inside the epicardium (1 = uniform): I %.2f, gI %.2f (mu per method above); ev (the evidence alone): %s\n", cI, cGI,
-                evConcentrations.empty() ? "none" : evConcentrations.c_str());
+                ev.empty() ? "none" : ev.c_str());
     csv << patient << ",\"I\",\"-\",,,,,,,,,,,," << cI << ",,,,\n" << patient << ",\"gI\",\"-\",,,,,,,,,,,," << cGI << ",,,,\n";
+    for (const auto& [name, c] : evConcentrations) csv << patient << ",\"ev (" << name << ")\",\"-\",,,,,,,,,,,," << c << ",,,,\n";
   }
   std::printf("\n## Mean contour distance over the patients\n\n| method | mean (mm) |\n|---|---|\n");
   for (const auto& m : methods)

@@ -119,7 +119,8 @@ stamp
 import glob, os, sys
 out = sys.argv[1]
 figures = {"fig3": "Figure 3: I, gI, mu", "fig8": "Figure 8: I, mu, mu*I", "fig9": "Figure 9: colour by mu",
-           "fig10": "Figure 10: standard DVR beside motion in red and green", "fig11": "Figure 11: the motion gradient"}
+           "fig10": "Figure 10: standard DVR beside motion in red and green", "fig11": "Figure 11: the motion gradient",
+           "evidence": "Beside Figure 8: mu*I and the evidence alone, ev*I"}
 for fig, title in figures.items():
     print(f"### {title}\n")
     for f in sorted(glob.glob(f"{out}/{fig}-*.png")):

@@ -37,7 +37,8 @@ struct CineLayout {
 
 // What a study costs in memory once loaded, per byte of its 4D float image:
 // the image itself, its motion field (3 floats a voxel), the motion evidence
-// (1), and the attributes gI, mu and gmu (3).
+// (1), and the attributes gI, mu and gmu (3). (ev, a copy of the evidence,
+// and every other attribute volume stay within the attribute cache's bound.)
 inline constexpr int kStudyBytesPerImageByte = 8;
 
 // The memory a study may take on this machine: three quarters of the smaller

@@ -1,5 +1,5 @@
 # motiontf_processing: the paper's Build stage (OpenCL context and program
-# cache, pyramidal 3D Lucas-Kanade flow, attributes I/gI/mu/gmu, motion evidence, cycle closure) and
+# cache, pyramidal 3D Lucas-Kanade flow, attributes I/gI/mu/gmu/ev, motion evidence, cycle closure) and
 # the scene-driven phantom with known motion (phantom/).
 find_package(OpenCL REQUIRED)
 find_package(PkgConfig REQUIRED)

@@ -586,7 +586,8 @@ OrthancPluginErrorCode onPlayer(OrthancPluginRestOutput* output, const char* url
 <label>Design <select id="design">
 <option>fig8c-motion-times-intensity</option><option>fig3a-intensity</option><option>fig3b-intensity-gradient</option>
 <option>fig3c-motion</option><option>fig9-colour-motion</option><option>fig9-colour-motion-times-intensity</option>
-<option>fig10-standard-dvr</option><option>fig10-motion-red-green</option><option>fig11-motion-gradient</option></select></label>
+<option>fig9-colour-motion-times-lut</option><option>fig10-standard-dvr</option><option>fig10-motion-red-green</option>
+<option>fig11-motion-gradient</option><option>evidence-times-intensity</option></select></label>
 <label>Size <select id="size"><option>512x512</option><option>768x768</option><option>1024x1024</option></select></label>
 <label><input type="checkbox" id="chain" checked> chain of flow</label>
 <button id="play">Render and play</button><div id="status"></div>

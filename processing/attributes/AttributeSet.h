@@ -16,6 +16,7 @@ constexpr AttributeSet attributeBit(Attribute a) { return 1u << unsigned(a); }
 constexpr AttributeSet kAllAttributes = (1u << kAttributeCount) - 1;
 constexpr AttributeSet kMotionAttributes = attributeBit(Attribute::mu) | attributeBit(Attribute::gmu) | attributeBit(Attribute::ev);
 constexpr Attribute kAttributes[kAttributeCount] = {Attribute::I, Attribute::gI, Attribute::mu, Attribute::gmu, Attribute::ev};
+static_assert(std::size_t(Attribute::ev) + 1 == kAttributeCount, "every attribute has its bit and its slot");
 
 const char* attributeName(Attribute a);
 

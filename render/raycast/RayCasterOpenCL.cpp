@@ -56,6 +56,12 @@ const std::string& interpreterSource() {
 // A design's own kernel, by its expressions (the context caches it by this and its source).
 std::string kernelName(const tf::TfDesign& d) { return "raycast:" + d.opacity.text() + "|" + d.colour.text(); }
 
+// raycast.cl's interpreter reads these numbers.
+using Op = tf::Expression::ProgramOp;
+static_assert(int(Op::I) == 1 && int(Op::gmu) == 4 && int(Op::ev) == 5 && int(Op::Neg) == 6 && int(Op::Add) == 7 && int(Op::Clamp) == 13 && int(Op::Pow) == 14 &&
+                  int(Op::Lut) == 15,
+              "the opcodes of raycast.cl's interpreter");
+
 std::vector<float> programOf(const tf::Expression& e) {
   std::vector<float> p;
   for (const auto& i : e.toProgram()) p.push_back(float(int(i.op))), p.push_back(i.value);

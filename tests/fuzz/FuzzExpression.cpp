@@ -1,5 +1,5 @@
 // The transfer-function language: any text either parses into an expression
-// whose every value over [0,1]^4 is finite and inside its own interval, or is
+// whose every value over [0,1]^5 is finite and inside its own interval, or is
 // refused with an ExpressionError that points inside the text.
 #include "Expression.h"
 
@@ -25,15 +25,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::function<Rgb(double)> lut = [](double x) { return Rgb{x, 1 - x, 0.5}; };
   const double corners[] = {0.0, 0.37, 1.0};
   for (double i : corners)
-    for (double m : corners) {
-      const AttributeSample s{i, 1 - i, m, 1 - m};
-      const double v = e.evaluate(s, &lut);
-      const bool outside = !e.isColour() && (v < range.lo - 1e-9 * (1 + std::abs(range.lo)) || v > range.hi + 1e-9 * (1 + std::abs(range.hi)));
-      if (!std::isfinite(v) || outside) {
-        std::fprintf(stderr, "value %.17g at I=%g mu=%g, range [%.17g, %.17g]\n", v, i, m, range.lo, range.hi);
-        __builtin_trap();
+    for (double m : corners)
+      for (double ev : corners) {
+        const AttributeSample s{i, 1 - i, m, 1 - m, ev};
+        const double v = e.evaluate(s, &lut);
+        const bool outside = !e.isColour() && (v < range.lo - 1e-9 * (1 + std::abs(range.lo)) || v > range.hi + 1e-9 * (1 + std::abs(range.hi)));
+        if (!std::isfinite(v) || outside) {
+          std::fprintf(stderr, "value %.17g at I=%g mu=%g ev=%g, range [%.17g, %.17g]\n", v, i, m, ev, range.lo, range.hi);
+          __builtin_trap();
+        }
       }
-    }
   (void)e.toOpenCL("lut");
   return 0;
 }

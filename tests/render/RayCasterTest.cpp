@@ -114,7 +114,8 @@ TEST(RayCaster, TheInterpreterRendersAsTheDesignsOwnKernelDoes) {
                         {"lut(-I + 1)", "pow(gI, 0.7) + 0.2*max(I, gmu)", Classification::Post, true},
                         {"lut(mu)*0.5 + lut(I)*0.5", "I/(1 + mu) - 0.05", Classification::Pre, false},
                         {"max(mu, gI)", "I*0.8", Classification::Post, false},  // a scalar colour: through the map
-                        {"ev*lut(I)", "min(ev*1.2, 1)*I + 0.1*gmu", Classification::Post, false}};
+                        {"ev*lut(I)", "min(ev*1.2, 1)*I + 0.1*gmu", Classification::Post, false},
+                        {"lut(ev)", "ev*0.9 + 0.05*I", Classification::Pre, false}};  // classify through the interpreter
   for (const Case& c : cases) {
     const auto d = design(c.colour, c.opacity);
     RenderSettings s;
@@ -342,6 +343,19 @@ TEST(RayCaster, SkippingNeverChangesTheImageOfRandomDesignsAndPoses) {
     }
   }
   EXPECT_GE(withEmptyBlocks, cases / 2) << "the block table marks almost nothing empty";
+  // The evidence's block ranges, every time: designs over ev, skipping on and off.
+  for (const char* o : {"ev*I", "min(ev, mu)"}) {
+    const auto d = design("lut(ev)", o, "rainbow", {{0, 0}, {0.2, 0}, {0.4, 0.7}, {1, 0.7}});
+    const Camera cam = orbitCamera(f.grid, 48, 40, 70, 25);
+    const auto setup = detail::makeRaySetup(d, f.inputs(), cam, on);
+    EXPECT_GT(std::count(setup.occupied.begin(), setup.occupied.end(), 0), 0) << o << ": no block skipped";
+    const auto a = raycastReference(d, f.inputs(), cam, on), b = raycastReference(d, f.inputs(), cam, off);
+    ASSERT_EQ(std::memcmp(a.colour.data(), b.colour.data(), a.colour.size() * 4), 0) << o;
+    if (haveOpenCL()) {
+      const auto c = raycastOpenCL(d, f.inputs(), cam, on), e = raycastOpenCL(d, f.inputs(), cam, off);
+      ASSERT_EQ(std::memcmp(c.colour.data(), e.colour.data(), c.colour.size() * 4), 0) << "OpenCL: " << o;
+    }
+  }
 }
 
 TEST(RayCaster, BlocksWithMotionAreThoseWhoseSamplesReadIt) {
@@ -513,12 +527,15 @@ TEST(RayCaster, HardCases) {
     RenderInputs noMotion = f.inputs();
     noMotion.attributes[2] = {};
     noMotion.attributes[3] = {};
-    try {
-      (void)raycastReference(design("lut(I)", "mu*I"), noMotion, cam, s);
-      ADD_FAILURE() << "accepted";
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find("reads mu, but no motion was computed"), std::string::npos) << e.what();
-    }
+    noMotion.attributes[4] = {};
+    for (const char* o : {"mu*I", "ev*I"})
+      try {
+        (void)raycastReference(design("lut(I)", o), noMotion, cam, s);
+        ADD_FAILURE() << o << " accepted";
+      } catch (const std::invalid_argument& e) {
+        const std::string want = std::string("reads ") + (o[0] == 'm' ? "mu" : "ev") + ", but no motion was computed";
+        EXPECT_NE(std::string(e.what()).find(want), std::string::npos) << e.what();
+      }
     if (haveOpenCL()) {
       EXPECT_THROW((void)raycastOpenCL(design("lut(I)", "gmu"), noMotion, cam, s), std::invalid_argument);
     } else

@@ -58,7 +58,7 @@ inline FrameVolumes sliceOf(const FrameVolumes& f, std::size_t z) {
   o.grid.size[2] = 1;
   for (int r = 0; r < 3; ++r) o.grid.originMm[size_t(r)] += f.grid.direction[size_t(3 * r + 2)] * double(z) * f.grid.spacingMm[2];
   const std::size_t n = f.grid.size[0] * f.grid.size[1];
-  for (int a = 0; a < 4; ++a)
+  for (std::size_t a = 0; a < kAttributeCount; ++a)
     if (!f.attributes[size_t(a)].empty()) o.attributes[size_t(a)].assign(f.attributes[size_t(a)].begin() + long(z * n), f.attributes[size_t(a)].begin() + long((z + 1) * n));
   if (!f.displacementMm.empty()) o.displacementMm.assign(f.displacementMm.begin() + long(3 * z * n), f.displacementMm.begin() + long(3 * (z + 1) * n));
   return o;
