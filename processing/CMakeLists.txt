@@ -22,11 +22,12 @@ add_library(motiontf_processing
   phantom/PhantomWriter.cpp
   phantom/Scene.cpp
 )
-# The cycle closure's chains run across trajectories in vector lanes
-# (flow/CycleClosure.cpp): vectorised at -O3, and with no fused
-# multiply-adds, so that each processor's clone gives the same bits.
+# The cycle closure's chains and the evidence's residuals run across
+# trajectories and voxels in vector lanes (flow/CycleClosure.cpp,
+# flow/MotionEvidence.cpp): vectorised at -O3, and with no fused
+# multiply-adds, so that each processor's build gives the same bits.
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  set_source_files_properties(flow/CycleClosure.cpp PROPERTIES COMPILE_OPTIONS "-O3;-ffp-contract=off;-fno-fast-math")
+  set_source_files_properties(flow/CycleClosure.cpp flow/MotionEvidence.cpp PROPERTIES COMPILE_OPTIONS "-O3;-ffp-contract=off;-fno-fast-math")
 endif()
 target_include_directories(motiontf_processing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/phantom
   ${CMAKE_CURRENT_SOURCE_DIR}/flow ${CMAKE_CURRENT_SOURCE_DIR}/opencl ${CMAKE_CURRENT_SOURCE_DIR}/attributes)

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <stdexcept>
 
 namespace motiontf::flow {
 namespace {
@@ -58,6 +60,118 @@ NoiseEstimate noiseOfSamples(std::vector<float> s) {
   e.tissueLow = zero + 2 * e.sigma;
   e.tissueHigh = zero + 4 * e.sigma;
   return e;
+}
+
+// One row (y, z) of the residuals: r0 = (I - J)^2 at the voxel, rv =
+// (I - J(x + v))^2 with J sampled trilinearly where the field moves it (v
+// the field along the image axes, times `scale`), r0 where it does not or
+// where the sample is not finite. For a J with finite values only:
+// sampleTrilinear<1> with all eight corners read, a corner of zero weight
+// adding a zero that changes no residual, so that the loop runs across
+// voxels in vector lanes with the same values (this file is built without
+// fused multiply-adds). residualsAnyJ is the same for any J.
+struct RowArgs {
+  const float* I;       // the row of I
+  const float* J;       // all of J
+  const float* u;       // the row of the field (3 floats a voxel, patient axes)
+  double D[9];          // the field's direction (columns: the image axes)
+  double scale, spacing[3];
+  int nx, ny, nz, y, z;
+};
+
+__attribute__((always_inline)) inline double unitClamp(double p, double last) {
+  const double lo = p < 0.0 ? 0.0 : p;
+  const double c = last < lo ? last : lo;
+  return std::isfinite(p) ? c : 0.0;
+}
+
+__attribute__((always_inline)) inline void residualRowBody(const RowArgs& A, double* __restrict r0, double* __restrict rv) {
+  const int nx = A.nx, ny = A.ny, lastX = A.nx - 1, lastY = A.ny - 1, lastZ = A.nz - 1;
+  const double D0 = A.D[0], D1 = A.D[1], D2 = A.D[2], D3 = A.D[3], D4 = A.D[4], D5 = A.D[5], D6 = A.D[6], D7 = A.D[7], D8 = A.D[8];
+  const float* __restrict I = A.I;
+  const float* __restrict J = A.J;
+  const float* __restrict u = A.u;
+  const float* __restrict Jrow = A.J + (std::size_t(A.z) * std::size_t(ny) + std::size_t(A.y)) * std::size_t(nx);
+  for (int x = 0; x < nx; ++x) {
+    // Widened first, then tested (the same values; a float test feeding a
+    // double select keeps the compiler from vectorising the loop).
+    const double ia = I[x], jb = Jrow[x];
+    const double a = std::isfinite(ia) ? ia : 0.0;
+    const double b = std::isfinite(jb) ? jb : 0.0;
+    const double e0 = (a - b) * (a - b);
+    // MotionField4D::inImageAxes, voxel by voxel.
+    const double f0 = u[3 * x], f1 = u[3 * x + 1], f2 = u[3 * x + 2];
+    // Rounded to float, as the field's voxel is, then widened again.
+    const double v0 = float(A.scale * (D0 * f0 + D3 * f1 + D6 * f2));
+    const double v1 = float(A.scale * (D1 * f0 + D4 * f1 + D7 * f2));
+    const double v2 = float(A.scale * (D2 * f0 + D5 * f1 + D8 * f2));
+    const bool still = (v0 == 0) & (v1 == 0) & (v2 == 0);  // the sample at the voxel itself: J there
+    const double cx = unitClamp(double(x) + v0 / A.spacing[0], double(lastX));
+    const double cy = unitClamp(double(A.y) + v1 / A.spacing[1], double(lastY));
+    const double cz = unitClamp(double(A.z) + v2 / A.spacing[2], double(lastZ));
+    const int ix = int(cx), iy = int(cy), iz = int(cz);
+    const int x0 = ix < lastX ? ix : lastX, y0 = iy < lastY ? iy : lastY, z0 = iz < lastZ ? iz : lastZ;
+    const int x1 = x0 < lastX ? x0 + 1 : lastX, y1 = y0 < lastY ? y0 + 1 : lastY, z1 = z0 < lastZ ? z0 + 1 : lastZ;
+    const double tx = cx - double(x0), ty = cy - double(y0), tz = cz - double(z0);
+    const double wz0 = 1 - tz, wy0 = 1 - ty, wx0 = 1 - tx;
+    const int r00 = (z0 * ny + y0) * nx, r01 = (z0 * ny + y1) * nx, r10 = (z1 * ny + y0) * nx, r11 = (z1 * ny + y1) * nx;
+    // Corners in sampleTrilinear's order (z, then y, then x), its weights as it makes them.
+    double w = 0;
+    w += wx0 * wy0 * wz0 * double(J[r00 + x0]);
+    w += tx * wy0 * wz0 * double(J[r00 + x1]);
+    w += wx0 * ty * wz0 * double(J[r01 + x0]);
+    w += tx * ty * wz0 * double(J[r01 + x1]);
+    w += wx0 * wy0 * tz * double(J[r10 + x0]);
+    w += tx * wy0 * tz * double(J[r10 + x1]);
+    w += wx0 * ty * tz * double(J[r11 + x0]);
+    w += tx * ty * tz * double(J[r11 + x1]);
+    const double ev = (a - w) * (a - w);
+    r0[x] = e0;
+    rv[x] = still | !std::isfinite(w) ? e0 : ev;
+  }
+}
+
+void residualRowBaseline(const RowArgs& A, double* r0, double* rv) { residualRowBody(A, r0, rv); }
+
+// The same residuals voxel by voxel through sampleTrilinear<1>, which reads
+// only the corners of non-zero weight: for any J.
+void residualsAnyJ(const RowArgs& A, double* r0, double* rv) {
+  const std::array<std::size_t, 3> size{std::size_t(A.nx), std::size_t(A.ny), std::size_t(A.nz)};
+  const float* Jrow = A.J + (std::size_t(A.z) * size[1] + std::size_t(A.y)) * size[0];
+  for (int x = 0; x < A.nx; ++x) {
+    const double a = std::isfinite(A.I[x]) ? A.I[x] : 0.0;
+    const double b = std::isfinite(Jrow[x]) ? Jrow[x] : 0.0;
+    r0[x] = (a - b) * (a - b);
+    const float* f = A.u + 3 * x;
+    float v[3];
+    for (int k = 0; k < 3; ++k) v[k] = float(A.scale * (A.D[k] * f[0] + A.D[3 + k] * f[1] + A.D[6 + k] * f[2]));
+    if (v[0] == 0 && v[1] == 0 && v[2] == 0) {
+      rv[x] = r0[x];  // the sample at the voxel itself: J there
+      continue;
+    }
+    double w;
+    sampleTrilinear<1>(A.J, size, double(x) + v[0] / A.spacing[0], double(A.y) + v[1] / A.spacing[1], double(A.z) + v[2] / A.spacing[2], &w);
+    rv[x] = std::isfinite(w) ? (a - w) * (a - w) : r0[x];
+  }
+}
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)  // (on i386 the baseline is x87, of other precision)
+#define MOTIONTF_ROW_VARIANTS
+__attribute__((target("avx2"))) void residualRowAvx2(const RowArgs& A, double* r0, double* rv) { residualRowBody(A, r0, rv); }
+__attribute__((target("avx512f"))) void residualRowAvx512(const RowArgs& A, double* r0, double* rv) { residualRowBody(A, r0, rv); }
+#endif
+
+using RowFunction = void (*)(const RowArgs&, double*, double*);
+
+// The widest this processor runs, chosen on the first call.
+RowFunction residualRow() {
+  static const RowFunction best = [] {
+#if defined(MOTIONTF_ROW_VARIANTS)
+    if (__builtin_cpu_supports("avx512f")) return RowFunction(residualRowAvx512);
+    if (__builtin_cpu_supports("avx2")) return RowFunction(residualRowAvx2);
+#endif
+    return RowFunction(residualRowBaseline);
+  }();
+  return best;
 }
 
 // The estimate's scale replaced by `sigma`, its tissue ramp with it.
@@ -154,24 +268,27 @@ std::vector<float> motionEvidence(const Volume& I, const Volume& J, const Motion
   const auto& g = field.geometry;
   if (n == 0 || J.count() != n || g.size[0] != nx || g.size[1] != ny || g.size[2] != nz || fieldPhase >= g.size[3] || field.data.size() != 3 * n * g.size[3])
     return out;
+  if (n > std::size_t(std::numeric_limits<int>::max())) throw std::length_error("motionEvidence: a phase of more than 2^31 voxels");
   std::vector<double> r0(n), rv(n);
+  RowArgs args{};
+  args.J = J.data.data();
+  for (int k = 0; k < 9; ++k) args.D[k] = g.direction[std::size_t(k)];
+  args.scale = scale;
+  for (int k = 0; k < 3; ++k) args.spacing[k] = I.spacingMm[std::size_t(k)];
+  args.nx = int(nx), args.ny = int(ny), args.nz = int(nz);
+  // A J with a value that is not finite takes the plain path, where a
+  // corner of zero weight is not read at all.
+  const bool finiteJ = std::all_of(J.data.begin(), J.data.end(), [](float v) { return std::isfinite(v); });
+  const RowFunction row = finiteJ ? residualRow() : residualsAnyJ;
+  const float* fieldPhaseData = field.phase(fieldPhase);
   for (std::size_t z = 0; z < nz; ++z)
-    for (std::size_t y = 0; y < ny; ++y)
-      for (std::size_t x = 0; x < nx; ++x) {
-        const std::size_t i = (z * ny + y) * nx + x;
-        const double a = std::isfinite(I.data[i]) ? I.data[i] : 0.0;
-        const double b = std::isfinite(J.data[i]) ? J.data[i] : 0.0;
-        r0[i] = (a - b) * (a - b);
-        const std::array<float, 3> u = field.inImageAxes(fieldPhase, i, scale);
-        if (u[0] == 0 && u[1] == 0 && u[2] == 0) {
-          rv[i] = r0[i];  // the sample at the voxel itself: J there
-          continue;
-        }
-        double w;
-        sampleTrilinear<1>(J.data.data(), J.size, double(x) + u[0] / I.spacingMm[0], double(y) + u[1] / I.spacingMm[1],
-                           double(z) + u[2] / I.spacingMm[2], &w);
-        rv[i] = std::isfinite(w) ? (a - w) * (a - w) : r0[i];
-      }
+    for (std::size_t y = 0; y < ny; ++y) {
+      const std::size_t i = (z * ny + y) * nx;
+      args.I = I.data.data() + i;
+      args.u = fieldPhaseData + 3 * i;
+      args.y = int(y), args.z = int(z);
+      row(args, r0.data() + i, rv.data() + i);
+    }
   const double s2 = 2 * noise.sigma * noise.sigma;
   const double ramp = noise.tissueHigh - noise.tissueLow;
   for (std::size_t z = 0; z < nz; ++z)

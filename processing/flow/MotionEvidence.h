@@ -18,7 +18,8 @@
 //              featureless region (r0 ~ 0) and a voxel carried along by a
 //              neighbour's motion (rv >= r0) get ~0.
 // evidence = tissue * changed * explained. Plain C++ for both flow backends: it reads
-// the finished flow, one sample per voxel.
+// the finished flow, one sample per voxel (across voxels in vector lanes
+// where J is finite everywhere, with the same values as voxel by voxel).
 #include "Cine4D.h"
 #include "LucasKanade3D.h"
 #include "MotionField4D.h"

@@ -14,6 +14,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <limits>
 
 using namespace motiontf;
 using namespace motiontf::flow;
@@ -185,4 +187,51 @@ TEST(MotionEvidence, PhaseStepsComeFromTriggerTimesAndTheRRInterval) {
   for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
   c.rrIntervalMs = 400;  // shorter than the last trigger time
   for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
+}
+
+// The evidence's residuals run across voxels in vector lanes when J is
+// finite everywhere, and voxel by voxel (reading only corners of non-zero
+// weight) when it is not: both give the same evidence, bit for bit, over a
+// field that moves voxels by up to two voxels in every direction, on and
+// off the grid's planes and past its edges.
+TEST(MotionEvidence, TheVectorPathGivesThePlainPathsBits) {
+  CineGeometry g;
+  g.size = {37, 29, 7, 2};
+  g.spacingMm = {1.4, 1.3, 6.0};
+  const double c = std::cos(0.3), s = std::sin(0.3);
+  g.direction = {c, -s, 0, s, c, 0, 0, 0, 1};
+  const std::size_t n = g.voxelsPerPhase();
+  Volume I, J;
+  I.size = J.size = {g.size[0], g.size[1], g.size[2]};
+  I.spacingMm = J.spacingMm = g.spacingMm;
+  I.data.resize(n), J.data.resize(n);
+  MotionField4D field(g);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double x = double(i % g.size[0]), y = double((i / g.size[0]) % g.size[1]), z = double(i / (g.size[0] * g.size[1]));
+    I.data[i] = float(0.5 + 0.4 * std::sin(0.31 * x + 0.2 * z) * std::cos(0.23 * y));
+    J.data[i] = float(0.5 + 0.4 * std::sin(0.31 * x + 0.5 + 0.2 * z) * std::cos(0.23 * y - 0.3));
+    float* u = field.phase(0) + 3 * i;
+    if (i % 5 == 0) continue;  // some voxels do not move
+    u[0] = float(2.8 * std::sin(0.7 * x + 1.3 * y));
+    u[1] = i % 7 == 0 ? 0.0f : float(2.6 * std::cos(0.5 * y - 0.9 * z));
+    u[2] = float(12.0 * std::sin(0.4 * x * y + z));  // up to two slices, past the first and last
+  }
+  NoiseEstimate noise;
+  noise.sigma = 0.01, noise.tissueLow = 0.02, noise.tissueHigh = 0.04;
+  const std::vector<float> vectorPath = motionEvidence(I, J, field, 0, 1, noise);
+  // One value that is not finite, far from the compared voxels, sends the
+  // whole call down the plain path.
+  Volume Jnan = J;
+  Jnan.data[0] = std::numeric_limits<float>::quiet_NaN();
+  const std::vector<float> plainPath = motionEvidence(I, Jnan, field, 0, 1, noise);
+  std::size_t compared = 0, nonZero = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t x = i % g.size[0], y = (i / g.size[0]) % g.size[1];
+    if (x < 6 && y < 6) continue;  // what can read voxel 0
+    ASSERT_EQ(std::memcmp(&vectorPath[i], &plainPath[i], 4), 0) << "voxel " << i << ": " << vectorPath[i] << " against " << plainPath[i];
+    ++compared;
+    nonZero += vectorPath[i] > 0;
+  }
+  EXPECT_GT(compared, n / 2);
+  EXPECT_GT(nonZero, compared / 10) << "the evidence must not be all zero";
 }
