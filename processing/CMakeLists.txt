@@ -14,6 +14,7 @@ add_library(motiontf_processing
   flow/MotionCache.cpp
   flow/MotionEvidence.cpp
   flow/CycleClosure.cpp
+  flow/VectorLanes.h
   flow/MotionTask.cpp
   attributes/Attributes.cpp
   phantom/CardiacCycle.cpp

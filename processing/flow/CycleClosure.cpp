@@ -2,6 +2,7 @@
 
 #include "OpenCLContext.h"
 #include "Trilinear.h"
+#include "VectorLanes.h"
 
 #include <algorithm>
 #include <array>
@@ -75,8 +76,7 @@ __attribute__((always_inline)) inline void stepBody(const float* __restrict f, i
 
 #define MOTIONTF_STEP_ARGS const float *f, int nx, int ny, int nz, const float *toVoxels, float *X, float *Y, float *Z, int count
 void stepBaseline(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
-#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)  // (on i386 the baseline is x87, of other precision)
-#define MOTIONTF_STEP_VARIANTS
+#if defined(MOTIONTF_VECTOR_LANES)
 __attribute__((target("avx2"))) void stepAvx2(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
 __attribute__((target("avx512f"))) void stepAvx512(MOTIONTF_STEP_ARGS) { stepBody(f, nx, ny, nz, toVoxels, X, Y, Z, count); }
 #endif
@@ -84,20 +84,18 @@ __attribute__((target("avx512f"))) void stepAvx512(MOTIONTF_STEP_ARGS) { stepBod
 
 using StepFunction = void (*)(const float*, int, int, int, const float*, float*, float*, float*, int);
 
-// The variants this processor runs, the widest first.
-std::vector<std::pair<std::string, StepFunction>> stepVariants() {
-  std::vector<std::pair<std::string, StepFunction>> v;
-#if defined(MOTIONTF_STEP_VARIANTS)
-  if (__builtin_cpu_supports("avx512f")) v.emplace_back("avx512f", stepAvx512);
-  if (__builtin_cpu_supports("avx2")) v.emplace_back("avx2", stepAvx2);
+const LaneBuilds<StepFunction>& stepBuilds() {
+#if defined(MOTIONTF_VECTOR_LANES)
+  static const LaneBuilds<StepFunction> b{stepAvx512, stepAvx2, stepBaseline};
+#else
+  static const LaneBuilds<StepFunction> b{nullptr, nullptr, stepBaseline};
 #endif
-  v.emplace_back("baseline", stepBaseline);
-  return v;
+  return b;
 }
 
 // Chosen on the first call.
 StepFunction stepBlock() {
-  static const StepFunction best = stepVariants().front().second;
+  static const StepFunction best = stepBuilds().widest();
   return best;
 }
 
@@ -248,15 +246,15 @@ namespace detail {
 
 std::vector<std::string> closureStepVariants() {
   std::vector<std::string> names;
-  for (const auto& v : stepVariants()) names.push_back(v.first);
+  for (Lanes l : availableLanes()) names.push_back(lanesName(l));
   return names;
 }
 
 void closureStep(const std::string& variant, const float* field, const std::array<std::size_t, 3>& size, const float* toVoxels, std::vector<float>& X,
                  std::vector<float>& Y, std::vector<float>& Z) {
   if (Y.size() != X.size() || Z.size() != X.size()) throw std::invalid_argument("closureStep: X, Y and Z differ in length");
-  for (const auto& v : stepVariants())
-    if (v.first == variant) return v.second(field, int(size[0]), int(size[1]), int(size[2]), toVoxels, X.data(), Y.data(), Z.data(), int(X.size()));
+  for (Lanes l : availableLanes())
+    if (variant == lanesName(l)) return stepBuilds().of(l)(field, int(size[0]), int(size[1]), int(size[2]), toVoxels, X.data(), Y.data(), Z.data(), int(X.size()));
   throw std::invalid_argument("closureStep: this processor has no variant '" + variant + "'");
 }
 

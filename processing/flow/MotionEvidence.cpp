@@ -1,6 +1,7 @@
 #include "MotionEvidence.h"
 
 #include "Trilinear.h"
+#include "VectorLanes.h"
 
 #include <algorithm>
 #include <cmath>
@@ -154,8 +155,7 @@ void residualsAnyJ(const RowArgs& A, double* r0, double* rv) {
     rv[x] = std::isfinite(w) ? (a - w) * (a - w) : r0[x];
   }
 }
-#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)  // (on i386 the baseline is x87, of other precision)
-#define MOTIONTF_ROW_VARIANTS
+#if defined(MOTIONTF_VECTOR_LANES)
 __attribute__((target("avx2"))) void residualRowAvx2(const RowArgs& A, double* r0, double* rv) { residualRowBody(A, r0, rv); }
 __attribute__((target("avx512f"))) void residualRowAvx512(const RowArgs& A, double* r0, double* rv) { residualRowBody(A, r0, rv); }
 #endif
@@ -164,13 +164,11 @@ using RowFunction = void (*)(const RowArgs&, double*, double*);
 
 // The widest this processor runs, chosen on the first call.
 RowFunction residualRow() {
-  static const RowFunction best = [] {
-#if defined(MOTIONTF_ROW_VARIANTS)
-    if (__builtin_cpu_supports("avx512f")) return RowFunction(residualRowAvx512);
-    if (__builtin_cpu_supports("avx2")) return RowFunction(residualRowAvx2);
+#if defined(MOTIONTF_VECTOR_LANES)
+  static const RowFunction best = LaneBuilds<RowFunction>{residualRowAvx512, residualRowAvx2, residualRowBaseline}.widest();
+#else
+  static const RowFunction best = residualRowBaseline;
 #endif
-    return RowFunction(residualRowBaseline);
-  }();
   return best;
 }
 
