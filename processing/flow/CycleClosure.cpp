@@ -8,10 +8,8 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <limits>
 #include <string>
-#include <utility>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -31,15 +29,7 @@ namespace {
 // same instructions: the loop runs across trajectories in the processor's
 // vector lanes (gathering the corners) where it has them, with the same
 // operations in the same order as one at a time, hence the same bits on
-// every processor (this file is built without fused multiply-adds).
-// std::clamp to [0, last], NaN and infinity to 0, with selects only.
-__attribute__((always_inline)) inline float clampTo(float v, float last) {
-  const float lo = v < 0.0f ? 0.0f : v;
-  const float c = last < lo ? last : lo;
-  return std::isfinite(v) ? c : 0.0f;
-}
-
-// One body, built once per instruction set below.
+// every processor (VectorLanes.h). One body, built once per instruction set below.
 __attribute__((always_inline)) inline void stepBody(const float* __restrict f, int nx, int ny, int nz, const float* __restrict toVoxels, float* __restrict X,
                                                     float* __restrict Y, float* __restrict Z, int count) {
   const int lastX = nx - 1, lastY = ny - 1, lastZ = nz - 1;
@@ -50,7 +40,7 @@ __attribute__((always_inline)) inline void stepBody(const float* __restrict f, i
   // Selects, not branches, throughout; truncation is floor, as c >= 0.
   for (int j = 0; j < count; ++j) {
     const float x = X[j], y = Y[j], z = Z[j];
-    const float cx = clampTo(x, lastXf), cy = clampTo(y, lastYf), cz = clampTo(z, lastZf);
+    const float cx = clampToGrid(x, lastXf), cy = clampToGrid(y, lastYf), cz = clampToGrid(z, lastZf);
     const int ix0 = int(cx), iy0 = int(cy), iz0 = int(cz);
     const int ix = ix0 < lastX ? ix0 : lastX, iy = iy0 < lastY ? iy0 : lastY, iz = iz0 < lastZ ? iz0 : lastZ;
     const int sx = ix < lastX ? 3 : 0, sy = iy < lastY ? strideY : 0, sz = iz < lastZ ? strideZ : 0;

@@ -80,12 +80,6 @@ struct RowArgs {
   int nx, ny, nz, y, z;
 };
 
-__attribute__((always_inline)) inline double unitClamp(double p, double last) {
-  const double lo = p < 0.0 ? 0.0 : p;
-  const double c = last < lo ? last : lo;
-  return std::isfinite(p) ? c : 0.0;
-}
-
 __attribute__((always_inline)) inline void residualRowBody(const RowArgs& A, double* __restrict r0, double* __restrict rv) {
   const int nx = A.nx, ny = A.ny, lastX = A.nx - 1, lastY = A.ny - 1, lastZ = A.nz - 1;
   const double D0 = A.D[0], D1 = A.D[1], D2 = A.D[2], D3 = A.D[3], D4 = A.D[4], D5 = A.D[5], D6 = A.D[6], D7 = A.D[7], D8 = A.D[8];
@@ -107,9 +101,9 @@ __attribute__((always_inline)) inline void residualRowBody(const RowArgs& A, dou
     const double v1 = float(A.scale * (D1 * f0 + D4 * f1 + D7 * f2));
     const double v2 = float(A.scale * (D2 * f0 + D5 * f1 + D8 * f2));
     const bool still = (v0 == 0) & (v1 == 0) & (v2 == 0);  // the sample at the voxel itself: J there
-    const double cx = unitClamp(double(x) + v0 / A.spacing[0], double(lastX));
-    const double cy = unitClamp(double(A.y) + v1 / A.spacing[1], double(lastY));
-    const double cz = unitClamp(double(A.z) + v2 / A.spacing[2], double(lastZ));
+    const double cx = clampToGrid(double(x) + v0 / A.spacing[0], double(lastX));
+    const double cy = clampToGrid(double(A.y) + v1 / A.spacing[1], double(lastY));
+    const double cz = clampToGrid(double(A.z) + v2 / A.spacing[2], double(lastZ));
     const int ix = int(cx), iy = int(cy), iz = int(cz);
     const int x0 = ix < lastX ? ix : lastX, y0 = iy < lastY ? iy : lastY, z0 = iz < lastZ ? iz : lastZ;
     const int x1 = x0 < lastX ? x0 + 1 : lastX, y1 = y0 < lastY ? y0 + 1 : lastY, z1 = z0 < lastZ ? z0 + 1 : lastZ;
@@ -136,24 +130,25 @@ void residualRowBaseline(const RowArgs& A, double* r0, double* rv) { residualRow
 
 // The same residuals voxel by voxel through sampleTrilinear<1>, which reads
 // only the corners of non-zero weight: for any J.
-void residualsAnyJ(const RowArgs& A, double* r0, double* rv) {
-  const std::array<std::size_t, 3> size{std::size_t(A.nx), std::size_t(A.ny), std::size_t(A.nz)};
-  const float* Jrow = A.J + (std::size_t(A.z) * size[1] + std::size_t(A.y)) * size[0];
-  for (int x = 0; x < A.nx; ++x) {
-    const double a = std::isfinite(A.I[x]) ? A.I[x] : 0.0;
-    const double b = std::isfinite(Jrow[x]) ? Jrow[x] : 0.0;
-    r0[x] = (a - b) * (a - b);
-    const float* f = A.u + 3 * x;
-    float v[3];
-    for (int k = 0; k < 3; ++k) v[k] = float(A.scale * (A.D[k] * f[0] + A.D[3 + k] * f[1] + A.D[6 + k] * f[2]));
-    if (v[0] == 0 && v[1] == 0 && v[2] == 0) {
-      rv[x] = r0[x];  // the sample at the voxel itself: J there
-      continue;
-    }
-    double w;
-    sampleTrilinear<1>(A.J, size, double(x) + v[0] / A.spacing[0], double(A.y) + v[1] / A.spacing[1], double(A.z) + v[2] / A.spacing[2], &w);
-    rv[x] = std::isfinite(w) ? (a - w) * (a - w) : r0[x];
-  }
+void residualsAnyJ(const Volume& I, const Volume& J, const MotionField4D& field, std::size_t fieldPhase, double scale, double* r0, double* rv) {
+  const std::size_t nx = I.size[0], ny = I.size[1], nz = I.size[2];
+  for (std::size_t z = 0; z < nz; ++z)
+    for (std::size_t y = 0; y < ny; ++y)
+      for (std::size_t x = 0; x < nx; ++x) {
+        const std::size_t i = (z * ny + y) * nx + x;
+        const double a = std::isfinite(I.data[i]) ? I.data[i] : 0.0;
+        const double b = std::isfinite(J.data[i]) ? J.data[i] : 0.0;
+        r0[i] = (a - b) * (a - b);
+        const std::array<float, 3> u = field.inImageAxes(fieldPhase, i, scale);
+        if (u[0] == 0 && u[1] == 0 && u[2] == 0) {
+          rv[i] = r0[i];  // the sample at the voxel itself: J there
+          continue;
+        }
+        double w;
+        sampleTrilinear<1>(J.data.data(), J.size, double(x) + u[0] / I.spacingMm[0], double(y) + u[1] / I.spacingMm[1],
+                           double(z) + u[2] / I.spacingMm[2], &w);
+        rv[i] = std::isfinite(w) ? (a - w) * (a - w) : r0[i];
+      }
 }
 #if defined(MOTIONTF_VECTOR_LANES)
 __attribute__((target("avx2"))) void residualRowAvx2(const RowArgs& A, double* r0, double* rv) { residualRowBody(A, r0, rv); }
@@ -268,25 +263,28 @@ std::vector<float> motionEvidence(const Volume& I, const Volume& J, const Motion
     return out;
   if (n > std::size_t(std::numeric_limits<int>::max())) throw std::length_error("motionEvidence: a phase of more than 2^31 voxels");
   std::vector<double> r0(n), rv(n);
-  RowArgs args{};
-  args.J = J.data.data();
-  for (int k = 0; k < 9; ++k) args.D[k] = g.direction[std::size_t(k)];
-  args.scale = scale;
-  for (int k = 0; k < 3; ++k) args.spacing[k] = I.spacingMm[std::size_t(k)];
-  args.nx = int(nx), args.ny = int(ny), args.nz = int(nz);
   // A J with a value that is not finite takes the plain path, where a
   // corner of zero weight is not read at all.
-  const bool finiteJ = std::all_of(J.data.begin(), J.data.end(), [](float v) { return std::isfinite(v); });
-  const RowFunction row = finiteJ ? residualRow() : residualsAnyJ;
-  const float* fieldPhaseData = field.phase(fieldPhase);
-  for (std::size_t z = 0; z < nz; ++z)
-    for (std::size_t y = 0; y < ny; ++y) {
-      const std::size_t i = (z * ny + y) * nx;
-      args.I = I.data.data() + i;
-      args.u = fieldPhaseData + 3 * i;
-      args.y = int(y), args.z = int(z);
-      row(args, r0.data() + i, rv.data() + i);
-    }
+  if (!std::all_of(J.data.begin(), J.data.end(), [](float v) { return std::isfinite(v); })) {
+    residualsAnyJ(I, J, field, fieldPhase, scale, r0.data(), rv.data());
+  } else {
+    RowArgs args{};
+    args.J = J.data.data();
+    for (int k = 0; k < 9; ++k) args.D[k] = g.direction[std::size_t(k)];
+    args.scale = scale;
+    for (int k = 0; k < 3; ++k) args.spacing[k] = I.spacingMm[std::size_t(k)];
+    args.nx = int(nx), args.ny = int(ny), args.nz = int(nz);
+    const RowFunction row = residualRow();
+    const float* fieldPhaseData = field.phase(fieldPhase);
+    for (std::size_t z = 0; z < nz; ++z)
+      for (std::size_t y = 0; y < ny; ++y) {
+        const std::size_t i = (z * ny + y) * nx;
+        args.I = I.data.data() + i;
+        args.u = fieldPhaseData + 3 * i;
+        args.y = int(y), args.z = int(z);
+        row(args, r0.data() + i, rv.data() + i);
+      }
+  }
   const double s2 = 2 * noise.sigma * noise.sigma;
   const double ramp = noise.tissueHigh - noise.tissueLow;
   for (std::size_t z = 0; z < nz; ++z)

@@ -6,6 +6,7 @@
 // multiply-adds (processing/CMakeLists.txt), so every build gives the same
 // bits. Elsewhere (another processor, another compiler) only the baseline is
 // built.
+#include <cmath>
 #include <vector>
 
 #if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)  // (on i386 the baseline is x87, of other precision)
@@ -28,6 +29,15 @@ inline std::vector<Lanes> availableLanes() {
 }
 
 inline const char* lanesName(Lanes l) { return l == Lanes::Avx512 ? "avx512f" : l == Lanes::Avx2 ? "avx2" : "baseline"; }
+
+// std::clamp(v, 0, last), NaN and infinity to 0, by selects only: a branch
+// would keep a loop out of vector lanes.
+template <typename T>
+__attribute__((always_inline)) inline T clampToGrid(T v, T last) {
+  const T lo = v < T(0) ? T(0) : v;
+  const T c = last < lo ? last : lo;
+  return std::isfinite(v) ? c : T(0);
+}
 
 // A function's three builds (those not built: null).
 template <typename F>

@@ -19,10 +19,6 @@ void RenderSettings::validate() const {
 
 namespace detail {
 
-namespace {
-const char* const kAttributeNames[kAttributeCount] = {"I", "gI", "mu", "gmu", "ev"};
-}
-
 void checkGrid(const VolumeGrid& g) {
   for (int d = 0; d < 3; ++d) {
     if (g.size[size_t(d)] < 1) throw std::invalid_argument("the volume is empty (a size of 0 along an axis)");
@@ -36,9 +32,9 @@ void checkDesign(const tf::TfDesign& design, const RenderSettings& s, unsigned a
   for (int a = 0; a < int(kAttributeCount); ++a)
     if ((need & (1u << a)) && !(available & (1u << a))) {
       if (kMotionAttributes & (1u << a))
-        throw std::invalid_argument("the design '" + design.name + "' reads " + kAttributeNames[a] +
+        throw std::invalid_argument("the design '" + design.name + "' reads " + attributeName(Attribute(a)) +
                                     ", but no motion was computed for this study; compute the flow first");
-      throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + kAttributeNames[a] + ", which was not supplied");
+      throw std::invalid_argument(std::string("the design '") + design.name + "' reads " + attributeName(Attribute(a)) + ", which was not supplied");
     }
 }
 
@@ -47,7 +43,7 @@ void checkVolumes(const RenderInputs& in, unsigned uses) {
   const std::size_t n = in.grid.count();
   for (int a = 0; a < int(kAttributeCount); ++a)
     if ((uses & (1u << a)) && in.attributes[size_t(a)].size() != n)
-      throw std::invalid_argument(std::string("attribute ") + kAttributeNames[a] + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
+      throw std::invalid_argument(std::string("attribute ") + attributeName(Attribute(a)) + " has " + std::to_string(in.attributes[size_t(a)].size()) + " values for " +
                                   std::to_string(n) + " voxels");
   if (!in.displacementMm.empty() && in.displacementMm.size() != 3 * n)
     throw std::invalid_argument("the displacement field has " + std::to_string(in.displacementMm.size()) + " values for " + std::to_string(n) + " voxels");

@@ -33,7 +33,6 @@ struct Node {
 namespace {
 
 using NodeP = std::shared_ptr<const Node>;
-const char* kAttrNames[kAttributeCount] = {"I", "gI", "mu", "gmu", "ev"};
 constexpr double kHuge = 1e30;   // a range beyond this is refused as an overflow risk
 // Parsing and every later walk of the tree recurse once per level: a bound
 // far past any transfer function keeps them off the end of the stack.
@@ -229,7 +228,7 @@ private:
       const std::string name = s_.substr(i_, e - i_);
       i_ = e;
       for (int k = 0; k < int(kAttributeCount); ++k)
-        if (name == kAttrNames[k]) {
+        if (name == attributeName(Attribute(k))) {
           auto n = std::make_shared<Node>();
           n->op = Op::Attr, n->attr = k, n->pos = p;
           return n;
@@ -295,7 +294,7 @@ std::string emit(const Node& n, const std::string& lutName) {
   };
   switch (n.op) {
     case Op::Number: return num(n.value);
-    case Op::Attr: return std::string("a_") + kAttrNames[n.attr];
+    case Op::Attr: return std::string("a_") + attributeName(Attribute(n.attr));
     case Op::Neg: return "(-" + a(0) + ")";
     case Op::Add: return "(" + a(0) + " + " + a(1) + ")";
     case Op::Sub: return "(" + a(0) + " - " + a(1) + ")";
