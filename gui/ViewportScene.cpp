@@ -87,8 +87,9 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   v.window->AddRenderer(v.background);
   v.window->AddRenderer(v.scene);
   v.imageData->SetDimensions(1, 1, 1);
-  v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
+  v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 4);
   v.image->GetMapper()->SetInputData(v.imageData);
+  v.image->ForceOpaqueOn();  // the frame is RGBA for its upload, but opaque: no translucent pass
   v.background->AddActor(v.image);
   vtkNew<vtkPolyDataMapper> om;
   om->SetInputConnection(v.outlineSource->GetOutputPort());
@@ -120,6 +121,9 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   cube->SetYPlusFaceText("P"), cube->SetYMinusFaceText("A");
   cube->SetZPlusFaceText("S"), cube->SetZMinusFaceText("I");
   cube->SetFaceTextScale(0.6);
+  // The letters' outlines are lines, which a software rasteriser draws at a
+  // cost of 1-2 ms a frame: the filled letters read as well without them.
+  cube->SetTextEdgesVisibility(0);
   v.orientation->SetOrientationMarker(cube);
   v.orientation->SetInteractor(v.window->GetInteractor());
   v.orientation->SetViewport(0.0, 0.78, 0.18, 1.0);
@@ -175,8 +179,8 @@ void ViewportScene::warmUp() {
     const auto [w, h] = windowSize();
     v.imageData->SetDimensions(w, h, 1);
     v.imageData->SetSpacing(1, 1, 1);
-    v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
-    std::memset(v.imageData->GetScalarPointer(), 0, size_t(w) * size_t(h) * 3);
+    v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 4);
+    std::memset(v.imageData->GetScalarPointer(), 0, size_t(w) * size_t(h) * 4);
     v.imageData->Modified();
   }
   v.outline->SetVisibility(true);
@@ -277,14 +281,27 @@ void ViewportScene::showFrame(const render::ComposedFrame& f, int fullW, int ful
   const int w = f.width, h = f.height;
   v.dvrVolume->SetVisibility(false);
   v.image->SetVisibility(true);
-  // The VTK image (rows bottom-up) in the background layer.
-  v.imageData->SetDimensions(w, h, 1);
+  // The VTK image (rows bottom-up) in the background layer, as RGBA: a
+  // software rasteriser takes four-byte texels as they are and converts
+  // three-byte ones first. Its buffer stays while the frame's size does.
+  const int* dims = v.imageData->GetDimensions();
+  if (dims[0] != w || dims[1] != h || v.imageData->GetNumberOfScalarComponents() != 4) {
+    v.imageData->SetDimensions(w, h, 1);
+    v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 4);
+  }
   v.imageData->SetSpacing(double(fullW) / w, double(fullH) / h, 1);  // a half-resolution frame fills the viewport too
-  v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 3);
   auto* px = static_cast<unsigned char*>(v.imageData->GetScalarPointer());
   frame_ = QImage(f.rgb.data(), w, h, 3 * w, QImage::Format_RGB888).copy();
-  for (int y = 0; y < h; ++y) std::memcpy(px + 3 * size_t(y) * size_t(w), f.rgb.data() + 3 * size_t(h - 1 - y) * size_t(w), 3 * size_t(w));
+  for (int y = 0; y < h; ++y) {
+    const unsigned char* src = f.rgb.data() + 3 * size_t(h - 1 - y) * size_t(w);
+    unsigned char* dst = px + 4 * size_t(y) * size_t(w);
+    for (int x = 0; x < w; ++x, src += 3, dst += 4) dst[0] = src[0], dst[1] = src[1], dst[2] = src[2], dst[3] = 255;
+  }
   v.imageData->Modified();
+  // A frame of the viewport's size lies texel on pixel, where nearest
+  // sampling shows exactly what linear would, for less; a reduced preview
+  // is interpolated.
+  v.image->SetInterpolate(w < fullW || h < fullH);
   v.background->ResetCamera();
   vtkCamera* bc = v.background->GetActiveCamera();
   bc->ParallelProjectionOn();

@@ -76,6 +76,14 @@ private slots:
         if (qGray(ours.pixel(x, y)) > 20) ++lit, litShown += qGray(shown.pixel(x, y)) > 10;
     QVERIFY2(lit > 500, qPrintable(QString("our frame has only %1 lit pixels").arg(lit)));
     QVERIFY2(litShown > 0.9 * lit, qPrintable(QString("%1 of %2 lit pixels reach the screen").arg(litShown).arg(lit)));
+    // A frame of the viewport's size reaches it texel on pixel: unresampled,
+    // unshifted, with its own colours, wherever no annotation lies over it.
+    int exact = 0;
+    for (int y = 0; y < ours.height(); ++y)
+      for (int x = 0; x < ours.width(); ++x)
+        if (qGray(ours.pixel(x, y)) > 20) exact += (shown.pixel(x, y) & 0xffffff) == (ours.pixel(x, y) & 0xffffff);
+    qInfo("%d of %d lit pixels on screen exactly as in the frame", exact, lit);
+    QVERIFY2(exact > 0.9 * lit, qPrintable(QString("only %1 of %2 lit pixels reach the screen unchanged").arg(exact).arg(lit)));
     // And what is lit is the heart: the phantom's own labels of this phase,
     // projected with the viewer's camera, land on lit pixels, and pixels
     // away from every projected tissue voxel stay dark.
