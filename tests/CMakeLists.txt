@@ -46,6 +46,9 @@ add_dependencies(pacs_tests motiontf)
 add_test(NAME pacs COMMAND pacs_tests)
 set_tests_properties(pacs PROPERTIES TIMEOUT 900 ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 
+# ITK demons, a peer of the flow in its regression test and on real hearts.
+find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKPDEDeformableRegistration ITKDisplacementField)
+include(${ITK_USE_FILE})
 add_executable(processing_tests
   processing/SceneTest.cpp
   processing/PhantomTest.cpp
@@ -55,9 +58,10 @@ add_executable(processing_tests
   processing/MotionEvidenceTest.cpp
   processing/CycleClosureTest.cpp
   processing/FlowRegressionTest.cpp
+  ${CMAKE_SOURCE_DIR}/bench/FlowPeers.cpp
 )
 find_package(OpenCV REQUIRED COMPONENTS core imgproc video)
-target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main ${OpenCV_LIBS})
+target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(processing_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)
 gtest_discover_tests(processing_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
@@ -136,8 +140,6 @@ target_link_libraries(gui_recent_studies_test PRIVATE motiontf_gui motiontf_test
 add_test(NAME gui.RecentStudies COMMAND gui_recent_studies_test)
 
 # Real hearts: expert contours through our fields beside OpenCV (skips without ../shared/data).
-find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKPDEDeformableRegistration ITKDisplacementField)
-include(${ITK_USE_FILE})
 add_executable(real_heart_tests processing/RealHeartMotionTest.cpp ${CMAKE_SOURCE_DIR}/bench/FlowPeers.cpp)
 target_link_libraries(real_heart_tests PRIVATE motiontf_contours motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(real_heart_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)

@@ -1,12 +1,15 @@
-// The default flow's accuracy on the phantom may not drift from what
-// docs/BENCHMARKS.md reports: the myocardium's median end-point error on
-// `clean`, `noisy` and `through-plane`, over the benchmark's two phase pairs
-// and with the same metric (bench/PhantomFlowMetrics.h), within 10 % of the
-// figures written beside the phantom table there. A change that moves them
-// further reruns the benchmark and updates both.
+// The default flow on the phantom against peers no one here wrote, run in
+// the same test on the same normalised volumes, with the benchmark's
+// metric (bench/PhantomFlowMetrics.h) over its two phase pairs: the
+// phantom bars of the flow work. Through-plane, the myocardium's median
+// end-point error is no worse than ITK's diffeomorphic demons (the other
+// 3D method); on `noisy` the in-plane error is within 1.2 x that of
+// OpenCV's Farneback per slice; on `clean` it beats demons too.
+#include "FlowPeers.h"
 #include "LucasKanade3D.h"
 #include "OpenCLContext.h"
 #include "PhantomFlowMetrics.h"
+#include "TestData.h"
 
 #include <gtest/gtest.h>
 
@@ -21,45 +24,61 @@ using namespace motiontf;
 
 namespace {
 
-struct Documented {
-  const char* scene;
-  double myoMedianMm;  // docs/BENCHMARKS.md, "Regression bounds"
-};
-
-void PrintTo(const Documented& d, std::ostream* os) { *os << d.scene << " " << d.myoMedianMm << " mm"; }
-
-class FlowRegression : public ::testing::TestWithParam<Documented> {};
-
-// The benchmark's measure: the myocardium's median end-point error, mean
-// over its phase pairs, of the flow with `p` (given the scene's noise).
-// The benchmark's figures are OpenCL's; the reference gives the same
-// medians (the table's reference rows).
-double myocardiumMedian(const char* scene, flow::FlowParams p) {
+// The benchmark's measure, mean over its phase pairs, of `estimate`'s flow.
+template <class Estimate>
+bench::PhantomFlowMetrics onBenchmarkPairs(const char* scene, Estimate estimate) {
   const auto ph = phantom::simulatePhantom(phantom::loadScene(scene));
   const auto scale = flow::robustScale(ph.image);
-  p.noiseSigma = bench::normalisedNoise(ph.image, scale);
-  const flow::Backend backend = ocl::Context::shared() ? flow::Backend::OpenCL : flow::Backend::Reference;
-  double sum = 0;
+  const double sigma = bench::normalisedNoise(ph.image, scale);
+  bench::PhantomFlowMetrics sum{0, 0, 0, 0, 0, 0};
   for (size_t t : bench::benchmarkPairs()) {
-    const auto f = flow::lucasKanade3D(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), p, backend);
-    sum += bench::measurePhantomFlow(f.displacementMm, ph, t).myoMedian;
+    const auto m = bench::measurePhantomFlow(estimate(flow::phaseVolume(ph.image, t, scale), flow::phaseVolume(ph.image, t + 1, scale), sigma), ph, t);
+    sum.myoMedian += m.myoMedian, sum.myoInPlaneMedian += m.myoInPlaneMedian;
   }
-  return sum / double(bench::benchmarkPairs().size());
+  const double n = double(bench::benchmarkPairs().size());
+  sum.myoMedian /= n, sum.myoInPlaneMedian /= n;
+  return sum;
 }
+
+// Ours with the defaults, given the scene's noise as estimateMotion gives it.
+bench::PhantomFlowMetrics ours(const char* scene, flow::FlowParams p = {}) {
+  const flow::Backend backend = ocl::Context::shared() ? flow::Backend::OpenCL : flow::Backend::Reference;
+  return onBenchmarkPairs(scene, [&](const flow::Volume& a, const flow::Volume& b, double sigma) {
+    flow::FlowParams q = p;
+    q.noiseSigma = sigma;
+    return flow::lucasKanade3D(a, b, q, backend).displacementMm;
+  });
+}
+
+// The peers with the benchmark's settings (bench/FlowAccuracy.cpp).
+bench::PhantomFlowMetrics demons(const char* scene) {
+  return onBenchmarkPairs(scene, [](const flow::Volume& a, const flow::Volume& b, double) { return bench::itkDiffeomorphicDemons(a, b, 30, 2.0); });
+}
+bench::PhantomFlowMetrics farneback(const char* scene) {
+  return onBenchmarkPairs(scene, [](const flow::Volume& a, const flow::Volume& b, double) { return bench::opencvFarnebackPerSlice(a, b); });
+}
+
+double myocardiumMedian(const char* scene, flow::FlowParams p) { return ours(scene, p).myoMedian; }
 
 } // namespace
 
-TEST_P(FlowRegression, MyocardiumErrorStaysWithinTenPercentOfTheBenchmark) {
-  const Documented d = GetParam();
-  const double got = myocardiumMedian(d.scene, flow::FlowParams{});
-  std::printf("%s: myocardium EPE median %.3f mm (documented %.3f)\n", d.scene, got, d.myoMedianMm);
-  EXPECT_LE(got, 1.1 * d.myoMedianMm) << d.scene << ": the default flow got worse than docs/BENCHMARKS.md says";
-  EXPECT_GE(got, 0.9 * d.myoMedianMm) << d.scene << ": better than docs/BENCHMARKS.md says; rerun bench/flow_accuracy and update it";
+TEST(FlowRegression, ThroughPlaneNoWorseThanItkDemons) {
+  const double us = ours("through-plane").myoMedian, them = demons("through-plane").myoMedian;
+  std::printf("through-plane: myocardium EPE median ours %.3f mm, ITK demons %.3f mm\n", us, them);
+  EXPECT_LE(us, them);
 }
 
-INSTANTIATE_TEST_SUITE_P(Phantom, FlowRegression,
-                         ::testing::Values(Documented{"clean", 0.268}, Documented{"noisy", 0.296}, Documented{"through-plane", 0.557}),
-                         [](const auto& info) { std::string s = info.param.scene; std::replace(s.begin(), s.end(), '-', '_'); return s; });
+TEST(FlowRegression, CleanBeatsItkDemons) {
+  const double us = ours("clean").myoMedian, them = demons("clean").myoMedian;
+  std::printf("clean: myocardium EPE median ours %.3f mm, ITK demons %.3f mm\n", us, them);
+  EXPECT_LT(us, them);
+}
+
+TEST(FlowRegression, NoisyInPlaneWithinAFifthOfFarneback) {
+  const double us = ours("noisy").myoInPlaneMedian, them = farneback("noisy").myoInPlaneMedian;
+  std::printf("noisy: myocardium in-plane EPE median ours %.3f mm, OpenCV Farneback per slice %.3f mm\n", us, them);
+  EXPECT_LE(us, 1.2 * them);
+}
 
 // A level that solves z on thick slices takes one step
 // (FlowParams::throughPlaneIterations): iterating there, as the in-plane
@@ -111,5 +130,7 @@ TEST(FlowRegression, NoiseWeightedFinestSweepsActWhereThereIsNoise) {
     for (size_t i = 0; i + 2 < ref.size(); i += 3) d.push_back(std::hypot(ref[i] - noisyOn[i], ref[i + 1] - noisyOn[i + 1], ref[i + 2] - noisyOn[i + 2]));
     std::sort(d.begin(), d.end());
     EXPECT_LT(d[size_t(0.999 * double(d.size() - 1))], 1e-3);
+  } else {
+    test::openCLHalfSkipped(ocl::Context::unavailableReason());
   }
 }

@@ -595,6 +595,8 @@ TEST(MedianFilter, RemovesAnOutlierKeepsAMotionEdgeAndClipsAtTheBorder) {
   if (haveOpenCL()) {
     results.push_back(v);
     medianFilterOpenCL(results.back(), conf, size);
+  } else {
+    test::openCLHalfSkipped(ocl::Context::unavailableReason());
   }
   for (const auto& r : results) {
     EXPECT_EQ(r[3 * at(3, 4, 0)], 1.0f);

@@ -299,7 +299,10 @@ TEST(RayCaster, TileRangesHoldEverySampleOfAnOccupiedBlock) {
       EXPECT_GT(none, 0) << "camera " << k << ": tiles beside the volume meet no block";
       EXPECT_LT(width / met, 0.5) << "camera " << k << ": a tile's interval is a fraction of the ray";
     }
-    if (!haveOpenCL()) continue;
+    if (!haveOpenCL()) {
+      test::openCLHalfSkipped(ocl::Context::unavailableReason());
+      continue;
+    }
     RenderSettings off;
     off.emptySpaceSkipping = false;
     const FrameBuffers a = raycastOpenCL(d, f.inputs(), cam, RenderSettings{}), c = raycastOpenCL(d, f.inputs(), cam, off);
