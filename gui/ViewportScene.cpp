@@ -144,7 +144,7 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   });
   v.camera()->AddObserver(vtkCommand::ModifiedEvent, cb);
   // The render window takes its new size in its own resize event, after
-  // the widgets' layout has run: a frame asked for then used the old size.
+  // the widgets' layout has run: a frame asked for before it would use the old size.
   auto resizedCb = vtkSmartPointer<vtkCallbackCommand>::New();
   resizedCb->SetClientData(vtk_.get());
   resizedCb->SetCallback([](vtkObject*, unsigned long, void* client, void*) {

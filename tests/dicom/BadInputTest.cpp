@@ -544,7 +544,6 @@ TEST(BadInput, TenThousandNonDicomFilesScanInSeconds) {
   EXPECT_FALSE(o.loaded);
   EXPECT_EQ(o.problems.size(), 10000u);
   EXPECT_TRUE(oneSentence(o.error)) << o.error;
-  // 0.15 s on two cores (2 s under ASan, beside other tests); the bound is for a scan that would hang or crawl.
-  EXPECT_LT(o.seconds, 30.0);
+  // A scan that hangs is killed by importInChild's 60 s limit; its speed is bench/ImportBench's.
   std::printf("scanned 10000 non-DICOM files in %.2f s\n", o.seconds);
 }

@@ -179,13 +179,22 @@ TEST(LucasKanade3D, PureNoiseStaysFiniteAndBounded) {
   I.size = J.size = {33, 31, 7};
   I.spacingMm = J.spacingMm = {1.4, 1.4, 8};
   for (size_t i = 0; i < I.count(); ++i) I.data.push_back(n(rng)), J.data.push_back(n(rng));
+  // Bounded by what the pyramid can reach on each axis (flowBounds: the
+  // coarsest half-window plus the same at each finer level), not by the grid.
+  const FlowParams P{};
+  const auto reach = flowBounds(pyramidLevels(I.size, I.spacingMm, P.levels), 0, P).reachMm;
+  ASSERT_LT(reach[0], 33 * 1.4);
+  ASSERT_LT(reach[2], 7 * 8);
   for (Backend b : backends()) {
-    auto f = lucasKanade3D(I, J, FlowParams{}, b);
+    auto f = lucasKanade3D(I, J, P, b);
     expectFinite(f);
-    for (size_t i = 0; i < I.count(); ++i) {
-      ASSERT_LE(std::abs(f.displacementMm[3 * i]), 33 * 1.4 + 1e-3);
-      ASSERT_LE(std::abs(f.displacementMm[3 * i + 2]), 7 * 8 + 1e-3);
-    }
+    double largest[3] = {0, 0, 0};
+    for (size_t i = 0; i < I.count(); ++i)
+      for (int c = 0; c < 3; ++c) {
+        ASSERT_LE(std::abs(f.displacementMm[3 * i + size_t(c)]), reach[size_t(c)] + 1e-3) << name(b) << " axis " << c;
+        largest[c] = std::max(largest[c], double(std::abs(f.displacementMm[3 * i + size_t(c)])));
+      }
+    std::printf("%s: largest |v| on noise %.2f %.2f %.2f mm, reach %.2f %.2f %.2f mm\n", name(b), largest[0], largest[1], largest[2], reach[0], reach[1], reach[2]);
   }
 }
 

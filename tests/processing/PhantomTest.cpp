@@ -321,8 +321,12 @@ TEST(Phantom, RicianNoiseStatisticsMatchSigma) {
   auto [mr, vr] = meanVar(blood);
   EXPECT_NEAR(mr, mean, 0.005 * mean);
   EXPECT_NEAR(vr, var, 0.05 * var);
-  // Deterministic: the same scene gives the same bytes.
-  EXPECT_EQ(simulatePhantom(s).image.at(80, 80, 3, 2), noisy.image.at(80, 80, 3, 2));
+  // Deterministic: the same scene gives the same bytes, noise and all.
+  const auto again = simulatePhantom(s);
+  const auto& g = noisy.image.geometry();
+  ASSERT_EQ(again.image.geometry().size, g.size);
+  EXPECT_EQ(std::memcmp(again.image.voxels(), noisy.image.voxels(), g.voxelsPerPhase() * g.size[3] * sizeof(float)), 0);
+  EXPECT_EQ(again.labels, noisy.labels);
 }
 
 TEST(Phantom, StrainIntensityBrightensThickeningMyocardium) {
