@@ -274,6 +274,26 @@ int main(int argc, char** argv) {
     }
     std::printf("\nGUI thread during all the edits above: longest block %.1f ms, 99th percentile gap %.1f ms between 1 ms timer ticks (%zu ticks); the longest events: %s\n",
                 at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), stalls.gaps.size(), app.longest(3).c_str());
+
+    // Playback: once the camera rests the viewer fills the viewport's cycle
+    // in the background; played at the default speed for 3 s, each frame
+    // shown is composed from the cycle.
+    viewer.setPreset("fig8c-motion-times-intensity");
+    if (!waitFor([&] { return !viewer.isRendering() && viewer.cycleComplete(0); }, 180000)) return 1;
+    std::vector<std::pair<qint64, StudyViewer::ShownFrame>> played;
+    QElapsedTimer t;
+    t.start();
+    auto c = QObject::connect(&viewer, &StudyViewer::frameRendered, [&] { played.push_back({t.nsecsElapsed(), viewer.shownFrame(0)}); });
+    viewer.play();
+    pause(3000);
+    viewer.pause();
+    QObject::disconnect(c);
+    const int full = int(std::count_if(played.begin(), played.end(), [](const auto& p) { return p.second.history == p.second.fullHistory; }));
+    const double fps = played.size() > 1 ? 1e9 * double(played.size() - 1) / double(played.back().first - played.front().first) : 0;
+    std::printf("\n| playback, 3 s | design | the viewer's speed (frames/s) | frames shown | composed %d x %d frames shown per second | frames composed from the full history |\n|---|---|---|---|---|---|\n",
+                fullW, viewer.renderCamera(0).height);
+    std::printf("| | fig8c-motion-times-intensity | %.1f | %zu | %.2f | %d |\n", viewer.framesPerSecond(), played.size(), fps, full);
+    std::fflush(stdout);
   }
 
   if (!study.empty()) {

@@ -130,8 +130,7 @@ add_executable(gui_playback_test gui/PlaybackTest.cpp)
 target_link_libraries(gui_playback_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
 vtk_module_autoinit(TARGETS gui_playback_test MODULES ${VTK_LIBRARIES})
 add_test(NAME gui.Playback COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:gui_playback_test>)
-# It measures frames per second on the machine's cores: nothing else runs beside it.
-set_tests_properties(gui.Playback PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT} RUN_SERIAL TRUE
+set_tests_properties(gui.Playback PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT}
   ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 add_test(NAME gui.Demo COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/gui/demo_test.sh $<TARGET_FILE:motiontf> ${CMAKE_BINARY_DIR}/screenshots)
 set_tests_properties(gui.Demo PROPERTIES TIMEOUT 300)

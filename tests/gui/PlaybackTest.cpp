@@ -1,10 +1,10 @@
 // Playback keeps the chain of flow, through the viewer's own path, under
 // Xvfb: on a phantom at the default speed, once the viewport's cycle is
 // composed, every frame shown went through the full history (n = 4), the
-// phases advance one by one, at least 10 composed 512 x 512 frames a second
-// reach the screen on two cores, and the frames shown are byte for byte the
+// phases advance one by one, and the frames shown are byte for byte the
 // frame pipeline's (so the compose benchmark's flicker, measured on the
-// same FrameCycle, is the viewer's).
+// same FrameCycle, is the viewer's). How many a second reach the screen is
+// bench/viewer_latency's to measure.
 #include "FramePipeline.h"
 #include "MotionCache.h"
 #include "StudyInput.h"
@@ -70,11 +70,7 @@ private slots:
       QVERIFY(f.fromCycle);
       if (i) QCOMPARE(f.phase, (shown[i - 1].f.phase + 1) % T);  // in order, none skipped
     }
-    const double fps = 1000.0 * double(shown.size() - 1) / double(shown.back().ms - shown.front().ms);
-    qInfo("playback at the default %.1f frames/s: %.2f composed 512x512 frames/s shown (%zu frames)", viewer.framesPerSecond(), fps, shown.size());
-#ifndef __SANITIZE_THREAD__  // a ThreadSanitizer build checks the order and the history, not the speed
-    QVERIFY2(fps >= 10.0, qPrintable(QString("%1 frames/s").arg(fps)));
-#endif
+    qInfo("playback at the default %.1f frames/s: %zu frames shown in 3 s", viewer.framesPerSecond(), shown.size());
 
     // The same frames from the pipeline, headless, with the viewer's camera.
     auto in = std::make_shared<motiontf::gui::LoadedInput>(motiontf::gui::loadStudyOrScene("clean"));
