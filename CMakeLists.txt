@@ -44,6 +44,7 @@ endif()
 
 find_package(DCMTK REQUIRED CONFIG)
 find_package(ZLIB REQUIRED)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIOMeta ITKIONIFTI ITKIOGDCM)
 include(${ITK_USE_FILE})
 find_package(nlohmann_json 3 REQUIRED)

@@ -12,6 +12,8 @@
 #include <dcmtk/dcmdata/dcvrui.h>
 
 #include <nlohmann/json.hpp>
+#include <openssl/evp.h>
+#include <openssl/hmac.h>
 
 #include <algorithm>
 #include <cstdint>
@@ -110,11 +112,37 @@ std::string text(DcmItem& item, const DcmTagKey& tag) { return textOf(item, tag)
 
 struct Anonymiser::Impl {
   fs::path mappingFile;
+  // patients: keyed by HMAC-SHA-256 of the patient's ID under `key`, so that
+  // the mapping file never holds an ID or a name.
   std::map<std::string, std::string> uids, patients;
+  std::string key;  // 32 random bytes, hex; made with the mapping
   std::mt19937_64 rng{[] {
     std::random_device rd;
     return (std::uint64_t(rd()) << 32) ^ rd();
   }()};
+
+  void makeKey() {
+    std::random_device rd;  // not the UIDs' generator: the key must not follow from them
+    key.clear();
+    for (int i = 0; i < 8; ++i) {
+      char b[9];
+      std::snprintf(b, sizeof b, "%08x", unsigned(rd()));
+      key += b;
+    }
+  }
+  std::string keyed(const std::string& id) const {
+    unsigned char mac[EVP_MAX_MD_SIZE];
+    unsigned int len = 0;
+    if (!HMAC(EVP_sha256(), key.data(), int(key.size()), reinterpret_cast<const unsigned char*>(id.data()), id.size(), mac, &len))
+      throw std::runtime_error("the anonymiser could not compute a keyed hash (OpenSSL's HMAC failed).");
+    std::string hex;
+    for (unsigned int i = 0; i < len; ++i) {
+      char b[3];
+      std::snprintf(b, sizeof b, "%02x", mac[i]);
+      hex += b;
+    }
+    return hex;
+  }
 
   std::string uid(const std::string& old) {
     if (old.rfind("1.2.840.10008.", 0) == 0) return old;  // a DICOM-defined UID (a class or a well-known instance)
@@ -123,7 +151,7 @@ struct Anonymiser::Impl {
     return it->second;
   }
   std::string pseudonym(const std::string& id) {
-    auto [it, added] = patients.try_emplace(id);
+    auto [it, added] = patients.try_emplace(keyed(id));
     if (added) it->second = "ANON-" + hex8(rng());
     return it->second;
   }
@@ -181,11 +209,22 @@ Anonymiser::Anonymiser(fs::path mappingFile) : impl_(std::make_unique<Impl>()) {
     try {
       const auto j = nlohmann::json::parse(in);
       impl_->uids = j.at("uids").get<std::map<std::string, std::string>>();
-      impl_->patients = j.at("patients").get<std::map<std::string, std::string>>();
+      const auto patients = j.at("patients").get<std::map<std::string, std::string>>();
+      if (j.contains("key")) {
+        impl_->key = j.at("key").get<std::string>();
+        if (impl_->key.size() != 64) throw std::runtime_error("key");
+        impl_->patients = patients;
+      } else {
+        // A mapping without a key holds the IDs themselves: they are keyed
+        // now, and the next save() writes them so.
+        impl_->makeKey();
+        for (const auto& [id, alias] : patients) impl_->patients[impl_->keyed(id)] = alias;
+      }
     } catch (const std::exception&) {
       throw std::runtime_error(impl_->mappingFile.string() + " is not a mapping file written by motiontf anonymise.");
     }
   }
+  if (impl_->key.empty()) impl_->makeKey();
 }
 
 Anonymiser::~Anonymiser() = default;
@@ -211,7 +250,7 @@ void Anonymiser::apply(DcmDataset& ds) {
 
 void Anonymiser::save() const {
   if (impl_->mappingFile.empty()) return;
-  const nlohmann::json j = {{"uids", impl_->uids}, {"patients", impl_->patients}};
+  const nlohmann::json j = {{"uids", impl_->uids}, {"patients", impl_->patients}, {"key", impl_->key}};
   writeFileAtomically(impl_->mappingFile, [&](const fs::path& tmp) {
     {
       std::ofstream touch(tmp);

@@ -9,8 +9,10 @@
 //
 // The replacement UIDs are random (2.25.<128 random bits>): two runs give
 // different UIDs unless they share a mapping file. That file holds the old
-// values beside the new ones (UIDs and patient IDs), so it re-identifies the
-// data: keep it as private as the originals.
+// UIDs beside the new ones, so with the originals at hand it re-identifies
+// the data: keep it as private as they are. Patients' IDs and names are not
+// in it: each patient's pseudonym is kept under a keyed hash (HMAC-SHA-256)
+// of the ID, with a random key made with the file.
 #include "Progress.h"
 
 #include <cstddef>

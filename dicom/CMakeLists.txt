@@ -22,7 +22,7 @@ target_include_directories(motiontf_dicom PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # heavy ITK headers are included only by the .cpp files that need them.
 target_link_libraries(motiontf_dicom
   PUBLIC ${ITK_LIBRARIES}
-  PRIVATE DCMTK::dcmdata DCMTK::dcmimgle DCMTK::dcmjpeg DCMTK::dcmjpls DCMTK::oflog DCMTK::ofstd nlohmann_json::nlohmann_json ZLIB::ZLIB)
+  PRIVATE DCMTK::dcmdata DCMTK::dcmimgle DCMTK::dcmjpeg DCMTK::dcmjpls DCMTK::oflog DCMTK::ofstd nlohmann_json::nlohmann_json ZLIB::ZLIB OpenSSL::Crypto)
 target_link_libraries(motiontf_dicom PUBLIC nlohmann_json::nlohmann_json)
 
 # motiontf_pacs: DICOM networking with a PACS node (DCMTK's dcmnet), above

@@ -8,6 +8,8 @@ PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config
   # DICOM, imaging, visualisation
   libdcmtk-dev dcmtk zlib1g-dev
+  # keyed hashes (HMAC-SHA-256) in the anonymiser's mapping
+  libssl-dev
   libinsighttoolkit5-dev
   libvtk9-dev libvtk9-qt-dev
   qtbase5-dev libqt5opengl5-dev qttools5-dev-tools

@@ -214,6 +214,46 @@ TEST(Anonymise, RunsAgreeOnlyWhenTheyShareAMappingFile) {
   EXPECT_EQ(c.begin()->second.file.lexically_relative(dir.path / "c"), d.begin()->second.file.lexically_relative(dir.path / "d"));
 }
 
+// The mapping file keeps each patient's pseudonym under a keyed hash of the
+// ID: runs that share it agree on the pseudonym, and no name, ID or birth
+// date is in it. A mapping that holds IDs themselves (without a key) keeps
+// its pseudonyms and is written back keyed.
+TEST(Anonymise, TheMappingFileHoldsNoIdentityYetKeepsThePseudonym) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000301"));
+  ScratchDir dir;
+  injectIdentity(sunnybrook("SCD0000301"), dir.path / "in");
+  auto pseudonymOf = [](const fs::path& folder) {
+    std::set<std::string> ids;
+    for (const auto& [k, i] : instances(folder)) {
+      DcmFileFormat ff;
+      EXPECT_TRUE(ff.loadFile(i.file.c_str()).good());
+      ids.insert(value(*ff.getDataset(), DCM_PatientID));
+    }
+    EXPECT_EQ(ids.size(), 1u);
+    return ids.empty() ? std::string() : *ids.begin();
+  };
+  const fs::path mapping = dir.path / "mapping.json";
+  for (const char* out : {"a", "b"}) {
+    auto [rc, text] = anonymise(dir.path / "in", dir.path / out, " --mapping " + shellQuote(mapping.string()));
+    ASSERT_EQ(rc, 0) << text;
+  }
+  const std::string alias = pseudonymOf(dir.path / "a");
+  EXPECT_EQ(alias.rfind("ANON-", 0), 0u) << alias;
+  EXPECT_EQ(pseudonymOf(dir.path / "b"), alias);
+  const std::string written = bytesOf(mapping);
+  EXPECT_NE(written.find(alias), std::string::npos);
+  for (const char* id : kIdentity) EXPECT_EQ(written.find(id), std::string::npos) << "the mapping file holds " << id;
+
+  const fs::path legacy = dir.path / "legacy.json";
+  std::ofstream(legacy) << R"({"uids": {}, "patients": {"MRN-4711-0815": "ANON-0badc0de"}})";
+  auto [rc, text] = anonymise(dir.path / "in", dir.path / "c", " --mapping " + shellQuote(legacy.string()));
+  ASSERT_EQ(rc, 0) << text;
+  EXPECT_EQ(pseudonymOf(dir.path / "c"), "ANON-0badc0de");
+  const std::string rewritten = bytesOf(legacy);
+  EXPECT_NE(rewritten.find("ANON-0badc0de"), std::string::npos);
+  EXPECT_EQ(rewritten.find("MRN-4711-0815"), std::string::npos) << rewritten.substr(0, 400);
+}
+
 TEST(Anonymise, AFolderWithoutDicomIsOneSentence) {
   ScratchDir dir;
   std::ofstream(dir.path / "notes.txt") << "not DICOM\n";
