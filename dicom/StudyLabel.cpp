@@ -28,26 +28,59 @@ std::string upper(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return char(std::toupper(c)); });
   return s;
 }
+bool alnum(char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0; }
+// `n` in `t` with no letter or digit right before or after it.
+bool asWord(const std::string& t, const std::string& n) {
+  for (std::size_t p = t.find(n); p != std::string::npos; p = t.find(n, p + 1))
+    if ((p == 0 || !alnum(t[p - 1])) && (p + n.size() == t.size() || !alnum(t[p + n.size()]))) return true;
+  return false;
+}
 } // namespace
 
 std::string withholdIdentity(const std::string& text, const std::string& patientName, const std::string& patientId,
                              const std::string& birthDate) {
   const std::string t = upper(text);
-  std::vector<std::string> needles;
-  // Person Name components are separated by '^' (PS3.5 6.2); each alone may identify.
+  std::vector<std::string> anywhere, words;  // found inside other text, or only as a word of their own
+  auto add = [&](std::string n) {
+    while (!n.empty() && n.back() == ' ') n.pop_back();
+    while (!n.empty() && n.front() == ' ') n.erase(n.begin());
+    if (n.size() >= 3) anywhere.push_back(upper(n));
+    else if (n.size() == 2) words.push_back(upper(n));  // "LI", "WU": as words, or every description with the pair would go
+  };
+  // Person Name components are separated by '^', representations by '='
+  // (PS3.5 6.2); each component, and each of its words, alone may identify.
   std::string comp;
   for (char c : patientName + "^") {
     if (c == '^' || c == '=') {
-      if (comp.size() >= 3) needles.push_back(upper(comp));
+      add(comp);
+      std::string word;
+      for (char d : comp + " ")
+        if (d == ' ' || d == '-') add(word), word.clear();
+        else word += d;
       comp.clear();
     } else {
       comp += c;
     }
   }
-  if (patientId.size() >= 3) needles.push_back(upper(patientId));
-  if (birthDate.size() >= 6 && birthDate != "00000000") needles.push_back(birthDate);
-  for (const auto& n : needles)
+  add(patientId);
+  // DA is YYYYMMDD; descriptions write dates as people do.
+  const bool date = birthDate.size() == 8 && birthDate != "00000000" && std::all_of(birthDate.begin(), birthDate.end(), [](unsigned char c) { return std::isdigit(c); });
+  if (date) {
+    const std::string y = birthDate.substr(0, 4), m = birthDate.substr(4, 2), d = birthDate.substr(6, 2);
+    anywhere.push_back(birthDate);
+    for (const char* sep : {"-", ".", "/"}) {
+      anywhere.push_back(y + sep + m + sep + d);
+      anywhere.push_back(d + sep + m + sep + y);
+      anywhere.push_back(m + sep + d + sep + y);
+    }
+    anywhere.push_back(d + m + y);
+  } else if (birthDate.size() >= 6 && birthDate != "00000000") {
+    anywhere.push_back(birthDate);
+  }
+  for (const auto& n : anywhere)
     if (t.find(n) != std::string::npos) return "(withheld)";
+  for (const auto& n : words)
+    if (asWord(t, n)) return "(withheld)";
   return text;
 }
 

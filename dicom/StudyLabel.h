@@ -8,8 +8,11 @@ namespace motiontf::dicom {
 // of a 64-bit FNV-1a hash. Stable across runs and machines.
 std::string studyLabelFromUid(const std::string& studyInstanceUid);
 
-// Returns text unless it contains any of the identity strings (patient
-// name components, ID, birth date), in which case "(withheld)".
+// Returns text unless it contains any of the identity strings, in which
+// case "(withheld)": a component of the patient's name or a word of one, the
+// ID (parts of three characters or more anywhere, of two as words of their
+// own), or the birth date as DICOM writes it or as YYYY-MM-DD, DD.MM.YYYY,
+// MM/DD/YYYY and the like.
 std::string withholdIdentity(const std::string& text, const std::string& patientName, const std::string& patientId,
                              const std::string& birthDate);
 

@@ -1,5 +1,6 @@
 // A folder of broken and unusual files is scanned without a crash; each bad
 // file is named with its reason, and the good series beside them still loads.
+#include "StudyLabel.h"
 #include "CineLoader.h"
 #include "SeriesReport.h"
 #include "SyntheticSeries.h"
@@ -205,4 +206,19 @@ TEST(Scanner, JsonNamesItsFields) {
   EXPECT_TRUE(s["selected"].get<bool>());
   EXPECT_NEAR(double(s["triggerTimeRangeMs"]["min"]), 20.0, 1e-9);
   EXPECT_EQ(j["selectedSeriesInstanceUid"], s["seriesInstanceUid"]);
+}
+
+// Descriptions that name the patient are withheld, however the name, ID or
+// birth date is written in them; the words of ordinary descriptions are not.
+TEST(StudyLabel, WithholdsTheNameIdAndBirthDateInTheFormsPeopleWrite) {
+  using motiontf::dicom::withholdIdentity;
+  const std::string name = "LI^WEI MING=^", id = "MRN-4711", dob = "19610223";
+  for (const char* t : {"cine li", "SA cine (Li)", "wei ming follow-up", "ming", "mrn-4711 sax", "born 19610223", "1961-02-23", "23.02.1961",
+                        "02/23/1961", "23/02/1961", "dob 23-02-1961"})
+    EXPECT_EQ(withholdIdentity(t, name, id, dob), "(withheld)") << t;
+  for (const char* t : {"SA CINE", "cine limited", "4ch cine", "LV short axis 2024", "SAX 1961", "clinic"})
+    EXPECT_EQ(withholdIdentity(t, name, id, dob), t) << t;
+  // A two-character ID counts as a word of its own.
+  EXPECT_EQ(withholdIdentity("case 42 cine", "DOE^JANE", "42", ""), "(withheld)");
+  EXPECT_EQ(withholdIdentity("cine 420", "DOE^JANE", "42", ""), "cine 420");
 }
