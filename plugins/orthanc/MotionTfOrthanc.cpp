@@ -356,11 +356,17 @@ fs::path materialise(const std::string& series, JobScope& job) {
     o.close();
     return bool(o);
   };
+  // Each instance comes de-identified by Orthanc (DICOM PS3.15's basic
+  // profile, not stored): the work folder never holds a patient's identity.
+  // Its UIDs stay, so the series, its frame of reference and the exports
+  // are those of the original.
+  const std::string deidentify =
+      json{{"Keep", {"StudyInstanceUID", "SeriesInstanceUID", "SOPInstanceUID", "FrameOfReferenceUID"}}, {"Force", true}}.dump();
   try {
     std::size_t k = 0;
     for (const auto& i : instances) {
       job.update([&](Job& j) { j.what = "reading instances from Orthanc", j.percent = int(100 * k / instances.size()); });
-      if (!written(tmp / (i + ".dcm"), restGet("/instances/" + i + "/file")))
+      if (!written(tmp / (i + ".dcm"), restPost("/instances/" + i + "/anonymize", deidentify)))
         throw HttpError(500, "the plugin's work folder could not be written (disk full?).");
       ++k;
     }

@@ -2,7 +2,8 @@
 # The Orthanc plugin in a real Orthanc (loopback, a scratch folder): a shared
 # real series stored with storescu, the plugin's routes called with curl,
 # the loop checked with ffprobe and against the workstation's own export of
-# the same series, the secondary capture with dciodvfy and found in
+# the same series, the work folder's copy of it checked for the patient's
+# identity, the secondary capture with dciodvfy and found in
 # Orthanc's listing of the study; bad requests and a killed render job leave
 # Orthanc answering.
 #   orthanc_plugin_test.sh MOTIONTF_BINARY PLUGIN SHARED_DATA
@@ -67,6 +68,15 @@ for k in 1 2 3 4; do
   ffmpeg -v error -i "$scratch/loop-$k.apng" -f framemd5 - > "$scratch/loop-$k.md5"
   diff -q <(grep -v '^#' "$scratch/workstation.md5") <(grep -v '^#' "$scratch/loop-$k.md5") > /dev/null \
     || fail "the plugin's frames (request $k) differ from the workstation's"
+done
+
+echo "== the plugin's work folder holds the series without the patient's identity"
+cached=$(find "$scratch/work" -name '*.dcm' | wc -l)
+[ "$cached" = 240 ] || fail "the work folder holds $cached instances, not the series' 240"
+for f in $(find "$scratch/work" -name '*.dcm' | sort | sed -n '1p;120p;240p'); do
+  dcmdump +P PatientName +P PatientID +P PatientBirthDate "$f" 2> /dev/null | grep -q "SCD0000101" && fail "$f still names the patient: $(dcmdump +P PatientName +P PatientID "$f")"
+  dcmdump +P SeriesInstanceUID "$f" | grep -q "$(dcmdump +P SeriesInstanceUID "$(ls "$real"/*.dcm | head -n 1)" | sed 's/.*\[\(.*\)\].*/\1/')" \
+    || fail "$f lost the series' UID"
 done
 
 echo "== an MP4 loop, checked by ffprobe"
