@@ -43,7 +43,7 @@ echo "Machine: $(lscpu | sed -n 's/^Model name:[[:space:]]*//p') ($(nproc) cores
 echo
 echo "| SCD0000101 through the Orthanc plugin, MP4 512², \`fig8c-motion-times-intensity\`, 1 beat (20 frames) | wall time |"
 echo "|---|---|"
-printf '| first loop, cold: 240 instances read through the REST API, motion computed, loop exported | %.2f s |\n' "$cold"
+printf '| first loop, cold: 240 instances read de-identified through the REST API, motion computed, loop exported | %.2f s |\n' "$cold"
 printf '| the same loop again: instances and motion cached | %.2f s |\n' "$cached"
 printf '| beside it, the workstation: `motiontf export` of the same loop, motion not cached | %s s |\n' "$ws_cold"
 printf '| the workstation, motion cached | %s s |\n' "$ws_cached"
