@@ -192,8 +192,17 @@ bool waitForPartial(const fs::path& dir) {
   return false;
 }
 
+// A background export that a failed assertion would leave running: killed
+// (with its children) when the scope ends, unless it was reaped already.
+struct KilledOnExit {
+  std::string pid;
+  ~KilledOnExit() {
+    if (!pid.empty()) runCommand("pkill -KILL -P " + pid + " 2>/dev/null; kill -9 " + pid + " 2>/dev/null");
+  }
+};
+
 TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
-  test::ScratchDir dir;
+  test::ScratchDir dir, logDir;  // the log beside, not among what the export leaves
   const auto target = dir.path / "loop.webm";
   std::ofstream(target) << "the previous loop";
   // Long enough to be killed in the middle: four beats at 640 x 640.
@@ -204,8 +213,10 @@ TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
     SCOPED_TRACE("killed " + std::to_string(delayMs) + " ms after it began writing");
     const auto [prc, pid] = runCommand(bare + " > /dev/null 2>&1 & echo $!");
     ASSERT_EQ(prc, 0);
+    KilledOnExit guard{pid};
     ASSERT_TRUE(waitForPartial(dir.path)) << "the export never began writing";
     std::this_thread::sleep_for(std::chrono::milliseconds(delayMs));
+    guard.pid.clear();
     if (runCommand("kill -9 " + pid + " 2>/dev/null").first != 0) {
       // A machine fast enough to finish first: the new loop replaced the old whole, never a part.
       EXPECT_EQ(runCommand("ffprobe -v error " + shellQuote(target.string()) + " > /dev/null 2>&1").first, 0);
@@ -219,10 +230,11 @@ TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
   }
   // Ctrl-C (SIGINT): the export stops, says so, and removes what it had written.
   // The interrupt comes once the export has begun writing, however fast the machine is.
-  const fs::path log = dir.path.parent_path() / (dir.path.filename().string() + "-interrupted.log");
+  const fs::path log = logDir.path / "interrupted.log";
   const auto [irc, ipid] = runCommand("(" + bare + " > " + shellQuote(log.string()) + " 2>&1; echo rc=$? >> " + shellQuote(log.string()) +
                                       ") > /dev/null 2>&1 & echo $!");
   ASSERT_EQ(irc, 0);
+  KilledOnExit guard{ipid};
   ASSERT_TRUE(waitForPartial(dir.path)) << "the second export never began writing";
   runCommand("pkill -INT -P " + ipid);  // the export, child of the subshell
   std::string out;
@@ -231,6 +243,7 @@ TEST(Export, AKilledExportLeavesThePreviousFileAndCancelLeavesNothing) {
     out = bytesOf(log);
   }
   fs::remove(log);
+  if (out.find("rc=") != std::string::npos) guard.pid.clear();  // it ended: nothing to kill
   EXPECT_NE(out.find("rc=130"), std::string::npos) << out;
   EXPECT_NE(out.find("cancelled"), std::string::npos) << out;
   EXPECT_EQ(bytesOf(target), "the previous loop");

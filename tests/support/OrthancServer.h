@@ -18,8 +18,8 @@
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <netinet/in.h>
-#include <spawn.h>
 #include <sys/socket.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -87,13 +87,19 @@ public:
   void start() {
     const std::string config = (dir_.path / "orthanc.json").string(), log = "--logfile=" + (dir_.path / "orthanc.log").string();
     char* argv[] = {const_cast<char*>(kBinary), const_cast<char*>(log.c_str()), const_cast<char*>(config.c_str()), nullptr};
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
-    posix_spawn_file_actions_addopen(&fa, 2, "/dev/null", O_WRONLY, 0);
-    const int rc = posix_spawn(&pid_, kBinary, &fa, nullptr, argv, environ);
-    posix_spawn_file_actions_destroy(&fa);
-    if (rc != 0) throw std::runtime_error("Orthanc could not be started");
+    // The server dies with the test process (PR_SET_PDEATHSIG): a test that
+    // crashes or is killed at its timeout leaves no Orthanc behind. Between
+    // fork and exec the child makes async-signal-safe calls only.
+    const pid_t parent = getpid();
+    pid_ = fork();
+    if (pid_ < 0) throw std::runtime_error("Orthanc could not be started");
+    if (pid_ == 0) {
+      const int null = open("/dev/null", O_WRONLY);
+      if (null >= 0) dup2(null, 1), dup2(null, 2);
+      if (prctl(PR_SET_PDEATHSIG, SIGKILL) != 0 || getppid() != parent) _exit(1);
+      execve(kBinary, argv, environ);
+      _exit(127);
+    }
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
     while (!(portAccepts(dicomPort_) && portAccepts(httpPort_))) {
       int status = 0;
