@@ -47,8 +47,9 @@ private slots:
     QCOMPARE(model.data(model.index(0, gui::SeriesTableModel::Cine)).toString(), QString("no"));
     QVERIFY(model.data(model.index(0, 0), Qt::ToolTipRole).toString().contains("single image"));
     QCOMPARE(view.horizontalHeader()->count(), int(gui::SeriesTableModel::ColumnCount));
-    // A rendered cell shows what the model says.
+    // The view lays out the study's cell, which shows the pseudonym.
     QVERIFY(view.visualRect(model.index(1, gui::SeriesTableModel::Study)).isValid());
+    QVERIFY(model.data(model.index(1, gui::SeriesTableModel::Study)).toString().startsWith("ST-"));
     noIdentityAnywhere(model, {"Phantom", "Synthetic", "SYNTHETIC"});
   }
 

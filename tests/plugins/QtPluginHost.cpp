@@ -66,11 +66,25 @@ private slots:
     QCOMPARE(viewer->phase(), 7);
     QVERIFY(phases.count() > 0 || phases.wait(2000));
     QCOMPARE(phases.last().first().toInt(), 7);
+    // The host's camera moves ours: what a loop shows changes with rotate()
+    // and setView(), and only then (the same export twice is the same bytes).
+    QTemporaryDir out;
+    auto shown = [&](const QString& name) {
+      const QString file = out.filePath(name + ".apng");
+      [&] { QCOMPARE(viewer->exportLoop(file, 64, 64, 1), QString()); }();
+      QFile f(file);
+      return f.open(QIODevice::ReadOnly) ? f.readAll() : QByteArray();
+    };
+    const QByteArray before = shown("before");
+    QVERIFY(!before.isEmpty());
+    QCOMPARE(shown("again"), before);
     viewer->rotate(30);
+    const QByteArray rotated = shown("rotated");
+    QVERIFY2(rotated != before, "rotate(30) left the view as it was");
     viewer->setView(MotionTfViewer::View::ShortAxis);
+    QVERIFY2(shown("short-axis") != rotated, "setView(ShortAxis) left the view as it was");
 
     // A loop of what it shows, checked by ffprobe.
-    QTemporaryDir out;
     const QString loop = out.filePath("host.apng");
     QCOMPARE(viewer->exportLoop(loop, 256, 128, 1), QString());
     QProcess probe;

@@ -10,6 +10,9 @@
 
 #include <cmath>
 #include <fstream>
+#include <set>
+#include <string>
+#include <vector>
 
 using namespace motiontf;
 using namespace motiontf::flow;
@@ -206,6 +209,20 @@ TEST(MotionTask, ReportsProgressAndCanBeCancelled) {
   test::ScratchDir dir;
   Cine4D c = smallStudy(8);
   c.seriesInstanceUid = "task-test";
+  {
+    // The flow the task runs reports as it goes: rising fractions between
+    // 0 and 1, each with a sentence of what runs.
+    std::vector<std::pair<double, std::string>> seen;
+    Progress p([&](double f, const std::string& what) { seen.emplace_back(f, what); });
+    (void)flow::estimateMotion(c, FlowParams{}, p);
+    std::set<double> inside;
+    for (std::size_t i = 0; i < seen.size(); ++i) {
+      if (i) EXPECT_GE(seen[i].first, seen[i - 1].first) << seen[i].second;
+      EXPECT_FALSE(seen[i].second.empty());
+      if (seen[i].first > 0 && seen[i].first < 1) inside.insert(seen[i].first);
+    }
+    EXPECT_GE(inside.size(), 7u) << "one report or more per phase pair of 8";
+  }
   {
     MotionTask task(c, FlowParams{}, MotionCache(dir.path));
     auto r = task.result();
