@@ -4,6 +4,7 @@
 // and see the pixels change, type an invalid one and see the error while the
 // image stays, open a folder with no cine and get one clear sentence.
 #include "ExportDialog.h"
+#include "LoopExport.h"
 #include "OpacityCurveEditor.h"
 #include "CineSeriesWriter.h"
 #include "FramePipeline.h"
@@ -24,6 +25,8 @@
 #include <QLineEdit>
 #include <QMainWindow>
 #include <QPushButton>
+#include <QTimer>
+#include <QProgressBar>
 #include <QSignalSpy>
 #include <QSurfaceFormat>
 #include <QTableView>
@@ -35,6 +38,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <set>
 
 using motiontf::gui::StudyViewer;
 
@@ -505,16 +509,67 @@ private slots:
     dialog.setOutput(mp4);
     dialog.setSize(320, 160);
     QSignalSpy done(&dialog, &motiontf::gui::ExportDialog::finished);
+    // Its progress bar, sampled while it runs, rises through the loop.
+    auto* bar = dialog.findChild<QProgressBar*>();
+    QVERIFY(bar);
+    std::vector<int> progress;
+    QTimer sample;
+    connect(&sample, &QTimer::timeout, [&] { progress.push_back(bar->value()); });
+    sample.start(10);
     QVERIFY2(dialog.start(), qPrintable(dialog.message()));
     QVERIFY(dialog.running());
     QTRY_VERIFY_WITH_TIMEOUT(done.count() == 1, 300000 * motiontf::test::kSlowdown);
+    sample.stop();
     QVERIFY2(done.at(0).at(0).toBool(), qPrintable(done.at(0).at(1).toString()));
+    std::set<int> between;
+    for (std::size_t i = 0; i < progress.size(); ++i) {
+      if (i && progress[i - 1] > bar->minimum()) QVERIFY2(progress[i] >= progress[i - 1], "the progress went back");
+      if (progress[i] > bar->minimum() && progress[i] < bar->maximum()) between.insert(progress[i]);
+    }
+    QVERIFY2(between.size() >= 3, qPrintable(QString("the progress bar showed %1 values between its ends").arg(between.size())));
     const std::string p = motiontf::test::runCommand("ffprobe -v error -count_frames -show_entries stream=codec_name,width,height,nb_read_frames -of default=nw=1 " +
                                                      motiontf::test::shellQuote(mp4.toStdString()))
                               .second;
     QVERIFY2(p.find("codec_name=h264") != std::string::npos && p.find("width=320") != std::string::npos && p.find("height=160") != std::string::npos &&
                  p.find("nb_read_frames=25") != std::string::npos,
              p.c_str());
+    // What it exports is what the viewports show: each tile, away from its
+    // annotations, is the frame pipeline's frame of that viewport's design,
+    // from its camera (at the tile's size), at its phase.
+    const QString apng = QString::fromStdString((dir.path / "loop.apng").string());
+    dialog.setOutput(apng);
+    QVERIFY2(dialog.start(), qPrintable(dialog.message()));
+    QTRY_VERIFY_WITH_TIMEOUT(done.count() == 2, 300000 * motiontf::test::kSlowdown);
+    QVERIFY2(done.at(1).at(0).toBool(), qPrintable(done.at(1).at(1).toString()));
+    const auto firstPng = dir.path / "first.png";  // frame 4, in systole: the heart moves, so mu*I shows it
+    QCOMPARE(motiontf::test::runCommand("ffmpeg -v error -i " + motiontf::test::shellQuote(apng.toStdString()) + " -vf 'select=eq(n\\,4)' -frames:v 1 " +
+                                        motiontf::test::shellQuote(firstPng.string()))
+                 .first,
+             0);
+    const QImage sheet = QImage(QString::fromStdString(firstPng.string())).convertToFormat(QImage::Format_RGB888);
+    QCOMPARE(sheet.size(), QSize(320, 160));
+    const auto tiles = viewer->exportTiles();
+    QCOMPARE(int(tiles.size()), 2);
+    motiontf::render::FramePipeline pipeline(viewer->studyInputs());
+    for (int i = 0; i < 2; ++i) {
+      QCOMPARE(tiles[size_t(i)].design.key(), viewer->designKey(i));
+      QVERIFY(tiles[size_t(i)].camera);
+      const auto cam = viewer->renderCamera(i);
+      QVERIFY(tiles[size_t(i)].camera->view == cam.view);
+      const int T = viewer->phaseCount(), phase = ((4 + tiles[size_t(i)].phaseOffset) % T + T) % T;
+      const auto f = pipeline.frame({tiles[size_t(i)].design, motiontf::render::resizedCamera(cam, 160, 160), {}}, std::size_t(phase));
+      QCOMPARE(int(f.width), 160);
+      const QImage expected(f.rgb.data(), 160, 160, 3 * 160, QImage::Format_RGB888);
+      int same = 0, lit = 0;
+      for (int y = 44; y < 110; ++y)  // below the design's lines, above the ruler's label
+        for (int x = 16; x < 136; ++x) {
+          const QRgb a = sheet.pixel(160 * i + x, y), b = expected.pixel(x, y);
+          lit += qGray(b) > 10;
+          same += a == b;
+        }
+      QVERIFY2(lit > 100, qPrintable(QString("viewport %1's frame is dark there").arg(i)));
+      QVERIFY2(same == 120 * 66, qPrintable(QString("tile %1: %2 of %3 pixels as the pipeline makes them").arg(i).arg(same).arg(120 * 66)));
+    }
     // Cancel: nothing under that name, nothing left beside it.
     const QString big = QString::fromStdString((dir.path / "long.webm").string());
     dialog.setOutput(big);
@@ -523,12 +578,13 @@ private slots:
     QVERIFY(dialog.start());
     QTest::qWait(1500);
     dialog.cancel();
-    QTRY_VERIFY_WITH_TIMEOUT(done.count() == 2, 120000 * motiontf::test::kSlowdown);
-    QVERIFY(!done.at(1).at(0).toBool());
-    QVERIFY2(done.at(1).at(1).toString().contains("cancelled"), qPrintable(done.at(1).at(1).toString()));
+    QTRY_VERIFY_WITH_TIMEOUT(done.count() == 3, 120000 * motiontf::test::kSlowdown);
+    QVERIFY(!done.at(2).at(0).toBool());
+    QVERIFY2(done.at(2).at(1).toString().contains("cancelled"), qPrintable(done.at(2).at(1).toString()));
     QVERIFY(!std::filesystem::exists(dir.path / "long.webm"));
     int entries = 0;
-    for (const auto& e : std::filesystem::directory_iterator(dir.path)) entries += e.path().filename() != "loop.mp4";
+    for (const auto& e : std::filesystem::directory_iterator(dir.path))
+      entries += e.path().filename() != "loop.mp4" && e.path().filename() != "loop.apng" && e.path().filename() != "first.png";
     QCOMPARE(entries, 0);
   }
 
