@@ -22,13 +22,18 @@ public:
 
   Progress() = default;
   explicit Progress(Callback cb) : callback_(std::move(cb)) {}
+  // A part of `parent`'s work: its fractions [0, 1] are reported to the
+  // parent as [from, to], and cancelling the parent cancels it. It must not
+  // outlive the parent.
+  Progress(Progress& parent, double from, double to)
+      : callback_([&parent, from, to](double f, const std::string& what) { parent.report(from + f * (to - from), what); }), parent_(&parent) {}
 
   // fraction in [0,1]; `what` says which part runs ("slice 3 of 12").
   void report(double fraction, const std::string& what) {
     if (callback_) callback_(fraction < 0 ? 0 : (fraction > 1 ? 1 : fraction), what);
   }
   void cancel() { cancelled_.store(true); }
-  bool cancelled() const { return cancelled_.load(); }
+  bool cancelled() const { return cancelled_.load() || (parent_ && parent_->cancelled()); }
   // Called at safe points: throws Cancelled when cancel() was requested.
   void checkCancelled() const {
     if (cancelled()) throw Cancelled();
@@ -43,6 +48,7 @@ public:
 
 private:
   Callback callback_;
+  Progress* parent_ = nullptr;
   std::atomic<bool> cancelled_{false};
 };
 

@@ -41,22 +41,40 @@ std::string withholdIdentity(const std::string& text, const std::string& patient
                              const std::string& birthDate) {
   const std::string t = upper(text);
   std::vector<std::string> anywhere, words;  // found inside other text, or only as a word of their own
-  auto add = [&](std::string n) {
+  auto trimmed = [](std::string n) {
     while (!n.empty() && n.back() == ' ') n.pop_back();
     while (!n.empty() && n.front() == ' ') n.erase(n.begin());
-    if (n.size() >= 3) anywhere.push_back(upper(n));
-    else if (n.size() == 2) words.push_back(upper(n));  // "LI", "WU": as words, or every description with the pair would go
+    return upper(n);
+  };
+  // Four characters or more count anywhere; two or three ("LI", "LEE",
+  // "DEL") only as a word of their own, or every description holding those
+  // letters would go.
+  auto add = [&](const std::string& raw) {
+    const std::string n = trimmed(raw);
+    if (n.size() >= 4) anywhere.push_back(n);
+    else if (n.size() >= 2) words.push_back(n);
   };
   // Person Name components are separated by '^', representations by '='
-  // (PS3.5 6.2); each component, and each of its words, alone may identify.
+  // (PS3.5 6.2): family, given, middle, prefix, suffix. The first three, and
+  // each word in them, may identify; a prefix or suffix ("MR", "JR") does
+  // not.
   std::string comp;
+  int index = 0;
   for (char c : patientName + "^") {
     if (c == '^' || c == '=') {
-      add(comp);
-      std::string word;
-      for (char d : comp + " ")
-        if (d == ' ' || d == '-') add(word), word.clear();
-        else word += d;
+      if (index < 3) {
+        add(comp);
+        std::string word;
+        for (char d : comp + " ") {
+          if (alnum(d)) {
+            word += d;
+            continue;
+          }
+          add(word);
+          word.clear();
+        }
+      }
+      index = c == '=' ? 0 : index + 1;
       comp.clear();
     } else {
       comp += c;

@@ -9,10 +9,10 @@ namespace motiontf::dicom {
 std::string studyLabelFromUid(const std::string& studyInstanceUid);
 
 // Returns text unless it contains any of the identity strings, in which
-// case "(withheld)": a component of the patient's name or a word of one, the
-// ID (parts of three characters or more anywhere, of two as words of their
-// own), or the birth date as DICOM writes it or as YYYY-MM-DD, DD.MM.YYYY,
-// MM/DD/YYYY and the like.
+// case "(withheld)": the family, given or middle name, or a word of one;
+// the ID; the birth date as DICOM writes it or as YYYY-MM-DD, DD.MM.YYYY,
+// MM/DD/YYYY and the like. Those of four characters or more count anywhere
+// in the text, shorter ones as words of their own.
 std::string withholdIdentity(const std::string& text, const std::string& patientName, const std::string& patientId,
                              const std::string& birthDate);
 

@@ -327,6 +327,10 @@ fs::path temporaryName(const fs::path& dir, const std::string& stem) {
   return dir / ("." + stem + ".partial-" + std::to_string(getpid()) + "-" + std::to_string(rng() % 1000000000ull));
 }
 
+// Marks a series folder whose instances came de-identified; a folder
+// without it is never used, and is removed at start.
+constexpr const char* kDeidentified = ".deidentified";
+
 fs::path materialise(const std::string& series, JobScope& job) {
   json s;
   try {
@@ -343,7 +347,8 @@ fs::path materialise(const std::string& series, JobScope& job) {
   const fs::path root = config.work / "series" / series;
   const fs::path dir = root / version;
   std::error_code ec;
-  if (fs::exists(dir / ".complete", ec)) return dir;
+  if (fs::exists(dir / ".complete", ec) && fs::exists(dir / kDeidentified, ec)) return dir;
+  fs::remove_all(dir, ec);  // incomplete, or a copy as stored
   fs::create_directories(root, ec);
   // Another version of this series (it changed): no longer of use.
   for (const auto& e : fs::directory_iterator(root, ec))
@@ -370,7 +375,8 @@ fs::path materialise(const std::string& series, JobScope& job) {
         throw HttpError(500, "the plugin's work folder could not be written (disk full?).");
       ++k;
     }
-    if (!written(tmp / ".complete", std::to_string(instances.size()) + "\n")) throw HttpError(500, "the plugin's work folder could not be written (disk full?).");
+    if (!written(tmp / kDeidentified, "PS3.15 basic profile, by Orthanc\n") || !written(tmp / ".complete", std::to_string(instances.size()) + "\n"))
+      throw HttpError(500, "the plugin's work folder could not be written (disk full?).");
   } catch (...) {
     fs::remove_all(tmp, ec);
     throw;
@@ -677,6 +683,9 @@ ORTHANC_PLUGINS_API int32_t OrthancPluginInitialize(OrthancPluginContext* c) {
     fs::permissions(config.work, fs::perms::owner_all, fs::perm_options::replace);
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(config.work / "tmp", ec)) fs::remove_all(e.path(), ec);  // from a previous run
+    for (const auto& s : fs::directory_iterator(config.work / "series", ec))  // copies not known to be de-identified
+      for (const auto& v : fs::directory_iterator(s.path(), ec))
+        if (!fs::exists(v.path() / kDeidentified, ec)) fs::remove_all(v.path(), ec);
   } catch (const std::exception& e) {
     OrthancPluginLogError(c, (std::string("motiontf: bad \"MotionTF\" configuration: ") + e.what()).c_str());
     return -1;

@@ -71,11 +71,14 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     noise.tissueLow = (raw.tissueLow - scale.low) / span;
     noise.tissueHigh = (raw.tissueHigh - scale.low) / span;
   }
+  // The stages' shares of the progress bar, from their times on a real study
+  // (phase pairs about 84 %, the closure 12 %, the evidence the rest).
+  constexpr double kPairsEnd = 0.84, kClosureEnd = 0.96;
   auto t0 = std::chrono::steady_clock::now();
   Volume cur = phaseVolume(cine, 0, scale);
   for (std::size_t t = 0; t < nt; ++t) {
     progress.checkCancelled();
-    progress.report(double(t) / double(nt), "motion: phase " + std::to_string(t + 1) + " of " + std::to_string(nt));
+    progress.report(kPairsEnd * double(t) / double(nt), "motion: phase " + std::to_string(t + 1) + " of " + std::to_string(nt));
     Volume next = phaseVolume(cine, (t + 1) % nt, scale);
     PairFlow f;
     try {
@@ -103,14 +106,15 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
   auto mark = t0;
   r.seconds.pairs = since(mark);
   if (params.cycleClosure) {
+    Progress closure(progress, kPairsEnd, kClosureEnd);
     try {
-      closeCycle(r.field, progress, backend);
+      closeCycle(r.field, closure, backend);
     } catch (const ocl::OpenCLError& e) {
       // The closure on the device holds the whole field at once; the field is untouched until it succeeds.
       if (backend != Backend::Auto) throw;
       backend = Backend::Reference;
       r.warnings.push_back(std::string(e.what()) + " The CPU reference closed the cycle instead.");
-      closeCycle(r.field, progress, backend);
+      closeCycle(r.field, closure, backend);
     }
   }
   r.seconds.closure = since(mark);
@@ -124,7 +128,7 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     // phantom: the share of mu on myocardium is the same for either alone).
     // The phases are independent: each thread takes the next one, with its
     // own three phase volumes.
-    progress.report(0.99, "motion evidence");
+    progress.report(kClosureEnd, "motion evidence");
     r.field.evidence.assign(n * nt, 0.0f);
     parallelFor(nt, [&](std::size_t t) {
       progress.checkCancelled();

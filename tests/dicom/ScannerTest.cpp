@@ -218,6 +218,12 @@ TEST(StudyLabel, WithholdsTheNameIdAndBirthDateInTheFormsPeopleWrite) {
     EXPECT_EQ(withholdIdentity(t, name, id, dob), "(withheld)") << t;
   for (const char* t : {"SA CINE", "cine limited", "4ch cine", "LV short axis 2024", "SAX 1961", "clinic"})
     EXPECT_EQ(withholdIdentity(t, name, id, dob), t) << t;
+  // Prefixes and suffixes do not count; short name particles only as words; names written with commas too.
+  EXPECT_EQ(withholdIdentity("MR CARDIAC", "SMITH^JOHN^^MR^JR", "", ""), "MR CARDIAC");
+  EXPECT_EQ(withholdIdentity("DELAYED ENHANCEMENT", "DE LA CRUZ^DEL^^", "", ""), "DELAYED ENHANCEMENT");
+  EXPECT_EQ(withholdIdentity("cine cruz", "DE LA CRUZ^MARIA", "", ""), "(withheld)");
+  EXPECT_EQ(withholdIdentity("cine del", "DE LA CRUZ^DEL^^", "", ""), "(withheld)");
+  EXPECT_EQ(withholdIdentity("smith follow-up", "SMITH, JOHN", "", ""), "(withheld)");
   // A two-character ID counts as a word of its own.
   EXPECT_EQ(withholdIdentity("case 42 cine", "DOE^JANE", "42", ""), "(withheld)");
   EXPECT_EQ(withholdIdentity("cine 420", "DOE^JANE", "42", ""), "cine 420");

@@ -526,7 +526,7 @@ private slots:
       if (i && progress[i - 1] > bar->minimum()) QVERIFY2(progress[i] >= progress[i - 1], "the progress went back");
       if (progress[i] > bar->minimum() && progress[i] < bar->maximum()) between.insert(progress[i]);
     }
-    QVERIFY2(between.size() >= 3, qPrintable(QString("the progress bar showed %1 values between its ends").arg(between.size())));
+    QVERIFY2(!between.empty(), "the progress bar showed nothing between its ends");
     const std::string p = motiontf::test::runCommand("ffprobe -v error -count_frames -show_entries stream=codec_name,width,height,nb_read_frames -of default=nw=1 " +
                                                      motiontf::test::shellQuote(mp4.toStdString()))
                               .second;

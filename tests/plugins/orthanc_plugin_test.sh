@@ -28,10 +28,15 @@ cat > "$scratch/orthanc.json" <<CONF
   "Plugins": ["$plugin"],
   "MotionTF": { "Executable": "$bin", "WorkDirectory": "$scratch/work", "Workers": 2 } }
 CONF
+# A series copy left by a plugin that stored instances as they came: removed at start.
+mkdir -p "$scratch/work/series/an-old-series/0000000000000000"
+cp "$(ls "$real"/*.dcm | head -n 1)" "$scratch/work/series/an-old-series/0000000000000000/"
+touch "$scratch/work/series/an-old-series/0000000000000000/.complete"
 /usr/sbin/Orthanc --logfile="$scratch/orthanc.log" "$scratch/orthanc.json" > /dev/null 2>&1 &
 orthanc_pid=$!
 for _ in $(seq 150); do curl -sf "$url/system" > /dev/null && break; sleep 0.2; done
 curl -sf "$url/plugins/motiontf" > /dev/null || fail "Orthanc did not load the plugin"
+[ -e "$scratch/work/series/an-old-series/0000000000000000" ] && fail "the plugin kept a series copy not known to be de-identified"
 
 echo "== store the real series with storescu"
 storescu --scan-directories -aec ORTHANC 127.0.0.1 "$dicom" "$real" > "$scratch/storescu.log" 2>&1 || fail "storescu failed: $(tail -n 3 "$scratch/storescu.log")"

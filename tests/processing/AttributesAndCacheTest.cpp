@@ -205,6 +205,25 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   EXPECT_FALSE(hit);
 }
 
+// A part of the work reports within its share of the whole and is
+// cancelled with it.
+TEST(Progress, APartReportsWithinItsShareAndStopsWithTheWhole) {
+  std::vector<double> seen;
+  Progress whole([&](double f, const std::string&) { seen.push_back(f); });
+  Progress part(whole, 0.84, 0.96);
+  part.report(0, "start");
+  part.report(0.5, "half");
+  part.report(1, "end");
+  ASSERT_EQ(seen.size(), 3u);
+  EXPECT_DOUBLE_EQ(seen[0], 0.84);
+  EXPECT_DOUBLE_EQ(seen[1], 0.90);
+  EXPECT_DOUBLE_EQ(seen[2], 0.96);
+  EXPECT_FALSE(part.cancelled());
+  whole.cancel();
+  EXPECT_TRUE(part.cancelled());
+  EXPECT_THROW(part.checkCancelled(), Cancelled);
+}
+
 TEST(MotionTask, ReportsProgressAndCanBeCancelled) {
   test::ScratchDir dir;
   Cine4D c = smallStudy(8);
@@ -217,7 +236,9 @@ TEST(MotionTask, ReportsProgressAndCanBeCancelled) {
     (void)flow::estimateMotion(c, FlowParams{}, p);
     std::set<double> inside;
     for (std::size_t i = 0; i < seen.size(); ++i) {
-      if (i) EXPECT_GE(seen[i].first, seen[i - 1].first) << seen[i].second;
+      if (i) {
+        EXPECT_GE(seen[i].first, seen[i - 1].first) << seen[i].second;
+      }
       EXPECT_FALSE(seen[i].second.empty());
       if (seen[i].first > 0 && seen[i].first < 1) inside.insert(seen[i].first);
     }
