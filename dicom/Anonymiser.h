@@ -11,8 +11,9 @@
 // different UIDs unless they share a mapping file. That file holds the old
 // UIDs beside the new ones, so with the originals at hand it re-identifies
 // the data: keep it as private as they are. Patients' IDs and names are not
-// in it: each patient's pseudonym is kept under a keyed hash (HMAC-SHA-256)
-// of the ID, with a random key made with the file.
+// written in it: each patient's pseudonym is kept under a keyed hash
+// (HMAC-SHA-256) of the ID, with a random key made with the file and kept in
+// it, so a reader of the file can still test candidate IDs against it.
 #include "Progress.h"
 
 #include <cstddef>

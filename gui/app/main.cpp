@@ -167,7 +167,7 @@ int main(int argc, char** argv) {
   anonymiseCmd->add_option("--out", anonymise.out, "output folder (must not exist or be empty)")->required();
   anonymiseCmd->add_option("--mapping", anonymise.mapping, "keep the UID mapping in this file (read if it exists), so that runs agree; "
                                                              "it re-identifies the data: keep it private (patients' names and IDs "
-                                                             "are not in it, only keyed hashes of the IDs)");
+                                                             "are not written in it, only keyed hashes of the IDs)");
 
   try {
     app.parse(argc, argv);
