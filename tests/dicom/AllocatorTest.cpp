@@ -8,10 +8,14 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <cstdio>
 #include <cstring>
 #include <thread>
 
 #include <sys/resource.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 namespace {
 
@@ -52,8 +56,30 @@ long faultsOfAThirdPair() {
 
 } // namespace
 
+// glibc's arenas so far: malloc_info lists one <heap> per arena.
+int arenas() {
+#if !defined(__GLIBC__)
+  return 1;
+#else
+  char* text = nullptr;
+  std::size_t size = 0;
+  FILE* f = open_memstream(&text, &size);
+  if (!f) return -1;
+  malloc_info(0, f);
+  std::fclose(f);
+  int n = 0;
+  for (const char* p = text; (p = std::strstr(p, "<heap nr=")); ++p) ++n;
+  std::free(text);
+  return n;
+#endif
+}
+
 TEST(Allocator, ThePairsBuffersFreedAreReusedWithoutFreshPageFaults) {
   if (!kTuned) GTEST_SKIP() << "no glibc allocator to tune in this build";
+  // The program tunes the allocator before it starts a thread (main.cpp);
+  // arenas that other threads made before it keep glibc's defaults, and a
+  // worker may be handed one of them.
+  if (arenas() > 1) GTEST_SKIP() << "other tests' threads made " << arenas() << " arenas before the tuning: run this test in a process of its own, as ctest does";
   motiontf::tuneAllocatorForLargeBlocks();
   // Fresh 4 KiB pages would be 24 576 faults; glibc's defaults hand the
   // freed top of the heap back and fault about half or all of them again.
