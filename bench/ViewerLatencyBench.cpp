@@ -177,6 +177,11 @@ int main(int argc, char** argv) {
   app.longest(0);  // from here on
   if (!openOnly) {
     QSignalSpy frames(&viewer, &StudyViewer::frameRendered);
+    // Each frame shown during the edits: the GUI thread's time to show it, by size.
+    std::vector<double> onScreenFull, onScreenReduced;
+    auto onScreen = QObject::connect(&viewer, &StudyViewer::frameRendered, [&] {
+      (viewer.shownFrame(0).width == fullW ? onScreenFull : onScreenReduced).push_back(viewer.lastOnScreenMs(0));
+    });
     const std::vector<std::vector<std::pair<double, double>>> curves = {
         {{0, 0}, {0.15, 0}, {1, 0.5}}, {{0, 0}, {0.2, 0}, {1, 0.6}}, {{0, 0}, {0.1, 0}, {1, 0.4}}, {{0, 0}, {0.25, 0}, {1, 0.55}}};
     const std::vector<const char*> maps = {"viridis", "rainbow", "greyscale", "red-green"};
@@ -272,6 +277,11 @@ int main(int argc, char** argv) {
       std::printf("| | %s | %zu | %zu | %.1f | %.1f | %.1f | %d |\n", d.preset, keys.size(), shown.size(), at(answer, 0.5), at(answer, 0.9), lastFull, stale);
       std::fflush(stdout);
     }
+    QObject::disconnect(onScreen);
+    std::printf("\n| frames shown during the edits above | n | on the GUI thread (our image to VTK and its Render()), median ms | p90 | max |\n|---|---|---|---|---|\n");
+    std::printf("| full size (%d x %d) | %zu | %.2f | %.2f | %.2f |\n", fullW, viewer.renderCamera(0).height, onScreenFull.size(), at(onScreenFull, 0.5), at(onScreenFull, 0.9),
+                at(onScreenFull, 1.0));
+    std::printf("| reduced (previews) | %zu | %.2f | %.2f | %.2f |\n", onScreenReduced.size(), at(onScreenReduced, 0.5), at(onScreenReduced, 0.9), at(onScreenReduced, 1.0));
     std::printf("\nGUI thread during all the edits above: longest block %.1f ms, 99th percentile gap %.1f ms between 1 ms timer ticks (%zu ticks); the longest events: %s\n",
                 at(stalls.gaps, 1.0), at(stalls.gaps, 0.99), stalls.gaps.size(), app.longest(3).c_str());
 

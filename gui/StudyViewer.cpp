@@ -188,7 +188,7 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
     vp->worker.setStudy(d.study, d.compose);  // waits for the frame in flight on the old study
     vp->dirty = vp->showing = false;
     vp->shown = {};
-    vp->fullFrameMs = Viewport::kNotMeasured;  // on this study
+    vp->fullFrameMs = vp->onScreenMs = Viewport::kNotMeasured;  // on this study
     vp->scene->setStudy(d.study->grid());
   }
   d.phase = 0;
@@ -240,6 +240,7 @@ bool StudyViewer::hasMotion() const { return d_->motion != nullptr; }
 void StudyViewer::setEditBudgetMs(double ms) { d_->editBudgetMs = std::max(0.0, ms); }
 double StudyViewer::editBudgetMs() const { return d_->editBudgetMs; }
 double StudyViewer::lastFullFrameMs(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->fullFrameMs; }
+double StudyViewer::lastOnScreenMs(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->onScreenMs; }
 
 int StudyViewer::phase() const { return d_->phase; }
 int StudyViewer::phaseCount() const { return d_->cine ? int(d_->cine->geometry().size[3]) : 0; }

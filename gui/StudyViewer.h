@@ -110,6 +110,9 @@ public:
   // The viewport's last full frame cast for the screen: its time in the
   // worker and on screen (ms; infinite before the first).
   double lastFullFrameMs(int viewport) const;
+  // The GUI thread's time to show the viewport's last frame (ms: our image
+  // to VTK and its Render(); infinite before the first).
+  double lastOnScreenMs(int viewport) const;
   // The viewport's whole cycle is composed for its current view (filled in
   // the background once the camera rests): playback from here on needs no casting.
   bool cycleComplete(int viewport) const;

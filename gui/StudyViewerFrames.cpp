@@ -200,10 +200,11 @@ void StudyViewer::pollFrames() {
                                .arg(phaseCount())
                                .arg(t, 0, 'f', 0)
                                .arg(QString::fromStdString(d.cine->studyLabel)));
+        v.onScreenMs = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - shownAt).count();
         v.shown = {int(f.phase), f.history, r->fullHistory, f.fromCache, int(f.width), int(f.height), r->job.serial, r->job.view.design.key()};
         shown = true;
         if (!reduced && !f.fromCache)  // what the next edit's full frame will take (Viewport::fullFrameMs)
-          v.fullFrameMs = r->ms + std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - shownAt).count();
+          v.fullFrameMs = r->ms + v.onScreenMs;
         // An edit's preview landed with nothing newer waiting: refine it,
         // now, or in a drag once the edits pause (the next one is due
         // within 100 ms, and a full frame in flight would hold up its

@@ -41,6 +41,7 @@ struct Viewport {
   // (StudyViewer::setEditBudgetMs).
   bool preview = false, dragging = false;
   double fullFrameMs = kNotMeasured;  // the last full-size frame shown: its time in the worker plus on screen
+  double onScreenMs = kNotMeasured;   // the last frame shown: its time on the GUI thread
   static constexpr double kNotMeasured = std::numeric_limits<double>::infinity();
   bool refineDue = false;  // a drag's preview landed: its full frame waits for the edits to pause
   std::chrono::steady_clock::time_point lastEdit{};
