@@ -580,7 +580,9 @@ TEST(OpenCLMatchesReference, OnOddGridsAndWithoutTheSymmetricGradient) {
     // eigenvalue sits at a threshold: beyond the stopping step, the largest
     // difference is rounding).
     EXPECT_LT(d.back(), std::max(1e-3, p.epsilonMm));
-    if (p.epsilonMm < 1e-3) EXPECT_LT(d.back(), 1e-4);
+    if (p.epsilonMm < 1e-3) {
+      EXPECT_LT(d.back(), 1e-4);
+    }
     for (size_t i = I.count() - 3; i < I.count(); ++i) EXPECT_NEAR(a.confidence[i], b.confidence[i], 1e-4) << "voxel " << i;
   }
 }
@@ -615,7 +617,9 @@ TEST(MedianFilter, RemovesAnOutlierKeepsAMotionEdgeAndClipsAtTheBorder) {
         for (size_t x = 0; x < 12; ++x) ASSERT_EQ(r[3 * at(x, y, z)], x < 6 ? 1.0f : 0.0f) << x << "," << y << "," << z;
     EXPECT_EQ(r[3 * at(9, 8, 1) + 2], 5.0f);
   }
-  if (results.size() == 2) EXPECT_EQ(results[0], results[1]);
+  if (results.size() == 2) {
+    EXPECT_EQ(results[0], results[1]);
+  }
   // 2 x 2 x 1, x-components {0, 1} over {2, 3}: along x the upper middles are 1 and 3, then along y 3.
   std::vector<float> tiny{0, 0, 0, 1, 0, 0, 2, 0, 0, 3, 0, 0}, tinyConf(4, 1.0f);
   auto tinyRef = tiny;
