@@ -108,6 +108,13 @@ std::string hex8(std::uint64_t v) {
 
 std::string text(DcmItem& item, const DcmTagKey& tag) { return textOf(item, tag); }
 
+std::string hexOf(const unsigned char* bytes, std::size_t n) {
+  static const char* digits = "0123456789abcdef";
+  std::string s;
+  for (std::size_t i = 0; i < n; ++i) s += digits[bytes[i] >> 4], s += digits[bytes[i] & 15];
+  return s;
+}
+
 } // namespace
 
 struct Anonymiser::Impl {
@@ -123,25 +130,16 @@ struct Anonymiser::Impl {
 
   void makeKey() {
     std::random_device rd;  // not the UIDs' generator: the key must not follow from them
-    key.clear();
-    for (int i = 0; i < 8; ++i) {
-      char b[9];
-      std::snprintf(b, sizeof b, "%08x", unsigned(rd()));
-      key += b;
-    }
+    unsigned char bytes[32];
+    for (unsigned char& b : bytes) b = static_cast<unsigned char>(rd());
+    key = hexOf(bytes, sizeof bytes);
   }
   std::string keyed(const std::string& id) const {
     unsigned char mac[EVP_MAX_MD_SIZE];
     unsigned int len = 0;
     if (!HMAC(EVP_sha256(), key.data(), int(key.size()), reinterpret_cast<const unsigned char*>(id.data()), id.size(), mac, &len))
       throw std::runtime_error("the anonymiser could not compute a keyed hash (OpenSSL's HMAC failed).");
-    std::string hex;
-    for (unsigned int i = 0; i < len; ++i) {
-      char b[3];
-      std::snprintf(b, sizeof b, "%02x", mac[i]);
-      hex += b;
-    }
-    return hex;
+    return hexOf(mac, len);
   }
 
   std::string uid(const std::string& old) {

@@ -327,8 +327,8 @@ fs::path temporaryName(const fs::path& dir, const std::string& stem) {
   return dir / ("." + stem + ".partial-" + std::to_string(getpid()) + "-" + std::to_string(rng() % 1000000000ull));
 }
 
-// Marks a series folder whose instances came de-identified; a folder
-// without it is never used, and is removed at start.
+// Marks a series folder whose instances came de-identified; at start, a
+// folder without it is removed.
 constexpr const char* kDeidentified = ".deidentified";
 
 fs::path materialise(const std::string& series, JobScope& job) {
@@ -347,8 +347,7 @@ fs::path materialise(const std::string& series, JobScope& job) {
   const fs::path root = config.work / "series" / series;
   const fs::path dir = root / version;
   std::error_code ec;
-  if (fs::exists(dir / ".complete", ec) && fs::exists(dir / kDeidentified, ec)) return dir;
-  fs::remove_all(dir, ec);  // incomplete, or a copy as stored
+  if (fs::exists(dir / ".complete", ec)) return dir;  // made by this plugin, so de-identified: others went at start
   fs::create_directories(root, ec);
   // Another version of this series (it changed): no longer of use.
   for (const auto& e : fs::directory_iterator(root, ec))
