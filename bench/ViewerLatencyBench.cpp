@@ -92,8 +92,28 @@ struct StallProbe {
   }
 };
 
+// The calling thread's processor time so far (ms) and its time waiting for
+// a core (ms, the kernel's schedstat): a block longer than both together
+// slept, on the X server, the GL driver's threads or a lock.
+struct ThreadTimes {
+  double cpuMs = 0, runQueueMs = 0;
+  static ThreadTimes now() {
+    ThreadTimes t;
+    unsigned long long onCpu = 0, waiting = 0;
+    if (std::FILE* f = std::fopen("/proc/thread-self/schedstat", "r")) {
+      if (std::fscanf(f, "%llu %llu", &onCpu, &waiting) == 2) {
+        t.cpuMs = double(onCpu) * 1e-6;
+        t.runQueueMs = double(waiting) * 1e-6;
+      }
+      std::fclose(f);
+    }
+    return t;
+  }
+};
+
 // The GUI thread's events, each timed: the longest blocks name their cause
-// (the receiver's object name or class, and the event's type).
+// (the receiver's object name or class, and the event's type) and how much
+// of them the thread ran and how much it waited for a core.
 struct TimedApplication : QApplication {
   using QApplication::QApplication;
   std::vector<std::pair<double, std::string>> slow;  // top-level events over 8 ms since cleared
@@ -101,6 +121,7 @@ struct TimedApplication : QApplication {
   bool notify(QObject* o, QEvent* e) override {
     QElapsedTimer t;
     t.start();
+    const ThreadTimes before = depth == 0 ? ThreadTimes::now() : ThreadTimes{};
     ++depth;
     const bool r = QApplication::notify(o, e);
     --depth;
@@ -109,7 +130,10 @@ struct TimedApplication : QApplication {
       const QString who = o->objectName().isEmpty() ? QString(o->metaObject()->className()) : o->objectName();
       const char* what = e->type() == QEvent::Timer ? "timer" : e->type() == QEvent::MetaCall ? "queued call" : e->type() == QEvent::UpdateRequest ? "repaint"
                          : e->type() == QEvent::Resize ? "resize" : e->type() == QEvent::Expose ? "expose" : "event";
-      slow.emplace_back(ms, who.toStdString() + " " + what + " " + std::to_string(e->type()));
+      const ThreadTimes after = ThreadTimes::now();
+      char onCpu[80];
+      std::snprintf(onCpu, sizeof onCpu, " (%.1f ms on a core, %.1f waiting for one)", after.cpuMs - before.cpuMs, after.runQueueMs - before.runQueueMs);
+      slow.emplace_back(ms, who.toStdString() + " " + what + " " + std::to_string(e->type()) + onCpu);
     }
     return r;
   }
