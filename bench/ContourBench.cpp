@@ -4,8 +4,12 @@
 // phase; the mass concentration of I, gI, mu (and ev) inside the epicardium; and
 // the closure of the chain once round the cycle. Ours beside no motion,
 // OpenCV Farneback and DIS per slice and ITK diffeomorphic demons, in one run.
+// With --degrade, the same again on each series as a lesser scan would have
+// given it (coarser pixels, half the phases, more noise: SunnybrookContours.h),
+// to see whether the ranking holds beyond the two shared series.
 //   contour_bench [--data FINAL_DATA] [--patient ID ...] [--no-demons] [--csv FILE]
 //                 [--ours "NAME:levels=2,window=13x13x1,smoothness=0,sweeps=6,iterations=1,evidence=0"]
+//                 [--degrade "inplane=2" --degrade "phases=2" --degrade "noise=2" --degrade "inplane=2,noise=2"]
 #include "Attributes.h"
 #include "FlowPeers.h"
 #include "MotionEstimation.h"
@@ -72,6 +76,36 @@ Estimate perPair(const Cine4D& cine, const std::function<std::vector<float>(cons
   return e;
 }
 
+// "inplane=2,phases=2,noise=2": bin 2 x 2 pixels, every other phase, added
+// Rician noise of twice the series' own noise scale.
+struct Condition {
+  std::string name;
+  std::size_t bin = 1;
+  bool dropPhases = false;
+  double noiseTimesSigma = 0;
+};
+
+Condition parseCondition(const std::string& spec) {
+  Condition c;
+  c.name = spec;
+  std::stringstream in(spec);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    const auto eq = item.find('=');
+    const std::string key = item.substr(0, eq), value = eq == std::string::npos ? "" : item.substr(eq + 1);
+    try {
+      if (key == "inplane") c.bin = std::size_t(std::stoul(value));
+      else if (key == "phases" && value == "2") c.dropPhases = true;
+      else if (key == "noise") c.noiseTimesSigma = std::stod(value);
+      else throw std::invalid_argument(key);
+    } catch (const std::exception&) {
+      throw std::runtime_error("--degrade \"" + spec + "\": expected inplane=K, phases=2 or noise=X, comma separated.");
+    }
+  }
+  if (c.bin < 1 || c.noiseTimesSigma < 0) throw std::runtime_error("--degrade \"" + spec + "\": binning must be at least 1 and noise not negative.");
+  return c;
+}
+
 } // namespace
 
 int main(int argc, char** argv) {
@@ -85,7 +119,18 @@ int main(int argc, char** argv) {
   cli.add_option("--ours", ours, "another row of ours, NAME:key=value,... (bench/FlowSettings.h); repeatable");
   cli.add_flag("--no-demons", noDemons, "leave ITK demons out (about 10 s per phase pair)");
   cli.add_option("--csv", csvPath, "where the CSV goes")->capture_default_str();
+  std::vector<std::string> degrade;
+  cli.add_option("--degrade", degrade,
+                 "also run every method on each series made lesser: inplane=K (K x K pixels binned), phases=2 (every other phase left out, "
+                 "the contoured ones kept), noise=X (Rician noise of X times the series' own scale added); comma separated, repeatable");
   CLI11_PARSE(cli, argc, argv);
+  std::vector<Condition> conditions{Condition{"as acquired"}};
+  try {
+    for (const auto& d : degrade) conditions.push_back(parseCondition(d));
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s\n", e.what());
+    return 2;
+  }
   if (patients.empty()) patients = {"SCD0000101", "SCD0000301"};
 
   std::vector<Method> methods;
@@ -122,21 +167,31 @@ int main(int argc, char** argv) {
                        }});
 
   std::ofstream csv(csvPath);
-  csv << "patient,method,settings,ms_per_pair,systole_mean_mm,systole_hausdorff_mm,systole_dice,diastole_mean_mm,diastole_hausdorff_mm,diastole_dice,"
+  csv << "patient,condition,method,settings,ms_per_pair,systole_mean_mm,systole_hausdorff_mm,systole_dice,diastole_mean_mm,diastole_hausdorff_mm,diastole_dice,"
          "mean_mm,base_mean_mm,mid_mean_mm,apex_mean_mm,mu_concentration,closure_myo_median_mm,closure_myo_p95_mm,closure_tissue_median_mm,closure_tissue_p95_mm\n";
   std::printf("OpenCL: %s\n", flow::backendDescription().c_str());
-  std::map<std::string, std::vector<double>> meanOverPatients;
+  std::map<std::string, std::map<std::string, std::vector<double>>> meanOverPatients;  // [condition][method]
   for (const auto& patient : patients) {
-    bench::ContouredStudy study;
+    bench::ContouredStudy acquired;
     try {
-      study = bench::loadContouredStudy(data, patient);
+      acquired = bench::loadContouredStudy(data, patient);
     } catch (const std::exception& e) {
       std::printf("\n(%s skipped: %s)\n", patient.c_str(), e.what());
       continue;
     }
+   for (const auto& condition : conditions) {
+    bench::ContouredStudy degraded;
+    if (condition.name != "as acquired") {
+      bench::Degradation d;
+      d.binInPlane = condition.bin;
+      d.dropPhases = condition.dropPhases;
+      d.noiseSigma = condition.noiseTimesSigma * flow::estimateNoise(acquired.cine).sigma;
+      degraded = bench::degradeStudy(acquired, d);
+    }
+    const bench::ContouredStudy& study = condition.name == "as acquired" ? acquired : degraded;
     const auto& g = study.cine.geometry();
-    std::printf("\n## %s: %zu x %zu x %zu x %zu, %.3f x %.3f x %.2f mm, %zu contoured slices\n\n", patient.c_str(), g.size[0], g.size[1], g.size[2],
-                g.size[3], g.spacingMm[0], g.spacingMm[1], g.spacingMm[2], study.slices.size());
+    std::printf("\n## %s, %s: %zu x %zu x %zu x %zu, %.3f x %.3f x %.2f mm, %zu contoured slices\n\n", patient.c_str(), condition.name.c_str(), g.size[0],
+                g.size[1], g.size[2], g.size[3], g.spacingMm[0], g.spacingMm[1], g.spacingMm[2], study.slices.size());
     for (const auto& s : study.slices)
       std::printf("- slice %zu (%s): ED phase %zu, ES phase %zu, outer %s\n", s.slice, s.region.c_str(), s.edPhase, s.esPhase,
                   s.outer.empty() ? "none" : ("at phase " + std::to_string(s.outerPhase)).c_str());
@@ -186,7 +241,7 @@ int main(int argc, char** argv) {
         byRegion[s.region].push_back(es.meanMm), byRegion[s.region].push_back(ed.meanMm);
       }
       const double all = (mean(sysM) + mean(diaM)) / 2;
-      meanOverPatients[m.name].push_back(all);
+      meanOverPatients[condition.name][m.name].push_back(all);
       const MotionField4D* fieldPtr = &est.field;
       Attributes attrs(study.cine, [fieldPtr]() -> const MotionField4D& { return *fieldPtr; });
       const double cMu = m.name == "no motion" ? NAN : concentration(attrs, Attribute::mu);
@@ -198,7 +253,7 @@ int main(int argc, char** argv) {
                   mean(byRegion["mid"]), mean(byRegion["apex"]), cMu, percentile(cm, 0.5), percentile(cm, 0.95), percentile(ct, 0.5),
                   percentile(ct, 0.95));
       std::fflush(stdout);
-      csv << patient << ",\"" << m.name << "\",\"" << m.settings << "\"," << est.msPerPair << "," << mean(sysM) << "," << mean(sysH) << "," << mean(sysD)
+      csv << patient << ",\"" << condition.name << "\",\"" << m.name << "\",\"" << m.settings << "\"," << est.msPerPair << "," << mean(sysM) << "," << mean(sysH) << "," << mean(sysD)
           << "," << mean(diaM) << "," << mean(diaH) << "," << mean(diaD) << "," << all << "," << mean(byRegion["base"]) << "," << mean(byRegion["mid"])
           << "," << mean(byRegion["apex"]) << "," << cMu << "," << percentile(cm, 0.5) << "," << percentile(cm, 0.95) << "," << percentile(ct, 0.5)
           << "," << percentile(ct, 0.95) << "\n";
@@ -211,12 +266,25 @@ int main(int argc, char** argv) {
     }
     std::printf("\nMass concentration inside the epicardium (1 = uniform): I %.2f, gI %.2f (mu per method above); ev (the evidence alone): %s\n", cI, cGI,
                 ev.empty() ? "none" : ev.c_str());
-    csv << patient << ",\"I\",\"-\",,,,,,,,,,,," << cI << ",,,,\n" << patient << ",\"gI\",\"-\",,,,,,,,,,,," << cGI << ",,,,\n";
-    for (const auto& [name, c] : evConcentrations) csv << patient << ",\"ev (" << name << ")\",\"-\",,,,,,,,,,,," << c << ",,,,\n";
+    const std::string at = patient + ",\"" + condition.name + "\",";
+    csv << at << "\"I\",\"-\",,,,,,,,,,,," << cI << ",,,,\n" << at << "\"gI\",\"-\",,,,,,,,,,,," << cGI << ",,,,\n";
+    for (const auto& [name, c] : evConcentrations) csv << at << "\"ev (" << name << ")\",\"-\",,,,,,,,,,,," << c << ",,,,\n";
+   }
   }
-  std::printf("\n## Mean contour distance over the patients\n\n| method | mean (mm) |\n|---|---|\n");
-  for (const auto& m : methods)
-    if (meanOverPatients.count(m.name)) std::printf("| %s | %.3f |\n", m.name.c_str(), mean(meanOverPatients[m.name]));
+  std::printf("\n## Mean contour distance over the patients (mm)\n\n| method |");
+  for (const auto& c : conditions) std::printf(" %s |", c.name.c_str());
+  std::printf("\n|---|");
+  for (std::size_t i = 0; i < conditions.size(); ++i) std::printf("---|");
+  std::printf("\n");
+  for (const auto& m : methods) {
+    std::printf("| %s |", m.name.c_str());
+    for (const auto& c : conditions) {
+      auto& v = meanOverPatients[c.name][m.name];
+      if (v.empty()) std::printf(" |");
+      else std::printf(" %.3f |", mean(v));
+    }
+    std::printf("\n");
+  }
   std::printf("\nSettings:\n");
   for (const auto& m : methods) std::printf("- %s: %s\n", m.name.c_str(), m.settings.c_str());
   std::printf("\nCSV written to %s\n", csvPath.c_str());

@@ -8,6 +8,8 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <random>
+#include <set>
 #include <regex>
 #include <sstream>
 #include <stdexcept>
@@ -122,6 +124,80 @@ ContouredStudy loadContouredStudy(const fs::path& finalData, const std::string& 
     s.slices[i].region = fromBase * 3 < n ? "base" : fromBase * 3 < 2 * n ? "mid" : "apex";
   }
   return s;
+}
+
+ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d) {
+  const CineGeometry& g = s.cine.geometry();
+  const std::size_t k = std::max<std::size_t>(1, d.binInPlane);
+  if (g.size[0] / k < 8 || g.size[1] / k < 8) throw std::runtime_error("binning " + std::to_string(k) + " leaves too few pixels per row");
+  // The phases kept: every contour phase; of the others every other one,
+  // so that no two phases in a row are left out (round the cycle too).
+  const std::size_t nt = g.size[3];
+  std::vector<std::size_t> kept;
+  {
+    std::set<std::size_t> needed;
+    for (const auto& c : s.slices) {
+      needed.insert(c.edPhase), needed.insert(c.esPhase);
+      if (!c.outer.empty()) needed.insert(c.outerPhase);
+    }
+    std::vector<bool> keep(nt, true);
+    if (d.dropPhases)
+      for (std::size_t t = 0; t < nt; ++t)
+        keep[t] = needed.count(t) || (t > 0 && !keep[t - 1]) || (t + 1 == nt && !keep[0]);
+    for (std::size_t t = 0; t < nt; ++t)
+      if (keep[t]) kept.push_back(t);
+  }
+  CineGeometry h = g;
+  h.size = {g.size[0] / k, g.size[1] / k, g.size[2], kept.size()};
+  h.spacingMm = {g.spacingMm[0] * double(k), g.spacingMm[1] * double(k), g.spacingMm[2]};
+  // The new voxel centre is the mean of the old centres it covers.
+  const double shift = 0.5 * double(k - 1);
+  for (std::size_t a = 0; a < 3; ++a) h.originMm[a] = g.originMm[a] + g.direction[a * 3 + 0] * shift * g.spacingMm[0] + g.direction[a * 3 + 1] * shift * g.spacingMm[1];
+  ContouredStudy r;
+  r.patient = s.patient;
+  r.cine = Cine4D(h);
+  std::mt19937 rng(d.seed);
+  std::normal_distribution<double> noise(0.0, d.noiseSigma > 0 ? d.noiseSigma : 1.0);
+  for (std::size_t nt2 = 0; nt2 < kept.size(); ++nt2) {
+    const float* src = s.cine.phase(kept[nt2]);
+    float* dst = r.cine.phase(nt2);
+    for (std::size_t z = 0; z < h.size[2]; ++z)
+      for (std::size_t y = 0; y < h.size[1]; ++y)
+        for (std::size_t x = 0; x < h.size[0]; ++x) {
+          double sum = 0;
+          for (std::size_t dy = 0; dy < k; ++dy)
+            for (std::size_t dx = 0; dx < k; ++dx) sum += src[(z * g.size[1] + y * k + dy) * g.size[0] + x * k + dx];
+          double v = sum / double(k * k);
+          if (d.noiseSigma > 0) v = std::hypot(v + noise(rng), noise(rng));
+          dst[(z * h.size[1] + y) * h.size[0] + x] = float(v);
+        }
+  }
+  for (std::size_t t : kept) {
+    if (t < s.cine.triggerTimesMs.size()) r.cine.triggerTimesMs.push_back(s.cine.triggerTimesMs[t]);
+  }
+  for (const auto& perSlice : s.cine.triggerTimesPerSliceMs) {
+    std::vector<double> row;
+    for (std::size_t t : kept)
+      if (t < perSlice.size()) row.push_back(perSlice[t]);
+    r.cine.triggerTimesPerSliceMs.push_back(std::move(row));
+  }
+  r.cine.triggerTimesFromHeader = s.cine.triggerTimesFromHeader;
+  r.cine.rrIntervalMs = s.cine.rrIntervalMs;
+  r.cine.studyLabel = s.cine.studyLabel;
+  r.cine.seriesInstanceUid = s.cine.seriesInstanceUid + ".degraded";
+  auto newPhase = [&](std::size_t t) { return std::size_t(std::find(kept.begin(), kept.end(), t) - kept.begin()); };
+  auto scaled = [&](const Polygon& p) {
+    Polygon q;
+    for (const auto& pt : p) q.push_back({(pt[0] - shift) / double(k), (pt[1] - shift) / double(k)});
+    return q;
+  };
+  for (const auto& c : s.slices) {
+    ContouredSlice n = c;
+    n.edPhase = newPhase(c.edPhase), n.esPhase = newPhase(c.esPhase), n.outerPhase = newPhase(c.outerPhase);
+    n.edInner = scaled(c.edInner), n.esInner = scaled(c.esInner), n.outer = scaled(c.outer);
+    r.slices.push_back(std::move(n));
+  }
+  return r;
 }
 
 PhaseFields imageAxisFields(const MotionField4D& field) {

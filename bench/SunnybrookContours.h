@@ -41,6 +41,24 @@ struct ContouredStudy {
 // Throws std::runtime_error with one sentence when something is missing.
 ContouredStudy loadContouredStudy(const std::filesystem::path& finalData, const std::string& patient);
 
+// The same study as a lesser scan would have given it, to see whether a
+// method's ranking holds beyond the two shared series:
+//   binInPlane: k x k in-plane voxels averaged into one (coarser pixels);
+//   dropPhases: every other phase left out (twice the motion per phase
+//               step), except the phases that carry a contour: where one
+//               of those is next, the step stays one phase;
+//   noiseSigma: Rician noise of this scale (raw units) added to every
+//               voxel, I' = |I + n1 + i n2| (a lower signal-to-noise ratio).
+// The contours follow: pixel coordinates scaled, phases renumbered. The
+// noise is the same for the same seed.
+struct Degradation {
+  std::size_t binInPlane = 1;
+  bool dropPhases = false;
+  double noiseSigma = 0;
+  unsigned seed = 1;
+};
+ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d);
+
 // Per phase t: the displacement (mm along the image axes x, y, z) of every
 // voxel centre of phase t to phase t + 1 (the last to the first).
 using PhaseFields = std::vector<std::vector<float>>;
