@@ -1,7 +1,7 @@
 #pragma once
 // Flow settings named on a benchmark's command line, so that a candidate can
 // be measured beside the defaults in the same run:
-//   "NAME:levels=2,window=13x13x1,finestWindowZ=1,finestInPlane=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,static=1,evidence=1,median=1"
+//   "NAME:levels=2,window=13x13x1 (or windowMm=17.5),finestWindowZ=1,finestInPlane=1,iterations=3,smoothness=0,sweeps=6,smoothFinest=0,static=1,evidence=1,median=1"
 // Keys not given keep the defaults. `inplane=1` (where the caller passes
 // `inPlaneOnly`) asks it to drop the through-plane component afterwards.
 #include "LucasKanade3D.h"
@@ -37,6 +37,9 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     else if (k == "window") {
       if (std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]) != 3)
         throw std::invalid_argument("window must be XxYxZ, got " + v);
+    } else if (k == "windowMm") {
+      p.windowMm = std::stod(v);
+      p.windowVoxels[0] = p.windowVoxels[1] = 0;
     } else if (k == "symmetric") p.symmetricGradient = std::stoi(v) != 0;
     else if (k == "smoothFinest") p.smoothFinestLevel = std::stoi(v) != 0;
     else if (k == "finestWindowZ") p.finestWindowZ = std::stoi(v);
@@ -51,9 +54,12 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 }
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
-  char s[256];
-  std::snprintf(s, sizeof s, "levels=%d window=%dx%dx%d (finest z %d%s) iterations=%d (at most %d where a level solves z on thick slices) smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
-                p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2], p.finestWindowZ, p.finestInPlane ? ", in-plane on thick slices" : "", p.iterations, p.throughPlaneIterations ? std::min(p.iterations, p.throughPlaneIterations) : p.iterations, p.smoothness, p.smoothSweeps,
+  char w[48];
+  if (p.windowVoxels[0] == 0 || p.windowVoxels[1] == 0) std::snprintf(w, sizeof w, "%g mm in-plane x %d", p.windowMm, p.windowVoxels[2]);
+  else std::snprintf(w, sizeof w, "%dx%dx%d", p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2]);
+  char s[320];
+  std::snprintf(s, sizeof s, "levels=%d window=%s (finest z %d%s) iterations=%d (at most %d where a level solves z on thick slices) smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,
+                w, p.finestWindowZ, p.finestInPlane ? ", in-plane on thick slices" : "", p.iterations, p.throughPlaneIterations ? std::min(p.iterations, p.throughPlaneIterations) : p.iterations, p.smoothness, p.smoothSweeps,
                 p.smoothFinestLevel ? "too" : "not", p.symmetricGradient ? "symmetric" : "grad I", p.staticTest, int(p.motionEvidence), int(p.cycleClosure), int(p.medianFilter));
   std::string out = s;
   if (p.finestPriorMm > 0 && !p.smoothFinestLevel) out += ", finest sweeps under a " + std::to_string(p.finestPriorMm).substr(0, 5) + " mm prior";

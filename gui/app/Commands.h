@@ -22,7 +22,8 @@ struct FlowArgs {
   std::string input;          // a study folder, a scene file or a built-in scene name
   std::filesystem::path out;
   int levels = 2, iterations = 3, throughPlaneIterations = 1;  // FlowParams defaults
-  std::array<int, 3> window{13, 13, 3};
+  std::array<int, 3> window{0, 0, 3};  // in-plane 0: windowMm in the study's pixels
+  double windowMm = 17.5;
   double smoothness = 1e-3;
   int sweeps = 6;
   bool finestSolvesZ = false;  // FlowParams::finestInPlane off

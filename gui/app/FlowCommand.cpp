@@ -41,6 +41,7 @@ int runFlow(const FlowArgs& a) {
     p.iterations = a.iterations;
     p.throughPlaneIterations = a.throughPlaneIterations;
     p.windowVoxels = a.window;
+    p.windowMm = a.windowMm;
     p.smoothness = a.smoothness;
     p.smoothSweeps = a.sweeps;
     p.finestInPlane = !a.finestSolvesZ;

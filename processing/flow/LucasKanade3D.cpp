@@ -13,9 +13,15 @@ namespace motiontf::flow {
 void FlowParams::validate() const {
   auto bad = [](const std::string& what) { throw std::invalid_argument("flow parameter " + what); };
   if (levels < 1 || levels > 8) bad("levels must be 1..8, got " + std::to_string(levels));
-  for (int d = 0; d < 3; ++d)
-    if (windowVoxels[size_t(d)] < 1 || windowVoxels[size_t(d)] > 31 || windowVoxels[size_t(d)] % 2 == 0)
-      bad("windowVoxels[" + std::to_string(d) + "] must be odd, 1..31, got " + std::to_string(windowVoxels[size_t(d)]));
+  for (int d = 0; d < 3; ++d) {
+    const int w = windowVoxels[size_t(d)];
+    if (w == 0 && d < 2) {
+      if (!(windowMm >= 2 && windowMm <= 100)) bad("windowMm must be 2..100 mm where windowVoxels[" + std::to_string(d) + "] is 0, got " + std::to_string(windowMm));
+      continue;
+    }
+    if (w < 1 || w > 31 || w % 2 == 0)
+      bad("windowVoxels[" + std::to_string(d) + "] must be odd, 1..31" + (d < 2 ? std::string(", or 0 for windowMm") : std::string()) + ", got " + std::to_string(w));
+  }
   if (!(smoothness >= 0 && smoothness < 1e3)) bad("smoothness must be in [0, 1000)");
   if (smoothSweeps < 0 || smoothSweeps > 1000) bad("smoothSweeps must be 0..1000, got " + std::to_string(smoothSweeps));
   if (iterations < 1 || iterations > 50) bad("iterations must be 1..50, got " + std::to_string(iterations));
@@ -33,7 +39,7 @@ void FlowParams::validate() const {
 std::string FlowParams::key() const {
   std::ostringstream o;
   o.precision(17);
-  o << "lk3d-v6 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
+  o << "lk3d-v6 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2] << " windowMm=" << windowMm
     << " iterations=" << iterations << " throughPlaneIterations=" << throughPlaneIterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
     << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient << " finestPriorMm=" << finestPriorMm << " finestWindowZ=" << finestWindowZ << " finestInPlane=" << finestInPlane << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure << " median=" << medianFilter;
   return o.str();
@@ -43,6 +49,7 @@ FlowParams FlowParams::previousDefault() {
   FlowParams p;
   p.levels = 2;
   p.windowVoxels = {13, 13, 3};
+  p.windowMm = 0;
   p.iterations = 1;
   p.throughPlaneIterations = 0;
   p.minEigenvalue = 2e-4;
@@ -60,6 +67,22 @@ FlowParams FlowParams::previousDefault() {
 }
 
 bool thickSlices(const std::array<double, 3>& h) { return h[2] >= 2 * std::min(h[0], h[1]); }
+
+std::array<int, 3> FlowParams::windowVoxelsFor(const std::array<double, 3>& h) const {
+  std::array<int, 3> w = windowVoxels;
+  for (std::size_t d = 0; d < 2; ++d)
+    if (w[d] == 0) {
+      const double pixels = h[d] > 0 ? windowMm / h[d] : 13.0;
+      w[d] = std::clamp(2 * int(std::lround((pixels - 1) / 2)) + 1, 3, 31);
+    }
+  return w;
+}
+
+FlowParams FlowParams::resolvedFor(const std::array<double, 3>& h) const {
+  FlowParams p = *this;
+  p.windowVoxels = windowVoxelsFor(h);
+  return p;
+}
 
 std::array<int, 3> FlowParams::windowAt(std::size_t level, const std::array<double, 3>& h) const {
   std::array<int, 3> w = windowVoxels;
@@ -102,7 +125,8 @@ double gradientSpacingZ(const FlowParams& P, std::size_t level, std::size_t leve
   return solvesInPlane(P, level, levelCount, h) ? 0.0 : h[2];
 }
 
-FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& P) {
+FlowBounds flowBounds(const std::vector<PyramidLevel>& levels, std::size_t level, const FlowParams& given) {
+  const FlowParams P = given.resolvedFor(levels.front().spacingMm);
   FlowBounds b{};
   for (int d = 0; d < 3; ++d) {
     const double half = std::max(1, P.windowAt(level, levels[level].spacingMm)[size_t(d)] / 2);

@@ -27,7 +27,13 @@ struct FlowParams {
   // contours carried through the fields) while keeping the phantom bars of
   // bench/flow_accuracy (docs/BENCHMARKS.md).
   int levels = 2;                            // pyramid levels (1 = single level)
-  std::array<int, 3> windowVoxels{13, 13, 3};// odd window per axis (in-plane ~18 mm at 1.4 mm); see finestWindowZ
+  std::array<int, 3> windowVoxels{0, 0, 3};  // odd window per axis, or 0 in-plane: windowMm's width in the study's
+                                             // pixels (windowVoxelsFor); see finestWindowZ
+  double windowMm = 17.5;                    // in-plane window width where windowVoxels gives 0: anatomy has a size
+                                             // in mm, not in pixels, so a scan with coarser pixels gets fewer of
+                                             // them. 13 pixels at the 1.3-1.4 mm the defaults were chosen at; 7 at
+                                             // 2.6-2.7 mm (bench/contour_bench --degrade inplane=2 measures it).
+                                             // Every pyramid level keeps the finest level's count, as before
   int iterations = 3;                        // per level, at most (paper: 5); see throughPlaneIterations
   int throughPlaneIterations = 1;            // at most, at a level that solves through-plane motion on a thick-slice
                                              // grid (iterationsAt; 0 = iterations). Its z data term is the slices'
@@ -94,8 +100,16 @@ struct FlowParams {
 
   // The defaults before real-heart contours judged them (kept for the benchmarks' side-by-side rows).
   static FlowParams previousDefault();
-  // The window used at a pyramid level (0 = finest) of the given spacing:
-  // finestWindowZ applies on thick-slice grids (thickSlices).
+  // The window in voxels on a grid of this finest spacing: windowVoxels,
+  // with an in-plane 0 replaced by the odd count nearest windowMm / spacing
+  // (3 to 31).
+  std::array<int, 3> windowVoxelsFor(const std::array<double, 3>& finestSpacingMm) const;
+  // These parameters with windowVoxels resolved for that grid: what both
+  // implementations run with.
+  FlowParams resolvedFor(const std::array<double, 3>& finestSpacingMm) const;
+  // The window used at a pyramid level (0 = finest) of the given spacing, on
+  // resolved parameters: finestWindowZ applies on thick-slice grids
+  // (thickSlices).
   std::array<int, 3> windowAt(std::size_t level, const std::array<double, 3>& spacingMm) const;
 
   void validate() const;                     // throws std::invalid_argument naming the field

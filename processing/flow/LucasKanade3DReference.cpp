@@ -178,8 +178,9 @@ void medianFilterReference(std::vector<float>& v, const std::vector<float>& conf
   pass(alongX, v, 1, [&](std::size_t i) { return confidence[i] > 0; });
 }
 
-PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowParams& P) {
-  P.validate();
+PairFlow lucasKanade3DReference(const Volume& I0, const Volume& J0, const FlowParams& given) {
+  given.validate();
+  const FlowParams P = given.resolvedFor(I0.spacingMm);
   if (I0.size != J0.size || I0.data.size() != I0.count() || J0.data.size() != J0.count())
     throw std::invalid_argument("lucasKanade3D: the two volumes must have the same grid");
   PairFlow out;

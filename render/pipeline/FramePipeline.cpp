@@ -155,7 +155,7 @@ std::string FramePipeline::cameraKey(const Camera& cam) {
 
 double FramePipeline::kdeRadius(const Camera& cam) const {
   if (settings_.kdeRadiusPx > 0) return settings_.kdeRadiusPx;
-  return kdeRadiusForFlowWindow(cam, study_->grid(), flow::FlowParams{}.windowVoxels);
+  return kdeRadiusForFlowWindow(cam, study_->grid(), flow::FlowParams{}.windowVoxelsFor(study_->grid().spacingMm));
 }
 
 void FramePipeline::selectCycle(const View& view) {

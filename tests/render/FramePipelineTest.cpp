@@ -94,6 +94,6 @@ TEST(FramePipeline, WithoutMotionTheChainIsOffAndTheKdeWindowIsTheFlowWindow) {
   const ComposedFrame c = pipeline.frame(view, 3);
   EXPECT_EQ(c.history, 1) << "a chain without motion would blend in place";
   EXPECT_EQ(c.rgb, toRgb8(pipeline.raycast(view, 3).colour, 96, 96));
-  EXPECT_EQ(pipeline.kdeRadius(view.camera), kdeRadiusForFlowWindow(view.camera, f.study->grid(), flow::FlowParams{}.windowVoxels));
+  EXPECT_EQ(pipeline.kdeRadius(view.camera), kdeRadiusForFlowWindow(view.camera, f.study->grid(), flow::FlowParams{}.windowVoxelsFor(f.study->grid().spacingMm)));
   EXPECT_THROW(pipeline.frame(viewOf(*f.study, "fig3c-motion"), 0), std::invalid_argument) << "mu without motion is refused in one sentence";
 }
