@@ -676,3 +676,20 @@ TEST(LucasKanade3D, ThePyramidKeptFromTheLastPairIsUsedOnlyForTheSameVolume) {
   EXPECT_TRUE(same(changed, lucasKanade3D(nearlyB, C, p, Backend::OpenCL)));
   EXPECT_FALSE(same(changed, first));  // the voxel that differs does change the flow
 }
+
+TEST(LucasKanade3D, TheInPlaneWindowIsAWidthInMillimetres) {
+  FlowParams p;
+  // 17.5 mm: 13 pixels at the 1.29-1.4 mm of the shared series and the phantom, 7 at twice that.
+  for (double h : {1.289, 1.367, 1.4}) EXPECT_EQ(p.windowVoxelsFor({h, h, 8.0}), (std::array<int, 3>{13, 13, 3})) << h;
+  EXPECT_EQ(p.windowVoxelsFor({2.578, 2.734, 8.0}), (std::array<int, 3>{7, 7, 3}));
+  EXPECT_EQ(p.windowVoxelsFor({0.1, 20.0, 8.0}), (std::array<int, 3>{31, 3, 3}));  // clamped, and odd
+  // Flow on that grid runs with the resolved window: the same result as naming it in voxels.
+  FlowParams explicitVoxels = p;
+  explicitVoxels.windowVoxels = {13, 13, 3};
+  EXPECT_EQ(explicitVoxels.windowVoxelsFor({2.7, 2.7, 8.0}), explicitVoxels.windowVoxels);  // given in voxels: kept
+  EXPECT_EQ(p.resolvedFor({1.4, 1.4, 8.0}).windowVoxels, explicitVoxels.windowVoxels);
+  FlowParams bad = p;
+  bad.windowMm = 0;
+  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  EXPECT_NE(p.key(), explicitVoxels.key());
+}

@@ -3,7 +3,9 @@
 // end-systole and back) must land closer to the expert contours than
 // OpenCV's Farneback and DIS flows (per slice, on the same normalised
 // phases) carry them, and mu must concentrate in the epicardium at least
-// three times as much as intensity. Skips when ../shared/data is absent.
+// three times as much as intensity. The ranking must hold on the same series
+// with coarser pixels too (2 x 2 binned, as a lower-resolution scan gives
+// them). Skips when ../shared/data is absent.
 #include "Attributes.h"
 #include "FlowPeers.h"
 #include "MotionEstimation.h"
@@ -43,6 +45,26 @@ double concentration(const bench::ContouredStudy& s, Attributes& a, Attribute wh
   return n ? sum / n : 0;
 }
 
+struct Distances {
+  double none = 0, ours = 0, farneback = 0, dis = 0;
+};
+
+// Ours (the defaults) and the peers per slice on the same normalised phases, as the benchmark runs them.
+Distances contourDistances(const bench::ContouredStudy& study, MotionField4D* oursOut = nullptr) {
+  const auto ours = flow::estimateMotion(study.cine, flow::FlowParams{});
+  const auto& g = study.cine.geometry();
+  const auto scale = flow::robustScale(study.cine);
+  MotionField4D farneback(g), dis(g);
+  for (std::size_t t = 0; t < g.size[3]; ++t) {
+    const auto a = flow::phaseVolume(study.cine, t, scale), b = flow::phaseVolume(study.cine, (t + 1) % g.size[3], scale);
+    farneback.setPhaseFromImageAxes(t, bench::opencvFarnebackPerSlice(a, b));
+    dis.setPhaseFromImageAxes(t, bench::opencvDisPerSlice(a, b));
+  }
+  Distances d{meanDistance(study, MotionField4D(g)), meanDistance(study, ours.field), meanDistance(study, farneback), meanDistance(study, dis)};
+  if (oursOut) *oursOut = ours.field;
+  return d;
+}
+
 } // namespace
 
 class RealHeartMotion : public ::testing::TestWithParam<const char*> {};
@@ -53,29 +75,32 @@ TEST_P(RealHeartMotion, BeatsFarnebackAndDisOnExpertContoursAndMuFindsTheHeart) 
   const auto study = bench::loadContouredStudy(data, GetParam());
   ASSERT_GE(study.slices.size(), 6u);
 
-  const auto ours = flow::estimateMotion(study.cine, flow::FlowParams{});
-  // Farneback per slice on the same normalised phases, as the benchmark does.
-  const auto& g = study.cine.geometry();
-  const auto scale = flow::robustScale(study.cine);
-  MotionField4D farneback(g), dis(g);
-  for (std::size_t t = 0; t < g.size[3]; ++t) {
-    const auto a = flow::phaseVolume(study.cine, t, scale), b = flow::phaseVolume(study.cine, (t + 1) % g.size[3], scale);
-    farneback.setPhaseFromImageAxes(t, bench::opencvFarnebackPerSlice(a, b));
-    dis.setPhaseFromImageAxes(t, bench::opencvDisPerSlice(a, b));
-  }
-  const double none = meanDistance(study, MotionField4D(g));
-  const double oursMm = meanDistance(study, ours.field);
-  const double farnebackMm = meanDistance(study, farneback), disMm = meanDistance(study, dis);
-  std::printf("%s: mean contour distance no motion %.3f, motiontf %.3f, Farneback %.3f, DIS %.3f mm\n", GetParam(), none, oursMm, farnebackMm, disMm);
-  EXPECT_LT(oursMm, farnebackMm);
-  EXPECT_LT(oursMm, disMm);
-  EXPECT_LT(oursMm, 0.5 * none);
+  MotionField4D ours;
+  const Distances d = contourDistances(study, &ours);
+  std::printf("%s: mean contour distance no motion %.3f, motiontf %.3f, Farneback %.3f, DIS %.3f mm\n", GetParam(), d.none, d.ours, d.farneback, d.dis);
+  EXPECT_LT(d.ours, d.farneback);
+  EXPECT_LT(d.ours, d.dis);
+  EXPECT_LT(d.ours, 0.5 * d.none);
 
-  Attributes a(study.cine, [&]() -> const MotionField4D& { return ours.field; });
+  Attributes a(study.cine, [&]() -> const MotionField4D& { return ours; });
   Attributes still(study.cine, nullptr);
   const double cMu = concentration(study, a, Attribute::mu), cI = concentration(study, still, Attribute::I);
   std::printf("%s: mass concentration in the epicardium: mu %.2f, I %.2f\n", GetParam(), cMu, cI);
   EXPECT_GT(cMu, 3 * cI);
+}
+
+TEST_P(RealHeartMotion, WithCoarserPixelsStillBeatsFarnebackAndDis) {
+  const std::filesystem::path data = std::filesystem::path(MOTIONTF_SHARED_DATA) / "sunnybrook_scd_sax/final_data";
+  if (!std::filesystem::is_directory(data)) GTEST_SKIP() << "shared data not found at " << data;
+  bench::Degradation binned;
+  binned.binInPlane = 2;
+  const auto study = bench::degradeStudy(bench::loadContouredStudy(data, GetParam()), binned);
+  ASSERT_EQ(study.cine.geometry().size[0], 128u);
+  const Distances d = contourDistances(study);
+  std::printf("%s, 2 x 2 binned: mean contour distance no motion %.3f, motiontf %.3f, Farneback %.3f, DIS %.3f mm\n", GetParam(), d.none, d.ours, d.farneback,
+              d.dis);
+  EXPECT_LT(d.ours, d.farneback);
+  EXPECT_LT(d.ours, d.dis);
 }
 
 INSTANTIATE_TEST_SUITE_P(Sunnybrook, RealHeartMotion, ::testing::Values("SCD0000101", "SCD0000301"));
