@@ -102,7 +102,7 @@ Condition parseCondition(const std::string& spec) {
       throw std::runtime_error("--degrade \"" + spec + "\": expected inplane=K, phases=2 or noise=X, comma separated.");
     }
   }
-  if (c.bin < 1 || c.noiseTimesSigma < 0) throw std::runtime_error("--degrade \"" + spec + "\": binning must be at least 1 and noise not negative.");
+  if (c.bin < 1 || !std::isfinite(c.noiseTimesSigma) || c.noiseTimesSigma < 0) throw std::runtime_error("--degrade \"" + spec + "\": binning must be at least 1 and noise not negative.");
   return c;
 }
 
@@ -186,7 +186,12 @@ int main(int argc, char** argv) {
       d.binInPlane = condition.bin;
       d.dropPhases = condition.dropPhases;
       d.noiseSigma = condition.noiseTimesSigma * flow::estimateNoise(acquired.cine).sigma;
-      degraded = bench::degradeStudy(acquired, d);
+      try {
+        degraded = bench::degradeStudy(acquired, d);
+      } catch (const std::exception& e) {
+        std::printf("\n(%s, %s skipped: %s)\n", patient.c_str(), condition.name.c_str(), e.what());
+        continue;
+      }
     }
     const bench::ContouredStudy& study = condition.name == "as acquired" ? acquired : degraded;
     const auto& g = study.cine.geometry();

@@ -53,6 +53,8 @@ int main(int argc, char** argv) {
   if (scenes.empty()) scenes = {"clean", "noisy", "through-plane", "hard"};
   std::vector<Method> methods;
   const flow::FlowParams defaults;
+  // The scenes' grid: a window named in voxels is the default's where it resolves to the same count.
+  const std::array<double, 3> phantomSpacing = phantom::GridSpec{}.spacingMm;
   // The scene's noise scale, as estimateMotion gives it to each pair (from the whole study).
   double sceneSigma = 0;
   auto withNoise = [&sceneSigma](flow::FlowParams p) {
@@ -60,7 +62,7 @@ int main(int argc, char** argv) {
     return p;
   };
   auto ours = [&](flow::FlowParams p, const std::string& name) {
-    const bool isDef = p.key() == defaults.key();
+    const bool isDef = p.resolvedFor(phantomSpacing).key() == defaults.resolvedFor(phantomSpacing).key();
     methods.push_back({name, bench::describeFlowSettings(p), [p, &withNoise](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, withNoise(p), flow::Backend::OpenCL).displacementMm; }, isDef});
   };
   std::vector<std::array<int, 3>> windows = {{5, 5, 1}, {9, 9, 1}, {9, 9, 3}, {13, 13, 3}};
@@ -80,7 +82,7 @@ int main(int argc, char** argv) {
       if ((smooth == 0 && sweeps != 3) || (quick && sweeps != 6 && smooth != 0)) continue;
       flow::FlowParams p = defaults;
       p.smoothness = smooth, p.smoothSweeps = smooth > 0 ? sweeps : 0;
-      if (p.key() != defaults.key()) ours(p, "motiontf LK3D (OpenCL)");
+      if (p.resolvedFor(phantomSpacing).key() != defaults.resolvedFor(phantomSpacing).key()) ours(p, "motiontf LK3D (OpenCL)");
     }
   if (std::none_of(methods.begin(), methods.end(), [](auto& m) { return m.isDefault; })) ours(defaults, "motiontf LK3D (OpenCL)");
   ours(flow::FlowParams::previousDefault(), "motiontf LK3D previous default (OpenCL)");

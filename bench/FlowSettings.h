@@ -49,6 +49,8 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     else if (k == "inplane" && inPlaneOnly) *inPlaneOnly = std::stoi(v) != 0;
     else throw std::invalid_argument("unknown flow setting " + k);
   }
+  if (spec.find("windowMm=") != std::string::npos && spec.find("window=") != std::string::npos)
+    throw std::invalid_argument("give window=XxYxZ (voxels) or windowMm= (mm in-plane), not both");
   p.validate();
   return p;
 }

@@ -168,7 +168,10 @@ ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d) {
           for (std::size_t dy = 0; dy < k; ++dy)
             for (std::size_t dx = 0; dx < k; ++dx) sum += src[(z * g.size[1] + y * k + dy) * g.size[0] + x * k + dx];
           double v = sum / double(k * k);
-          if (d.noiseSigma > 0) v = std::hypot(v + noise(rng), noise(rng));
+          if (d.noiseSigma > 0) {
+            const double real = noise(rng), imaginary = noise(rng);
+            v = std::hypot(v + real, imaginary);
+          }
           dst[(z * h.size[1] + y) * h.size[0] + x] = float(v);
         }
   }

@@ -19,17 +19,22 @@
 #include <QSignalSpy>
 #include <QSurfaceFormat>
 #include <QTemporaryDir>
+#include <QThread>
 #include <QTimer>
 #include <QVTKOpenGLStereoWidget.h>
 #include <QtTest/QtTest>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <functional>
 #include <string>
 #include <vector>
 
+#include <fcntl.h>
 #include <sys/resource.h>
+#include <time.h>
+#include <unistd.h>
 
 using motiontf::gui::StudyViewer;
 
@@ -92,20 +97,25 @@ struct StallProbe {
   }
 };
 
-// The calling thread's processor time so far (ms) and its time waiting for
-// a core (ms, the kernel's schedstat): a block longer than both together
-// slept, on the X server, the GL driver's threads or a lock.
+// The GUI thread's processor time so far (ms, its CPU clock) and its time
+// waiting for a core (ms, the kernel's schedstat, NaN where unreadable): a
+// block longer than both together slept, on the X server, the GL driver's
+// threads or a lock.
 struct ThreadTimes {
   double cpuMs = 0, runQueueMs = 0;
   static ThreadTimes now() {
+    static const int schedstat = ::open("/proc/thread-self/schedstat", O_RDONLY | O_CLOEXEC);  // first opened on the GUI thread
     ThreadTimes t;
+    timespec cpu{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &cpu);
+    t.cpuMs = double(cpu.tv_sec) * 1e3 + double(cpu.tv_nsec) * 1e-6;
+    t.runQueueMs = NAN;
+    char text[96];
+    const ssize_t n = schedstat >= 0 ? ::pread(schedstat, text, sizeof text - 1, 0) : -1;
     unsigned long long onCpu = 0, waiting = 0;
-    if (std::FILE* f = std::fopen("/proc/thread-self/schedstat", "r")) {
-      if (std::fscanf(f, "%llu %llu", &onCpu, &waiting) == 2) {
-        t.cpuMs = double(onCpu) * 1e-6;
-        t.runQueueMs = double(waiting) * 1e-6;
-      }
-      std::fclose(f);
+    if (n > 0) {
+      text[n] = 0;
+      if (std::sscanf(text, "%llu %llu", &onCpu, &waiting) == 2) t.runQueueMs = double(waiting) * 1e-6;
     }
     return t;
   }
@@ -119,6 +129,7 @@ struct TimedApplication : QApplication {
   std::vector<std::pair<double, std::string>> slow;  // top-level events over 8 ms since cleared
   int depth = 0;
   bool notify(QObject* o, QEvent* e) override {
+    if (QThread::currentThread() != thread()) return QApplication::notify(o, e);  // the GUI thread's events only
     QElapsedTimer t;
     t.start();
     const ThreadTimes before = depth == 0 ? ThreadTimes::now() : ThreadTimes{};
@@ -132,7 +143,9 @@ struct TimedApplication : QApplication {
                          : e->type() == QEvent::Resize ? "resize" : e->type() == QEvent::Expose ? "expose" : "event";
       const ThreadTimes after = ThreadTimes::now();
       char onCpu[80];
-      std::snprintf(onCpu, sizeof onCpu, " (%.1f ms on a core, %.1f waiting for one)", after.cpuMs - before.cpuMs, after.runQueueMs - before.runQueueMs);
+      const double waited = after.runQueueMs - before.runQueueMs;
+      if (std::isfinite(waited)) std::snprintf(onCpu, sizeof onCpu, " (%.1f ms on a core, %.1f waiting for one)", after.cpuMs - before.cpuMs, waited);
+      else std::snprintf(onCpu, sizeof onCpu, " (%.1f ms on a core)", after.cpuMs - before.cpuMs);
       slow.emplace_back(ms, who.toStdString() + " " + what + " " + std::to_string(e->type()) + onCpu);
     }
     return r;

@@ -24,6 +24,7 @@ struct FlowArgs {
   int levels = 2, iterations = 3, throughPlaneIterations = 1;  // FlowParams defaults
   std::array<int, 3> window{0, 0, 3};  // in-plane 0: windowMm in the study's pixels
   double windowMm = 17.5;
+  bool windowMmGiven = false;
   double smoothness = 1e-3;
   int sweeps = 6;
   bool finestSolvesZ = false;  // FlowParams::finestInPlane off

@@ -40,6 +40,9 @@ int runFlow(const FlowArgs& a) {
     p.levels = a.levels;
     p.iterations = a.iterations;
     p.throughPlaneIterations = a.throughPlaneIterations;
+    if (a.windowMmGiven && (a.window[0] != 0 || a.window[1] != 0))
+      throw std::invalid_argument("--window-mm sets the in-plane window where --window gives 0; --window " + std::to_string(a.window[0]) + " " +
+                                  std::to_string(a.window[1]) + " names it in voxels already: give one of the two.");
     p.windowVoxels = a.window;
     p.windowMm = a.windowMm;
     p.smoothness = a.smoothness;

@@ -48,7 +48,7 @@ int main(int argc, char** argv) {
                       "at most this many at a level that solves the through-plane component on a thick-slice grid (0: --iterations)")
       ->capture_default_str();
   flowCmd->add_option("--window", flow.window, "window in voxels per axis (x y z, odd; 0 in-plane: --window-mm in the study's pixels)")->capture_default_str();
-  flowCmd->add_option("--window-mm", flow.windowMm, "in-plane window width in mm, where --window gives 0")->capture_default_str();
+  auto* windowMm = flowCmd->add_option("--window-mm", flow.windowMm, "in-plane window width in mm, where --window gives 0")->capture_default_str();
   flowCmd->add_option("--smoothness", flow.smoothness, "weight of the combined local-global smoothness term (0: plain Lucas-Kanade)")->capture_default_str();
   flowCmd->add_option("--sweeps", flow.sweeps, "smoothness sweeps per pyramid level")->capture_default_str();
   flowCmd->add_flag("--finest-solves-z", flow.finestSolvesZ,
@@ -184,6 +184,7 @@ int main(int argc, char** argv) {
     if (*infoCmd) return motiontf::app::runInfo(info);
     if (*flowCmd) {
       if (flow.reference) flow.noCache = true;
+      flow.windowMmGiven = windowMm->count() > 0;
       return motiontf::app::runFlow(flow);
     }
     if (*phantomCmd) return motiontf::app::runPhantom(phantom);

@@ -72,8 +72,8 @@ std::array<int, 3> FlowParams::windowVoxelsFor(const std::array<double, 3>& h) c
   std::array<int, 3> w = windowVoxels;
   for (std::size_t d = 0; d < 2; ++d)
     if (w[d] == 0) {
-      const double pixels = h[d] > 0 ? windowMm / h[d] : 13.0;
-      w[d] = std::clamp(2 * int(std::lround((pixels - 1) / 2)) + 1, 3, 31);
+      const double pixels = h[d] > 0 && std::isfinite(h[d]) ? std::clamp(windowMm / h[d], 3.0, 31.0) : 13.0;
+      w[d] = 2 * int(std::lround((pixels - 1) / 2)) + 1;
     }
   return w;
 }

@@ -33,7 +33,8 @@ struct FlowParams {
                                              // in mm, not in pixels, so a scan with coarser pixels gets fewer of
                                              // them. 13 pixels at the 1.3-1.4 mm the defaults were chosen at; 7 at
                                              // 2.6-2.7 mm (bench/contour_bench --degrade inplane=2 measures it).
-                                             // Every pyramid level keeps the finest level's count, as before
+                                             // Every pyramid level uses the finest level's count. The count
+                                             // is clamped to 3..31 pixels (windowVoxelsFor)
   int iterations = 3;                        // per level, at most (paper: 5); see throughPlaneIterations
   int throughPlaneIterations = 1;            // at most, at a level that solves through-plane motion on a thick-slice
                                              // grid (iterationsAt; 0 = iterations). Its z data term is the slices'

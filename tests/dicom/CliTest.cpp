@@ -151,6 +151,9 @@ TEST(Cli, FlowOnASceneWritesFieldsAndComparesWithTruth) {
   auto [rc3, bad] = motiontfCli("flow " + shellQuote(scene.string()) + " --window 4 4 3 --out " + shellQuote((dir.path / "x").string()));
   EXPECT_EQ(rc3, 2);
   EXPECT_NE(bad.find("windowVoxels[0] must be odd"), std::string::npos) << bad;
+  auto [rc8, both] = motiontfCli("flow " + shellQuote(scene.string()) + " --window 13 13 3 --window-mm 20 --out " + shellQuote((dir.path / "z").string()));
+  EXPECT_EQ(rc8, 2);
+  EXPECT_NE(both.find("give one of the two"), std::string::npos) << both;
   auto [rc4, dev] = motiontfCli("info --device");
   EXPECT_EQ(rc4, 0);
   EXPECT_TRUE(dev.find("OpenCL device:") != std::string::npos || dev.find("OpenCL: none.") != std::string::npos) << dev;

@@ -683,13 +683,28 @@ TEST(LucasKanade3D, TheInPlaneWindowIsAWidthInMillimetres) {
   for (double h : {1.289, 1.367, 1.4}) EXPECT_EQ(p.windowVoxelsFor({h, h, 8.0}), (std::array<int, 3>{13, 13, 3})) << h;
   EXPECT_EQ(p.windowVoxelsFor({2.578, 2.734, 8.0}), (std::array<int, 3>{7, 7, 3}));
   EXPECT_EQ(p.windowVoxelsFor({0.1, 20.0, 8.0}), (std::array<int, 3>{31, 3, 3}));  // clamped, and odd
-  // Flow on that grid runs with the resolved window: the same result as naming it in voxels.
   FlowParams explicitVoxels = p;
   explicitVoxels.windowVoxels = {13, 13, 3};
   EXPECT_EQ(explicitVoxels.windowVoxelsFor({2.7, 2.7, 8.0}), explicitVoxels.windowVoxels);  // given in voxels: kept
   EXPECT_EQ(p.resolvedFor({1.4, 1.4, 8.0}).windowVoxels, explicitVoxels.windowVoxels);
-  FlowParams bad = p;
-  bad.windowMm = 0;
-  EXPECT_THROW(bad.validate(), std::invalid_argument);
+  for (double mm : {0.0, -5.0, std::nan(""), 1e9}) {
+    FlowParams bad = p;
+    bad.windowMm = mm;
+    EXPECT_THROW(bad.validate(), std::invalid_argument) << mm;
+  }
   EXPECT_NE(p.key(), explicitVoxels.key());
+  // Flow runs with the resolved window: on a 1.4 mm grid the same bits as 13 x 13 named in voxels, on a
+  // 2.8 mm grid the bits of 7 x 7 (6.25 pixels), not those of 13 x 13.
+  auto I = makeVolume({48, 48, 6}, {1.4, 1.4, 8.0}, texture);
+  auto J = makeVolume({48, 48, 6}, {1.4, 1.4, 8.0}, [](double x, double y, double z) { return texture(x - 0.4, y + 0.3, z); });
+  for (Backend b : backends()) {
+    EXPECT_EQ(lucasKanade3D(I, J, p, b).displacementMm, lucasKanade3D(I, J, explicitVoxels, b).displacementMm) << name(b);
+    Volume I2 = I, J2 = J;
+    I2.spacingMm = J2.spacingMm = {2.8, 2.8, 8.0};
+    FlowParams seven = explicitVoxels;
+    seven.windowVoxels = {7, 7, 3};
+    const auto coarse = lucasKanade3D(I2, J2, p, b).displacementMm;
+    EXPECT_EQ(coarse, lucasKanade3D(I2, J2, seven, b).displacementMm) << name(b);
+    EXPECT_NE(coarse, lucasKanade3D(I2, J2, explicitVoxels, b).displacementMm) << name(b);
+  }
 }
