@@ -5,7 +5,8 @@
 // the closure of the chain once round the cycle. Ours beside no motion,
 // OpenCV Farneback and DIS per slice and ITK diffeomorphic demons, in one run.
 // With --degrade, the same again on each series as a lesser scan would have
-// given it (coarser pixels, half the phases, more noise: SunnybrookContours.h),
+// given it (coarser pixels, half the phases, more noise, slices out of line:
+// SunnybrookContours.h),
 // to see whether the ranking holds beyond the two shared series.
 //   contour_bench [--data FINAL_DATA] [--patient ID ...] [--no-demons] [--csv FILE]
 //                 [--ours "NAME:levels=2,window=13x13x1,smoothness=0,sweeps=6,iterations=1,evidence=0"]
@@ -76,13 +77,15 @@ Estimate perPair(const Cine4D& cine, const std::function<std::vector<float>(cons
   return e;
 }
 
-// "inplane=2,phases=2,noise=2": bin 2 x 2 pixels, every other phase, added
-// Rician noise of twice the series' own noise scale.
+// "inplane=2,phases=2,noise=2,shift=2": bin 2 x 2 pixels, every other
+// phase, added Rician noise of twice the series' own noise scale, each
+// slice moved by up to 2 pixels per axis.
 struct Condition {
   std::string name;
   std::size_t bin = 1;
   bool dropPhases = false;
   double noiseTimesSigma = 0;
+  int sliceShift = 0;
 };
 
 Condition parseCondition(const std::string& spec) {
@@ -97,12 +100,13 @@ Condition parseCondition(const std::string& spec) {
       if (key == "inplane") c.bin = std::size_t(std::stoul(value));
       else if (key == "phases" && value == "2") c.dropPhases = true;
       else if (key == "noise") c.noiseTimesSigma = std::stod(value);
+      else if (key == "shift") c.sliceShift = std::stoi(value);
       else throw std::invalid_argument(key);
     } catch (const std::exception&) {
-      throw std::runtime_error("--degrade \"" + spec + "\": expected inplane=K, phases=2 or noise=X, comma separated.");
+      throw std::runtime_error("--degrade \"" + spec + "\": expected inplane=K, phases=2, noise=X or shift=N, comma separated.");
     }
   }
-  if (c.bin < 1 || !std::isfinite(c.noiseTimesSigma) || c.noiseTimesSigma < 0) throw std::runtime_error("--degrade \"" + spec + "\": binning must be at least 1 and noise not negative.");
+  if (c.bin < 1 || !std::isfinite(c.noiseTimesSigma) || c.noiseTimesSigma < 0 || c.sliceShift < 0 || c.sliceShift > 16) throw std::runtime_error("--degrade \"" + spec + "\": binning must be at least 1, noise not negative, shift 0 to 16 pixels.");
   return c;
 }
 
@@ -122,7 +126,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> degrade;
   cli.add_option("--degrade", degrade,
                  "also run every method on each series made lesser: inplane=K (K x K pixels binned), phases=2 (every other phase left out, "
-                 "the contoured ones kept), noise=X (Rician noise of X times the series' own scale added); comma separated, repeatable");
+                 "the contoured ones kept), noise=X (Rician noise of X times the series' own scale added), shift=N (each slice moved by up to N "
+                 "pixels per axis, as slices held in different breaths); comma separated, repeatable");
   CLI11_PARSE(cli, argc, argv);
   std::vector<Condition> conditions{Condition{"as acquired"}};
   try {
@@ -186,6 +191,7 @@ int main(int argc, char** argv) {
       d.binInPlane = condition.bin;
       d.dropPhases = condition.dropPhases;
       d.noiseSigma = condition.noiseTimesSigma * flow::estimateNoise(acquired.cine).sigma;
+      d.sliceShift = condition.sliceShift;
       try {
         degraded = bench::degradeStudy(acquired, d);
       } catch (const std::exception& e) {

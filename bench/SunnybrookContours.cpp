@@ -151,12 +151,21 @@ ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d) {
   h.size = {g.size[0] / k, g.size[1] / k, g.size[2], kept.size()};
   h.spacingMm = {g.spacingMm[0] * double(k), g.spacingMm[1] * double(k), g.spacingMm[2]};
   // The new voxel centre is the mean of the old centres it covers.
-  const double shift = 0.5 * double(k - 1);
-  for (std::size_t a = 0; a < 3; ++a) h.originMm[a] = g.originMm[a] + g.direction[a * 3 + 0] * shift * g.spacingMm[0] + g.direction[a * 3 + 1] * shift * g.spacingMm[1];
+  const double centre = 0.5 * double(k - 1);
+  for (std::size_t a = 0; a < 3; ++a) h.originMm[a] = g.originMm[a] + g.direction[a * 3 + 0] * centre * g.spacingMm[0] + g.direction[a * 3 + 1] * centre * g.spacingMm[1];
   ContouredStudy r;
   r.patient = s.patient;
   r.cine = Cine4D(h);
   std::mt19937 rng(d.seed);
+  // Each slice's shift (pixels of the output grid), drawn before the noise.
+  std::vector<std::array<int, 2>> shift(h.size[2], {0, 0});
+  if (d.sliceShift > 0) {
+    std::uniform_int_distribution<int> pick(-d.sliceShift, d.sliceShift);
+    for (auto& sh : shift) {
+      const int sx = pick(rng), sy = pick(rng);
+      sh = {sx, sy};
+    }
+  }
   std::normal_distribution<double> noise(0.0, d.noiseSigma > 0 ? d.noiseSigma : 1.0);
   for (std::size_t nt2 = 0; nt2 < kept.size(); ++nt2) {
     const float* src = s.cine.phase(kept[nt2]);
@@ -164,9 +173,14 @@ ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d) {
     for (std::size_t z = 0; z < h.size[2]; ++z)
       for (std::size_t y = 0; y < h.size[1]; ++y)
         for (std::size_t x = 0; x < h.size[0]; ++x) {
+          // Output pixel (x, y) shows what the unshifted slice held at (x, y) - shift.
+          const auto from = [&](std::size_t v, int by, std::size_t n) {
+            return std::size_t(std::clamp(long(v) - long(by), 0L, long(n) - 1));
+          };
+          const std::size_t xs = from(x, shift[z][0], h.size[0]), ys = from(y, shift[z][1], h.size[1]);
           double sum = 0;
           for (std::size_t dy = 0; dy < k; ++dy)
-            for (std::size_t dx = 0; dx < k; ++dx) sum += src[(z * g.size[1] + y * k + dy) * g.size[0] + x * k + dx];
+            for (std::size_t dx = 0; dx < k; ++dx) sum += src[(z * g.size[1] + ys * k + dy) * g.size[0] + xs * k + dx];
           double v = sum / double(k * k);
           if (d.noiseSigma > 0) {
             const double real = noise(rng), imaginary = noise(rng);
@@ -189,15 +203,15 @@ ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d) {
   r.cine.studyLabel = s.cine.studyLabel;
   r.cine.seriesInstanceUid = s.cine.seriesInstanceUid + ".degraded";
   auto newPhase = [&](std::size_t t) { return std::size_t(std::find(kept.begin(), kept.end(), t) - kept.begin()); };
-  auto scaled = [&](const Polygon& p) {
+  auto scaled = [&](const Polygon& p, std::size_t slice) {
     Polygon q;
-    for (const auto& pt : p) q.push_back({(pt[0] - shift) / double(k), (pt[1] - shift) / double(k)});
+    for (const auto& pt : p) q.push_back({(pt[0] - centre) / double(k) + shift[slice][0], (pt[1] - centre) / double(k) + shift[slice][1]});
     return q;
   };
   for (const auto& c : s.slices) {
     ContouredSlice n = c;
     n.edPhase = newPhase(c.edPhase), n.esPhase = newPhase(c.esPhase), n.outerPhase = newPhase(c.outerPhase);
-    n.edInner = scaled(c.edInner), n.esInner = scaled(c.esInner), n.outer = scaled(c.outer);
+    n.edInner = scaled(c.edInner, c.slice), n.esInner = scaled(c.esInner, c.slice), n.outer = scaled(c.outer, c.slice);
     r.slices.push_back(std::move(n));
   }
   return r;

@@ -48,13 +48,17 @@ ContouredStudy loadContouredStudy(const std::filesystem::path& finalData, const 
 //               step), except the phases that carry a contour: where one
 //               of those is next, the step stays one phase;
 //   noiseSigma: Rician noise of this scale (raw units) added to every
-//               voxel, I' = |I + n1 + i n2| (a lower signal-to-noise ratio).
-// The contours follow: pixel coordinates scaled, phases renumbered. The
-// noise is the same for the same seed.
+//               voxel, I' = |I + n1 + i n2| (a lower signal-to-noise ratio);
+//   sliceShift: each slice moved in-plane by a whole number of pixels, up to
+//               this many along each axis, the same in every phase: slices
+//               held in different breaths (edges repeat).
+// The contours follow: pixel coordinates scaled and shifted, phases
+// renumbered. The noise and the shifts are the same for the same seed.
 struct Degradation {
   std::size_t binInPlane = 1;
   bool dropPhases = false;
   double noiseSigma = 0;
+  int sliceShift = 0;
   unsigned seed = 1;
 };
 ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d);
