@@ -10,6 +10,7 @@
 #include "Allocator.h"
 #include "RayCaster.h"
 #include "StudyViewer.h"
+#include "ThreadPriority.h"
 
 #include <CLI/CLI.hpp>
 
@@ -186,6 +187,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(cli, argc, argv);
   QTemporaryDir motionCache;  // with --study: the study's flow is not in the cache when it first opens
   if (!study.empty()) qputenv("MOTIONTF_CACHE_DIR", motionCache.path().toUtf8());
+  motiontf::askForShortTimeSlices();  // as the application's window does
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   TimedApplication app(argc, argv);
   StudyViewer viewer;

@@ -3,11 +3,59 @@
 #if defined(__linux__)
 #include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <sys/resource.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 #endif
 
 namespace motiontf {
+
+#if defined(__linux__)
+namespace {
+
+// struct sched_attr of sched_setattr(2); glibc 2.36 has no wrapper.
+struct SchedAttr {
+  std::uint32_t size;
+  std::uint32_t policy;
+  std::uint64_t flags;
+  std::int32_t nice;
+  std::uint32_t priority;
+  std::uint64_t runtime, deadline, period;  // runtime: the time slice asked for (ns), 0 = the default
+  std::uint32_t utilMin, utilMax;
+};
+
+constexpr std::uint64_t kKeepPolicy = 0x08;  // SCHED_FLAG_KEEP_POLICY
+constexpr std::uint64_t kShortSliceNs = 200000;
+
+bool setSlice(std::uint64_t ns, int nice) {
+  SchedAttr a{};
+  a.size = sizeof a;
+  a.flags = kKeepPolicy;
+  a.nice = nice;
+  a.runtime = ns;
+  return syscall(SYS_sched_setattr, 0, &a, 0u) == 0;
+}
+
+std::uint64_t currentSlice() {
+  SchedAttr a{};
+  if (syscall(SYS_sched_getattr, 0, &a, unsigned(sizeof a), 0u) != 0) return 0;
+  return a.runtime;  // non-zero only for a slice asked for
+}
+
+} // namespace
+#endif
+
+bool askForShortTimeSlices() {
+#if defined(__linux__)
+  errno = 0;
+  const int nice = getpriority(PRIO_PROCESS, 0);
+  if (errno != 0) return false;
+  return setSlice(kShortSliceNs, nice) && currentSlice() == kShortSliceNs;
+#else
+  return false;
+#endif
+}
 
 void lowerThisThreadPriority(int below) {
 #if defined(__linux__)
@@ -21,6 +69,7 @@ void lowerThisThreadPriority(int below) {
   if (errno != 0) return;
   const int want = std::min(19, main + std::max(0, below));
   if (now < want) (void)setpriority(PRIO_PROCESS, 0, want);
+  if (currentSlice() != 0) (void)setSlice(0, std::max(now, want));
 #else
   (void)below;
 #endif

@@ -9,7 +9,21 @@ namespace motiontf {
 
 // Sets the calling thread's nice value to the main thread's plus `below`
 // (at most 19), unless it is already there or lower in priority. An
-// unprivileged process cannot raise it again.
+// unprivileged process cannot raise it again. A short time slice asked for
+// by askForShortTimeSlices() (inherited from the thread that started this
+// one) goes back to the scheduler's default.
 void lowerThisThreadPriority(int below = 5);
+
+// For the thread that serves the user, before it starts others: asks the
+// scheduler for short time slices (0.2 ms; Linux's EEVDF scheduler takes a
+// requested slice from 6.6 on, and from 6.12 lets a woken task with a
+// shorter slice preempt the running one at once). With both cores busy with
+// the flow, a woken GUI thread otherwise waits for the running worker's
+// slice to end, up to a scheduler tick, at each wake-up. Its share of the
+// processor does not change, only how soon it runs. Threads it starts
+// inherit the request (the GL driver's, Qt's); lowerThisThreadPriority()
+// drops it for work threads. Returns whether the kernel took it; elsewhere
+// it does nothing and returns false.
+bool askForShortTimeSlices();
 
 } // namespace motiontf

@@ -253,6 +253,7 @@ int runWindow(const WindowArgs& a) {
     const std::filesystem::path out = a.demoImage.empty() ? std::filesystem::path("motiontf-demo.png") : a.demoImage;
     return renderDemoHeadless(out);
   }
+  askForShortTimeSlices();  // before Qt and the GL driver start their threads from this one
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   int argc = 1;
   char arg0[] = "motiontf";

@@ -2,12 +2,16 @@
 // motion is computed (the flow on OpenCL's worker threads, the closure and
 // the evidence on threads of their own) and its frames are made, every
 // thread started meanwhile that does any measurable work (a clock tick)
-// runs at a lower priority than the GUI thread. A process of its own: the
-// OpenCL device must first open inside the viewer, as in the application.
+// runs at a lower priority than the GUI thread. Where the kernel takes a
+// requested time slice, the GUI thread runs with the short one the
+// application asks for, and every worker with the scheduler's default. A
+// process of its own: the OpenCL device must first open inside the viewer,
+// as in the application.
 #include "MotionCache.h"
 #include "OpenCLContext.h"
 #include "StudyViewer.h"
 #include "TestData.h"
+#include "ThreadPriority.h"
 
 #include <QApplication>
 #include <QFile>
@@ -27,11 +31,22 @@ using motiontf::gui::StudyViewer;
 
 namespace {
 
+bool shortSlices = false;  // the kernel took askForShortTimeSlices() for the GUI thread
+
 struct ThreadUse {
   QString name;
   double cpuSeconds = 0;  // the most seen
   int nice = 0;           // when it was seen so
+  long sliceNs = -1;      // then too (/proc/self/task/*/sched: "se.slice"; -1 where not shown)
 };
+
+long sliceOf(const QString& tid) {
+  QFile f("/proc/self/task/" + tid + "/sched");
+  if (!f.open(QIODevice::ReadOnly)) return -1;
+  for (const QByteArray& line : f.readAll().split('\n'))
+    if (line.startsWith("se.slice")) return line.mid(line.indexOf(':') + 1).trimmed().toLong();
+  return -1;
+}
 
 // Every thread of this process now: its name, CPU time and nice value (/proc/self/task/*/stat).
 void sample(std::map<long, ThreadUse>& seen) {
@@ -48,7 +63,7 @@ void sample(std::map<long, ThreadUse>& seen) {
     ThreadUse& u = seen[tid.toLong()];
     u.name = QString::fromUtf8(line.mid(open + 1, close - open - 1));
     const double cpu = double(rest[11].toLongLong() + rest[12].toLongLong()) / double(tick);
-    if (cpu > u.cpuSeconds) u.cpuSeconds = cpu, u.nice = rest[16].toInt();
+    if (cpu > u.cpuSeconds) u.cpuSeconds = cpu, u.nice = rest[16].toInt(), u.sliceNs = sliceOf(tid);
   }
 }
 
@@ -83,13 +98,18 @@ private slots:
     QCOMPARE(getpriority(PRIO_PROCESS, 0), guiNice);
     // The threads that were there before the study (the GUI thread, Qt's and
     // the GL driver's) are not the viewer's workers.
+    const long guiSlice = sliceOf(QString::number(getpid()));
+    if (shortSlices) QVERIFY2(guiSlice == 200000, qPrintable(QString("the GUI thread's slice is %1 ns").arg(guiSlice)));
     int workers = 0;
     for (const auto& [tid, u] : seen) {
       if (before.count(tid) || u.cpuSeconds <= 0) continue;
       ++workers;
       QVERIFY2(u.nice > guiNice, qPrintable(QString("thread %1 '%2' worked %3 s at nice %4, the GUI thread's is %5")
                                                 .arg(tid).arg(u.name).arg(u.cpuSeconds, 0, 'f', 2).arg(u.nice).arg(guiNice)));
+      if (shortSlices && u.sliceNs >= 0)
+        QVERIFY2(u.sliceNs > guiSlice, qPrintable(QString("thread %1 '%2' worked with the GUI thread's short slice (%3 ns)").arg(tid).arg(u.name).arg(u.sliceNs)));
     }
+    if (!shortSlices) qInfo("this kernel does not take a requested time slice: the slices were not checked");
     // The load and the motion task's threads at least; with an OpenCL device
     // (open by now: asking does not open it here) also the device's opening
     // and its pool, which the flow ran on.
@@ -100,6 +120,7 @@ private slots:
 };
 
 int main(int argc, char** argv) {
+  shortSlices = motiontf::askForShortTimeSlices();  // as the application's window does, before any thread
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   QApplication app(argc, argv);
   WorkerPriorityTest t;
