@@ -9,10 +9,15 @@ namespace motiontf {
 
 // Sets the calling thread's nice value to the main thread's plus `below`
 // (at most 19), unless it is already there or lower in priority. An
-// unprivileged process cannot raise it again. A short time slice asked for
+// unprivileged process cannot raise it again. 10 by default: the GUI thread
+// then weighs about ten times a work thread (1024 against 110), and a woken
+// GUI thread is owed time, so preempts, more often than at 5 (335).
+// Opening SCD0000101 with the flow in the background, eighteen runs each,
+// alternating: the GUI thread blocked over 16 ms in two at 10, in eight at 5
+// (docs/BENCHMARKS.md). A short time slice asked for
 // by askForShortTimeSlices() (inherited from the thread that started this
 // one) goes back to the scheduler's default.
-void lowerThisThreadPriority(int below = 5);
+void lowerThisThreadPriority(int below = 10);
 
 // For the thread that serves the user, before it starts others: asks the
 // scheduler for short time slices (0.2 ms; Linux's EEVDF scheduler takes a

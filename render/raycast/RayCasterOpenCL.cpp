@@ -232,7 +232,7 @@ void OpenCLRayCaster::startBuild(const std::string& name, const std::string& sou
   S.buildingName = name;
   S.building = std::async(std::launch::async, [&ctx, name, source] {
     // Below the frames' priority: the compiler runs in this thread.
-    lowerThisThreadPriority(10);
+    lowerThisThreadPriority(15);
     cl_program p = ctx.programFromSource(name, source);
     warmUp(ctx, p);
     return p;
