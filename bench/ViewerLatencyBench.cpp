@@ -187,7 +187,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(cli, argc, argv);
   QTemporaryDir motionCache;  // with --study: the study's flow is not in the cache when it first opens
   if (!study.empty()) qputenv("MOTIONTF_CACHE_DIR", motionCache.path().toUtf8());
-  motiontf::askForShortTimeSlices();  // as the application's window does
+  const bool shortSlices = motiontf::askForShortTimeSlices();  // as the application's window does
   QSurfaceFormat::setDefaultFormat(QVTKOpenGLStereoWidget::defaultFormat());
   TimedApplication app(argc, argv);
   StudyViewer viewer;
@@ -198,7 +198,7 @@ int main(int argc, char** argv) {
   pause(200);
   viewer.resize(viewer.width() + (512 - view->width()), viewer.height() + (512 - view->height()));
   pause(200);
-  std::printf("viewport %d x %d\n", view->width(), view->height());
+  std::printf("viewport %d x %d; the GUI thread's short time slices: %s\n", view->width(), view->height(), shortSlices ? "granted" : "not granted");
   // With --open-only the first viewer stays empty: it sizes the others, and
   // the memory measured is that of the study's own viewer.
   const bool demo = !openOnly || study.empty();

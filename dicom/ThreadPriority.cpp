@@ -24,6 +24,7 @@ struct SchedAttr {
   std::uint64_t runtime, deadline, period;  // runtime: the time slice asked for (ns), 0 = the default
   std::uint32_t utilMin, utilMax;
 };
+static_assert(sizeof(SchedAttr) == 56, "struct sched_attr, SCHED_ATTR_SIZE_VER1");
 
 constexpr std::uint64_t kKeepPolicy = 0x08;  // SCHED_FLAG_KEEP_POLICY
 constexpr std::uint64_t kShortSliceNs = 200000;
@@ -40,7 +41,7 @@ bool setSlice(std::uint64_t ns, int nice) {
 std::uint64_t currentSlice() {
   SchedAttr a{};
   if (syscall(SYS_sched_getattr, 0, &a, unsigned(sizeof a), 0u) != 0) return 0;
-  return a.runtime;  // non-zero only for a slice asked for
+  return a.runtime;  // the thread's slice (6.12 and later; 0 before)
 }
 
 } // namespace
@@ -69,7 +70,7 @@ void lowerThisThreadPriority(int below) {
   if (errno != 0) return;
   const int want = std::min(19, main + std::max(0, below));
   if (now < want) (void)setpriority(PRIO_PROCESS, 0, want);
-  if (currentSlice() != 0) (void)setSlice(0, std::max(now, want));
+  if (currentSlice() == kShortSliceNs) (void)setSlice(0, std::max(now, want));  // inherited from the GUI thread
 #else
   (void)below;
 #endif

@@ -20,11 +20,12 @@ namespace motiontf {
 void lowerThisThreadPriority(int below = 10);
 
 // For the thread that serves the user, before it starts others: asks the
-// scheduler for short time slices (0.2 ms; Linux's EEVDF scheduler takes a
-// requested slice from 6.6 on, and from 6.12 lets a woken task with a
-// shorter slice preempt the running one at once). With both cores busy with
-// the flow, a woken GUI thread otherwise waits for the running worker's
-// slice to end, up to a scheduler tick, at each wake-up. Its share of the
+// scheduler for short time slices (0.2 ms; Linux 6.12 and later take a
+// requested slice for ordinary threads and let a woken task with a shorter
+// slice preempt the running one at once; earlier kernels accept and ignore
+// it). With both cores busy with the flow, a woken GUI thread otherwise
+// waits for the rest of the running worker's slice (1.4 ms here), noticed
+// only at the next scheduler tick, at each wake-up. Its share of the
 // processor does not change, only how soon it runs. Threads it starts
 // inherit the request (the GL driver's, Qt's); lowerThisThreadPriority()
 // drops it for work threads. Returns whether the kernel took it; elsewhere

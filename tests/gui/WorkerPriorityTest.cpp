@@ -98,18 +98,24 @@ private slots:
     QCOMPARE(getpriority(PRIO_PROCESS, 0), guiNice);
     // The threads that were there before the study (the GUI thread, Qt's and
     // the GL driver's) are not the viewer's workers.
+    // The slices, where the kernel shows them (se.slice: 6.14 and later, or backported).
     const long guiSlice = sliceOf(QString::number(getpid()));
-    if (shortSlices) QVERIFY2(guiSlice == 200000, qPrintable(QString("the GUI thread's slice is %1 ns").arg(guiSlice)));
-    int workers = 0;
+    const bool checkSlices = shortSlices && guiSlice >= 0;
+    if (checkSlices) QVERIFY2(guiSlice == 200000, qPrintable(QString("the GUI thread's slice is %1 ns").arg(guiSlice)));
+    int workers = 0, slicesChecked = 0;
     for (const auto& [tid, u] : seen) {
       if (before.count(tid) || u.cpuSeconds <= 0) continue;
       ++workers;
       QVERIFY2(u.nice > guiNice, qPrintable(QString("thread %1 '%2' worked %3 s at nice %4, the GUI thread's is %5")
                                                 .arg(tid).arg(u.name).arg(u.cpuSeconds, 0, 'f', 2).arg(u.nice).arg(guiNice)));
-      if (shortSlices && u.sliceNs >= 0)
+      if (checkSlices && u.sliceNs >= 0) {
+        ++slicesChecked;
         QVERIFY2(u.sliceNs > guiSlice, qPrintable(QString("thread %1 '%2' worked with the GUI thread's short slice (%3 ns)").arg(tid).arg(u.name).arg(u.sliceNs)));
+      }
     }
-    if (!shortSlices) qInfo("this kernel does not take a requested time slice: the slices were not checked");
+    if (checkSlices) QVERIFY2(slicesChecked > 0, "no worker's slice could be read");  // one that ended meanwhile has none
+    else if (!shortSlices) qInfo("the short time slice was not granted (an older kernel, or refused): the slices were not checked");
+    else qInfo("this kernel shows no time slices in /proc: the slices were not checked");
     // The load and the motion task's threads at least; with an OpenCL device
     // (open by now: asking does not open it here) also the device's opening
     // and its pool, which the flow ran on.
