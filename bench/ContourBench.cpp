@@ -184,103 +184,103 @@ int main(int argc, char** argv) {
       std::printf("\n(%s skipped: %s)\n", patient.c_str(), e.what());
       continue;
     }
-   for (const auto& condition : conditions) {
-    bench::ContouredStudy degraded;
-    if (condition.name != "as acquired") {
-      bench::Degradation d;
-      d.binInPlane = condition.bin;
-      d.dropPhases = condition.dropPhases;
-      d.noiseSigma = condition.noiseTimesSigma * flow::estimateNoise(acquired.cine).sigma;
-      d.sliceShift = condition.sliceShift;
-      try {
-        degraded = bench::degradeStudy(acquired, d);
-      } catch (const std::exception& e) {
-        std::printf("\n(%s, %s skipped: %s)\n", patient.c_str(), condition.name.c_str(), e.what());
-        continue;
+    for (const auto& condition : conditions) {
+      bench::ContouredStudy degraded;
+      if (condition.name != "as acquired") {
+        bench::Degradation d;
+        d.binInPlane = condition.bin;
+        d.dropPhases = condition.dropPhases;
+        d.noiseSigma = condition.noiseTimesSigma * flow::estimateNoise(acquired.cine).sigma;
+        d.sliceShift = condition.sliceShift;
+        try {
+          degraded = bench::degradeStudy(acquired, d);
+        } catch (const std::exception& e) {
+          std::printf("\n(%s, %s skipped: %s)\n", patient.c_str(), condition.name.c_str(), e.what());
+          continue;
+        }
       }
-    }
-    const bench::ContouredStudy& study = condition.name == "as acquired" ? acquired : degraded;
-    const auto& g = study.cine.geometry();
-    std::printf("\n## %s, %s: %zu x %zu x %zu x %zu, %.3f x %.3f x %.2f mm, %zu contoured slices\n\n", patient.c_str(), condition.name.c_str(), g.size[0],
-                g.size[1], g.size[2], g.size[3], g.spacingMm[0], g.spacingMm[1], g.spacingMm[2], study.slices.size());
-    for (const auto& s : study.slices)
-      std::printf("- slice %zu (%s): ED phase %zu, ES phase %zu, outer %s\n", s.slice, s.region.c_str(), s.edPhase, s.esPhase,
-                  s.outer.empty() ? "none" : ("at phase " + std::to_string(s.outerPhase)).c_str());
-    // Tissue voxels for closure: above the study's noise floor at the first outer-contour phase.
-    const std::size_t closurePhase = [&] {
+      const bench::ContouredStudy& study = condition.name == "as acquired" ? acquired : degraded;
+      const auto& g = study.cine.geometry();
+      std::printf("\n## %s, %s: %zu x %zu x %zu x %zu, %.3f x %.3f x %.2f mm, %zu contoured slices\n\n", patient.c_str(), condition.name.c_str(), g.size[0],
+                  g.size[1], g.size[2], g.size[3], g.spacingMm[0], g.spacingMm[1], g.spacingMm[2], study.slices.size());
       for (const auto& s : study.slices)
-        if (!s.outer.empty()) return s.outerPhase;
-      return std::size_t(0);
-    }();
-    const double floor = flow::noiseFloor(study.cine);
-    std::vector<std::size_t> tissue;
-    {
-      const float* v = study.cine.phase(closurePhase);
-      for (std::size_t i = 0; i < g.voxelsPerPhase(); i += 3)
-        if (v[i] > floor) tissue.push_back(i);
-    }
-    const auto myo = bench::myocardiumVoxels(study);
-    const auto noise = flow::estimateNoise(study.cine);
-    const auto scale = flow::robustScale(study.cine);
-    const double sn = noise.sigma / (scale.high - scale.low);
-    std::printf("\nnoise sigma %.2f raw = %.4f of the normalised range (gradient noise variance per in-plane axis %.2e /mm^2); noise floor %.1f; %zu tissue voxels sampled for closure, %zu myocardium voxels\n",
-                noise.sigma, sn, sn * sn / (2 * g.spacingMm[0] * g.spacingMm[0]), floor, tissue.size(), myo.size());
-
-    // I and gI concentrations do not depend on the motion.
-    Attributes still(study.cine, nullptr);
-    auto concentration = [&](Attributes& a, Attribute which) {
-      std::vector<double> c;
-      for (const auto& s : study.slices)
-        if (!s.outer.empty()) c.push_back(bench::massConcentration(*a.get(which, s.outerPhase), g, s.slice, s.outer));
-      return mean(c);
-    };
-    const double cI = concentration(still, Attribute::I), cGI = concentration(still, Attribute::gI);
-
-    std::printf("\n| method | ms/pair | systole mean / HD / Dice | diastole mean / HD / Dice | **mean** | base | mid | apex | mu concentration | closure myo median / p95 | closure tissue median / p95 |\n");
-    std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
-    std::vector<std::pair<std::string, double>> evConcentrations;  // of the methods whose fields carry an evidence
-    for (const auto& m : methods) {
-      Estimate est = m.run(study.cine);
-      const auto fields = bench::imageAxisFields(est.field);
-      std::vector<double> sysM, sysH, sysD, diaM, diaH, diaD;
-      std::map<std::string, std::vector<double>> byRegion;
-      for (const auto& s : study.slices) {
-        const auto es = bench::compareContours(bench::propagate(bench::onSlice(s.edInner, s.slice), s.edPhase, s.esPhase, fields, g), s.esInner, g);
-        const auto ed = bench::compareContours(bench::propagate(bench::onSlice(s.esInner, s.slice), s.esPhase, s.edPhase, fields, g), s.edInner, g);
-        sysM.push_back(es.meanMm), sysH.push_back(es.hausdorffMm), sysD.push_back(es.dice);
-        diaM.push_back(ed.meanMm), diaH.push_back(ed.hausdorffMm), diaD.push_back(ed.dice);
-        byRegion[s.region].push_back(es.meanMm), byRegion[s.region].push_back(ed.meanMm);
+        std::printf("- slice %zu (%s): ED phase %zu, ES phase %zu, outer %s\n", s.slice, s.region.c_str(), s.edPhase, s.esPhase,
+                    s.outer.empty() ? "none" : ("at phase " + std::to_string(s.outerPhase)).c_str());
+      // Tissue voxels for closure: above the study's noise floor at the first outer-contour phase.
+      const std::size_t closurePhase = [&] {
+        for (const auto& s : study.slices)
+          if (!s.outer.empty()) return s.outerPhase;
+        return std::size_t(0);
+      }();
+      const double floor = flow::noiseFloor(study.cine);
+      std::vector<std::size_t> tissue;
+      {
+        const float* v = study.cine.phase(closurePhase);
+        for (std::size_t i = 0; i < g.voxelsPerPhase(); i += 3)
+          if (v[i] > floor) tissue.push_back(i);
       }
-      const double all = (mean(sysM) + mean(diaM)) / 2;
-      meanOverPatients[condition.name][m.name].push_back(all);
-      const MotionField4D* fieldPtr = &est.field;
-      Attributes attrs(study.cine, [fieldPtr]() -> const MotionField4D& { return *fieldPtr; });
-      const double cMu = m.name == "no motion" ? NAN : concentration(attrs, Attribute::mu);
-      if (!est.field.evidence.empty()) evConcentrations.emplace_back(m.name, concentration(attrs, Attribute::ev));
-      const auto cm = bench::cycleClosureMm(myo, closurePhase, fields, g);
-      const auto ct = bench::cycleClosureMm(tissue, closurePhase, fields, g);
-      std::printf("| %s | %.0f | %.2f / %.2f / %.3f | %.2f / %.2f / %.3f | **%.2f** | %.2f | %.2f | %.2f | %.2f | %.2f / %.2f | %.2f / %.2f |\n", m.name.c_str(),
-                  est.msPerPair, mean(sysM), mean(sysH), mean(sysD), mean(diaM), mean(diaH), mean(diaD), all, mean(byRegion["base"]),
-                  mean(byRegion["mid"]), mean(byRegion["apex"]), cMu, percentile(cm, 0.5), percentile(cm, 0.95), percentile(ct, 0.5),
-                  percentile(ct, 0.95));
-      std::fflush(stdout);
-      csv << patient << ",\"" << condition.name << "\",\"" << m.name << "\",\"" << m.settings << "\"," << est.msPerPair << "," << mean(sysM) << "," << mean(sysH) << "," << mean(sysD)
-          << "," << mean(diaM) << "," << mean(diaH) << "," << mean(diaD) << "," << all << "," << mean(byRegion["base"]) << "," << mean(byRegion["mid"])
-          << "," << mean(byRegion["apex"]) << "," << cMu << "," << percentile(cm, 0.5) << "," << percentile(cm, 0.95) << "," << percentile(ct, 0.5)
-          << "," << percentile(ct, 0.95) << "\n";
+      const auto myo = bench::myocardiumVoxels(study);
+      const auto noise = flow::estimateNoise(study.cine);
+      const auto scale = flow::robustScale(study.cine);
+      const double sn = noise.sigma / (scale.high - scale.low);
+      std::printf("\nnoise sigma %.2f raw = %.4f of the normalised range (gradient noise variance per in-plane axis %.2e /mm^2); noise floor %.1f; %zu tissue voxels sampled for closure, %zu myocardium voxels\n",
+                  noise.sigma, sn, sn * sn / (2 * g.spacingMm[0] * g.spacingMm[0]), floor, tissue.size(), myo.size());
+
+      // I and gI concentrations do not depend on the motion.
+      Attributes still(study.cine, nullptr);
+      auto concentration = [&](Attributes& a, Attribute which) {
+        std::vector<double> c;
+        for (const auto& s : study.slices)
+          if (!s.outer.empty()) c.push_back(bench::massConcentration(*a.get(which, s.outerPhase), g, s.slice, s.outer));
+        return mean(c);
+      };
+      const double cI = concentration(still, Attribute::I), cGI = concentration(still, Attribute::gI);
+
+      std::printf("\n| method | ms/pair | systole mean / HD / Dice | diastole mean / HD / Dice | **mean** | base | mid | apex | mu concentration | closure myo median / p95 | closure tissue median / p95 |\n");
+      std::printf("|---|---|---|---|---|---|---|---|---|---|---|\n");
+      std::vector<std::pair<std::string, double>> evConcentrations;  // of the methods whose fields carry an evidence
+      for (const auto& m : methods) {
+        Estimate est = m.run(study.cine);
+        const auto fields = bench::imageAxisFields(est.field);
+        std::vector<double> sysM, sysH, sysD, diaM, diaH, diaD;
+        std::map<std::string, std::vector<double>> byRegion;
+        for (const auto& s : study.slices) {
+          const auto es = bench::compareContours(bench::propagate(bench::onSlice(s.edInner, s.slice), s.edPhase, s.esPhase, fields, g), s.esInner, g);
+          const auto ed = bench::compareContours(bench::propagate(bench::onSlice(s.esInner, s.slice), s.esPhase, s.edPhase, fields, g), s.edInner, g);
+          sysM.push_back(es.meanMm), sysH.push_back(es.hausdorffMm), sysD.push_back(es.dice);
+          diaM.push_back(ed.meanMm), diaH.push_back(ed.hausdorffMm), diaD.push_back(ed.dice);
+          byRegion[s.region].push_back(es.meanMm), byRegion[s.region].push_back(ed.meanMm);
+        }
+        const double all = (mean(sysM) + mean(diaM)) / 2;
+        meanOverPatients[condition.name][m.name].push_back(all);
+        const MotionField4D* fieldPtr = &est.field;
+        Attributes attrs(study.cine, [fieldPtr]() -> const MotionField4D& { return *fieldPtr; });
+        const double cMu = m.name == "no motion" ? NAN : concentration(attrs, Attribute::mu);
+        if (!est.field.evidence.empty()) evConcentrations.emplace_back(m.name, concentration(attrs, Attribute::ev));
+        const auto cm = bench::cycleClosureMm(myo, closurePhase, fields, g);
+        const auto ct = bench::cycleClosureMm(tissue, closurePhase, fields, g);
+        std::printf("| %s | %.0f | %.2f / %.2f / %.3f | %.2f / %.2f / %.3f | **%.2f** | %.2f | %.2f | %.2f | %.2f | %.2f / %.2f | %.2f / %.2f |\n", m.name.c_str(),
+                    est.msPerPair, mean(sysM), mean(sysH), mean(sysD), mean(diaM), mean(diaH), mean(diaD), all, mean(byRegion["base"]),
+                    mean(byRegion["mid"]), mean(byRegion["apex"]), cMu, percentile(cm, 0.5), percentile(cm, 0.95), percentile(ct, 0.5),
+                    percentile(ct, 0.95));
+        std::fflush(stdout);
+        csv << patient << ",\"" << condition.name << "\",\"" << m.name << "\",\"" << m.settings << "\"," << est.msPerPair << "," << mean(sysM) << "," << mean(sysH) << "," << mean(sysD)
+            << "," << mean(diaM) << "," << mean(diaH) << "," << mean(diaD) << "," << all << "," << mean(byRegion["base"]) << "," << mean(byRegion["mid"])
+            << "," << mean(byRegion["apex"]) << "," << cMu << "," << percentile(cm, 0.5) << "," << percentile(cm, 0.95) << "," << percentile(ct, 0.5)
+            << "," << percentile(ct, 0.95) << "\n";
+      }
+      std::string ev;
+      for (const auto& [name, c] : evConcentrations) {
+        char b[160];
+        std::snprintf(b, sizeof b, "%s%s %.2f", ev.empty() ? "" : ", ", name.c_str(), c);
+        ev += b;
+      }
+      std::printf("\nMass concentration inside the epicardium (1 = uniform): I %.2f, gI %.2f (mu per method above); ev (the evidence alone): %s\n", cI, cGI,
+                  ev.empty() ? "none" : ev.c_str());
+      const std::string at = patient + ",\"" + condition.name + "\",";
+      csv << at << "\"I\",\"-\",,,,,,,,,,,," << cI << ",,,,\n" << at << "\"gI\",\"-\",,,,,,,,,,,," << cGI << ",,,,\n";
+      for (const auto& [name, c] : evConcentrations) csv << at << "\"ev (" << name << ")\",\"-\",,,,,,,,,,,," << c << ",,,,\n";
     }
-    std::string ev;
-    for (const auto& [name, c] : evConcentrations) {
-      char b[160];
-      std::snprintf(b, sizeof b, "%s%s %.2f", ev.empty() ? "" : ", ", name.c_str(), c);
-      ev += b;
-    }
-    std::printf("\nMass concentration inside the epicardium (1 = uniform): I %.2f, gI %.2f (mu per method above); ev (the evidence alone): %s\n", cI, cGI,
-                ev.empty() ? "none" : ev.c_str());
-    const std::string at = patient + ",\"" + condition.name + "\",";
-    csv << at << "\"I\",\"-\",,,,,,,,,,,," << cI << ",,,,\n" << at << "\"gI\",\"-\",,,,,,,,,,,," << cGI << ",,,,\n";
-    for (const auto& [name, c] : evConcentrations) csv << at << "\"ev (" << name << ")\",\"-\",,,,,,,,,,,," << c << ",,,,\n";
-   }
   }
   std::printf("\n## Mean contour distance over the patients (mm)\n\n| method |");
   for (const auto& c : conditions) std::printf(" %s |", c.name.c_str());

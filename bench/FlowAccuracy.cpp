@@ -55,6 +55,7 @@ int main(int argc, char** argv) {
   const flow::FlowParams defaults;
   // The scenes' grid: a window named in voxels is the default's where it resolves to the same count.
   const std::array<double, 3> phantomSpacing = phantom::GridSpec{}.spacingMm;
+  auto isDefault = [&](const flow::FlowParams& p) { return p.resolvedFor(phantomSpacing).key() == defaults.resolvedFor(phantomSpacing).key(); };
   // The scene's noise scale, as estimateMotion gives it to each pair (from the whole study).
   double sceneSigma = 0;
   auto withNoise = [&sceneSigma](flow::FlowParams p) {
@@ -62,7 +63,7 @@ int main(int argc, char** argv) {
     return p;
   };
   auto ours = [&](flow::FlowParams p, const std::string& name) {
-    const bool isDef = p.resolvedFor(phantomSpacing).key() == defaults.resolvedFor(phantomSpacing).key();
+    const bool isDef = isDefault(p);
     methods.push_back({name, bench::describeFlowSettings(p), [p, &withNoise](const flow::Volume& a, const flow::Volume& b) { return flow::lucasKanade3D(a, b, withNoise(p), flow::Backend::OpenCL).displacementMm; }, isDef});
   };
   std::vector<std::array<int, 3>> windows = {{5, 5, 1}, {9, 9, 1}, {9, 9, 3}, {13, 13, 3}};
@@ -82,7 +83,7 @@ int main(int argc, char** argv) {
       if ((smooth == 0 && sweeps != 3) || (quick && sweeps != 6 && smooth != 0)) continue;
       flow::FlowParams p = defaults;
       p.smoothness = smooth, p.smoothSweeps = smooth > 0 ? sweeps : 0;
-      if (p.resolvedFor(phantomSpacing).key() != defaults.resolvedFor(phantomSpacing).key()) ours(p, "motiontf LK3D (OpenCL)");
+      if (!isDefault(p)) ours(p, "motiontf LK3D (OpenCL)");
     }
   if (std::none_of(methods.begin(), methods.end(), [](auto& m) { return m.isDefault; })) ours(defaults, "motiontf LK3D (OpenCL)");
   ours(flow::FlowParams::previousDefault(), "motiontf LK3D previous default (OpenCL)");

@@ -21,6 +21,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
   name = colon == std::string::npos ? spec : spec.substr(0, colon);
   std::stringstream ss(colon == std::string::npos ? "" : spec.substr(colon + 1));
   std::string kv;
+  bool inVoxels = false, inMm = false;
   while (std::getline(ss, kv, ',')) {
     const auto eq = kv.find('=');
     if (eq == std::string::npos) throw std::invalid_argument("flow setting '" + kv + "' is not key=value");
@@ -35,9 +36,11 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     else if (k == "static") p.staticTest = std::stod(v);
     else if (k == "closure") p.cycleClosure = std::stoi(v) != 0;
     else if (k == "window") {
+      inVoxels = true;
       if (std::sscanf(v.c_str(), "%dx%dx%d", &p.windowVoxels[0], &p.windowVoxels[1], &p.windowVoxels[2]) != 3)
         throw std::invalid_argument("window must be XxYxZ, got " + v);
     } else if (k == "windowMm") {
+      inMm = true;
       p.windowMm = std::stod(v);
       p.windowVoxels[0] = p.windowVoxels[1] = 0;
     } else if (k == "symmetric") p.symmetricGradient = std::stoi(v) != 0;
@@ -49,7 +52,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
     else if (k == "inplane" && inPlaneOnly) *inPlaneOnly = std::stoi(v) != 0;
     else throw std::invalid_argument("unknown flow setting " + k);
   }
-  if (spec.find("windowMm=") != std::string::npos && spec.find("window=") != std::string::npos)
+  if (inVoxels && inMm)
     throw std::invalid_argument("give window=XxYxZ (voxels) or windowMm= (mm in-plane), not both");
   p.validate();
   return p;

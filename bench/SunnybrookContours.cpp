@@ -167,16 +167,14 @@ ContouredStudy degradeStudy(const ContouredStudy& s, const Degradation& d) {
     }
   }
   std::normal_distribution<double> noise(0.0, d.noiseSigma > 0 ? d.noiseSigma : 1.0);
+  // Output pixel v along an axis of n shows what the unshifted slice held at v - by (edges repeat).
+  const auto from = [](std::size_t v, int by, std::size_t n) { return std::size_t(std::clamp(long(v) - long(by), 0L, long(n) - 1)); };
   for (std::size_t nt2 = 0; nt2 < kept.size(); ++nt2) {
     const float* src = s.cine.phase(kept[nt2]);
     float* dst = r.cine.phase(nt2);
     for (std::size_t z = 0; z < h.size[2]; ++z)
       for (std::size_t y = 0; y < h.size[1]; ++y)
         for (std::size_t x = 0; x < h.size[0]; ++x) {
-          // Output pixel (x, y) shows what the unshifted slice held at (x, y) - shift.
-          const auto from = [&](std::size_t v, int by, std::size_t n) {
-            return std::size_t(std::clamp(long(v) - long(by), 0L, long(n) - 1));
-          };
           const std::size_t xs = from(x, shift[z][0], h.size[0]), ys = from(y, shift[z][1], h.size[1]);
           double sum = 0;
           for (std::size_t dy = 0; dy < k; ++dy)

@@ -113,10 +113,10 @@ struct ThreadTimes {
     t.runQueueMs = NAN;
     char text[96];
     const ssize_t n = schedstat >= 0 ? ::pread(schedstat, text, sizeof text - 1, 0) : -1;
-    unsigned long long onCpu = 0, waiting = 0;
+    unsigned long long waiting = 0;
     if (n > 0) {
       text[n] = 0;
-      if (std::sscanf(text, "%llu %llu", &onCpu, &waiting) == 2) t.runQueueMs = double(waiting) * 1e-6;
+      if (std::sscanf(text, "%*llu %llu", &waiting) == 1) t.runQueueMs = double(waiting) * 1e-6;  // the second field
     }
     return t;
   }

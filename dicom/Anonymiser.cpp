@@ -122,18 +122,18 @@ struct Anonymiser::Impl {
   // patients: keyed by HMAC-SHA-256 of the patient's ID under `key`, so that
   // the mapping file never holds an ID or a name.
   std::map<std::string, std::string> uids, patients;
-  std::string key;  // 32 random bytes, hex; made with the mapping
+  // 32 random bytes, hex: a new mapping's, replaced by a mapping file's own.
+  // Not from the UIDs' generator: the key must not follow from them.
+  std::string key = [] {
+    std::random_device rd;
+    unsigned char bytes[32];
+    for (unsigned char& b : bytes) b = static_cast<unsigned char>(rd());
+    return hexOf(bytes, sizeof bytes);
+  }();
   std::mt19937_64 rng{[] {
     std::random_device rd;
     return (std::uint64_t(rd()) << 32) ^ rd();
   }()};
-
-  void makeKey() {
-    std::random_device rd;  // not the UIDs' generator: the key must not follow from them
-    unsigned char bytes[32];
-    for (unsigned char& b : bytes) b = static_cast<unsigned char>(rd());
-    key = hexOf(bytes, sizeof bytes);
-  }
   std::string keyed(const std::string& id) const {
     unsigned char mac[EVP_MAX_MD_SIZE];
     unsigned int len = 0;
@@ -214,15 +214,13 @@ Anonymiser::Anonymiser(fs::path mappingFile) : impl_(std::make_unique<Impl>()) {
         impl_->patients = patients;
       } else {
         // A mapping without a key holds the IDs themselves: they are keyed
-        // now, and the next save() writes them so.
-        impl_->makeKey();
+        // now (under the new key), and the next save() writes them so.
         for (const auto& [id, alias] : patients) impl_->patients[impl_->keyed(id)] = alias;
       }
     } catch (const std::exception&) {
       throw std::runtime_error(impl_->mappingFile.string() + " is not a mapping file written by motiontf anonymise.");
     }
   }
-  if (impl_->key.empty()) impl_->makeKey();
 }
 
 Anonymiser::~Anonymiser() = default;

@@ -83,17 +83,15 @@ std::string withholdIdentity(const std::string& text, const std::string& patient
   add(patientId);
   // DA is YYYYMMDD; descriptions write dates as people do.
   const bool date = birthDate.size() == 8 && birthDate != "00000000" && std::all_of(birthDate.begin(), birthDate.end(), [](unsigned char c) { return std::isdigit(c); });
+  if (birthDate.size() >= 6 && birthDate != "00000000") anywhere.push_back(birthDate);
   if (date) {
     const std::string y = birthDate.substr(0, 4), m = birthDate.substr(4, 2), d = birthDate.substr(6, 2);
-    anywhere.push_back(birthDate);
     for (const char* sep : {"-", ".", "/"}) {
       anywhere.push_back(y + sep + m + sep + d);
       anywhere.push_back(d + sep + m + sep + y);
       anywhere.push_back(m + sep + d + sep + y);
     }
     anywhere.push_back(d + m + y);
-  } else if (birthDate.size() >= 6 && birthDate != "00000000") {
-    anywhere.push_back(birthDate);
   }
   for (const auto& n : anywhere)
     if (t.find(n) != std::string::npos) return "(withheld)";

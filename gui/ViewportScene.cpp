@@ -285,7 +285,7 @@ void ViewportScene::showFrame(const render::ComposedFrame& f, int fullW, int ful
   // software rasteriser takes four-byte texels as they are and converts
   // three-byte ones first. Its buffer stays while the frame's size does.
   const int* dims = v.imageData->GetDimensions();
-  if (dims[0] != w || dims[1] != h || v.imageData->GetNumberOfScalarComponents() != 4) {
+  if (dims[0] != w || dims[1] != h) {
     v.imageData->SetDimensions(w, h, 1);
     v.imageData->AllocateScalars(VTK_UNSIGNED_CHAR, 4);
   }

@@ -58,10 +58,9 @@ add_executable(processing_tests
   processing/MotionEvidenceTest.cpp
   processing/CycleClosureTest.cpp
   processing/FlowRegressionTest.cpp
-  ${CMAKE_SOURCE_DIR}/bench/FlowPeers.cpp
 )
 find_package(OpenCV REQUIRED COMPONENTS core imgproc video)
-target_link_libraries(processing_tests PRIVATE motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
+target_link_libraries(processing_tests PRIVATE motiontf_flowpeers motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(processing_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)
 gtest_discover_tests(processing_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
@@ -139,8 +138,8 @@ target_link_libraries(gui_recent_studies_test PRIVATE motiontf_gui motiontf_test
 add_test(NAME gui.RecentStudies COMMAND gui_recent_studies_test)
 
 # Real hearts: expert contours through our fields beside OpenCV (skips without ../shared/data).
-add_executable(real_heart_tests processing/RealHeartMotionTest.cpp ${CMAKE_SOURCE_DIR}/bench/FlowPeers.cpp)
-target_link_libraries(real_heart_tests PRIVATE motiontf_contours motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
+add_executable(real_heart_tests processing/RealHeartMotionTest.cpp)
+target_link_libraries(real_heart_tests PRIVATE motiontf_flowpeers motiontf_contours motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(real_heart_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)
 gtest_discover_tests(real_heart_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 

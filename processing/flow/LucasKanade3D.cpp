@@ -39,9 +39,10 @@ void FlowParams::validate() const {
 std::string FlowParams::key() const {
   std::ostringstream o;
   o.precision(17);
-  o << "lk3d-v6 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2] << " windowMm=" << windowMm
+  o << "lk3d-v6 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " throughPlaneIterations=" << throughPlaneIterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
     << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient << " finestPriorMm=" << finestPriorMm << " finestWindowZ=" << finestWindowZ << " finestInPlane=" << finestInPlane << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure << " median=" << medianFilter;
+  if (windowVoxels[0] == 0 || windowVoxels[1] == 0) o << " windowMm=" << windowMm;  // only where it sets the window
   return o.str();
 }
 
@@ -49,7 +50,6 @@ FlowParams FlowParams::previousDefault() {
   FlowParams p;
   p.levels = 2;
   p.windowVoxels = {13, 13, 3};
-  p.windowMm = 0;
   p.iterations = 1;
   p.throughPlaneIterations = 0;
   p.minEigenvalue = 2e-4;
