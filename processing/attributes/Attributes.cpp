@@ -72,11 +72,34 @@ const MotionField4D& Attributes::motion() {
 
 namespace {
 
-// mu at voxel i: the speed, per unit of the phase step, times the voxel's evidence (where there is one).
-inline float muAt(const float* u, const float* evidence, double stepScale, std::size_t i) {
-  const double speed = std::sqrt(double(u[3 * i]) * u[3 * i] + double(u[3 * i + 1]) * u[3 * i + 1] + double(u[3 * i + 2]) * u[3 * i + 2]);
-  return float(speed * stepScale * (evidence ? double(evidence[i]) : 1.0));
-}
+// mu at the voxels of phase t. The flow gives the displacement of each
+// phase pair, the tissue's speed over that step; at phase t itself the
+// speed is the mean of the two steps that meet there (t - 1 -> t and
+// t -> t + 1), each per unit of its own phase step, so that mu belongs to
+// the phase as the evidence does (both pairs) and not to the step after
+// it alone: the speed on either side of end-diastole or end-systole
+// counts, and no single step (the one across the gating gap) sets it. The
+// previous pair's displacement is read at this phase's voxels, as the
+// evidence reads it: exact for uniform motion, first order otherwise. The
+// magnitudes are averaged, not the vectors: tissue that turns at t (as the
+// wall does at end-systole) moves on both sides of t. Times the voxel's
+// evidence, where the field has one.
+struct MuOfPhase {
+  const float *ahead, *behind, *evidence;
+  double aheadScale, behindScale;
+  MuOfPhase(const MotionField4D& m, const std::vector<double>& stepScale, std::size_t t) {
+    const std::size_t nt = m.geometry.size[3], prev = (t + nt - 1) % nt;
+    ahead = m.phase(t), behind = m.phase(prev), evidence = m.evidenceOf(t);
+    aheadScale = stepScale[t], behindScale = stepScale[prev];
+  }
+  float operator()(std::size_t i) const {
+    auto speed = [i](const float* u) {
+      return std::sqrt(double(u[3 * i]) * u[3 * i] + double(u[3 * i + 1]) * u[3 * i + 1] + double(u[3 * i + 2]) * u[3 * i + 2]);
+    };
+    const double mean = 0.5 * (speed(ahead) * aheadScale + speed(behind) * behindScale);
+    return float(mean * (evidence ? double(evidence[i]) : 1.0));
+  }
+};
 
 } // namespace
 
@@ -96,10 +119,8 @@ double Attributes::studyScale(Attribute a) {
   };
   for (std::size_t t = 0; t < cine_.geometry().size[3]; ++t) {
     if (a == Attribute::mu) {
-      const MotionField4D& m = motion();
-      const float* u = m.phase(t);
-      const float* e = m.evidenceOf(t);
-      for (std::size_t i = 0; i < cine_.geometry().voxelsPerPhase(); i += kStride) keep(muAt(u, e, stepScale_[t], i));
+      const MuOfPhase mu(motion(), stepScale_, t);
+      for (std::size_t i = 0; i < cine_.geometry().voxelsPerPhase(); i += kStride) keep(mu(i));
       continue;
     }
     const auto volume = get(a, t);
@@ -176,11 +197,9 @@ AttributeVolume Attributes::get(Attribute a, std::size_t phase) {
     }
     case Attribute::gI: v = gradientMagnitude(*get(Attribute::I, phase)); break;
     case Attribute::mu: {
-      const MotionField4D& m = motion();
-      const float* u = m.phase(phase);
-      const float* e = m.evidenceOf(phase);
+      const MuOfPhase mu(motion(), stepScale_, phase);
       v.resize(n);
-      for (std::size_t i = 0; i < n; ++i) v[i] = muAt(u, e, stepScale_[phase], i);
+      for (std::size_t i = 0; i < n; ++i) v[i] = mu(i);
       break;
     }
     case Attribute::gmu: v = gradientMagnitude(*get(Attribute::mu, phase)); break;

@@ -4,11 +4,14 @@
 // mu and gmu = |grad mu|, gradients by central differences in physical units;
 // ev, the motion's per-voxel evidence in [0, 1] (1 where the field carries
 // none: every voxel counts fully, as it does in mu).
-// mu = |v| * evidence * (typical phase step / this phase's step): mm per
-// typical phase step, counted only where the voxel is tissue that moved as
-// its flow says (flow/MotionEvidence.h), and with the time each phase pair
-// spans taken from the trigger times and the R-R interval, so that the pair
-// across the gating gap (last phase to the first) is no spike. Computed lazily: only what a consumer asks
+// mu = evidence * the mean of |v| * (typical phase step / the pair's step)
+// over the two phase pairs that meet at the phase (the previous one's
+// displacement read at this phase's voxels): mm per typical phase step, the
+// tissue's speed on both sides of the phase, counted only where the voxel is
+// tissue that moved as its flow says (flow/MotionEvidence.h), and with the
+// time each phase pair spans taken from the trigger times and the R-R
+// interval, so that the pair across the gating gap (last phase to the
+// first) is no spike. Computed lazily: only what a consumer asks
 // for is computed; asking for I or gI never computes motion. Computed volumes are kept in a cache of
 // bounded size: past its budget the least recently used are let go and computed again when next asked
 // (from the study and the motion field), so that what they hold stays within the budget whatever the

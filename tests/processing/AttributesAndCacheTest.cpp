@@ -49,14 +49,18 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
   (void)a.get(Attribute::gmu, 2);
   (void)a.get(Attribute::mu, 3);
   EXPECT_EQ(motionCalls, 1);  // once, however many phases ask
-  // mu is |v| of the field times its evidence and the phase's time step, voxel by voxel.
+  // mu is the mean of |v| of the two fields that meet at the phase, each
+  // times its phase step, times the phase's evidence, voxel by voxel.
   const float* v = field.phase(1);
+  const float* w = field.phase(0);
   const float* e = field.evidenceOf(1);
   ASSERT_NE(e, nullptr);
-  const double k = phaseStepScale(c)[1];
+  const double k = phaseStepScale(c)[1], kw = phaseStepScale(c)[0];
   std::size_t moving = 0;
   for (size_t i = 0; i < mu.size(); i += 97) {
-    ASSERT_NEAR(mu[i], k * e[i] * std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]), 1e-5);
+    const double ahead = std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]);
+    const double behind = std::sqrt(w[3 * i] * w[3 * i] + w[3 * i + 1] * w[3 * i + 1] + w[3 * i + 2] * w[3 * i + 2]);
+    ASSERT_NEAR(mu[i], e[i] * 0.5 * (k * ahead + kw * behind), 1e-5);
     moving += mu[i] > 0;
   }
   EXPECT_GT(moving, 0u);

@@ -182,11 +182,50 @@ TEST(MotionEvidence, PhaseStepsComeFromTriggerTimesAndTheRRInterval) {
   Attributes a(c, [&]() -> const MotionField4D& { return f; });
   EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 3))[0], 1.0f);
   EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 9))[0], 1.0f);
+  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 0))[0], 1.0f);  // phase 0 meets the wrap pair behind it
   // Unknown or inconsistent timing: all steps count the same.
   c.rrIntervalMs = 0;
   for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
   c.rrIntervalMs = 400;  // shorter than the last trigger time
   for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
+}
+
+// mu at a phase is the tissue's speed on both sides of it: the mean of the
+// speeds of the pair that leaves the phase and the pair that arrives there
+// (the previous field read at the same voxel), each per unit of its own
+// phase step, times the phase's evidence. A pair's motion shows at both
+// phases it joins, at half its speed at each; tissue that turns at a phase
+// moves on both sides of it, so the magnitudes add where the vectors would
+// cancel.
+TEST(MotionEvidence, MuIsTheMeanSpeedOfThePairsThatMeetAtAPhase) {
+  Cine4D c = movingRing(6, 13, 0, 0);
+  c.triggerTimesFromHeader = true;
+  c.triggerTimesMs = {0, 100, 200, 300, 400, 500};
+  c.rrIntervalMs = 800;  // the last pair spans 300 ms: a third of the others' speed per step
+  const auto& g = c.geometry();
+  const std::size_t n = g.voxelsPerPhase(), i = n / 2 + 7, j = n / 3;
+  MotionField4D f(g);
+  f.evidence.assign(n * 6, 1.0f);
+  auto set = [&](std::size_t t, std::size_t v, float x, float y, float z) {
+    float* u = f.phase(t) + 3 * v;
+    u[0] = x, u[1] = y, u[2] = z;
+  };
+  set(1, i, 3, 4, 0);    // 5 mm in pair 1 -> 2 only
+  set(3, j, 0, 0, 2);    // 2 mm out in pair 3 -> 4 ...
+  set(4, j, 0, 0, -2);   // ... and back in pair 4 -> 5
+  set(5, i, 0, 6, 0);    // 6 mm over the 300 ms of the pair across the gating gap: 2 mm per typical step
+  f.evidence[2 * n + i] = 0.25f;
+  Attributes a(c, [&]() -> const MotionField4D& { return f; });
+  auto mu = [&](std::size_t t, std::size_t v) { return (*a.get(Attribute::mu, t))[v]; };
+  EXPECT_FLOAT_EQ(mu(0, i), 1.0f);          // (0 + 2) / 2: the wrap pair arrives at phase 0
+  EXPECT_FLOAT_EQ(mu(1, i), 2.5f);          // (5 + 0) / 2
+  EXPECT_FLOAT_EQ(mu(2, i), 0.25f * 2.5f);  // (0 + 5) / 2, times its evidence
+  EXPECT_FLOAT_EQ(mu(3, i), 0.0f);
+  EXPECT_FLOAT_EQ(mu(5, i), 1.0f);          // (2 + 0) / 2
+  EXPECT_FLOAT_EQ(mu(3, j), 1.0f);
+  EXPECT_FLOAT_EQ(mu(4, j), 2.0f);          // turns at phase 4: out before, back after
+  EXPECT_FLOAT_EQ(mu(5, j), 1.0f);
+  EXPECT_FLOAT_EQ(mu(0, j), 0.0f);
 }
 
 // The evidence's residuals run across voxels in vector lanes when J is
