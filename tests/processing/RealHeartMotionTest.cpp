@@ -5,7 +5,9 @@
 // phases) carry them, and mu must concentrate in the epicardium at least
 // three times as much as intensity. The ranking must hold on the same series
 // with coarser pixels too (2 x 2 binned, as a lower-resolution scan gives
-// them). Skips when ../shared/data is absent.
+// them), and mu's concentration with half the phases (twice the motion per
+// step, the step that leaves end-diastole across the gating gap and one
+// phase more). Skips when ../shared/data is absent.
 #include "Attributes.h"
 #include "FlowPeers.h"
 #include "MotionEstimation.h"
@@ -101,6 +103,21 @@ TEST_P(RealHeartMotion, WithCoarserPixelsStillBeatsFarnebackAndDis) {
               d.dis);
   EXPECT_LT(d.ours, d.farneback);
   EXPECT_LT(d.ours, d.dis);
+}
+
+TEST_P(RealHeartMotion, WithHalfThePhasesMuStillFindsTheHeart) {
+  const std::filesystem::path data = std::filesystem::path(MOTIONTF_SHARED_DATA) / "sunnybrook_scd_sax/final_data";
+  if (!std::filesystem::is_directory(data)) GTEST_SKIP() << "shared data not found at " << data;
+  bench::Degradation halved;
+  halved.dropPhases = true;
+  const auto study = bench::degradeStudy(bench::loadContouredStudy(data, GetParam()), halved);
+  ASSERT_EQ(study.cine.geometry().size[3], 11u);
+  const auto ours = flow::estimateMotion(study.cine, flow::FlowParams{});
+  Attributes a(study.cine, [&]() -> const MotionField4D& { return ours.field; });
+  Attributes still(study.cine, nullptr);
+  const double cMu = concentration(study, a, Attribute::mu), cI = concentration(study, still, Attribute::I);
+  std::printf("%s, half the phases: mass concentration in the epicardium: mu %.2f, I %.2f\n", GetParam(), cMu, cI);
+  EXPECT_GT(cMu, 3 * cI);
 }
 
 INSTANTIATE_TEST_SUITE_P(Sunnybrook, RealHeartMotion, ::testing::Values("SCD0000101", "SCD0000301"));
