@@ -16,6 +16,7 @@
 #include "Commands.h"
 
 #include "AtomicFile.h"
+#include "Attributes.h"
 #include "DicomScanner.h"
 #include "ImportError.h"
 #include "LoopExport.h"
@@ -333,7 +334,7 @@ int runProcess(const ProcessArgs& a) {
     const flow::FlowParams flowParams;
     json params = {{"designs", json::array()}, {"format", a.format}, {"size", {a.width, a.height}}, {"beats", a.beats},
                    {"history", a.history}, {"chain", !a.noChain}, {"azimuth", a.azimuth}, {"elevation", a.elevation},
-                   {"flow", flowParams.key()}, {"version", MOTIONTF_VERSION}};
+                   {"flow", flowParams.key()}, {"attributes", kAttributeDefinition}, {"version", MOTIONTF_VERSION}};
     for (const auto& d : designs) params["designs"].push_back(tf::designToJson(d));
     const std::string inputs = inputsFingerprint(a.input);
     const std::string key = hex64(inputs + "\n" + params.dump());

@@ -1,8 +1,10 @@
 #include "Attributes.h"
 
 #include "MotionEstimation.h"
+#include "Parallel.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <stdexcept>
@@ -65,39 +67,95 @@ const MotionField4D& Attributes::motion() {
   std::lock_guard lock(mutex_);
   if (!motionField_) {
     if (!motionProvider_) throw std::logic_error("mu, gmu or ev asked for, but no motion source was given");
-    motionField_ = &motionProvider_();
+    const MotionField4D& m = motionProvider_();
+    const auto& g = cine_.geometry();
+    const std::size_t n = g.voxelsPerPhase(), nt = g.size[3];
+    if (m.geometry.size != g.size || m.data.size() != 3 * n * nt || !(m.evidence.empty() || m.evidence.size() == n * nt))
+      throw std::invalid_argument("the motion field does not fit the study: " + std::to_string(m.geometry.size[0]) + " x " +
+                                  std::to_string(m.geometry.size[1]) + " x " + std::to_string(m.geometry.size[2]) + " voxels x " +
+                                  std::to_string(m.geometry.size[3]) + " phases (with " + std::to_string(m.data.size()) +
+                                  " values), where the study has " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
+                                  std::to_string(g.size[2]) + " x " + std::to_string(nt) + ".");
+    motionField_ = &m;
   }
   return *motionField_;
 }
 
 namespace {
 
-// mu at the voxels of phase t. The flow gives the displacement of each
-// phase pair, the tissue's speed over that step; at phase t itself the
-// speed is the mean of the two steps that meet there (t - 1 -> t and
-// t -> t + 1), each per unit of its own phase step, so that mu belongs to
-// the phase as the evidence does (both pairs) and not to the step after
-// it alone: the speed on either side of end-diastole or end-systole
-// counts, and no single step (the one across the gating gap) sets it. The
-// previous pair's displacement is read at this phase's voxels, as the
-// evidence reads it: exact for uniform motion, first order otherwise. The
-// magnitudes are averaged, not the vectors: tissue that turns at t (as the
-// wall does at end-systole) moves on both sides of t. Times the voxel's
-// evidence, where the field has one.
+// The speed of the pair arriving at phase t (t - 1 -> t), at the voxels of
+// phase t where its tissue arrived: each voxel y of phase t - 1 carries its
+// speed |u(y)| to y + u(y), shared among the 8 voxels round that point by
+// trilinear weights (what lands off the grid is dropped). A voxel of phase t
+// takes the mean of what arrived, weighted, over at least half a voxel's
+// worth: where less arrived, the rest counts as nothing moving, so that a
+// voxel the tissue has just left and nothing moved into takes no speed from
+// the tissue that left it. Tissue that spreads (up to twice its volume per
+// step) keeps its speed.
+std::vector<float> arrivingSpeed(const MotionField4D& m, std::size_t prev) {
+  const auto& g = m.geometry;
+  const std::array<std::size_t, 3> n{g.size[0], g.size[1], g.size[2]};
+  const std::size_t count = g.voxelsPerPhase();
+  std::vector<double> sum(count, 0.0), weight(count, 0.0);
+  const float* u = m.phase(prev);
+  std::size_t i = 0;
+  for (std::size_t z = 0; z < n[2]; ++z)
+    for (std::size_t y = 0; y < n[1]; ++y)
+      for (std::size_t x = 0; x < n[0]; ++x, ++i) {
+        const float* v = u + 3 * i;
+        const double speed = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
+        const auto d = m.inImageAxes(prev, i);
+        const double p[3] = {double(x) + d[0] / g.spacingMm[0], double(y) + d[1] / g.spacingMm[1], double(z) + d[2] / g.spacingMm[2]};
+        if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) continue;
+        long lo[3];
+        double f[3];
+        for (int a = 0; a < 3; ++a) {
+          const double fl = std::floor(p[a]);
+          lo[a] = long(fl), f[a] = p[a] - fl;
+        }
+        for (int k = 0; k < 8; ++k) {
+          const long c[3] = {lo[0] + (k & 1), lo[1] + ((k >> 1) & 1), lo[2] + ((k >> 2) & 1)};
+          double w = 1;
+          for (int a = 0; a < 3; ++a) w *= (k >> a) & 1 ? f[a] : 1 - f[a];
+          if (w == 0 || c[0] < 0 || c[1] < 0 || c[2] < 0 || c[0] >= long(n[0]) || c[1] >= long(n[1]) || c[2] >= long(n[2])) continue;
+          const std::size_t j = (std::size_t(c[2]) * n[1] + std::size_t(c[1])) * n[0] + std::size_t(c[0]);
+          sum[j] += w * speed, weight[j] += w;
+        }
+      }
+  std::vector<float> out(count);
+  for (std::size_t j = 0; j < count; ++j) out[j] = float(sum[j] / std::max(weight[j], 0.5));
+  return out;
+}
+
+// mu at the voxels of phase t. The flow gives each phase pair's
+// displacement: the tissue's speed over that step. At phase t itself, mu
+// is the speed on both sides of t: the speeds of the pair arriving at t
+// (at the voxels its tissue arrived at, above) and of the pair leaving t,
+// each per unit of its own phase step, in the mean that estimates a rate
+// at t from two steps of unequal length (each side weighted by the other
+// side's duration, so that the nearer sample counts more: equal steps
+// weigh one half each, and the long step across the gating gap little).
+// Thus mu belongs to the phase, as its evidence does (from both pairs),
+// not to the step after it alone; it is a speed smoothed over the two
+// steps round the phase. The magnitudes are combined, not the vectors:
+// tissue that turns at t (as the wall does at end-systole) moves on both
+// sides of t. Times the voxel's evidence, where the field has one.
 struct MuOfPhase {
-  const float *ahead, *behind, *evidence;
-  double aheadScale, behindScale;
+  const float *ahead, *evidence;
+  std::vector<float> behind;
+  double aheadScale, behindScale, aheadWeight, behindWeight;
   MuOfPhase(const MotionField4D& m, const std::vector<double>& stepScale, std::size_t t) {
-    const std::size_t nt = m.geometry.size[3], prev = (t + nt - 1) % nt;
-    ahead = m.phase(t), behind = m.phase(prev), evidence = m.evidenceOf(t);
+    const std::size_t nt = stepScale.size(), prev = (t + nt - 1) % nt;
+    ahead = m.phase(t), evidence = m.evidenceOf(t), behind = arrivingSpeed(m, prev);
     aheadScale = stepScale[t], behindScale = stepScale[prev];
+    // The steps' durations are in proportion to 1 / scale.
+    aheadWeight = aheadScale / (aheadScale + behindScale), behindWeight = behindScale / (aheadScale + behindScale);
   }
   float operator()(std::size_t i) const {
-    auto speed = [i](const float* u) {
-      return std::sqrt(double(u[3 * i]) * u[3 * i] + double(u[3 * i + 1]) * u[3 * i + 1] + double(u[3 * i + 2]) * u[3 * i + 2]);
-    };
-    const double mean = 0.5 * (speed(ahead) * aheadScale + speed(behind) * behindScale);
-    return float(mean * (evidence ? double(evidence[i]) : 1.0));
+    const float* u = ahead + 3 * i;
+    const double speed = std::sqrt(double(u[0]) * u[0] + double(u[1]) * u[1] + double(u[2]) * u[2]);
+    const double both = aheadWeight * speed * aheadScale + behindWeight * double(behind[i]) * behindScale;
+    return float(both * (evidence ? double(evidence[i]) : 1.0));
   }
 };
 
@@ -117,12 +175,19 @@ double Attributes::studyScale(Attribute a) {
   auto keep = [&](float x) {
     if (std::isfinite(x) && (!motionOnly || x > 0)) sample.push_back(x);
   };
-  for (std::size_t t = 0; t < cine_.geometry().size[3]; ++t) {
-    if (a == Attribute::mu) {
-      const MuOfPhase mu(motion(), stepScale_, t);
-      for (std::size_t i = 0; i < cine_.geometry().voxelsPerPhase(); i += kStride) keep(mu(i));
-      continue;
-    }
+  const std::size_t nt = cine_.geometry().size[3], n = cine_.geometry().voxelsPerPhase();
+  if (a == Attribute::mu) {
+    // The phases side by side, each into its own list, joined in order.
+    const MotionField4D& m = motion();
+    std::vector<std::vector<float>> perPhase(nt);
+    parallelFor(nt, [&](std::size_t t) {
+      const MuOfPhase mu(m, stepScale_, t);
+      for (std::size_t i = 0; i < n; i += kStride) perPhase[t].push_back(mu(i));
+    });
+    for (const auto& list : perPhase)
+      for (float x : list) keep(x);
+  }
+  for (std::size_t t = 0; t < nt && a != Attribute::mu; ++t) {
     const auto volume = get(a, t);
     const auto& v = *volume;
     for (std::size_t i = 0; i < v.size(); i += kStride) keep(v[i]);

@@ -4,18 +4,20 @@
 // mu and gmu = |grad mu|, gradients by central differences in physical units;
 // ev, the motion's per-voxel evidence in [0, 1] (1 where the field carries
 // none: every voxel counts fully, as it does in mu).
-// mu = evidence * the mean of |v| * (typical phase step / the pair's step)
-// over the two phase pairs that meet at the phase (the previous one's
-// displacement read at this phase's voxels): mm per typical phase step, the
-// tissue's speed on both sides of the phase, counted only where the voxel is
-// tissue that moved as its flow says (flow/MotionEvidence.h), and with the
-// time each phase pair spans taken from the trigger times and the R-R
-// interval, so that the pair across the gating gap (last phase to the
-// first) is no spike. Computed lazily: only what a consumer asks
-// for is computed; asking for I or gI never computes motion. Computed volumes are kept in a cache of
-// bounded size: past its budget the least recently used are let go and computed again when next asked
-// (from the study and the motion field), so that what they hold stays within the budget whatever the
-// study's size.
+// mu = evidence * the speed on both sides of the phase: |v| * (typical
+// phase step / the pair's step) of the pair leaving the phase and of the
+// pair arriving there (taken at the voxels its tissue arrived at), weighted
+// as a rate at the phase is estimated from two steps of unequal length. It
+// is mm per typical phase step, a speed smoothed over the two steps round
+// the phase, counted only where the voxel is tissue that moved as its flow
+// says (flow/MotionEvidence.h). The time each phase pair spans comes from
+// the trigger times and the R-R interval, so that the pair across the
+// gating gap (last phase to the first) is no spike.
+// Computed lazily: only what a consumer asks for is computed; asking for I
+// or gI never computes motion. Computed volumes are kept in a cache of
+// bounded size: past its budget the least recently used are let go and
+// computed again when next asked (from the study and the motion field), so
+// that what they hold stays within the budget whatever the study's size.
 #include "AttributeSet.h"
 #include "Cine4D.h"
 #include "MotionField4D.h"
@@ -35,6 +37,11 @@ namespace motiontf {
 // interval are unknown or inconsistent (a step not positive, or under a
 // quarter of the median step).
 std::vector<double> phaseStepScale(const Cine4D& cine);
+
+// What the attributes mean, as a number that changes with their
+// definition: what is made from them and kept (a cohort study's loops and
+// its done marker) names it, so that a new definition makes them again.
+constexpr int kAttributeDefinition = 2;
 
 // One phase of one attribute; it stays valid after the cache lets it go.
 using AttributeVolume = std::shared_ptr<const std::vector<float>>;

@@ -123,8 +123,10 @@ MotionResult estimateMotion(const Cine4D& cine, const FlowParams& params, Progre
     // and t -> t-1 (the previous pair's flow reversed). A moving boundary
     // changes the voxels ahead of it in the first and those behind it in the
     // second. The pair behind uses the previous phase's field negated, read
-    // at this phase's voxels: exact for uniform motion, first order
-    // otherwise. Their mean is symmetric in time (measured on the distractors
+    // at this phase's voxels: exact for uniform motion, and close where the
+    // field varies smoothly; across a sharp edge of the field (moving tissue
+    // beside still), within the band the tissue swept, it reads the wrong
+    // side's motion. Their mean is symmetric in time (measured on the distractors
     // phantom: the share of mu on myocardium is the same for either alone).
     // The phases are independent: each thread takes the next one, with its
     // own three phase volumes.

@@ -49,20 +49,22 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
   (void)a.get(Attribute::gmu, 2);
   (void)a.get(Attribute::mu, 3);
   EXPECT_EQ(motionCalls, 1);  // once, however many phases ask
-  // mu is the mean of |v| of the two fields that meet at the phase, each
-  // times its phase step, times the phase's evidence, voxel by voxel.
+  // mu is its evidence times the speeds of the two pairs that meet at the
+  // phase (MotionEvidenceTest has the exact form): with equal steps, half
+  // of the pair leaving it at least, and nothing where the evidence is 0.
   const float* v = field.phase(1);
-  const float* w = field.phase(0);
   const float* e = field.evidenceOf(1);
   ASSERT_NE(e, nullptr);
-  const double k = phaseStepScale(c)[1], kw = phaseStepScale(c)[0];
-  std::size_t moving = 0;
+  const double k = phaseStepScale(c)[1];
+  std::size_t moving = 0, unexplained = 0;
   for (size_t i = 0; i < mu.size(); i += 97) {
     const double ahead = std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]);
-    const double behind = std::sqrt(w[3 * i] * w[3 * i] + w[3 * i + 1] * w[3 * i + 1] + w[3 * i + 2] * w[3 * i + 2]);
-    ASSERT_NEAR(mu[i], e[i] * 0.5 * (k * ahead + kw * behind), 1e-5);
+    ASSERT_GE(mu[i], 0.5 * k * e[i] * ahead - 1e-5);
+    if (e[i] == 0) ASSERT_EQ(mu[i], 0.0f);
     moving += mu[i] > 0;
+    unexplained += mu[i] > 0.5 * k * e[i] * ahead + 1e-3;  // the pair behind adds its share
   }
+  EXPECT_GT(unexplained, 0u);
   EXPECT_GT(moving, 0u);
   EXPECT_EQ(a.get(Attribute::mu, 1), muVolume);  // cached, not recomputed
   // ev is the field's evidence itself, already in [0, 1]: normalised() leaves it as it is.

@@ -176,13 +176,17 @@ TEST(MotionEvidence, PhaseStepsComeFromTriggerTimesAndTheRRInterval) {
   ASSERT_EQ(k.size(), 10u);
   for (int t = 0; t < 9; ++t) EXPECT_DOUBLE_EQ(k[size_t(t)], 1.0);
   EXPECT_DOUBLE_EQ(k[9], 50.0 / 250.0);
-  // mu of the wrap pair is its displacement over 250 ms in mm per 50 ms.
+  // mu of the wrap pair is its displacement over 250 ms in mm per 50 ms:
+  // 1 mm per pair, and 5 mm across the gap, give the same mu at every phase
+  // (checked in the middle of the grid; the whole grid moves).
   MotionField4D f(c.geometry());
-  for (std::size_t t = 0; t < 10; ++t) f.phase(t)[0] = t == 9 ? 5.0f : 1.0f;
+  const std::size_t n = c.geometry().voxelsPerPhase(), mid = (3 * 64 + 32) * 64 + 32;
+  for (std::size_t t = 0; t < 10; ++t)
+    for (std::size_t i = 0; i < n; ++i) f.phase(t)[3 * i] = t == 9 ? 5.0f : 1.0f;
   Attributes a(c, [&]() -> const MotionField4D& { return f; });
-  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 3))[0], 1.0f);
-  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 9))[0], 1.0f);
-  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 0))[0], 1.0f);  // phase 0 meets the wrap pair behind it
+  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 3))[mid], 1.0f);
+  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 9))[mid], 1.0f);
+  EXPECT_FLOAT_EQ((*a.get(Attribute::mu, 0))[mid], 1.0f);  // the wrap pair behind phase 0, per its own 250 ms
   // Unknown or inconsistent timing: all steps count the same.
   c.rrIntervalMs = 0;
   for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
@@ -190,42 +194,70 @@ TEST(MotionEvidence, PhaseStepsComeFromTriggerTimesAndTheRRInterval) {
   for (double s : phaseStepScale(c)) EXPECT_EQ(s, 1.0);
 }
 
-// mu at a phase is the tissue's speed on both sides of it: the mean of the
-// speeds of the pair that leaves the phase and the pair that arrives there
-// (the previous field read at the same voxel), each per unit of its own
-// phase step, times the phase's evidence. A pair's motion shows at both
-// phases it joins, at half its speed at each; tissue that turns at a phase
-// moves on both sides of it, so the magnitudes add where the vectors would
-// cancel.
+// mu at a phase is the tissue's speed on both sides of it: the speeds of
+// the pair that leaves the phase and of the pair that arrives there, each
+// per unit of its own phase step, weighted as a rate at the phase is
+// estimated from two steps of unequal length (each by the other's
+// duration), times the phase's evidence. A pair's motion shows at both
+// phases it joins, at half its speed at each where the steps are equal;
+// tissue that turns at a phase moves on both sides of it, so the
+// magnitudes add where the vectors would cancel. The fields are uniform
+// (the whole grid moves), read in the middle of the grid.
 TEST(MotionEvidence, MuIsTheMeanSpeedOfThePairsThatMeetAtAPhase) {
   Cine4D c = movingRing(6, 13, 0, 0);
   c.triggerTimesFromHeader = true;
   c.triggerTimesMs = {0, 100, 200, 300, 400, 500};
   c.rrIntervalMs = 800;  // the last pair spans 300 ms: a third of the others' speed per step
   const auto& g = c.geometry();
-  const std::size_t n = g.voxelsPerPhase(), i = n / 2 + 7, j = n / 3;
+  const std::size_t n = g.voxelsPerPhase(), i = (3 * 64 + 32) * 64 + 32;
   MotionField4D f(g);
   f.evidence.assign(n * 6, 1.0f);
-  auto set = [&](std::size_t t, std::size_t v, float x, float y, float z) {
-    float* u = f.phase(t) + 3 * v;
-    u[0] = x, u[1] = y, u[2] = z;
+  auto set = [&](std::size_t t, float x, float y, float z) {
+    for (std::size_t v = 0; v < n; ++v) {
+      float* u = f.phase(t) + 3 * v;
+      u[0] = x, u[1] = y, u[2] = z;
+    }
   };
-  set(1, i, 3, 4, 0);    // 5 mm in pair 1 -> 2 only
-  set(3, j, 0, 0, 2);    // 2 mm out in pair 3 -> 4 ...
-  set(4, j, 0, 0, -2);   // ... and back in pair 4 -> 5
-  set(5, i, 0, 6, 0);    // 6 mm over the 300 ms of the pair across the gating gap: 2 mm per typical step
+  set(1, 3, 4, 0);   // 5 mm in pair 1 -> 2
+  set(3, 0, 0, 2);   // 2 mm out in pair 3 -> 4 ...
+  set(4, 0, 0, -4);  // ... and 4 mm back in pair 4 -> 5
+  set(5, 0, 6, 0);   // 6 mm over the 300 ms across the gating gap: 2 mm per typical step
   f.evidence[2 * n + i] = 0.25f;
   Attributes a(c, [&]() -> const MotionField4D& { return f; });
-  auto mu = [&](std::size_t t, std::size_t v) { return (*a.get(Attribute::mu, t))[v]; };
-  EXPECT_FLOAT_EQ(mu(0, i), 1.0f);          // (0 + 2) / 2: the wrap pair arrives at phase 0
-  EXPECT_FLOAT_EQ(mu(1, i), 2.5f);          // (5 + 0) / 2
-  EXPECT_FLOAT_EQ(mu(2, i), 0.25f * 2.5f);  // (0 + 5) / 2, times its evidence
-  EXPECT_FLOAT_EQ(mu(3, i), 0.0f);
-  EXPECT_FLOAT_EQ(mu(5, i), 1.0f);          // (2 + 0) / 2
-  EXPECT_FLOAT_EQ(mu(3, j), 1.0f);
-  EXPECT_FLOAT_EQ(mu(4, j), 2.0f);          // turns at phase 4: out before, back after
-  EXPECT_FLOAT_EQ(mu(5, j), 1.0f);
-  EXPECT_FLOAT_EQ(mu(0, j), 0.0f);
+  auto mu = [&](std::size_t t) { return (*a.get(Attribute::mu, t))[i]; };
+  EXPECT_FLOAT_EQ(mu(0), 0.5f);          // 3/4 of 0 (100 ms ahead) + 1/4 of 2 (the 300 ms behind)
+  EXPECT_FLOAT_EQ(mu(1), 2.5f);          // (5 + 0) / 2
+  EXPECT_FLOAT_EQ(mu(2), 0.25f * 2.5f);  // (0 + 5) / 2, times its evidence
+  EXPECT_FLOAT_EQ(mu(3), 1.0f);          // (2 + 0) / 2
+  EXPECT_FLOAT_EQ(mu(4), 3.0f);          // turns at phase 4: (4 + 2) / 2, where the vectors would give 1
+  EXPECT_FLOAT_EQ(mu(5), 3.5f);          // 1/4 of 2 (the 300 ms ahead) + 3/4 of 4
+}
+
+// The speed of the pair arriving at a phase is taken where its tissue
+// arrived, not where it was: a block moving by two voxels through static
+// surroundings gives its speed to the voxels it moved into, and none to
+// those it left (the field there, at the previous phase, is the block's).
+TEST(MotionEvidence, TheArrivingSpeedIsWhereTheTissueArrived) {
+  Cine4D c = movingRing(4, 13, 0, 0);
+  const auto& g = c.geometry();
+  const std::size_t n = g.voxelsPerPhase();
+  MotionField4D f(g);
+  auto at = [](std::size_t x, std::size_t y, std::size_t z) { return (z * 64 + y) * 64 + x; };
+  for (std::size_t z = 0; z < 6; ++z)
+    for (std::size_t y = 20; y < 40; ++y)
+      for (std::size_t x = 20; x < 40; ++x) f.phase(0)[3 * at(x, y, z)] = 2 * 1.4f;  // two voxels along x in pair 0 -> 1
+  ASSERT_EQ(f.data.size(), 3 * n * 4);
+  Attributes a(c, [&]() -> const MotionField4D& { return f; });
+  // Pair 1 -> 2 is still: phase 1 has half of pair 0's speed where it
+  // arrived (2.8 mm in float lands within 1e-7 of a voxel centre).
+  const auto mu1 = a.get(Attribute::mu, 1);
+  EXPECT_NEAR((*mu1)[at(30, 30, 3)], 1.4, 1e-5);  // inside the block, where it is now
+  EXPECT_NEAR((*mu1)[at(23, 30, 3)], 1.4, 1e-5);  // just inside its trailing edge, where it is now
+  EXPECT_NEAR((*mu1)[at(41, 30, 3)], 0.7, 1e-5);  // moved into static voxels the field leaves in place: half from each
+  EXPECT_NEAR((*mu1)[at(20, 30, 3)], 0.0, 1e-5);  // left by the block, nothing moved in
+  EXPECT_NEAR((*mu1)[at(21, 30, 3)], 0.0, 1e-5);
+  EXPECT_NEAR((*mu1)[at(10, 30, 3)], 0.0, 1e-5);  // far from it
+  EXPECT_NEAR((*mu1)[at(30, 45, 3)], 0.0, 1e-5);
 }
 
 // The evidence's residuals run across voxels in vector lanes when J is
