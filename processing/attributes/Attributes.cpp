@@ -94,37 +94,46 @@ namespace {
 // step) keeps its speed.
 std::vector<float> arrivingSpeed(const MotionField4D& m, std::size_t prev) {
   const auto& g = m.geometry;
-  const std::array<std::size_t, 3> n{g.size[0], g.size[1], g.size[2]};
+  const long nx = long(g.size[0]), ny = long(g.size[1]), nz = long(g.size[2]);
   const std::size_t count = g.voxelsPerPhase();
-  std::vector<double> sum(count, 0.0), weight(count, 0.0);
+  std::vector<float> sum(count, 0.0f), weight(count, 0.0f);
+  // Patient mm to voxels along the image axes: row a is image axis a (the
+  // direction's column a) over its spacing.
+  double toVoxels[3][3];
+  for (int a = 0; a < 3; ++a)
+    for (int k = 0; k < 3; ++k) toVoxels[a][k] = g.direction[std::size_t(k * 3 + a)] / g.spacingMm[std::size_t(a)];
   const float* u = m.phase(prev);
   std::size_t i = 0;
-  for (std::size_t z = 0; z < n[2]; ++z)
-    for (std::size_t y = 0; y < n[1]; ++y)
-      for (std::size_t x = 0; x < n[0]; ++x, ++i) {
+  for (long z = 0; z < nz; ++z)
+    for (long y = 0; y < ny; ++y)
+      for (long x = 0; x < nx; ++x, ++i) {
         const float* v = u + 3 * i;
-        const double speed = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
-        const auto d = m.inImageAxes(prev, i);
-        const double p[3] = {double(x) + d[0] / g.spacingMm[0], double(y) + d[1] / g.spacingMm[1], double(z) + d[2] / g.spacingMm[2]};
-        if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) continue;
+        if (v[0] == 0 && v[1] == 0 && v[2] == 0) {  // still: all of it stays (no speed to carry)
+          weight[i] += 1;
+          continue;
+        }
+        const float speed = float(std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]));
+        double p[3];
+        for (int a = 0; a < 3; ++a) p[a] = double(a == 0 ? x : a == 1 ? y : z) + toVoxels[a][0] * v[0] + toVoxels[a][1] * v[1] + toVoxels[a][2] * v[2];
+        if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]) || std::fabs(p[0]) > 1e9 || std::fabs(p[1]) > 1e9 || std::fabs(p[2]) > 1e9) continue;
         long lo[3];
-        double f[3];
+        float f[3];
         for (int a = 0; a < 3; ++a) {
           const double fl = std::floor(p[a]);
-          lo[a] = long(fl), f[a] = p[a] - fl;
+          lo[a] = long(fl), f[a] = float(p[a] - fl);
         }
+        const bool inside = lo[0] >= 0 && lo[1] >= 0 && lo[2] >= 0 && lo[0] + 1 < nx && lo[1] + 1 < ny && lo[2] + 1 < nz;
         for (int k = 0; k < 8; ++k) {
           const long c[3] = {lo[0] + (k & 1), lo[1] + ((k >> 1) & 1), lo[2] + ((k >> 2) & 1)};
-          double w = 1;
-          for (int a = 0; a < 3; ++a) w *= (k >> a) & 1 ? f[a] : 1 - f[a];
-          if (w == 0 || c[0] < 0 || c[1] < 0 || c[2] < 0 || c[0] >= long(n[0]) || c[1] >= long(n[1]) || c[2] >= long(n[2])) continue;
-          const std::size_t j = (std::size_t(c[2]) * n[1] + std::size_t(c[1])) * n[0] + std::size_t(c[0]);
+          const float w = (k & 1 ? f[0] : 1 - f[0]) * (k & 2 ? f[1] : 1 - f[1]) * (k & 4 ? f[2] : 1 - f[2]);
+          if (w == 0) continue;
+          if (!inside && (c[0] < 0 || c[1] < 0 || c[2] < 0 || c[0] >= nx || c[1] >= ny || c[2] >= nz)) continue;
+          const std::size_t j = std::size_t((c[2] * ny + c[1]) * nx + c[0]);
           sum[j] += w * speed, weight[j] += w;
         }
       }
-  std::vector<float> out(count);
-  for (std::size_t j = 0; j < count; ++j) out[j] = float(sum[j] / std::max(weight[j], 0.5));
-  return out;
+  for (std::size_t j = 0; j < count; ++j) sum[j] /= std::max(weight[j], 0.5f);
+  return sum;
 }
 
 // mu at the voxels of phase t. The flow gives each phase pair's
