@@ -150,6 +150,28 @@ TEST(Attributes, GradientIsInPhysicalUnits) {
   EXPECT_THROW(a.get(Attribute::mu, 0), std::logic_error);
 }
 
+// A motion field that does not fit the study (another phase count, or
+// values missing) is refused with a sentence that gives both sizes, before
+// any voxel of it is read.
+TEST(Attributes, AFieldThatDoesNotFitTheStudyIsRefused) {
+  Cine4D c = smallStudy(4);
+  CineGeometry other = c.geometry();
+  other.size[3] = 5;
+  const MotionField4D longer(other);
+  Attributes a(c, [&]() -> const MotionField4D& { return longer; });
+  try {
+    (void)a.get(Attribute::mu, 0);
+    FAIL() << "a field of 5 phases was used for a study of 4";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("5 phases"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("x 4."), std::string::npos) << e.what();
+  }
+  MotionField4D shortOfEvidence(c.geometry());
+  shortOfEvidence.evidence.assign(10, 1.0f);
+  Attributes b(c, [&]() -> const MotionField4D& { return shortOfEvidence; });
+  EXPECT_THROW((void)b.get(Attribute::ev, 1), std::invalid_argument);
+}
+
 TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   test::ScratchDir dir;
   MotionCache cache(dir.path);

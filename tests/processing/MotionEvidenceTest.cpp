@@ -233,6 +233,21 @@ TEST(MotionEvidence, MuIsTheMeanSpeedOfThePairsThatMeetAtAPhase) {
   EXPECT_FLOAT_EQ(mu(5), 3.5f);          // 1/4 of 2 (the 300 ms ahead) + 3/4 of 4
 }
 
+// With two phases the pair behind a phase is the other pair, and with one
+// the pair itself: each phase's mu is then the mean of both speeds, or the
+// one speed.
+TEST(MotionEvidence, MuOfOneOrTwoPhases) {
+  for (std::size_t phases : {1u, 2u}) {
+    Cine4D c = movingRing(phases, 13, 0, 0);
+    const std::size_t n = c.geometry().voxelsPerPhase(), mid = (3 * 64 + 32) * 64 + 32;
+    MotionField4D f(c.geometry());
+    for (std::size_t t = 0; t < phases; ++t)
+      for (std::size_t i = 0; i < n; ++i) f.phase(t)[3 * i + 1] = t == 0 ? 3.0f : 1.0f;  // along y: 3 mm, then 1 mm
+    Attributes a(c, [&]() -> const MotionField4D& { return f; });
+    for (std::size_t t = 0; t < phases; ++t) EXPECT_FLOAT_EQ((*a.get(Attribute::mu, t))[mid], phases == 1 ? 3.0f : 2.0f) << phases << " phases, phase " << t;
+  }
+}
+
 // The speed of the pair arriving at a phase is taken where its tissue
 // arrived, not where it was: a block moving by two voxels through static
 // surroundings gives its speed to the voxels it moved into, and none to
