@@ -67,15 +67,20 @@ const MotionField4D& Attributes::motion() {
   std::lock_guard lock(mutex_);
   if (!motionField_) {
     if (!motionProvider_) throw std::logic_error("mu, gmu or ev asked for, but no motion source was given");
+    if (!misfit_.empty()) throw std::invalid_argument(misfit_);  // the provider is not asked twice for a field that cannot fit
     const MotionField4D& m = motionProvider_();
     const auto& g = cine_.geometry();
     const std::size_t n = g.voxelsPerPhase(), nt = g.size[3];
-    if (m.geometry.size != g.size || m.data.size() != 3 * n * nt || !(m.evidence.empty() || m.evidence.size() == n * nt))
-      throw std::invalid_argument("the motion field does not fit the study: " + std::to_string(m.geometry.size[0]) + " x " +
-                                  std::to_string(m.geometry.size[1]) + " x " + std::to_string(m.geometry.size[2]) + " voxels x " +
-                                  std::to_string(m.geometry.size[3]) + " phases (with " + std::to_string(m.data.size()) +
-                                  " values), where the study has " + std::to_string(g.size[0]) + " x " + std::to_string(g.size[1]) + " x " +
-                                  std::to_string(g.size[2]) + " x " + std::to_string(nt) + ".");
+    auto dims = [](const CineGeometry& c) {
+      return std::to_string(c.size[0]) + " x " + std::to_string(c.size[1]) + " x " + std::to_string(c.size[2]) + " voxels x " + std::to_string(c.size[3]) + " phases";
+    };
+    if (m.geometry.size != g.size || m.data.size() != 3 * n * nt)
+      misfit_ = "the motion field does not fit the study: " + dims(m.geometry) + " (with " + std::to_string(m.data.size()) +
+                " displacement values), where the study has " + dims(g) + " (" + std::to_string(3 * n * nt) + " values).";
+    else if (!(m.evidence.empty() || m.evidence.size() == n * nt))
+      misfit_ = "the motion field's evidence does not fit the study: " + std::to_string(m.evidence.size()) + " values, where the study's " + dims(g) +
+                " need " + std::to_string(n * nt) + ".";
+    if (!misfit_.empty()) throw std::invalid_argument(misfit_);
     motionField_ = &m;
   }
   return *motionField_;
@@ -86,14 +91,14 @@ namespace {
 // The speed of the pair arriving at phase t (t - 1 -> t), at the voxels of
 // phase t where its tissue arrived: each voxel y of phase t - 1 carries its
 // speed |u(y)| to y + u(y), shared among the 8 voxels round that point by
-// trilinear weights (what lands off the grid is dropped). A voxel of phase t
+// trilinear weights (what lands off the grid, and a displacement that is
+// not finite or lands absurdly far, is dropped). A voxel of phase t
 // takes the mean of what arrived, weighted, over at least half a voxel's
 // worth: where less arrived, the rest counts as nothing moving, so that a
 // voxel the tissue has just left and nothing moved into takes no speed from
 // the tissue that left it. Tissue that spreads (up to twice its volume per
 // step) keeps its speed.
-std::vector<float> arrivingSpeed(const MotionField4D& m, std::size_t prev) {
-  const auto& g = m.geometry;
+std::vector<float> arrivingSpeed(const MotionField4D& m, const CineGeometry& g, std::size_t prev) {
   const long nx = long(g.size[0]), ny = long(g.size[1]), nz = long(g.size[2]);
   const std::size_t count = g.voxelsPerPhase();
   std::vector<float> sum(count, 0.0f), weight(count, 0.0f);
@@ -153,9 +158,10 @@ struct MuOfPhase {
   const float *ahead, *evidence;
   std::vector<float> behind;
   double aheadScale, behindScale, aheadWeight, behindWeight;
-  MuOfPhase(const MotionField4D& m, const std::vector<double>& stepScale, std::size_t t) {
+  // `grid`: the study's, on which the field is defined (its voxels, spacing and axes).
+  MuOfPhase(const MotionField4D& m, const CineGeometry& grid, const std::vector<double>& stepScale, std::size_t t) {
     const std::size_t nt = stepScale.size(), prev = (t + nt - 1) % nt;
-    ahead = m.phase(t), evidence = m.evidenceOf(t), behind = arrivingSpeed(m, prev);
+    ahead = m.phase(t), evidence = m.evidenceOf(t), behind = arrivingSpeed(m, grid, prev);
     aheadScale = stepScale[t], behindScale = stepScale[prev];
     // The steps' durations are in proportion to 1 / scale.
     aheadWeight = aheadScale / (aheadScale + behindScale), behindWeight = behindScale / (aheadScale + behindScale);
@@ -177,21 +183,28 @@ double Attributes::studyScale(Attribute a) {
   if (scale_[k] > 0) return scale_[k];
   std::vector<float> sample;
   const bool motionOnly = a == Attribute::mu || a == Attribute::gmu;
-  // A fixed subsample (every 7th voxel): deterministic. mu is evaluated at
-  // those voxels alone, as get() would (the same expression), rather than
-  // made and kept as whole volumes of every phase.
+  // A fixed subsample (every 7th voxel): deterministic. For mu, the
+  // arriving speed of each phase is spread over the whole phase and let go,
+  // and mu is read at those voxels alone, as get() would (the same
+  // expression), rather than made and kept as whole volumes of every phase.
   constexpr std::size_t kStride = 7;
   auto keep = [&](float x) {
     if (std::isfinite(x) && (!motionOnly || x > 0)) sample.push_back(x);
   };
   const std::size_t nt = cine_.geometry().size[3], n = cine_.geometry().voxelsPerPhase();
   if (a == Attribute::mu) {
-    // The phases side by side, each into its own list, joined in order.
+    // The phases side by side, each into its own list, joined in order. A
+    // phase in the making holds 12 bytes per voxel; as many at once as fit
+    // in the attribute cache's budget (at least one), so that a large study
+    // on many cores does not multiply it without bound.
     const MotionField4D& m = motion();
     std::vector<std::vector<float>> perPhase(nt);
-    parallelFor(nt, [&](std::size_t t) {
-      const MuOfPhase mu(m, stepScale_, t);
-      for (std::size_t i = 0; i < n; i += kStride) perPhase[t].push_back(mu(i));
+    const std::size_t workers = std::clamp<std::size_t>(cacheBudget_ / std::max<std::size_t>(1, 12 * n), 1, nt);
+    parallelFor(workers, [&](std::size_t w) {
+      for (std::size_t t = w; t < nt; t += workers) {
+        const MuOfPhase mu(m, cine_.geometry(), stepScale_, t);
+        for (std::size_t i = 0; i < n; i += kStride) perPhase[t].push_back(mu(i));
+      }
     });
     for (const auto& list : perPhase)
       for (float x : list) keep(x);
@@ -271,7 +284,7 @@ AttributeVolume Attributes::get(Attribute a, std::size_t phase) {
     }
     case Attribute::gI: v = gradientMagnitude(*get(Attribute::I, phase)); break;
     case Attribute::mu: {
-      const MuOfPhase mu(motion(), stepScale_, phase);
+      const MuOfPhase mu(motion(), g, stepScale_, phase);
       v.resize(n);
       for (std::size_t i = 0; i < n; ++i) v[i] = mu(i);
       break;

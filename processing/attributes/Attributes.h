@@ -28,6 +28,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
 namespace motiontf {
@@ -38,9 +39,9 @@ namespace motiontf {
 // quarter of the median step).
 std::vector<double> phaseStepScale(const Cine4D& cine);
 
-// What the attributes mean, as a number that changes with their
-// definition: what is made from them and kept (a cohort study's loops and
-// its done marker) names it, so that a new definition makes them again.
+// What the attributes mean, as a number, to be raised whenever what get()
+// gives changes: the done-marker key of `motiontf process` includes it, so
+// that a cohort study's loops are made again under a new definition.
 constexpr int kAttributeDefinition = 2;
 
 // One phase of one attribute; it stays valid after the cache lets it go.
@@ -51,7 +52,10 @@ public:
   // 128 MiB, or MOTIONTF_ATTRIBUTE_CACHE_MB where set to a positive number
   // (a machine with memory to spare can keep every phase of every attribute).
   static std::size_t defaultCacheBytes();
-  // `motion` is called at most once, the first time mu, gmu or ev is needed.
+  // `motion` is called once, the first time mu, gmu or ev is needed (again
+  // only after it threw). A field that does not fit the study (its size,
+  // phases or evidence) is refused with std::invalid_argument, every time
+  // it is asked for, and `motion` is not called again.
   Attributes(const Cine4D& cine, std::function<const MotionField4D&()> motion, std::size_t cacheBytes = defaultCacheBytes());
 
   // Voxels of one phase (x fastest), from the cache or computed, in their own
@@ -80,6 +84,7 @@ private:
   const Cine4D& cine_;
   std::function<const MotionField4D&()> motionProvider_;
   const MotionField4D* motionField_ = nullptr;  // set once, under mutex_
+  std::string misfit_;                           // why the provider's field cannot be used (then it is not asked again)
   void intensityWindow() const;                  // sets low_ and high_ once
   mutable std::once_flag windowOnce_;
   mutable double low_ = 0, high_ = 1;

@@ -51,20 +51,29 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
   EXPECT_EQ(motionCalls, 1);  // once, however many phases ask
   // mu is its evidence times the speeds of the two pairs that meet at the
   // phase (MotionEvidenceTest has the exact form): with equal steps, half
-  // of the pair leaving it at least, and nothing where the evidence is 0.
+  // the speed of the pair leaving it, plus half a speed of the pair behind
+  // (at most its fastest), and nothing where the evidence is 0. Neither the
+  // pair ahead alone, nor all of it, accounts for it.
   const float* v = field.phase(1);
+  const float* w = field.phase(0);
   const float* e = field.evidenceOf(1);
   ASSERT_NE(e, nullptr);
-  const double k = phaseStepScale(c)[1];
-  std::size_t moving = 0, unexplained = 0;
+  const double k = phaseStepScale(c)[1], kw = phaseStepScale(c)[0];
+  double fastestBehind = 0;
+  for (size_t i = 0; i < mu.size(); ++i)
+    fastestBehind = std::max(fastestBehind, std::sqrt(double(w[3 * i]) * w[3 * i] + double(w[3 * i + 1]) * w[3 * i + 1] + double(w[3 * i + 2]) * w[3 * i + 2]));
+  std::size_t moving = 0, behindAdds = 0, notAheadAlone = 0;
   for (size_t i = 0; i < mu.size(); i += 97) {
     const double ahead = std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]);
     ASSERT_GE(mu[i], 0.5 * k * e[i] * ahead - 1e-5);
+    ASSERT_LE(mu[i], e[i] * (0.5 * k * ahead + 0.5 * kw * fastestBehind) + 1e-5);
     if (e[i] == 0) ASSERT_EQ(mu[i], 0.0f);
     moving += mu[i] > 0;
-    unexplained += mu[i] > 0.5 * k * e[i] * ahead + 1e-3;  // the pair behind adds its share
+    behindAdds += mu[i] > 0.5 * k * e[i] * ahead + 1e-3;
+    notAheadAlone += std::abs(mu[i] - k * e[i] * ahead) > 1e-3;
   }
-  EXPECT_GT(unexplained, 0u);
+  EXPECT_GT(behindAdds, 0u);
+  EXPECT_GT(notAheadAlone, 0u);
   EXPECT_GT(moving, 0u);
   EXPECT_EQ(a.get(Attribute::mu, 1), muVolume);  // cached, not recomputed
   // ev is the field's evidence itself, already in [0, 1]: normalised() leaves it as it is.
@@ -164,12 +173,15 @@ TEST(Attributes, AFieldThatDoesNotFitTheStudyIsRefused) {
     FAIL() << "a field of 5 phases was used for a study of 4";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("5 phases"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("x 4."), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("4 phases ("), std::string::npos) << e.what();
   }
   MotionField4D shortOfEvidence(c.geometry());
   shortOfEvidence.evidence.assign(10, 1.0f);
-  Attributes b(c, [&]() -> const MotionField4D& { return shortOfEvidence; });
+  int asked = 0;
+  Attributes b(c, [&]() -> const MotionField4D& { return ++asked, shortOfEvidence; });
   EXPECT_THROW((void)b.get(Attribute::ev, 1), std::invalid_argument);
+  EXPECT_THROW((void)b.get(Attribute::mu, 2), std::invalid_argument);
+  EXPECT_EQ(asked, 1);  // refused again without asking for the field again
 }
 
 TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {

@@ -252,27 +252,46 @@ TEST(MotionEvidence, MuOfOneOrTwoPhases) {
 // arrived, not where it was: a block moving by two voxels through static
 // surroundings gives its speed to the voxels it moved into, and none to
 // those it left (the field there, at the previous phase, is the block's).
+// On the grid of the image axes (patient axes in, voxels out), with square
+// pixels along the patient's axes and with oblong pixels on axes turned a
+// quarter turn; displacements that are not finite, or land absurdly far,
+// are dropped.
 TEST(MotionEvidence, TheArrivingSpeedIsWhereTheTissueArrived) {
-  Cine4D c = movingRing(4, 13, 0, 0);
-  const auto& g = c.geometry();
-  const std::size_t n = g.voxelsPerPhase();
-  MotionField4D f(g);
-  auto at = [](std::size_t x, std::size_t y, std::size_t z) { return (z * 64 + y) * 64 + x; };
-  for (std::size_t z = 0; z < 6; ++z)
-    for (std::size_t y = 20; y < 40; ++y)
-      for (std::size_t x = 20; x < 40; ++x) f.phase(0)[3 * at(x, y, z)] = 2 * 1.4f;  // two voxels along x in pair 0 -> 1
-  ASSERT_EQ(f.data.size(), 3 * n * 4);
-  Attributes a(c, [&]() -> const MotionField4D& { return f; });
-  // Pair 1 -> 2 is still: phase 1 has half of pair 0's speed where it
-  // arrived (2.8 mm in float lands within 1e-7 of a voxel centre).
-  const auto mu1 = a.get(Attribute::mu, 1);
-  EXPECT_NEAR((*mu1)[at(30, 30, 3)], 1.4, 1e-5);  // inside the block, where it is now
-  EXPECT_NEAR((*mu1)[at(23, 30, 3)], 1.4, 1e-5);  // just inside its trailing edge, where it is now
-  EXPECT_NEAR((*mu1)[at(41, 30, 3)], 0.7, 1e-5);  // moved into static voxels the field leaves in place: half from each
-  EXPECT_NEAR((*mu1)[at(20, 30, 3)], 0.0, 1e-5);  // left by the block, nothing moved in
-  EXPECT_NEAR((*mu1)[at(21, 30, 3)], 0.0, 1e-5);
-  EXPECT_NEAR((*mu1)[at(10, 30, 3)], 0.0, 1e-5);  // far from it
-  EXPECT_NEAR((*mu1)[at(30, 45, 3)], 0.0, 1e-5);
+  for (bool turned : {false, true}) {
+    CineGeometry g;
+    g.size = {64, 64, 6, 4};
+    g.spacingMm = {1.4, turned ? 1.0 : 1.4, 8.0};
+    if (turned) g.direction = {0, -1, 0, 1, 0, 0, 0, 0, 1};  // columns: image x along patient y, image y along -x
+    Cine4D c(g);
+    const std::size_t n = g.voxelsPerPhase();
+    MotionField4D f(g);
+    auto at = [](std::size_t x, std::size_t y, std::size_t z) { return (z * 64 + y) * 64 + x; };
+    // Two voxels along the image's x in pair 0 -> 1, in patient axes.
+    const float step = 2 * 1.4f;
+    for (std::size_t z = 0; z < 6; ++z)
+      for (std::size_t y = 20; y < 40; ++y)
+        for (std::size_t x = 20; x < 40; ++x) {
+          float* u = f.phase(0) + 3 * at(x, y, z);
+          u[turned ? 1 : 0] = step;
+        }
+    f.phase(0)[3 * at(5, 5, 2)] = std::nanf("");
+    f.phase(0)[3 * at(6, 5, 2) + 1] = 1e20f;
+    ASSERT_EQ(f.data.size(), 3 * n * 4);
+    Attributes a(c, [&]() -> const MotionField4D& { return f; });
+    // Pair 1 -> 2 is still: phase 1 has half of pair 0's speed where it
+    // arrived (2.8 mm in float lands within 1e-7 of a voxel centre).
+    const auto mu1 = a.get(Attribute::mu, 1);
+    const char* grid = turned ? "turned axes, oblong pixels" : "patient axes";
+    EXPECT_NEAR((*mu1)[at(30, 30, 3)], 1.4, 1e-5) << grid;  // inside the block, at phase 1
+    EXPECT_NEAR((*mu1)[at(23, 30, 3)], 1.4, 1e-5) << grid;  // just inside its trailing edge at phase 1
+    EXPECT_NEAR((*mu1)[at(41, 30, 3)], 0.7, 1e-5) << grid;  // moved into static voxels the field leaves in place: half from each
+    EXPECT_NEAR((*mu1)[at(20, 30, 3)], 0.0, 1e-5) << grid;  // left by the block, nothing moved in
+    EXPECT_NEAR((*mu1)[at(21, 30, 3)], 0.0, 1e-5) << grid;
+    EXPECT_NEAR((*mu1)[at(10, 30, 3)], 0.0, 1e-5) << grid;  // far from it
+    EXPECT_NEAR((*mu1)[at(30, 45, 3)], 0.0, 1e-5) << grid;
+    EXPECT_NEAR((*mu1)[at(30, 18, 3)], 0.0, 1e-5) << grid;  // beside it across the motion
+    for (float v : *mu1) ASSERT_TRUE(std::isfinite(v)) << grid;
+  }
 }
 
 // The evidence's residuals run across voxels in vector lanes when J is

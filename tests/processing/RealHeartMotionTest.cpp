@@ -6,8 +6,8 @@
 // three times as much as intensity. The ranking must hold on the same series
 // with coarser pixels too (2 x 2 binned, as a lower-resolution scan gives
 // them), and mu's concentration with half the phases (twice the motion per
-// step; where end-diastole is the last phase, its steps span the gating gap
-// and one phase more). Skips when ../shared/data is absent.
+// step; where end-diastole is the last phase, the step leaving it spans the
+// gating gap and one phase more). Skips when ../shared/data is absent.
 #include "Attributes.h"
 #include "FlowPeers.h"
 #include "MotionEstimation.h"
