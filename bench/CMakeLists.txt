@@ -13,8 +13,7 @@ add_library(motiontf_flowpeers STATIC FlowPeers.cpp)
 target_link_libraries(motiontf_flowpeers PUBLIC motiontf_processing ${ITK_LIBRARIES} ${OpenCV_LIBS})
 target_include_directories(motiontf_flowpeers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${OpenCV_INCLUDE_DIRS})
 add_executable(flow_accuracy FlowAccuracy.cpp)
-target_link_libraries(flow_accuracy PRIVATE motiontf_flowpeers motiontf_processing CLI11::CLI11 ${ITK_LIBRARIES} ${OpenCV_LIBS})
-target_include_directories(flow_accuracy PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(flow_accuracy PRIVATE motiontf_flowpeers CLI11::CLI11)
 
 # Ray casting vs VTK's mappers, and heart visibility (run under xvfb-run).
 # The VTK peer lives in tests/support (shared with the comparison test).
@@ -37,8 +36,7 @@ add_library(motiontf_contours STATIC SunnybrookContours.cpp)
 target_link_libraries(motiontf_contours PUBLIC motiontf_processing)
 target_include_directories(motiontf_contours PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 add_executable(contour_bench ContourBench.cpp)
-target_link_libraries(contour_bench PRIVATE motiontf_flowpeers motiontf_contours motiontf_processing CLI11::CLI11 ${ITK_LIBRARIES} ${OpenCV_LIBS})
-target_include_directories(contour_bench PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(contour_bench PRIVATE motiontf_flowpeers motiontf_contours CLI11::CLI11)
 target_compile_definitions(contour_bench PRIVATE MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")
 
 # The evaluation report's figure grids and heart-visibility tables (make evaluation).

@@ -82,10 +82,8 @@ Estimate perPair(const Cine4D& cine, const std::function<std::vector<float>(cons
 // slice moved by up to 2 pixels per axis.
 struct Condition {
   std::string name;
-  std::size_t bin = 1;
-  bool dropPhases = false;
+  bench::Degradation degradation;  // its noiseSigma set per series, from noiseTimesSigma
   double noiseTimesSigma = 0;
-  int sliceShift = 0;
 };
 
 Condition parseCondition(const std::string& spec) {
@@ -97,16 +95,17 @@ Condition parseCondition(const std::string& spec) {
     const auto eq = item.find('=');
     const std::string key = item.substr(0, eq), value = eq == std::string::npos ? "" : item.substr(eq + 1);
     try {
-      if (key == "inplane") c.bin = std::size_t(std::stoul(value));
-      else if (key == "phases" && value == "2") c.dropPhases = true;
+      if (key == "inplane") c.degradation.binInPlane = std::size_t(std::stoul(value));
+      else if (key == "phases" && value == "2") c.degradation.dropPhases = true;
       else if (key == "noise") c.noiseTimesSigma = std::stod(value);
-      else if (key == "shift") c.sliceShift = std::stoi(value);
+      else if (key == "shift") c.degradation.sliceShift = std::stoi(value);
       else throw std::invalid_argument(key);
     } catch (const std::exception&) {
       throw std::runtime_error("--degrade \"" + spec + "\": expected inplane=K, phases=2, noise=X or shift=N, comma separated.");
     }
   }
-  if (c.bin < 1 || !std::isfinite(c.noiseTimesSigma) || c.noiseTimesSigma < 0 || c.sliceShift < 0 || c.sliceShift > 16) throw std::runtime_error("--degrade \"" + spec + "\": binning must be at least 1, noise not negative, shift 0 to 16 pixels.");
+  const auto& d = c.degradation;
+  if (d.binInPlane < 1 || !std::isfinite(c.noiseTimesSigma) || c.noiseTimesSigma < 0 || d.sliceShift < 0 || d.sliceShift > 16) throw std::runtime_error("--degrade \"" + spec + "\": binning must be at least 1, noise not negative, shift 0 to 16 pixels.");
   return c;
 }
 
@@ -129,7 +128,8 @@ int main(int argc, char** argv) {
                  "the contoured ones kept), noise=X (Rician noise of X times the series' own scale added), shift=N (each slice moved by up to N "
                  "pixels per axis, as slices held in different breaths); comma separated, repeatable");
   CLI11_PARSE(cli, argc, argv);
-  std::vector<Condition> conditions{Condition{"as acquired"}};
+  std::vector<Condition> conditions(1);
+  conditions[0].name = "as acquired";
   try {
     for (const auto& d : degrade) conditions.push_back(parseCondition(d));
   } catch (const std::exception& e) {
@@ -184,14 +184,12 @@ int main(int argc, char** argv) {
       std::printf("\n(%s skipped: %s)\n", patient.c_str(), e.what());
       continue;
     }
+    const double acquiredSigma = flow::estimateNoise(acquired.cine).sigma;
     for (const auto& condition : conditions) {
       bench::ContouredStudy degraded;
       if (condition.name != "as acquired") {
-        bench::Degradation d;
-        d.binInPlane = condition.bin;
-        d.dropPhases = condition.dropPhases;
-        d.noiseSigma = condition.noiseTimesSigma * flow::estimateNoise(acquired.cine).sigma;
-        d.sliceShift = condition.sliceShift;
+        bench::Degradation d = condition.degradation;
+        d.noiseSigma = condition.noiseTimesSigma * acquiredSigma;
         try {
           degraded = bench::degradeStudy(acquired, d);
         } catch (const std::exception& e) {
@@ -212,7 +210,8 @@ int main(int argc, char** argv) {
           if (!s.outer.empty()) return s.outerPhase;
         return std::size_t(0);
       }();
-      const double floor = flow::noiseFloor(study.cine);
+      const auto noise = flow::estimateNoise(study.cine);
+      const double floor = flow::noiseFloor(noise);
       std::vector<std::size_t> tissue;
       {
         const float* v = study.cine.phase(closurePhase);
@@ -220,7 +219,6 @@ int main(int argc, char** argv) {
           if (v[i] > floor) tissue.push_back(i);
       }
       const auto myo = bench::myocardiumVoxels(study);
-      const auto noise = flow::estimateNoise(study.cine);
       const auto scale = flow::robustScale(study.cine);
       const double sn = noise.sigma / (scale.high - scale.low);
       std::printf("\nnoise sigma %.2f raw = %.4f of the normalised range (gradient noise variance per in-plane axis %.2e /mm^2); noise floor %.1f; %zu tissue voxels sampled for closure, %zu myocardium voxels\n",

@@ -60,7 +60,7 @@ inline flow::FlowParams parseFlowSettings(const std::string& spec, std::string& 
 
 inline std::string describeFlowSettings(const flow::FlowParams& p) {
   char w[48];
-  if (p.windowVoxels[0] == 0 || p.windowVoxels[1] == 0) std::snprintf(w, sizeof w, "%g mm in-plane x %d", p.windowMm, p.windowVoxels[2]);
+  if (p.windowInMm()) std::snprintf(w, sizeof w, "%g mm in-plane x %d", p.windowMm, p.windowVoxels[2]);
   else std::snprintf(w, sizeof w, "%dx%dx%d", p.windowVoxels[0], p.windowVoxels[1], p.windowVoxels[2]);
   char s[320];
   std::snprintf(s, sizeof s, "levels=%d window=%s (finest z %d%s) iterations=%d (at most %d where a level solves z on thick slices) smoothness=%g sweeps=%d (finest level %s) %s gradient, static test %g, evidence=%d closure=%d median=%d", p.levels,

@@ -8,10 +8,14 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstddef>
 #include <vector>
 
 namespace motiontf {
+
+// |u| of one displacement (three values), in double.
+inline double speedOf(const float* u) { return std::sqrt(double(u[0]) * u[0] + double(u[1]) * u[1] + double(u[2]) * u[2]); }
 
 struct MotionField4D {
   CineGeometry geometry;       // size[3] = number of phases

@@ -139,8 +139,7 @@ add_test(NAME gui.RecentStudies COMMAND gui_recent_studies_test)
 
 # Real hearts: expert contours through our fields beside OpenCV (skips without ../shared/data).
 add_executable(real_heart_tests processing/RealHeartMotionTest.cpp)
-target_link_libraries(real_heart_tests PRIVATE motiontf_flowpeers motiontf_contours motiontf_processing motiontf_testsupport GTest::gtest_main ${ITK_LIBRARIES} ${OpenCV_LIBS})
-target_include_directories(real_heart_tests PRIVATE ${OpenCV_INCLUDE_DIRS} ${CMAKE_SOURCE_DIR}/bench)
+target_link_libraries(real_heart_tests PRIVATE motiontf_flowpeers motiontf_contours motiontf_testsupport GTest::gtest_main)
 gtest_discover_tests(real_heart_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 # Exported loops, checked by ffprobe, dciodvfy, dcmdump and OpenCV; runs the motiontf binary.

@@ -174,7 +174,7 @@ json motionStatistics(const MotionField4D& f) {
     const float moving = movingTissueThreshold(e, n);
     std::vector<double> strong;
     for (std::size_t i = 0; i < n; ++i) {
-      const double m = std::sqrt(double(u[3 * i]) * u[3 * i] + double(u[3 * i + 1]) * u[3 * i + 1] + double(u[3 * i + 2]) * u[3 * i + 2]);
+      const double m = speedOf(u + 3 * i);
       const double w = e ? double(e[i]) : 1.0;
       wsum += w, msum += w * m;
       if (!e || e[i] >= moving) strong.push_back(m);

@@ -117,7 +117,7 @@ std::vector<float> arrivingSpeed(const MotionField4D& m, const CineGeometry& g, 
           weight[i] += 1;
           continue;
         }
-        const float speed = float(std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]));
+        const float speed = float(speedOf(v));
         double p[3];
         for (int a = 0; a < 3; ++a) p[a] = double(a == 0 ? x : a == 1 ? y : z) + toVoxels[a][0] * v[0] + toVoxels[a][1] * v[1] + toVoxels[a][2] * v[2];
         if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]) || std::fabs(p[0]) > 1e9 || std::fabs(p[1]) > 1e9 || std::fabs(p[2]) > 1e9) continue;
@@ -167,9 +167,7 @@ struct MuOfPhase {
     aheadWeight = aheadScale / (aheadScale + behindScale), behindWeight = behindScale / (aheadScale + behindScale);
   }
   float operator()(std::size_t i) const {
-    const float* u = ahead + 3 * i;
-    const double speed = std::sqrt(double(u[0]) * u[0] + double(u[1]) * u[1] + double(u[2]) * u[2]);
-    const double both = aheadWeight * speed * aheadScale + behindWeight * double(behind[i]) * behindScale;
+    const double both = aheadWeight * speedOf(ahead + 3 * i) * aheadScale + behindWeight * double(behind[i]) * behindScale;
     return float(both * (evidence ? double(evidence[i]) : 1.0));
   }
 };
@@ -199,7 +197,7 @@ double Attributes::studyScale(Attribute a) {
     // on many cores does not multiply it without bound.
     const MotionField4D& m = motion();
     std::vector<std::vector<float>> perPhase(nt);
-    const std::size_t workers = std::clamp<std::size_t>(cacheBudget_ / std::max<std::size_t>(1, 12 * n), 1, nt);
+    const std::size_t workers = std::clamp<std::size_t>(cacheBudget_ / std::max<std::size_t>(1, 12 * n), 1, std::max<std::size_t>(1, nt));
     parallelFor(workers, [&](std::size_t w) {
       for (std::size_t t = w; t < nt; t += workers) {
         const MuOfPhase mu(m, cine_.geometry(), stepScale_, t);
@@ -208,11 +206,12 @@ double Attributes::studyScale(Attribute a) {
     });
     for (const auto& list : perPhase)
       for (float x : list) keep(x);
-  }
-  for (std::size_t t = 0; t < nt && a != Attribute::mu; ++t) {
-    const auto volume = get(a, t);
-    const auto& v = *volume;
-    for (std::size_t i = 0; i < v.size(); i += kStride) keep(v[i]);
+  } else {
+    for (std::size_t t = 0; t < nt; ++t) {
+      const auto volume = get(a, t);
+      const auto& v = *volume;
+      for (std::size_t i = 0; i < v.size(); i += kStride) keep(v[i]);
+    }
   }
   double p = 0;
   if (!sample.empty()) {

@@ -42,7 +42,7 @@ std::string FlowParams::key() const {
   o << "lk3d-v6 levels=" << levels << " window=" << windowVoxels[0] << "x" << windowVoxels[1] << "x" << windowVoxels[2]
     << " iterations=" << iterations << " throughPlaneIterations=" << throughPlaneIterations << " epsilonMm=" << epsilonMm << " minEigenvalue=" << minEigenvalue << " minEigenRatio=" << minEigenRatio
     << " aperture=" << (apertureNormalFlow ? "normal" : "zero") << " smoothness=" << smoothness << " sweeps=" << smoothSweeps << " smoothFinest=" << smoothFinestLevel << " symmetric=" << symmetricGradient << " finestPriorMm=" << finestPriorMm << " finestWindowZ=" << finestWindowZ << " finestInPlane=" << finestInPlane << " staticTest=" << staticTest << " noiseSigma=" << noiseSigma << " evidence=" << motionEvidence << " cycleClosure=" << cycleClosure << " median=" << medianFilter;
-  if (windowVoxels[0] == 0 || windowVoxels[1] == 0) o << " windowMm=" << windowMm;  // only where it sets the window
+  if (windowInMm()) o << " windowMm=" << windowMm;  // only where it sets the window
   return o.str();
 }
 

@@ -105,6 +105,8 @@ struct FlowParams {
   // with an in-plane 0 replaced by the odd count nearest windowMm / spacing
   // (3 to 31).
   std::array<int, 3> windowVoxelsFor(const std::array<double, 3>& finestSpacingMm) const;
+  // Whether windowMm sets the in-plane window (windowVoxels gives 0 in-plane).
+  bool windowInMm() const { return windowVoxels[0] == 0 || windowVoxels[1] == 0; }
   // These parameters with windowVoxels resolved for that grid: what both
   // implementations run with.
   FlowParams resolvedFor(const std::array<double, 3>& finestSpacingMm) const;

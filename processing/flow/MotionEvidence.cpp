@@ -250,10 +250,9 @@ NoiseEstimate estimateNoise(const Cine4D& cine) {
   return combine(mode, quietest);
 }
 
-double noiseFloor(const Cine4D& cine) {
-  const NoiseEstimate e = estimateNoise(cine);
-  return e.zero + 3 * e.sigma;
-}
+double noiseFloor(const NoiseEstimate& e) { return e.zero + 3 * e.sigma; }
+
+double noiseFloor(const Cine4D& cine) { return noiseFloor(estimateNoise(cine)); }
 
 std::vector<float> motionEvidence(const Volume& I, const Volume& J, const MotionField4D& field, std::size_t fieldPhase, double scale, const NoiseEstimate& noise) {
   const std::size_t nx = I.size[0], ny = I.size[1], nz = I.size[2], n = I.count();

@@ -58,7 +58,8 @@ struct NoiseEstimate {
 NoiseEstimate estimateNoise(const Cine4D& cine);
 NoiseEstimate estimateNoise(const float* values, std::size_t count);
 // The middle of the tissue ramp (3 sigma): raw units.
-double noiseFloor(const Cine4D& cine);
+double noiseFloor(const NoiseEstimate& e);
+double noiseFloor(const Cine4D& cine);  // of estimateNoise(cine)
 
 // I, J: one phase pair (any common intensity units, those of `noise`) on
 // the grid of `field`. The displacement from I to J is the field of phase

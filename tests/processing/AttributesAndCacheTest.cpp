@@ -67,7 +67,9 @@ TEST(Attributes, IntensityAloneNeverComputesMotion) {
     const double ahead = std::sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] + v[3 * i + 2] * v[3 * i + 2]);
     ASSERT_GE(mu[i], 0.5 * k * e[i] * ahead - 1e-5);
     ASSERT_LE(mu[i], e[i] * (0.5 * k * ahead + 0.5 * kw * fastestBehind) + 1e-5);
-    if (e[i] == 0) ASSERT_EQ(mu[i], 0.0f);
+    if (e[i] == 0) {
+      ASSERT_EQ(mu[i], 0.0f);
+    }
     moving += mu[i] > 0;
     behindAdds += mu[i] > 0.5 * k * e[i] * ahead + 1e-3;
     notAheadAlone += std::abs(mu[i] - k * e[i] * ahead) > 1e-3;

@@ -53,7 +53,7 @@ struct Distances {
 
 // Ours (the defaults) and the peers per slice on the same normalised phases, as the benchmark runs them.
 Distances contourDistances(const bench::ContouredStudy& study, MotionField4D* oursOut = nullptr) {
-  const auto ours = flow::estimateMotion(study.cine, flow::FlowParams{});
+  auto ours = flow::estimateMotion(study.cine, flow::FlowParams{});
   const auto& g = study.cine.geometry();
   const auto scale = flow::robustScale(study.cine);
   MotionField4D farneback(g), dis(g);
@@ -63,7 +63,7 @@ Distances contourDistances(const bench::ContouredStudy& study, MotionField4D* ou
     dis.setPhaseFromImageAxes(t, bench::opencvDisPerSlice(a, b));
   }
   Distances d{meanDistance(study, MotionField4D(g)), meanDistance(study, ours.field), meanDistance(study, farneback), meanDistance(study, dis)};
-  if (oursOut) *oursOut = ours.field;
+  if (oursOut) *oursOut = std::move(ours.field);
   return d;
 }
 
