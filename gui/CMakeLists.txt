@@ -26,6 +26,8 @@ add_library(motiontf_gui
   SessionFile.cpp
   ViewerControls.cpp
   ViewportScene.cpp
+  WindowGrab.cpp
+  WindowGrab.h
   StudyViewer.cpp
   StudyViewerDesign.cpp
   StudyViewerFrames.cpp

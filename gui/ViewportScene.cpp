@@ -122,8 +122,15 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   cube->SetZPlusFaceText("S"), cube->SetZMinusFaceText("I");
   cube->SetFaceTextScale(0.6);
   // The letters' outlines are lines, which a software rasteriser draws at a
-  // cost of 1-2 ms a frame: the filled letters read as well without them.
+  // cost of 1-2 ms a frame: filled letters, light on a dark cube, read as
+  // well without them (VTK's default faces and letters are both white).
+  // The axes in the colours 3D Slicer gives them: left-right red,
+  // anterior-posterior green, superior-inferior blue.
   cube->SetTextEdgesVisibility(0);
+  cube->GetCubeProperty()->SetColor(0.22, 0.22, 0.25);
+  cube->GetXPlusFaceProperty()->SetColor(1.0, 0.5, 0.5), cube->GetXMinusFaceProperty()->SetColor(1.0, 0.5, 0.5);
+  cube->GetYPlusFaceProperty()->SetColor(0.5, 1.0, 0.5), cube->GetYMinusFaceProperty()->SetColor(0.5, 1.0, 0.5);
+  cube->GetZPlusFaceProperty()->SetColor(0.55, 0.7, 1.0), cube->GetZMinusFaceProperty()->SetColor(0.55, 0.7, 1.0);
   v.orientation->SetOrientationMarker(cube);
   v.orientation->SetInteractor(v.window->GetInteractor());
   v.orientation->SetViewport(0.0, 0.78, 0.18, 1.0);

@@ -19,6 +19,7 @@
 #include "StudyViewer.h"
 #include "TfDesign.h"
 #include "ThreadPriority.h"
+#include "WindowGrab.h"
 
 #include <QApplication>
 #include <QDir>
@@ -281,7 +282,7 @@ int runWindow(const WindowArgs& a) {
       }
     }
     if (!a.screenshot.empty()) {
-      const QImage shot = w.grab().toImage();
+      const QImage shot = gui::grabWindow(w);
       shot.save(QString::fromStdString(a.screenshot));
       gui::StudyViewer* v = w.viewer();
       const std::filesystem::path base = std::filesystem::path(a.screenshot).replace_extension();

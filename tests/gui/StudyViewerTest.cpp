@@ -13,6 +13,7 @@
 #include "SessionFile.h"
 #include "Anonymiser.h"
 #include "StudyViewer.h"
+#include "WindowGrab.h"
 #include "SyntheticSeries.h"
 #include "QtTestMain.h"
 #include "TestData.h"
@@ -49,7 +50,7 @@ class StudyViewerTest : public QObject {
 
   void screenshot(const QString& name) {
     const QString dir = qEnvironmentVariable("MOTIONTF_SCREENSHOTS");
-    if (!dir.isEmpty()) host.grab().save(dir + "/" + name + ".png");
+    if (!dir.isEmpty()) motiontf::gui::grabWindow(host).save(dir + "/" + name + ".png");
   }
 
 private slots:
@@ -709,7 +710,7 @@ private slots:
     QTest::keyClick(&real, Qt::Key_Left);
     QTest::keyClick(&real, Qt::Key_Left);
     QCOMPARE(real.phase(), 19);  // wraps
-    if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) real.grab().save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101.png");
+    if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) motiontf::gui::grabWindow(real).save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101.png");
     // Beside the plain intensity DVR, the motion-moderated design on the same beat.
     real.resize(1300, 600);
     real.setViewportCount(2);
@@ -720,7 +721,7 @@ private slots:
     QTRY_VERIFY_WITH_TIMEOUT(!real.currentFrame(1).isNull(), 30000 * motiontf::test::kSlowdown);
     QTest::qWait(500);
     QVERIFY(real.currentFrame(0) != real.currentFrame(1));
-    if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) real.grab().save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101-I-vs-muI.png");
+    if (!qEnvironmentVariable("MOTIONTF_SCREENSHOTS").isEmpty()) motiontf::gui::grabWindow(real).save(qEnvironmentVariable("MOTIONTF_SCREENSHOTS") + "/viewer-real-SCD0000101-I-vs-muI.png");
     // Its anonymised copy opens without the note.
     motiontf::test::ScratchDir copy;
     motiontf::dicom::Anonymiser().anonymiseFolder(dir, copy.path / "anonymised");

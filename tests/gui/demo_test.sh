@@ -45,6 +45,20 @@ for i, r in enumerate(places["viewports"]):
         crop = cv2.resize(crop, (own.shape[1], own.shape[0]), interpolation=cv2.INTER_NEAREST)
     shown = int(((crop > 20) & lit).sum())
     assert shown > 0.9 * lit.sum(), f"viewport {i}: {shown} of {int(lit.sum())} lit pixels of its frame are lit on screen"
-    print(f"viewport {i}: {int(lit.sum())} lit pixels in its frame, {shown} of them lit on screen")
-print(window, "ok: all four viewports show their volumes")
+    # ... and dark where the frame is dark, but for the overlays (a screenshot
+    # that left the GL viewport out shows the window's grey there instead).
+    dark = own < 10
+    dark_shown = int(((crop < 20) & dark).sum())
+    assert dark_shown > 0.8 * dark.sum(), f"viewport {i}: only {dark_shown} of {int(dark.sum())} dark pixels of its frame are dark on screen"
+    # The orientation cube (the viewport's top-left corner) shows its letters:
+    # light on a dark face, not one flat colour.
+    w, h = r["width"], r["height"]
+    corner = cv2.cvtColor(shot[r["y"]:r["y"] + int(0.22 * h), r["x"]:r["x"] + int(0.18 * w)], cv2.COLOR_BGR2GRAY)
+    cube = corner[corner > 30]
+    assert cube.size > 200, f"viewport {i}: no orientation cube in its top-left corner"
+    spread = float(np.percentile(cube, 95) - np.percentile(cube, 5))
+    assert spread > 60, f"viewport {i}: the orientation cube is one flat colour (spread {spread:.0f}): its letters do not show"
+    print(f"viewport {i}: {int(lit.sum())} lit pixels in its frame, {shown} of them lit on screen; "
+          f"{dark_shown} of {int(dark.sum())} dark ones dark; orientation cube spread {spread:.0f}")
+print(window, "ok: all four viewports show their volumes and their orientation cubes")
 PY
