@@ -6,6 +6,7 @@
 
 #include <vtkActor.h>
 #include <vtkAnnotatedCubeActor.h>
+#include <vtkAxisActor2D.h>
 #include <vtkCallbackCommand.h>
 #include <vtkCamera.h>
 #include <vtkColorTransferFunction.h>
@@ -114,6 +115,10 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   v.scaleBar->BottomAxisVisibilityOn();  // a ruler along the bottom, labelled in mm (world distance)
   v.scaleBar->SetLabelModeToDistance();
   v.scaleBar->LegendVisibilityOff();
+  // Above the overlay's three lines of text (12 pt from 8 px up), not across them.
+  v.scaleBar->SetBottomBorderOffset(64);
+  v.scaleBar->GetBottomAxis()->SetFontFactor(1.4);
+  v.scaleBar->GetBottomAxis()->SetLabelFormat("%.0f mm");
   v.scaleBar->SetVisibility(false);
   v.scene->AddViewProp(v.scaleBar);
   vtkNew<vtkAnnotatedCubeActor> cube;  // patient LPS: +x left, +y posterior, +z superior
