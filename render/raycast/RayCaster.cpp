@@ -168,6 +168,7 @@ double psnrRgb(const std::vector<float>& a, const std::vector<float>& b) {
   std::size_t n = 0;
   for (std::size_t i = 0; i < a.size(); i += 4)
     for (int c = 0; c < 3; ++c) {
+      if (!std::isfinite(a[i + size_t(c)]) || !std::isfinite(b[i + size_t(c)])) return 0;
       const double d = double(std::clamp(a[i + size_t(c)], 0.0f, 1.0f)) - double(std::clamp(b[i + size_t(c)], 0.0f, 1.0f));
       se += d * d, ++n;
     }

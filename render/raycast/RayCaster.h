@@ -87,7 +87,8 @@ FrameBuffers raycastOpenCL(const tf::TfDesign& design, const RenderInputs& in, c
 // The OpenCL C source generated for a design (for inspection and tests).
 std::string raycastKernelSource(const tf::TfDesign& design);
 
-// PSNR in dB between two RGBA buffers' RGB (values in [0,1]); 99 when equal.
+// PSNR in dB between two RGBA buffers' RGB (values in [0,1]); 99 when equal,
+// 0 where either holds a value that is not finite (no picture to compare).
 double psnrRgb(const std::vector<float>& a, const std::vector<float>& b);
 
 } // namespace motiontf::render

@@ -38,6 +38,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <cstdio>
 #include <iterator>
 #include <set>
 
@@ -289,8 +290,11 @@ private slots:
     viewer->setViewportCount(1);
     QVERIFY(viewer->setViewportPreset(0, "fig10-standard-dvr"));
     QTest::qWait(500);
+    QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering(), 10000 * motiontf::test::kSlowdown);
     auto* view = viewer->findChild<QVTKOpenGLStereoWidget*>("viewport0");
     const QImage ours = view->grabFramebuffer();
+    const QImage ownFrame = viewer->currentFrame(0);  // our caster's picture of the same design and camera, no overlays
+    QVERIFY(!ownFrame.isNull());
     viewer->setStandardDvr(0, true);
     struct Back {  // the later tests need our frames again, also when this one fails
       StudyViewer* v;
@@ -299,10 +303,18 @@ private slots:
     // The viewport's window draws in its own paint: wait for VTK's picture.
     QImage vtk;
     QTRY_VERIFY_WITH_TIMEOUT((vtk = view->grabFramebuffer()) != ours, 10000 * motiontf::test::kSlowdown);
-    int lit = 0;
+    // The overlays (outline, colour bar, cube, text) light samples of their
+    // own: VTK's volume is counted only where our frame shows the volume.
+    int volume = 0, lit = 0;
     for (int y = 0; y < vtk.height(); y += 2)
-      for (int x = 0; x < vtk.width(); x += 2) lit += qGray(vtk.pixel(x, y)) > 40;
-    QVERIFY2(lit > 300, qPrintable(QString("VTK's rendering lit only %1 samples").arg(lit)));
+      for (int x = 0; x < vtk.width(); x += 2) {
+        if (qGray(ownFrame.pixel(x * ownFrame.width() / vtk.width(), y * ownFrame.height() / vtk.height())) <= 40) continue;
+        ++volume;
+        lit += qGray(vtk.pixel(x, y)) > 40;
+      }
+    QVERIFY2(volume > 300, qPrintable(QString("our frame lit only %1 samples").arg(volume)));
+    std::printf("standard DVR: VTK lit %d of the %d samples where our frame shows the volume\n", lit, volume);
+    QVERIFY2(lit > volume / 2, qPrintable(QString("VTK's rendering lit %1 of the %2 samples where ours shows the volume").arg(lit).arg(volume)));
     screenshot("viewer-phantom-standard-dvr");
     viewer->setStandardDvr(0, false);
     QVERIFY(!viewer->standardDvr(0));

@@ -22,12 +22,21 @@ headless, window = sys.argv[1], sys.argv[2]
 img = cv2.imread(headless)
 assert img is not None, headless
 h, w = img.shape[:2]
-for qy in range(2):
-    for qx in range(2):
-        q = cv2.cvtColor(img[qy * h // 2:(qy + 1) * h // 2, qx * w // 2:(qx + 1) * w // 2], cv2.COLOR_BGR2GRAY)
-        lit = int((q > 40).sum())
-        assert lit > 500, f"{headless}: tile {qy},{qx} has only {lit} lit pixels"
-print(headless, "ok: all four tiles drawn")
+# Below each tile's caption (its top 30 rows), which alone lights about 1000-1800 pixels.
+tiles = [cv2.cvtColor(img[qy * h // 2 + 30:(qy + 1) * h // 2, qx * w // 2:(qx + 1) * w // 2], cv2.COLOR_BGR2GRAY) > 40
+         for qy in range(2) for qx in range(2)]
+names = ["I", "gI", "mu", "mu*I"]
+for name, lit in zip(names[:2], tiles[:2]):
+    # The intensity designs show the whole scene: heart, chest wall, liver, spine.
+    assert lit.sum() > 20000, f"{headless}: the {name} tile has only {int(lit.sum())} lit pixels"
+for name, lit in zip(names[2:], tiles[2:]):
+    # The motion designs show the heart alone: lit, much less than the whole
+    # scene, and where the intensity design shows something too.
+    assert lit.sum() > 2000, f"{headless}: the {name} tile has only {int(lit.sum())} lit pixels"
+    assert lit.sum() < 0.3 * tiles[0].sum(), f"{headless}: the {name} tile lights {int(lit.sum())} pixels, as much as the whole scene"
+    inside = (lit & tiles[0]).sum() / lit.sum()
+    assert inside > 0.8, f"{headless}: only {inside:.2f} of the {name} tile's lit pixels lie where the I tile shows anything"
+print(headless, "ok: all four tiles drawn, " + ", ".join(f"{n} {int(t.sum())}" for n, t in zip(names, tiles)) + " lit pixels")
 base = window[:-len(".png")]
 places = json.load(open(base + ".json"))
 assert places["ready"], "the window was not ready"

@@ -61,6 +61,21 @@ const FrameVolumes& phantomFrame() {
 
 } // namespace
 
+// A frame that holds NaN is no picture: its PSNR against anything is the
+// worst, so that every comparison built on it fails rather than reads 99 dB.
+TEST(RayCaster, PsnrOfAFrameWithNaNIsZero) {
+  const std::vector<float> busy = {0.2f, 0.4f, 0.6f, 1, 0.9f, 0.1f, 0.5f, 1}, blank(8, 0.0f);
+  EXPECT_EQ(psnrRgb(busy, busy), 99.0);
+  EXPECT_LT(psnrRgb(busy, blank), 20.0);
+  std::vector<float> one = busy;
+  one[5] = std::nanf("");
+  EXPECT_EQ(psnrRgb(one, busy), 0.0);
+  EXPECT_EQ(psnrRgb(busy, one), 0.0);
+  std::vector<float> inf = busy;
+  inf[0] = std::numeric_limits<float>::infinity();
+  EXPECT_EQ(psnrRgb(inf, inf), 0.0);
+}
+
 TEST(RayCaster, OpenCLMatchesTheReference) {
   if (!haveOpenCL()) GTEST_SKIP() << ocl::Context::unavailableReason();
   const FrameVolumes& f = phantomFrame();
