@@ -44,7 +44,8 @@ target_link_libraries(pacs_tests PRIVATE motiontf_pacs motiontf_dicom motiontf_g
 add_dependencies(pacs_tests motiontf)
 # One process for the suite: it starts one Orthanc and stores the real series once.
 add_test(NAME pacs COMMAND pacs_tests)
-set_tests_properties(pacs PROPERTIES TIMEOUT 900 ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
+# A case skipped (no shared data) shows the entry as skipped, not passed.
+set_tests_properties(pacs PROPERTIES TIMEOUT 900 SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]" ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
 
 # ITK demons, a peer of the flow in its regression test and on real hearts.
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKPDEDeformableRegistration ITKDisplacementField)
@@ -122,7 +123,7 @@ if(CMAKE_SYSTEM_NAME STREQUAL "Linux")  # threads' own nice values
   target_link_libraries(gui_worker_priority_test PRIVATE motiontf_gui motiontf_testsupport Qt5::Test ${VTK_LIBRARIES})
   vtk_module_autoinit(TARGETS gui_worker_priority_test MODULES ${VTK_LIBRARIES})
   add_test(NAME gui.WorkerPriority COMMAND ${XVFB_RUN} -a $<TARGET_FILE:gui_worker_priority_test>)
-  set_tests_properties(gui.WorkerPriority PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT})
+  set_tests_properties(gui.WorkerPriority PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT} SKIP_REGULAR_EXPRESSION "${MOTIONTF_QSKIP}")
 endif()
 
 add_executable(gui_playback_test gui/PlaybackTest.cpp)
@@ -189,4 +190,4 @@ target_link_libraries(qt_plugin_host PRIVATE Qt5::Widgets Qt5::Test)
 target_compile_definitions(qt_plugin_host PRIVATE MOTIONTF_VIEWER_PLUGIN="$<TARGET_FILE:motiontf_viewer>" MOTIONTF_SHARED_DATA="${MOTIONTF_SHARED_DATA}")
 add_dependencies(qt_plugin_host motiontf_viewer)
 add_test(NAME plugin.QtHost COMMAND ${XVFB_RUN} -a -s "-screen 0 1280x1024x24" $<TARGET_FILE:qt_plugin_host>)
-set_tests_properties(plugin.QtHost PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT} ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")
+set_tests_properties(plugin.QtHost PROPERTIES TIMEOUT ${MOTIONTF_GUI_TIMEOUT} SKIP_REGULAR_EXPRESSION "${MOTIONTF_QSKIP}" ENVIRONMENT "MOTIONTF_CACHE_DIR=${CMAKE_BINARY_DIR}/test-motion-cache")

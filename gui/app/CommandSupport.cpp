@@ -6,6 +6,9 @@
 #include <QGuiApplication>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 
@@ -42,6 +45,25 @@ int refusingBadInput(const std::function<int()>& body) {
     std::cerr << "motiontf: " << e.what() << "\n";
   }
   return 2;
+}
+
+void requireWritableFolderFor(const std::filesystem::path& out) {
+  namespace fs = std::filesystem;
+  const fs::path folder = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  std::error_code ec;
+  const fs::file_status st = fs::status(folder, ec);
+  if (!fs::exists(st)) throw std::invalid_argument(out.string() + ": the folder " + folder.string() + " does not exist.");
+  if (!fs::is_directory(st)) throw std::invalid_argument(out.string() + ": " + folder.string() + " is a file, not a folder.");
+  std::string probe = (folder / ".motiontf-probe-XXXXXX").string();
+  const int fd = ::mkstemp(probe.data());
+  if (fd < 0) {
+    const int e = errno;
+    if (e == EACCES || e == EPERM || e == EROFS) throw std::invalid_argument(out.string() + ": the folder " + folder.string() + " is not writable.");
+    if (e == ENOSPC || e == EDQUOT) throw std::invalid_argument(out.string() + ": the disk of " + folder.string() + " is full.");
+    throw std::invalid_argument(out.string() + ": the folder " + folder.string() + " cannot take a new file (" + std::strerror(e) + ").");
+  }
+  ::close(fd);
+  ::unlink(probe.c_str());
 }
 
 tf::TfDesign designFrom(const std::string& name) {

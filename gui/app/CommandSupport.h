@@ -6,6 +6,7 @@
 #include "TfDesign.h"
 
 #include <atomic>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <thread>
@@ -21,6 +22,11 @@ using gui::loadStudyOrScene;
 // Runs `body`; an ImportError, SceneError or std::invalid_argument is printed
 // as "motiontf: <sentence>" and gives 2.
 int refusingBadInput(const std::function<int()>& body);
+
+// Refuses, before any work, an output whose folder could not take it: the
+// folder that would hold `out` is missing, is a file, or is not writable
+// (tried by making and removing a file there).
+void requireWritableFolderFor(const std::filesystem::path& out);
 
 // A design file, or the name of a preset (refused naming the presets).
 tf::TfDesign designFrom(const std::string& presetOrFile);

@@ -191,10 +191,12 @@ private:
 
   void rebuildRecent() {
     recentMenu_->clear();
-    const auto entries = gui::RecentStudies(settings_).entries();
-    for (const auto& e : entries) {
-      const QString source = e.source;
-      recentMenu_->addAction(e.label.isEmpty() ? tr("(unlabelled study)") : e.label, this, [this, source] { open(source); });
+    const gui::RecentStudies recent(settings_);
+    const auto entries = recent.entries();
+    const QStringList texts = recent.menuTexts();  // labels only, never the path
+    for (std::size_t i = 0; i < entries.size(); ++i) {
+      const QString source = entries[i].source;
+      recentMenu_->addAction(texts[int(i)], this, [this, source] { open(source); });
     }
     recentMenu_->setEnabled(!entries.empty());
   }

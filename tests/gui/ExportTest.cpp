@@ -75,6 +75,50 @@ TEST(Export, VideoFilesAreWhatFfprobeSays) {
   EXPECT_NE(w.find("nb_read_frames=25"), std::string::npos) << w;
 }
 
+// The videos show the frames the PNG export writes (which are the
+// pipeline's, below): a frame decoded by ffmpeg, against the same frame as
+// PNG, within what the codec's loss allows (36 dB here; the phases beside it
+// give 27-31 dB); the padding of an odd size is
+// black, the picture neither cropped nor scaled.
+TEST(Export, VideoFramesShowThePipelinesFrames) {
+  test::ScratchDir dir;
+  const std::string loop = "clean --design fig8c-motion-times-intensity --design fig3a-intensity --size 321 241 --no-chain --out ";
+  auto [rc, out] = runCommand(exportCmd(loop + shellQuote((dir.path / "frames").string())));
+  ASSERT_EQ(rc, 0) << out;
+  const cv::Mat png = cv::imread((dir.path / "frames" / "frame_0004.png").string(), cv::IMREAD_COLOR);
+  ASSERT_FALSE(png.empty());
+  ASSERT_EQ(png.cols, 321);
+  ASSERT_EQ(png.rows, 241);
+  double lit = 0;
+  for (int y = 0; y < png.rows; ++y)
+    for (int x = 0; x < png.cols; ++x) lit += png.at<cv::Vec3b>(y, x)[1] > 40;
+  ASSERT_GT(lit, 2000) << "the PNG frame shows almost nothing";
+  for (const auto& [ext, bar] : {std::pair{std::string(".mp4"), 34.0}, std::pair{std::string(".webm"), 34.0}}) {
+    const fs::path video = dir.path / ("loop" + ext), still = dir.path / ("frame4" + ext + ".png");
+    std::tie(rc, out) = runCommand(exportCmd(loop + shellQuote(video.string())));
+    ASSERT_EQ(rc, 0) << out;
+    std::tie(rc, out) = runCommand("ffmpeg -v error -i " + shellQuote(video.string()) + " -vf \"select=eq(n\\,4)\" -vsync 0 -frames:v 1 " +
+                                   shellQuote(still.string()) + " 2>&1");
+    ASSERT_EQ(rc, 0) << out;
+    const cv::Mat decoded = cv::imread(still.string(), cv::IMREAD_COLOR);
+    ASSERT_FALSE(decoded.empty()) << ext;
+    ASSERT_EQ(decoded.cols, 322) << ext;
+    ASSERT_EQ(decoded.rows, 242) << ext;
+    double se = 0, padding = 0;
+    for (int y = 0; y < 241; ++y)
+      for (int x = 0; x < 321; ++x)
+        for (int c = 0; c < 3; ++c) {
+          const double d = double(decoded.at<cv::Vec3b>(y, x)[c]) - double(png.at<cv::Vec3b>(y, x)[c]);
+          se += d * d;
+        }
+    for (int y = 0; y < 242; ++y) padding = std::max(padding, double(decoded.at<cv::Vec3b>(y, 321)[1]));
+    const double psnr = 10 * std::log10(255.0 * 255.0 * 3 * 321 * 241 / std::max(se, 1e-9));
+    std::printf("%s frame 4 against the PNG frame: %.1f dB; brightest green of the padding column %.0f\n", ext.c_str(), psnr, padding);
+    EXPECT_GE(psnr, bar) << ext;
+    EXPECT_LT(padding, 40) << ext << ": the padding column is not black";
+  }
+}
+
 TEST(Export, TheBrowserLoopHasItsFramesDelaysAndLoopsForEver) {
   test::ScratchDir dir;
   const auto apng = dir.path / "loop.apng";
@@ -146,7 +190,7 @@ TEST(Export, TheDicomSecondaryCapturePassesDciodvfyAndCarriesNoIdentity) {
   EXPECT_NE(d.find("=MultiframeTrueColorSecondaryCaptureImageStorage"), std::string::npos) << d << " (1.2.840.10008.5.1.4.1.1.7.4)";
   EXPECT_NE(d.find("[YES]"), std::string::npos) << d;
   EXPECT_NE(d.find("[25]"), std::string::npos) << d << " (frames)";
-  EXPECT_NE(d.find("(0018,1063)"), std::string::npos) << d << " (the increment pointer names Frame Time)";
+  EXPECT_NE(d.find("(0028,0009) AT (0018,1063)"), std::string::npos) << d << " (the increment pointer names Frame Time)";
   EXPECT_NE(d.find("[WSD]"), std::string::npos) << d;
   EXPECT_NE(d.find("[RGB]"), std::string::npos) << d;
   const std::string all = runCommand(std::string(MOTIONTF_DCMDUMP) + " " + shellQuote(dcm.string()) + " 2>&1").second;
@@ -260,11 +304,21 @@ TEST(Export, BadRequestsAreRefusedInOneSentence) {
   std::tie(rc, out) = runCommand(exportCmd("clean --design fig3a-intensity --design fig3c-motion --design fig3a-intensity --out " + shellQuote((dir.path / "l.mp4").string())));
   EXPECT_EQ(rc, 2) << out;
   EXPECT_NE(out.find("give 1, 2 or 4 designs"), std::string::npos) << out;
+  // Refused before any work, also for root: a folder that is a file, and one that is missing.
+  { std::ofstream(dir.path / "afile") << "x"; }
+  std::tie(rc, out) = runCommand(exportCmd("clean --design fig3a-intensity --no-chain --out " + shellQuote((dir.path / "afile" / "l.mp4").string())));
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("afile is a file, not a folder"), std::string::npos) << out;
+  EXPECT_EQ(out.find("phantom"), std::string::npos) << out << " (refused only after the study was made)";
+  std::tie(rc, out) = runCommand(exportCmd("clean --design fig3a-intensity --no-chain --out " + shellQuote((dir.path / "nowhere" / "l.mp4").string())));
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("nowhere does not exist"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(dir.path / "nowhere"));
   fs::create_directories(dir.path / "ro");
   fs::permissions(dir.path / "ro", fs::perms::owner_read | fs::perms::owner_exec);
   if (runCommand("touch " + shellQuote((dir.path / "ro" / "probe").string()) + " 2>/dev/null").first != 0) {  // not root
     std::tie(rc, out) = runCommand(exportCmd("clean --design fig3a-intensity --no-chain --out " + shellQuote((dir.path / "ro" / "l.mp4").string())));
-    EXPECT_NE(rc, 0) << out;
+    EXPECT_EQ(rc, 2) << out;
     EXPECT_NE(out.find("not writable"), std::string::npos) << out;
   }
   fs::permissions(dir.path / "ro", fs::perms::owner_all);

@@ -27,6 +27,7 @@ private slots:
     QCOMPARE(e[1].label, QString("ST-CCCC-0003"));
     QCOMPARE(e[2].label, QString("ST-AAAA-0001"));
     QCOMPARE(e[2].source, QString("/data/SCD0000101"));
+    QCOMPARE(recent.menuTexts(), (QStringList{"ST-DDDD-0004", "ST-CCCC-0003", "ST-AAAA-0001"}));  // what the File menu shows
     for (const QString& t : recent.menuTexts()) QVERIFY2(!t.contains("SCD"), qPrintable(t));
     // Persisted: a new reader sees the same list.
     QSettings again(QString::fromStdString((dir.path / "recent.ini").string()), QSettings::IniFormat);

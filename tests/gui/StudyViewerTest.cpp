@@ -165,6 +165,24 @@ private slots:
     QCOMPARE(edit->text(), QString("I * 0.3"));
     QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame() != before, 10000 * motiontf::test::kSlowdown);
     QVERIFY(viewer->designError().isEmpty());
+    // The last edit's frame, at full size, once the edits have settled: what
+    // "I * 0.3" gives when set at once, not the black of the "I * 0" typed on
+    // the way, nor an earlier frame.
+    auto settled = [&] {
+      QTest::qWait(200);
+      [&] { QTRY_VERIFY_WITH_TIMEOUT(!viewer->isRendering() && viewer->currentFrame().size() == before.size(), 10000 * motiontf::test::kSlowdown); }();
+      return viewer->currentFrame();
+    };
+    const QImage typed = settled();
+    int lit = 0;
+    for (int y = 0; y < typed.height(); ++y)
+      for (int x = 0; x < typed.width(); ++x) lit += qGray(typed.pixel(x, y)) > 40;
+    QVERIFY2(lit > 500, qPrintable(QString("the frame of I * 0.3 lights only %1 pixels").arg(lit)));
+    QCOMPARE(viewer->setOpacityExpression("I"), QString());
+    QVERIFY(settled() != typed);
+    QCOMPARE(viewer->setOpacityExpression("I * 0.3"), QString());
+    QVERIFY2(settled() == typed, "the typed edit's last frame is not the frame of I * 0.3");
+    QCOMPARE(edit->text(), QString("I * 0.3"));
   }
 
   void anEditShowsAHalfSizePreviewThenTheFullFrameAndNeverAStaleOne() {

@@ -22,9 +22,6 @@ class QtPluginHost : public QObject {
 
 private slots:
   void loadsAndDrivesTheViewer() {
-    const QString study = QStringLiteral(MOTIONTF_SHARED_DATA "/sunnybrook_scd_sax/final_data/dicoms/SCD0000101");
-    if (!QDir(study).exists()) QSKIP("the shared real series is not here");
-
     QPluginLoader loader(QStringLiteral(MOTIONTF_VIEWER_PLUGIN));
     const QJsonObject meta = loader.metaData();
     QCOMPARE(meta.value("IID").toString(), QStringLiteral(MOTIONTF_VIEWER_IID));
@@ -52,6 +49,9 @@ private slots:
     QSignalSpy failed(viewer->widget(), SIGNAL(loadFailed(QString)));
     QSignalSpy phases(viewer->widget(), SIGNAL(phaseChanged(int)));
     QVERIFY(loaded.isValid() && failed.isValid() && phases.isValid());
+    // The rest drives it on a real series (loading and designs above need none).
+    const QString study = QStringLiteral(MOTIONTF_SHARED_DATA "/sunnybrook_scd_sax/final_data/dicoms/SCD0000101");
+    if (!QDir(study).exists()) QSKIP("the shared real series is not here");
     viewer->openFolder(study);
     QVERIFY2(loaded.wait(120000), failed.isEmpty() ? "no studyLoaded()" : qPrintable(failed.first().first().toString()));
     QVERIFY(viewer->hasStudy());
