@@ -25,8 +25,10 @@ int refusingBadInput(const std::function<int()>& body);
 
 // Refuses, before any work, an output whose folder could not take it: the
 // folder that would hold `out` is missing, is a file, or is not writable
-// (tried by making and removing a file there).
-void requireWritableFolderFor(const std::filesystem::path& out);
+// (tried by making and removing a file there). An output that is itself a
+// folder is made with the folders above it, so there the nearest folder
+// that exists above it is the one that must take it.
+void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder = false);
 
 // A design file, or the name of a preset (refused naming the presets).
 tf::TfDesign designFrom(const std::string& presetOrFile);

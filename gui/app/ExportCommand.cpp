@@ -37,8 +37,8 @@ int runExport(const ExportArgs& a) {
       else throw std::invalid_argument("--hide " + h + ": name phase, design, colourbar, scalebar, label, mark or all");
     }
     o.validate();
-    (void)render::loopFormatFor(a.out);  // an unknown format, or a folder that cannot take the file, is refused before any work
-    requireWritableFolderFor(a.out);
+    // An unknown format, or a folder that cannot take the loop, is refused before any work.
+    requireWritableFolderFor(a.out, render::loopFormatFor(a.out) == render::LoopFormat::PngFrames);
     Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
     CancelOnSignals cancelOnSignals(progress);
     HeadlessGui headless;
