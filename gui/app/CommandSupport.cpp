@@ -6,6 +6,8 @@
 #include <QGuiApplication>
 
 #include <algorithm>
+#include <atomic>
+#include <cstdio>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
@@ -34,14 +36,32 @@ CancelOnSignals::~CancelOnSignals() {
   waiter_.join();
 }
 
+namespace {
+std::atomic<bool> progressLineOpen{false};
+} // namespace
+
+Progress progressLine() {
+  return Progress([](double f, const std::string& what) {
+    std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100));
+    progressLineOpen = true;
+  });
+}
+
+void endProgressLine() {
+  if (progressLineOpen.exchange(false)) std::fprintf(stderr, "\n");
+}
+
 int refusingBadInput(const std::function<int()>& body) {
   try {
     return body();
   } catch (const dicom::ImportError& e) {
+    endProgressLine();
     std::cerr << "motiontf: " << e.what() << "\n";
   } catch (const phantom::SceneError& e) {
+    endProgressLine();
     std::cerr << "motiontf: " << e.what() << "\n";
   } catch (const std::invalid_argument& e) {
+    endProgressLine();
     std::cerr << "motiontf: " << e.what() << "\n";
   }
   return 2;

@@ -30,6 +30,12 @@ int refusingBadInput(const std::function<int()>& body);
 // that exists above it is the one that must take it.
 void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder = false);
 
+// Progress on stderr as one line that rewrites itself ("what  NN%"), and its
+// end: a newline where such a line is open, so that what comes next (a
+// result, or the sentence of a refusal or failure) starts a line of its own.
+Progress progressLine();
+void endProgressLine();
+
 // A design file, or the name of a preset (refused naming the presets).
 tf::TfDesign designFrom(const std::string& presetOrFile);
 

@@ -39,7 +39,7 @@ int runExport(const ExportArgs& a) {
     o.validate();
     // An unknown format, or a folder that cannot take the loop, is refused before any work.
     requireWritableFolderFor(a.out, render::loopFormatFor(a.out) == render::LoopFormat::PngFrames);
-    Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
+    Progress progress = progressLine();
     CancelOnSignals cancelOnSignals(progress);
     HeadlessGui headless;
     try {
@@ -50,17 +50,19 @@ int runExport(const ExportArgs& a) {
       if (needsMotion) {
         bool cached = false;
         auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(loaded->cine, flow::FlowParams{}, progress, &cached));
-        std::fprintf(stderr, "\n%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
+        endProgressLine();
+        std::fprintf(stderr, "%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
         study->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
       }
       const gui::LoopResult r = gui::exportLoop(study, o, a.out, progress);
-      std::fprintf(stderr, "\n");
+      endProgressLine();
       std::printf("Exported %zu frames (%d beat%s, %.3f frames/s, %dx%d, %s, chain of flow %s) in %.1f s (casting and composing %.1f s): %s\n", r.frames, o.beats,
                   o.beats == 1 ? "" : "s", r.fps, r.width, r.height, render::loopFormatName(r.format), o.compose.chain ? "on" : "off", r.seconds, r.castSeconds,
                   a.out.c_str());
       return 0;
     } catch (const Cancelled&) {
-      std::fprintf(stderr, "\nmotiontf: export cancelled; %s was not written\n", a.out.c_str());
+      endProgressLine();
+      std::fprintf(stderr, "motiontf: export cancelled; %s was not written\n", a.out.c_str());
       return 130;
     }
   });

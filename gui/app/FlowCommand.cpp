@@ -52,11 +52,11 @@ int runFlow(const FlowArgs& a) {
     auto [cine, truth, scan] = loadStudyOrScene(a.input);
     std::error_code ec;
     if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
-    Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
+    Progress progress = progressLine();
     bool fromCache = false;
     flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)
                                      : flow::cachedMotion(cine, p, progress, &fromCache);
-    std::fprintf(stderr, "\n");
+    endProgressLine();
     const auto nt = m.field.geometry.size[3];
     writeFolderAtomically(a.out, [&](const fs::path& tmp) {
       // One after the other: ITK's writers set up process-wide singletons on

@@ -49,11 +49,12 @@ int runRender(const RenderArgs& a) {
     const auto& g = cine.geometry();
     if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
     auto study = std::make_shared<render::StudyInputs>(cine, loaded);
-    Progress progress([](double f, const std::string& what) { std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100)); });
+    Progress progress = progressLine();
     if (design.usesMotion() || !a.motionOut.empty() || (!a.cineOut.empty() && cs.chain)) {
       bool cached = false;
       auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(cine, flow::FlowParams{}, progress, &cached));
-      std::fprintf(stderr, "\n%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
+      endProgressLine();
+      std::fprintf(stderr, "%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
       study->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
     }
     if (loaded->truth) study->setLabels([loaded](std::size_t t) { return loaded->truth->labelsOf(t); }, phantom::Myocardium);

@@ -1,6 +1,7 @@
 // motiontf: the command-line entry points and the standalone window around
 // the embeddable viewer (`motiontf`, `motiontf DIR`, `motiontf --demo`).
 #include "Allocator.h"
+#include "CommandSupport.h"
 #include "Commands.h"
 
 #include <CLI/CLI.hpp>
@@ -205,6 +206,7 @@ int main(int argc, char** argv) {
     if (*anonymiseCmd) return motiontf::app::runAnonymise(anonymise);
     return motiontf::app::runWindow(window);
   } catch (const std::exception& e) {
+    motiontf::app::endProgressLine();
     std::cerr << "motiontf: " << e.what() << "\n";
     return 1;
   }
