@@ -77,16 +77,21 @@ int runFlow(const FlowArgs& a) {
                 100.0 * double(unsolved) / double(cine.geometry().voxelsPerPhase() * nt));
     for (const auto& w : m.warnings) std::printf("  note: %s\n", w.c_str());
     if (truth) {
-      std::vector<double> e;
+      // Beside what no motion at all would score (the truth's own length), for scale.
+      std::vector<double> e, none;
       for (std::size_t t = 0; t < nt; ++t)
         for (std::size_t i = 0; i < cine.geometry().voxelsPerPhase(); ++i)
           if (truth->labelsOf(t)[i] == phantom::Myocardium) {
             const float* u = truth->displacement.phase(t) + 3 * i;
             const float* v = m.field.phase(t) + 3 * i;
             e.push_back(std::hypot(u[0] - v[0], u[1] - v[1], u[2] - v[2]));
+            none.push_back(std::hypot(u[0], u[1], u[2]));
           }
-      std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
-      std::printf("  against the phantom's truth: myocardium end-point error median %.3f mm\n", e[e.size() / 2]);
+      if (!e.empty()) {
+        std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
+        std::nth_element(none.begin(), none.begin() + long(none.size() / 2), none.end());
+        std::printf("  against the phantom's truth: myocardium end-point error median %.3f mm (no motion: %.3f mm)\n", e[e.size() / 2], none[none.size() / 2]);
+      }
     }
     return 0;
   });

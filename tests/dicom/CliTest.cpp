@@ -6,6 +6,8 @@
 #include "TestData.h"
 
 #include <gtest/gtest.h>
+
+#include <cstdio>
 #include <nlohmann/json.hpp>
 
 #include <fstream>
@@ -131,7 +133,14 @@ TEST(Cli, FlowOnASceneWritesFieldsAndComparesWithTruth) {
                               shellQuote((dir.path / "flow").string()) + " 2>&1");
   ASSERT_EQ(rc, 0) << out;
   EXPECT_TRUE(fs::exists(dir.path / "flow" / "displacement_t03.mha"));
-  EXPECT_NE(out.find("myocardium end-point error median"), std::string::npos) << out;
+  // The error it reports against the truth, beside no motion's: well below it.
+  double error = -1, none = -1;
+  const auto at = out.find("myocardium end-point error median ");
+  ASSERT_NE(at, std::string::npos) << out;
+  ASSERT_EQ(std::sscanf(out.c_str() + at, "myocardium end-point error median %lf mm (no motion: %lf mm)", &error, &none), 2) << out;
+  EXPECT_GT(none, 0.2) << out << " (the scene moves)";
+  EXPECT_GE(error, 0) << out;
+  EXPECT_LT(error, 0.6 * none) << out;  // 0.50 of it on this coarse grid, with four phases to the beat
   auto [rc2, again] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " flow " + shellQuote(scene.string()) + " --out " +
                                  shellQuote((dir.path / "flow2").string()) + " 2>&1");
   ASSERT_EQ(rc2, 0) << again;

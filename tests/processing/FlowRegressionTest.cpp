@@ -58,26 +58,39 @@ bench::PhantomFlowMetrics farneback(const char* scene) {
   return onBenchmarkPairs(scene, [](const flow::Volume& a, const flow::Volume& b, double) { return bench::opencvFarnebackPerSlice(a, b); });
 }
 
+// No motion at all: what a peer that failed silently (zeros) would score.
+// Ours and the peer must each do far better, so that "ours <= peer" is
+// never won against a broken peer.
+bench::PhantomFlowMetrics zeroField(const char* scene) {
+  return onBenchmarkPairs(scene, [](const flow::Volume& a, const flow::Volume&, double) { return std::vector<float>(3 * a.data.size(), 0.0f); });
+}
+
 double myocardiumMedian(const char* scene, flow::FlowParams p) { return ours(scene, p).myoMedian; }
 
 } // namespace
 
 TEST(FlowRegression, ThroughPlaneNoWorseThanItkDemons) {
-  const double us = ours("through-plane").myoMedian, them = demons("through-plane").myoMedian;
-  std::printf("through-plane: myocardium EPE median ours %.3f mm, ITK demons %.3f mm\n", us, them);
+  const double us = ours("through-plane").myoMedian, them = demons("through-plane").myoMedian, none = zeroField("through-plane").myoMedian;
+  std::printf("through-plane: myocardium EPE median ours %.3f mm, ITK demons %.3f mm, no motion %.3f mm\n", us, them, none);
   EXPECT_LE(us, them);
+  EXPECT_LT(them, 0.6 * none) << "the peer barely moved";
+  EXPECT_LT(us, 0.6 * none);
 }
 
 TEST(FlowRegression, CleanBeatsItkDemons) {
-  const double us = ours("clean").myoMedian, them = demons("clean").myoMedian;
-  std::printf("clean: myocardium EPE median ours %.3f mm, ITK demons %.3f mm\n", us, them);
+  const double us = ours("clean").myoMedian, them = demons("clean").myoMedian, none = zeroField("clean").myoMedian;
+  std::printf("clean: myocardium EPE median ours %.3f mm, ITK demons %.3f mm, no motion %.3f mm\n", us, them, none);
   EXPECT_LT(us, them);
+  EXPECT_LT(them, 0.6 * none) << "the peer barely moved";
+  EXPECT_LT(us, 0.6 * none);
 }
 
 TEST(FlowRegression, NoisyInPlaneWithinAFifthOfFarneback) {
-  const double us = ours("noisy").myoInPlaneMedian, them = farneback("noisy").myoInPlaneMedian;
-  std::printf("noisy: myocardium in-plane EPE median ours %.3f mm, OpenCV Farneback per slice %.3f mm\n", us, them);
+  const double us = ours("noisy").myoInPlaneMedian, them = farneback("noisy").myoInPlaneMedian, none = zeroField("noisy").myoInPlaneMedian;
+  std::printf("noisy: myocardium in-plane EPE median ours %.3f mm, OpenCV Farneback per slice %.3f mm, no motion %.3f mm\n", us, them, none);
   EXPECT_LE(us, 1.2 * them);
+  EXPECT_LT(them, 0.6 * none) << "the peer barely moved";
+  EXPECT_LT(us, 0.6 * none);
 }
 
 // A level that solves z on thick slices takes one step

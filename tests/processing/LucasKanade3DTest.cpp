@@ -483,9 +483,12 @@ TEST(LucasKanade3D, StudyMotionIsCyclicAndCancellable) {
     std::printf("pair %zu: error %.3f mm, zero field %.3f mm\n", t, err[t], zero[t]);
     all += err[t], none += zero[t];
   }
-  // Over the cycle the flow beats no motion; pairs with well under a voxel
-  // of motion (2 mm voxels here) may not, the wrap pair among them.
-  EXPECT_LT(all, 0.85 * none);  EXPECT_LT(err[9], 1.5 * others) << "wrap-around pair vs the rest";
+  // Over the cycle the flow beats no motion by far (0.38 of its error here);
+  // pairs with well under a voxel of motion (2 mm voxels here) may not, but
+  // the wrap pair must (0.64 here), and be no worse than the rest.
+  EXPECT_LT(all, 0.5 * none);
+  EXPECT_LT(err[9], 0.8 * zero[9]) << "wrap-around pair vs no motion";
+  EXPECT_LT(err[9], 1.5 * others) << "wrap-around pair vs the rest";
   // Before the cycle is closed, it is exactly the flow of phase 9 onto phase 0.
   FlowParams open;
   open.cycleClosure = false;

@@ -250,9 +250,15 @@ TEST(Phantom, CavityVolumeFollowsTheScenesCurve) {
       if (measured[t] < measured[es]) es = t;
     }
     EXPECT_NEAR(measured[0], ph.cavityVolumeMm3[0], 0.05 * ph.cavityVolumeMm3[0]) << name;
-    // End-systole at about a third of the cycle.
+    // End-systole at about a third of the cycle, and the ejection fraction
+    // the scene asks for, counted (not through the same contraction curve).
     EXPECT_NEAR(double(es) / double(g.size[3]), 0.35, 0.05) << name;
+    EXPECT_NEAR(1 - measured[es] / measured[0], ef, std::string(name) == "clean" ? 0.03 : 0.07) << name << ": the counted ejection fraction";
   }
+  // The curve itself: at rest at end-diastole, fully contracted at end-systole.
+  CycleShape shape;
+  EXPECT_NEAR(contraction(0.0, shape), 0.0, 1e-9);
+  EXPECT_NEAR(contraction(shape.endSystole, shape), 1.0, 1e-9);
 }
 
 TEST(Phantom, StaticDistractorsHaveExactlyZeroDisplacement) {

@@ -41,7 +41,10 @@ TEST(PyrLKCrossCheck, RealSunnybrookSliceAtCorners) {
   std::vector<float> err;
   cv::calcOpticalFlowPyrLK(a8, b8, corners, tracked, status, err, cv::Size(13, 13), 2,
                            cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.001));
-  std::vector<double> diff;
+  // At corners that move (OpenCV's motion over 0.3 px): most corners of a
+  // slice sit in still tissue, where any flow that stays near 0, an all-zero
+  // field included, would agree. There a zero field must disagree.
+  std::vector<double> diff, zero;
   for (size_t k = 0; k < corners.size(); ++k) {
     if (!status[k]) continue;
     const int x = int(std::lround(corners[k].x)), y = int(std::lround(corners[k].y));
@@ -51,11 +54,16 @@ TEST(PyrLKCrossCheck, RealSunnybrookSliceAtCorners) {
     // Ours in mm at the voxel nearest the corner; OpenCV in pixels at the sub-pixel corner.
     const double ux = ours.displacementMm[3 * i] / g.spacingMm[0], uy = ours.displacementMm[3 * i + 1] / g.spacingMm[1];
     const double cx = tracked[k].x - corners[k].x, cy = tracked[k].y - corners[k].y;
+    if (std::hypot(cx, cy) <= 0.3) continue;
     diff.push_back(std::hypot(ux - cx, uy - cy));
+    zero.push_back(std::hypot(cx, cy));
   }
   ASSERT_GT(diff.size(), 20u);
   std::sort(diff.begin(), diff.end());
-  const double median = diff[diff.size() / 2];
-  std::printf("PyrLK cross-check: %zu corners, |ours - OpenCV| median %.3f px, 75th %.3f px\n", diff.size(), median, diff[diff.size() * 3 / 4]);
+  std::sort(zero.begin(), zero.end());
+  const double median = diff[diff.size() / 2], zeroMedian = zero[zero.size() / 2];
+  std::printf("PyrLK cross-check: %zu moving corners, |ours - OpenCV| median %.3f px, 75th %.3f px; a zero field's median %.3f px\n", diff.size(), median,
+              diff[diff.size() * 3 / 4], zeroMedian);
   EXPECT_LT(median, 0.1);
+  EXPECT_LT(median, 0.3 * zeroMedian);
 }

@@ -47,6 +47,21 @@ double concentration(const bench::ContouredStudy& s, Attributes& a, Attribute wh
   return n ? sum / n : 0;
 }
 
+// mu must find the heart better than either of its parts does alone: the
+// evidence (ev) and the speed without the evidence (mu of the same field
+// with no evidence) are each measured the same way, and mu must beat both
+// by a tenth. A mu that dropped either part would then fail.
+void expectMuBeatsItsParts(const bench::ContouredStudy& study, const MotionField4D& field, double cMu, const std::string& what) {
+  Attributes withEvidence(study.cine, [&]() -> const MotionField4D& { return field; });
+  MotionField4D speedOnly = field;
+  speedOnly.evidence.clear();
+  Attributes withoutEvidence(study.cine, [&]() -> const MotionField4D& { return speedOnly; });
+  const double cEv = concentration(study, withEvidence, Attribute::ev), cSpeed = concentration(study, withoutEvidence, Attribute::mu);
+  std::printf("%s: mass concentration in the epicardium: ev alone %.2f, speed alone %.2f, mu %.2f\n", what.c_str(), cEv, cSpeed, cMu);
+  EXPECT_GT(cMu, 1.1 * cEv) << what << ": mu finds the heart no better than its evidence alone";
+  EXPECT_GT(cMu, 1.1 * cSpeed) << what << ": mu finds the heart no better than the speed alone";
+}
+
 struct Distances {
   double none = 0, ours = 0, farneback = 0, dis = 0;
 };
@@ -89,6 +104,11 @@ TEST_P(RealHeartMotion, BeatsFarnebackAndDisOnExpertContoursAndMuFindsTheHeart) 
   const double cMu = concentration(study, a, Attribute::mu), cI = concentration(study, still, Attribute::I);
   std::printf("%s: mass concentration in the epicardium: mu %.2f, I %.2f\n", GetParam(), cMu, cI);
   EXPECT_GT(cMu, 3 * cI);
+  // And at least twice what mu gave when the goal was set (its window's
+  // motion, normalised over every voxel: 9.35 and 2.97, measured then).
+  const double before = std::string(GetParam()) == "SCD0000101" ? 9.35 : 2.97;
+  EXPECT_GE(cMu, 2 * before);
+  expectMuBeatsItsParts(study, ours, cMu, GetParam());
 }
 
 TEST_P(RealHeartMotion, WithCoarserPixelsStillBeatsFarnebackAndDis) {
@@ -118,6 +138,7 @@ TEST_P(RealHeartMotion, WithHalfThePhasesMuStillFindsTheHeart) {
   const double cMu = concentration(study, a, Attribute::mu), cI = concentration(study, still, Attribute::I);
   std::printf("%s, half the phases: mass concentration in the epicardium: mu %.2f, I %.2f\n", GetParam(), cMu, cI);
   EXPECT_GT(cMu, 3 * cI);
+  expectMuBeatsItsParts(study, ours.field, cMu, std::string(GetParam()) + ", half the phases");
 }
 
 INSTANTIATE_TEST_SUITE_P(Sunnybrook, RealHeartMotion, ::testing::Values("SCD0000101", "SCD0000301"));
