@@ -394,14 +394,26 @@ TEST(BadInput, BitsAllocatedOneTwelveAndThirtyTwo) {
     });
     expectNamed(importInChild(s.folder), s.name(11), c.reason);
   }
-  {  // 32 bits with the pixels for 32 bits: a valid encoding, read as such.
+  {  // 32 bits with the pixels for 32 bits: a valid encoding, read as such: the same voxels as in 16 bits.
+    std::uint64_t undamaged = 0;
+    {
+      Series plain;
+      const Outcome o = importInChild(plain.folder);
+      ASSERT_TRUE(o.loaded) << describe(o);
+      undamaged = o.hash;
+    }
     Series s;
     editAll(s, [](DcmDataset& d) {
       const Uint16* px = nullptr;
       unsigned long count = 0;
       d.findAndGetUint16Array(DCM_PixelData, px, &count);
+      Uint16 pixelRepresentation = 0;
+      d.findAndGetUint16(DCM_PixelRepresentation, pixelRepresentation);
       std::vector<Uint16> words(count * 2, 0);
-      for (unsigned long i = 0; i < count; ++i) words[2 * i] = px[i];  // little-endian 32-bit values
+      for (unsigned long i = 0; i < count; ++i) {  // little-endian 32-bit values, sign-extended where the pixels are signed
+        words[2 * i] = px[i];
+        words[2 * i + 1] = pixelRepresentation == 1 && (px[i] & 0x8000) ? 0xFFFF : 0;
+      }
       d.putAndInsertUint16(DCM_BitsAllocated, 32);
       d.putAndInsertUint16(DCM_BitsStored, 32);
       d.putAndInsertUint16(DCM_HighBit, 31);
@@ -410,6 +422,7 @@ TEST(BadInput, BitsAllocatedOneTwelveAndThirtyTwo) {
     const Outcome o = importInChild(s.folder);
     ASSERT_TRUE(o.finished && !o.crashed) << o.how;
     EXPECT_TRUE(o.loaded) << describe(o);
+    EXPECT_EQ(o.hash, undamaged) << "the 32-bit pixels were not read as the values they hold";
   }
 }
 

@@ -147,18 +147,22 @@ TEST(Attributes, GradientIsInPhysicalUnits) {
   CineGeometry g;
   g.size = {16, 12, 5, 2};
   g.spacingMm = {0.5, 2.0, 8.0};
-  Cine4D c(g);
-  // I = x (mm) / 7.5 along x: |grad I| = 1/7.5 per mm after normalisation.
-  for (size_t t = 0; t < 2; ++t)
-    for (size_t z = 0; z < 5; ++z)
-      for (size_t y = 0; y < 12; ++y)
-        for (size_t x = 0; x < 16; ++x) c.phase(t)[(z * 12 + y) * 16 + x] = float(x);
-  Attributes a(c, nullptr);
-  const auto gIVolume = a.get(Attribute::gI, 0);
-  const auto& gI = *gIVolume;
-  const double range = a.intensityHigh() - a.intensityLow();  // percentiles of 0..15
-  EXPECT_NEAR(gI[(2 * 12 + 6) * 16 + 8], 1.0 / range / 0.5, 1e-5);
-  EXPECT_THROW(a.get(Attribute::mu, 0), std::logic_error);
+  // I = the voxel index along one axis at a time: |grad I| = 1 / (the
+  // normalisation's range * that axis's spacing) per mm, each axis by its own spacing.
+  for (int axis = 0; axis < 3; ++axis) {
+    SCOPED_TRACE(axis);
+    Cine4D c(g);
+    for (size_t t = 0; t < 2; ++t)
+      for (size_t z = 0; z < 5; ++z)
+        for (size_t y = 0; y < 12; ++y)
+          for (size_t x = 0; x < 16; ++x) c.phase(t)[(z * 12 + y) * 16 + x] = float(axis == 0 ? x : axis == 1 ? y : z);
+    Attributes a(c, nullptr);
+    const auto gIVolume = a.get(Attribute::gI, 0);
+    const auto& gI = *gIVolume;
+    const double range = a.intensityHigh() - a.intensityLow();  // percentiles of the indices
+    EXPECT_NEAR(gI[(2 * 12 + 6) * 16 + 8], 1.0 / range / g.spacingMm[size_t(axis)], 1e-5);
+    EXPECT_THROW(a.get(Attribute::mu, 0), std::logic_error);
+  }
 }
 
 // A motion field that does not fit the study (another phase count, or
