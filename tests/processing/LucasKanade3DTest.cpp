@@ -194,7 +194,15 @@ TEST(LucasKanade3D, PureNoiseStaysFiniteAndBounded) {
         ASSERT_LE(std::abs(f.displacementMm[3 * i + size_t(c)]), reach[size_t(c)] + 1e-3) << name(b) << " axis " << c;
         largest[c] = std::max(largest[c], double(std::abs(f.displacementMm[3 * i + size_t(c)])));
       }
-    std::printf("%s: largest |v| on noise %.2f %.2f %.2f mm, reach %.2f %.2f %.2f mm\n", name(b), largest[0], largest[1], largest[2], reach[0], reach[1], reach[2]);
+    // And, with nothing coherent to follow, the flow of most voxels stays
+    // far inside that reach: under a pixel (half a pixel here; a solver that
+    // diverged on noise would stay within the reach but not within this).
+    std::vector<double> speed(I.count());
+    for (size_t i = 0; i < I.count(); ++i) speed[i] = std::hypot(f.displacementMm[3 * i], f.displacementMm[3 * i + 1], f.displacementMm[3 * i + 2]);
+    std::nth_element(speed.begin(), speed.begin() + long(speed.size() / 2), speed.end());
+    std::printf("%s: largest |v| on noise %.2f %.2f %.2f mm, reach %.2f %.2f %.2f mm; median |v| %.3f mm\n", name(b), largest[0], largest[1], largest[2], reach[0],
+                reach[1], reach[2], speed[speed.size() / 2]);
+    EXPECT_LT(speed[speed.size() / 2], 1.4) << name(b);
   }
 }
 
