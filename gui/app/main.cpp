@@ -6,7 +6,29 @@
 
 #include <CLI/CLI.hpp>
 
+#include <charconv>
 #include <iostream>
+
+namespace {
+
+// --size W H: two whole numbers of pixels, each 1 to 16384; anything else
+// ("abc", "1e3", "5x", a number past int) is refused by the parser in one line.
+void addSizeOption(CLI::App* cmd, int& width, int& height, const std::string& help) {
+  cmd->add_option_function<std::vector<int>>(
+         "--size", [&width, &height](const std::vector<int>& v) { width = v[0], height = v[1]; }, help)
+      ->expected(2)
+      ->check(CLI::Validator(
+          [](std::string& text) {
+            int v = 0;
+            const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+            if (ec != std::errc() || end != text.data() + text.size() || v < 1 || v > 16384)
+              return "'" + text + "': give the width and height as two whole numbers of pixels, each 1 to 16384";
+            return std::string();
+          },
+          "W H"));
+}
+
+} // namespace
 
 int main(int argc, char** argv) {
   motiontf::tuneAllocatorForLargeBlocks();
@@ -66,12 +88,16 @@ int main(int argc, char** argv) {
   renderCmd->add_option("--history", render.history, "chain of flow: frames in the queue (1-16)")->capture_default_str();
   renderCmd->add_flag("--no-chain", render.noChain, "write the raw colour buffers, not the composed frames");
   renderCmd->add_option("--design", render.design, "a preset name (see resources/presets) or a design .json")->capture_default_str();
-  renderCmd->add_option("--phase", render.phase, "cardiac phase (0-based)")->capture_default_str();
-  renderCmd->add_option("--size", [&render](const CLI::results_t& r) {
-    if (r.size() != 2) return false;
-    render.width = std::stoi(r[0]), render.height = std::stoi(r[1]);
-    return true;
-  }, "width and height in pixels (default 512 512)")->expected(2);
+  renderCmd->add_option("--phase", render.phase, "cardiac phase (0-based)")
+      ->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& text) {
+            unsigned long v = 0;
+            const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+            return ec != std::errc() || end != text.data() + text.size() ? "'" + text + "': give the phase as a whole number, 0 for the first" : std::string();
+          },
+          "PHASE"));
+  addSizeOption(renderCmd, render.width, render.height, "width and height in pixels (default 512 512)");
   renderCmd->add_option("--azimuth", render.azimuth, "camera azimuth in degrees")->capture_default_str();
   renderCmd->add_option("--elevation", render.elevation, "camera elevation in degrees")->capture_default_str();
   renderCmd->add_option("--step", render.step, "ray step as a fraction of the smallest voxel spacing")->capture_default_str();
@@ -86,11 +112,7 @@ int main(int argc, char** argv) {
   exportCmd->add_option("input", exportArgs.input, "study folder, scene file or built-in scene name")->required();
   exportCmd->add_option("--design", exportArgs.designs, "a preset name or a design .json; give it 2 or 4 times for a side-by-side loop")->required();
   exportCmd->add_option("--out", exportArgs.out, "*.mp4 (H.264), *.webm (VP9), *.apng (a browser loop), *.dcm (DICOM secondary capture) or a folder (PNG frames)")->required();
-  exportCmd->add_option("--size", [&exportArgs](const CLI::results_t& r) {
-    if (r.size() != 2) return false;
-    exportArgs.width = std::stoi(r[0]), exportArgs.height = std::stoi(r[1]);
-    return true;
-  }, "width and height of the loop in pixels (default 1280 720)")->expected(2);
+  addSizeOption(exportCmd, exportArgs.width, exportArgs.height, "width and height of the loop in pixels (default 1280 720)");
   exportCmd->add_option("--beats", exportArgs.beats, "cardiac cycles in the loop")->capture_default_str();
   auto* fpsOpt = exportCmd->add_option("--fps", exportArgs.fps, "frames per second (fractions allowed; default: real time)");
   exportCmd->add_option("--slowdown", exportArgs.slowdown, "real time slowed down by this factor")->excludes(fpsOpt);
@@ -110,11 +132,7 @@ int main(int argc, char** argv) {
   processCmd->add_option("--out", process.out, "the study's output folder (replaced as a whole when inputs or parameters changed)")->required();
   processCmd->add_option("--name", process.name, "how summary.json names the input (default: its folder name; withheld if it repeats the patient's identity)");
   processCmd->add_option("--format", process.format, "mp4, webm, apng, dcm (DICOM secondary capture) or png (a folder of frames)")->capture_default_str();
-  processCmd->add_option("--size", [&process](const CLI::results_t& r) {
-    if (r.size() != 2) return false;
-    process.width = std::stoi(r[0]), process.height = std::stoi(r[1]);
-    return true;
-  }, "width and height of the loops in pixels (default 512 512)")->expected(2);
+  addSizeOption(processCmd, process.width, process.height, "width and height of the loops in pixels (default 512 512)");
   processCmd->add_option("--beats", process.beats, "cardiac cycles per loop")->capture_default_str();
   processCmd->add_option("--history", process.history, "chain of flow: frames composed (1-16)")->capture_default_str();
   processCmd->add_flag("--no-chain", process.noChain, "raw frames, not composed through the chain of flow");
@@ -129,11 +147,7 @@ int main(int argc, char** argv) {
   batchCmd->add_option("--out", batch.out, "the cohort's output folder");
   batchCmd->add_option("--jobs", batch.jobs, "studies at a time")->capture_default_str();
   batchCmd->add_option("--format", batch.format, "as for process")->capture_default_str();
-  batchCmd->add_option("--size", [&batch](const CLI::results_t& r) {
-    if (r.size() != 2) return false;
-    batch.width = std::stoi(r[0]), batch.height = std::stoi(r[1]);
-    return true;
-  }, "width and height of the loops in pixels (default 512 512)")->expected(2);
+  addSizeOption(batchCmd, batch.width, batch.height, "width and height of the loops in pixels (default 512 512)");
   batchCmd->add_option("--beats", batch.beats, "cardiac cycles per loop")->capture_default_str();
   batchCmd->add_flag("--no-chain", batch.noChain, "raw frames, not composed through the chain of flow");
   batchCmd->add_flag("--list", batch.list, "print the studies found, with their labels, as JSON, and stop (for workflow engines)");
@@ -174,7 +188,10 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version end well; a command line that could not be
+    // parsed is bad input, exit status 2 as every command documents.
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
   }
   try {
     if (*infoCmd && device) return motiontf::app::runDevice();
