@@ -220,6 +220,10 @@ int runBatch(const BatchArgs& a) {
     if (a.out.empty()) throw std::invalid_argument("give --out, the folder the studies' results go into");
     if (a.designs.empty()) throw std::invalid_argument("give at least one --design");
     if (a.jobs < 1 || a.jobs > 256) throw std::invalid_argument("--jobs must be 1 to 256");
+    // The request is the same for every study: refused once, before any study's results are touched.
+    ProcessArgs each;
+    each.designs = a.designs, each.format = a.format, each.width = a.width, each.height = a.height, each.beats = a.beats, each.noChain = a.noChain;
+    checkProcessRequest(each);
     fs::create_directories(a.out);
     const fs::path exe = selfExecutable();
 

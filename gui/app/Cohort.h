@@ -22,6 +22,13 @@ enum ProcessExit : int {
   kProcessCancelled = 130  // SIGINT or SIGTERM: nothing of this run is left behind
 };
 
+struct ProcessArgs;
+
+// The request of a `process` run, before any study is read: its designs,
+// format and loop options. Throws std::invalid_argument with the sentence
+// that refuses it. `batch` asks it once for all its studies.
+void checkProcessRequest(const ProcessArgs& a);
+
 // The files a study's output folder holds besides its loops.
 inline constexpr const char* kSummaryFile = "summary.json";
 inline constexpr const char* kDoneMarker = ".motiontf-done.json";

@@ -140,6 +140,25 @@ std::string extensionOf(const std::string& format) {
   throw std::invalid_argument("--format " + format + ": choose mp4, webm, apng, dcm or png");
 }
 
+struct Request {
+  std::string ext;
+  std::vector<tf::TfDesign> designs;
+  gui::LoopOptions base;  // the first design's tile; each loop puts its own design in it
+};
+
+Request request(const ProcessArgs& a) {
+  Request r;
+  r.ext = extensionOf(a.format);
+  for (const auto& d : a.designs) r.designs.push_back(designFrom(d));
+  if (r.designs.empty()) throw std::invalid_argument("give at least one --design");
+  r.base.tiles.push_back({r.designs.front(), a.azimuth, a.elevation, std::nullopt, 0});
+  r.base.width = a.width, r.base.height = a.height, r.base.beats = a.beats;
+  r.base.compose.chain = !a.noChain;
+  r.base.compose.history = a.history;
+  r.base.validate();
+  return r;
+}
+
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   const auto k = std::size_t(std::clamp(q, 0.0, 1.0) * double(v.size() - 1));
@@ -244,6 +263,8 @@ void replaceFolder(const fs::path& stage, const fs::path& out) {
 
 } // namespace
 
+void checkProcessRequest(const ProcessArgs& a) { (void)request(a); }
+
 int runProcess(const ProcessArgs& a) {
   const auto t0 = Clock::now();
   const fs::path out = fs::absolute(a.out).lexically_normal();
@@ -319,18 +340,20 @@ int runProcess(const ProcessArgs& a) {
   };
 
   HeadlessGui headless;
+  // The request itself (designs, format, loop options) is checked before the
+  // study or --out is touched: a mistyped argument is refused, and a finished
+  // result in --out stays as it was.
+  std::string ext;
+  std::vector<tf::TfDesign> designs;
+  gui::LoopOptions base;
   try {
-    const std::string ext = extensionOf(a.format);
-    std::vector<tf::TfDesign> designs;
-    for (const auto& d : a.designs) designs.push_back(designFrom(d));
-    if (designs.empty()) throw std::invalid_argument("give at least one --design");
-    gui::LoopOptions base;
-    base.tiles.push_back({designs.front(), a.azimuth, a.elevation, std::nullopt, 0});
-    base.width = a.width, base.height = a.height, base.beats = a.beats;
-    base.compose.chain = !a.noChain;
-    base.compose.history = a.history;
-    base.validate();
-
+    const Request r = request(a);
+    ext = r.ext, designs = r.designs, base = r.base;
+  } catch (const std::exception& e) {
+    std::cerr << "motiontf: " << e.what() << " (" << out.string() << " was left as it was)\n";
+    return kProcessBadInput;
+  }
+  try {
     const flow::FlowParams flowParams;
     json params = {{"designs", json::array()}, {"format", a.format}, {"size", {a.width, a.height}}, {"beats", a.beats},
                    {"history", a.history}, {"chain", !a.noChain}, {"azimuth", a.azimuth}, {"elevation", a.elevation},

@@ -40,6 +40,11 @@ grep -q '"failed: bad input"' "$scratch/bad/summary.json" || fail "the broken st
 [ -f "$scratch/bad/.motiontf-done.json" ] && fail "a failed study got a done-marker"
 "$bin" process "$studies/heart-a/dicom" --design no-such-design --out "$scratch/bad-design" > /dev/null 2>&1
 [ $? = 2 ] || fail "an unknown design did not exit 2"
+# A mistyped request over a finished result is refused and leaves it as it was.
+"$bin" process "$studies/heart-a/dicom" --design fig8c-motion-times-intnsity --size 96 96 --out "$scratch/one" > "$scratch/p6.log" 2>&1
+[ $? = 2 ] || fail "a mistyped design over a finished result did not exit 2"
+[ -f "$scratch/one/.motiontf-done.json" ] && [ "$(ls "$scratch/one" | grep -c '^loop-')" = 1 ] || fail "a mistyped design removed a finished result: $(ls -a "$scratch/one")"
+grep -q "was left as it was" "$scratch/p6.log" || fail "the refusal did not say the result was kept: $(cat "$scratch/p6.log")"
 touch "$scratch/a-file"
 "$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/a-file/out" > "$scratch/p5.log" 2>&1
 code=$?
@@ -107,6 +112,11 @@ done
 grep -q ',heart-a/dicom,done,' "$csv" || fail "a phantom's name is not its folder: $(cat "$csv")"
 /usr/bin/python3 -c "import sys; sys.exit(0 if 1 < float(sys.argv[1]) < 20 else 1)" "$(csv_field "$csv" "$real_label" motion_peak_mm)" \
   || fail "the real series' peak motion is $(csv_field "$csv" "$real_label" motion_peak_mm) mm"
+
+# A batch with a mistyped design is refused once, and every finished study stays.
+"$bin" batch "$studies" --design fig8c-motion-times-intnsity --out "$out" > "$scratch/b3.log" 2>&1
+[ $? = 2 ] || fail "a batch with a mistyped design did not exit 2: $(cat "$scratch/b3.log")"
+[ "$(ls "$out"/*/.motiontf-done.json | wc -l)" = 4 ] || fail "a batch with a mistyped design removed finished studies"
 
 echo "== Snakemake over the same folder"
 snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-work" \
