@@ -49,10 +49,16 @@ int runFlow(const FlowArgs& a) {
     p.smoothSweeps = a.sweeps;
     p.finestInPlane = !a.finestSolvesZ;
     p.validate();
-    auto [cine, truth, scan] = loadStudyOrScene(a.input);
     std::error_code ec;
-    if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
+    if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::invalid_argument(a.out.string() + " already exists and is not empty; choose a new folder.");
+    requireWritableFolderFor(a.out, true);
+    // Ctrl-C and SIGTERM cancel from here on (before the loader or the
+    // OpenCL runtime start threads): the motion stops, and a folder half
+    // written is removed.
     Progress progress = progressLine();
+    CancelOnSignals cancelOnSignals(progress);
+    try {
+    auto [cine, truth, scan] = loadStudyOrScene(a.input);
     bool fromCache = false;
     flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)
                                      : flow::cachedMotion(cine, p, progress, &fromCache);
@@ -62,6 +68,7 @@ int runFlow(const FlowArgs& a) {
       // One after the other: ITK's writers set up process-wide singletons on
       // first use, which two threads at once corrupt (a hang at exit).
       for (std::size_t t = 0; t < nt; ++t) {
+        progress.checkCancelled();
         char name[64];
         std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
         writeDisplacementMha(m.field, t, tmp / name);
@@ -94,6 +101,11 @@ int runFlow(const FlowArgs& a) {
       }
     }
     return 0;
+    } catch (const Cancelled&) {
+      endProgressLine();
+      std::fprintf(stderr, "motiontf: flow cancelled; %s was not written\n", a.out.c_str());
+      return 130;
+    }
   });
 }
 

@@ -44,12 +44,16 @@ int runRender(const RenderArgs& a) {
     cs.history = a.history;
     cs.chain = !a.noChain;
     cs.validate();
-    auto loaded = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(a.input));
+    // Ctrl-C and SIGTERM cancel from here on (before the loader or the
+    // OpenCL runtime start threads): nothing half written is left.
+    Progress progress = progressLine();
+    CancelOnSignals cancelOnSignals(progress);
+    try {
+    auto loaded = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(a.input, progress));
     const Cine4D& cine = loaded->cine;
     const auto& g = cine.geometry();
     if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
     auto study = std::make_shared<render::StudyInputs>(cine, loaded);
-    Progress progress = progressLine();
     if (design.usesMotion() || !a.motionOut.empty() || (!a.cineOut.empty() && cs.chain)) {
       bool cached = false;
       auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(cine, flow::FlowParams{}, progress, &cached));
@@ -67,6 +71,7 @@ int runRender(const RenderArgs& a) {
       const auto c0 = std::chrono::steady_clock::now();
       writeFolderAtomically(a.cineOut, [&](const fs::path& tmp) {
         for (std::size_t t = 0; t < T; ++t) {
+          progress.checkCancelled();
           const render::ComposedFrame f = pipeline.frame(view, t);
           char name[32];
           std::snprintf(name, sizeof name, "phase_%03zu.png", t);
@@ -103,6 +108,11 @@ int runRender(const RenderArgs& a) {
       std::printf("  heart visibility: %.1f%% of the composited opacity comes from myocardium\n", total > 0 ? 100 * heart / total : 0.0);
     }
     return 0;
+    } catch (const Cancelled&) {
+      endProgressLine();
+      std::fprintf(stderr, "motiontf: render cancelled; %s was not written\n", (a.out.empty() ? a.cineOut : a.out).c_str());
+      return 130;
+    }
   });
 }
 
