@@ -180,6 +180,72 @@ TEST(Kill, FlowKilledAnywhereLeavesNoHalfCacheEntryOrOutput) {
   EXPECT_EQ(bytesOf(dir.path / "from-cache" / "displacement_t03.mha"), bytesOf(dir.path / "reference" / "displacement_t03.mha"));
 }
 
+// Ctrl-C (SIGINT) or SIGTERM during `flow` or `render --cine`: the run
+// stops with exit status 130 (or had finished: 0), and leaves its output
+// whole or absent and no temporary beside it.
+TEST(Kill, FlowAndRenderInterruptedLeaveNothingHalfWritten) {
+  ScratchDir dir;
+  const fs::path scene = dir.path / "scene.json", cache = dir.path / "cache";
+  // A few seconds of work each, so that the signals land in every stage.
+  std::ofstream(scene) << R"({ "version": 1, "name": "interrupt-test", "seed": 3,
+    "grid": { "size": [192, 192, 10], "spacingMm": [1.5, 1.5, 8.0], "phases": 20, "rrIntervalMs": 800 },
+    "anatomy": { "leftVentricle": { "ejectionFraction": 0.6, "twistDeg": 8 } }, "effects": [] })";
+  struct Command {
+    const char* name;
+    std::vector<std::string> args;  // after the binary; the output path is appended
+    std::size_t files;              // what a whole output holds: one file per phase
+  };
+  const std::vector<Command> commands = {
+      {"flow", {"flow", scene.string(), "--no-cache", "--out"}, 20},
+      {"render --cine", {"render", scene.string(), "--design", "fig8c-motion-times-intensity", "--size", "256", "256", "--cine"}, 20}};
+  int interrupted = 0;
+  for (const Command& c : commands) {
+    // How long an uninterrupted run takes (render's motion then comes from the cache).
+    const auto started = std::chrono::steady_clock::now();
+    const std::string tag = c.name[0] == 'f' ? "flow" : "render";
+    const fs::path first = dir.path / (tag + "-whole");
+    std::string line = "MOTIONTF_CACHE_DIR=" + quoted(cache) + " " + MOTIONTF_BINARY;
+    for (const auto& a : c.args) line += " " + motiontf::test::shellQuote(a);
+    ASSERT_EQ(runCommand(line + " " + quoted(first) + " > /dev/null 2>&1").first, 0) << c.name;
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    for (int point = 0; point < 6; ++point) {
+      const int signal = point % 2 ? SIGTERM : SIGINT;
+      SCOPED_TRACE(std::string(c.name) + ", signal " + std::to_string(signal) + " at " + std::to_string(point));
+      const fs::path parent = dir.path / (tag + "-run-" + std::to_string(point));
+      fs::create_directories(parent);
+      const fs::path out = parent / "out";
+      const pid_t pid = fork();
+      ASSERT_GE(pid, 0);
+      if (pid == 0) {
+        setenv("MOTIONTF_CACHE_DIR", cache.c_str(), 1);
+        const int null = open("/dev/null", O_WRONLY);
+        dup2(null, 1);
+        dup2(null, 2);
+        std::vector<std::string> args = {"motiontf"};
+        args.insert(args.end(), c.args.begin(), c.args.end());
+        args.push_back(out.string());
+        std::vector<char*> argv;
+        for (auto& a : args) argv.push_back(a.data());
+        argv.push_back(nullptr);
+        execv(MOTIONTF_BINARY, argv.data());
+        _exit(127);
+      }
+      // Past the program's start (before it, a signal's default action ends any program), then spread over the run.
+      std::this_thread::sleep_for(std::chrono::duration<double>(0.4 + (seconds - 0.4) * 0.9 * point / 6.0));
+      kill(pid, signal);
+      int status = 0;
+      waitpid(pid, &status, 0);
+      ASSERT_TRUE(WIFEXITED(status)) << c.name << " was killed by the signal instead of stopping";
+      EXPECT_TRUE(WEXITSTATUS(status) == 130 || WEXITSTATUS(status) == 0) << c.name << " exited " << WEXITSTATUS(status);
+      interrupted += WEXITSTATUS(status) == 130;
+      EXPECT_TRUE(names(parent, true).empty()) << c.name << " left a temporary: " << *names(parent, true).begin();
+      if (fs::exists(out)) EXPECT_EQ(names(out).size(), c.files) << out << " is half written";
+      if (WEXITSTATUS(status) == 130) EXPECT_FALSE(fs::exists(out)) << "a cancelled run left its output";
+    }
+  }
+  EXPECT_GT(interrupted, 4) << "few signals landed before the runs finished";
+}
+
 TEST(Kill, SessionSaveKilledAnywhereLeavesTheLastWholeSession) {
   using namespace motiontf;
   ScratchDir dir;
