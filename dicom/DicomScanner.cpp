@@ -360,6 +360,17 @@ std::string withholdIdentityOf(const fs::path& file, const std::string& text) {
   }
 }
 
+std::string withholdIdentityWithinOf(const fs::path& file, const std::string& sentence) {
+  try {
+    DcmFileFormat ff;
+    if (loadDicomFile(ff, file, kScanMaxReadLength).bad()) return sentence;
+    DcmDataset* ds = ff.getDataset();
+    return withholdIdentityWithin(sentence, str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate));
+  } catch (const std::exception&) {
+    return sentence;
+  }
+}
+
 const SeriesScan* ScanResult::bestCine() const {
   const SeriesScan* best = nullptr;
   for (const auto& s : series) {

@@ -61,5 +61,7 @@ FileScan scanFile(const std::filesystem::path& file, const LayoutLimits& limits 
 // name, before it goes into anything we write. A file that cannot be read
 // gives `text`.
 std::string withholdIdentityOf(const std::filesystem::path& file, const std::string& text);
+// withholdIdentityWithin (StudyLabel.h) with the identity of `file`.
+std::string withholdIdentityWithinOf(const std::filesystem::path& file, const std::string& sentence);
 
 } // namespace motiontf::dicom

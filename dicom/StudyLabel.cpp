@@ -100,4 +100,23 @@ std::string withholdIdentity(const std::string& text, const std::string& patient
   return text;
 }
 
+std::string withholdIdentityWithin(const std::string& sentence, const std::string& patientName, const std::string& patientId,
+                                   const std::string& birthDate) {
+  std::string out, word;
+  auto flush = [&] {
+    if (!word.empty()) out += withholdIdentity(word, patientName, patientId, birthDate) == word ? word : "(withheld)";
+    word.clear();
+  };
+  for (char c : sentence) {
+    if (c == ' ' || c == '/' || c == '\\' || c == '\n' || c == '\t') {
+      flush();
+      out += c;
+    } else {
+      word += c;
+    }
+  }
+  flush();
+  return out;
+}
+
 } // namespace motiontf::dicom

@@ -16,4 +16,11 @@ std::string studyLabelFromUid(const std::string& studyInstanceUid);
 std::string withholdIdentity(const std::string& text, const std::string& patientName, const std::string& patientId,
                              const std::string& birthDate);
 
+// The same test word by word, for a sentence that names files: each word
+// (text between spaces or path separators) that repeats an identity string
+// becomes "(withheld)", the rest of the sentence stays. A path such as
+// "study/SCD0000101/81.dcm" keeps "study" and "81.dcm".
+std::string withholdIdentityWithin(const std::string& sentence, const std::string& patientName, const std::string& patientId,
+                                   const std::string& birthDate);
+
 } // namespace motiontf::dicom

@@ -119,6 +119,24 @@ std::string withheldFromAnyFile(const std::string& input, const std::string& nam
   return name;
 }
 
+// A sentence for summary.json (a reason, a warning), with every word of it
+// that repeats the patient identity of the first DICOM files below `input`
+// withheld: the files it names may carry the patient's ID or name in their
+// own names or folders. Each file's identity is applied (a folder may mix
+// patients).
+std::string withheldWithinFromAnyFile(const std::string& input, std::string sentence) {
+  std::error_code ec;
+  int tried = 0;
+  if (fs::is_regular_file(input, ec)) return dicom::withholdIdentityWithinOf(input, sentence);
+  for (auto it = fs::recursive_directory_iterator(input, fs::directory_options::skip_permission_denied, ec);
+       !ec && it != fs::recursive_directory_iterator() && tried < 32; it.increment(ec)) {
+    if (!it->is_regular_file(ec)) continue;
+    ++tried;
+    sentence = dicom::withholdIdentityWithinOf(it->path(), sentence);
+  }
+  return sentence;
+}
+
 std::string replaceAll(std::string s, const std::string& from, const std::string& to) {
   if (from.empty()) return s;
   for (std::size_t at = s.find(from); at != std::string::npos; at = s.find(from, at + to.size())) s.replace(at, from.size(), to);
@@ -315,7 +333,7 @@ int runProcess(const ProcessArgs& a) {
   // when it repeats the patient's identity).
   auto sentence = [&](const std::string& what) {
     std::string s = replaceAll(what, fs::absolute(a.input).lexically_normal().string(), name);
-    return replaceAll(s, a.input, name);
+    return withheldWithinFromAnyFile(a.input, replaceAll(s, a.input, name));
   };
 
   bool nameChecked = false;
@@ -389,7 +407,8 @@ int runProcess(const ProcessArgs& a) {
                            {"triggerTimesFromHeader", cine.triggerTimesFromHeader}};
     summary["heart"] = {{"rrIntervalMs", cine.rrIntervalMs > 0 ? json(cine.rrIntervalMs) : json(nullptr)},
                         {"heartRateBpm", cine.rrIntervalMs > 0 ? json(60000.0 / cine.rrIntervalMs) : json(nullptr)}};
-    summary["warnings"] = cine.warnings;
+    summary["warnings"] = json::array();
+    for (const auto& w : cine.warnings) summary["warnings"].push_back(sentence(w));
 
     auto study = std::make_shared<render::StudyInputs>(cine, loaded);
     const auto tMotion = Clock::now();

@@ -11,6 +11,8 @@
 #include <dcmtk/dcmdata/dctk.h>
 #include <gtest/gtest.h>
 
+#include <tuple>
+
 #include <fstream>
 
 namespace fs = std::filesystem;
@@ -86,6 +88,24 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
     const auto [rc, output] = runCommand(env + command + " > " + quoted(log) + " 2>&1; echo $?");
     EXPECT_EQ(output, "0\n") << name << " failed:\n" << bytesOf(log);
   }
+  // A study that fails, in a folder of files whose own folder is named by the
+  // patient ID (one file missing): the reason in its summary names the files
+  // it refused, which must not carry the ID.
+  const fs::path broken = dir.path / "input-broken" / "study" / "QXID7731";
+  fs::create_directories(broken);
+  for (std::size_t i = 0; i < written.files.size(); ++i)
+    if (i != 3) fs::copy_file(written.files[i], broken / ("QXID7731_" + written.files[i].filename().string()));
+  for (const auto& [name, command, expected] : std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"process-broken", bin + " process " + quoted(broken.parent_path()) + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "broken"), "2\n"},
+           {"batch-broken", bin + " batch " + quoted(dir.path / "input-broken") + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "cohort-broken"),
+            "1\n"}}) {
+    const fs::path log = logs / (name + ".log");
+    const auto [rc, output] = runCommand(env + command + " > " + quoted(log) + " 2>&1; echo $?");
+    EXPECT_EQ(output, expected) << name << ":\n" << bytesOf(log);
+  }
+  ASSERT_TRUE(fs::exists(out / "broken" / "summary.json"));
+  EXPECT_NE(bytesOf(out / "broken" / "summary.json").find("(withheld)"), std::string::npos) << bytesOf(out / "broken" / "summary.json");
+
   // The window did write its recent list, and the session names the study.
   bool sawSettings = false;
   for (const auto& e : fs::recursive_directory_iterator(home / ".config"))
@@ -99,7 +119,7 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   for (const auto& e : fs::recursive_directory_iterator(dir.path)) {
     if (!e.is_regular_file()) continue;
     const auto rel = e.path().lexically_relative(dir.path);
-    if (*rel.begin() == "input" || *rel.begin() == "pocl") continue;  // the study itself, and PoCL's kernel binaries
+    if (*rel.begin() == "input" || *rel.begin() == "input-broken" || *rel.begin() == "pocl") continue;  // the studies themselves, and PoCL's kernel binaries
     const std::string content = bytesOf(e.path());
     ++files, bytes += content.size();
     for (const char* secret : kSecrets) {
