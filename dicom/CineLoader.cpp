@@ -219,13 +219,24 @@ std::string explainNoCine(const ScanResult& scan) {
     else if (scan.filesExamined == 0) s += " (the folder is empty)";
     return s + ".";
   }
+  // Files refused on the way (damaged, not DICOM) are often why a stack
+  // has a gap: the first of them is named beside the stack's problem.
+  std::string refused;
+  if (!scan.problems.empty())
+    refused = " " + std::string(scan.problems.size() == 1 ? "One file was" : std::to_string(scan.problems.size()) + " files were") + " refused: " +
+              scan.problems.front().path.string() + " " + scan.problems.front().reason;
+  auto withRefused = [&](std::string s) {
+    if (refused.empty()) return s;
+    if (!s.empty() && s.back() != '.') s += ".";
+    return s + refused;
+  };
   if (scan.series.size() == 1) {
     const auto& s = scan.series.front();
-    return scan.root.string() + " holds one series, and it is not a usable cine stack: " + s.layout.problem;
+    return withRefused(scan.root.string() + " holds one series, and it is not a usable cine stack: " + s.layout.problem);
   }
   std::string s = scan.root.string() + " holds " + std::to_string(scan.series.size()) + " series and none is a usable cine stack";
   const auto& f = scan.series.front();
-  return s + " (series " + (f.seriesNumber ? std::to_string(*f.seriesNumber) : f.seriesInstanceUid) + ": " + f.layout.problem + ")";
+  return withRefused(s + " (series " + (f.seriesNumber ? std::to_string(*f.seriesNumber) : f.seriesInstanceUid) + ": " + f.layout.problem + ")");
 }
 
 Cine4D loadCineFromPath(const fs::path& path, const std::string& seriesKey, Progress& progress, const LoadOptions& options) {

@@ -44,6 +44,8 @@ int runExport(const ExportArgs& a) {
     HeadlessGui headless;
     try {
       auto loaded = std::make_shared<gui::LoadedInput>(loadStudyOrScene(a.input, progress, false));
+      endProgressLine();
+      for (const auto& w : loaded->cine.warnings) std::fprintf(stderr, "note: %s\n", w.c_str());
       auto study = std::make_shared<render::StudyInputs>(loaded->cine, loaded);
       bool needsMotion = o.compose.chain;
       for (const auto& t : o.tiles) needsMotion = needsMotion || t.design.usesMotion();

@@ -82,6 +82,7 @@ int runFlow(const FlowArgs& a) {
     for (auto u : m.unsolved) unsolved += u;
     std::printf("  unsolved voxels: %.1f%% (flat or featureless: zero flow, confidence 0)\n",
                 100.0 * double(unsolved) / double(cine.geometry().voxelsPerPhase() * nt));
+    for (const auto& w : cine.warnings) std::printf("  note: %s\n", w.c_str());
     for (const auto& w : m.warnings) std::printf("  note: %s\n", w.c_str());
     if (truth) {
       // Beside what no motion at all would score (the truth's own length), for scale.

@@ -52,6 +52,8 @@ int runRender(const RenderArgs& a) {
     auto loaded = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(a.input, progress));
     const Cine4D& cine = loaded->cine;
     const auto& g = cine.geometry();
+    endProgressLine();
+    for (const auto& w : cine.warnings) std::fprintf(stderr, "note: %s\n", w.c_str());
     if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
     auto study = std::make_shared<render::StudyInputs>(cine, loaded);
     if (design.usesMotion() || !a.motionOut.empty() || (!a.cineOut.empty() && cs.chain)) {

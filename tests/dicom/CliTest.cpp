@@ -167,3 +167,43 @@ TEST(Cli, FlowOnASceneWritesFieldsAndComparesWithTruth) {
   EXPECT_EQ(rc4, 0);
   EXPECT_TRUE(dev.find("OpenCL device:") != std::string::npos || dev.find("OpenCL: none.") != std::string::npos) << dev;
 }
+
+// What a study that is not one cine says: a single DICOM file is refused as
+// one image (not as a scene file that is bad JSON); a stack with a gap names
+// the file refused on the way; a folder of two cine series uses the larger
+// and says which it used and which it left.
+TEST(Cli, OneFileAGapAndTwoSeriesAreSaidAsWhatTheyAre) {
+  ScratchDir dir;
+  const auto written = dicom::writeCineSeries(makeSyntheticCine(), dir.path / "study");
+  const std::string env = "MOTIONTF_CACHE_DIR=" + shellQuote((dir.path / "cache").string()) + " ";
+  auto [rc, out] = runCommand(env + shellQuote(MOTIONTF_BINARY) + " flow " + shellQuote(written.files[0].string()) + " --out " +
+                              shellQuote((dir.path / "f1").string()) + " 2>&1");
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("a single image, not a cine"), std::string::npos) << out;
+  EXPECT_EQ(out.find("JSON"), std::string::npos) << out;
+
+  fs::copy(dir.path / "study", dir.path / "gap", fs::copy_options::recursive);
+  const fs::path damaged = dir.path / "gap" / written.files[7].filename();
+  std::ofstream(damaged, std::ios::binary | std::ios::trunc) << std::string(4096, '\0');
+  std::tie(rc, out) = runCommand(env + shellQuote(MOTIONTF_BINARY) + " flow " + shellQuote((dir.path / "gap").string()) + " --out " +
+                                 shellQuote((dir.path / "f2").string()) + " 2>&1");
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("One file was refused: " + damaged.string()), std::string::npos) << out;
+
+  dicom::SeriesWriteOptions other;
+  other.seriesNumber = 7;
+  other.filePrefix = "B";
+  Cine4D small = makeSyntheticCine();
+  CineGeometry g = small.geometry();
+  g.size[3] = 4;  // fewer phases: the smaller cine
+  Cine4D fewer(g);
+  for (std::size_t t = 0; t < 4; ++t) std::copy(small.phase(t), small.phase(t) + g.voxelsPerPhase(), fewer.phase(t));
+  fewer.triggerTimesMs.assign(small.triggerTimesMs.begin(), small.triggerTimesMs.begin() + 4);
+  fewer.rrIntervalMs = small.rrIntervalMs;
+  dicom::writeCineSeries(fewer, dir.path / "study", other);
+  std::tie(rc, out) = runCommand(env + shellQuote(MOTIONTF_BINARY) + " render " + shellQuote((dir.path / "study").string()) +
+                                 " --design fig3a-intensity --size 32 32 --out " + shellQuote((dir.path / "two.png").string()) + " 2>&1");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("the folder holds 2 cine series; series 1"), std::string::npos) << out;
+  EXPECT_NE(out.find("was used, not series 7"), std::string::npos) << out;
+}
