@@ -1,6 +1,7 @@
 #include "Anonymiser.h"
 
 #include "AtomicFile.h"
+#include "DicomCodecs.h"
 #include "DicomFileRead.h"
 #include "DicomValues.h"
 
@@ -260,7 +261,8 @@ void Anonymiser::save() const {
   });
 }
 
-std::size_t Anonymiser::anonymiseFolder(const fs::path& in, const fs::path& out, Progress& progress) {
+std::size_t Anonymiser::anonymiseFolder(const fs::path& in, const fs::path& out, Progress& progress, std::vector<std::string>* leftOut) {
+  ensureDicomCodecsRegistered();  // and DCMTK's parser warnings kept off stderr: left-out files are named below instead
   std::error_code ec;
   std::vector<fs::path> files;
   if (fs::is_regular_file(in, ec)) files.push_back(in);
@@ -276,9 +278,15 @@ std::size_t Anonymiser::anonymiseFolder(const fs::path& in, const fs::path& out,
       progress.checkCancelled();
       progress.report(double(k) / double(files.size()), "anonymising: file " + std::to_string(k + 1) + " of " + std::to_string(files.size()));
       DcmFileFormat ff;
-      if (loadDicomFile(ff, files[k], DCM_MaxReadLength).bad()) continue;  // not DICOM
+      if (const OFCondition c = loadDicomFile(ff, files[k], DCM_MaxReadLength); c.bad()) {  // not DICOM, or damaged
+        if (leftOut) leftOut->push_back(files[k].string() + " (not a readable DICOM file: " + c.text() + ")");
+        continue;
+      }
       DcmDataset& ds = *ff.getDataset();
-      if (text(ds, DCM_SOPInstanceUID).empty()) continue;  // not an instance (a DICOMDIR, say)
+      if (text(ds, DCM_SOPInstanceUID).empty()) {  // not an instance (a DICOMDIR, say)
+        if (leftOut) leftOut->push_back(files[k].string() + " (no SOP Instance UID: not an image instance)");
+        continue;
+      }
       const E_TransferSyntax xfer = ds.getOriginalXfer();
       apply(ds);
       const std::string series = text(ds, DCM_SeriesInstanceUID);
@@ -294,8 +302,8 @@ std::size_t Anonymiser::anonymiseFolder(const fs::path& in, const fs::path& out,
       ++written;
     }
     if (written == 0) throw std::runtime_error(in.string() + ": no DICOM instance was found to anonymise.");
+    save();  // before the folder appears: a mapping that cannot be written leaves no copy without it
   });
-  save();
   progress.report(1, "anonymised " + std::to_string(written) + " files");
   return written;
 }

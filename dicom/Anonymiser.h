@@ -18,6 +18,8 @@
 
 #include <cstddef>
 #include <filesystem>
+#include <string>
+#include <vector>
 #include <memory>
 #include <string>
 
@@ -41,9 +43,11 @@ public:
   // Every DICOM file below `in` into a new folder `out`, one folder per
   // series named from its new UID, files named from their new UIDs (the
   // original names can carry identity). Files that are not DICOM are left
-  // out. `out` appears complete or not at all. Returns the files written.
+  // out, and named in `leftOut` (when given) with the reason. `out` appears
+  // complete, with the mapping file saved, or not at all. Returns the files
+  // written.
   std::size_t anonymiseFolder(const std::filesystem::path& in, const std::filesystem::path& out,
-                              Progress& progress = Progress::none());
+                              Progress& progress = Progress::none(), std::vector<std::string>* leftOut = nullptr);
 
   static const char* const kMethod;  // what De-identification Method (0012,0063) records
 

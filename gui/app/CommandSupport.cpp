@@ -72,7 +72,14 @@ void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder
   fs::path folder = out.has_parent_path() ? out.parent_path() : fs::path(".");
   std::error_code ec;
   if (outIsFolder)
-    while (!fs::exists(fs::symlink_status(folder, ec)) && folder.has_parent_path() && folder.parent_path() != folder) folder = folder.parent_path();
+    while (!fs::exists(fs::symlink_status(folder, ec))) {
+      if (!folder.has_parent_path()) {  // a relative path's first folder: it is made in the working folder
+        folder = ".";
+        break;
+      }
+      if (folder.parent_path() == folder) break;
+      folder = folder.parent_path();
+    }
   const fs::file_status st = fs::status(folder, ec);
   if (!fs::exists(st)) throw std::invalid_argument(out.string() + ": the folder " + folder.string() + " does not exist.");
   if (!fs::is_directory(st)) throw std::invalid_argument(out.string() + ": " + folder.string() + " is a file, not a folder.");

@@ -149,16 +149,25 @@ int runAnonymise(const AnonymiseArgs& a) {
   try {
     std::error_code ec;
     if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
+    requireWritableFolderFor(a.out, true);
+    if (!a.mapping.empty()) requireWritableFolderFor(a.mapping);
     dicom::Anonymiser anon(a.mapping);
     std::size_t n = 0;
+    std::vector<std::string> leftOut;
     {
       Progressive p;
-      n = anon.anonymiseFolder(a.in, a.out, p.progress);
+      n = anon.anonymiseFolder(a.in, a.out, p.progress, &leftOut);
       p.finished();
     }
     std::printf("Anonymised %zu instances into %s%s\n", n, a.out.c_str(),
                 a.mapping.empty() ? "" : (" (UID mapping in " + a.mapping.string() + ": it re-identifies; keep it private)").c_str());
+    if (!leftOut.empty())
+      std::printf("  left out %zu %s, e.g. %s\n", leftOut.size(), leftOut.size() == 1 ? "file that is not a DICOM instance" : "files that are not DICOM instances",
+                  leftOut.front().c_str());
     return 0;
+  } catch (const Cancelled&) {
+    std::cerr << "motiontf: anonymise cancelled; " << a.out.string() << " was not written\n";
+    return 130;
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << "\n";
     return 2;

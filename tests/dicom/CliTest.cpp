@@ -207,3 +207,22 @@ TEST(Cli, OneFileAGapAndTwoSeriesAreSaidAsWhatTheyAre) {
   EXPECT_NE(out.find("the folder holds 2 cine series; series 1"), std::string::npos) << out;
   EXPECT_NE(out.find("was used, not series 7"), std::string::npos) << out;
 }
+
+// anonymise on damaged input: no parser chatter, the files it left out
+// named; a mapping that cannot be written leaves no copy.
+TEST(Cli, AnonymiseNamesWhatItLeftOutAndWritesAllOrNothing) {
+  ScratchDir dir;
+  const auto written = dicom::writeCineSeries(makeSyntheticCine(), dir.path / "study");
+  std::ofstream(dir.path / "study" / "zeros.dcm", std::ios::binary) << std::string(8192, '\0');
+  auto [rc, out] = motiontfCli("anonymise " + shellQuote((dir.path / "study").string()) + " --out " + shellQuote((dir.path / "anon").string()));
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("Anonymised " + std::to_string(written.files.size()) + " instances"), std::string::npos) << out;
+  EXPECT_NE(out.find("left out 1 file that is not a DICOM instance, e.g. " + (dir.path / "study" / "zeros.dcm").string()), std::string::npos) << out;
+  EXPECT_EQ(out.find("W: "), std::string::npos) << "DCMTK's own warnings reached the console:\n" << out;
+  EXPECT_EQ(out.find("E: "), std::string::npos) << "DCMTK's own errors reached the console:\n" << out;
+  std::tie(rc, out) = motiontfCli("anonymise " + shellQuote((dir.path / "study").string()) + " --out " + shellQuote((dir.path / "anon2").string()) +
+                                  " --mapping " + shellQuote((dir.path / "nowhere" / "map.json").string()));
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("nowhere does not exist"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(dir.path / "anon2"));
+}
