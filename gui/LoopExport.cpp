@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <numeric>
 #include <stdexcept>
@@ -133,6 +134,12 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   }
   const double realFps = realTimeFps(cine);
   res.fps = o.fps > 0 ? o.fps : realFps / o.slowdown;
+  if (res.fps > 240) {
+    char b[200];
+    std::snprintf(b, sizeof b, "export: this study in real time slowed down %g times plays at %.0f frames per second, past the 240 a loop may have; give a larger --slowdown or an --fps",
+                  o.slowdown, res.fps);
+    throw std::invalid_argument(b);
+  }
   const auto [num, den] = rational(res.fps);
   res.fps = double(num) / den;
   const std::size_t total = T * std::size_t(o.beats);

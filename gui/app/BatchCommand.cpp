@@ -243,7 +243,7 @@ int runBatch(const BatchArgs& a) {
     std::deque<std::size_t> pending;
     for (std::size_t k = 0; k < total; ++k) pending.push_back(k);
     std::vector<Running> running;
-    std::size_t finished = 0, failed = 0, upToDate = 0;
+    std::size_t finished = 0, failed = 0, upToDate = 0, stopped = 0;  // finished: ended one way or another; stopped: cancelled
     std::vector<std::string> failures;
 
     auto start = [&](std::size_t k) {
@@ -342,6 +342,7 @@ int runBatch(const BatchArgs& a) {
           line = it->label + ": " + (same ? "up to date" : "done") + " (" + std::to_string(int(secs + 0.5)) + " s)";
         } else if (code == kProcessCancelled && cancelled.cancelled()) {
           line = it->label + ": cancelled, left as it was";
+          ++stopped;
         } else {
           ++failed;
           std::string reason = sj.is_object() && sj.value("status", "").rfind("failed", 0) == 0 ? sj.value("reason", "") : it->last;
@@ -365,8 +366,10 @@ int runBatch(const BatchArgs& a) {
     }
     const std::size_t rows = writeCohortSummary(a.out);
     if (tty) std::fprintf(stderr, "\r\033[K");
+    std::string cancelledNote;
+    if (cancelled.cancelled()) cancelledNote = ", cancelled (" + std::to_string(stopped) + " stopped, " + std::to_string(total - finished) + " not started)";
     std::printf("batch: %zu stud%s, %zu done (%zu already up to date), %zu failed%s; %zu rows in %s\n", total, total == 1 ? "y" : "ies",
-                finished - failed, upToDate, failed, cancelled.cancelled() ? ", cancelled" : "", rows, (a.out / "summary.csv").c_str());
+                finished - failed - stopped, upToDate, failed, cancelledNote.c_str(), rows, (a.out / "summary.csv").c_str());
     for (const auto& f : failures) std::printf("  failed: %s\n", f.c_str());
     if (cancelled.cancelled()) return kProcessCancelled;
     return failed ? 1 : 0;

@@ -37,6 +37,7 @@ int runRender(const RenderArgs& a) {
     if (!a.out.empty() && a.out.extension() != ".png") throw std::invalid_argument(a.out.string() + ": the image is written as PNG; name it *.png");
     if (a.out.empty()) requireWritableFolderFor(a.cineOut, true);
     else requireWritableFolderFor(a.out);
+    if (!a.motionOut.empty()) requireWritableFolderFor(a.motionOut);
     std::error_code ec0;
     if (!a.cineOut.empty() && fs::exists(a.cineOut, ec0) && !fs::is_empty(a.cineOut, ec0))
       throw std::invalid_argument(a.cineOut.string() + " already exists and is not empty; choose a new folder");
