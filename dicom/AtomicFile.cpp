@@ -18,7 +18,10 @@ namespace motiontf {
 
 namespace {
 
-std::string temporaryPrefix(const fs::path& target) { return "." + target.filename().string() + ".partial-"; }
+// "out/" names the folder "out": its temporaries go beside it, not into it.
+fs::path withoutTrailingSeparator(const fs::path& p) { return !p.has_filename() && p.has_parent_path() ? p.parent_path() : p; }
+
+std::string temporaryPrefix(const fs::path& target) { return "." + withoutTrailingSeparator(target).filename().string() + ".partial-"; }
 
 // This machine, as 8 hex digits of its host name: a process ID means nothing
 // on another machine sharing the folder.
@@ -55,11 +58,12 @@ bool processEnded(pid_t pid) {
 
 fs::path temporaryBeside(const fs::path& target) {
   static thread_local std::mt19937_64 rng{std::random_device{}()};
-  return target.parent_path() / (temporaryPrefix(target) + hostTag() + "-" + std::to_string(getpid()) + "-" +
+  return withoutTrailingSeparator(target).parent_path() / (temporaryPrefix(target) + hostTag() + "-" + std::to_string(getpid()) + "-" +
                                  std::to_string(rng() % 1000000000ull));
 }
 
-void removeAbandonedTemporaries(const fs::path& target) {
+void removeAbandonedTemporaries(const fs::path& targetAsGiven) {
+  const fs::path target = withoutTrailingSeparator(targetAsGiven);
   // ".NAME.partial-HOST-PID-RANDOM": this machine's, of a process that has ended.
   const std::string prefix = temporaryPrefix(target) + hostTag() + "-";
   std::error_code ec;
@@ -99,7 +103,8 @@ void writeFileAtomically(const fs::path& target, const std::function<bool(const 
   }
 }
 
-void writeFolderAtomically(const fs::path& target, const std::function<void(const fs::path&)>& fill) {
+void writeFolderAtomically(const fs::path& targetAsGiven, const std::function<void(const fs::path&)>& fill) {
+  const fs::path target = withoutTrailingSeparator(targetAsGiven);
   std::error_code ec;
   if (fs::exists(target, ec) && !(fs::is_directory(target, ec) && fs::is_empty(target, ec)))
     throw std::runtime_error(target.string() + " already exists and is not empty; choose a new folder");

@@ -134,12 +134,16 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   }
   const double realFps = realTimeFps(cine);
   res.fps = o.fps > 0 ? o.fps : realFps / o.slowdown;
-  if (res.fps > 240) {
-    char b[200];
-    std::snprintf(b, sizeof b, "export: this study in real time slowed down %g times plays at %.0f frames per second, past the 240 a loop may have; give a larger --slowdown or an --fps",
-                  o.slowdown, res.fps);
+  // At most 240 frames per second: a loop asked to play faster than real
+  // time past it is refused; real time past it (many phases to a short
+  // beat) plays at 240, slower than real time, which the result's rate says.
+  if (res.fps > 240 && o.slowdown < 1) {
+    char b[220];
+    std::snprintf(b, sizeof b, "export: this study sped up %g times plays at %.0f frames per second, past the 240 a loop may have; slow it down less", 1 / o.slowdown,
+                  res.fps);
     throw std::invalid_argument(b);
   }
+  res.fps = std::min(res.fps, 240.0);
   const auto [num, den] = rational(res.fps);
   res.fps = double(num) / den;
   const std::size_t total = T * std::size_t(o.beats);

@@ -1,5 +1,8 @@
 #include "StudyInput.h"
 
+#include <cctype>
+#include <fstream>
+
 #include "CineLoader.h"
 #include "ImportError.h"
 #include "Scene.h"
@@ -11,10 +14,18 @@ namespace motiontf::gui {
 LoadedInput loadStudyOrScene(const std::string& input, Progress& progress, bool keepTruth) {
   LoadedInput in;
   std::error_code ec;
-  // A folder, or a file that is not a scene (.json): DICOM. A single file
-  // is refused as what it is (one image, or not DICOM), not as bad JSON.
-  const bool dicomPath = std::filesystem::is_directory(input, ec) ||
-                         (std::filesystem::is_regular_file(input, ec) && std::filesystem::path(input).extension() != ".json");
+  // A folder, or a file that looks like DICOM (the DICM marker at byte 128,
+  // or a .dcm name): DICOM, so that a single file is refused as what it is
+  // (one image, or damaged), not as bad scene JSON. Anything else is a scene.
+  auto looksLikeDicom = [&](const std::filesystem::path& f) {
+    std::string ext = f.extension().string();
+    for (char& c : ext) c = char(std::tolower((unsigned char)c));
+    if (ext == ".dcm") return true;
+    std::ifstream in(f, std::ios::binary);
+    char head[132] = {};
+    return in.read(head, sizeof head) && std::string(head + 128, 4) == "DICM";
+  };
+  const bool dicomPath = std::filesystem::is_directory(input, ec) || (std::filesystem::is_regular_file(input, ec) && looksLikeDicom(input));
   if (dicomPath) {
     in.scan = dicom::scanPath(input, progress);
     const dicom::SeriesScan* best = in.scan->bestCine();
@@ -26,11 +37,11 @@ LoadedInput loadStudyOrScene(const std::string& input, Progress& progress, bool 
     for (const auto& s : in.scan->series)
       if (&s != best && s.layout.usable)
         others.push_back("series " + (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) + " (" + std::to_string(s.images.size()) +
-                         " images, study " + s.studyLabel + ")");
+                         " images, " + s.studyLabel + ")");
     if (!others.empty()) {
       std::string w = "the folder holds " + std::to_string(others.size() + 1) + " cine series; series " +
                       (best->seriesNumber ? std::to_string(*best->seriesNumber) : best->seriesInstanceUid) + " (" + std::to_string(best->images.size()) +
-                      " images, study " + best->studyLabel + ") was used, not ";
+                      " images, " + best->studyLabel + ") was used, not ";
       for (std::size_t k = 0; k < others.size(); ++k) w += (k ? ", " : "") + others[k];
       in.cine.warnings.push_back(w + ".");
     }

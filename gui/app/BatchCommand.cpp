@@ -340,7 +340,8 @@ int runBatch(const BatchArgs& a) {
           const bool same = it->last.find("up to date") != std::string::npos;
           upToDate += same;
           line = it->label + ": " + (same ? "up to date" : "done") + " (" + std::to_string(int(secs + 0.5)) + " s)";
-        } else if (code == kProcessCancelled && cancelled.cancelled()) {
+        } else if (cancelled.cancelled() && (code == kProcessCancelled || (WIFSIGNALED(status) && (WTERMSIG(status) == SIGTERM || WTERMSIG(status) == SIGINT)))) {
+          // Stopped by the cancel (one started just before it may not yet have taken the signal itself).
           line = it->label + ": cancelled, left as it was";
           ++stopped;
         } else {

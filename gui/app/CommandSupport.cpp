@@ -34,6 +34,8 @@ CancelOnSignals::CancelOnSignals(Progress& p) {
 CancelOnSignals::~CancelOnSignals() {
   done_.store(true);
   waiter_.join();
+  // This thread takes the signals again (a hang in what follows can still be stopped).
+  pthread_sigmask(SIG_UNBLOCK, &set_, nullptr);
 }
 
 namespace {
@@ -67,8 +69,12 @@ int refusingBadInput(const std::function<int()>& body) {
   return 2;
 }
 
-void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder) {
+void requireWritableFolderFor(const std::filesystem::path& outAsGiven, bool outIsFolder) {
   namespace fs = std::filesystem;
+  // "out/" is the folder "out"; "." and ".." name no new folder or file.
+  const fs::path out = !outAsGiven.has_filename() && outAsGiven.has_parent_path() ? outAsGiven.parent_path() : outAsGiven;
+  if (out.filename() == "." || out.filename() == ".." || out.empty())
+    throw std::invalid_argument(outAsGiven.string() + ": give the name of a new " + (outIsFolder ? "folder" : "file") + ", not a folder that is there already.");
   fs::path folder = out.has_parent_path() ? out.parent_path() : fs::path(".");
   std::error_code ec;
   if (outIsFolder)

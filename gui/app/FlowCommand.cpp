@@ -58,7 +58,8 @@ int runFlow(const FlowArgs& a) {
     Progress progress = progressLine();
     CancelOnSignals cancelOnSignals(progress);
     try {
-    auto [cine, truth, scan] = loadStudyOrScene(a.input);
+    auto [cine, truth, scan] = loadStudyOrScene(a.input, progress);
+    endProgressLine();
     bool fromCache = false;
     flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)
                                      : flow::cachedMotion(cine, p, progress, &fromCache);

@@ -150,7 +150,12 @@ int runAnonymise(const AnonymiseArgs& a) {
     std::error_code ec;
     if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
     requireWritableFolderFor(a.out, true);
-    if (!a.mapping.empty()) requireWritableFolderFor(a.mapping);
+    if (!a.mapping.empty()) {
+      const fs::path m = fs::absolute(a.mapping).lexically_normal(), o = fs::absolute(a.out).lexically_normal();
+      if (std::mismatch(o.begin(), o.end(), m.begin(), m.end()).first == o.end())
+        throw std::invalid_argument(a.mapping.string() + ": keep the UID mapping outside --out; it re-identifies the copy it would travel with.");
+      requireWritableFolderFor(a.mapping);
+    }
     dicom::Anonymiser anon(a.mapping);
     std::size_t n = 0;
     std::vector<std::string> leftOut;

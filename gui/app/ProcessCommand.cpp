@@ -298,6 +298,19 @@ int runProcess(const ProcessArgs& a) {
       return kProcessBadInput;
     }
   }
+  // The request itself (designs, format, loop options) is checked before the
+  // study or --out is touched: a mistyped argument is refused, and a finished
+  // result in --out stays as it was.
+  std::string ext;
+  std::vector<tf::TfDesign> designs;
+  gui::LoopOptions base;
+  try {
+    const Request r = request(a);
+    ext = r.ext, designs = r.designs, base = r.base;
+  } catch (const std::exception& e) {
+    std::cerr << "motiontf: " << e.what() << " (" << out.string() << " was left as it was)\n";
+    return kProcessBadInput;
+  }
   fs::create_directories(out.parent_path(), ec);
   removeAbandonedTemporaries(out);
 
@@ -333,7 +346,9 @@ int runProcess(const ProcessArgs& a) {
   // when it repeats the patient's identity).
   auto sentence = [&](const std::string& what) {
     std::string s = replaceAll(what, fs::absolute(a.input).lexically_normal().string(), name);
-    return withheldWithinFromAnyFile(a.input, replaceAll(s, a.input, name));
+    // The input as given, where it is long enough not to match inside other words ("." would).
+    if (a.input.size() > 3) s = replaceAll(s, a.input, name);
+    return withheldWithinFromAnyFile(a.input, s);
   };
 
   bool nameChecked = false;
@@ -358,19 +373,6 @@ int runProcess(const ProcessArgs& a) {
   };
 
   HeadlessGui headless;
-  // The request itself (designs, format, loop options) is checked before the
-  // study or --out is touched: a mistyped argument is refused, and a finished
-  // result in --out stays as it was.
-  std::string ext;
-  std::vector<tf::TfDesign> designs;
-  gui::LoopOptions base;
-  try {
-    const Request r = request(a);
-    ext = r.ext, designs = r.designs, base = r.base;
-  } catch (const std::exception& e) {
-    std::cerr << "motiontf: " << e.what() << " (" << out.string() << " was left as it was)\n";
-    return kProcessBadInput;
-  }
   try {
     const flow::FlowParams flowParams;
     json params = {{"designs", json::array()}, {"format", a.format}, {"size", {a.width, a.height}}, {"beats", a.beats},

@@ -87,8 +87,10 @@ int runRender(const RenderArgs& a) {
                   T, a.width, a.height, cs.chain ? "on" : "off", cs.history, pipeline.kdeRadius(view.camera), ms / double(T), a.cineOut.c_str());
       return 0;
     }
+    progress.checkCancelled();
     const auto t0 = std::chrono::steady_clock::now();
     const render::FrameBuffers fb = pipeline.raycast(view, a.phase);
+    progress.checkCancelled();
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     const QImage img = gui::frameToImage(fb.colour, a.width, a.height);
     writeFileAtomically(a.out, [&](const fs::path& p) { return img.save(QString::fromStdString(p.string()), "PNG"); });

@@ -226,3 +226,25 @@ TEST(Cli, AnonymiseNamesWhatItLeftOutAndWritesAllOrNothing) {
   EXPECT_NE(out.find("nowhere does not exist"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(dir.path / "anon2"));
 }
+
+// Options that take numbers refuse anything else in one line, exit 2 (a
+// non-number once aborted the program, and "1e3" was read as 1).
+TEST(Cli, SizeAndPhaseTakeWholeNumbersOrAreRefused) {
+  ScratchDir dir;
+  const std::string out = " --out " + shellQuote((dir.path / "f.png").string());
+  for (const char* size : {"abc 5", "1e3 5", "5x 5", "99999999999 5", "0 5", "64 -3"}) {
+    SCOPED_TRACE(size);
+    auto [rc, text] = motiontfCli(std::string("render clean --size ") + size + out);
+    EXPECT_EQ(rc, 2) << text;
+    EXPECT_NE(text.find("give the width and height as two whole numbers of pixels"), std::string::npos) << text;
+    EXPECT_EQ(text.find("terminate called"), std::string::npos) << text;
+  }
+  auto [rc, text] = motiontfCli("render clean --phase -1" + out);
+  EXPECT_EQ(rc, 2) << text;
+  EXPECT_NE(text.find("give the phase as a whole number"), std::string::npos) << text;
+  std::tie(rc, text) = motiontfCli("render clean --no-such-option" + out);
+  EXPECT_EQ(rc, 2) << text;
+  EXPECT_FALSE(fs::exists(dir.path / "f.png"));
+  std::tie(rc, text) = motiontfCli("render --help");
+  EXPECT_EQ(rc, 0) << text;
+}

@@ -181,7 +181,18 @@ private slots:
     QCOMPARE(viewer->setOpacityExpression("I"), QString());
     QVERIFY(settled() != typed);
     QCOMPARE(viewer->setOpacityExpression("I * 0.3"), QString());
-    QVERIFY2(settled() == typed, "the typed edit's last frame is not the frame of I * 0.3");
+    // The same picture, to the rounding of 8 bits: the first may come from
+    // the interpreted caster and the second from the design's own kernel
+    // (built meanwhile), which agree to 80 dB and more.
+    const QImage again = settled();
+    QCOMPARE(again.size(), typed.size());
+    int worst = 0;
+    for (int y = 0; y < typed.height(); ++y)
+      for (int x = 0; x < typed.width(); ++x) {
+        const QRgb p = typed.pixel(x, y), q = again.pixel(x, y);
+        worst = std::max({worst, std::abs(qRed(p) - qRed(q)), std::abs(qGreen(p) - qGreen(q)), std::abs(qBlue(p) - qBlue(q))});
+      }
+    QVERIFY2(worst <= 1, qPrintable(QString("the typed edit's last frame is not the frame of I * 0.3 (a pixel differs by %1)").arg(worst)));
     QCOMPARE(edit->text(), QString("I * 0.3"));
   }
 

@@ -180,6 +180,19 @@ TEST(Kill, FlowKilledAnywhereLeavesNoHalfCacheEntryOrOutput) {
   EXPECT_EQ(bytesOf(dir.path / "from-cache" / "displacement_t03.mha"), bytesOf(dir.path / "reference" / "displacement_t03.mha"));
 }
 
+// Whether process `pid`'s main thread blocks SIGINT and SIGTERM (the
+// program's CancelOnSignals is in place), from /proc/PID/status.
+static bool blocksInterrupts(pid_t pid) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(status, line);)
+    if (line.rfind("SigBlk:", 0) == 0) {
+      const unsigned long long mask = std::stoull(line.substr(7), nullptr, 16);
+      const unsigned long long wanted = (1ull << (SIGINT - 1)) | (1ull << (SIGTERM - 1));
+      return (mask & wanted) == wanted;
+    }
+  return false;
+}
+
 // Ctrl-C (SIGINT) or SIGTERM during `flow` or `render --cine`: the run
 // stops with exit status 130 (or had finished: 0), and leaves its output
 // whole or absent and no temporary beside it.
@@ -200,13 +213,14 @@ TEST(Kill, FlowAndRenderInterruptedLeaveNothingHalfWritten) {
       {"render --cine", {"render", scene.string(), "--design", "fig8c-motion-times-intensity", "--size", "256", "256", "--cine"}, 20}};
   int interrupted = 0;
   for (const Command& c : commands) {
-    // How long an uninterrupted run takes (render's motion then comes from the cache).
-    const auto started = std::chrono::steady_clock::now();
+    // How long an uninterrupted run takes, after one that fills the motion
+    // cache (render's motion then comes from it, as in the runs below).
     const std::string tag = c.name[0] == 'f' ? "flow" : "render";
-    const fs::path first = dir.path / (tag + "-whole");
     std::string line = "MOTIONTF_CACHE_DIR=" + quoted(cache) + " " + MOTIONTF_BINARY;
     for (const auto& a : c.args) line += " " + motiontf::test::shellQuote(a);
-    ASSERT_EQ(runCommand(line + " " + quoted(first) + " > /dev/null 2>&1").first, 0) << c.name;
+    ASSERT_EQ(runCommand(line + " " + quoted(dir.path / (tag + "-warm")) + " > /dev/null 2>&1").first, 0) << c.name;
+    const auto started = std::chrono::steady_clock::now();
+    ASSERT_EQ(runCommand(line + " " + quoted(dir.path / (tag + "-whole")) + " > /dev/null 2>&1").first, 0) << c.name;
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     for (int point = 0; point < 6; ++point) {
       const int signal = point % 2 ? SIGTERM : SIGINT;
@@ -230,8 +244,13 @@ TEST(Kill, FlowAndRenderInterruptedLeaveNothingHalfWritten) {
         execv(MOTIONTF_BINARY, argv.data());
         _exit(127);
       }
-      // Past the program's start (before it, a signal's default action ends any program), then spread over the run.
-      std::this_thread::sleep_for(std::chrono::duration<double>(0.4 + (seconds - 0.4) * 0.9 * point / 6.0));
+      // Once the program takes the signals itself (before that, a signal's
+      // default action ends any program), then spread over the run.
+      const auto spawned = std::chrono::steady_clock::now();
+      while (!blocksInterrupts(pid) && std::chrono::steady_clock::now() - spawned < std::chrono::seconds(60))
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      const double startup = std::chrono::duration<double>(std::chrono::steady_clock::now() - spawned).count();
+      std::this_thread::sleep_for(std::chrono::duration<double>(std::max(0.0, seconds - startup) * 0.9 * point / 6.0));
       kill(pid, signal);
       int status = 0;
       waitpid(pid, &status, 0);

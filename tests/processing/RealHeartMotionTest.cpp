@@ -104,8 +104,9 @@ TEST_P(RealHeartMotion, BeatsFarnebackAndDisOnExpertContoursAndMuFindsTheHeart) 
   const double cMu = concentration(study, a, Attribute::mu), cI = concentration(study, still, Attribute::I);
   std::printf("%s: mass concentration in the epicardium: mu %.2f, I %.2f\n", GetParam(), cMu, cI);
   EXPECT_GT(cMu, 3 * cI);
-  // And at least twice what mu gave when the goal was set (its window's
-  // motion, normalised over every voxel: 9.35 and 2.97, measured then).
+  // And at least twice the concentration of a window-averaged speed
+  // normalised over every voxel (9.35 and 2.97 on these patients): the bar
+  // that mu's evidence and normalisation over moving tissue must clear.
   const double before = std::string(GetParam()) == "SCD0000101" ? 9.35 : 2.97;
   EXPECT_GE(cMu, 2 * before);
   expectMuBeatsItsParts(study, ours, cMu, GetParam());
