@@ -116,7 +116,8 @@ std::string withholdIdentityWithin(const std::string& sentence, const std::strin
     }
   }
   flush();
-  return out;
+  // What spans words (a birth date written 1923/04/05) withholds the whole sentence.
+  return withholdIdentity(out, patientName, patientId, birthDate) == out ? out : "(withheld)";
 }
 
 } // namespace motiontf::dicom

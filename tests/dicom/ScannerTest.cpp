@@ -228,3 +228,14 @@ TEST(StudyLabel, WithholdsTheNameIdAndBirthDateInTheFormsPeopleWrite) {
   EXPECT_EQ(withholdIdentity("case 42 cine", "DOE^JANE", "42", ""), "(withheld)");
   EXPECT_EQ(withholdIdentity("cine 420", "DOE^JANE", "42", ""), "cine 420");
 }
+
+// Within a sentence that names files: the words that repeat the identity go,
+// the rest stays; what spans words (a date with slashes) takes the sentence.
+TEST(StudyLabel, WithholdsTheIdentityWordByWordWithinASentence) {
+  using motiontf::dicom::withholdIdentityWithin;
+  EXPECT_EQ(withholdIdentityWithin("slice 8 (e.g. study/QX7731/81.dcm) has 19 phases", "DOE^JANE", "QX7731", "19230405"),
+            "slice 8 (e.g. study/(withheld)/81.dcm) has 19 phases");
+  EXPECT_EQ(withholdIdentityWithin("e.g. cines/QX7731_81.dcm is short", "DOE^JANE", "QX7731", "19230405"), "e.g. cines/(withheld) is short");
+  EXPECT_EQ(withholdIdentityWithin("Jane's scan of 1923/04/05", "DOE^JANE", "QX7731", "19230405"), "(withheld)");
+  EXPECT_EQ(withholdIdentityWithin("slice 8 has 19 phases", "DOE^JANE", "QX7731", "19230405"), "slice 8 has 19 phases");
+}
