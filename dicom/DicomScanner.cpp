@@ -15,6 +15,7 @@
 #include <limits>
 #include <tuple>
 #include <cmath>
+#include <cstdio>
 #include <array>
 #include <cstring>
 #include <fstream>
@@ -310,9 +311,18 @@ FileScan scanFileUnguarded(const fs::path& path, const LayoutLimits& limits) {
     }
     out.images.push_back(std::move(r));
   }
-  for (auto& r : out.images)
+  for (auto& r : out.images) {
     if (!(std::isfinite(r.rescaleSlope) && r.rescaleSlope != 0.0))
       return problem(path, "has a Rescale Slope of 0 or not a number.");
+    // The stored values' whole range through the rescale must stay a number a float holds.
+    const double largest = std::ldexp(1.0, std::min<int>(r.format.bitsStored, 32));
+    if (!std::isfinite(r.rescaleIntercept) || std::fabs(r.rescaleSlope) * largest + std::fabs(r.rescaleIntercept) > 1e37) {
+      char b[160];
+      std::snprintf(b, sizeof b, "has a Rescale Slope of %g and Intercept of %g, which take its pixel values past what can be computed with.", r.rescaleSlope,
+                    r.rescaleIntercept);
+      return problem(path, b);
+    }
+  }
 
   // Identity strings are read only to keep them out of what we show.
   const std::string name = str(ds, DCM_PatientName), id = str(ds, DCM_PatientID), dob = str(ds, DCM_PatientBirthDate);

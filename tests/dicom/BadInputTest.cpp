@@ -467,6 +467,24 @@ TEST(BadInput, ZeroOrNegativeSpacing) {
   }
 }
 
+// A Rescale Slope or Intercept that takes the pixel values past what a
+// float holds (or to no number) is refused, not loaded as Inf.
+TEST(BadInput, RescaleThatOverflowsTheVoxels) {
+  for (const auto& [slope, intercept] : {std::pair{"1e300", "0"}, std::pair{"1e35", "0"}, std::pair{"1", "1e300"}}) {
+    SCOPED_TRACE(std::string("Rescale Slope ") + slope + ", Intercept " + intercept);
+    Series s;
+    editAll(s, [&](DcmDataset& d) {
+      d.putAndInsertString(DCM_RescaleSlope, slope);
+      d.putAndInsertString(DCM_RescaleIntercept, intercept);
+    });
+    const Outcome o = importInChild(s.folder);
+    ASSERT_TRUE(o.finished && !o.crashed) << o.how;
+    EXPECT_FALSE(o.loaded) << describe(o);
+    EXPECT_NE(o.error.find("Rescale Slope"), std::string::npos) << describe(o);
+    EXPECT_TRUE(oneSentence(o.error)) << o.error;
+  }
+}
+
 TEST(BadInput, CollinearOrParallelOrientationVectors) {
   for (const char* orientation : {"1\\0\\0\\1\\0\\0", "0\\0\\0\\0\\1\\0", "1\\0\\0\\-1\\0\\0", "1\\1\\1\\1\\1\\1.0001"}) {
     SCOPED_TRACE(std::string("Image Orientation ") + orientation);
