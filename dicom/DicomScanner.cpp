@@ -359,27 +359,27 @@ FileScan scanFile(const fs::path& path, const LayoutLimits& limits) {
   }
 }
 
-std::string withholdIdentityOf(const fs::path& file, const std::string& text) {
+namespace {
+
+// `text` through `withhold` with the patient name, ID and birth date of
+// `file`; `text` itself when the file cannot be read.
+template <class Withhold>
+std::string withIdentityOf(const fs::path& file, const std::string& text, Withhold withhold) {
   try {
     DcmFileFormat ff;
     if (loadDicomFile(ff, file, kScanMaxReadLength).bad()) return text;
     DcmDataset* ds = ff.getDataset();
-    return withholdIdentity(text, str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate));
+    return withhold(text, str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate));
   } catch (const std::exception&) {
     return text;
   }
 }
 
-std::string withholdIdentityWithinOf(const fs::path& file, const std::string& sentence) {
-  try {
-    DcmFileFormat ff;
-    if (loadDicomFile(ff, file, kScanMaxReadLength).bad()) return sentence;
-    DcmDataset* ds = ff.getDataset();
-    return withholdIdentityWithin(sentence, str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate));
-  } catch (const std::exception&) {
-    return sentence;
-  }
-}
+} // namespace
+
+std::string withholdIdentityOf(const fs::path& file, const std::string& text) { return withIdentityOf(file, text, withholdIdentity); }
+
+std::string withholdIdentityWithinOf(const fs::path& file, const std::string& sentence) { return withIdentityOf(file, sentence, withholdIdentityWithin); }
 
 const SeriesScan* ScanResult::bestCine() const {
   const SeriesScan* best = nullptr;
