@@ -149,8 +149,10 @@ std::size_t writeCohortSummary(const fs::path& out) {
   std::error_code ec;
   for (auto it = fs::directory_iterator(out, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
     if (isHidden(it->path()) || !it->is_directory(ec)) continue;
+    if (!fs::exists(it->path() / kSummaryFile, ec)) continue;  // not a study's results
     json j = readJsonFile(it->path() / kSummaryFile);
-    if (!j.is_object()) continue;
+    if (!j.is_object())  // there, but damaged: listed, so that it is not lost from the cohort
+      j = {{"status", "unreadable"}, {"reason", it->path().filename().string() + "/" + kSummaryFile + " is not a summary motiontf can read (not a JSON object)"}};
     // Parts of another shape than ours are left out, not fatal.
     for (const char* k : {"geometry", "motion", "seconds", "study", "heart", "tool"})
       if (j.contains(k) && !j.at(k).is_object()) j.erase(k);
@@ -202,6 +204,10 @@ int runSummarise(const SummariseArgs& a) {
   return refusingBadInput([&]() -> int {
     std::error_code ec;
     if (!fs::is_directory(a.out, ec)) throw std::invalid_argument(a.out.string() + " is not a folder.");
+    bool any = false;
+    for (auto it = fs::directory_iterator(a.out, ec); !ec && !any && it != fs::directory_iterator(); it.increment(ec))
+      any = !isHidden(it->path()) && it->is_directory(ec) && fs::exists(it->path() / kSummaryFile, ec);
+    if (!any) throw std::invalid_argument(a.out.string() + " holds no study's results (no folder in it has a " + kSummaryFile + "); give the --out of a batch.");
     const std::size_t n = writeCohortSummary(a.out);
     std::printf("%zu stud%s in %s\n", n, n == 1 ? "y" : "ies", (a.out / "summary.csv").c_str());
     return 0;

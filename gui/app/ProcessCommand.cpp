@@ -390,7 +390,11 @@ int runProcess(const ProcessArgs& a) {
     const json marker = readJsonFile(out / kDoneMarker);
     if (marker.is_object() && marker.value("key", "") == key && fs::exists(out / kSummaryFile, ec)) {
       bool whole = true;
-      for (const auto& f : marker.value("outputs", json::array())) whole = whole && fs::exists(out / f.get<std::string>(), ec);
+      for (const auto& f : marker.value("outputs", json::array())) {
+        const fs::path p = out / f.get<std::string>();
+        // There, and not an empty file (a loop truncated to nothing is no loop).
+        whole = whole && fs::exists(p, ec) && (fs::is_directory(p, ec) ? !fs::is_empty(p, ec) : fs::file_size(p, ec) > 0);
+      }
       if (whole) {
         std::printf("%s: up to date (finished %s; inputs and parameters unchanged)\n", out.filename().c_str(),
                     marker.value("finished", "").c_str());

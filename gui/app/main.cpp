@@ -7,6 +7,8 @@
 #include <CLI/CLI.hpp>
 
 #include <charconv>
+#include <cmath>
+#include <cstdlib>
 #include <iostream>
 
 namespace {
@@ -26,6 +28,18 @@ void addSizeOption(CLI::App* cmd, int& width, int& height, const std::string& he
             return std::string();
           },
           "W H"));
+}
+
+// An angle in degrees: a finite number ("nan" or "inf" would reach the
+// camera as a matrix that cannot be inverted).
+CLI::Validator degrees() {
+  return CLI::Validator(
+      [](std::string& text) {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        return end != text.c_str() && *end == 0 && std::isfinite(v) ? std::string() : "'" + text + "': give the angle as a number of degrees";
+      },
+      "DEGREES");
 }
 
 } // namespace
@@ -98,8 +112,8 @@ int main(int argc, char** argv) {
           },
           "PHASE"));
   addSizeOption(renderCmd, render.width, render.height, "width and height in pixels (default 512 512)");
-  renderCmd->add_option("--azimuth", render.azimuth, "camera azimuth in degrees")->capture_default_str();
-  renderCmd->add_option("--elevation", render.elevation, "camera elevation in degrees")->capture_default_str();
+  renderCmd->add_option("--azimuth", render.azimuth, "camera azimuth in degrees")->capture_default_str()->check(degrees());
+  renderCmd->add_option("--elevation", render.elevation, "camera elevation in degrees")->capture_default_str()->check(degrees());
   renderCmd->add_option("--step", render.step, "ray step as a fraction of the smallest voxel spacing")->capture_default_str();
   renderCmd->add_flag("--parallel", render.parallel, "parallel instead of perspective projection");
   renderCmd->add_flag("--pre", render.pre, "pre-classification (the default is post-classification)");
@@ -118,8 +132,8 @@ int main(int argc, char** argv) {
   exportCmd->add_option("--slowdown", exportArgs.slowdown, "real time slowed down by this factor")->excludes(fpsOpt);
   exportCmd->add_option("--history", exportArgs.history, "chain of flow: frames composed (1-16)")->capture_default_str();
   exportCmd->add_flag("--no-chain", exportArgs.noChain, "raw frames, not composed through the chain of flow");
-  exportCmd->add_option("--azimuth", exportArgs.azimuth, "camera azimuth in degrees")->capture_default_str();
-  exportCmd->add_option("--elevation", exportArgs.elevation, "camera elevation in degrees")->capture_default_str();
+  exportCmd->add_option("--azimuth", exportArgs.azimuth, "camera azimuth in degrees")->capture_default_str()->check(degrees());
+  exportCmd->add_option("--elevation", exportArgs.elevation, "camera elevation in degrees")->capture_default_str()->check(degrees());
   exportCmd->add_option("--note", exportArgs.note, "a free-text note burned into every frame");
   exportCmd->add_option("--hide", exportArgs.hide, "annotations to leave out: phase, design, colourbar, scalebar, label, mark, all")->delimiter(',');
 
@@ -136,8 +150,8 @@ int main(int argc, char** argv) {
   processCmd->add_option("--beats", process.beats, "cardiac cycles per loop")->capture_default_str();
   processCmd->add_option("--history", process.history, "chain of flow: frames composed (1-16)")->capture_default_str();
   processCmd->add_flag("--no-chain", process.noChain, "raw frames, not composed through the chain of flow");
-  processCmd->add_option("--azimuth", process.azimuth, "camera azimuth in degrees")->capture_default_str();
-  processCmd->add_option("--elevation", process.elevation, "camera elevation in degrees")->capture_default_str();
+  processCmd->add_option("--azimuth", process.azimuth, "camera azimuth in degrees")->capture_default_str()->check(degrees());
+  processCmd->add_option("--elevation", process.elevation, "camera elevation in degrees")->capture_default_str()->check(degrees());
 
   motiontf::app::BatchArgs batch;
   auto* batchCmd = app.add_subcommand("batch", "Every cine study below some folders through `process`, N at a time, into OUT/<study label>, "

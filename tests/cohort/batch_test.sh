@@ -123,4 +123,11 @@ snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-
   --config motiontf="$bin" studies="$studies" out="$scratch/out-snake" designs=fig8c-motion-times-intensity,fig3a-intensity size="128 128" \
   > "$scratch/snake.log" 2>&1 || { tail -n 30 "$scratch/snake.log"; fail "snakemake failed"; }
 diff <(comparable_csv "$csv") <(comparable_csv "$scratch/out-snake/summary.csv") || fail "Snakemake's summaries differ from the batch's"
+echo "== summarise: a damaged summary is listed, a folder of studies is refused"
+mkdir -p "$scratch/sum" && cp -r "$out"/ST-* "$scratch/sum/" && mkdir "$scratch/sum/broken" && echo '{' > "$scratch/sum/broken/summary.json"
+"$bin" summarise "$scratch/sum" > /dev/null 2>&1 || fail "summarise failed on a damaged summary"
+grep -q '^broken,,,unreadable,' "$scratch/sum/summary.csv" || fail "the damaged summary is not listed: $(cat "$scratch/sum/summary.csv")"
+"$bin" summarise "$studies" > /dev/null 2>&1
+[ $? = 2 ] || fail "summarise did not refuse a folder that holds no study's results"
+[ -f "$studies/summary.csv" ] && fail "summarise wrote into a folder of studies"
 echo "batch_test: passed"

@@ -242,6 +242,9 @@ TEST(Cli, SizeAndPhaseTakeWholeNumbersOrAreRefused) {
   auto [rc, text] = motiontfCli("render clean --phase -1" + out);
   EXPECT_EQ(rc, 2) << text;
   EXPECT_NE(text.find("give the phase as a whole number"), std::string::npos) << text;
+  std::tie(rc, text) = motiontfCli("render clean --azimuth nan" + out);
+  EXPECT_EQ(rc, 2) << text;
+  EXPECT_NE(text.find("give the angle as a number of degrees"), std::string::npos) << text;
   std::tie(rc, text) = motiontfCli("render clean --no-such-option" + out);
   EXPECT_EQ(rc, 2) << text;
   EXPECT_FALSE(fs::exists(dir.path / "f.png"));
