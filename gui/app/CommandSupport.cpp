@@ -1,5 +1,6 @@
 #include "CommandSupport.h"
 
+#include "DicomScanner.h"
 #include "ImportError.h"
 #include "Scene.h"
 
@@ -99,6 +100,51 @@ void requireWritableFolderFor(const std::filesystem::path& outAsGiven, bool outI
   }
   ::close(fd);
   ::unlink(probe.c_str());
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// The input itself when it is a file, or the first regular files below it
+// (up to 32), until `visit` returns true: where a study's patient identity
+// is read from before (or without) its series being known.
+template <class Visit>
+void forFirstFiles(const std::string& input, Visit visit) {
+  std::error_code ec;
+  if (fs::is_regular_file(input, ec)) {
+    visit(fs::path(input));
+    return;
+  }
+  int tried = 0;
+  for (auto it = fs::recursive_directory_iterator(input, fs::directory_options::skip_permission_denied, ec);
+       !ec && it != fs::recursive_directory_iterator() && tried < 32; it.increment(ec)) {
+    if (!it->is_regular_file(ec)) continue;
+    ++tried;
+    if (visit(it->path())) return;
+  }
+}
+
+} // namespace
+
+// `name`, withheld when it repeats the patient identity of one of those
+// files (for a study that failed before its series was known).
+std::string withheldFromAnyFile(const std::string& input, const std::string& name) {
+  std::string w = name;
+  forFirstFiles(input, [&](const fs::path& f) { return (w = dicom::withholdIdentityOf(f, name)) != name; });
+  return w;
+}
+
+// A sentence for summary.json (a reason, a warning), with every word of it
+// that repeats the patient identity of those files withheld: the files it
+// names may carry the patient's ID or name in their own names or folders.
+// Each file's identity is applied (a folder may mix patients).
+std::string withheldWithinFromAnyFile(const std::string& input, std::string sentence) {
+  forFirstFiles(input, [&](const fs::path& f) {
+    sentence = dicom::withholdIdentityWithinOf(f, sentence);
+    return false;
+  });
+  return sentence;
 }
 
 tf::TfDesign designFrom(const std::string& name) {

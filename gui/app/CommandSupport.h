@@ -36,6 +36,15 @@ void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder
 Progress progressLine();
 void endProgressLine();
 
+// `name`, withheld (StudyLabel.h) when it repeats the patient identity of
+// the input itself or of one of the first files below it (for text about a
+// study whose series is not known).
+std::string withheldFromAnyFile(const std::string& input, const std::string& name);
+// A sentence with every word of it that repeats the patient identity of
+// those files withheld (withholdIdentityWithin): for reasons and warnings
+// that name files, whose own names or folders may carry the patient's ID.
+std::string withheldWithinFromAnyFile(const std::string& input, std::string sentence);
+
 // A design file, or the name of a preset (refused naming the presets).
 tf::TfDesign designFrom(const std::string& presetOrFile);
 

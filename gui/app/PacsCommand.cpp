@@ -168,7 +168,7 @@ int runAnonymise(const AnonymiseArgs& a) {
                 a.mapping.empty() ? "" : (" (UID mapping in " + a.mapping.string() + ": it re-identifies; keep it private)").c_str());
     if (!leftOut.empty())
       std::printf("  left out %zu %s, e.g. %s\n", leftOut.size(), leftOut.size() == 1 ? "file that is not a DICOM instance" : "files that are not DICOM instances",
-                  leftOut.front().c_str());
+                  withheldWithinFromAnyFile(a.in.string(), leftOut.front()).c_str());  // its name may carry the patient's ID
     return 0;
   } catch (const Cancelled&) {
     std::cerr << "motiontf: anonymise cancelled; " << a.out.string() << " was not written\n";
