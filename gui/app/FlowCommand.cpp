@@ -58,51 +58,51 @@ int runFlow(const FlowArgs& a) {
     Progress progress = progressLine();
     CancelOnSignals cancelOnSignals(progress);
     try {
-    auto [cine, truth, scan] = loadStudyOrScene(a.input, progress);
-    endProgressLine();
-    bool fromCache = false;
-    flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)
-                                     : flow::cachedMotion(cine, p, progress, &fromCache);
-    endProgressLine();
-    const auto nt = m.field.geometry.size[3];
-    writeFolderAtomically(a.out, [&](const fs::path& tmp) {
-      // One after the other: ITK's writers set up process-wide singletons on
-      // first use, which two threads at once corrupt (a hang at exit).
-      for (std::size_t t = 0; t < nt; ++t) {
-        progress.checkCancelled();
-        char name[64];
-        std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
-        writeDisplacementMha(m.field, t, tmp / name);
+      auto [cine, truth, scan] = loadStudyOrScene(a.input, progress);
+      endProgressLine();
+      bool fromCache = false;
+      flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)
+                                       : flow::cachedMotion(cine, p, progress, &fromCache);
+      endProgressLine();
+      const auto nt = m.field.geometry.size[3];
+      writeFolderAtomically(a.out, [&](const fs::path& tmp) {
+        // One after the other: ITK's writers set up process-wide singletons on
+        // first use, which two threads at once corrupt (a hang at exit).
+        for (std::size_t t = 0; t < nt; ++t) {
+          progress.checkCancelled();
+          char name[64];
+          std::snprintf(name, sizeof name, "displacement_t%02zu.mha", t);
+          writeDisplacementMha(m.field, t, tmp / name);
+        }
+      });
+      std::printf("Motion of %zu phases (%s, %.2f s per phase pair%s) written to %s\n", nt, m.backend.c_str(), m.secondsPerPair,
+                  fromCache ? ", from the cache" : "", a.out.c_str());
+      if (!fromCache)
+        std::printf("  time: phase pairs %.2f s, cycle closure %.2f s, motion evidence %.2f s\n", m.seconds.pairs, m.seconds.closure, m.seconds.evidence);
+      std::size_t unsolved = 0;
+      for (auto u : m.unsolved) unsolved += u;
+      std::printf("  unsolved voxels: %.1f%% (flat or featureless: zero flow, confidence 0)\n",
+                  100.0 * double(unsolved) / double(cine.geometry().voxelsPerPhase() * nt));
+      for (const auto& w : cine.warnings) std::printf("  note: %s\n", w.c_str());
+      for (const auto& w : m.warnings) std::printf("  note: %s\n", w.c_str());
+      if (truth) {
+        // Beside what no motion at all would score (the truth's own length), for scale.
+        std::vector<double> e, none;
+        for (std::size_t t = 0; t < nt; ++t)
+          for (std::size_t i = 0; i < cine.geometry().voxelsPerPhase(); ++i)
+            if (truth->labelsOf(t)[i] == phantom::Myocardium) {
+              const float* u = truth->displacement.phase(t) + 3 * i;
+              const float* v = m.field.phase(t) + 3 * i;
+              e.push_back(std::hypot(u[0] - v[0], u[1] - v[1], u[2] - v[2]));
+              none.push_back(std::hypot(u[0], u[1], u[2]));
+            }
+        if (!e.empty()) {
+          std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
+          std::nth_element(none.begin(), none.begin() + long(none.size() / 2), none.end());
+          std::printf("  against the phantom's truth: myocardium end-point error median %.3f mm (no motion: %.3f mm)\n", e[e.size() / 2], none[none.size() / 2]);
+        }
       }
-    });
-    std::printf("Motion of %zu phases (%s, %.2f s per phase pair%s) written to %s\n", nt, m.backend.c_str(), m.secondsPerPair,
-                fromCache ? ", from the cache" : "", a.out.c_str());
-    if (!fromCache)
-      std::printf("  time: phase pairs %.2f s, cycle closure %.2f s, motion evidence %.2f s\n", m.seconds.pairs, m.seconds.closure, m.seconds.evidence);
-    std::size_t unsolved = 0;
-    for (auto u : m.unsolved) unsolved += u;
-    std::printf("  unsolved voxels: %.1f%% (flat or featureless: zero flow, confidence 0)\n",
-                100.0 * double(unsolved) / double(cine.geometry().voxelsPerPhase() * nt));
-    for (const auto& w : cine.warnings) std::printf("  note: %s\n", w.c_str());
-    for (const auto& w : m.warnings) std::printf("  note: %s\n", w.c_str());
-    if (truth) {
-      // Beside what no motion at all would score (the truth's own length), for scale.
-      std::vector<double> e, none;
-      for (std::size_t t = 0; t < nt; ++t)
-        for (std::size_t i = 0; i < cine.geometry().voxelsPerPhase(); ++i)
-          if (truth->labelsOf(t)[i] == phantom::Myocardium) {
-            const float* u = truth->displacement.phase(t) + 3 * i;
-            const float* v = m.field.phase(t) + 3 * i;
-            e.push_back(std::hypot(u[0] - v[0], u[1] - v[1], u[2] - v[2]));
-            none.push_back(std::hypot(u[0], u[1], u[2]));
-          }
-      if (!e.empty()) {
-        std::nth_element(e.begin(), e.begin() + long(e.size() / 2), e.end());
-        std::nth_element(none.begin(), none.begin() + long(none.size() / 2), none.end());
-        std::printf("  against the phantom's truth: myocardium end-point error median %.3f mm (no motion: %.3f mm)\n", e[e.size() / 2], none[none.size() / 2]);
-      }
-    }
-    return 0;
+      return 0;
     } catch (const Cancelled&) {
       endProgressLine();
       std::fprintf(stderr, "motiontf: flow cancelled; %s was not written\n", a.out.c_str());

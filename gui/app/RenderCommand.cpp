@@ -50,69 +50,69 @@ int runRender(const RenderArgs& a) {
     Progress progress = progressLine();
     CancelOnSignals cancelOnSignals(progress);
     try {
-    auto loaded = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(a.input, progress));
-    const Cine4D& cine = loaded->cine;
-    const auto& g = cine.geometry();
-    endProgressLine();
-    for (const auto& w : cine.warnings) std::fprintf(stderr, "note: %s\n", w.c_str());
-    if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
-    auto study = std::make_shared<render::StudyInputs>(cine, loaded);
-    if (design.usesMotion() || !a.motionOut.empty() || (!a.cineOut.empty() && cs.chain)) {
-      bool cached = false;
-      auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(cine, flow::FlowParams{}, progress, &cached));
+      auto loaded = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(a.input, progress));
+      const Cine4D& cine = loaded->cine;
+      const auto& g = cine.geometry();
       endProgressLine();
-      std::fprintf(stderr, "%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
-      study->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
-    }
-    if (loaded->truth) study->setLabels([loaded](std::size_t t) { return loaded->truth->labelsOf(t); }, phantom::Myocardium);
-    render::FramePipeline pipeline(study, a.reference ? Backend::Reference : Backend::Auto, cs);
-    const render::View view{design, render::orbitCamera(study->grid(), a.width, a.height, a.azimuth, a.elevation, !a.parallel), s};
-    if (!a.cineOut.empty()) {
-      // The whole cycle through the pipeline: each phase composed with its
-      // full history (the cycle is periodic, so phase 0's is the last phases).
-      const std::size_t T = g.size[3];
-      const auto c0 = std::chrono::steady_clock::now();
-      writeFolderAtomically(a.cineOut, [&](const fs::path& tmp) {
-        for (std::size_t t = 0; t < T; ++t) {
-          progress.checkCancelled();
-          const render::ComposedFrame f = pipeline.frame(view, t);
-          char name[32];
-          std::snprintf(name, sizeof name, "phase_%03zu.png", t);
-          const QImage img(f.rgb.data(), f.width, f.height, 3 * f.width, QImage::Format_RGB888);
-          if (!img.save(QString::fromStdString((tmp / name).string()), "PNG")) throw std::runtime_error((tmp / name).string() + ": could not be written");
-        }
-      });
-      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
-      std::printf("Rendered the cycle of '%s' (%zu phases, %dx%d, chain of flow %s, history %d, KDE window %.1f px) in %.0f ms per frame: %s\n", design.name.c_str(),
-                  T, a.width, a.height, cs.chain ? "on" : "off", cs.history, pipeline.kdeRadius(view.camera), ms / double(T), a.cineOut.c_str());
+      for (const auto& w : cine.warnings) std::fprintf(stderr, "note: %s\n", w.c_str());
+      if (a.phase >= g.size[3]) throw std::invalid_argument("--phase " + std::to_string(a.phase) + " is beyond the study's " + std::to_string(g.size[3]) + " phases");
+      auto study = std::make_shared<render::StudyInputs>(cine, loaded);
+      if (design.usesMotion() || !a.motionOut.empty() || (!a.cineOut.empty() && cs.chain)) {
+        bool cached = false;
+        auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(cine, flow::FlowParams{}, progress, &cached));
+        endProgressLine();
+        std::fprintf(stderr, "%s\n", cached ? "motion: from the cache" : "motion: computed and cached");
+        study->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
+      }
+      if (loaded->truth) study->setLabels([loaded](std::size_t t) { return loaded->truth->labelsOf(t); }, phantom::Myocardium);
+      render::FramePipeline pipeline(study, a.reference ? Backend::Reference : Backend::Auto, cs);
+      const render::View view{design, render::orbitCamera(study->grid(), a.width, a.height, a.azimuth, a.elevation, !a.parallel), s};
+      if (!a.cineOut.empty()) {
+        // The whole cycle through the pipeline: each phase composed with its
+        // full history (the cycle is periodic, so phase 0's is the last phases).
+        const std::size_t T = g.size[3];
+        const auto c0 = std::chrono::steady_clock::now();
+        writeFolderAtomically(a.cineOut, [&](const fs::path& tmp) {
+          for (std::size_t t = 0; t < T; ++t) {
+            progress.checkCancelled();
+            const render::ComposedFrame f = pipeline.frame(view, t);
+            char name[32];
+            std::snprintf(name, sizeof name, "phase_%03zu.png", t);
+            const QImage img(f.rgb.data(), f.width, f.height, 3 * f.width, QImage::Format_RGB888);
+            if (!img.save(QString::fromStdString((tmp / name).string()), "PNG")) throw std::runtime_error((tmp / name).string() + ": could not be written");
+          }
+        });
+        const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
+        std::printf("Rendered the cycle of '%s' (%zu phases, %dx%d, chain of flow %s, history %d, KDE window %.1f px) in %.0f ms per frame: %s\n", design.name.c_str(),
+                    T, a.width, a.height, cs.chain ? "on" : "off", cs.history, pipeline.kdeRadius(view.camera), ms / double(T), a.cineOut.c_str());
+        return 0;
+      }
+      progress.checkCancelled();
+      const auto t0 = std::chrono::steady_clock::now();
+      const render::FrameBuffers fb = pipeline.raycast(view, a.phase);
+      progress.checkCancelled();
+      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      const QImage img = gui::frameToImage(fb.colour, a.width, a.height);
+      writeFileAtomically(a.out, [&](const fs::path& p) { return img.save(QString::fromStdString(p.string()), "PNG"); });
+      std::printf("Rendered '%s' (colour %s, opacity %s, %s map) at phase %zu, %dx%d, in %.0f ms (%s): %s\n", design.name.c_str(), design.colour.text().c_str(),
+                  design.opacity.text().c_str(), design.colourMap.name().c_str(), a.phase, a.width, a.height, ms, pipeline.backendDescription().c_str(), a.out.c_str());
+      if (!a.motionOut.empty()) {
+        // Two float components per pixel (pixels per frame), MetaImage.
+        writeFileAtomically(a.motionOut, [&](const fs::path& p) {
+          std::ofstream o(p, std::ios::binary);
+          o << "ObjectType = Image\nNDims = 2\nDimSize = " << a.width << " " << a.height
+            << "\nElementNumberOfChannels = 2\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n";
+          o.write(reinterpret_cast<const char*>(fb.motion.data()), std::streamsize(fb.motion.size() * sizeof(float)));
+          return bool(o.flush());
+        });
+        std::printf("  motion buffer (pixels per frame, rows bottom-up): %s\n", a.motionOut.c_str());
+      }
+      if (loaded->truth) {
+        double total = 0, heart = 0;
+        for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], heart += fb.labelOpacity[i];
+        std::printf("  heart visibility: %.1f%% of the composited opacity comes from myocardium\n", total > 0 ? 100 * heart / total : 0.0);
+      }
       return 0;
-    }
-    progress.checkCancelled();
-    const auto t0 = std::chrono::steady_clock::now();
-    const render::FrameBuffers fb = pipeline.raycast(view, a.phase);
-    progress.checkCancelled();
-    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    const QImage img = gui::frameToImage(fb.colour, a.width, a.height);
-    writeFileAtomically(a.out, [&](const fs::path& p) { return img.save(QString::fromStdString(p.string()), "PNG"); });
-    std::printf("Rendered '%s' (colour %s, opacity %s, %s map) at phase %zu, %dx%d, in %.0f ms (%s): %s\n", design.name.c_str(), design.colour.text().c_str(),
-                design.opacity.text().c_str(), design.colourMap.name().c_str(), a.phase, a.width, a.height, ms, pipeline.backendDescription().c_str(), a.out.c_str());
-    if (!a.motionOut.empty()) {
-      // Two float components per pixel (pixels per frame), MetaImage.
-      writeFileAtomically(a.motionOut, [&](const fs::path& p) {
-        std::ofstream o(p, std::ios::binary);
-        o << "ObjectType = Image\nNDims = 2\nDimSize = " << a.width << " " << a.height
-          << "\nElementNumberOfChannels = 2\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n";
-        o.write(reinterpret_cast<const char*>(fb.motion.data()), std::streamsize(fb.motion.size() * sizeof(float)));
-        return bool(o.flush());
-      });
-      std::printf("  motion buffer (pixels per frame, rows bottom-up): %s\n", a.motionOut.c_str());
-    }
-    if (loaded->truth) {
-      double total = 0, heart = 0;
-      for (std::size_t i = 0; i < fb.opacity.size(); ++i) total += fb.opacity[i], heart += fb.labelOpacity[i];
-      std::printf("  heart visibility: %.1f%% of the composited opacity comes from myocardium\n", total > 0 ? 100 * heart / total : 0.0);
-    }
-    return 0;
     } catch (const Cancelled&) {
       endProgressLine();
       std::fprintf(stderr, "motiontf: render cancelled; %s was not written\n", (a.out.empty() ? a.cineOut : a.out).c_str());

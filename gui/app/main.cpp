@@ -10,8 +10,21 @@
 #include <cmath>
 #include <cstdlib>
 #include <iostream>
+#include <limits>
 
 namespace {
+
+// A whole number from `lo` to `hi` written as such ("1e3", "5x" and "-1"
+// where `lo` is 0 are refused with `what`, not read as something else).
+CLI::Validator wholeNumber(long long lo, long long hi, const std::string& what, const std::string& name) {
+  return CLI::Validator(
+      [lo, hi, what](std::string& text) {
+        long long v = 0;
+        const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+        return ec != std::errc() || end != text.data() + text.size() || v < lo || v > hi ? "'" + text + "': " + what : std::string();
+      },
+      name);
+}
 
 // --size W H: two whole numbers of pixels, each 1 to 16384; anything else
 // ("abc", "1e3", "5x", a number past int) is refused by the parser in one line.
@@ -19,15 +32,7 @@ void addSizeOption(CLI::App* cmd, int& width, int& height, const std::string& he
   cmd->add_option_function<std::vector<int>>(
          "--size", [&width, &height](const std::vector<int>& v) { width = v[0], height = v[1]; }, help)
       ->expected(2)
-      ->check(CLI::Validator(
-          [](std::string& text) {
-            int v = 0;
-            const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-            if (ec != std::errc() || end != text.data() + text.size() || v < 1 || v > 16384)
-              return "'" + text + "': give the width and height as two whole numbers of pixels, each 1 to 16384";
-            return std::string();
-          },
-          "W H"));
+      ->check(wholeNumber(1, 16384, "give the width and height as two whole numbers of pixels, each 1 to 16384", "W H"));
 }
 
 // An angle in degrees: a finite number ("nan" or "inf" would reach the
@@ -104,13 +109,7 @@ int main(int argc, char** argv) {
   renderCmd->add_option("--design", render.design, "a preset name (see resources/presets) or a design .json")->capture_default_str();
   renderCmd->add_option("--phase", render.phase, "cardiac phase (0-based)")
       ->capture_default_str()
-      ->check(CLI::Validator(
-          [](std::string& text) {
-            unsigned long v = 0;
-            const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-            return ec != std::errc() || end != text.data() + text.size() ? "'" + text + "': give the phase as a whole number, 0 for the first" : std::string();
-          },
-          "PHASE"));
+      ->check(wholeNumber(0, std::numeric_limits<long long>::max(), "give the phase as a whole number, 0 for the first", "PHASE"));
   addSizeOption(renderCmd, render.width, render.height, "width and height in pixels (default 512 512)");
   renderCmd->add_option("--azimuth", render.azimuth, "camera azimuth in degrees")->capture_default_str()->check(degrees());
   renderCmd->add_option("--elevation", render.elevation, "camera elevation in degrees")->capture_default_str()->check(degrees());
