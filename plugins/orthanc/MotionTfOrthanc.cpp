@@ -3,7 +3,7 @@
 //
 //   GET  /motiontf/series/{id}/info                 the cine geometry and label (JSON)
 //   GET  /motiontf/series/{id}/loop?design=&size=WxH&format=mp4|webm|apng|dcm&beats=&chain=0|1
-//   POST /motiontf/series/{id}/secondary-capture?design=&size=&beats=&chain=
+//   POST /motiontf/series/{id}/secondary-capture    body {"design": , "size": "WxH", "beats": , "chain": }:
 //                                                   the loop as a DICOM secondary capture, stored
 //                                                   as a new series of the same study
 //   GET  /motiontf/series/{id}/player               a page that plays the loop in the browser
@@ -396,11 +396,45 @@ bool isOrthancId(const std::string& s) {
   return !s.empty() && s.size() <= 64 && std::all_of(s.begin(), s.end(), [](char c) { return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'f') || c == '-'; });
 }
 
-std::string getArg(const OrthancPluginHttpRequest* r, const std::string& key, const std::string& fallback) {
-  for (std::uint32_t i = 0; i < r->getCount; ++i)
-    if (key == r->getKeys[i]) return r->getValues[i];
-  return fallback;
-}
+// A request's parameters: a GET's from its query; a POST's from its body, a
+// JSON object (Orthanc hands a plugin the query of GET requests only, so a
+// POST's query would be dropped without a word).
+class RequestArgs {
+public:
+  explicit RequestArgs(const OrthancPluginHttpRequest* r) {
+    if (r->method == OrthancPluginHttpMethod_Get) {
+      for (std::uint32_t i = 0; i < r->getCount; ++i) values_[r->getKeys[i]] = r->getValues[i];
+      return;
+    }
+    const std::string body(static_cast<const char*>(r->body), r->bodySize);
+    if (body.find_first_not_of(" \t\r\n") == std::string::npos) return;
+    const json j = json::parse(body, nullptr, false);
+    if (!j.is_object())
+      throw HttpError(400, "the parameters of a POST go in its body as a JSON object, such as {\"design\": \"fig3a-intensity\", \"size\": \"256x256\"}.");
+    for (const auto& [k, v] : j.items()) {
+      if (v.is_string()) values_[k] = v.get<std::string>();
+      else if (v.is_number_integer()) values_[k] = std::to_string(v.get<long long>());
+      else if (v.is_boolean()) values_[k] = v.get<bool>() ? "1" : "0";
+      else throw HttpError(400, "the parameter " + k.substr(0, 64) + " must be a string or a whole number.");
+    }
+  }
+  // Every parameter given must be one the request knows.
+  void allowOnly(const std::vector<std::string>& known) const {
+    for (const auto& [k, v] : values_)
+      if (std::find(known.begin(), known.end(), k) == known.end()) {
+        std::string list;
+        for (const auto& n : known) list += (list.empty() ? "" : ", ") + n;
+        throw HttpError(400, "unknown parameter '" + k.substr(0, 64) + "'; this request takes " + list + ".");
+      }
+  }
+  std::string get(const std::string& key, const std::string& fallback) const {
+    const auto it = values_.find(key);
+    return it == values_.end() ? fallback : it->second;
+  }
+
+private:
+  std::map<std::string, std::string> values_;
+};
 
 struct LoopRequest {
   std::string design = "fig8c-motion-times-intensity", format = "mp4";
@@ -416,24 +450,28 @@ int intArg(const std::string& s, const char* what, int lo, int hi) {
   return int(v);
 }
 
-LoopRequest parseLoop(const OrthancPluginHttpRequest* r, const std::string& defaultFormat) {
+LoopRequest parseLoop(const OrthancPluginHttpRequest* r, const std::string& defaultFormat, bool formatFixed) {
+  const RequestArgs args(r);
+  std::vector<std::string> known = {"design", "size", "beats", "chain", "azimuth", "elevation"};
+  if (!formatFixed) known.push_back("format");
+  args.allowOnly(known);
   LoopRequest q;
-  q.design = getArg(r, "design", q.design);
+  q.design = args.get("design", q.design);
   // Preset names only: a path would let a request read the server's files.
   if (!isPresetName(q.design)) throw HttpError(400, "design must be a preset name (letters, digits, - and _).");
-  q.format = getArg(r, "format", defaultFormat);
+  q.format = args.get("format", defaultFormat);
   if (q.format != "mp4" && q.format != "webm" && q.format != "apng" && q.format != "dcm") throw HttpError(400, "format must be mp4, webm, apng or dcm.");
-  const std::string size = getArg(r, "size", "512x512");
+  const std::string size = args.get("size", "512x512");
   const auto x = size.find('x');
   if (x == std::string::npos) throw HttpError(400, "size must be WIDTHxHEIGHT, such as 512x512.");
   q.width = intArg(size.substr(0, x), "the width", 16, 3840);
   q.height = intArg(size.substr(x + 1), "the height", 16, 2160);
-  q.beats = intArg(getArg(r, "beats", "1"), "beats", 1, 10);
-  const std::string chain = getArg(r, "chain", "1");
+  q.beats = intArg(args.get("beats", "1"), "beats", 1, 10);
+  const std::string chain = args.get("chain", "1");
   if (chain != "0" && chain != "1") throw HttpError(400, "chain must be 0 or 1.");
   q.chain = chain == "1";
-  q.azimuth = intArg(getArg(r, "azimuth", "30"), "azimuth", -360, 360);
-  q.elevation = intArg(getArg(r, "elevation", "25"), "elevation", -90, 90);
+  q.azimuth = intArg(args.get("azimuth", "30"), "azimuth", -360, 360);
+  q.elevation = intArg(args.get("elevation", "25"), "elevation", -90, 90);
   return q;
 }
 
@@ -533,7 +571,7 @@ const char* mimeOf(const std::string& format) {
 OrthancPluginErrorCode onLoop(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
   return guarded(output, url, r, OrthancPluginHttpMethod_Get, [&] {
     const std::string series = r->groups[0];
-    const LoopRequest q = parseLoop(r, "mp4");
+    const LoopRequest q = parseLoop(r, "mp4", false);
     seriesJob(series, "loop", [&](JobScope& job) {
       TempDir tmp;
       const std::string bytes = readFile(renderLoop(series, q, tmp.path, job));
@@ -549,8 +587,7 @@ OrthancPluginErrorCode onLoop(OrthancPluginRestOutput* output, const char* url, 
 OrthancPluginErrorCode onSecondaryCapture(OrthancPluginRestOutput* output, const char* url, const OrthancPluginHttpRequest* r) {
   return guarded(output, url, r, OrthancPluginHttpMethod_Post, [&] {
     const std::string series = r->groups[0];
-    LoopRequest q = parseLoop(r, "dcm");
-    q.format = "dcm";
+    const LoopRequest q = parseLoop(r, "dcm", true);
     seriesJob(series, "secondary-capture", [&](JobScope& job) {
       TempDir tmp;
       const std::string bytes = readFile(renderLoop(series, q, tmp.path, job));

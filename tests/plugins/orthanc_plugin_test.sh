@@ -92,7 +92,8 @@ frames=$(ffprobe -v error -count_frames -select_streams v:0 -show_entries stream
 [ "$frames" = 40 ] || fail "two beats of 20 phases gave $frames frames"
 
 echo "== the secondary capture, stored back into the study"
-curl -sf -X POST -o "$scratch/sc.json" "$url/motiontf/series/$series/secondary-capture?size=128x128" || fail "the secondary capture failed"
+curl -sf -X POST -o "$scratch/sc.json" --data '{"size": "128x96", "design": "fig3a-intensity"}' "$url/motiontf/series/$series/secondary-capture" \
+  || fail "the secondary capture failed"
 new_series=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["series"])' "$scratch/sc.json")
 curl -sf "$url/studies/$study" | /usr/bin/python3 -c 'import json, sys; s = json.load(sys.stdin)["Series"]; sys.exit(0 if sys.argv[1] in s and len(s) == 2 else 1)' "$new_series" \
   || fail "the new series $new_series is not in the study's listing"
@@ -109,6 +110,10 @@ errors=$(grep '^Error' "$scratch/sc.dciodvfy" | grep -v 'Study Instance UID.*Lea
 dcmdump "$scratch/sc.dcm" > "$scratch/sc.dump" 2>&1
 grep -q 'MultiframeTrueColorSecondaryCaptureImageStorage' "$scratch/sc.dump" || fail "the stored object is not a multi-frame secondary capture"
 grep -q '\[NO\].*PatientIdentityRemoved' "$scratch/sc.dump" || fail "the copy in the study still says its identity was removed"
+# The body's parameters, not the defaults (512x512, fig8c).
+grep -q '(0028,0010) US 96 ' "$scratch/sc.dump" && grep -q '(0028,0011) US 128 ' "$scratch/sc.dump" \
+  || fail "the capture is not the 128 x 96 asked for: $(grep -e '(0028,0010)' -e '(0028,0011)' "$scratch/sc.dump")"
+grep -q 'fig3a-intensity\].*SeriesDescription' "$scratch/sc.dump" || fail "the capture is not of the design asked for: $(grep SeriesDescription "$scratch/sc.dump")"
 
 echo "== the browser: the button in Orthanc Explorer and the player page"
 curl -sf "$url/plugins/explorer.js" -o "$scratch/explorer.js" || fail "Orthanc serves no plugin extension of its explorer"
@@ -119,9 +124,9 @@ curl -sf -o "$scratch/loop.webm" "$url/motiontf/series/$series/loop?format=webm&
 [ "$(ffprobe -v error -select_streams v:0 -show_entries stream=codec_name -of csv=p=0 "$scratch/loop.webm")" = vp9 ] || fail "the player's loop is not VP9"
 
 echo "== bad requests get a status and a sentence"
-expect() {  # expect STATUS METHOD PATH
+expect() {  # expect STATUS METHOD PATH [BODY]
   local body code
-  code=$(curl -s -X "$2" -o "$scratch/answer" -w "%{http_code}" "$url$3")
+  code=$(curl -s -X "$2" -o "$scratch/answer" -w "%{http_code}" ${4:+--data "$4"} "$url$3")
   body=$(cat "$scratch/answer")
   [ "$code" = "$1" ] || fail "$2 $3 answered $code, not $1: $body"
   echo "$body" | grep -q '"error"' || fail "$2 $3 gave no sentence: $body"
@@ -132,6 +137,10 @@ expect 400 GET "/motiontf/series/$series/loop?design=..%2F..%2Fetc%2Fpasswd"
 expect 400 GET "/motiontf/series/$series/loop?design=no-such-design&size=64x64"
 expect 400 GET "/motiontf/series/$series/loop?size=99999x2"
 expect 400 GET "/motiontf/series/$series/loop?format=gif"
+expect 400 GET "/motiontf/series/$series/loop?sise=64x64"
+expect 400 POST "/motiontf/series/$series/secondary-capture" 'size=64x64'
+expect 400 POST "/motiontf/series/$series/secondary-capture" '{"size": "1x1"}'
+expect 400 POST "/motiontf/series/$series/secondary-capture" '{"format": "mp4"}'
 storescu -aec ORTHANC 127.0.0.1 "$dicom" "$single" > /dev/null 2>&1 || fail "storescu of one MR image failed"
 single_series=$(curl -sf "$url/series" | /usr/bin/python3 -c 'import json, sys; print("\n".join(json.load(sys.stdin)))' | grep -v -e "$series" -e "$new_series" | head -n 1)
 expect 400 GET "/motiontf/series/$single_series/loop?size=64x64"
