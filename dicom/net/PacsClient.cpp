@@ -14,8 +14,17 @@
 #include <dcmtk/dcmnet/scu.h>
 #include <dcmtk/oflog/oflog.h>
 
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netdb.h>
+#include <sys/file.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <functional>
 #include <thread>
 #include <cstdio>
@@ -93,6 +102,82 @@ void quietDcmtk() {
   }();
   (void)once;
 }
+
+// DCMTK waits in blocking socket calls, for up to the timeout, where a node
+// is slow or silent; a cancel is seen between its messages only. While an
+// exchange runs, this watches `progress` from a thread of its own and, once
+// cancelled, shuts down (never closes) every socket of the process that
+// was opened since it started and is connected to the node's host: the
+// waiting call returns at once with a network error, which the exchange
+// then reports as the cancel. Sockets that were open before (another
+// exchange's, the display's) are left alone.
+class CancelWatch {
+public:
+  CancelWatch(Progress& progress, const Node& node) : progress_(progress), before_(openSockets()) {
+    addrinfo hints{};
+    hints.ai_socktype = SOCK_STREAM;
+    addrinfo* found = nullptr;
+    if (getaddrinfo(node.host.c_str(), nullptr, &hints, &found) == 0) {
+      for (addrinfo* a = found; a; a = a->ai_next) hosts_.push_back(addressOf(a->ai_addr));
+      freeaddrinfo(found);
+    }
+    thread_ = std::thread([this] { watch(); });
+  }
+  ~CancelWatch() {
+    {
+      const std::lock_guard lock(mutex_);
+      done_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  CancelWatch(const CancelWatch&) = delete;
+  CancelWatch& operator=(const CancelWatch&) = delete;
+
+private:
+  static std::string addressOf(const sockaddr* a) {
+    char text[INET6_ADDRSTRLEN] = {};
+    if (a->sa_family == AF_INET) inet_ntop(AF_INET, &reinterpret_cast<const sockaddr_in*>(a)->sin_addr, text, sizeof text);
+    else if (a->sa_family == AF_INET6) inet_ntop(AF_INET6, &reinterpret_cast<const sockaddr_in6*>(a)->sin6_addr, text, sizeof text);
+    return text;
+  }
+  static std::set<int> openSockets() {
+    std::set<int> fds;
+    std::error_code ec;
+    for (auto it = fs::directory_iterator("/proc/self/fd", ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+      const std::string name = it->path().filename().string();
+      if (name.empty() || !std::all_of(name.begin(), name.end(), [](char c) { return c >= '0' && c <= '9'; })) continue;
+      const int fd = std::stoi(name);
+      int type = 0;
+      socklen_t len = sizeof type;
+      if (getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &len) == 0 && type == SOCK_STREAM) fds.insert(fd);
+    }
+    return fds;
+  }
+  void watch() {
+    std::unique_lock lock(mutex_);
+    while (!done_) {
+      if (progress_.cancelled()) {
+        for (int fd : openSockets()) {
+          if (before_.count(fd)) continue;
+          sockaddr_storage peer{};
+          socklen_t len = sizeof peer;
+          if (getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &len) != 0) continue;
+          if (std::find(hosts_.begin(), hosts_.end(), addressOf(reinterpret_cast<sockaddr*>(&peer))) != hosts_.end()) ::shutdown(fd, SHUT_RDWR);
+        }
+      }
+      wake_.wait_for(lock, std::chrono::milliseconds(100));
+    }
+  }
+
+  Progress& progress_;
+  const std::set<int> before_;
+  std::vector<std::string> hosts_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool done_ = false;
+  std::thread thread_;
+};
 
 // One association with the node, opened on construction.
 class Association : public DcmSCU {
@@ -205,6 +290,8 @@ private:
     if (text.find("TCP Initialization") != std::string::npos || text.find("ost not found") != std::string::npos)
       return "No DICOM node could be reached at " + at + ".";
     if (c == NET_EC_NoAcceptablePresentationContexts) return node_.describe() + " accepts none of the services asked for.";
+    if (text.find("Unrecognized PDU") != std::string::npos || text.find("Illegal PDU") != std::string::npos)
+      return "Something answers at " + at + ", but not in DICOM: is it a web (HTTP) port rather than the node's DICOM port?";
     return "Could not open an association with " + node_.describe() + ": " + text + ".";
   }
 
@@ -410,29 +497,69 @@ std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, 
 
 namespace {
 
-// A hidden folder of the store that is removed unless it was moved into place.
+// A hidden folder of the store that is removed unless it was moved into
+// place. A retrieval that was killed cannot remove its own, which holds
+// instances as they came (with the patient's identity, unless anonymised):
+// each folder has a lock file beside it, held while its retrieval runs, and
+// the next retrieval into the store removes every folder whose lock is free.
 class Incoming {
 public:
   explicit Incoming(const fs::path& store) {
     std::error_code ec;
     fs::create_directories(store, ec);
     if (ec) throw PacsError("The study store " + store.string() + " cannot be created: " + ec.message() + ".");
+    removeAbandoned(store);
     std::random_device rd;
     for (int k = 0; k < 100 && dir_.empty(); ++k) {
       char name[64];
       std::snprintf(name, sizeof name, ".incoming-%08x", unsigned(rd()));
-      if (fs::create_directory(store / name, ec)) dir_ = store / name;
+      const fs::path lock = store / (std::string(name) + ".lock");
+      const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+      if (fd < 0) continue;
+      if (::flock(fd, LOCK_EX | LOCK_NB) != 0 || !fs::create_directory(store / name, ec)) {
+        ::close(fd);
+        fs::remove(lock, ec);
+        continue;
+      }
+      dir_ = store / name, lock_ = lock, lockFd_ = fd;
     }
     if (dir_.empty()) throw PacsError("No temporary folder could be made in the study store " + store.string() + ".");
   }
   ~Incoming() {
     std::error_code ec;
     fs::remove_all(dir_, ec);
+    fs::remove(lock_, ec);
+    ::close(lockFd_);
   }
+  Incoming(const Incoming&) = delete;
+  Incoming& operator=(const Incoming&) = delete;
   const fs::path& dir() const { return dir_; }
 
 private:
-  fs::path dir_;
+  static void removeAbandoned(const fs::path& store) {
+    std::error_code ec;
+    std::vector<fs::path> folders;
+    for (auto it = fs::directory_iterator(store, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+      const std::string name = it->path().filename().string();
+      if (name.rfind(".incoming-", 0) == 0 && it->is_directory(ec)) folders.push_back(it->path());
+    }
+    for (const auto& folder : folders) {
+      const fs::path lock = folder.string() + ".lock";
+      const int fd = ::open(lock.c_str(), O_RDWR | O_CLOEXEC);
+      if (fd >= 0 && ::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+        ::close(fd);  // its retrieval still runs
+        continue;
+      }
+      fs::remove_all(folder, ec);
+      if (fd >= 0) {
+        fs::remove(lock, ec);
+        ::close(fd);
+      }
+    }
+  }
+
+  fs::path dir_, lock_;
+  int lockFd_ = -1;
 };
 
 // Moves `from` to `to`, replacing a folder already there (the old one is
@@ -456,8 +583,8 @@ void replaceFolder(const fs::path& from, const fs::path& to) {
 
 } // namespace
 
-RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::string& uid, const fs::path& store, Progress& progress,
-                        const RetrieveOptions& options) {
+static RetrieveResult retrieveWithin(const Node& node, const LocalEntity& local, const std::string& uid, const fs::path& store, Progress& progress,
+                                     const RetrieveOptions& options) {
   if (uid.empty()) throw PacsError("No Study or Series Instance UID was given to retrieve.");
   // Which level the UID names (asked hierarchically: a series under its
   // study), and what to expect of each series.
@@ -626,7 +753,7 @@ RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::s
   return result;
 }
 
-std::size_t store(const Node& node, const LocalEntity& local, const std::vector<fs::path>& paths, Progress& progress) {
+static std::size_t storeWithin(const Node& node, const LocalEntity& local, const std::vector<fs::path>& paths, Progress& progress) {
   quietDcmtk();
   struct Item {
     fs::path path;
@@ -689,6 +816,28 @@ std::size_t store(const Node& node, const LocalEntity& local, const std::vector<
     progress.report(double(stored) / double(items.size()), "storing: " + std::to_string(stored) + " of " + std::to_string(items.size()));
   }
   return stored;
+}
+
+// A cancel ends a wait on the node at once (CancelWatch), and the network
+// error that this gives is reported as the cancel it is.
+template <typename F>
+static auto cancellable(Progress& progress, const Node& node, F exchange) {
+  CancelWatch watch(progress, node);
+  try {
+    return exchange();
+  } catch (const PacsError&) {
+    if (progress.cancelled()) throw Cancelled();
+    throw;
+  }
+}
+
+RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::string& uid, const fs::path& store, Progress& progress,
+                        const RetrieveOptions& options) {
+  return cancellable(progress, node, [&] { return retrieveWithin(node, local, uid, store, progress, options); });
+}
+
+std::size_t store(const Node& node, const LocalEntity& local, const std::vector<fs::path>& paths, Progress& progress) {
+  return cancellable(progress, node, [&] { return storeWithin(node, local, paths, progress); });
 }
 
 } // namespace motiontf::dicom::net

@@ -141,7 +141,7 @@ int runPacs(const PacsArgs& a) {
     return 2;
   } catch (const Cancelled&) {
     std::cerr << "motiontf: cancelled; nothing was kept.\n";
-    return 2;
+    return 130;
   }
 }
 

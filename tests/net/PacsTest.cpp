@@ -4,7 +4,8 @@
 // voxels of the original folder; a Secondary Capture from `motiontf export`
 // pushed back with `motiontf pacs store` and seen in Orthanc's own listing; a wrong AE
 // title, an absent node, a server killed mid-retrieve and a cancel, each one
-// sentence with nothing half-stored.
+// sentence with nothing half-stored; a cancel while the node is silent, and
+// the hidden folder of a retrieval that was killed, removed by the next.
 #include "CineLoader.h"
 #include "PacsDialog.h"
 #include "PacsNodes.h"
@@ -25,8 +26,15 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <csignal>
 #include <cstring>
 #include <fstream>
 #include <thread>
@@ -491,4 +499,82 @@ TEST_F(Pacs, TheServerKilledMidRetrieveLeavesNoPartialStudyAndSaysSo) {
   EXPECT_TRUE(fs::is_empty(store.path));
   server_->start();
   EXPECT_NO_THROW(net::echo(node(), local()));
+}
+
+// A node that stops answering mid-retrieve (stopped, not killed: its
+// sockets stay open and silent): a cancel ends the wait at once, not after
+// the timeout, and is reported as the cancel.
+TEST_F(Pacs, ACancelEndsAWaitOnANodeThatStoppedAnswering) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
+  ScratchDir store;
+  const std::string uid = studyUidOf(sunnybrook("SCD0000101") / "1.dcm");
+  net::LocalEntity patient = local();
+  patient.timeoutSeconds = 60;
+  std::atomic<bool> paused{false};
+  Progress progress([&](double f, const std::string&) {
+    if (!paused && f > 0.2) {
+      paused = true;
+      kill(server_->pid(), SIGSTOP);
+    }
+  });
+  std::chrono::steady_clock::time_point cancelledAt;
+  std::thread canceller([&] {
+    while (!paused) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the retrieval now waits on the node
+    cancelledAt = std::chrono::steady_clock::now();
+    progress.cancel();
+  });
+  EXPECT_THROW(net::retrieve(node(), patient, uid, store.path, progress), Cancelled);
+  const auto waited = std::chrono::steady_clock::now() - cancelledAt;
+  canceller.join();
+  kill(server_->pid(), SIGCONT);
+  EXPECT_TRUE(paused);
+  EXPECT_LT(waited, std::chrono::seconds(3)) << "the cancel waited for the node's timeout";
+  EXPECT_TRUE(fs::is_empty(store.path));
+  EXPECT_NO_THROW(net::echo(node(), local()));
+}
+
+// `motiontf pacs get` killed outright cannot remove its hidden folder of
+// instances as they came (with the patient's identity): the next retrieval
+// into the store removes it, and leaves a running retrieval's alone.
+TEST_F(Pacs, AKilledRetrievalsFolderIsRemovedByTheNext) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
+  ScratchDir store;
+  const std::string uid = studyUidOf(sunnybrook("SCD0000101") / "1.dcm");
+  const std::string get = std::string(MOTIONTF_BINARY) + " pacs get " + uid + " --host 127.0.0.1 --port " + std::to_string(server_->dicomPort()) +
+                          " --called-aet " + OrthancServer::kAeTitle + " --out " + shellQuote(store.path.string());
+  // Killed once instances have landed.
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", ("exec " + get + " > /dev/null 2>&1").c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  fs::path abandoned;
+  for (int k = 0; k < 600 && abandoned.empty(); ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    std::error_code ec;
+    for (auto it = fs::directory_iterator(store.path, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+      if (it->is_directory() && it->path().filename().string().rfind(".incoming-", 0) == 0 && filesBelow(it->path()) >= 20) abandoned = it->path();
+  }
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_FALSE(abandoned.empty()) << "no instances landed in the store's hidden folder";
+  ASSERT_TRUE(fs::exists(abandoned));
+  // A folder whose retrieval still runs (its lock held, as a live one holds it).
+  const fs::path running = store.path / ".incoming-running", runningLock = store.path / ".incoming-running.lock";
+  fs::create_directories(running / "study");
+  const int lockFd = open(runningLock.c_str(), O_RDWR | O_CREAT, 0600);
+  ASSERT_GE(lockFd, 0);
+  ASSERT_EQ(flock(lockFd, LOCK_EX | LOCK_NB), 0);
+  const auto [rc, out] = runCommand(get + " 2>&1");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_FALSE(fs::exists(abandoned)) << "the killed retrieval's instances are still in the store";
+  EXPECT_FALSE(fs::exists(abandoned.string() + ".lock"));
+  EXPECT_TRUE(fs::exists(running)) << "a running retrieval's folder was removed";
+  close(lockFd);
+  std::size_t hidden = 0;
+  for (const auto& e : fs::directory_iterator(store.path)) hidden += e.path().filename().string().rfind(".incoming-", 0) == 0;
+  EXPECT_EQ(hidden, 2u);  // the running one and its lock
 }
