@@ -4,6 +4,9 @@
 #include "OpenCLContext.h"
 #include "ThreadPriority.h"
 
+#include <algorithm>
+#include <chrono>
+
 namespace motiontf::gui {
 
 BackgroundWork::BackgroundWork(QObject* parent) : QObject(parent) {
@@ -25,12 +28,23 @@ BackgroundWork::BackgroundWork(QObject* parent) : QObject(parent) {
 BackgroundWork::~BackgroundWork() {
   cancel();
   if (load_.valid()) load_.wait();
+  for (auto& f : abandoned_) f.wait();
   motion_.reset();  // waits for its thread
 }
 
+void BackgroundWork::pruneAbandoned() {
+  abandoned_.erase(std::remove_if(abandoned_.begin(), abandoned_.end(),
+                                  [](const std::future<LoadedInput>& f) { return f.wait_for(std::chrono::seconds(0)) == std::future_status::ready; }),
+                   abandoned_.end());
+}
+
 void BackgroundWork::load(const std::string& input) {
+  // A load under way is cancelled and left to wind down on its own thread
+  // (a step of it, such as allocating a large phantom, can take a second):
+  // the GUI thread never waits for it. Its result, if any, is dropped.
   if (loadProgress_) loadProgress_->cancel();
-  if (load_.valid()) load_.wait();
+  if (load_.valid()) abandoned_.push_back(std::move(load_));
+  pruneAbandoned();
   loadStatus_ = std::make_shared<std::pair<double, std::string>>(0.0, "opening");
   loadMutex_ = std::make_shared<std::mutex>();
   auto status = loadStatus_;
@@ -66,7 +80,7 @@ void BackgroundWork::load(const std::string& input) {
 }
 
 void BackgroundWork::finishLoad(unsigned generation) {
-  if (generation != loadGeneration_ || !load_.valid()) return;
+  if (generation != loadGeneration_ || !load_.valid()) return pruneAbandoned();
   try {
     auto in = std::make_shared<LoadedInput>(load_.get());
     emit loaded(std::move(in));

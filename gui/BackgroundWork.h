@@ -15,6 +15,7 @@
 #include <mutex>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace motiontf::gui {
 
@@ -42,12 +43,14 @@ signals:
 
 private:
   void finishLoad(unsigned generation);
+  void pruneAbandoned();  // forgets the cancelled loads that have ended
   void finishMotion(unsigned generation);
 
   std::shared_ptr<Progress> loadProgress_;
   std::shared_ptr<std::pair<double, std::string>> loadStatus_;
   std::shared_ptr<std::mutex> loadMutex_;
   std::future<LoadedInput> load_;
+  std::vector<std::future<LoadedInput>> abandoned_;  // cancelled loads still winding down
   unsigned loadGeneration_ = 0, motionGeneration_ = 0;
   std::shared_ptr<const Cine4D> motionCine_;
   std::unique_ptr<flow::MotionTask> motion_;

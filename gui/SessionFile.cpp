@@ -4,6 +4,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -48,6 +50,29 @@ int integerField(const nlohmann::json& j, const char* key, int fallback, const s
   return int(v.get<std::int64_t>());
 }
 
+// The other kinds of field, each refused by name when it is there but not of its kind.
+bool boolField(const nlohmann::json& j, const char* key, bool fallback, const std::string& where = {}) {
+  if (!j.contains(key)) return fallback;
+  if (!j.at(key).is_boolean()) refuse(where + key + " must be true or false");
+  return j.at(key).get<bool>();
+}
+const nlohmann::json& member(const nlohmann::json& j, const char* key, const std::string& where = {}) {
+  if (!j.is_object()) refuse(where.empty() ? "the session must be a JSON object" : where.substr(0, where.size() - 1) + " must be an object");
+  if (!j.contains(key)) refuse(where + key + " is missing");
+  return j.at(key);
+}
+double numberField(const nlohmann::json& j, const char* key, const std::string& where) {
+  const auto& v = member(j, key, where);
+  if (!v.is_number()) refuse(where + key + " must be a number");
+  return v.get<double>();
+}
+std::array<double, 3> vectorField(const nlohmann::json& j, const char* key, const std::string& where) {
+  const auto& v = member(j, key, where);
+  if (!v.is_array() || v.size() != 3 || !std::all_of(v.begin(), v.end(), [](const nlohmann::json& x) { return x.is_number(); }))
+    refuse(where + key + " must be three numbers");
+  return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
+}
+
 } // namespace
 
 std::string sessionToJson(const Session& s) {
@@ -74,26 +99,30 @@ Session parseSession(const std::string& text, const std::string& source) {
     if (!j.is_object() || !j.contains("version") || !j["version"].is_number_integer() || j["version"].get<std::int64_t>() != 1)
       throw std::invalid_argument("not a motiontf session (version 1)");
     Session s;
-    s.study = j.at("study").get<std::string>();
+    const auto& study = member(j, "study");
+    if (!study.is_string() || study.get<std::string>().empty()) refuse("study must name the study's folder or scene");
+    s.study = study.get<std::string>();
     s.viewports = integerField(j, "viewports", 1);
-    s.camerasLinked = j.value("camerasLinked", true);
-    s.phasesLinked = j.value("phasesLinked", true);
+    s.camerasLinked = boolField(j, "camerasLinked", true);
+    s.phasesLinked = boolField(j, "phasesLinked", true);
     s.phase = integerField(j, "phase", 0);
     if (s.viewports != 1 && s.viewports != 2 && s.viewports != 4) refuse("viewports must be 1, 2 or 4, got " + std::to_string(s.viewports));
     if (s.phase < 0 || s.phase > kMaxPhases) refuse("phase must be 0.." + std::to_string(kMaxPhases) + ", got " + std::to_string(s.phase));
-    const auto& views = j.at("views");
+    const auto& views = member(j, "views");
     if (!views.is_array() || views.size() < std::size_t(s.viewports) || views.size() > 4)
       refuse("views must list one entry per viewport (" + std::to_string(s.viewports) + ", at most 4)");
     for (const auto& v : views) {
       SessionView view;
-      view.design = tf::parseDesign(v.at("design").dump(), source);
-      view.standardDvr = v.value("standardDvr", false);
-      view.phaseOffset = integerField(v, "phaseOffset", 0, "views[" + std::to_string(s.views.size()) + "].");
-      const auto& c = v.at("camera");
-      view.camera.position = c.at("position").get<std::array<double, 3>>();
-      view.camera.focalPoint = c.at("focalPoint").get<std::array<double, 3>>();
-      view.camera.viewUp = c.at("viewUp").get<std::array<double, 3>>();
-      view.camera.viewAngle = c.at("viewAngle").get<double>();
+      const std::string where = "views[" + std::to_string(s.views.size()) + "].";
+      view.design = tf::parseDesign(member(v, "design", where).dump(), source);
+      view.standardDvr = boolField(v, "standardDvr", false, where);
+      view.phaseOffset = integerField(v, "phaseOffset", 0, where);
+      const auto& c = member(v, "camera", where);
+      const std::string at = where + "camera.";
+      view.camera.position = vectorField(c, "position", at);
+      view.camera.focalPoint = vectorField(c, "focalPoint", at);
+      view.camera.viewUp = vectorField(c, "viewUp", at);
+      view.camera.viewAngle = numberField(c, "viewAngle", at);
       checkCamera(view.camera, s.views.size());
       if (view.phaseOffset < 0 || view.phaseOffset > kMaxPhases)
         refuse("views[" + std::to_string(s.views.size()) + "].phaseOffset must be 0.." + std::to_string(kMaxPhases));
@@ -103,6 +132,11 @@ Session parseSession(const std::string& text, const std::string& source) {
   } catch (const std::invalid_argument& e) {
     const std::string what = e.what();
     throw std::invalid_argument(what.rfind(source, 0) == 0 ? what : source + ": " + what);
+  } catch (const nlohmann::json::parse_error& e) {
+    // Not JSON: where, without the library's own numbering.
+    std::string what = e.what();
+    if (const auto at = what.find("] "); what.rfind("[json.exception", 0) == 0 && at != std::string::npos) what = what.substr(at + 2);
+    throw std::invalid_argument(source + ": not valid JSON (" + what + ")");
   } catch (const std::exception& e) {
     throw std::invalid_argument(source + ": " + e.what());
   }

@@ -46,8 +46,14 @@ LoadedInput loadStudyOrScene(const std::string& input, Progress& progress, bool 
       in.cine.warnings.push_back(w + ".");
     }
   } else {
+    // A path that names nothing is a folder gone missing (moved, renamed,
+    // a recent entry or a session of another machine), not a scene.
+    const std::filesystem::path asPath(input);
+    std::error_code missing;
+    if (asPath.extension() != ".json" && input.find('/') != std::string::npos && !std::filesystem::exists(asPath, missing))
+      throw dicom::ImportError(input + ": no such folder or file (it may have been moved or renamed).");
     progress.report(0, "simulating the phantom");
-    in.truth = phantom::simulatePhantom(phantom::loadScene(input));
+    in.truth = phantom::simulatePhantom(phantom::loadScene(input), progress);
     in.cine = std::move(in.truth->image);
     if (!keepTruth) in.truth.reset();
     progress.report(1, "phantom ready");

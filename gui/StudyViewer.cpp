@@ -7,6 +7,7 @@
 #include <QCheckBox>
 #include <QComboBox>
 #include <QDoubleSpinBox>
+#include <QFileInfo>
 #include <QFileDialog>
 #include <QGridLayout>
 #include <QHBoxLayout>
@@ -32,6 +33,7 @@ namespace motiontf::gui {
 StudyViewer::StudyViewer(QWidget* parent) : QWidget(parent), d_(std::make_unique<Impl>()) {
   buildUi();
   connectWork();
+  refreshEditor();  // the default design's curve and an empty history, before any study
 }
 
 StudyViewer::~StudyViewer() {
@@ -149,6 +151,7 @@ void StudyViewer::connectWork() {
     idle();
     d_->pendingSession.reset();
     d_->ui.status->setText(tr("Loading cancelled."));
+    emit loadCancelled();
   });
   connect(d.work, &BackgroundWork::motionReady, this, [this, idle](std::shared_ptr<const flow::MotionResult> m, bool fromCache) {
     idle();
@@ -170,7 +173,11 @@ void StudyViewer::connectWork() {
 }
 
 void StudyViewer::openStudy(const QString& pathOrScene) {
-  d_->source = pathOrScene.toStdString();
+  d_->pendingSession.reset();  // a session restored for a study that has not loaded yet is not for this one
+  // A folder or file by its absolute path (the recent list and sessions
+  // then find it from any working folder); a scene by its name.
+  const QFileInfo asPath(pathOrScene);
+  d_->source = (asPath.exists() ? asPath.absoluteFilePath() : pathOrScene).toStdString();
   d_->work->load(d_->source);
   d_->ui.progress->setValue(0);
   d_->ui.progress->setVisible(true), d_->ui.cancel->setVisible(true);
@@ -328,6 +335,8 @@ QString StudyViewer::saveSession(const QString& path) const {
 QString StudyViewer::restoreSession(const QString& path) {
   std::ifstream in(path.toStdString());
   if (!in) return tr("%1: cannot be read").arg(path);
+  // A session is a few kilobytes; anything past 1 MiB is not one, and is not read.
+  if (QFileInfo(path).size() > (1 << 20)) return tr("%1: larger than 1 MiB, which no session is; not read").arg(path);
   std::stringstream text;
   text << in.rdbuf();
   try {

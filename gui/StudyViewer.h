@@ -173,6 +173,7 @@ public:
 signals:
   void studyLoaded();
   void loadFailed(const QString& sentence);
+  void loadCancelled();
   void phaseChanged(int phase);
   void frameRendered();
   void motionReady();

@@ -232,6 +232,9 @@ void ViewportScene::setStudy(const render::VolumeGrid& grid) {
     }
   frame_ = QImage();
   v.ours = true;
+  // Nothing of the study before stays on screen until this one's first frame.
+  v.image->SetVisibility(false);
+  v.dvrVolume->SetVisibility(false);
   v.outlineSource->SetBounds(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
   v.outline->SetVisibility(true);
   v.scene->ResetCamera(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
@@ -252,6 +255,7 @@ void ViewportScene::setStudy(const render::VolumeGrid& grid) {
   }
   v.dvrVolume->SetUserMatrix(m);
   v.ours = false;
+  v.window->Render();  // the study's empty box at once, not the study before's last frame until this one's first
 }
 
 std::array<int, 2> ViewportScene::windowSize() const {
@@ -328,6 +332,10 @@ void ViewportScene::showFrame(const render::ComposedFrame& f, int fullW, int ful
 }
 
 void ViewportScene::showMessage(const QString& text) {
+  // In place of a frame: none of another design or study stays beneath it.
+  frame_ = QImage();
+  vtk_->image->SetVisibility(false);
+  vtk_->dvrVolume->SetVisibility(false);
   vtk_->overlay->SetInput(text.toUtf8().constData());
   vtk_->window->Render();
 }

@@ -1,38 +1,45 @@
 #include "Commands.h"
 
+#include "CommandSupport.h"
+
 #include "PhantomWriter.h"
 
 #include <chrono>
 #include <cstdio>
-#include <iostream>
+#include <filesystem>
+
+namespace fs = std::filesystem;
 
 namespace motiontf::app {
 
 int runPhantom(const PhantomArgs& args) {
-  try {
+  return refusingBadInput([&]() -> int {
     const phantom::Scene scene = phantom::loadScene(args.scene);
-    auto t0 = std::chrono::steady_clock::now();
-    int lastPercent = -1;
-    Progress progress([&](double f, const std::string& what) {
-      const int p = int(f * 100);
-      if (p / 10 != lastPercent / 10) std::fprintf(stderr, "\r%-24s %3d%%", what.c_str(), p);
-      lastPercent = p;
-    });
-    phantom::PhantomResult ph = phantom::simulatePhantom(scene, progress);
-    const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    phantom::writePhantom(ph, args.out, progress);
-    std::fprintf(stderr, "\n");
-    const auto& g = ph.image.geometry();
-    std::printf("Phantom '%s': %zu x %zu x %zu voxels x %zu phases, simulated in %.2f s, written to %s\n", scene.name.c_str(), g.size[0],
-                g.size[1], g.size[2], g.size[3], simSeconds, args.out.c_str());
-    std::string passes;
-    for (const auto& p : ph.passesRun) passes += (passes.empty() ? "" : ", ") + p;
-    std::printf("  effect passes run: %s\n", passes.empty() ? "none" : passes.c_str());
-    return 0;
-  } catch (const phantom::SceneError& e) {
-    std::cerr << "motiontf: " << e.what() << "\n";
-    return 2;
-  }
+    // The output is checked before the simulation, not after it.
+    std::error_code ec;
+    if (fs::exists(args.out, ec) && !fs::is_empty(args.out, ec)) throw std::invalid_argument(args.out.string() + " already exists and is not empty; choose a new folder.");
+    requireWritableFolderFor(args.out, true);
+    Progress progress = progressLine();
+    CancelOnSignals cancelOnSignals(progress);  // Ctrl-C and SIGTERM: the folder half written is removed
+    try {
+      const auto t0 = std::chrono::steady_clock::now();
+      phantom::PhantomResult ph = phantom::simulatePhantom(scene, progress);
+      const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      phantom::writePhantom(ph, args.out, progress);
+      endProgressLine();
+      const auto& g = ph.image.geometry();
+      std::printf("Phantom '%s': %zu x %zu x %zu voxels x %zu phases, simulated in %.2f s, written to %s\n", scene.name.c_str(), g.size[0],
+                  g.size[1], g.size[2], g.size[3], simSeconds, args.out.c_str());
+      std::string passes;
+      for (const auto& p : ph.passesRun) passes += (passes.empty() ? "" : ", ") + p;
+      std::printf("  effect passes run: %s\n", passes.empty() ? "none" : passes.c_str());
+      return 0;
+    } catch (const Cancelled&) {
+      endProgressLine();
+      std::fprintf(stderr, "motiontf: phantom cancelled; %s was not written\n", args.out.c_str());
+      return 130;
+    }
+  });
 }
 
 } // namespace motiontf::app

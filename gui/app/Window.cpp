@@ -112,6 +112,7 @@ public:
     file->addSeparator();
     file->addAction(tr("&Quit"), this, &QWidget::close, QKeySequence::Quit);
     connect(viewer_, &gui::StudyViewer::loadFailed, this, [this](const QString& s) { statusBar()->showMessage(s); });
+    connect(viewer_, &gui::StudyViewer::loadCancelled, this, [this] { statusBar()->showMessage(tr("Loading cancelled."), 4000); });
     connect(viewer_, &gui::StudyViewer::studyLoaded, this, [this] {
       statusBar()->showMessage(tr("Study loaded."), 4000);
       setWindowTitle("motiontf — " + viewer_->studyLabel());  // the pseudonym, never the folder

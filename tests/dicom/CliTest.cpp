@@ -115,8 +115,14 @@ TEST(Cli, PhantomWritesSeriesAndTruthThatInfoReads) {
   EXPECT_EQ(j["series"][0]["phases"], 5);
   // Writing again over it is refused, and a bad scene names the key.
   auto [rc3, again] = motiontfCli("phantom " + shellQuote(scene.string()) + " --out " + shellQuote((dir.path / "ph").string()));
-  EXPECT_NE(rc3, 0);
+  EXPECT_EQ(rc3, 2);
   EXPECT_NE(again.find("not empty"), std::string::npos) << again;
+  EXPECT_EQ(again.find("simulating"), std::string::npos) << "refused only after simulating: " << again;  // before any work
+  auto [rc5, nowhere] = motiontfCli("phantom " + shellQuote(scene.string()) + " --out " + shellQuote((dir.path / "no-such" / "ph").string()));
+  EXPECT_EQ(rc5, 0) << nowhere;  // missing folders on the way are made
+  auto [rc6, unwritable] = motiontfCli("phantom " + shellQuote(scene.string()) + " --out /proc/ph");
+  EXPECT_EQ(rc6, 2) << unwritable;
+  EXPECT_EQ(unwritable.find("simulating"), std::string::npos) << unwritable;
   std::ofstream(dir.path / "bad.json") << R"({"anatomy":{"leftVentricle":{"ejectionFraction":"high"}}})";
   auto [rc4, bad] = motiontfCli("phantom " + shellQuote((dir.path / "bad.json").string()) + " --out " + shellQuote((dir.path / "x").string()));
   EXPECT_EQ(rc4, 2);

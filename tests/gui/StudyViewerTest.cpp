@@ -11,6 +11,7 @@
 #include "HeartModel.h"
 #include "PhantomSimulator.h"
 #include "SessionFile.h"
+#include "EmbeddedResources.h"
 #include "Anonymiser.h"
 #include "StudyViewer.h"
 #include "WindowGrab.h"
@@ -21,6 +22,7 @@
 #include <nlohmann/json.hpp>
 
 #include <QApplication>
+#include <QElapsedTimer>
 #include <QLabel>
 #include <QMouseEvent>
 #include <QLineEdit>
@@ -32,10 +34,15 @@
 #include <QSurfaceFormat>
 #include <QTableView>
 #include <QVTKOpenGLStereoWidget.h>
+#include <vtkGenericOpenGLRenderWindow.h>
+#include <vtkImageData.h>
+#include <vtkNew.h>
+#include <vtkWindowToImageFilter.h>
 #include <QtTest/QtTest>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <cstdio>
@@ -538,6 +545,46 @@ private slots:
     QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
     QCOMPARE(viewer->viewportCount(), 2);  // the failed session's layout and phase stay out
     QCOMPARE(viewer->phase(), 0);
+    // A session restored, and another study opened before the session's had
+    // loaded: the session is not applied to that one.
+    const std::string later = nlohmann::json{{"version", 1}, {"study", "hard"}, {"viewports", 4}, {"phase", 7}, {"views", nlohmann::json::array({view, view, view, view})}}.dump();
+    std::ofstream(dir.path / "later.json") << later;
+    QSignalSpy loadedNext(viewer, &StudyViewer::studyLoaded);
+    QVERIFY(viewer->restoreSession(QString::fromStdString((dir.path / "later.json").string())).isEmpty());
+    viewer->openStudy("clean");
+    QTRY_VERIFY_WITH_TIMEOUT(loadedNext.count() == 1, 60000 * motiontf::test::kSlowdown);
+    QTest::qWait(200);
+    QCOMPARE(loadedNext.count(), 1);
+    QCOMPARE(viewer->viewportCount(), 2);
+    QCOMPARE(viewer->phase(), 0);
+    // A scene too large to simulate at once: Cancel stops it within a moment,
+    // and the status says so.
+    auto big = nlohmann::json::parse(motiontf::resources::find("scenes/clean.json").value());
+    big["grid"]["size"] = {256, 256, 24};
+    big["grid"]["phases"] = 30;
+    std::ofstream(dir.path / "big.json") << big.dump();
+    QSignalSpy cancelled(viewer, &StudyViewer::loadCancelled), loadedBig(viewer, &StudyViewer::studyLoaded);
+    viewer->openStudy(QString::fromStdString((dir.path / "big.json").string()));
+    QTest::qWait(300);
+    QVERIFY(viewer->isBusy());
+    QElapsedTimer sinceCancel;
+    sinceCancel.start();
+    viewer->cancelWork();
+    QTRY_VERIFY_WITH_TIMEOUT(cancelled.count() == 1, 20000 * motiontf::test::kSlowdown);
+    qInfo("the scene's load stopped %lld ms after Cancel", static_cast<long long>(sinceCancel.elapsed()));
+    QCOMPARE(loadedBig.count(), 0);  // stopped, not finished and then dropped
+    QVERIFY(!viewer->isBusy());
+    // Opening another study while the scene is simulated: the GUI thread
+    // does not wait for the scene's load to wind down.
+    viewer->openStudy(QString::fromStdString((dir.path / "big.json").string()));
+    QTest::qWait(300);
+    QSignalSpy loadedAgain(viewer, &StudyViewer::studyLoaded);
+    QElapsedTimer opening;
+    opening.start();
+    viewer->openStudy("clean");  // the study the next tests expect
+    QVERIFY2(opening.elapsed() < 100 * motiontf::test::kSlowdown, qPrintable(QString("openStudy blocked the GUI thread for %1 ms").arg(opening.elapsed())));
+    QTRY_VERIFY_WITH_TIMEOUT(loadedAgain.count() == 1, 60000 * motiontf::test::kSlowdown);
+    QCOMPARE(viewer->phaseCount(), 25);
   }
 
   void exportsWhatTheViewportsShowWithProgressAndCancel() {
@@ -661,7 +708,35 @@ private slots:
     const QImage frameA = v.currentFrame();
     QCOMPARE(v.studyInputs()->cine().geometry().size[3], std::size_t(25));
 
+    // The moment B has loaded, before any frame of it: nothing of A's frame
+    // is on screen (the viewport is blank under its message).
+    auto* view = v.findChild<QVTKOpenGLStereoWidget*>();
+    QVERIFY(view);
+    QImage atLoad;
+    const auto grabAtLoad = connect(&v, &StudyViewer::studyLoaded, &v, [&] {
+      // What the viewport's scene draws now (rendered again and read back:
+      // Qt's copy of the framebuffer follows only at its next paint).
+      vtkNew<vtkWindowToImageFilter> drawn;
+      drawn->SetInput(view->renderWindow());
+      drawn->ReadFrontBufferOff();
+      drawn->ShouldRerenderOn();
+      drawn->SetInputBufferTypeToRGB();
+      drawn->Update();
+      vtkImageData* img = drawn->GetOutput();
+      const int* dims = img->GetDimensions();
+      atLoad = QImage(dims[0], dims[1], QImage::Format_RGB888);
+      const auto* px = static_cast<const unsigned char*>(img->GetScalarPointer());
+      for (int y = 0; y < dims[1]; ++y) std::memcpy(atLoad.scanLine(dims[1] - 1 - y), px + 3 * std::size_t(y) * dims[0], 3 * std::size_t(dims[0]));
+    });
     open(QString::fromStdString(b.string()));
+    disconnect(grabAtLoad);
+    QVERIFY(!atLoad.isNull());
+    int litA = 0, stillA = 0;
+    for (int y = 0; y < std::min(frameA.height(), atLoad.height()); ++y)
+      for (int x = 0; x < std::min(frameA.width(), atLoad.width()); ++x)
+        if (qGray(frameA.pixel(x, y)) > 20) ++litA, stillA += (atLoad.pixel(x, y) & 0xffffff) == (frameA.pixel(x, y) & 0xffffff);
+    QVERIFY(litA > 500);
+    QVERIFY2(stillA < litA / 20, qPrintable(QString("%1 of A's %2 lit pixels are still on screen once B has loaded").arg(stillA).arg(litA)));
     QVERIFY(!v.hasMotion());  // not A's motion: B's is computed anew
     QCOMPARE(v.phaseCount(), 6);
     QCOMPARE(v.phase(), 0);

@@ -193,10 +193,10 @@ static bool blocksInterrupts(pid_t pid) {
   return false;
 }
 
-// Ctrl-C (SIGINT) or SIGTERM during `flow` or `render --cine`: the run
+// Ctrl-C (SIGINT) or SIGTERM during `flow`, `render --cine` or `phantom`: the run
 // stops with exit status 130 (or had finished: 0), and leaves its output
 // whole or absent and no temporary beside it.
-TEST(Kill, FlowAndRenderInterruptedLeaveNothingHalfWritten) {
+TEST(Kill, FlowRenderAndPhantomInterruptedLeaveNothingHalfWritten) {
   ScratchDir dir;
   const fs::path scene = dir.path / "scene.json", cache = dir.path / "cache";
   // A few seconds of work each, so that the signals land in every stage.
@@ -205,23 +205,26 @@ TEST(Kill, FlowAndRenderInterruptedLeaveNothingHalfWritten) {
     "anatomy": { "leftVentricle": { "ejectionFraction": 0.6, "twistDeg": 8 } }, "effects": [] })";
   struct Command {
     const char* name;
+    std::string tag;
     std::vector<std::string> args;  // after the binary; the output path is appended
-    std::size_t files;              // what a whole output holds: one file per phase
   };
   const std::vector<Command> commands = {
-      {"flow", {"flow", scene.string(), "--no-cache", "--out"}, 20},
-      {"render --cine", {"render", scene.string(), "--design", "fig8c-motion-times-intensity", "--size", "256", "256", "--cine"}, 20}};
+      {"flow", "flow", {"flow", scene.string(), "--no-cache", "--out"}},
+      {"render --cine", "render", {"render", scene.string(), "--design", "fig8c-motion-times-intensity", "--size", "256", "256", "--cine"}},
+      {"phantom", "phantom", {"phantom", scene.string(), "--out"}}};
   int interrupted = 0;
   for (const Command& c : commands) {
     // How long an uninterrupted run takes, after one that fills the motion
     // cache (render's motion then comes from it, as in the runs below).
-    const std::string tag = c.name[0] == 'f' ? "flow" : "render";
+    const std::string& tag = c.tag;
     std::string line = "MOTIONTF_CACHE_DIR=" + quoted(cache) + " " + MOTIONTF_BINARY;
     for (const auto& a : c.args) line += " " + motiontf::test::shellQuote(a);
     ASSERT_EQ(runCommand(line + " " + quoted(dir.path / (tag + "-warm")) + " > /dev/null 2>&1").first, 0) << c.name;
     const auto started = std::chrono::steady_clock::now();
     ASSERT_EQ(runCommand(line + " " + quoted(dir.path / (tag + "-whole")) + " > /dev/null 2>&1").first, 0) << c.name;
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const std::size_t files = names(dir.path / (tag + "-whole")).size();  // what a whole output holds
+    EXPECT_GE(files, 2u) << c.name;
     for (int point = 0; point < 6; ++point) {
       const int signal = point % 2 ? SIGTERM : SIGINT;
       SCOPED_TRACE(std::string(c.name) + ", signal " + std::to_string(signal) + " at " + std::to_string(point));
@@ -258,11 +261,11 @@ TEST(Kill, FlowAndRenderInterruptedLeaveNothingHalfWritten) {
       EXPECT_TRUE(WEXITSTATUS(status) == 130 || WEXITSTATUS(status) == 0) << c.name << " exited " << WEXITSTATUS(status);
       interrupted += WEXITSTATUS(status) == 130;
       EXPECT_TRUE(names(parent, true).empty()) << c.name << " left a temporary: " << *names(parent, true).begin();
-      if (fs::exists(out)) EXPECT_EQ(names(out).size(), c.files) << out << " is half written";
+      if (fs::exists(out)) EXPECT_EQ(names(out).size(), files) << out << " is half written";
       if (WEXITSTATUS(status) == 130) EXPECT_FALSE(fs::exists(out)) << "a cancelled run left its output";
     }
   }
-  EXPECT_GT(interrupted, 4) << "few signals landed before the runs finished";
+  EXPECT_GT(interrupted, 7) << "few signals landed before the runs finished";
 }
 
 TEST(Kill, SessionSaveKilledAnywhereLeavesTheLastWholeSession) {
