@@ -135,7 +135,7 @@ bool ExportDialog::start() {
                    note_->text().toStdString()};
   try {
     o.validate();
-    (void)render::loopFormatFor(out_->text().toStdString());
+    refuseLoopThatCannotFit(o, study->phases(), out_->text().toStdString());  // before any frame
     for (const auto& t : o.tiles)
       if ((t.design.usesMotion() || o.compose.chain) && !study->motion()) return fail(tr("The motion is still being computed; export once it is ready."));
   } catch (const std::exception& e) {

@@ -1,5 +1,6 @@
 #include "LoopExport.h"
 
+#include "CineLayout.h"
 #include "SecondaryCapture.h"
 
 #include <QFont>
@@ -114,6 +115,38 @@ void annotate(QImage& tile, const LoopTile& t, const LoopAnnotations& a, const r
 
 } // namespace
 
+// In one sentence: a loop too large for
+// one DICOM object, and a loop whose frames would take more memory than a
+// study may here. Each tile keeps its cycle's buffers until every phase is
+// composed: per phase and pixel, the colour, motion and opacity buffers and
+// their reverse for the chain of flow (2 x 32 bytes) and the composed image
+// (3); a DICOM loop keeps every frame of the sheet too (3 bytes a pixel).
+void refuseLoopThatCannotFit(const LoopOptions& o, std::size_t phases, const fs::path& out) {
+  o.validate();
+  const render::LoopFormat format = render::loopFormatFor(out);
+  const int cols = o.tiles.size() == 1 ? 1 : 2, rows = o.tiles.size() == 4 ? 2 : 1;
+  const int tileW = o.width / cols, tileH = o.height / rows;
+  const std::size_t total = phases * std::size_t(o.beats);
+  const double gib = double(std::uint64_t(1) << 30);
+  const std::uint64_t sheet = 3ull * std::uint64_t(o.width) * std::uint64_t(o.height);
+  const bool dicom = format == render::LoopFormat::DicomSecondaryCapture;
+  if (dicom && sheet * total > 0xFFFFFFF0ull) {
+    char b[300];
+    std::snprintf(b, sizeof b, "%s: %zu frames of %d x %d are %.1f GiB, too large for one DICOM object (4 GiB); use fewer beats or a smaller size",
+                  out.c_str(), total, o.width, o.height, double(sheet * total) / gib);
+    throw std::invalid_argument(b);
+  }
+  const std::uint64_t frames = std::uint64_t(o.tiles.size()) * phases * std::uint64_t(tileW) * std::uint64_t(tileH) * (2 * 32 + 3);
+  const std::uint64_t need = frames + (dicom ? sheet * total : 0);
+  const dicom::MemoryLimit limit = dicom::studyMemoryLimit();
+  if (limit.bytes && need > limit.bytes) {
+    char b[400];
+    std::snprintf(b, sizeof b, "%s: a %d x %d loop of %zu phases needs about %.1f GiB for its frames, more than the %.1f GiB a study may take here (%s); choose a smaller size",
+                  out.c_str(), o.width, o.height, phases, double(need) / gib, double(limit.bytes) / gib, limit.why.c_str());
+    throw std::invalid_argument(b);
+  }
+}
+
 LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOptions& o, const fs::path& out, Progress& progress) {
   const auto t0 = Clock::now();
   o.validate();
@@ -126,6 +159,8 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
       throw std::invalid_argument("export: the design '" + t.design.name + "' reads motion (mu, gmu or ev), but no motion was computed for this study");
   const int cols = o.tiles.size() == 1 ? 1 : 2, rows = o.tiles.size() == 4 ? 2 : 1;
   const int tileW = o.width / cols, tileH = o.height / rows;
+  const std::size_t total = T * std::size_t(o.beats);
+  refuseLoopThatCannotFit(o, T, out);  // before any frame is made
   std::vector<std::unique_ptr<render::FramePipeline>> pipelines;
   std::vector<render::View> views;
   for (const auto& t : o.tiles) {
@@ -146,7 +181,6 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   res.fps = std::min(res.fps, 240.0);
   const auto [num, den] = rational(res.fps);
   res.fps = double(num) / den;
-  const std::size_t total = T * std::size_t(o.beats);
   std::unique_ptr<render::LoopEncoder> encoder;
   if (res.format != render::LoopFormat::DicomSecondaryCapture) encoder = std::make_unique<render::LoopEncoder>(out, res.format, o.width, o.height, num, den);
   std::vector<std::vector<std::uint8_t>> kept;  // DICOM: the whole loop in one object

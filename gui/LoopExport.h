@@ -59,6 +59,13 @@ struct LoopResult {
 
 // Throws std::invalid_argument (bad options, unknown format), std::runtime_error
 // (one sentence: disk full, folder unwritable, codec missing) or Cancelled.
+// Throws std::invalid_argument, in one sentence naming `out`, for a loop of
+// a study of `phases` phases that cannot be made here: too large for one
+// DICOM object, or frames that would take more memory than a study may
+// (dicom::studyMemoryLimit). exportLoop calls it first; front ends call it
+// too before computing motion for the loop.
+void refuseLoopThatCannotFit(const LoopOptions& options, std::size_t phases, const std::filesystem::path& out);
+
 LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOptions& options, const std::filesystem::path& out,
                       Progress& progress = Progress::none());
 

@@ -51,6 +51,7 @@ int runExport(const ExportArgs& a) {
       endProgressLine();
       for (const auto& w : loaded->cine.warnings) std::fprintf(stderr, "note: %s\n", w.c_str());
       auto study = std::make_shared<render::StudyInputs>(loaded->cine, loaded);
+      gui::refuseLoopThatCannotFit(o, study->phases(), a.out);  // before the motion
       bool needsMotion = o.compose.chain;
       for (const auto& t : o.tiles) needsMotion = needsMotion || t.design.usesMotion();
       if (needsMotion) {

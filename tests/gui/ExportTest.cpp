@@ -330,3 +330,21 @@ int main(int argc, char** argv) {
   ::testing::InitGoogleTest(&argc, argv);
   return RUN_ALL_TESTS();
 }
+
+// A loop that cannot be made here is refused before any motion or frame, in
+// one sentence naming the file: frames past the memory a study may take
+// (the limit set small), and a DICOM loop past one object's 4 GiB.
+TEST(Export, ALoopThatCannotFitIsRefusedBeforeAnyWork) {
+  motiontf::test::ScratchDir dir;
+  const fs::path mp4 = dir.path / "big.mp4", dcm = dir.path / "long.dcm";
+  auto [rc, out] = runCommand("MOTIONTF_MEMORY_LIMIT_MB=300 " + exportCmd("clean --design fig8c-motion-times-intensity --out " + shellQuote(mp4.string()) + " --size 1920 1080"));
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find(mp4.string() + ": a 1920 x 1080 loop of 25 phases needs about 3.2 GiB for its frames, more than the 0.3 GiB a study may take here"), std::string::npos) << out;
+  EXPECT_EQ(out.find("motion:"), std::string::npos) << "refused only after the motion: " << out;
+  EXPECT_EQ(out.find("frame 1 of"), std::string::npos) << out;
+  std::tie(rc, out) = runCommand(exportCmd("clean --design fig3a-intensity --out " + shellQuote(dcm.string()) + " --size 1920 1080 --beats 30 --no-chain"));
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("750 frames of 1920 x 1080 are 4.3 GiB, too large for one DICOM object (4 GiB)"), std::string::npos) << out;
+  EXPECT_EQ(out.find("frame 1 of"), std::string::npos) << out;
+  EXPECT_TRUE(fs::is_empty(dir.path));  // no file, no temporary
+}

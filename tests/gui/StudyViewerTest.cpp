@@ -487,7 +487,7 @@ private slots:
     auto session = [](int viewports, int phase, json views) {
       return json{{"version", 1}, {"study", "clean"}, {"viewports", viewports}, {"phase", phase}, {"views", views}}.dump();
     };
-    const std::vector<std::pair<std::string, std::string>> broken = {
+    std::vector<std::pair<std::string, std::string>> broken = {
         {session(3, 0, json::array({view(good), view(good), view(good)})), "viewports must be 1, 2 or 4"},
         {session(2, 0, json::array({view(good)})), "one entry per viewport"},
         {session(1, 0, json::array({view(camera({1, 2, 3}, {1, 2, 3}, {0, 1, 0}, 30))})), "the focal point is the position"},
@@ -496,6 +496,20 @@ private slots:
         {session(1, -1, json::array({view(good)})), "phase must be 0.."},
         {session(1, 0, json::array({view(good, -2)})), "phaseOffset must be 0.."},
     };
+    // Fields of the wrong kind name the field, not the JSON library's type codes.
+    auto edited = [&](const std::function<void(json&)>& edit) {
+      json j = json::parse(session(1, 0, json::array({view(good)})));
+      edit(j);
+      return j.dump();
+    };
+    broken.insert(broken.end(), {
+        {edited([](json& j) { j["camerasLinked"] = "yes"; }), "camerasLinked must be true or false"},
+        {edited([](json& j) { j["views"][0]["standardDvr"] = 1; }), "views[0].standardDvr must be true or false"},
+        {edited([](json& j) { j["study"] = ""; }), "study must name the study's folder or scene"},
+        {edited([](json& j) { j["views"][0]["camera"]["position"] = {1, 2}; }), "views[0].camera.position must be three numbers"},
+        {edited([](json& j) { j["views"][0].erase("camera"); }), "views[0].camera is missing"},
+        {session(1, 0, json::array({view(good)})).substr(0, 40), "not valid JSON"},
+    });
     const QString labelBefore = viewer->studyLabel();
     for (const auto& [json, expected] : broken) {
       std::ofstream(dir.path / "broken.json") << json;
