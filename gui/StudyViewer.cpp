@@ -107,6 +107,7 @@ void StudyViewer::buildUi() {
     if (!f.isEmpty()) loadDesign(f);
   });
   connect(c.cancel, &QPushButton::clicked, this, [this] { cancelWork(); });
+  connect(c.computeMotion, &QPushButton::clicked, this, [this] { computeMotionAgain(); });
   connect(c.dvrToggle, &QCheckBox::toggled, this, [this](bool on) { setStandardDvr(activeViewport(), on); });
   connect(c.fps, QOverload<double>::of(&QDoubleSpinBox::valueChanged), this, [this](double v) { setFramesPerSecond(v); });
   connect(c.linkCameras, &QCheckBox::toggled, this, [this](bool on) { setCamerasLinked(on); });
@@ -164,11 +165,17 @@ void StudyViewer::connectWork() {
   });
   connect(d.work, &BackgroundWork::motionFailed, this, [this, idle](const QString& sentence) {
     idle();
+    d_->motionStopped = tr("motion failed");
     d_->ui.status->setText(sentence);
+    d_->ui.computeMotion->setVisible(true);
+    requestRender();
   });
   connect(d.work, &BackgroundWork::motionCancelled, this, [this, idle] {
     idle();
-    d_->ui.status->setText(tr("Motion cancelled; designs that read mu, gmu or ev cannot be shown."));
+    d_->motionStopped = tr("motion cancelled");
+    d_->ui.status->setText(tr("Motion cancelled; designs that read mu, gmu or ev cannot be shown until Compute motion."));
+    d_->ui.computeMotion->setVisible(true);
+    requestRender();
   });
 }
 
@@ -189,6 +196,8 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
   pause();
   d.work->dropMotion();
   d.motion.reset();
+  d.motionStopped.clear();  // a new study's motion is computed afresh
+  d.ui.computeMotion->setVisible(false);
   d.cine = std::move(cine);
   d.study = std::make_shared<render::StudyInputs>(*d.cine, d.cine);
   for (auto& vp : d.viewports) {
@@ -352,9 +361,16 @@ QString StudyViewer::restoreSession(const QString& path) {
 bool StudyViewer::isBusy() const { return d_->work->loading() || d_->work->computingMotion(); }
 void StudyViewer::cancelWork() { d_->work->cancel(); }
 
+void StudyViewer::computeMotionAgain() {
+  d_->motionStopped.clear();
+  d_->ui.computeMotion->setVisible(false);
+  startMotionIfNeeded();
+  requestRender();
+}
+
 void StudyViewer::startMotionIfNeeded() {
   Impl& d = *d_;
-  if (!d.cine || d.motion || d.work->computingMotion()) return;
+  if (!d.cine || d.motion || d.work->computingMotion() || !d.motionStopped.isEmpty()) return;
   bool needed = d.compose.chain;  // the chain follows the motion, whatever the design reads
   for (int i = 0; i < d.visible; ++i) needed = needed || d.viewports[size_t(i)]->design.usesMotion();
   if (!needed) return;

@@ -169,6 +169,9 @@ public:
   // Busy with loading or motion (progress shown).
   bool isBusy() const;
   void cancelWork();
+  // Motion cancelled or failed stays so through edits; this (the Compute
+  // motion button) starts it again.
+  void computeMotionAgain();
 
 signals:
   void studyLoaded();

@@ -144,7 +144,9 @@ void StudyViewer::renderViewport(int i) {
   Viewport& v = *d.viewports[size_t(i)];
   const int vphase = viewportPhase(i);
   v.scene->setColourBar(v.design);
-  if (v.design.usesMotion() && !d.motion) return v.scene->showMessage(QString::fromStdString(v.design.name + ": computing motion..."));
+  if (v.design.usesMotion() && !d.motion)
+    return v.scene->showMessage(QString::fromStdString(v.design.name) + ": " +
+                                (d.motionStopped.isEmpty() ? tr("computing motion...") : d.motionStopped + tr("; Compute motion starts it again")));
   if (v.standardDvr) {
     v.dirty = false;
     v.scene->showStandardDvr(*d.study->attributes().get(Attribute::I, size_t(vphase)), d.cine->geometry(), v.design,

@@ -76,6 +76,9 @@ struct StudyViewer::Impl {
   QString error;
   std::string source;                  // what openStudy was given (for sessions)
   std::optional<Session> pendingSession;  // applied once the study has loaded
+  // Why this study has no motion when it was cancelled or failed (empty:
+  // none was stopped); edits then leave it so, until Compute motion.
+  QString motionStopped;
   Viewport& current() { return *viewports[size_t(active)]; }
 };
 

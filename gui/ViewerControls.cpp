@@ -88,6 +88,11 @@ ViewerControls buildViewerControls(QWidget* parent) {
   c.cancel = new QPushButton(QObject::tr("Cancel"), p);
   c.cancel->setVisible(false);
   form->addRow(c.progress, c.cancel);
+  // Shown once motion was cancelled or failed: edits do not start it again, this does.
+  c.computeMotion = new QPushButton(QObject::tr("Compute motion"), p);
+  c.computeMotion->setObjectName("computeMotion");
+  c.computeMotion->setVisible(false);
+  form->addRow(QString(), c.computeMotion);
   c.status = named(new QLabel(p), "status");
   c.status->setWordWrap(true);
   form->addRow(c.status);

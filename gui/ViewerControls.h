@@ -25,7 +25,7 @@ struct ViewerControls {
   QComboBox *layout = nullptr, *presets = nullptr, *colourMap = nullptr;
   QLineEdit *colourEdit = nullptr, *opacityEdit = nullptr;
   QLabel *errorLabel = nullptr, *phaseLabel = nullptr, *status = nullptr;
-  QPushButton *playButton = nullptr, *cancel = nullptr, *undoButton = nullptr, *redoButton = nullptr, *saveDesign = nullptr, *loadDesign = nullptr;
+  QPushButton *playButton = nullptr, *cancel = nullptr, *computeMotion = nullptr, *undoButton = nullptr, *redoButton = nullptr, *saveDesign = nullptr, *loadDesign = nullptr;
   QPushButton *shortAxis = nullptr, *longAxis = nullptr, *resetView = nullptr;
   QSlider* slider = nullptr;
   QProgressBar* progress = nullptr;

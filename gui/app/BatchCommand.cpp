@@ -245,6 +245,7 @@ int runBatch(const BatchArgs& a) {
       int fd;
       std::string label, buffer, last, stage;
       std::chrono::steady_clock::time_point started;
+      std::filesystem::path folder;
     };
     std::deque<std::size_t> pending;
     for (std::size_t k = 0; k < total; ++k) pending.push_back(k);
@@ -285,7 +286,7 @@ int runBatch(const BatchArgs& a) {
         throw std::runtime_error(std::string("cannot start motiontf process: ") + std::strerror(rc));
       }
       fcntl(p[0], F_SETFL, O_NONBLOCK);
-      running.push_back({pid, p[0], s.label, "", "starting", "", std::chrono::steady_clock::now()});
+      running.push_back({pid, p[0], s.label, "", "starting", "", std::chrono::steady_clock::now(), s.folder});
       if (!tty) std::fprintf(stderr, "%s: started\n", s.label.c_str());
     };
 
@@ -352,7 +353,10 @@ int runBatch(const BatchArgs& a) {
           ++stopped;
         } else {
           ++failed;
-          std::string reason = sj.is_object() && sj.value("status", "").rfind("failed", 0) == 0 ? sj.value("reason", "") : it->last;
+          // A summary's reason is withheld already; the child's last line, when
+          // it wrote no summary (an internal failure), is withheld here.
+          std::string reason = sj.is_object() && sj.value("status", "").rfind("failed", 0) == 0 ? sj.value("reason", "")
+                                                                                                : withheldWithinFromAnyFile(it->folder.string(), it->last);
           if (!WIFEXITED(status)) reason = "its process died of signal " + std::to_string(WTERMSIG(status)) + " (" + strsignal(WTERMSIG(status)) + ")";
           const std::string status2 = sj.is_object() ? sj.value("status", "failed") : "failed";
           line = it->label + ": " + status2 + ": " + reason;

@@ -22,6 +22,7 @@
 #include <nlohmann/json.hpp>
 
 #include <QApplication>
+#include <QDateTime>
 #include <QElapsedTimer>
 #include <QLabel>
 #include <QMouseEvent>
@@ -771,6 +772,43 @@ private slots:
     settled();
     // The same study, camera and design as the first time: the same picture.
     QCOMPARE(v.currentFrame(), frameA);
+  }
+
+  void aCancelledMotionStaysCancelledUntilAskedFor() {
+    // A scene of its own each run (a new seed), so that its motion is
+    // computed, not read from the cache, and the cancel lands while it runs.
+    motiontf::test::ScratchDir dir;
+    auto scene = nlohmann::json::parse(motiontf::resources::find("scenes/clean.json").value());
+    scene["seed"] = int(QDateTime::currentMSecsSinceEpoch() % 1000000);
+    scene["grid"]["size"] = {128, 128, 8};
+    scene["grid"]["phases"] = 12;
+    std::ofstream(dir.path / "scene.json") << scene.dump();
+    StudyViewer v;
+    v.resize(600, 400);
+    v.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&v));
+    v.setPreset("fig3c-motion");
+    QSignalSpy loaded(&v, &StudyViewer::studyLoaded), ready(&v, &StudyViewer::motionReady);
+    connect(&v, &StudyViewer::studyLoaded, &v, [&v] { v.cancelWork(); });  // the motion has just started
+    v.openStudy(QString::fromStdString((dir.path / "scene.json").string()));
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    QTRY_VERIFY_WITH_TIMEOUT(!v.isBusy(), 30000 * motiontf::test::kSlowdown);
+    QVERIFY(!v.hasMotion());
+    auto* again = v.findChild<QPushButton*>("computeMotion");
+    QVERIFY(again);
+    QVERIFY(again->isVisible());
+    // Edits do not start it again behind the user's back.
+    QVERIFY(v.setOpacityExpression("mu * 0.9").isEmpty());
+    v.setViewportCount(2);
+    QTest::qWait(500);
+    QVERIFY(!v.isBusy());
+    QCOMPARE(ready.count(), 0);
+    // Compute motion does.
+    QTest::mouseClick(again, Qt::LeftButton);
+    QVERIFY(v.isBusy());
+    QVERIFY(!again->isVisible());
+    QTRY_VERIFY_WITH_TIMEOUT(ready.count() == 1, 120000 * motiontf::test::kSlowdown);
+    QVERIFY(v.hasMotion());
   }
 
   void aSessionBesideItsStudyOpensAfterTheFolderMoves() {
