@@ -184,6 +184,20 @@ CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimit
       L.triggerMaxMs = std::max(L.triggerMaxMs.value_or(*r.triggerTimeMs), *r.triggerTimeMs);
     }
 
+  // Trigger Time is the delay after the R wave: a value outside any cardiac
+  // cycle (0 to 10 s) is damage, and then none orders the phases or gives
+  // the heart rate; instance numbers order them instead.
+  constexpr double kLongestCycleMs = 10000;
+  std::string triggerWarning;
+  for (const auto& r : images)
+    if (r.triggerTimeMs && !(*r.triggerTimeMs >= 0 && *r.triggerTimeMs <= kLongestCycleMs)) {
+      triggerWarning = "the Trigger Time of " + describe(r) + " is " + (std::abs(*r.triggerTimeMs) < 1e9 ? mm(*r.triggerTimeMs, 0) : std::string("past 10^9")) +
+                       " ms, outside any cardiac cycle (0 to 10 s); the phases are ordered by instance number and the heart rate is not known.";
+      L.triggerTimesPresent = false;
+      L.triggerMinMs.reset(), L.triggerMaxMs.reset();
+      break;
+    }
+
   // In-plane alignment: ITK images cannot hold a sheared stack.
   const Vec3 p0 = *images[positions.front().front()].positionMm;
   for (const auto& p : positions) {
@@ -290,6 +304,7 @@ CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimit
     if (L.triggerTimesPresent)
       for (int i : positions[k]) L.triggerTimeMs[k].push_back(*images[i].triggerTimeMs);
   }
+  if (!triggerWarning.empty()) L.warnings.push_back(triggerWarning);
   if (!instanceWarning.empty()) L.warnings.push_back(instanceWarning);
   L.usable = true;
   return L;

@@ -45,6 +45,10 @@ LoadedInput loadStudyOrScene(const std::string& input, Progress& progress, bool 
       for (std::size_t k = 0; k < others.size(); ++k) w += (k ? ", " : "") + others[k];
       in.cine.warnings.push_back(w + ".");
     }
+    // Warnings name files, whose folders are often named by the patient:
+    // what repeats the identity is withheld, for every front end.
+    if (!best->images.empty())
+      for (auto& w : in.cine.warnings) w = dicom::withholdIdentityWithinOf(best->images.front().path, w);
   } else {
     // A path that names nothing is a folder gone missing (moved, renamed,
     // a recent entry or a session of another machine), not a scene.

@@ -140,6 +140,13 @@ void StudyViewer::connectWork() {
     }
     setStudy(std::shared_ptr<const Cine4D>(in, &in->cine));
     applySession();
+    // What the loader noticed (a series left out, phases ordered without
+    // trigger times): in the status, and whole in its tooltip.
+    QStringList notes;
+    for (const auto& w : in->cine.warnings) notes << QString::fromStdString(w);
+    d_->loadNotes = notes.isEmpty() ? QString() : tr(" Note: %1").arg(notes.join(" "));
+    d_->ui.status->setText(d_->loadNotes.trimmed());
+    d_->ui.status->setToolTip(notes.join("\n"));
     emit studyLoaded();
   });
   connect(d.work, &BackgroundWork::loadFailed, this, [this, idle](const QString& sentence) {
@@ -158,7 +165,7 @@ void StudyViewer::connectWork() {
     idle();
     d_->motion = m;
     if (d_->study) d_->study->setMotion(std::shared_ptr<const MotionField4D>(m, &m->field));
-    d_->ui.status->setText(tr("Motion ready (%1).").arg(fromCache ? tr("from the cache") : tr("computed and cached")));
+    d_->ui.status->setText(tr("Motion ready (%1).").arg(fromCache ? tr("from the cache") : tr("computed and cached")) + d_->loadNotes);
     updateHistogram();
     emit motionReady();
     requestRender();

@@ -79,6 +79,7 @@ struct StudyViewer::Impl {
   // Why this study has no motion when it was cancelled or failed (empty:
   // none was stopped); edits then leave it so, until Compute motion.
   QString motionStopped;
+  QString loadNotes;  // " Note: ..." of the loader's warnings, kept after the status moves on
   Viewport& current() { return *viewports[size_t(active)]; }
 };
 

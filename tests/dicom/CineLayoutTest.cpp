@@ -2,6 +2,8 @@
 // without any file I/O.
 #include "CineLayout.h"
 
+#include <algorithm>
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -123,6 +125,25 @@ TEST(CineLayout, NoTriggerTimeFallsBackToInstanceNumberAndSaysSo) {
   EXPECT_NE(L.warnings[0].find("Instance Number"), std::string::npos);
   // Instance numbers decrease with t in make(): phase 0 is the last written.
   EXPECT_EQ(recs[size_t(L.recordIndex[0][0])].path, "img2");
+}
+
+TEST(CineLayout, ATriggerTimeOutsideAnyCycleIsNotUsedAndNamed) {
+  // A damaged Trigger Time (1.7e308 ms, or before the R wave) reached the
+  // viewer as a 309-digit phase time and a heart rate of 0 bpm.
+  for (const double bad : {1.7e308, -40.0, 86400000.0}) {
+    Stack s;
+    auto recs = s.make(2, 3);
+    recs[5].triggerTimeMs = bad;
+    auto L = analyseCine(recs);
+    ASSERT_TRUE(L.usable) << L.problem;
+    EXPECT_FALSE(L.triggerTimesPresent);
+    EXPECT_FALSE(L.triggerMaxMs.has_value());
+    const bool named = std::any_of(L.warnings.begin(), L.warnings.end(), [](const std::string& w) {
+      return w.find("the Trigger Time of img5 is ") != std::string::npos && w.find("outside any cardiac cycle") != std::string::npos;
+    });
+    EXPECT_TRUE(named) << (L.warnings.empty() ? std::string("no warning") : L.warnings[0]);
+    EXPECT_EQ(recs[size_t(L.recordIndex[0][0])].path, "img2");  // ordered by instance number instead
+  }
 }
 
 TEST(CineLayout, DuplicateTriggerTimeIsAmbiguous) {

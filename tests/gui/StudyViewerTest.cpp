@@ -811,6 +811,27 @@ private slots:
     QVERIFY(v.hasMotion());
   }
 
+  void whatTheLoaderNoticedIsShown() {
+    // A cine without trigger times: the loader orders its phases by instance
+    // number and says so; the viewer shows that, also once motion is ready.
+    motiontf::test::ScratchDir dir;
+    motiontf::dicom::SeriesWriteOptions opt;
+    opt.writeTriggerTime = false;
+    motiontf::dicom::writeCineSeries(motiontf::test::makeSyntheticCine(), dir.path / "study", opt);
+    StudyViewer v;
+    v.resize(600, 400);
+    v.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&v));
+    QSignalSpy loaded(&v, &StudyViewer::studyLoaded);
+    v.openStudy(QString::fromStdString((dir.path / "study").string()));
+    QTRY_VERIFY_WITH_TIMEOUT(loaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+    auto* status = v.findChild<QLabel*>("status");
+    QVERIFY(status);
+    QVERIFY2(status->toolTip().contains("Trigger Time (0018,1060) is absent"), qPrintable(status->toolTip()));
+    QTRY_VERIFY_WITH_TIMEOUT(v.hasMotion(), 120000 * motiontf::test::kSlowdown);
+    QVERIFY2(status->text().contains("Motion ready") && status->text().contains("Trigger Time (0018,1060) is absent"), qPrintable(status->text()));
+  }
+
   void aSessionBesideItsStudyOpensAfterTheFolderMoves() {
     // A project folder with the study and a session saved next to it, moved
     // (or sent to a colleague) as a whole: the session stores the study
