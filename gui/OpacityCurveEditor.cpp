@@ -73,6 +73,7 @@ void OpacityCurveEditor::paintEvent(QPaintEvent*) {
 }
 
 void OpacityCurveEditor::mousePressEvent(QMouseEvent* e) {
+  ++gesture_;
   const int i = pick(e->localPos());
   if (e->button() == Qt::RightButton) {
     if (i > 0 && i + 1 < int(points_.size())) {
@@ -104,7 +105,8 @@ void OpacityCurveEditor::mouseMoveEvent(QMouseEvent* e) {
   const std::size_t i = std::size_t(dragging_);
   if (i == 0) x = 0;
   else if (i + 1 == points_.size()) x = 1;
-  else x = std::clamp(x, points_[i - 1].first + 1e-3, points_[i + 1].first - 1e-3);  // the order never changes
+  else if (points_[i + 1].first - points_[i - 1].first > 2e-3) x = std::clamp(x, points_[i - 1].first + 1e-3, points_[i + 1].first - 1e-3);  // the order never changes
+  else x = 0.5 * (points_[i - 1].first + points_[i + 1].first);  // neighbours too close to move between
   points_[i] = {x, a};
   update();
   emit curveChanged(points_);

@@ -23,6 +23,10 @@ public:
 
   // Widget coordinates of a curve point (for tests that drive the mouse).
   QPointF toWidget(double x, double a) const;
+  // One gesture per mouse press: a click that adds a point and drags it on,
+  // or a drag of a point, is one; `dragging` while its button is held.
+  int gesture() const { return gesture_; }
+  bool dragging() const { return dragging_ >= 0; }
 
 signals:
   void curveChanged(const Points& points);
@@ -39,6 +43,7 @@ private:
   Points points_{{0, 0}, {1, 1}};
   std::vector<double> histogram_;
   int dragging_ = -1;
+  int gesture_ = 0;
 };
 
 } // namespace motiontf::gui

@@ -92,10 +92,23 @@ void StudyViewer::buildUi() {
   connect(c.slider, &QSlider::valueChanged, this, [this](int v) { setPhase(v); });
   connect(c.layout, QOverload<int>::of(&QComboBox::activated), this, [this](int k) { setViewportCount(k == 0 ? 1 : k == 1 ? 2 : 4); });
   connect(c.presets, &QComboBox::textActivated, this, [this](const QString& n) { setPreset(n); });
-  connect(c.opacityEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setOpacityExpression(t); });
-  connect(c.colourEdit, &QLineEdit::textEdited, this, [this](const QString& t) { setColourExpression(t); });
+  auto typed = [this](int field, const QString& t) {
+    Impl& d = *d_;
+    const auto now = std::chrono::steady_clock::now();
+    d.mergeEdit = d.lastTextField == field && now - d.lastTextEdit < Impl::kTypingPause;
+    field == 1 ? setOpacityExpression(t) : setColourExpression(t);
+    d.mergeEdit = false;
+    d.lastTextField = field, d.lastTextEdit = now;  // after applyDesign, which forgets it
+  };
+  connect(c.opacityEdit, &QLineEdit::textEdited, this, [typed](const QString& t) { typed(1, t); });
+  connect(c.colourEdit, &QLineEdit::textEdited, this, [typed](const QString& t) { typed(2, t); });
   connect(c.colourMap, &QComboBox::textActivated, this, [this](const QString& n) { setColourMap(n); });
-  connect(c.curve, &OpacityCurveEditor::curveChanged, this, [this](const OpacityCurveEditor::Points& p) { setOpacityCurve(p); });
+  connect(c.curve, &OpacityCurveEditor::curveChanged, this, [this, curve = c.curve](const OpacityCurveEditor::Points& p) {
+    d_->mergeEdit = curve->dragging() && curve->gesture() == d_->lastCurveGesture;
+    d_->lastCurveGesture = curve->gesture();
+    setOpacityCurve(p);
+    d_->mergeEdit = false;
+  });
   connect(c.undoButton, &QPushButton::clicked, this, [this] { undo(); });
   connect(c.redoButton, &QPushButton::clicked, this, [this] { redo(); });
   connect(c.saveDesign, &QPushButton::clicked, this, [this] {

@@ -64,7 +64,8 @@ bool StudyViewer::setViewportPreset(int i, const QString& name) {
 
 void StudyViewer::applyDesign(const tf::TfDesign& design, bool record) {
   Viewport& v = d_->current();
-  if (record && design.key() != v.design.key()) v.history.record(v.design);
+  if (record && design.key() != v.design.key() && !d_->mergeEdit) v.history.record(v.design);
+  d_->lastTextField = 0;  // the typing lambdas set it again after their own edit
   const bool opacityChanged = design.opacity.text() != v.design.opacity.text();
   v.design = design;
   d_->ui.undoButton->setEnabled(v.history.canUndo()), d_->ui.redoButton->setEnabled(v.history.canRedo());

@@ -79,7 +79,15 @@ struct StudyViewer::Impl {
   // Why this study has no motion when it was cancelled or failed (empty:
   // none was stopped); edits then leave it so, until Compute motion.
   QString motionStopped;
-  QString loadNotes;  // " Note: ..." of the loader's warnings, kept after the status moves on
+  QString loadNotes;
+  // Undo steps: one per gesture, not per event. A drag of the curve (one
+  // mouse press) is one step, and so is a run of keystrokes in one
+  // expression field with no pause over kTypingPause.
+  bool mergeEdit = false;   // set by the editors for the edit under way
+  int lastCurveGesture = -1;
+  int lastTextField = 0;    // 1 opacity, 2 colour: the field of the last edit, 0 another kind
+  std::chrono::steady_clock::time_point lastTextEdit{};
+  static constexpr std::chrono::milliseconds kTypingPause{1500};  // " Note: ..." of the loader's warnings, kept after the status moves on
   Viewport& current() { return *viewports[size_t(active)]; }
 };
 

@@ -381,8 +381,38 @@ private slots:
     bool found = false;
     for (const auto& p : viewer->opacityCurve()) found = found || (std::abs(p.first - 0.6) < 0.02 && std::abs(p.second - 0.2) < 0.03);
     QVERIFY(found);
+    // A drag is one undo step however many moves it makes.
+    auto pointAt = [&](double a) {
+      for (const auto& p : viewer->opacityCurve())
+        if (std::abs(p.first - 0.6) < 0.02 && std::abs(p.second - a) < 0.03) return true;
+      return false;
+    };
+    QTest::mousePress(curve, Qt::LeftButton, {}, to);
+    for (int k = 1; k <= 8; ++k) {
+      QMouseEvent step(QEvent::MouseMove, curve->toWidget(0.6, 0.2 + 0.05 * k), Qt::LeftButton, Qt::LeftButton, Qt::NoModifier);
+      QApplication::sendEvent(curve, &step);
+    }
+    QTest::mouseRelease(curve, Qt::LeftButton, {}, curve->toWidget(0.6, 0.6).toPoint());
+    QVERIFY(pointAt(0.6));
+    viewer->undo();
+    QVERIFY2(pointAt(0.2), "one undo did not take back the whole drag");
+    viewer->redo();
+    QVERIFY(pointAt(0.6));
+    viewer->undo();
+    QVERIFY(pointAt(0.2));
     QTest::mouseClick(curve, Qt::RightButton, {}, curve->toWidget(0.6, 0.2).toPoint());
     QCOMPARE(viewer->opacityCurve().size(), n);
+    // A word typed into the opacity field is one undo step, not one per key.
+    auto* opacityField = viewer->findChild<QLineEdit*>("opacityExpression");
+    QVERIFY(opacityField);
+    const QString typedBefore = opacityField->text();
+    opacityField->setFocus();
+    opacityField->end(false);
+    QTest::keyClicks(opacityField, " * 0.9");
+    QCOMPARE(opacityField->text(), typedBefore + " * 0.9");
+    QVERIFY(viewer->designKey(0).find("* 0.9") != std::string::npos);
+    viewer->undo();
+    QCOMPARE(opacityField->text(), typedBefore);  // the editor shows the design undone to
     // A colour map changes the pixels; undo walks back to the very first image.
     QVERIFY(viewer->setColourMap("viridis"));
     QTRY_VERIFY_WITH_TIMEOUT(viewer->currentFrame(0) != start, 10000 * motiontf::test::kSlowdown);
