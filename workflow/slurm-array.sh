@@ -39,17 +39,22 @@ jobs="$out/.slurm"
 mkdir -p "$jobs"
 chmod 0700 "$jobs"
 
-# One line per study: label, folder, name (tab-separated); the options one per line.
+# One line per study: label, folder, name (tab-separated); the options one
+# per line. In a folder of this submission's own: an array still queued from
+# an earlier submission keeps reading its own list.
+submission=$(mktemp -d "$jobs/submission-XXXXXX")
 "$motiontf" batch "${folders[@]}" --list --out "$out" | /usr/bin/python3 -c '
 import json, sys
 for s in json.load(sys.stdin):
-    print("\t".join((s["label"], s["folder"], s["name"])))' >"$jobs/studies.tsv"
-printf '%s\n' "${process_options[@]}" >"$jobs/options"
-count=$(wc -l <"$jobs/studies.tsv")
+    if any(c in v for v in (s["label"], s["folder"], s["name"]) for c in "\t\n"):
+        sys.exit("slurm-array: a study folder whose name holds a tab or a line break cannot be listed: rename it")
+    print("\t".join((s["label"], s["folder"], s["name"])))' >"$submission/studies.tsv"
+printf '%s\n' "${process_options[@]}" >"$submission/options"
+count=$(wc -l <"$submission/studies.tsv")
 [ "$count" -gt 0 ] || { echo "slurm-array: no studies below ${folders[*]}" >&2; exit 2; }
 
 array=$(sbatch --parsable --export=ALL,MOTIONTF="$motiontf" --job-name=motiontf-process --array="0-$((count - 1))" \
-  --output="$jobs/process-%A_%a.log" "${sbatch_options[@]}" "$here/slurm-task.sh" "$jobs" "$out")
+  --output="$jobs/process-%A_%a.log" "${sbatch_options[@]}" "$here/slurm-task.sh" "$submission" "$out")
 array=${array%%;*}
 summary=$(sbatch --parsable "${wait_flag[@]}" --export=ALL --job-name=motiontf-summary --dependency="afterany:$array" \
   --output="$jobs/summary-%j.log" "${sbatch_options[@]}" --wrap "$(printf '%q summarise %q' "$motiontf" "$out")")

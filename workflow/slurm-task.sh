@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # One task of workflow/slurm-array.sh: study number SLURM_ARRAY_TASK_ID of
-# JOBS/studies.tsv through `motiontf process` into OUT/<label>. A study the
+# SUBMISSION/studies.tsv (that submission's own list) through `motiontf
+# process` into OUT/<label>. A study the
 # program refuses (exit 2, with its summary.json saying why) completes the task.
 set -uo pipefail
-jobs=$1 out=$2
-line=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" "$jobs/studies.tsv")
+submission=$1 out=$2
+line=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" "$submission/studies.tsv")
 IFS=$'\t' read -r label folder name <<<"$line"
-mapfile -t options <"$jobs/options"
+mapfile -t options <"$submission/options"
 "$MOTIONTF" process "$folder" --out "$out/$label" --name="$name" "${options[@]}"
 code=$?
 [ $code -eq 0 ] && exit 0

@@ -357,6 +357,9 @@ int runProcess(const ProcessArgs& a) {
         whole = whole && fs::exists(p, ec) && (fs::is_directory(p, ec) ? !fs::is_empty(p, ec) : fs::file_size(p, ec) > 0);
       }
       if (whole) {
+        // Its summary dated now: a workflow that judges by file times (Snakemake)
+        // then sees the study as made after the inputs it just checked.
+        fs::last_write_time(out / kSummaryFile, fs::file_time_type::clock::now(), ec);
         std::printf("%s: up to date (finished %s; inputs and parameters unchanged)\n", out.filename().c_str(),
                     marker.value("finished", "").c_str());
         return kProcessDone;

@@ -123,6 +123,24 @@ snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-
   --config motiontf="$bin" studies="$studies" out="$scratch/out-snake" designs=fig8c-motion-times-intensity,fig3a-intensity size="128 128" \
   > "$scratch/snake.log" 2>&1 || { tail -n 30 "$scratch/snake.log"; fail "snakemake failed"; }
 diff <(comparable_csv "$csv") <(comparable_csv "$scratch/out-snake/summary.csv") || fail "Snakemake's summaries differ from the batch's"
+snake() { snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-work" --config motiontf="$bin" studies="$studies" out="$scratch/out-snake" size="128 128" "$@"; }
+snake designs=fig8c-motion-times-intensity,fig3a-intensity > "$scratch/snake2.log" 2>&1 || fail "snakemake failed the second time"
+grep -q "Nothing to be done" "$scratch/snake2.log" || fail "Snakemake ran again with nothing changed: $(grep -c '^rule study:' "$scratch/snake2.log") study jobs"
+# Other options make every study again; a study file touched makes that study again.
+snake designs=fig3a-intensity > "$scratch/snake3.log" 2>&1 || { tail -n 30 "$scratch/snake3.log"; fail "snakemake failed with other designs"; }
+[ "$(grep -c '^rule study:' "$scratch/snake3.log")" = "$(ls -d "$scratch/out-snake"/*/ | wc -l)" ] || fail "Snakemake did not make every study again for other designs: $(grep -c '^rule study:' "$scratch/snake3.log") jobs"
+# A study file damaged, then restored: that study is made again each time
+# (Snakemake compares the content of a newer input with what it recorded).
+sleep 1.1  # and file times to the second
+victim=$(find "$studies/heart-a" -type f -name '*.dcm' | head -n 1)
+cp "$victim" "$scratch/victim.dcm"
+head -c 1000 "$scratch/victim.dcm" > "$victim"
+snake designs=fig3a-intensity > "$scratch/snake4.log" 2>&1 || { tail -n 30 "$scratch/snake4.log"; fail "snakemake failed after a study file was damaged"; }
+[ "$(grep -c '^rule study:' "$scratch/snake4.log")" = 1 ] || fail "a damaged study file made $(grep -c '^rule study:' "$scratch/snake4.log") study jobs, not 1"
+sleep 1.1
+cp "$scratch/victim.dcm" "$victim"
+snake designs=fig3a-intensity > "$scratch/snake5.log" 2>&1 || { tail -n 30 "$scratch/snake5.log"; fail "snakemake failed after a study file was restored"; }
+[ "$(grep -c '^rule study:' "$scratch/snake5.log")" = 1 ] || fail "a restored study file made $(grep -c '^rule study:' "$scratch/snake5.log") study jobs, not 1"
 echo "== summarise: a damaged summary is listed, a folder of studies is refused"
 mkdir -p "$scratch/sum" && cp -r "$out"/ST-* "$scratch/sum/" && mkdir "$scratch/sum/broken" && echo '{' > "$scratch/sum/broken/summary.json"
 "$bin" summarise "$scratch/sum" > /dev/null 2>&1 || fail "summarise failed on a damaged summary"
