@@ -101,7 +101,7 @@ fs::path selfExecutable() {
 
 std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const fs::path& exclude) {
   std::vector<StudyFolder> studies;
-  std::map<std::string, int> seen;
+  std::vector<std::string> seriesOf;  // per study folder: the Series Instance UID it was labelled by (or its path)
   for (const auto& root : roots) {
     std::error_code ec;
     if (!fs::is_directory(root, ec)) throw std::invalid_argument(root.string() + " is not a folder.");
@@ -114,18 +114,31 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
       s.name = (rel.empty() || rel == ".") ? fs::absolute(f).lexically_normal().filename().string() : rel.generic_string();
       if (s.name.empty()) s.name = f.string();
       // The label of the first DICOM file that has a Study Instance UID.
-      std::string uid;
+      std::string uid, series;
       for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator() && uid.empty(); it.increment(ec)) {
         if (isHidden(it->path()) || !it->is_regular_file(ec) || !looksLikeDicom(it->path())) continue;
         const auto scan = dicom::scanFile(it->path());
-        if (!scan.images.empty() && !scan.images.front().studyInstanceUid.empty()) uid = scan.images.front().studyInstanceUid;
+        if (!scan.images.empty() && !scan.images.front().studyInstanceUid.empty())
+          uid = scan.images.front().studyInstanceUid, series = scan.images.front().seriesInstanceUid;
       }
       s.label = uid.empty() ? "unread-" + hex8(fs::absolute(f).lexically_normal().string()) : dicom::studyLabelFromUid(uid);
-      const int n = ++seen[s.label];
-      if (n > 1) s.label += "-" + std::to_string(n);
+      seriesOf.push_back(series.empty() ? fs::absolute(f).lexically_normal().string() : series);
       studies.push_back(std::move(s));
     }
   }
+  // Folders of one study (its series, as `pacs get` stores them): each is
+  // named by its own series too, never by the order the folders were found
+  // in, so that a folder added later cannot take another's name and its
+  // finished results.
+  std::map<std::string, int> count;
+  for (const auto& s : studies) ++count[s.label];
+  for (std::size_t k = 0; k < studies.size(); ++k)
+    if (count[studies[k].label] > 1) studies[k].label += "-" + hex8(seriesOf[k]);
+  // Copies of one series in two folders: by their folders as well.
+  count.clear();
+  for (const auto& s : studies) ++count[s.label];
+  for (auto& s : studies)
+    if (count[s.label] > 1) s.label += "-" + hex8(fs::absolute(s.folder).lexically_normal().string());
   return studies;
 }
 

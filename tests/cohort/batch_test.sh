@@ -118,6 +118,21 @@ grep -q ',heart-a/dicom,done,' "$csv" || fail "a phantom's name is not its folde
 [ $? = 2 ] || fail "a batch with a mistyped design did not exit 2: $(cat "$scratch/b3.log")"
 [ "$(ls "$out"/*/.motiontf-done.json | wc -l)" = 4 ] || fail "a batch with a mistyped design removed finished studies"
 
+echo "== series folders of one study keep their names when another is added"
+mkdir -p "$scratch/two"
+for k in a b 0; do
+  cp -r "$studies/heart-a/dicom" "$scratch/two-$k"
+  dcmodify -nb -m "SeriesInstanceUID=2.25.$RANDOM$RANDOM$k" "$scratch/two-$k"/*.dcm > /dev/null 2>&1 || fail "dcmodify failed"
+done
+mv "$scratch/two-a" "$scratch/two/series-300" && mv "$scratch/two-b" "$scratch/two/series-7"
+labels() { "$bin" batch "$scratch/two" --list | /usr/bin/python3 -c 'import json, sys; print(" ".join(s["name"] + "=" + s["label"] for s in json.load(sys.stdin)))'; }
+before=$(labels)
+mv "$scratch/two-0" "$scratch/two/series-1"  # found first
+after=$(labels)
+for entry in $before; do
+  case " $after " in *" $entry "*) ;; *) fail "adding a series renamed $entry: $before -> $after" ;; esac
+done
+[ "$(echo "$after" | tr ' ' '\n' | cut -d= -f2 | sort -u | wc -l)" = 3 ] || fail "three series of one study share labels: $after"
 echo "== Snakemake over the same folder"
 snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-work" \
   --config motiontf="$bin" studies="$studies" out="$scratch/out-snake" designs=fig8c-motion-times-intensity,fig3a-intensity size="128 128" \
