@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <xxhash.h>
 
+#include <algorithm>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -47,7 +48,15 @@ fs::path motionCacheRoot() {
   return fs::temp_directory_path() / "motiontf-cache";
 }
 
-MotionCache::MotionCache(fs::path root) : root_(std::move(root)) {}
+std::uint64_t motionCacheLimitBytes() {
+  if (const char* v = std::getenv("MOTIONTF_CACHE_LIMIT_MB"); v && *v) {
+    const double mb = std::atof(v);
+    if (mb > 0 && mb < 1e12) return std::uint64_t(mb * 1024 * 1024);
+  }
+  return std::uint64_t(16) << 30;
+}
+
+MotionCache::MotionCache(fs::path root, std::uint64_t limitBytes) : root_(std::move(root)), limitBytes_(limitBytes) {}
 
 std::string contentKey(const Cine4D& cine) {
   const auto& g = cine.geometry();
@@ -88,6 +97,8 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
     r.warnings = j.at("warnings").get<std::vector<std::string>>();
     r.backend = j.at("backend").get<std::string>();  // what computed it; cachedMotion's flag says it came from here
     r.secondsPerPair = j.at("secondsPerPair").get<double>();
+    std::error_code ec;
+    fs::last_write_time(e / "meta.json", fs::file_time_type::clock::now(), ec);  // used now: the last to be evicted
     return r;
   } catch (...) {
     return std::nullopt;  // a damaged entry is recomputed, not an error
@@ -96,9 +107,40 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
 
 namespace {
 
+// Removes the least recently used entries (by their meta.json's time) until
+// all take at most `limit` bytes, never `keep`. Entries being written
+// (hidden temporaries) are not entries yet.
+void evictBeyond(const fs::path& motion, std::uint64_t limit, const fs::path& keep) {
+  struct Entry {
+    fs::path dir;
+    fs::file_time_type used;
+    std::uint64_t bytes = 0;
+  };
+  std::vector<Entry> entries;
+  std::uint64_t total = 0;
+  std::error_code ec;
+  for (auto it = fs::directory_iterator(motion, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+    if (!it->is_directory(ec) || it->path().filename().string().front() == '.') continue;
+    Entry en{it->path(), fs::last_write_time(it->path() / "meta.json", ec), 0};
+    if (ec) en.used = fs::file_time_type::min(), ec.clear();
+    for (auto f = fs::directory_iterator(it->path(), ec); !ec && f != fs::directory_iterator(); f.increment(ec))
+      if (f->is_regular_file(ec)) en.bytes += f->file_size(ec);
+    ec.clear();
+    total += en.bytes;
+    entries.push_back(std::move(en));
+  }
+  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.used < b.used; });
+  for (const auto& en : entries) {
+    if (total <= limit) break;
+    if (en.dir == keep) continue;
+    fs::remove_all(en.dir, ec);
+    total -= en.bytes;
+  }
+}
+
 // An entry's files: the field, the evidence and their metadata (`meta`
 // already holds what comes from the study).
-void writeEntry(const fs::path& e, nlohmann::json meta, const MotionResult& r) {
+void writeEntry(const fs::path& e, nlohmann::json meta, const MotionResult& r, std::uint64_t limit) {
   std::error_code ec;
   fs::remove_all(e, ec);  // a stale or damaged entry
   auto check = [](const std::ofstream& o) {
@@ -120,6 +162,7 @@ void writeEntry(const fs::path& e, nlohmann::json meta, const MotionResult& r) {
       out << meta.dump(1);
       check(out);
     });
+    evictBeyond(e.parent_path(), limit, e);
   } catch (const std::exception&) {
     // A cache that cannot be written is only slower.
   }
@@ -183,11 +226,13 @@ private:
 
 } // namespace
 
-void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionResult& r) const { writeEntry(entry(cine, p), entryMeta(cine, p, r), r); }
+void MotionCache::store(const Cine4D& cine, const FlowParams& p, const MotionResult& r) const {
+  writeEntry(entry(cine, p), entryMeta(cine, p, r), r, limitBytes_);
+}
 
 void MotionCache::storeInBackground(const Cine4D& cine, const FlowParams& p, std::shared_ptr<const MotionResult> r) const {
   if (!r) return;
-  Writer::get().add([e = entry(cine, p), meta = entryMeta(cine, p, *r), r] { writeEntry(e, meta, *r); });
+  Writer::get().add([e = entry(cine, p), meta = entryMeta(cine, p, *r), r, limit = limitBytes_] { writeEntry(e, meta, *r, limit); });
 }
 
 void MotionCache::waitForPendingWrites() { Writer::get().waitIdle(); }

@@ -6,9 +6,13 @@
 // Instance UID, of the pixels with the grid and the trigger times, and of the
 // parameters, and contain only the field. An edited or re-exported series
 // that kept its UID is another entry, never stale motion.
+// Bounded: after each store the least recently used entries (by their last
+// load or store) are removed until the entries take at most the limit
+// ($MOTIONTF_CACHE_LIMIT_MB, else 16 GiB); the entry just stored is kept.
 #include "LucasKanade3D.h"
 #include "MotionEstimation.h"
 
+#include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -17,10 +21,11 @@
 namespace motiontf::flow {
 
 std::filesystem::path motionCacheRoot();
+std::uint64_t motionCacheLimitBytes();
 
 class MotionCache {
 public:
-  explicit MotionCache(std::filesystem::path root = motionCacheRoot());
+  explicit MotionCache(std::filesystem::path root = motionCacheRoot(), std::uint64_t limitBytes = motionCacheLimitBytes());
   // The entry folder for a study and parameters.
   std::filesystem::path entry(const Cine4D& cine, const FlowParams& params) const;
   // A cached result whose geometry and parameters match, or nothing: missing,
@@ -40,6 +45,7 @@ public:
 
 private:
   std::filesystem::path root_;
+  std::uint64_t limitBytes_;
 };
 
 // A 64-bit hash (hex) of what the motion is computed from: the voxels, the

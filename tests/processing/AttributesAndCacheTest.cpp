@@ -8,6 +8,10 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
+
+#include <thread>
+
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -249,6 +253,44 @@ TEST(MotionCache, SecondRequestComesFromTheCacheAndHoldsNoIdentity) {
   std::ofstream(cache.entry(c, FlowParams{}) / "evidence.f32", std::ios::trunc) << "junk";
   (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);
   EXPECT_FALSE(hit);
+}
+
+// The cache holds at most its limit: the least recently used entry goes
+// first, an entry just read counts as used, and the entry just stored stays.
+TEST(MotionCache, StaysWithinItsLimitDroppingTheLeastRecentlyUsed) {
+  test::ScratchDir dir;
+  Cine4D a = smallStudy(), b = smallStudy(), c = smallStudy();
+  b.phase(1)[100] += 1.0f, c.phase(2)[200] += 1.0f;  // three studies, three entries
+  std::uint64_t one = 0;
+  {
+    MotionCache unbounded(dir.path / "measure", std::uint64_t(1) << 40);
+    (void)cachedMotion(a, FlowParams{}, Progress::none(), nullptr, unbounded);
+    for (const auto& f : fs::recursive_directory_iterator(dir.path / "measure")) one += f.is_regular_file() ? f.file_size() : 0;
+  }
+  ASSERT_GT(one, 0u);
+  MotionCache cache(dir.path / "cache", 2 * one + one / 2);  // room for two entries
+  bool hit = false;
+  (void)cachedMotion(a, FlowParams{}, Progress::none(), &hit, cache);
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  (void)cachedMotion(b, FlowParams{}, Progress::none(), &hit, cache);
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  (void)cachedMotion(a, FlowParams{}, Progress::none(), &hit, cache);  // a read: a is now the more recent
+  EXPECT_TRUE(hit);
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  (void)cachedMotion(c, FlowParams{}, Progress::none(), &hit, cache);  // past the limit: b goes
+  EXPECT_FALSE(fs::exists(cache.entry(b, FlowParams{}))) << "the least recently used entry was kept";
+  EXPECT_TRUE(fs::exists(cache.entry(a, FlowParams{})));
+  EXPECT_TRUE(fs::exists(cache.entry(c, FlowParams{})));
+  std::uint64_t total = 0;
+  for (const auto& f : fs::recursive_directory_iterator(dir.path / "cache")) total += f.is_regular_file() ? f.file_size() : 0;
+  EXPECT_LE(total, 2 * one + one / 2);
+  // An entry larger than the whole limit is still kept once stored (it is in use).
+  MotionCache tiny(dir.path / "tiny", 1);
+  (void)cachedMotion(a, FlowParams{}, Progress::none(), &hit, tiny);
+  EXPECT_TRUE(fs::exists(tiny.entry(a, FlowParams{})));
+  (void)cachedMotion(b, FlowParams{}, Progress::none(), &hit, tiny);
+  EXPECT_FALSE(fs::exists(tiny.entry(a, FlowParams{})));
+  EXPECT_TRUE(fs::exists(tiny.entry(b, FlowParams{})));
 }
 
 // A part of the work reports within its share of the whole and is
