@@ -12,7 +12,8 @@
 // Instances are read through Orthanc's own REST API (never its storage
 // folder) into a folder per series version in the plugin's work folder; a
 // series that changes (instances added or removed) is another version, and
-// the old folder is removed. The frames are made by the motiontf executable
+// the old folder is removed, as is the folder of a series deleted from
+// Orthanc (with its study or patient too). The frames are made by the motiontf executable
 // (`motiontf export`, the same frame pipeline and exporter as the
 // workstation, headless), run as a child process: a render that crashes or
 // is killed fails its request and nothing else. Motion is cached in the work
@@ -49,6 +50,7 @@
 #include <cctype>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 extern char** environ;
@@ -692,6 +694,73 @@ $('#series').live('pagebeforeshow', function() {
 });
 )";
 
+// Copies of series that Orthanc no longer holds (deleted: the series, or
+// its study or patient) are removed from the work folder, each under its
+// series' lock. On a thread of its own, woken by Orthanc's change callback,
+// which must return at once and may not wait on the REST API.
+class DeletedSeriesSweeper {
+public:
+  void wake() {
+    {
+      std::lock_guard<std::mutex> l(m_);
+      due_ = true;
+      if (!thread_.joinable()) thread_ = std::thread([this] { run(); });
+    }
+    cv_.notify_all();
+  }
+  void stop() {
+    {
+      std::lock_guard<std::mutex> l(m_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    if (thread_.joinable()) thread_.join();
+  }
+
+private:
+  void run() {
+    std::unique_lock<std::mutex> l(m_);
+    for (;;) {
+      cv_.wait(l, [this] { return stop_ || due_; });
+      if (stop_) return;
+      due_ = false;
+      l.unlock();
+      sweep();
+      l.lock();
+    }
+  }
+  static void sweep() {
+    std::error_code ec;
+    std::vector<std::string> kept;
+    for (const auto& e : fs::directory_iterator(config.work / "series", ec))
+      if (e.is_directory(ec) && isOrthancId(e.path().filename().string())) kept.push_back(e.path().filename().string());
+    for (const auto& series : kept) {
+      bool present = true;
+      try {
+        (void)restGet("/series/" + series);
+      } catch (const HttpError& h) {
+        present = h.status != 404;
+      }
+      if (present) continue;
+      const auto lock = lockFor(series);
+      std::lock_guard<std::mutex> serial(*lock);
+      fs::remove_all(config.work / "series" / series, ec);
+    }
+  }
+  std::mutex m_;
+  std::condition_variable cv_;
+  bool due_ = false, stop_ = false;
+  std::thread thread_;
+};
+DeletedSeriesSweeper sweeper;
+
+OrthancPluginErrorCode onChange(OrthancPluginChangeType change, OrthancPluginResourceType type, const char*) {
+  if (change == OrthancPluginChangeType_Deleted &&
+      (type == OrthancPluginResourceType_Series || type == OrthancPluginResourceType_Study || type == OrthancPluginResourceType_Patient))
+    sweeper.wake();
+  return OrthancPluginErrorCode_Success;
+}
+
 } // namespace
 
 extern "C" {
@@ -732,12 +801,13 @@ ORTHANC_PLUGINS_API int32_t OrthancPluginInitialize(OrthancPluginContext* c) {
   OrthancPluginRegisterRestCallbackNoLock(c, "/motiontf/series/([^/]+)/secondary-capture", onSecondaryCapture);
   OrthancPluginRegisterRestCallbackNoLock(c, "/motiontf/series/([^/]+)/player", onPlayer);
   OrthancPluginRegisterRestCallbackNoLock(c, "/motiontf/jobs", onJobs);
+  OrthancPluginRegisterOnChangeCallback(c, onChange);
   OrthancPluginExtendOrthancExplorer(c, kExplorerScript);
   OrthancPluginLogWarning(c, ("motiontf: serving /motiontf with " + config.executable + ", work folder " + config.work.string()).c_str());
   return 0;
 }
 
-ORTHANC_PLUGINS_API void OrthancPluginFinalize() {}
+ORTHANC_PLUGINS_API void OrthancPluginFinalize() { sweeper.stop(); }
 ORTHANC_PLUGINS_API const char* OrthancPluginGetName() { return "motiontf"; }
 ORTHANC_PLUGINS_API const char* OrthancPluginGetVersion() { return MOTIONTF_VERSION; }
 

@@ -5,7 +5,7 @@
 # the same series, the work folder's copy of it checked for the patient's
 # identity, the secondary capture with dciodvfy and found in
 # Orthanc's listing of the study; bad requests and a killed render job leave
-# Orthanc answering.
+# Orthanc answering; a deleted study's copy leaves the work folder.
 #   orthanc_plugin_test.sh MOTIONTF_BINARY PLUGIN SHARED_DATA
 set -uo pipefail
 bin=$(realpath "$1") plugin=$(realpath "$2") data=$3
@@ -174,4 +174,10 @@ curl -s -o /dev/null "$url/motiontf/series/$series/info"
 after=$(ls "$scratch/work/series/$series")
 [ "$(echo "$after" | wc -l)" = 1 ] && [ "$after" != "$before" ] || fail "the changed series was not read again (before $before, after $after)"
 [ "$(ls "$scratch/work/series/$series/$after" | wc -l)" = 239 ] || fail "the new version does not hold the 239 remaining instances"
+echo "== a study deleted from Orthanc leaves the work folder"
+[ -d "$scratch/work/series/$series" ] || fail "the series' copy is not in the work folder"
+curl -sf -X DELETE "$url/studies/$study" > /dev/null || fail "the study could not be deleted"
+for _ in $(seq 100); do [ -d "$scratch/work/series/$series" ] || break; sleep 0.1; done
+[ -d "$scratch/work/series/$series" ] && fail "the deleted study's series is still copied in the work folder"
+[ -d "$scratch/work/series/$single_series" ] || fail "a series still in Orthanc lost its copy"
 echo "orthanc_plugin_test: passed"
