@@ -37,7 +37,7 @@ class QByteArray;
 class QWidget;
 
 #define MOTIONTF_VIEWER_API_MAJOR 1
-#define MOTIONTF_VIEWER_API_MINOR 0
+#define MOTIONTF_VIEWER_API_MINOR 1
 #define MOTIONTF_VIEWER_IID "org.motiontf.Viewer/1"
 
 // One embedded viewer. Owned by its widget: deleting the widget (or its
@@ -72,9 +72,18 @@ public:
   virtual void setView(View view) = 0;
 
   // An annotated loop of what the viewports show (format by extension:
-  // .mp4, .webm, .apng, .dcm, or a folder for PNG frames). Blocking.
-  // Returns "" or a sentence.
+  // .mp4, .webm, .apng, .dcm, or a folder for PNG frames). Returns once it
+  // is written, "" or a sentence; meanwhile the work runs on a thread of its
+  // own and the host's events keep flowing (its window repaints, its timers
+  // fire, and they may call the two methods below).
   virtual QString exportLoop(const QString& out, int width, int height, int beats) = 0;
+
+  // Since minor version 1.
+  // The fraction done of the export under way, or -1 when none runs.
+  virtual double exportProgress() const = 0;
+  // Stops the export under way: exportLoop then returns a sentence saying
+  // so, and nothing is written.
+  virtual void cancelExport() = 0;
 
 protected:
   ~MotionTfViewer() = default;

@@ -15,6 +15,9 @@
 #include <QTemporaryDir>
 #include <QTimer>
 
+#include <atomic>
+#include <chrono>
+#include <future>
 #include <memory>
 #include <vector>
 
@@ -22,7 +25,12 @@ namespace {
 
 class Viewer final : public motiontf::gui::StudyViewer, public MotionTfViewer {
 public:
-  explicit Viewer(QWidget* parent) : StudyViewer(parent) {}
+  explicit Viewer(QWidget* parent) : StudyViewer(parent) {
+    auto forgetPrevious = [this] { previous_.clear(); };
+    QObject::connect(this, &StudyViewer::studyLoaded, this, forgetPrevious);
+    QObject::connect(this, &StudyViewer::loadFailed, this, forgetPrevious);
+    QObject::connect(this, &StudyViewer::loadCancelled, this, forgetPrevious);
+  }
 
   QWidget* widget() override { return this; }
   void openFolder(const QString& folder) override { openStudy(folder); }
@@ -35,7 +43,9 @@ public:
       QFile f(QDir(dir->path()).filePath(QStringLiteral("%1.dcm").arg(k++, 5, 10, QLatin1Char('0'))));
       if (!f.open(QIODevice::WriteOnly) || f.write(bytes) != bytes.size()) return QStringLiteral("The files could not be written to a private folder (disk full?).");
     }
-    // The previous folder may still be loading: it goes with the viewer, not now.
+    // The previous folder may still be loading: it goes once this one has
+    // loaded, failed or been cancelled (a superseded load still winding down
+    // then only fails sooner, and its result is dropped either way).
     if (files_) previous_.push_back(std::move(files_));
     files_ = std::move(dir);
     openStudy(files_->path());
@@ -101,14 +111,50 @@ public:
         if (!hasMotion()) return QStringLiteral("The study's motion was not ready (another study was opened, or 30 minutes passed).");
         o.tiles = exportTiles();
       }
-      motiontf::gui::exportLoop(studyInputs(), o, out.toStdString());
+      // On a thread of its own, the host's events flowing meanwhile.
+      QPointer<Viewer> self(this);
+      auto fraction = std::make_shared<std::atomic<double>>(0.0);
+      auto progress = std::make_shared<motiontf::Progress>([fraction](double f, const std::string&) { fraction->store(f); });
+      running_ = {progress, fraction};
+      auto work = std::async(std::launch::async, [study = studyInputs(), o, path = out.toStdString(), progress] {
+        motiontf::gui::exportLoop(study, o, path, *progress);
+      });
+      QEventLoop wait;
+      QTimer poll;
+      QObject::connect(&poll, &QTimer::timeout, &wait, [&] {
+        if (work.wait_for(std::chrono::seconds(0)) == std::future_status::ready) wait.quit();
+      });
+      QObject::connect(this, &QObject::destroyed, &wait, &QEventLoop::quit);
+      poll.start(20);
+      wait.exec();
+      if (!self) {  // the host deleted the viewer meanwhile: its export stops, and nothing here is touched again
+        progress->cancel();
+        work.wait();
+        return QStringLiteral("The viewer was closed during the export; nothing was written.");
+      }
+      running_ = {};
+      try {
+        work.get();
+      } catch (const motiontf::Cancelled&) {
+        return QStringLiteral("The export was cancelled; nothing was written.");
+      }
       return {};
     } catch (const std::exception& e) {
+      running_ = {};
       return QString::fromStdString(e.what());
     }
   }
 
+  double exportProgress() const override { return running_.fraction ? running_.fraction->load() : -1.0; }
+  void cancelExport() override {
+    if (running_.progress) running_.progress->cancel();
+  }
+
 private:
+  struct Running {
+    std::shared_ptr<motiontf::Progress> progress;
+    std::shared_ptr<std::atomic<double>> fraction;
+  } running_;
   std::unique_ptr<QTemporaryDir> files_;
   std::vector<std::unique_ptr<QTemporaryDir>> previous_;
 };

@@ -32,6 +32,7 @@ private slots:
     QVERIFY(factory);
     QCOMPARE(factory->apiMajor(), MOTIONTF_VIEWER_API_MAJOR);
     QVERIFY(factory->apiMinor() >= 0);
+    const int factoryMinor = factory->apiMinor();
 
     QWidget window;
     auto* layout = new QVBoxLayout(&window);
@@ -93,6 +94,27 @@ private slots:
     QVERIFY(probe.waitForFinished(60000));
     QCOMPARE(QString::fromUtf8(probe.readAllStandardOutput()).trimmed(), QStringLiteral("256,128,20"));
     QVERIFY(!viewer->exportLoop(out.filePath("x.gif"), 256, 128, 1).isEmpty());
+    // The host's events keep flowing while a loop is written (minor version
+    // 1): its timer sees the progress and cancels, and nothing is written.
+    QVERIFY(factoryMinor >= 1);
+    QCOMPARE(viewer->exportProgress(), -1.0);
+    int ticks = 0;
+    double seen = -1;
+    QTimer tick;
+    QObject::connect(&tick, &QTimer::timeout, [&] {
+      ++ticks;
+      seen = std::max(seen, viewer->exportProgress());
+      if (ticks == 10) viewer->cancelExport();
+    });
+    tick.start(10);
+    const QString cancelled = out.filePath("cancelled.mp4");
+    const QString why = viewer->exportLoop(cancelled, 512, 512, 3);
+    tick.stop();
+    QVERIFY2(ticks >= 10, qPrintable(QString("the host's timer fired %1 times during the export").arg(ticks)));
+    QVERIFY(seen >= 0);
+    QVERIFY2(why.contains("cancelled"), qPrintable(why));
+    QVERIFY(!QFile::exists(cancelled));
+    QCOMPARE(viewer->exportProgress(), -1.0);
 
     // The same series from memory, as a host that holds the files would give it.
     QList<QByteArray> files;
