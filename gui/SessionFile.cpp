@@ -1,6 +1,7 @@
 #include "SessionFile.h"
 
 #include "AtomicFile.h"
+#include "StudyReference.h"
 
 #include <nlohmann/json.hpp>
 
@@ -154,6 +155,7 @@ void writeSessionFile(const Session& s, const std::string& path) {
 std::string studyForSessionFile(const std::string& study, const std::string& sessionFile) {
   namespace fs = std::filesystem;
   std::error_code ec;
+  if (isStudyReference(study)) return withStudyReferenceFolder(study, studyForSessionFile(studyReferenceFolder(study), sessionFile));
   if (study.empty() || !fs::exists(study, ec)) return study;  // a scene name
   const fs::path folder = fs::absolute(fs::path(sessionFile), ec).parent_path();
   const fs::path rel = fs::absolute(study, ec).lexically_normal().lexically_relative(folder.lexically_normal());
@@ -162,6 +164,7 @@ std::string studyForSessionFile(const std::string& study, const std::string& ses
 
 std::string studyFromSessionFile(const std::string& stored, const std::string& sessionFile) {
   namespace fs = std::filesystem;
+  if (isStudyReference(stored)) return withStudyReferenceFolder(stored, studyFromSessionFile(studyReferenceFolder(stored), sessionFile));
   const fs::path p(stored);
   if (stored.empty() || p.is_absolute()) return stored;
   std::error_code ec;

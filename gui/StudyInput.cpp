@@ -7,25 +7,96 @@
 #include "ImportError.h"
 #include "Scene.h"
 
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <optional>
+#include <vector>
 
 namespace motiontf::gui {
+namespace {
 
-LoadedInput loadStudyOrScene(const std::string& input, Progress& progress, bool keepTruth) {
+namespace fs = std::filesystem;
+
+std::string seriesHash(const std::string& uid) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : uid) h = (h ^ c) * 1099511628211ull;
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", static_cast<unsigned long long>(h));
+  return b;
+}
+
+bool looksLikeDicomFile(const fs::path& f) {
+  std::string ext = f.extension().string();
+  for (char& c : ext) c = char(std::tolower((unsigned char)c));
+  if (ext == ".dcm") return true;
+  std::ifstream in(f, std::ios::binary);
+  char head[132] = {};
+  return in.read(head, sizeof head) && std::string(head + 128, 4) == "DICM";
+}
+
+// The folder below `anchor` (itself included, breadth first, four deep, at
+// most 5000 folders) whose first DICOM file is of the series hashed `hash`.
+std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::string& hash, Progress& progress) {
+  std::vector<std::pair<fs::path, int>> queue = {{anchor, 0}};
+  std::size_t visited = 0;
+  for (std::size_t k = 0; k < queue.size() && visited < 5000; ++k, ++visited) {
+    progress.checkCancelled();
+    const auto [dir, depth] = queue[k];
+    std::error_code ec;
+    std::vector<fs::path> subdirs;
+    bool looked = false;
+    for (auto it = fs::directory_iterator(dir, fs::directory_options::skip_permission_denied, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
+      const std::string name = it->path().filename().string();
+      if (name.empty() || name[0] == '.') continue;
+      if (it->is_directory(ec) && !it->is_symlink(ec)) {
+        subdirs.push_back(it->path());
+      } else if (!looked && it->is_regular_file(ec) && looksLikeDicomFile(it->path())) {
+        looked = true;
+        const auto scan = dicom::scanFile(it->path());
+        if (!scan.images.empty() && seriesHash(scan.images.front().seriesInstanceUid) == hash) return dir;
+      }
+    }
+    if (depth < 4) {
+      std::sort(subdirs.begin(), subdirs.end());
+      for (auto& s : subdirs) queue.emplace_back(std::move(s), depth + 1);
+    }
+  }
+  return std::nullopt;
+}
+
+} // namespace
+
+std::string rememberedStudy(const std::string& source, const dicom::ScanResult* scan) {
+  const dicom::SeriesScan* best = scan ? scan->bestCine() : nullptr;
+  if (!best || best->images.empty()) return source;
+  const fs::path file = best->images.front().path;
+  auto repeatsIdentity = [&](const std::string& s) { return dicom::withholdIdentityWithinOf(file, s) != s; };
+  if (!repeatsIdentity(source)) return source;
+  fs::path anchor = fs::absolute(fs::path(source)).lexically_normal();
+  do anchor = anchor.parent_path();
+  while (anchor.has_relative_path() && repeatsIdentity(anchor.string()));
+  return std::string(kStudyReference) + seriesHash(best->seriesInstanceUid) + kStudyReferenceBelow + anchor.string();
+}
+
+LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool keepTruth) {
   LoadedInput in;
   std::error_code ec;
+  std::string input = given;
+  if (isStudyReference(given)) {
+    const std::string hash = studyReferenceSeries(given);
+    const fs::path below = studyReferenceFolder(given);
+    progress.report(0, "finding the study");
+    const auto found = findSeriesBelow(below, hash, progress);
+    if (!found) throw dicom::ImportError("The study is no longer below " + below.string() + " (it may have been moved, renamed or removed).");
+    input = found->string();
+  }
+  in.source = input;
   // A folder, or a file that looks like DICOM (the DICM marker at byte 128,
   // or a .dcm name): DICOM, so that a single file is refused as what it is
   // (one image, or damaged), not as bad scene JSON. Anything else is a scene.
-  auto looksLikeDicom = [&](const std::filesystem::path& f) {
-    std::string ext = f.extension().string();
-    for (char& c : ext) c = char(std::tolower((unsigned char)c));
-    if (ext == ".dcm") return true;
-    std::ifstream in(f, std::ios::binary);
-    char head[132] = {};
-    return in.read(head, sizeof head) && std::string(head + 128, 4) == "DICM";
-  };
-  const bool dicomPath = std::filesystem::is_directory(input, ec) || (std::filesystem::is_regular_file(input, ec) && looksLikeDicom(input));
+  const bool dicomPath = std::filesystem::is_directory(input, ec) || (std::filesystem::is_regular_file(input, ec) && looksLikeDicomFile(input));
   if (dicomPath) {
     in.scan = dicom::scanPath(input, progress);
     const dicom::SeriesScan* best = in.scan->bestCine();

@@ -144,6 +144,8 @@ void StudyViewer::connectWork() {
   connect(d.work, &BackgroundWork::loaded, this, [this, idle](std::shared_ptr<LoadedInput> in) {
     idle();
     d_->loaded = in;
+    d_->source = in->source;  // the folder a study reference led to
+    d_->remembered = rememberedStudy(in->source, in->scan ? &*in->scan : nullptr);
     if (in->scan) {
       d_->ui.seriesModel->setScan(std::move(*in->scan));
       d_->ui.seriesTable->setVisible(true);
@@ -272,6 +274,7 @@ QString StudyViewer::identityWarning() const {
 
 QString StudyViewer::studyLabel() const { return d_->cine ? QString::fromStdString(d_->cine->studyLabel) : QString(); }
 QString StudyViewer::studySource() const { return QString::fromStdString(d_->source); }
+QString StudyViewer::rememberedSource() const { return QString::fromStdString(d_->remembered); }
 bool StudyViewer::hasMotion() const { return d_->motion != nullptr; }
 void StudyViewer::setEditBudgetMs(double ms) { d_->editBudgetMs = std::max(0.0, ms); }
 double StudyViewer::editBudgetMs() const { return d_->editBudgetMs; }
@@ -351,7 +354,7 @@ std::array<double, 3> StudyViewer::cameraPosition(int i) const { return d_->view
 
 QString StudyViewer::saveSession(const QString& path) const {
   Session s;
-  s.study = studyForSessionFile(d_->source, path.toStdString()), s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
+  s.study = studyForSessionFile(d_->remembered.empty() ? d_->source : d_->remembered, path.toStdString()), s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
   for (const auto& vp : d_->viewports) s.views.push_back({vp->design, vp->standardDvr, vp->scene->cameraState(), vp->phaseOffset});
   try {
     writeSessionFile(s, path.toStdString());

@@ -51,6 +51,9 @@ public:
   bool hasStudy() const;
   QString studyLabel() const;   // pseudonymous, safe to show
   QString studySource() const;  // what was opened (a path: may hold identity, never shown)
+  // How the loaded study is remembered (recent list, sessions): the path, or
+  // a reference that repeats no identity (rememberedStudy, StudyInput.h).
+  QString rememberedSource() const;
   // One sentence when the loaded series still carries a patient name or ID
   // and is not marked de-identified (empty otherwise, and for scenes).
   QString identityWarning() const;

@@ -80,6 +80,7 @@ struct StudyViewer::Impl {
   // none was stopped); edits then leave it so, until Compute motion.
   QString motionStopped;
   QString loadNotes;
+  std::string remembered;  // how the loaded study is remembered, without identity (StudyInput.h)
   // Undo steps: one per gesture, not per event. A drag of the curve (one
   // mouse press) is one step, and so is a run of keystrokes in one
   // expression field with no pause over kTypingPause.

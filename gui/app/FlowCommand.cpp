@@ -58,7 +58,7 @@ int runFlow(const FlowArgs& a) {
     Progress progress = progressLine();
     CancelOnSignals cancelOnSignals(progress);
     try {
-      auto [cine, truth, scan] = loadStudyOrScene(a.input, progress);
+      auto [cine, truth, scan, source] = loadStudyOrScene(a.input, progress);
       endProgressLine();
       bool fromCache = false;
       flow::MotionResult m = a.noCache ? flow::estimateMotion(cine, p, progress, a.reference ? flow::Backend::Reference : flow::Backend::Auto)

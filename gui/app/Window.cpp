@@ -119,8 +119,8 @@ public:
       const QString identity = viewer_->identityWarning();
       anonymiseAction_->setEnabled(!identity.isEmpty());
       if (!identity.isEmpty()) statusBar()->showMessage(identity);
-      if (!viewer_->studySource().isEmpty()) {
-        gui::RecentStudies(settings_).add(viewer_->studyLabel(), viewer_->studySource());
+      if (!viewer_->rememberedSource().isEmpty()) {
+        gui::RecentStudies(settings_).add(viewer_->studyLabel(), viewer_->rememberedSource());
         rebuildRecent();
       }
     });

@@ -924,6 +924,25 @@ private slots:
     const QString identity = real.identityWarning();
     QVERIFY2(identity.contains("still carries a patient name or ID"), qPrintable(identity));
     QVERIFY(!identity.contains("SCD0000101"));
+    // Nor is it kept to reopen the study (the recent list, a session): the
+    // folder is remembered as its series below the nearest folder that does
+    // not repeat the identity, and found there again.
+    const QString remembered = real.rememberedSource();
+    QVERIFY2(!remembered.contains("SCD0000101") && remembered.startsWith("motiontf-study:series="), qPrintable(remembered));
+    {
+      motiontf::test::ScratchDir sessions;
+      const QString file = QString::fromStdString((sessions.path / "real.json").string());
+      QVERIFY(real.saveSession(file).isEmpty());
+      std::ifstream in(file.toStdString());
+      const std::string text((std::istreambuf_iterator<char>(in)), {});
+      QVERIFY2(text.find("SCD0000101") == std::string::npos, text.c_str());
+      StudyViewer again;
+      QSignalSpy againLoaded(&again, &StudyViewer::studyLoaded);
+      QVERIFY(again.restoreSession(file).isEmpty());
+      QTRY_VERIFY_WITH_TIMEOUT(againLoaded.count() == 1, 60000 * motiontf::test::kSlowdown);
+      QCOMPARE(again.studyLabel(), real.studyLabel());
+      QVERIFY2(std::filesystem::equivalent(again.studySource().toStdString(), dir), qPrintable(again.studySource()));
+    }
     QTest::keyClick(&real, Qt::Key_Right);
     QCOMPARE(real.phase(), 1);
     QTest::keyClick(&real, Qt::Key_Left);
