@@ -59,14 +59,18 @@ struct PacsDialog::Work {
     std::vector<net::SeriesMatch> found;
     net::RetrieveResult r;
     try {
-      if (kind == Kind::Echo) net::echo(node, local);
-      if (kind == Kind::Search)
-        for (const auto& study : net::findStudies(node, local, query))
-          for (auto& s : net::findSeries(node, local, study.studyUid))
+      if (kind == Kind::Echo) net::echo(node, local, progress);
+      if (kind == Kind::Search) {
+        const auto studies = net::findStudies(node, local, query, progress);
+        for (std::size_t k = 0; k < studies.size(); ++k) {
+          progress.report(double(k) / double(studies.size()), "searching: study " + std::to_string(k + 1) + " of " + std::to_string(studies.size()));
+          for (auto& s : net::findSeries(node, local, studies[k].studyUid, "", progress))
             if (query.modality.empty() || s.modality == query.modality) found.push_back(std::move(s));
+        }
+      }
       if (kind == Kind::Retrieve) r = net::retrieve(node, local, uid, store, progress, options);
     } catch (const Cancelled&) {
-      err = "The retrieval was cancelled; nothing was kept.";
+      err = kind == Kind::Retrieve ? "The retrieval was cancelled; nothing was kept." : kind == Kind::Search ? "The search was cancelled." : "Cancelled.";
     } catch (const std::exception& e) {
       err = e.what();
     }
@@ -316,7 +320,7 @@ void PacsDialog::start(std::shared_ptr<Work> w) {
   w->local.aeTitle = ourAet_->text().trimmed().toStdString();
   work_ = w;
   for (QWidget* b : {static_cast<QWidget*>(searchButton_), static_cast<QWidget*>(retrieveButton_), static_cast<QWidget*>(echoButton_)}) b->setEnabled(false);
-  cancelButton_->setEnabled(w->kind == Work::Kind::Retrieve);
+  cancelButton_->setEnabled(true);  // a search or an echo waits on the node too
   bar_->setValue(0);
   showStatus(w->kind == Work::Kind::Search ? tr("Searching…") : w->kind == Work::Kind::Echo ? tr("Asking the node…") : tr("Retrieving…"));
   auto finished = std::make_shared<std::atomic<bool>>(false);

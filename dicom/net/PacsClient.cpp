@@ -179,6 +179,19 @@ private:
   std::thread thread_;
 };
 
+// A cancel ends a wait on the node at once (CancelWatch), and the network
+// error that this gives is reported as the cancel it is.
+template <typename F>
+auto cancellable(Progress& progress, const Node& node, F exchange) {
+  CancelWatch watch(progress, node);
+  try {
+    return exchange();
+  } catch (const PacsError&) {
+    if (progress.cancelled()) throw Cancelled();
+    throw;
+  }
+}
+
 // One association with the node, opened on construction.
 class Association : public DcmSCU {
 public:
@@ -818,19 +831,6 @@ static std::size_t storeWithin(const Node& node, const LocalEntity& local, const
   return stored;
 }
 
-// A cancel ends a wait on the node at once (CancelWatch), and the network
-// error that this gives is reported as the cancel it is.
-template <typename F>
-static auto cancellable(Progress& progress, const Node& node, F exchange) {
-  CancelWatch watch(progress, node);
-  try {
-    return exchange();
-  } catch (const PacsError&) {
-    if (progress.cancelled()) throw Cancelled();
-    throw;
-  }
-}
-
 RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::string& uid, const fs::path& store, Progress& progress,
                         const RetrieveOptions& options) {
   return cancellable(progress, node, [&] { return retrieveWithin(node, local, uid, store, progress, options); });
@@ -838,6 +838,22 @@ RetrieveResult retrieve(const Node& node, const LocalEntity& local, const std::s
 
 std::size_t store(const Node& node, const LocalEntity& local, const std::vector<fs::path>& paths, Progress& progress) {
   return cancellable(progress, node, [&] { return storeWithin(node, local, paths, progress); });
+}
+
+void echo(const Node& node, const LocalEntity& local, Progress& progress) {
+  cancellable(progress, node, [&] {
+    echo(node, local);
+    return 0;
+  });
+}
+
+std::vector<StudyMatch> findStudies(const Node& node, const LocalEntity& local, const StudyQuery& query, Progress& progress) {
+  return cancellable(progress, node, [&] { return findStudies(node, local, query); });
+}
+
+std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, const std::string& studyUid, const std::string& seriesUid,
+                                    Progress& progress) {
+  return cancellable(progress, node, [&] { return findSeries(node, local, studyUid, seriesUid); });
 }
 
 } // namespace motiontf::dicom::net

@@ -60,6 +60,12 @@ void echo(const Node& node, const LocalEntity& local);
 std::vector<StudyMatch> findStudies(const Node& node, const LocalEntity& local, const StudyQuery& query);
 std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, const std::string& studyUid,
                                     const std::string& seriesUid = "");
+// The same, cancelled by `progress` at once, a wait on a silent node
+// included (Cancelled is thrown), as retrieve and store are.
+void echo(const Node& node, const LocalEntity& local, Progress& progress);
+std::vector<StudyMatch> findStudies(const Node& node, const LocalEntity& local, const StudyQuery& query, Progress& progress);
+std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, const std::string& studyUid, const std::string& seriesUid,
+                                    Progress& progress);
 
 struct RetrieveOptions {
   enum class Method { Get, Move } method = Method::Get;

@@ -578,3 +578,30 @@ TEST_F(Pacs, AKilledRetrievalsFolderIsRemovedByTheNext) {
   for (const auto& e : fs::directory_iterator(store.path)) hidden += e.path().filename().string().rfind(".incoming-", 0) == 0;
   EXPECT_EQ(hidden, 2u);  // the running one and its lock
 }
+
+// A query waiting on a node that accepted the connection and says nothing
+// (the kernel's backlog): a cancel ends it at once, not after the timeout.
+TEST_F(Pacs, ASearchOfASilentNodeIsCancelledAtOnce) {
+  const int s = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof a;
+  ASSERT_EQ(bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  ASSERT_EQ(listen(s, 4), 0);
+  ASSERT_EQ(getsockname(s, reinterpret_cast<sockaddr*>(&a), &len), 0);
+  net::Node silent = node();
+  silent.port = ntohs(a.sin_port);
+  net::LocalEntity patient = local();
+  patient.timeoutSeconds = 60;
+  Progress progress;
+  std::thread canceller([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    progress.cancel();
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_THROW(net::findStudies(silent, patient, net::StudyQuery{}, progress), Cancelled);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5)) << "the cancel waited for the node's timeout";
+  canceller.join();
+  close(s);
+}
