@@ -115,9 +115,13 @@ ViewportScene::ViewportScene(QWidget* parent, int index, std::function<void()> c
   v.scaleBar->BottomAxisVisibilityOn();  // a ruler along the bottom, labelled in mm (world distance)
   v.scaleBar->SetLabelModeToDistance();
   v.scaleBar->LegendVisibilityOff();
-  // Above the overlay's three lines of text (12 pt from 8 px up), not across them.
-  v.scaleBar->SetBottomBorderOffset(64);
-  v.scaleBar->GetBottomAxis()->SetFontFactor(1.4);
+  // Above the overlay's three lines of text (12 pt from 8 px up), its labels
+  // (drawn below the ruler) clear of them; three labels (the ends and the
+  // middle), which fit a quarter of the window without running together.
+  v.scaleBar->SetBottomBorderOffset(84);
+  v.scaleBar->GetBottomAxis()->SetFontFactor(1.0);
+  v.scaleBar->GetBottomAxis()->AdjustLabelsOff();
+  v.scaleBar->GetBottomAxis()->SetNumberOfLabels(3);
   v.scaleBar->GetBottomAxis()->SetLabelFormat("%.0f mm");
   v.scaleBar->SetVisibility(false);
   v.scene->AddViewProp(v.scaleBar);
