@@ -630,7 +630,7 @@ static RetrieveResult retrieveWithin(const Node& node, const LocalEntity& local,
   Incoming incoming(store);
   const fs::path staged = incoming.dir() / "study";
   std::unique_ptr<Anonymiser> anonymiser;
-  if (options.anonymise) anonymiser = std::make_unique<Anonymiser>();
+  if (options.anonymise) anonymiser = std::make_unique<Anonymiser>(options.mapping);
   std::size_t received = 0;
   std::atomic<std::size_t> announced{0};
   std::set<std::string> seriesReceived;
@@ -753,6 +753,15 @@ static RetrieveResult retrieveWithin(const Node& node, const LocalEntity& local,
   result.folder = store / result.label;
   result.instances = received;
   result.skippedSeries = skipped.size();
+  // The mapping first: once the study is in place, a later retrieval of its
+  // other series must find it, and file them under the same new study.
+  if (anonymiser && !options.mapping.empty()) {
+    try {
+      anonymiser->save();
+    } catch (const std::exception& e) {
+      throw PacsError("The UID mapping " + options.mapping.string() + " could not be written (" + e.what() + "); nothing was kept.");
+    }
+  }
   std::error_code ec;
   if (!fs::exists(result.folder, ec)) {
     // A new study: one rename, so it appears whole.

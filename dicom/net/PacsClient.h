@@ -70,6 +70,8 @@ std::vector<SeriesMatch> findSeries(const Node& node, const LocalEntity& local, 
 struct RetrieveOptions {
   enum class Method { Get, Move } method = Method::Get;
   bool anonymise = false;        // de-identify each instance on its way in (Anonymiser.h)
+  std::filesystem::path mapping; // with anonymise: the UID mapping (read if it exists, saved), so that
+                                 // retrievals of one study's series, or of it again, agree on its new UIDs
   std::string studyUid;          // the study of the UID, when known (a series is then asked for under it)
 };
 

@@ -104,6 +104,7 @@ struct PacsArgs {
   std::string uid;                   // get: a Study or Series Instance UID
   std::filesystem::path out;         // get: the study store
   bool anonymise = false;            // get: de-identify on the way in
+  std::filesystem::path mapping;     // get --anonymise: the UID mapping kept between retrievals
   bool move = false;                 // get: C-MOVE to our own storage SCP instead of C-GET
   int localPort = 0;                 // our storage SCP's port for C-MOVE
   std::vector<std::filesystem::path> files;  // store

@@ -105,6 +105,18 @@ int runPacs(const PacsArgs& a) {
       if (a.uid.empty() || a.out.empty()) throw PacsError("pacs get needs a Study or Series Instance UID and --out (the study store).");
       dicom::net::RetrieveOptions o;
       o.anonymise = a.anonymise;
+      if (!a.mapping.empty()) {
+        if (!a.anonymise) throw PacsError("--mapping keeps the UIDs of --anonymise; give both, or neither.");
+        const fs::path m = fs::absolute(a.mapping).lexically_normal(), st = fs::absolute(a.out).lexically_normal();
+        if (std::mismatch(st.begin(), st.end(), m.begin(), m.end()).first == st.end())
+          throw PacsError(a.mapping.string() + ": keep the UID mapping outside the study store; it re-identifies the studies it would travel with.");
+        try {
+          requireWritableFolderFor(a.mapping);  // before the retrieval, not after it
+        } catch (const std::invalid_argument& e) {
+          throw PacsError(e.what());
+        }
+        o.mapping = a.mapping;
+      }
       if (a.move) o.method = dicom::net::RetrieveOptions::Method::Move;
       dicom::net::RetrieveResult r;
       {

@@ -189,6 +189,8 @@ int main(int argc, char** argv) {
   pacsCmd->add_flag("--move", pacs.move, "get: by C-MOVE to our own storage SCP (for nodes that only move; the node must know our AE title and port)");
   pacsCmd->add_option("--local-port", pacs.localPort, "get --move: the port our storage SCP listens on")->check(CLI::Range(1, 65535));
   pacsCmd->add_flag("--anonymise", pacs.anonymise, "get: de-identify every instance on its way in (DICOM PS3.15 basic profile)");
+  pacsCmd->add_option("--mapping", pacs.mapping,
+                      "get --anonymise: keep the UID mapping in this file (read if it exists), so that retrievals of one study agree; it re-identifies: keep it private and outside the store");
 
   motiontf::app::AnonymiseArgs anonymise;
   auto* anonymiseCmd = app.add_subcommand("anonymise", "Write a de-identified copy of a study (DICOM PS3.15 Annex E basic profile)");

@@ -605,3 +605,34 @@ TEST_F(Pacs, ASearchOfASilentNodeIsCancelledAtOnce) {
   canceller.join();
   close(s);
 }
+
+// Retrieved with --anonymise and one mapping, a study's series fetched one
+// at a time land in one pseudonymous study, as does the study fetched again;
+// without a mapping each retrieval is a study of its own.
+TEST_F(Pacs, AnonymisedRetrievalsWithOneMappingAgree) {
+  MOTIONTF_REQUIRE_PATH(sunnybrook("SCD0000101"));
+  ScratchDir store, keep;
+  const std::string uid = studyUidOf(sunnybrook("SCD0000101") / "1.dcm");
+  const std::string get = shellQuote(MOTIONTF_BINARY) + " pacs get " + uid + " --host 127.0.0.1 --port " + std::to_string(server_->dicomPort()) +
+                          " --called-aet " + OrthancServer::kAeTitle + " --anonymise --out " + shellQuote(store.path.string());
+  const std::string mapping = " --mapping " + shellQuote((keep.path / "uids.json").string());
+  auto studiesIn = [&] {
+    std::set<std::string> s;
+    for (const auto& e : fs::directory_iterator(store.path))
+      if (e.is_directory() && e.path().filename().string()[0] != '.') s.insert(e.path().filename().string());
+    return s;
+  };
+  auto [rc, out] = runCommand(get + mapping + " 2>&1");
+  ASSERT_EQ(rc, 0) << out;
+  std::tie(rc, out) = runCommand(get + mapping + " 2>&1");
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_EQ(studiesIn().size(), 1u) << "one study, retrieved twice with one mapping, became two";
+  EXPECT_TRUE(fs::exists(keep.path / "uids.json"));
+  std::tie(rc, out) = runCommand(get + " 2>&1");
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_EQ(studiesIn().size(), 2u) << "without a mapping, a retrieval is a study of its own";
+  // The mapping re-identifies: never inside the store, and only with --anonymise.
+  std::tie(rc, out) = runCommand(get + " --mapping " + shellQuote((store.path / "uids.json").string()) + " 2>&1");
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("outside the study store"), std::string::npos) << out;
+}
