@@ -191,7 +191,8 @@ CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimit
   std::string triggerWarning;
   for (const auto& r : images)
     if (r.triggerTimeMs && !(*r.triggerTimeMs >= 0 && *r.triggerTimeMs <= kLongestCycleMs)) {
-      triggerWarning = "the Trigger Time of " + describe(r) + " is " + (std::abs(*r.triggerTimeMs) < 1e9 ? mm(*r.triggerTimeMs, 0) : std::string("past 10^9")) +
+      triggerWarning = "the Trigger Time of " + describe(r) + " is " +
+                       (std::abs(*r.triggerTimeMs) < 1e9 ? mm(*r.triggerTimeMs, 0) : std::string(*r.triggerTimeMs > 0 ? "over 10^9" : "under -10^9")) +
                        " ms, outside any cardiac cycle (0 to 10 s); the phases are ordered by instance number and the heart rate is not known.";
       L.triggerTimesPresent = false;
       L.triggerMinMs.reset(), L.triggerMaxMs.reset();
@@ -218,7 +219,8 @@ CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimit
     });
     if (!allInstance)
       return fail("the series has neither Trigger Time (0018,1060) nor Instance Number (0020,0013) on every image, so its phases cannot be ordered.");
-    instanceWarning = (anyTrigger ? "Trigger Time (0018,1060) is missing on some images; phases are ordered by Instance Number within each slice position."
+    if (triggerWarning.empty())  // else that warning says why, and names the file
+      instanceWarning = (anyTrigger ? "Trigger Time (0018,1060) is missing on some images; phases are ordered by Instance Number within each slice position."
                                     : "Trigger Time (0018,1060) is absent; phases are ordered by Instance Number within each slice position.");
   }
   auto phaseKey = [&](int i) {

@@ -14,12 +14,15 @@ BackgroundWork::BackgroundWork(QObject* parent) : QObject(parent) {
   progressTimer_->setObjectName("progress");
   progressTimer_->setInterval(50);
   connect(progressTimer_, &QTimer::timeout, this, [this] {
+    // A cancelled load that ended is let go (with whatever it had read) at
+    // the next tick, not when the next study opens.
+    if (!abandoned_.empty()) pruneAbandoned();
     if (load_.valid()) {
       std::lock_guard lock(*loadMutex_);
       emit progress(loadStatus_->first, QString::fromStdString(loadStatus_->second));
     } else if (motion_) {
       emit progress(motion_->fraction(), tr("Motion: %1").arg(QString::fromStdString(motion_->status())));
-    } else {
+    } else if (abandoned_.empty()) {
       progressTimer_->stop();
     }
   });
@@ -80,7 +83,8 @@ void BackgroundWork::load(const std::string& input) {
 }
 
 void BackgroundWork::finishLoad(unsigned generation) {
-  if (generation != loadGeneration_ || !load_.valid()) return pruneAbandoned();
+  pruneAbandoned();
+  if (generation != loadGeneration_ || !load_.valid()) return;
   try {
     auto in = std::make_shared<LoadedInput>(load_.get());
     emit loaded(std::move(in));
@@ -118,7 +122,13 @@ void BackgroundWork::finishMotion(unsigned generation) {
 }
 
 void BackgroundWork::cancel() {
+  cancelLoad();
+  cancelMotion();
+}
+void BackgroundWork::cancelLoad() {
   if (loadProgress_) loadProgress_->cancel();
+}
+void BackgroundWork::cancelMotion() {
   if (motion_) motion_->cancel();
 }
 

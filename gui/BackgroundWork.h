@@ -28,6 +28,8 @@ public:
   void load(const std::string& input);                 // a load under way is cancelled first
   void computeMotion(std::shared_ptr<const Cine4D> cine);  // `cine` is kept alive until the work ends
   void cancel();                                       // both
+  void cancelLoad();
+  void cancelMotion();
   void dropMotion();                                   // the study changed: its motion work is cancelled and forgotten
   bool loading() const { return load_.valid(); }
   bool computingMotion() const { return motion_ != nullptr; }

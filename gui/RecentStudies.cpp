@@ -15,7 +15,10 @@ std::vector<RecentStudies::Entry> RecentStudies::entries() const {
 
 void RecentStudies::add(const QString& label, const QString& source) {
   std::vector<Entry> list = entries();
-  list.erase(std::remove_if(list.begin(), list.end(), [&](const Entry& e) { return e.source == source; }), list.end());
+  // One entry per study: an earlier entry for it (by another path, or by a
+  // path that named the patient, before studies were remembered without) goes.
+  list.erase(std::remove_if(list.begin(), list.end(), [&](const Entry& e) { return e.source == source || (!label.isEmpty() && e.label == label); }),
+             list.end());
   list.insert(list.begin(), {label, source});
   if (int(list.size()) > keep_) list.resize(size_t(keep_));
   settings_.beginWriteArray("recentStudies", int(list.size()));

@@ -18,7 +18,7 @@ public:
     QString label, source;
   };
   explicit RecentStudies(QSettings& settings, int keep = 8) : settings_(settings), keep_(keep) {}
-  void add(const QString& label, const QString& source);  // newest first; a source appears once
+  void add(const QString& label, const QString& source);  // newest first; a source, and a study's label, appears once
   std::vector<Entry> entries() const;
   QStringList menuTexts() const;                          // what the menu shows: labels only
 

@@ -36,29 +36,42 @@ bool looksLikeDicomFile(const fs::path& f) {
   return in.read(head, sizeof head) && std::string(head + 128, 4) == "DICM";
 }
 
-// The folder below `anchor` (itself included, breadth first, four deep, at
-// most 5000 folders) whose first DICOM file is of the series hashed `hash`.
-std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::string& hash, Progress& progress) {
+// The folder below `anchor` (itself included, breadth first, six deep, at
+// most 20000 folders) that holds a DICOM file of the series hashed `hash`
+// (up to sixteen of each folder's files read: the series is a cine, most of
+// the files of its folder, among a localiser's or two).
+// `exhausted`: the search stopped at its bounds before it had looked everywhere.
+std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::string& hash, Progress& progress, bool& exhausted) {
+  constexpr int kDepth = 6;
+  constexpr std::size_t kFolders = 20000;
   std::vector<std::pair<fs::path, int>> queue = {{anchor, 0}};
-  std::size_t visited = 0;
-  for (std::size_t k = 0; k < queue.size() && visited < 5000; ++k, ++visited) {
+  exhausted = false;
+  for (std::size_t k = 0; k < queue.size(); ++k) {
+    if (k == kFolders) {
+      exhausted = true;
+      break;
+    }
     progress.checkCancelled();
     const auto [dir, depth] = queue[k];
     std::error_code ec;
     std::vector<fs::path> subdirs;
-    bool looked = false;
+    int read = 0;
     for (auto it = fs::directory_iterator(dir, fs::directory_options::skip_permission_denied, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
       const std::string name = it->path().filename().string();
       if (name.empty() || name[0] == '.') continue;
       if (it->is_directory(ec) && !it->is_symlink(ec)) {
         subdirs.push_back(it->path());
-      } else if (!looked && it->is_regular_file(ec) && looksLikeDicomFile(it->path())) {
-        looked = true;
+      } else if (it->is_regular_file(ec) && looksLikeDicomFile(it->path())) {
+        progress.checkCancelled();
         const auto scan = dicom::scanFile(it->path());
-        if (!scan.images.empty() && seriesHash(scan.images.front().seriesInstanceUid) == hash) return dir;
+        if (scan.images.empty()) continue;
+        if (seriesHash(scan.images.front().seriesInstanceUid) == hash) return dir;
+        // The series sought is a cine, most of its folder's files: sixteen
+        // headers of others, and the folder holds none of it.
+        if (++read == 16) break;
       }
     }
-    if (depth < 4) {
+    if (depth < kDepth) {
       std::sort(subdirs.begin(), subdirs.end());
       for (auto& s : subdirs) queue.emplace_back(std::move(s), depth + 1);
     }
@@ -88,7 +101,10 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
     const std::string hash = studyReferenceSeries(given);
     const fs::path below = studyReferenceFolder(given);
     progress.report(0, "finding the study");
-    const auto found = findSeriesBelow(below, hash, progress);
+    bool exhausted = false;
+    const auto found = findSeriesBelow(below, hash, progress, exhausted);
+    if (!found && exhausted)
+      throw dicom::ImportError("The study was not found in the first 20000 folders, six deep, below " + below.string() + "; open its folder instead.");
     if (!found) throw dicom::ImportError("The study is no longer below " + below.string() + " (it may have been moved, renamed or removed).");
     input = found->string();
   }

@@ -96,9 +96,11 @@ void StudyViewer::buildUi() {
     Impl& d = *d_;
     const auto now = std::chrono::steady_clock::now();
     d.mergeEdit = d.lastTextField == field && now - d.lastTextEdit < Impl::kTypingPause;
-    field == 1 ? setOpacityExpression(t) : setColourExpression(t);
+    const QString error = field == 1 ? setOpacityExpression(t) : setColourExpression(t);
     d.mergeEdit = false;
-    d.lastTextField = field, d.lastTextEdit = now;  // after applyDesign, which forgets it
+    // A run goes on from an edit that was applied (and so recorded, or merged
+    // into one that was); a keystroke that does not parse yet applies nothing.
+    if (error.isEmpty()) d.lastTextField = field, d.lastTextEdit = now;  // after applyDesign, which forgets it
   };
   connect(c.opacityEdit, &QLineEdit::textEdited, this, [typed](const QString& t) { typed(1, t); });
   connect(c.colourEdit, &QLineEdit::textEdited, this, [typed](const QString& t) { typed(2, t); });
@@ -382,7 +384,12 @@ QString StudyViewer::restoreSession(const QString& path) {
 }
 
 bool StudyViewer::isBusy() const { return d_->work->loading() || d_->work->computingMotion(); }
-void StudyViewer::cancelWork() { d_->work->cancel(); }
+// The work the progress bar shows: a load while one runs (the open study's
+// motion, if it is computed meanwhile, goes on), else the motion.
+void StudyViewer::cancelWork() {
+  if (d_->work->loading()) d_->work->cancelLoad();
+  else d_->work->cancelMotion();
+}
 
 void StudyViewer::computeMotionAgain() {
   d_->motionStopped.clear();

@@ -74,12 +74,12 @@ struct StudyViewer::Impl {
   bool histogramAgain = false;                 // the design changed while it was
   bool histogramDeferred = false;              // asked for while frames were being made: made once they are
   QString error;
-  std::string source;                  // what openStudy was given (for sessions)
+  std::string source;                  // what is open: an absolute path (the folder a reference led to, once loaded) or a scene
   std::optional<Session> pendingSession;  // applied once the study has loaded
   // Why this study has no motion when it was cancelled or failed (empty:
   // none was stopped); edits then leave it so, until Compute motion.
   QString motionStopped;
-  QString loadNotes;
+  QString loadNotes;  // " Note: ..." of the loader's warnings, kept after the status moves on
   std::string remembered;  // how the loaded study is remembered, without identity (StudyInput.h)
   // Undo steps: one per gesture, not per event. A drag of the curve (one
   // mouse press) is one step, and so is a run of keystrokes in one
@@ -88,7 +88,7 @@ struct StudyViewer::Impl {
   int lastCurveGesture = -1;
   int lastTextField = 0;    // 1 opacity, 2 colour: the field of the last edit, 0 another kind
   std::chrono::steady_clock::time_point lastTextEdit{};
-  static constexpr std::chrono::milliseconds kTypingPause{1500};  // " Note: ..." of the loader's warnings, kept after the status moves on
+  static constexpr std::chrono::milliseconds kTypingPause{1500};
   Viewport& current() { return *viewports[size_t(active)]; }
 };
 

@@ -237,6 +237,7 @@ void ViewportScene::setStudy(const render::VolumeGrid& grid) {
   frame_ = QImage();
   v.ours = true;
   // Nothing of the study before stays on screen until this one's first frame.
+  const bool showedOne = v.image->GetVisibility() || v.dvrVolume->GetVisibility();
   v.image->SetVisibility(false);
   v.dvrVolume->SetVisibility(false);
   v.outlineSource->SetBounds(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]);
@@ -259,7 +260,9 @@ void ViewportScene::setStudy(const render::VolumeGrid& grid) {
   }
   v.dvrVolume->SetUserMatrix(m);
   v.ours = false;
-  v.window->Render();  // the study's empty box at once, not the study before's last frame until this one's first
+  // A frame of the study before was on screen: the empty box at once, not
+  // that frame until this study's first.
+  if (showedOne) v.window->Render();
 }
 
 std::array<int, 2> ViewportScene::windowSize() const {

@@ -22,6 +22,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -113,14 +114,7 @@ void quietDcmtk() {
 // exchange's, the display's) are left alone.
 class CancelWatch {
 public:
-  CancelWatch(Progress& progress, const Node& node) : progress_(progress), before_(openSockets()) {
-    addrinfo hints{};
-    hints.ai_socktype = SOCK_STREAM;
-    addrinfo* found = nullptr;
-    if (getaddrinfo(node.host.c_str(), nullptr, &hints, &found) == 0) {
-      for (addrinfo* a = found; a; a = a->ai_next) hosts_.push_back(addressOf(a->ai_addr));
-      freeaddrinfo(found);
-    }
+  CancelWatch(Progress& progress, const Node& node) : progress_(progress), host_(node.host), before_(openSockets()) {
     thread_ = std::thread([this] { watch(); });
   }
   ~CancelWatch() {
@@ -135,14 +129,19 @@ public:
   CancelWatch& operator=(const CancelWatch&) = delete;
 
 private:
+  // An address as text; an IPv4 address mapped into IPv6 as the IPv4 one.
   static std::string addressOf(const sockaddr* a) {
     char text[INET6_ADDRSTRLEN] = {};
     if (a->sa_family == AF_INET) inet_ntop(AF_INET, &reinterpret_cast<const sockaddr_in*>(a)->sin_addr, text, sizeof text);
     else if (a->sa_family == AF_INET6) inet_ntop(AF_INET6, &reinterpret_cast<const sockaddr_in6*>(a)->sin6_addr, text, sizeof text);
-    return text;
+    std::string t = text;
+    if (t.rfind("::ffff:", 0) == 0 && t.find('.') != std::string::npos) t = t.substr(7);
+    return t;
   }
-  static std::set<int> openSockets() {
-    std::set<int> fds;
+  // The process's stream sockets: fd -> the socket's inode ("socket:[N]"),
+  // which tells a socket apart from a later one given the same number.
+  static std::map<int, std::string> openSockets() {
+    std::map<int, std::string> fds;
     std::error_code ec;
     for (auto it = fs::directory_iterator("/proc/self/fd", ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
       const std::string name = it->path().filename().string();
@@ -150,20 +149,31 @@ private:
       const int fd = std::stoi(name);
       int type = 0;
       socklen_t len = sizeof type;
-      if (getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &len) == 0 && type == SOCK_STREAM) fds.insert(fd);
+      if (getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &len) != 0 || type != SOCK_STREAM) continue;
+      std::error_code linkError;
+      fds[fd] = fs::read_symlink(it->path(), linkError).string();
     }
     return fds;
   }
   void watch() {
+    // Resolved here: a slow name lookup delays neither the exchange nor a cancel.
+    std::vector<std::string> hosts;
+    addrinfo hints{};
+    hints.ai_socktype = SOCK_STREAM;
+    addrinfo* found = nullptr;
+    if (getaddrinfo(host_.c_str(), nullptr, &hints, &found) == 0) {
+      for (addrinfo* a = found; a; a = a->ai_next) hosts.push_back(addressOf(a->ai_addr));
+      freeaddrinfo(found);
+    }
     std::unique_lock lock(mutex_);
     while (!done_) {
       if (progress_.cancelled()) {
-        for (int fd : openSockets()) {
-          if (before_.count(fd)) continue;
+        for (const auto& [fd, inode] : openSockets()) {
+          if (const auto was = before_.find(fd); was != before_.end() && was->second == inode) continue;
           sockaddr_storage peer{};
           socklen_t len = sizeof peer;
           if (getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &len) != 0) continue;
-          if (std::find(hosts_.begin(), hosts_.end(), addressOf(reinterpret_cast<sockaddr*>(&peer))) != hosts_.end()) ::shutdown(fd, SHUT_RDWR);
+          if (std::find(hosts.begin(), hosts.end(), addressOf(reinterpret_cast<sockaddr*>(&peer))) != hosts.end()) ::shutdown(fd, SHUT_RDWR);
         }
       }
       wake_.wait_for(lock, std::chrono::milliseconds(100));
@@ -171,8 +181,8 @@ private:
   }
 
   Progress& progress_;
-  const std::set<int> before_;
-  std::vector<std::string> hosts_;
+  const std::string host_;
+  const std::map<int, std::string> before_;
   std::mutex mutex_;
   std::condition_variable wake_;
   bool done_ = false;
@@ -527,7 +537,8 @@ public:
       char name[64];
       std::snprintf(name, sizeof name, ".incoming-%08x", unsigned(rd()));
       const fs::path lock = store / (std::string(name) + ".lock");
-      const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+      // Readable by all, so that another user's retrieval into a shared store can see it is held.
+      const int fd = ::open(lock.c_str(), O_RDONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
       if (fd < 0) continue;
       if (::flock(fd, LOCK_EX | LOCK_NB) != 0 || !fs::create_directory(store / name, ec)) {
         ::close(fd);
@@ -558,7 +569,8 @@ private:
     }
     for (const auto& folder : folders) {
       const fs::path lock = folder.string() + ".lock";
-      const int fd = ::open(lock.c_str(), O_RDWR | O_CLOEXEC);
+      const int fd = ::open(lock.c_str(), O_RDONLY | O_CLOEXEC);
+      if (fd < 0 && errno != ENOENT) continue;  // a lock we may not read: not known to be abandoned
       if (fd >= 0 && ::flock(fd, LOCK_EX | LOCK_NB) != 0) {
         ::close(fd);  // its retrieval still runs
         continue;

@@ -126,14 +126,15 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
       studies.push_back(std::move(s));
     }
   }
-  // Folders of one study (its series, as `pacs get` stores them): each is
-  // named by its own series too, never by the order the folders were found
-  // in, so that a folder added later cannot take another's name and its
-  // finished results.
+  // Folders of one study: each is named by its own series too, never by the
+  // order the folders were found in, so that a folder added later cannot
+  // take another's name and its finished results. A series folder of the
+  // study store (`pacs get`: series-<number>-<hash>) always is, so that its
+  // name stays when its study's next series arrives.
   std::map<std::string, int> count;
   for (const auto& s : studies) ++count[s.label];
   for (std::size_t k = 0; k < studies.size(); ++k)
-    if (count[studies[k].label] > 1) studies[k].label += "-" + hex8(seriesOf[k]);
+    if (count[studies[k].label] > 1 || studies[k].folder.filename().string().rfind("series-", 0) == 0) studies[k].label += "-" + hex8(seriesOf[k]);
   // Copies of one series in two folders: by their folders as well.
   count.clear();
   for (const auto& s : studies) ++count[s.label];

@@ -725,26 +725,32 @@ private:
       if (stop_) return;
       due_ = false;
       l.unlock();
-      sweep();
+      try {
+        sweep();
+      } catch (...) {
+        // A sweep that failed leaves copies for the next one; Orthanc goes on.
+      }
       l.lock();
     }
+  }
+  // Known to be gone: Orthanc answered that it has no such series (any
+  // other failure, a busy database, leaves the copy).
+  static bool knownDeleted(const std::string& series) {
+    OrthancPluginMemoryBuffer b{};
+    const auto rc = OrthancPluginRestApiGet(context, &b, ("/series/" + series).c_str());
+    if (rc == OrthancPluginErrorCode_Success) OrthancPluginFreeMemoryBuffer(context, &b);
+    return rc == OrthancPluginErrorCode_UnknownResource || rc == OrthancPluginErrorCode_InexistentItem;
   }
   static void sweep() {
     std::error_code ec;
     std::vector<std::string> kept;
-    for (const auto& e : fs::directory_iterator(config.work / "series", ec))
-      if (e.is_directory(ec) && isOrthancId(e.path().filename().string())) kept.push_back(e.path().filename().string());
+    for (auto it = fs::directory_iterator(config.work / "series", ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+      if (it->is_directory(ec) && isOrthancId(it->path().filename().string())) kept.push_back(it->path().filename().string());
     for (const auto& series : kept) {
-      bool present = true;
-      try {
-        (void)restGet("/series/" + series);
-      } catch (const HttpError& h) {
-        present = h.status != 404;
-      }
-      if (present) continue;
+      if (!knownDeleted(series)) continue;
       const auto lock = lockFor(series);
       std::lock_guard<std::mutex> serial(*lock);
-      fs::remove_all(config.work / "series" / series, ec);
+      if (knownDeleted(series)) fs::remove_all(config.work / "series" / series, ec);  // again, under the lock: not sent anew meanwhile
     }
   }
   std::mutex m_;

@@ -75,7 +75,8 @@ public:
   // .mp4, .webm, .apng, .dcm, or a folder for PNG frames). Returns once it
   // is written, "" or a sentence; meanwhile the work runs on a thread of its
   // own and the host's events keep flowing (its window repaints, its timers
-  // fire, and they may call the two methods below).
+  // fire, and they may call the two methods below). One export at a time: a
+  // call while one runs returns a sentence at once.
   virtual QString exportLoop(const QString& out, int width, int height, int beats) = 0;
 
   // Since minor version 1.

@@ -87,35 +87,48 @@ public:
 
   QString exportLoop(const QString& out, int width, int height, int beats) override {
     if (!StudyViewer::hasStudy() || !studyInputs()) return QStringLiteral("No study is open.");
+    if (running_.progress) return QStringLiteral("An export is already under way; wait for it or cancel it first.");
+    // Under way from here (a wait for the motion included): cancelExport()
+    // stops it, and a second call is refused. The host may delete the viewer
+    // in either wait; then nothing of it is touched again.
+    QPointer<Viewer> self(this);
+    auto fraction = std::make_shared<std::atomic<double>>(0.0);
+    auto progress = std::make_shared<motiontf::Progress>([fraction](double f, const std::string&) { fraction->store(f); });
+    running_ = {progress, fraction};
+    struct Ended {
+      QPointer<Viewer>& self;
+      ~Ended() {
+        if (self) self->running_ = {};
+      }
+    } ended{self};
     try {
       motiontf::gui::LoopOptions o;
       o.tiles = exportTiles();
       o.width = width, o.height = height, o.beats = beats;
       o.validate();
       // The chain of flow and the motion designs need the study's motion,
-      // which the viewer computes in the background: wait for it here (the
-      // call blocks, events keep flowing).
+      // which the viewer computes in the background: wait for it here.
       bool needsMotion = o.compose.chain;
       for (const auto& t : o.tiles) needsMotion = needsMotion || t.design.usesMotion();
       if (needsMotion && !hasMotion()) {
-        // The host may close the viewer or open another study meanwhile.
-        QPointer<Viewer> self(this);
         QEventLoop wait;
         QObject::connect(this, &StudyViewer::motionReady, &wait, &QEventLoop::quit);
         QObject::connect(this, &StudyViewer::loadFailed, &wait, &QEventLoop::quit);
         QObject::connect(this, &StudyViewer::studyLoaded, &wait, &QEventLoop::quit);
         QObject::connect(this, &QObject::destroyed, &wait, &QEventLoop::quit);
+        QTimer cancelled;
+        QObject::connect(&cancelled, &QTimer::timeout, &wait, [&] {
+          if (progress->cancelled()) wait.quit();
+        });
+        cancelled.start(50);
         QTimer::singleShot(30 * 60 * 1000, &wait, &QEventLoop::quit);
         wait.exec();
         if (!self) return QStringLiteral("The viewer was closed before its motion was ready.");
+        if (progress->cancelled()) return QStringLiteral("The export was cancelled; nothing was written.");
         if (!hasMotion()) return QStringLiteral("The study's motion was not ready (another study was opened, or 30 minutes passed).");
         o.tiles = exportTiles();
       }
       // On a thread of its own, the host's events flowing meanwhile.
-      QPointer<Viewer> self(this);
-      auto fraction = std::make_shared<std::atomic<double>>(0.0);
-      auto progress = std::make_shared<motiontf::Progress>([fraction](double f, const std::string&) { fraction->store(f); });
-      running_ = {progress, fraction};
       auto work = std::async(std::launch::async, [study = studyInputs(), o, path = out.toStdString(), progress] {
         motiontf::gui::exportLoop(study, o, path, *progress);
       });
@@ -127,12 +140,11 @@ public:
       QObject::connect(this, &QObject::destroyed, &wait, &QEventLoop::quit);
       poll.start(20);
       wait.exec();
-      if (!self) {  // the host deleted the viewer meanwhile: its export stops, and nothing here is touched again
+      if (!self) {
         progress->cancel();
         work.wait();
         return QStringLiteral("The viewer was closed during the export; nothing was written.");
       }
-      running_ = {};
       try {
         work.get();
       } catch (const motiontf::Cancelled&) {
@@ -140,7 +152,6 @@ public:
       }
       return {};
     } catch (const std::exception& e) {
-      running_ = {};
       return QString::fromStdString(e.what());
     }
   }

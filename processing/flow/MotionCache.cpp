@@ -73,6 +73,10 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
   const fs::path e = entry(cine, p);
   std::ifstream meta(e / "meta.json");
   if (!meta) return std::nullopt;
+  // In use from now, before its hundreds of megabytes are read: a store by
+  // another process meanwhile evicts others first.
+  std::error_code used;
+  fs::last_write_time(e / "meta.json", fs::file_time_type::clock::now(), used);
   try {
     nlohmann::json j = nlohmann::json::parse(meta);
     if (j.at("format") != kFormat || j.at("params") != p.key() || j.at("geometry") != geometryJson(cine.geometry())) return std::nullopt;
@@ -97,8 +101,6 @@ std::optional<MotionResult> MotionCache::load(const Cine4D& cine, const FlowPara
     r.warnings = j.at("warnings").get<std::vector<std::string>>();
     r.backend = j.at("backend").get<std::string>();  // what computed it; cachedMotion's flag says it came from here
     r.secondsPerPair = j.at("secondsPerPair").get<double>();
-    std::error_code ec;
-    fs::last_write_time(e / "meta.json", fs::file_time_type::clock::now(), ec);  // used now: the last to be evicted
     return r;
   } catch (...) {
     return std::nullopt;  // a damaged entry is recomputed, not an error

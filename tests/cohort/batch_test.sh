@@ -124,10 +124,10 @@ for k in a b 0; do
   cp -r "$studies/heart-a/dicom" "$scratch/two-$k"
   dcmodify -nb -m "SeriesInstanceUID=2.25.$RANDOM$RANDOM$k" "$scratch/two-$k"/*.dcm > /dev/null 2>&1 || fail "dcmodify failed"
 done
-mv "$scratch/two-a" "$scratch/two/series-300" && mv "$scratch/two-b" "$scratch/two/series-7"
+mv "$scratch/two-a" "$scratch/two/series-300"
 labels() { "$bin" batch "$scratch/two" --list | /usr/bin/python3 -c 'import json, sys; print(" ".join(s["name"] + "=" + s["label"] for s in json.load(sys.stdin)))'; }
-before=$(labels)
-mv "$scratch/two-0" "$scratch/two/series-1"  # found first
+before=$(labels)  # the study's one series so far
+mv "$scratch/two-b" "$scratch/two/series-7" && mv "$scratch/two-0" "$scratch/two/series-1"  # its next series, one found first
 after=$(labels)
 for entry in $before; do
   case " $after " in *" $entry "*) ;; *) fail "adding a series renamed $entry: $before -> $after" ;; esac

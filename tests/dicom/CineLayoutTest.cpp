@@ -128,8 +128,8 @@ TEST(CineLayout, NoTriggerTimeFallsBackToInstanceNumberAndSaysSo) {
 }
 
 TEST(CineLayout, ATriggerTimeOutsideAnyCycleIsNotUsedAndNamed) {
-  // A damaged Trigger Time (1.7e308 ms, or before the R wave) reached the
-  // viewer as a 309-digit phase time and a heart rate of 0 bpm.
+  // A damaged Trigger Time (1.7e308 ms, before the R wave, or a day) is not
+  // used: the phases are ordered by instance number, and the file is named.
   for (const double bad : {1.7e308, -40.0, 86400000.0}) {
     Stack s;
     auto recs = s.make(2, 3);

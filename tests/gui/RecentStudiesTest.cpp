@@ -7,6 +7,9 @@
 #include <QCoreApplication>
 #include <QtTest/QtTest>
 
+#include <fstream>
+#include <iterator>
+
 using motiontf::gui::RecentStudies;
 
 class RecentStudiesTest : public QObject {
@@ -32,6 +35,16 @@ private slots:
     // Persisted: a new reader sees the same list.
     QSettings again(QString::fromStdString((dir.path / "recent.ini").string()), QSettings::IniFormat);
     QCOMPARE(RecentStudies(again, 3).menuTexts(), recent.menuTexts());
+    // The same study remembered anew (without the path that named the
+    // patient) replaces its old entry: no copy of that path stays behind.
+    recent.add("ST-AAAA-0001", "motiontf-study:series=0123456789abcdef;below=/data");
+    const auto now = recent.entries();
+    QCOMPARE(int(now.size()), 3);
+    QCOMPARE(now[0].source, QString("motiontf-study:series=0123456789abcdef;below=/data"));
+    for (const auto& entry : now) QVERIFY2(entry.source != "/data/SCD0000101", qPrintable(entry.source));
+    std::ifstream file(dir.path / "recent.ini");
+    const std::string text((std::istreambuf_iterator<char>(file)), {});
+    QVERIFY2(text.find("SCD0000101") == std::string::npos, text.c_str());
   }
 };
 

@@ -517,15 +517,18 @@ TEST_F(Pacs, ACancelEndsAWaitOnANodeThatStoppedAnswering) {
       kill(server_->pid(), SIGSTOP);
     }
   });
-  std::chrono::steady_clock::time_point cancelledAt;
+  std::atomic<bool> ended{false};
+  std::chrono::steady_clock::time_point cancelledAt = std::chrono::steady_clock::now();
   std::thread canceller([&] {
-    while (!paused) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    while (!paused && !ended) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    if (ended) return;  // the retrieval ended before the node was stopped: the checks below fail
     std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the retrieval now waits on the node
     cancelledAt = std::chrono::steady_clock::now();
     progress.cancel();
   });
   EXPECT_THROW(net::retrieve(node(), patient, uid, store.path, progress), Cancelled);
   const auto waited = std::chrono::steady_clock::now() - cancelledAt;
+  ended = true;
   canceller.join();
   kill(server_->pid(), SIGCONT);
   EXPECT_TRUE(paused);
