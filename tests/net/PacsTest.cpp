@@ -65,6 +65,25 @@ std::size_t filesBelow(const fs::path& p) {
   return n;
 }
 
+// A loopback port that accepts TCP connections (into the kernel's backlog)
+// and never says a word: a node that stopped answering.
+struct SilentPort {
+  int fd = socket(AF_INET, SOCK_STREAM, 0);
+  int number = 0;
+  SilentPort() {
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t len = sizeof a;
+    if (fd >= 0 && bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 && listen(fd, 4) == 0 &&
+        getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0)
+      number = ntohs(a.sin_port);
+  }
+  ~SilentPort() { close(fd); }
+  SilentPort(const SilentPort&) = delete;
+  SilentPort& operator=(const SilentPort&) = delete;
+};
+
 class Pacs : public ::testing::Test {
 protected:
   static void SetUpTestSuite() {
@@ -363,16 +382,10 @@ TEST_F(Pacs, ANodeThatIsNotThereIsOneSentence) {
 
 TEST_F(Pacs, ANodeThatNeverAnswersTimesOutInOneSentence) {
   // A port that accepts the TCP connection (the kernel's backlog) and then says nothing.
-  const int s = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  ASSERT_EQ(bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
-  ASSERT_EQ(listen(s, 4), 0);
-  ASSERT_EQ(getsockname(s, reinterpret_cast<sockaddr*>(&a), &len), 0);
+  const SilentPort port;
+  ASSERT_GT(port.number, 0);
   net::Node silent = node();
-  silent.port = ntohs(a.sin_port);
+  silent.port = port.number;
   net::LocalEntity quick = local();
   quick.timeoutSeconds = 2;
   const auto t0 = std::chrono::steady_clock::now();
@@ -384,7 +397,6 @@ TEST_F(Pacs, ANodeThatNeverAnswersTimesOutInOneSentence) {
     EXPECT_NE(std::string(e.what()).find("in time"), std::string::npos) << e.what();
   }
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(10));
-  close(s);
 }
 
 TEST_F(Pacs, ACancelledRetrieveKeepsNothing) {
@@ -585,16 +597,10 @@ TEST_F(Pacs, AKilledRetrievalsFolderIsRemovedByTheNext) {
 // A query waiting on a node that accepted the connection and says nothing
 // (the kernel's backlog): a cancel ends it at once, not after the timeout.
 TEST_F(Pacs, ASearchOfASilentNodeIsCancelledAtOnce) {
-  const int s = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t len = sizeof a;
-  ASSERT_EQ(bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
-  ASSERT_EQ(listen(s, 4), 0);
-  ASSERT_EQ(getsockname(s, reinterpret_cast<sockaddr*>(&a), &len), 0);
+  const SilentPort port;
+  ASSERT_GT(port.number, 0);
   net::Node silent = node();
-  silent.port = ntohs(a.sin_port);
+  silent.port = port.number;
   net::LocalEntity patient = local();
   patient.timeoutSeconds = 60;
   Progress progress;
@@ -606,7 +612,6 @@ TEST_F(Pacs, ASearchOfASilentNodeIsCancelledAtOnce) {
   EXPECT_THROW(net::findStudies(silent, patient, net::StudyQuery{}, progress), Cancelled);
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5)) << "the cancel waited for the node's timeout";
   canceller.join();
-  close(s);
 }
 
 // Retrieved with --anonymise and one mapping, a study's series fetched one
