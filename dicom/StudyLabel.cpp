@@ -3,16 +3,30 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdint>
+#include <cstdio>
 #include <vector>
 
 namespace motiontf::dicom {
 
-std::string studyLabelFromUid(const std::string& uid) {
+namespace {
+std::uint64_t fnv1a(const std::string& s) {
   std::uint64_t h = 1469598103934665603ull;  // FNV-1a offset basis
-  for (unsigned char c : uid) {
+  for (unsigned char c : s) {
     h ^= c;
     h *= 1099511628211ull;
   }
+  return h;
+}
+} // namespace
+
+std::string uidHash(const std::string& uid) {
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", static_cast<unsigned long long>(fnv1a(uid)));
+  return b;
+}
+
+std::string studyLabelFromUid(const std::string& uid) {
+  std::uint64_t h = fnv1a(uid);
   static const char* alphabet = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789";  // no I, O, 0, 1
   std::string s = "ST-";
   for (int i = 0; i < 8; ++i) {

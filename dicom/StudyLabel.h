@@ -7,6 +7,9 @@ namespace motiontf::dicom {
 // Instance UID (never from patient attributes): "ST-" + 8 base-32 characters
 // of a 64-bit FNV-1a hash. Stable across runs and machines.
 std::string studyLabelFromUid(const std::string& studyInstanceUid);
+// The same hash of a UID as 16 hex digits, to name a series or study where
+// the UID itself should not be written.
+std::string uidHash(const std::string& uid);
 
 // Returns text unless it contains any of the identity strings, in which
 // case "(withheld)": the family, given or middle name, or a word of one;

@@ -134,8 +134,7 @@ bool ExportDialog::start() {
   o.annotations = {phase_->isChecked(), design_->isChecked(), colourBar_->isChecked(), scaleBar_->isChecked(), label_->isChecked(), mark_->isChecked(),
                    note_->text().toStdString()};
   try {
-    o.validate();
-    refuseLoopThatCannotFit(o, study->phases(), out_->text().toStdString());  // before any frame
+    refuseLoopThatCannotFit(o, study->phases(), out_->text().toStdString());  // validates the options too, before any frame
     for (const auto& t : o.tiles)
       if ((t.design.usesMotion() || o.compose.chain) && !study->motion()) return fail(tr("The motion is still being computed; export once it is ready."));
   } catch (const std::exception& e) {

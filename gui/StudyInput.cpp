@@ -6,6 +6,7 @@
 #include "CineLoader.h"
 #include "ImportError.h"
 #include "Scene.h"
+#include "StudyLabel.h"
 
 #include <algorithm>
 #include <cstdio>
@@ -18,14 +19,6 @@ namespace motiontf::gui {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string seriesHash(const std::string& uid) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : uid) h = (h ^ c) * 1099511628211ull;
-  char b[17];
-  std::snprintf(b, sizeof b, "%016llx", static_cast<unsigned long long>(h));
-  return b;
-}
 
 bool looksLikeDicomFile(const fs::path& f) {
   std::string ext = f.extension().string();
@@ -65,7 +58,7 @@ std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::strin
         progress.checkCancelled();
         const auto scan = dicom::scanFile(it->path());
         if (scan.images.empty()) continue;
-        if (seriesHash(scan.images.front().seriesInstanceUid) == hash) return dir;
+        if (dicom::uidHash(scan.images.front().seriesInstanceUid) == hash) return dir;
         // The series sought is a cine, most of its folder's files: sixteen
         // headers of others, and the folder holds none of it.
         if (++read == 16) break;
@@ -90,7 +83,7 @@ std::string rememberedStudy(const std::string& source, const dicom::ScanResult* 
   fs::path anchor = fs::absolute(fs::path(source)).lexically_normal();
   do anchor = anchor.parent_path();
   while (anchor.has_relative_path() && repeatsIdentity(anchor.string()));
-  return std::string(kStudyReference) + seriesHash(best->seriesInstanceUid) + kStudyReferenceBelow + anchor.string();
+  return std::string(kStudyReference) + dicom::uidHash(best->seriesInstanceUid) + kStudyReferenceBelow + anchor.string();
 }
 
 LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool keepTruth) {

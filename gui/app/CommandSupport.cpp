@@ -70,6 +70,13 @@ int refusingBadInput(const std::function<int()>& body) {
   return 2;
 }
 
+void requireNewFolder(const std::filesystem::path& out) {
+  std::error_code ec;
+  if (std::filesystem::exists(out, ec) && !std::filesystem::is_empty(out, ec))
+    throw std::invalid_argument(out.string() + " already exists and is not empty; choose a new folder.");
+  requireWritableFolderFor(out, true);
+}
+
 void requireWritableFolderFor(const std::filesystem::path& outAsGiven, bool outIsFolder) {
   namespace fs = std::filesystem;
   // "out/" is the folder "out"; "." and ".." name no new folder or file.

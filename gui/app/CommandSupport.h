@@ -29,6 +29,9 @@ int refusingBadInput(const std::function<int()>& body);
 // folder is made with the folders above it, so there the nearest folder
 // that exists above it is the one that must take it.
 void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder = false);
+// An output folder to be made whole: refused (std::invalid_argument) when it
+// exists and is not empty, or cannot be made (requireWritableFolderFor).
+void requireNewFolder(const std::filesystem::path& out);
 
 // Progress on stderr as one line that rewrites itself ("what  NN%"), and its
 // end: a newline where such a line is open, so that what comes next (a

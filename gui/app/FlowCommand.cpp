@@ -49,9 +49,7 @@ int runFlow(const FlowArgs& a) {
     p.smoothSweeps = a.sweeps;
     p.finestInPlane = !a.finestSolvesZ;
     p.validate();
-    std::error_code ec;
-    if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::invalid_argument(a.out.string() + " already exists and is not empty; choose a new folder.");
-    requireWritableFolderFor(a.out, true);
+    requireNewFolder(a.out);
     // Ctrl-C and SIGTERM cancel from here on (before the loader or the
     // OpenCL runtime start threads): the motion stops, and a folder half
     // written is removed.

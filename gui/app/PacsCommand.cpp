@@ -159,9 +159,7 @@ int runPacs(const PacsArgs& a) {
 
 int runAnonymise(const AnonymiseArgs& a) {
   try {
-    std::error_code ec;
-    if (fs::exists(a.out, ec) && !fs::is_empty(a.out, ec)) throw std::runtime_error(a.out.string() + " already exists and is not empty; choose a new folder.");
-    requireWritableFolderFor(a.out, true);
+    requireNewFolder(a.out);
     if (!a.mapping.empty()) {
       const fs::path m = fs::absolute(a.mapping).lexically_normal(), o = fs::absolute(a.out).lexically_normal();
       if (std::mismatch(o.begin(), o.end(), m.begin(), m.end()).first == o.end())

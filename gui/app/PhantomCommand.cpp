@@ -6,19 +6,13 @@
 
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
-
-namespace fs = std::filesystem;
 
 namespace motiontf::app {
 
 int runPhantom(const PhantomArgs& args) {
   return refusingBadInput([&]() -> int {
     const phantom::Scene scene = phantom::loadScene(args.scene);
-    // The output is checked before the simulation, not after it.
-    std::error_code ec;
-    if (fs::exists(args.out, ec) && !fs::is_empty(args.out, ec)) throw std::invalid_argument(args.out.string() + " already exists and is not empty; choose a new folder.");
-    requireWritableFolderFor(args.out, true);
+    requireNewFolder(args.out);  // before the simulation, not after it
     Progress progress = progressLine();
     CancelOnSignals cancelOnSignals(progress);  // Ctrl-C and SIGTERM: the folder half written is removed
     try {
