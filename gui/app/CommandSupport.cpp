@@ -8,12 +8,16 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
+#include <chrono>
 #include <cstdio>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <iostream>
+#include <memory>
+#include <mutex>
 
 #include <pthread.h>
 #include <unistd.h>
@@ -43,15 +47,45 @@ namespace {
 std::atomic<bool> progressLineOpen{false};
 } // namespace
 
-Progress progressLine() {
-  return Progress([](double f, const std::string& what) {
-    std::fprintf(stderr, "\r%-28s %3d%%", what.c_str(), int(f * 100));
-    progressLineOpen = true;
-  });
+Progress::Callback progressPrinter(int width) {
+  struct State {
+    std::mutex mutex;
+    std::string lastStage;
+    int lastPercent = -100;
+    std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+  };
+  auto state = std::make_shared<State>();
+  const bool tty = isatty(STDERR_FILENO);
+  return [state, tty, width](double f, const std::string& what) {
+    const int pct = int(f * 100);
+    std::lock_guard<std::mutex> lock(state->mutex);
+    if (tty) {
+      std::fprintf(stderr, "\r%-*s %3d%%", width, what.substr(0, std::size_t(width)).c_str(), pct);
+      progressLineOpen = true;
+      return;
+    }
+    // Work that ends (or fails) within a second leaves no line in a log.
+    if (std::chrono::steady_clock::now() - state->start < std::chrono::seconds(1)) return;
+    // A stage is its words without their numbers: "reading pixels: file 3 of
+    // 300" belongs to "reading pixels: file of".
+    std::string stage;
+    for (char c : what)
+      if (!std::isdigit((unsigned char)c)) stage += c;
+    if (stage != state->lastStage || pct >= state->lastPercent + 10) {
+      std::fprintf(stderr, "%s %d%%\n", what.c_str(), pct);
+      state->lastStage = stage, state->lastPercent = pct;
+    }
+  };
 }
+
+Progress progressLine() { return Progress(progressPrinter()); }
 
 void endProgressLine() {
   if (progressLineOpen.exchange(false)) std::fprintf(stderr, "\n");
+}
+
+void wipeProgressLine() {
+  if (progressLineOpen.exchange(false)) std::fprintf(stderr, "\r\033[K");
 }
 
 int refusingBadInput(const std::function<int()>& body) {

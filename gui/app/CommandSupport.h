@@ -33,11 +33,19 @@ void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder
 // exists and is not empty, or cannot be made (requireWritableFolderFor).
 void requireNewFolder(const std::filesystem::path& out);
 
-// Progress on stderr as one line that rewrites itself ("what  NN%"), and its
-// end: a newline where such a line is open, so that what comes next (a
-// result, or the sentence of a refusal or failure) starts a line of its own.
+// Progress on stderr. On a terminal, one line that rewrites itself ("what
+// NN%"), `width` characters of `what` wide; elsewhere (a log, a pipe,
+// `motiontf batch`), whole lines once the work has run for a second: one
+// when a stage starts and then one every tenth of it. Reports may come from
+// any thread.
+Progress::Callback progressPrinter(int width = 28);
 Progress progressLine();
+// The end of a terminal's progress line: a newline where one is open, so that
+// what comes next (a result, or the sentence of a refusal or failure) starts
+// a line of its own; or the line wiped, where the work failed and its
+// sentence is to be the only line.
 void endProgressLine();
+void wipeProgressLine();
 
 // `name`, withheld (StudyLabel.h) when it repeats the patient identity of
 // the input itself or of one of the first files below it (for text about a

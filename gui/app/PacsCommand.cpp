@@ -38,21 +38,17 @@ dicom::net::Node nodeFrom(const PacsArgs& a, const dicom::net::NodeConfig& confi
   return n;
 }
 
-// A progress line on stderr: kept when the work finished, wiped when it
-// failed (the failure's sentence is then the only line).
+// Progress on stderr (progressPrinter): a terminal's line is kept when the
+// work finished, wiped when it failed (the failure's sentence is then the
+// only line).
 class Progressive {
 public:
-  Progress progress{[this](double f, const std::string& what) {
-    shown_ = true;
-    std::fprintf(stderr, "\r%-44s %3d%%", what.c_str(), int(f * 100));
-  }};
+  Progress progress{progressPrinter(44)};
   void finished() { finished_ = true; }
-  ~Progressive() {
-    if (shown_) std::fprintf(stderr, finished_ ? "\n" : "\r%50s\r", "");
-  }
+  ~Progressive() { finished_ ? endProgressLine() : wipeProgressLine(); }
 
 private:
-  bool shown_ = false, finished_ = false;
+  bool finished_ = false;
   CancelOnSignals signals_{progress};  // Ctrl-C cancels: nothing is kept
 };
 

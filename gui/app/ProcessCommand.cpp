@@ -27,10 +27,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include <unistd.h>
 
 #include <algorithm>
-#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -279,27 +277,7 @@ int runProcess(const ProcessArgs& a) {
   fs::create_directories(out.parent_path(), ec);
   removeAbandonedTemporaries(out);
 
-  const bool tty = isatty(STDERR_FILENO);
-  std::string lastStage;
-  int lastPercent = -100;
-  Progress progress([&](double f, const std::string& what) {
-    const int pct = int(f * 100);
-    if (tty) {
-      std::fprintf(stderr, "\r%-40s %3d%%", what.substr(0, 40).c_str(), pct);
-      return;
-    }
-    // Whole lines, for `motiontf batch` and logs: one when a stage starts
-    // ("reading pixels: file 3 of 300" is the stage "reading pixels: file of")
-    // and then every tenth.
-    std::string stage;
-    for (char c : what)
-      if (!std::isdigit((unsigned char)c)) stage += c;
-    if (stage != lastStage) lastPercent = -100;
-    if (stage != lastStage || pct >= lastPercent + 10) {
-      std::fprintf(stderr, "%s %d%%\n", what.c_str(), pct);
-      lastStage = stage, lastPercent = pct;
-    }
-  });
+  Progress progress = progressLine();
   CancelOnSignals cancelOnSignals(progress);
 
   json summary = {{"tool", {{"name", "motiontf"}, {"version", MOTIONTF_VERSION}}}};
@@ -332,7 +310,7 @@ int runProcess(const ProcessArgs& a) {
       cleanStage();
       std::cerr << "motiontf: " << e.what() << "\n";
     }
-    if (tty) std::fprintf(stderr, "\n");
+    endProgressLine();
     std::cerr << "motiontf: " << status << ": " << summary["reason"].get<std::string>() << "\n";
     return code;
   };
@@ -424,13 +402,13 @@ int runProcess(const ProcessArgs& a) {
     writeJson(stage / kDoneMarker, {{"key", key}, {"inputs", inputs}, {"params", hex64(params.dump())},
                                     {"finished", summary["finished"]}, {"outputs", outputs}});
     replaceFolder(stage, out);
-    if (tty) std::fprintf(stderr, "\n");
+    endProgressLine();
     std::printf("%s: done in %.1f s (%s %s, motion %s, %zu loop%s)\n", out.filename().c_str(), since(t0), cine.studyLabel.c_str(),
                 name.c_str(), cached ? "from the cache" : "computed", designs.size(), designs.size() == 1 ? "" : "s");
     return kProcessDone;
   } catch (const Cancelled&) {
     cleanStage();
-    if (tty) std::fprintf(stderr, "\n");
+    endProgressLine();
     std::cerr << "motiontf: cancelled; " << out.string() << " was left as it was\n";
     return kProcessCancelled;
   } catch (const dicom::ImportError& e) {
