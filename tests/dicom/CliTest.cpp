@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <fstream>
 #include <regex>
 
@@ -128,6 +129,21 @@ TEST(Cli, PhantomWritesSeriesAndTruthThatInfoReads) {
   EXPECT_EQ(rc4, 2);
   EXPECT_NE(bad.find("'anatomy.leftVentricle.ejectionFraction' must be a number"), std::string::npos) << bad;
   EXPECT_FALSE(fs::exists(dir.path / "x"));
+}
+
+// In a log (stderr not a terminal) progress comes as whole lines, a few a
+// stage, never as a line that rewrites itself with carriage returns.
+TEST(Cli, ProgressInALogIsWholeLines) {
+  ScratchDir dir;
+  auto [rc, out] = motiontfCli("phantom distractors --out " + shellQuote((dir.path / "ph").string()));
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_EQ(out.find('\r'), std::string::npos) << out;
+  const std::regex line(R"(simulating phantom (\d+)%)");
+  std::vector<int> percents;
+  for (auto it = std::sregex_iterator(out.begin(), out.end(), line); it != std::sregex_iterator(); ++it) percents.push_back(std::stoi((*it)[1]));
+  ASSERT_GE(percents.size(), 2u) << out;
+  EXPECT_LE(percents.size(), 11u) << out;
+  EXPECT_TRUE(std::is_sorted(percents.begin(), percents.end())) << out;
 }
 
 TEST(Cli, FlowOnASceneWritesFieldsAndComparesWithTruth) {
