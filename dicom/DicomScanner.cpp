@@ -381,6 +381,29 @@ std::string withholdIdentityOf(const fs::path& file, const std::string& text) { 
 
 std::string withholdIdentityWithinOf(const fs::path& file, const std::string& sentence) { return withIdentityOf(file, sentence, withholdIdentityWithin); }
 
+IdentityWithholder::IdentityWithholder(const ScanResult& scan) {
+  for (const auto& s : scan.series) {
+    if (s.images.empty()) continue;
+    try {
+      DcmFileFormat ff;
+      if (loadDicomFile(ff, s.images.front().path, kScanMaxReadLength).bad()) continue;
+      DcmDataset* ds = ff.getDataset();
+      Identity i{str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate)};
+      if (i.name.empty() && i.id.empty() && i.birthDate.empty()) continue;
+      if (std::none_of(identities_.begin(), identities_.end(),
+                       [&](const Identity& o) { return o.name == i.name && o.id == i.id && o.birthDate == i.birthDate; }))
+        identities_.push_back(std::move(i));
+    } catch (const std::exception&) {
+    }
+  }
+}
+
+std::string IdentityWithholder::operator()(const std::string& sentence) const {
+  std::string s = sentence;
+  for (const auto& i : identities_) s = withholdIdentityWithin(s, i.name, i.id, i.birthDate);
+  return s;
+}
+
 const SeriesScan* ScanResult::bestCine() const {
   const SeriesScan* best = nullptr;
   for (const auto& s : series) {

@@ -64,4 +64,22 @@ std::string withholdIdentityOf(const std::filesystem::path& file, const std::str
 // withholdIdentityWithin (StudyLabel.h) with the identity of `file`.
 std::string withholdIdentityWithinOf(const std::filesystem::path& file, const std::string& sentence);
 
+// The patient identities of a scan's series (each series' first file), read
+// once to be withheld from many sentences, and held no longer than this
+// object: each sentence goes through withholdIdentityWithin with every one of
+// them. For what names the scan's files: their folders are often named by
+// the patient, and a refused file's folder by the patient of the series
+// beside it.
+class IdentityWithholder {
+public:
+  explicit IdentityWithholder(const ScanResult& scan);
+  std::string operator()(const std::string& sentence) const;
+
+private:
+  struct Identity {
+    std::string name, id, birthDate;
+  };
+  std::vector<Identity> identities_;
+};
+
 } // namespace motiontf::dicom

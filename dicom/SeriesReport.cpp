@@ -14,7 +14,7 @@ std::string fixed(double v, int p) {
   return b;
 }
 
-nlohmann::json seriesJson(const ScanResult& scan, const SeriesScan& s, bool selected) {
+nlohmann::json seriesJson(const ScanResult& scan, const SeriesScan& s, bool selected, const IdentityWithholder& withheld) {
   const CineLayout& L = s.layout;
   nlohmann::json j;
   j["seriesNumber"] = s.seriesNumber ? nlohmann::json(*s.seriesNumber) : nlohmann::json(nullptr);
@@ -39,8 +39,9 @@ nlohmann::json seriesJson(const ScanResult& scan, const SeriesScan& s, bool sele
   j["triggerTimesPresent"] = L.triggerTimesPresent;
   j["usableCine"] = L.usable;
   j["carriesIdentity"] = s.carriesIdentity;
-  j["problem"] = L.usable ? nlohmann::json(nullptr) : nlohmann::json(relativeText(scan, L.problem));
-  j["warnings"] = L.warnings;
+  j["problem"] = L.usable ? nlohmann::json(nullptr) : nlohmann::json(withheld(relativeText(scan, L.problem)));
+  j["warnings"] = nlohmann::json::array();
+  for (const auto& w : L.warnings) j["warnings"].push_back(withheld(relativeText(scan, w)));
   j["selected"] = selected;
   return j;
 }
@@ -66,16 +67,19 @@ std::string relativeText(const ScanResult& scan, std::string text) {
 }
 
 nlohmann::json scanToJson(const ScanResult& scan) {
+  const IdentityWithholder withheld(scan);
   nlohmann::json j;
   j["filesExamined"] = scan.filesExamined;
   const SeriesScan* best = scan.bestCine();
   j["series"] = nlohmann::json::array();
-  for (const auto& s : scan.series) j["series"].push_back(seriesJson(scan, s, &s == best));
+  for (const auto& s : scan.series) j["series"].push_back(seriesJson(scan, s, &s == best, withheld));
   j["selectedSeriesInstanceUid"] = best ? nlohmann::json(best->seriesInstanceUid) : nlohmann::json(nullptr);
   j["refusedFiles"] = nlohmann::json::array();
-  for (const auto& p : scan.problems) j["refusedFiles"].push_back({{"file", relative(scan, p.path)}, {"reason", relativeText(scan, p.reason)}});
+  for (const auto& p : scan.problems)
+    j["refusedFiles"].push_back({{"file", withheld(relative(scan, p.path))}, {"reason", withheld(relativeText(scan, p.reason))}});
   j["skippedFiles"] = nlohmann::json::array();
-  for (const auto& p : scan.skipped) j["skippedFiles"].push_back({{"file", relative(scan, p.path)}, {"reason", relativeText(scan, p.reason)}});
+  for (const auto& p : scan.skipped)
+    j["skippedFiles"].push_back({{"file", withheld(relative(scan, p.path))}, {"reason", withheld(relativeText(scan, p.reason))}});
   return j;
 }
 
@@ -88,7 +92,8 @@ std::string scanToText(const ScanResult& scan) {
   std::ostringstream o;
   const SeriesScan* best = scan.bestCine();
   // The root is not echoed: folder names of real studies often repeat the
-  // patient ID (Sunnybrook's do). Files are named relative to the root.
+  // patient ID (Sunnybrook's do). Files are named relative to the root, and
+  // what repeats a series' patient identity below it is withheld.
   o << "Scanned " << scan.filesExamined << " files, " << scan.series.size() << " image series, "
     << scan.problems.size() << " refused, " << scan.skipped.size() << " skipped.\n";
   if (!scan.series.empty()) {
@@ -115,7 +120,7 @@ std::string scanToText(const ScanResult& scan) {
       if (!s.layout.usable)
         o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << " is not a cine: " << relativeText(scan, s.layout.problem) << "\n";
       for (const auto& w : s.layout.warnings)
-        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << ": " << w << "\n";
+        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << ": " << relativeText(scan, w) << "\n";
       footnote = footnote || (s.layout.usable && s.layout.sliceSpacingFromHeader);
     }
     for (const auto& s : scan.series)
@@ -133,7 +138,12 @@ std::string scanToText(const ScanResult& scan) {
     o << "\nSkipped files:\n";
     for (const auto& p : scan.skipped) o << "  " << relative(scan, p.path) << " " << relativeText(scan, p.reason) << "\n";
   }
-  return o.str();
+  // Line by line: a date that spans words withholds its line, not the report.
+  const IdentityWithholder withheld(scan);
+  std::istringstream lines(o.str());
+  std::string report;
+  for (std::string line; std::getline(lines, line);) report += withheld(line) + "\n";
+  return report;
 }
 
 } // namespace motiontf::dicom

@@ -108,9 +108,16 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
   const bool dicomPath = std::filesystem::is_directory(input, ec) || (std::filesystem::is_regular_file(input, ec) && looksLikeDicomFile(input));
   if (dicomPath) {
     in.scan = dicom::scanPath(input, progress);
+    // Sentences name files, whose folders are often named by the patient:
+    // what repeats the identity is withheld, for every front end.
+    const dicom::IdentityWithholder withheld(*in.scan);
     const dicom::SeriesScan* best = in.scan->bestCine();
-    if (!best) throw dicom::ImportError(dicom::explainNoCine(*in.scan));
-    in.cine = dicom::loadCine(*best, progress);
+    if (!best) throw dicom::ImportError(withheld(dicom::explainNoCine(*in.scan)));
+    try {
+      in.cine = dicom::loadCine(*best, progress);
+    } catch (const dicom::ImportError& e) {
+      throw dicom::ImportError(withheld(e.what()));
+    }
     // A folder that holds more than one cine (two patients, or two
     // acquisitions): the largest is used, and the others are said.
     std::vector<std::string> others;
@@ -125,10 +132,7 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
       for (std::size_t k = 0; k < others.size(); ++k) w += (k ? ", " : "") + others[k];
       in.cine.warnings.push_back(w + ".");
     }
-    // Warnings name files, whose folders are often named by the patient:
-    // what repeats the identity is withheld, for every front end.
-    if (!best->images.empty())
-      for (auto& w : in.cine.warnings) w = dicom::withholdIdentityWithinOf(best->images.front().path, w);
+    for (auto& w : in.cine.warnings) w = withheld(w);
   } else {
     // A path that names nothing is a folder gone missing (moved, renamed,
     // a recent entry or a session of another machine), not a scene.

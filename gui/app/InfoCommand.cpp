@@ -53,10 +53,18 @@ int runInfo(const InfoArgs& args) {
       if (!s) {
         std::string why = args.series.empty() ? dicom::explainNoCine(scan)
                                               : args.path.string() + " has no series with UID or number " + args.series + ".";
-        throw dicom::ImportError(why);
+        throw dicom::ImportError(dicom::IdentityWithholder(scan)(why));
       }
+      // What names files is withheld where it repeats the patient's identity.
+      const dicom::IdentityWithholder withheld(scan);
       auto t0 = std::chrono::steady_clock::now();
-      Cine4D cine = dicom::loadCine(*s);
+      Cine4D cine;
+      try {
+        cine = dicom::loadCine(*s);
+      } catch (const dicom::ImportError& e) {
+        throw dicom::ImportError(withheld(e.what()));
+      }
+      for (auto& w : cine.warnings) w = withheld(w);
       double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       nlohmann::json d = describeCine(cine, secs);
       if (args.json) {

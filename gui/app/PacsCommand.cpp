@@ -127,7 +127,7 @@ int runPacs(const PacsArgs& a) {
                     r.skippedSeries);
       const dicom::ScanResult scan = dicom::scanPath(r.folder);
       if (!scan.bestCine()) {
-        std::cerr << "motiontf: " << r.label << " is in the store, but it is not a cine study: " << dicom::explainNoCine(scan) << "\n";
+        std::cerr << "motiontf: " << r.label << " is in the store, but it is not a cine study: " << dicom::IdentityWithholder(scan)(dicom::explainNoCine(scan)) << "\n";
         return 2;
       }
       return 0;

@@ -95,14 +95,28 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   fs::create_directories(broken);
   for (std::size_t i = 0; i < written.files.size(); ++i)
     if (i != 3) fs::copy_file(written.files[i], broken / ("QXID7731_" + written.files[i].filename().string()));
+  // And one file cut short, which the scan refuses by name.
+  const fs::path cut = broken / ("QXID7731_" + written.files[5].filename().string());
+  fs::resize_file(cut, fs::file_size(cut) / 2);
+  const std::string brokenIn = quoted(broken.parent_path());
   for (const auto& [name, command, expected] : std::vector<std::tuple<std::string, std::string, std::string>>{
            {"process-broken", bin + " process " + quoted(broken.parent_path()) + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "broken"), "2\n"},
            {"batch-broken", bin + " batch " + quoted(dir.path / "input-broken") + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "cohort-broken"),
-            "1\n"}}) {
+            "1\n"},
+           // Each command that says why the study was refused names those files.
+           {"info-broken", bin + " info " + brokenIn, "0\n"},
+           {"info-json-broken", bin + " info --json " + brokenIn, "0\n"},
+           {"info-load-broken", bin + " info --load " + brokenIn, "2\n"},
+           {"render-broken", bin + " render " + brokenIn + " --size 96 96 --out " + quoted(out / "broken.png"), "2\n"},
+           {"flow-broken", bin + " flow " + brokenIn + " --out " + quoted(out / "broken-flow"), "2\n"},
+           {"export-broken", bin + " export " + brokenIn + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "broken.mp4"), "2\n"}}) {
     const fs::path log = logs / (name + ".log");
     const auto [rc, output] = runCommand(env + command + " > " + quoted(log) + " 2>&1; echo $?");
     EXPECT_EQ(output, expected) << name << ":\n" << bytesOf(log);
   }
+  for (const char* name : {"info-broken", "info-json-broken", "info-load-broken", "render-broken", "flow-broken", "export-broken"})
+    EXPECT_NE(bytesOf(logs / (std::string(name) + ".log")).find("(withheld)/(withheld)"), std::string::npos)
+        << name << " does not name the refused files:\n" << bytesOf(logs / (std::string(name) + ".log"));
   ASSERT_TRUE(fs::exists(out / "broken" / "summary.json"));
   EXPECT_NE(bytesOf(out / "broken" / "summary.json").find("(withheld)"), std::string::npos) << bytesOf(out / "broken" / "summary.json");
 
