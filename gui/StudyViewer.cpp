@@ -355,8 +355,11 @@ std::array<double, 3> StudyViewer::viewDirection(int i) const { return d_->viewp
 std::array<double, 3> StudyViewer::cameraPosition(int i) const { return d_->viewports[size_t(std::clamp(i, 0, 3))]->scene->cameraPosition(); }
 
 QString StudyViewer::saveSession(const QString& path) const {
+  // The study on screen, as it is remembered (without identity): none has
+  // been shown while the first one loads, or when it failed.
+  if (d_->remembered.empty()) return tr("No study has been shown yet, so there is no session to save.");
   Session s;
-  s.study = studyForSessionFile(d_->remembered.empty() ? d_->source : d_->remembered, path.toStdString()), s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
+  s.study = studyForSessionFile(d_->remembered, path.toStdString()), s.viewports = d_->visible, s.camerasLinked = d_->linked, s.phasesLinked = d_->phasesLinked, s.phase = d_->phase;
   for (const auto& vp : d_->viewports) s.views.push_back({vp->design, vp->standardDvr, vp->scene->cameraState(), vp->phaseOffset});
   try {
     writeSessionFile(s, path.toStdString());

@@ -733,6 +733,10 @@ private slots:
     v.resize(800, 500);
     v.show();
     QVERIFY(QTest::qWaitForWindowExposed(&v));
+    // Before any study is shown there is no session to save, and no file is written.
+    const auto early = dir.path / "early.session.json";
+    QVERIFY(!v.saveSession(QString::fromStdString(early.string())).isEmpty());
+    QVERIFY(!std::filesystem::exists(early));
     auto* table = v.findChild<QTableView*>("series");
     QVERIFY(table);
     auto open = [&](const QString& what) {
