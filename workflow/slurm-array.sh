@@ -12,8 +12,8 @@
 # failed shows as FAILED in sacct, and its study as failed in summary.csv.
 # MOTIONTF names the executable (default: motiontf on PATH); the job's
 # environment is the submitter's (sbatch --export=ALL). OUT/.slurm (the
-# study list, which names the input folders, and the jobs' logs) is readable
-# by its owner only.
+# jobs' logs, and while the array runs its study list, which names the input
+# folders) is readable by its owner only; the summary job removes the list.
 set -euo pipefail
 
 wait_flag=()
@@ -57,6 +57,7 @@ array=$(sbatch --parsable --export=ALL,MOTIONTF="$motiontf" --job-name=motiontf-
   --output="$jobs/process-%A_%a.log" "${sbatch_options[@]}" "$here/slurm-task.sh" "$submission" "$out")
 array=${array%%;*}
 summary=$(sbatch --parsable "${wait_flag[@]}" --export=ALL --job-name=motiontf-summary --dependency="afterany:$array" \
-  --output="$jobs/summary-%j.log" "${sbatch_options[@]}" --wrap "$(printf '%q summarise %q' "$motiontf" "$out")")
+  --output="$jobs/summary-%j.log" "${sbatch_options[@]}" \
+  --wrap "$(printf '%q summarise %q; status=$?; rm -rf %q; exit $status' "$motiontf" "$out" "$submission")")
 summary=${summary%%;*}
 echo "array $array ($count studies), summary $summary"

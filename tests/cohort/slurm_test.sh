@@ -43,4 +43,6 @@ grep -q ',failed: bad input,' "$csv" || fail "the broken study is not listed wit
 for d in "$out"/ST-*; do
   [ -f "$d/.motiontf-done.json" ] && [ -s "$d/loop-fig8c-motion-times-intensity.mp4" ] || fail "$d is not complete: $(ls -A "$d")"
 done
+# The study list names the input folders; the summary job removes it.
+[ -z "$(find "$out/.slurm" -name studies.tsv)" ] || fail "the study list was left in $out/.slurm"
 echo "slurm_test: passed"
