@@ -8,7 +8,6 @@
 
 namespace motiontf::dicom {
 
-namespace {
 std::uint64_t fnv1a(const std::string& s) {
   std::uint64_t h = 1469598103934665603ull;  // FNV-1a offset basis
   for (unsigned char c : s) {
@@ -17,7 +16,6 @@ std::uint64_t fnv1a(const std::string& s) {
   }
   return h;
 }
-} // namespace
 
 std::string uidHash(const std::string& uid) {
   char b[17];

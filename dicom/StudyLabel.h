@@ -1,7 +1,12 @@
 #pragma once
+#include <cstdint>
 #include <string>
 
 namespace motiontf::dicom {
+
+// The 64-bit FNV-1a hash of some text: stable across runs, builds and
+// machines, for labels and fingerprints (not for integrity).
+std::uint64_t fnv1a(const std::string& text);
 
 // Pseudonymous, stable label for a study, derived only from its Study
 // Instance UID (never from patient attributes): "ST-" + 8 base-32 characters

@@ -1,5 +1,6 @@
 #include "LoopExport.h"
 
+#include "AtomicFile.h"
 #include "CineLayout.h"
 #include "SecondaryCapture.h"
 
@@ -147,6 +148,56 @@ void refuseLoopThatCannotFit(const LoopOptions& o, std::size_t phases, const fs:
   }
 }
 
+namespace {
+
+// The loop's sheets: each tile's composed frame from its own pipeline,
+// annotated, at its place in the sheet.
+class Sheets {
+public:
+  Sheets(std::shared_ptr<render::StudyInputs> study, const LoopOptions& o) : study_(std::move(study)), o_(o) {
+    for (const auto& t : o.tiles)
+      if (t.design.usesMotion() && !study_->motion())
+        throw std::invalid_argument("export: the design '" + t.design.name + "' reads motion (mu, gmu or ev), but no motion was computed for this study");
+    const int cols = o.tiles.size() == 1 ? 1 : 2, rows = o.tiles.size() == 4 ? 2 : 1;
+    tileW_ = o.width / cols, tileH_ = o.height / rows;
+    for (const auto& t : o.tiles) {
+      pipelines_.push_back(std::make_unique<render::FramePipeline>(study_, Backend::Auto, o.compose));
+      views_.push_back({t.design,
+                        t.camera ? render::resizedCamera(*t.camera, tileW_, tileH_) : render::orbitCamera(study_->grid(), tileW_, tileH_, t.azimuthDeg, t.elevationDeg),
+                        {}});
+    }
+  }
+
+  // The sheet at phase t of the cycle; the time the pipelines took is added to castSeconds.
+  QImage at(std::size_t t, double rr, double& castSeconds) {
+    const Cine4D& cine = study_->cine();
+    const std::size_t T = study_->phases();
+    QImage sheet(o_.width, o_.height, QImage::Format_RGB888);
+    sheet.fill(Qt::black);
+    QPainter paint(&sheet);
+    for (std::size_t i = 0; i < o_.tiles.size(); ++i) {
+      const std::size_t phase = (t + std::size_t((o_.tiles[i].phaseOffset % int(T) + int(T)) % int(T))) % T;
+      const auto c0 = Clock::now();
+      const render::ComposedFrame f = pipelines_[i]->frame(views_[i], phase);
+      castSeconds += std::chrono::duration<double>(Clock::now() - c0).count();
+      QImage tile = QImage(f.rgb.data(), f.width, f.height, 3 * f.width, QImage::Format_RGB888).copy();
+      const double trigger = cine.triggerTimesMs.size() == T ? cine.triggerTimesMs[phase] : double(phase) * rr / double(T);
+      annotate(tile, o_.tiles[i], o_.annotations, views_[i].camera, study_->grid(), phase, T, trigger, cine.studyLabel);
+      paint.drawImage(int(i % 2) * tileW_, int(i / 2) * tileH_, tile);
+    }
+    return sheet;
+  }
+
+private:
+  std::shared_ptr<render::StudyInputs> study_;
+  const LoopOptions& o_;
+  int tileW_ = 0, tileH_ = 0;
+  std::vector<std::unique_ptr<render::FramePipeline>> pipelines_;
+  std::vector<render::View> views_;
+};
+
+} // namespace
+
 LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOptions& o, const fs::path& out, Progress& progress) {
   const auto t0 = Clock::now();
   o.validate();
@@ -154,19 +205,9 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   res.format = render::loopFormatFor(out);
   const Cine4D& cine = study->cine();
   const std::size_t T = study->phases();
-  for (const auto& t : o.tiles)
-    if (t.design.usesMotion() && !study->motion())
-      throw std::invalid_argument("export: the design '" + t.design.name + "' reads motion (mu, gmu or ev), but no motion was computed for this study");
-  const int cols = o.tiles.size() == 1 ? 1 : 2, rows = o.tiles.size() == 4 ? 2 : 1;
-  const int tileW = o.width / cols, tileH = o.height / rows;
   const std::size_t total = T * std::size_t(o.beats);
   refuseLoopThatCannotFit(o, T, out);  // before any frame is made
-  std::vector<std::unique_ptr<render::FramePipeline>> pipelines;
-  std::vector<render::View> views;
-  for (const auto& t : o.tiles) {
-    pipelines.push_back(std::make_unique<render::FramePipeline>(study, Backend::Auto, o.compose));
-    views.push_back({t.design, t.camera ? render::resizedCamera(*t.camera, tileW, tileH) : render::orbitCamera(study->grid(), tileW, tileH, t.azimuthDeg, t.elevationDeg), {}});
-  }
+  Sheets sheets(study, o);
   const double realFps = realTimeFps(cine);
   res.fps = o.fps > 0 ? o.fps : realFps / o.slowdown;
   // At most 240 frames per second: a loop asked to play faster than real
@@ -190,21 +231,7 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   for (std::size_t k = 0; k < total; ++k) {
     progress.checkCancelled();
     const std::size_t t = k % T, beat = k / T;
-    QImage sheet(o.width, o.height, QImage::Format_RGB888);
-    sheet.fill(Qt::black);
-    {
-      QPainter paint(&sheet);
-      for (std::size_t i = 0; i < o.tiles.size(); ++i) {
-        const std::size_t phase = (t + std::size_t((o.tiles[i].phaseOffset % int(T) + int(T)) % int(T))) % T;
-        const auto c0 = Clock::now();
-        const render::ComposedFrame f = pipelines[i]->frame(views[i], phase);
-        castSeconds += std::chrono::duration<double>(Clock::now() - c0).count();
-        QImage tile = QImage(f.rgb.data(), f.width, f.height, 3 * f.width, QImage::Format_RGB888).copy();
-        const double trigger = cine.triggerTimesMs.size() == T ? cine.triggerTimesMs[phase] : double(phase) * rr / double(T);
-        annotate(tile, o.tiles[i], o.annotations, views[i].camera, study->grid(), phase, T, trigger, cine.studyLabel);
-        paint.drawImage(int(i % 2) * tileW, int(i / 2) * tileH, tile);
-      }
-    }
+    const QImage sheet = sheets.at(t, rr, castSeconds);
     std::vector<std::uint8_t> rgb(3 * std::size_t(o.width) * std::size_t(o.height));
     for (int y = 0; y < o.height; ++y) std::memcpy(rgb.data() + 3 * std::size_t(y) * std::size_t(o.width), sheet.constScanLine(y), 3 * std::size_t(o.width));
     if (encoder) {
@@ -237,6 +264,18 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   res.castSeconds = castSeconds;
   res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return res;
+}
+
+double exportStill(std::shared_ptr<render::StudyInputs> study, const LoopOptions& o, std::size_t phase, const fs::path& out) {
+  o.validate();
+  const std::size_t T = study->phases();
+  if (phase >= T) throw std::invalid_argument("export: phase " + std::to_string(phase) + " is past the study's " + std::to_string(T) + " phases");
+  const double rr = study->cine().rrIntervalMs > 0 ? study->cine().rrIntervalMs : 1000.0 * double(T) / realTimeFps(study->cine());
+  double castSeconds = 0;
+  Sheets sheets(std::move(study), o);
+  const QImage sheet = sheets.at(phase, rr, castSeconds);
+  writeFileAtomically(out, [&](const fs::path& p) { return sheet.save(QString::fromStdString(p.string()), "PNG"); });
+  return castSeconds;
 }
 
 } // namespace motiontf::gui

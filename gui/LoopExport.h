@@ -69,4 +69,9 @@ void refuseLoopThatCannotFit(const LoopOptions& options, std::size_t phases, con
 LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOptions& options, const std::filesystem::path& out,
                       Progress& progress = Progress::none());
 
+// One sheet of that loop, at `phase`, as a PNG (a still for a figure, or the
+// demo without a display): written whole or not at all. Returns the seconds
+// the frame pipelines took. Throws as exportLoop does.
+double exportStill(std::shared_ptr<render::StudyInputs> study, const LoopOptions& options, std::size_t phase, const std::filesystem::path& out);
+
 } // namespace motiontf::gui

@@ -276,7 +276,6 @@ void PacsDialog::setNode(const QString& aeTitle, const QString& host, int port) 
   port_->setValue(port);
 }
 void PacsDialog::setStore(const QString& folder) { store_->setText(folder); }
-void PacsDialog::setAnonymise(bool on) { anonymise_->setChecked(on); }
 int PacsDialog::resultCount() const { return table_->rowCount(); }
 void PacsDialog::selectRow(int row) { table_->selectRow(row); }
 QString PacsDialog::label(int row) const { return table_->item(row, 0) ? table_->item(row, 0)->text() : QString(); }

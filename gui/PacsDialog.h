@@ -30,7 +30,6 @@ public:
   // For scripted use and tests: the node and where studies land.
   void setNode(const QString& aeTitle, const QString& host, int port);
   void setStore(const QString& folder);
-  void setAnonymise(bool on);
   void search();              // as the Search button
   void retrieveSelected();    // as Retrieve & open, on the selected row
   int resultCount() const;

@@ -15,8 +15,8 @@ std::vector<RecentStudies::Entry> RecentStudies::entries() const {
 
 void RecentStudies::add(const QString& label, const QString& source) {
   std::vector<Entry> list = entries();
-  // One entry per study: an earlier entry for it (by another path, or by a
-  // path that named the patient, before studies were remembered without) goes.
+  // One entry per study: an earlier entry for it, by this source or by the
+  // study's label (another path to the same study), goes.
   list.erase(std::remove_if(list.begin(), list.end(), [&](const Entry& e) { return e.source == source || (!label.isEmpty() && e.label == label); }),
              list.end());
   list.insert(list.begin(), {label, source});

@@ -191,7 +191,6 @@ private:
   struct Impl;
   std::unique_ptr<Impl> d_;
   void buildUi();
-  QWidget* buildControls();
   void connectWork();
   void requestRender();
   void cameraMoved(int viewport);

@@ -45,7 +45,6 @@ public:
 
   void showFrame(const render::ComposedFrame& f, int fullW, int fullH, const QString& overlay);
   void showMessage(const QString& text);
-  void clearFrame() { frame_ = QImage(); }
   const QImage& frame() const { return frame_; }
   void setColourBar(const tf::TfDesign& design);
   // Intensity (in [0,1], the study's grid) through the design's map and curve by vtkSmartVolumeMapper.

@@ -423,10 +423,8 @@ std::string dateRange(const StudyQuery& q) {
 }
 
 std::string hex8(const std::string& s) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char ch : s) h = (h ^ ch) * 1099511628211ull;
   char buf[17];
-  std::snprintf(buf, sizeof buf, "%08llx", static_cast<unsigned long long>(h & 0xffffffffull));
+  std::snprintf(buf, sizeof buf, "%08llx", static_cast<unsigned long long>(fnv1a(s) & 0xffffffffull));
   return buf;
 }
 

@@ -5,6 +5,8 @@
 // scheduler (workflow/) that calls `process` per study. What they share:
 // finding the studies below a folder, the exit codes, and the cohort's
 // summary.csv gathered from the studies' summary.json files.
+#include "StudyLabel.h"
+
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
@@ -55,12 +57,8 @@ std::size_t writeCohortSummary(const std::filesystem::path& out);
 // A hidden file or folder (".name"): skipped when studies are searched and fingerprinted.
 inline bool isHidden(const std::filesystem::path& p) { return !p.filename().empty() && p.filename().string()[0] == '.'; }
 
-// FNV-1a of some text: fingerprints and labels of the cohort commands.
-inline std::uint64_t fnv1a(const std::string& s) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
-  return h;
-}
+// Fingerprints and labels of the cohort commands.
+using dicom::fnv1a;
 
 // A JSON file, or null when it is missing or not JSON.
 nlohmann::json readJsonFile(const std::filesystem::path& file);

@@ -11,8 +11,8 @@
 #include "AtomicFile.h"
 #include "ExportDialog.h"
 #include "PacsDialog.h"
-#include "FrameImage.h"
 #include "FramePipeline.h"
+#include "LoopExport.h"
 #include "MotionCache.h"
 #include "RecentStudies.h"
 #include "StudyInput.h"
@@ -35,7 +35,6 @@
 #include <QMenuBar>
 #include <QSettings>
 #include <QMimeData>
-#include <QPainter>
 #include <QStatusBar>
 #include <QSurfaceFormat>
 #include <QTimer>
@@ -213,30 +212,20 @@ bool haveDisplay() {
   return (d && *d) || (w && *w);
 }
 
-// The demo's comparison without a window: our ray caster (no GL needed), four
-// tiles with their design written on them.
+// The demo's comparison without a window: a still of the loop export (our
+// ray caster, no GL needed), four tiles annotated with their designs.
 int renderDemoHeadless(const std::filesystem::path& out) {
   HeadlessGui headless;
   auto in = std::make_shared<gui::LoadedInput>(gui::loadStudyOrScene(kDemoScene, Progress::none(), false));
   auto study = std::make_shared<render::StudyInputs>(in->cine, in);
   auto motion = std::make_shared<flow::MotionResult>(flow::cachedMotion(in->cine, flow::FlowParams{}));
   study->setMotion(std::shared_ptr<const MotionField4D>(motion, &motion->field));
-  render::FramePipeline pipeline(study);
   const std::size_t phase = 4;
-  const int tile = 480;
-  QImage sheet(2 * tile, 2 * tile, QImage::Format_RGB888);
-  sheet.fill(Qt::black);
-  QPainter paint(&sheet);
-  paint.setPen(Qt::white);
-  for (int i = 0; i < 4; ++i) {
-    const render::View view{tf::preset(kDemoPresets[i]), render::orbitCamera(study->grid(), tile, tile, 0, 20), {}};
-    const render::FrameBuffers fb = pipeline.raycast(view, phase);
-    paint.drawImage((i % 2) * tile, (i / 2) * tile, gui::frameToImage(fb.colour, tile, tile));
-    paint.drawText((i % 2) * tile + 10, (i / 2) * tile + 20, QString("%1   opacity %2").arg(kDemoPresets[i]).arg(QString::fromStdString(view.design.opacity.text())));
-  }
-  paint.end();
+  gui::LoopOptions o;
+  o.width = o.height = 960;
+  for (const char* preset : kDemoPresets) o.tiles.push_back({tf::preset(preset), 0, 20, std::nullopt, 0});
   try {
-    writeFileAtomically(out, [&](const std::filesystem::path& p) { return sheet.save(QString::fromStdString(p.string()), "PNG"); });
+    gui::exportStill(study, o, phase, out);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "motiontf: %s\n", e.what());
     return 1;

@@ -21,7 +21,10 @@ namespace fs = std::filesystem;
 namespace motiontf::flow {
 namespace {
 
-constexpr int kFormat = 4;  // 2: the evidence beside the field; 3: checksums of both; 4: the checksums and the content key in XXH3
+// The cache's layout: the field and the evidence, each with its XXH3
+// checksum, under a content key in XXH3. An entry of another format is
+// computed again.
+constexpr int kFormat = 4;
 
 std::string hex(std::uint64_t h) {
   char b[17];

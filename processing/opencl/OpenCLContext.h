@@ -59,8 +59,6 @@ public:
   cl_device_id device() const { return device_; }
   const DeviceInfo& info() const { return info_; }
   std::size_t workGroupSize() const { return workGroupSize_; }
-  // Buffers made and not yet released, in bytes.
-  std::size_t bytesInUse() const { return bytesInUse_; }
 
   // The program built from an embedded source ("kernels/lucas_kanade_3d.cl")
   // with the given options; built once per (source, options) and cached.
@@ -95,7 +93,7 @@ private:
   bool profile_ = false;
   std::size_t workGroupSize_ = 64;
   std::map<std::string, double> kernelMs_;
-  std::atomic<std::size_t> bytesInUse_{0};
+  std::atomic<std::size_t> bytesInUse_{0};  // buffers made and not yet released, in bytes
   std::string extraBuildOptions_;
   friend class Buffer;
 };

@@ -57,9 +57,6 @@ public:
 
   // The cavity volume the model gives at contraction c, in mm^3 (analytic).
   double cavityVolumeMm3(double c) const;
-  double outerRadiusMm() const { return heartRadius_; }
-  double taperMm() const { return taper_; }
-  const Vec3& centre() const { return c_; }
 
 private:
   double weight(double r, double h) const;

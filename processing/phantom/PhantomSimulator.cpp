@@ -72,10 +72,8 @@ void forEachTask(size_t tasks, int threads, Progress& progress, const std::strin
 } // namespace
 
 std::string phantomSeriesUid(const Scene& scene) {
-  // FNV-1a over the canonical scene text: stable across runs and builds.
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char ch : scene.canonicalJson) h = (h ^ ch) * 1099511628211ull;
-  return "2.25." + std::to_string(mix(h));
+  // Over the canonical scene text: stable across runs and builds.
+  return "2.25." + std::to_string(mix(dicom::fnv1a(scene.canonicalJson)));
 }
 
 PhantomResult simulatePhantom(const Scene& scene, Progress& progress, const SimulateOptions& options) {

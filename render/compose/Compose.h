@@ -102,7 +102,6 @@ public:
   std::size_t queued() const { return frames_.size(); }
   std::size_t resets() const { return resets_; }
   const ComposeSettings& settings() const { return settings_; }
-  bool usesOpenCL() const { return backend_ == Backend::OpenCL; }
 
 private:
   ComposeSettings settings_;

@@ -77,10 +77,7 @@ public:
   FramePipeline& operator=(const FramePipeline&) = delete;
 
   StudyInputs& study() { return *study_; }
-  Backend rayCastBackend() const { return rayCast_; }  // resolved: OpenCL or Reference
-  Backend composeBackend() const { return compose_; }
   std::string backendDescription() const;             // the device, or "double-precision reference"
-  const ComposeSettings& composeSettings() const { return settings_; }
   void setComposeSettings(ComposeSettings s);         // the cycle starts again
   // Interactive use (the viewer): a design whose kernel is not built yet is
   // cast by the ray caster's interpreter meanwhile (OpenCLRayCaster).

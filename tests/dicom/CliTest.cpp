@@ -249,8 +249,8 @@ TEST(Cli, AnonymiseNamesWhatItLeftOutAndWritesAllOrNothing) {
   EXPECT_FALSE(fs::exists(dir.path / "anon2"));
 }
 
-// Options that take numbers refuse anything else in one line, exit 2 (a
-// non-number once aborted the program, and "1e3" was read as 1).
+// Options that take numbers refuse anything else in one line, exit 2: a
+// word, and "1e3" (which must not be read as 1).
 TEST(Cli, SizeAndPhaseTakeWholeNumbersOrAreRefused) {
   ScratchDir dir;
   const std::string out = " --out " + shellQuote((dir.path / "f.png").string());

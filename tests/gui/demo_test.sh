@@ -22,8 +22,10 @@ headless, window = sys.argv[1], sys.argv[2]
 img = cv2.imread(headless)
 assert img is not None, headless
 h, w = img.shape[:2]
-# Below each tile's caption (its top 30 rows), which alone lights about 1000-1800 pixels.
-tiles = [cv2.cvtColor(img[qy * h // 2 + 30:(qy + 1) * h // 2, qx * w // 2:(qx + 1) * w // 2], cv2.COLOR_BGR2GRAY) > 40
+# Each tile's volume: within its annotations (the design and phase above, the
+# scale bar, label and research mark below, the colour bar at the right).
+th, tw = h // 2, w // 2
+tiles = [cv2.cvtColor(img[qy * th + th // 8:(qy + 1) * th - th // 7, qx * tw:(qx + 1) * tw - tw // 8], cv2.COLOR_BGR2GRAY) > 40
          for qy in range(2) for qx in range(2)]
 names = ["I", "gI", "mu", "mu*I"]
 for name, lit in zip(names[:2], tiles[:2]):

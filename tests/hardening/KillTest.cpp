@@ -32,7 +32,6 @@ std::string bytesOf(const fs::path& p) {
 
 std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
 
-// FNV-1a of a file's bytes, as the cache records it (hex).
 // The checksum the cache records, computed here from the file's bytes by libxxhash itself.
 std::string xxh3(const std::string& bytes) {
   const std::uint64_t h = XXH3_64bits(bytes.data(), bytes.size());
