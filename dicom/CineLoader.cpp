@@ -214,10 +214,12 @@ Cine4D loadCine(const SeriesScan& series, Progress& progress, const LoadOptions&
 std::string explainNoCine(const ScanResult& scan) {
   if (scan.series.empty()) {
     std::string s = scan.root.string() + " holds no DICOM image series";
-    if (!scan.problems.empty()) s += " (" + std::to_string(scan.problems.size()) + " files were refused; e.g. " +
-                                      scan.problems.front().path.string() + " " + scan.problems.front().reason + ")";
+    if (scan.problems.size() == 1) s += ": its one file was refused: " + scan.problems.front().path.string() + " " + scan.problems.front().reason;
+    else if (!scan.problems.empty())
+      s += " (" + std::to_string(scan.problems.size()) + " files were refused; e.g. " + scan.problems.front().path.string() + " " +
+           scan.problems.front().reason + ")";
     else if (scan.filesExamined == 0) s += " (the folder is empty)";
-    return s + ".";
+    return s.back() == '.' ? s : s + ".";
   }
   // Files refused on the way (damaged, not DICOM) are often why a stack
   // has a gap: the first of them is named beside the stack's problem.

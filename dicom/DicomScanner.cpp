@@ -363,16 +363,26 @@ namespace {
 
 // `text` through `withhold` with the patient name, ID and birth date of
 // `file`; `text` itself when the file cannot be read.
+// The patient name, ID and birth date of `file`, as far as it could be read:
+// a file cut short or damaged further on still holds its patient module.
+bool readIdentity(const fs::path& file, std::string& name, std::string& id, std::string& birthDate) {
+  try {
+    ensureDicomCodecsRegistered();  // which also quiets DCMTK's log
+    DcmFileFormat ff;
+    loadDicomFile(ff, file, kScanMaxReadLength);
+    DcmDataset* ds = ff.getDataset();
+    if (!ds) return false;
+    name = str(ds, DCM_PatientName), id = str(ds, DCM_PatientID), birthDate = str(ds, DCM_PatientBirthDate);
+    return !name.empty() || !id.empty() || !birthDate.empty();
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
 template <class Withhold>
 std::string withIdentityOf(const fs::path& file, const std::string& text, Withhold withhold) {
-  try {
-    DcmFileFormat ff;
-    if (loadDicomFile(ff, file, kScanMaxReadLength).bad()) return text;
-    DcmDataset* ds = ff.getDataset();
-    return withhold(text, str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate));
-  } catch (const std::exception&) {
-    return text;
-  }
+  std::string name, id, birthDate;
+  return readIdentity(file, name, id, birthDate) ? withhold(text, name, id, birthDate) : text;
 }
 
 } // namespace
@@ -382,20 +392,21 @@ std::string withholdIdentityOf(const fs::path& file, const std::string& text) { 
 std::string withholdIdentityWithinOf(const fs::path& file, const std::string& sentence) { return withIdentityOf(file, sentence, withholdIdentityWithin); }
 
 IdentityWithholder::IdentityWithholder(const ScanResult& scan) {
-  for (const auto& s : scan.series) {
-    if (s.images.empty()) continue;
-    try {
-      DcmFileFormat ff;
-      if (loadDicomFile(ff, s.images.front().path, kScanMaxReadLength).bad()) continue;
-      DcmDataset* ds = ff.getDataset();
-      Identity i{str(ds, DCM_PatientName), str(ds, DCM_PatientID), str(ds, DCM_PatientBirthDate)};
-      if (i.name.empty() && i.id.empty() && i.birthDate.empty()) continue;
-      if (std::none_of(identities_.begin(), identities_.end(),
-                       [&](const Identity& o) { return o.name == i.name && o.id == i.id && o.birthDate == i.birthDate; }))
-        identities_.push_back(std::move(i));
-    } catch (const std::exception&) {
-    }
-  }
+  auto add = [&](const fs::path& file) {
+    Identity i;
+    if (!readIdentity(file, i.name, i.id, i.birthDate)) return;
+    if (std::none_of(identities_.begin(), identities_.end(),
+                     [&](const Identity& o) { return o.name == i.name && o.id == i.id && o.birthDate == i.birthDate; }))
+      identities_.push_back(std::move(i));
+  };
+  for (const auto& s : scan.series)
+    if (!s.images.empty()) add(s.images.front().path);
+  // Refused files, damaged past their patient module, may be of a patient
+  // no series holds (a study whose every file is cut short): the first of
+  // them in each folder.
+  std::set<fs::path> folders;
+  for (const auto& p : scan.problems)
+    if (folders.size() < 64 && folders.insert(p.path.parent_path()).second) add(p.path);
 }
 
 std::string IdentityWithholder::operator()(const std::string& sentence) const {

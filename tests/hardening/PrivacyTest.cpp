@@ -99,6 +99,15 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   const fs::path cut = broken / ("QXID7731_" + written.files[5].filename().string());
   fs::resize_file(cut, fs::file_size(cut) / 2);
   const std::string brokenIn = quoted(broken.parent_path());
+  // A study whose every file is cut short, in a folder named by the ID: no
+  // series is left to tell whose it is but the damaged files themselves.
+  const fs::path allCut = dir.path / "input-cut" / "QXID7731";
+  fs::create_directories(allCut);
+  for (std::size_t i = 0; i < 3; ++i) {
+    const fs::path f = allCut / written.files[i].filename();
+    fs::copy_file(written.files[i], f);
+    fs::resize_file(f, fs::file_size(f) / 2);
+  }
   for (const auto& [name, command, expected] : std::vector<std::tuple<std::string, std::string, std::string>>{
            {"process-broken", bin + " process " + quoted(broken.parent_path()) + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "broken"), "2\n"},
            {"batch-broken", bin + " batch " + quoted(dir.path / "input-broken") + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "cohort-broken"),
@@ -109,7 +118,9 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
            {"info-load-broken", bin + " info --load " + brokenIn, "2\n"},
            {"render-broken", bin + " render " + brokenIn + " --size 96 96 --out " + quoted(out / "broken.png"), "2\n"},
            {"flow-broken", bin + " flow " + brokenIn + " --out " + quoted(out / "broken-flow"), "2\n"},
-           {"export-broken", bin + " export " + brokenIn + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "broken.mp4"), "2\n"}}) {
+           {"export-broken", bin + " export " + brokenIn + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "broken.mp4"), "2\n"},
+           {"render-cut", bin + " render " + quoted(allCut) + " --size 96 96 --out " + quoted(out / "cut.png"), "2\n"},
+           {"process-cut", bin + " process " + quoted(allCut) + " --design fig3a-intensity --size 96 96 --out " + quoted(out / "cut"), "2\n"}}) {
     const fs::path log = logs / (name + ".log");
     const auto [rc, output] = runCommand(env + command + " > " + quoted(log) + " 2>&1; echo $?");
     EXPECT_EQ(output, expected) << name << ":\n" << bytesOf(log);
@@ -117,6 +128,7 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   for (const char* name : {"info-broken", "info-json-broken", "info-load-broken", "render-broken", "flow-broken", "export-broken"})
     EXPECT_NE(bytesOf(logs / (std::string(name) + ".log")).find("(withheld)/(withheld)"), std::string::npos)
         << name << " does not name the refused files:\n" << bytesOf(logs / (std::string(name) + ".log"));
+  EXPECT_NE(bytesOf(logs / "render-cut.log").find("input-cut/(withheld)/"), std::string::npos) << bytesOf(logs / "render-cut.log");
   ASSERT_TRUE(fs::exists(out / "broken" / "summary.json"));
   EXPECT_NE(bytesOf(out / "broken" / "summary.json").find("(withheld)"), std::string::npos) << bytesOf(out / "broken" / "summary.json");
 
@@ -133,7 +145,7 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   for (const auto& e : fs::recursive_directory_iterator(dir.path)) {
     if (!e.is_regular_file()) continue;
     const auto rel = e.path().lexically_relative(dir.path);
-    if (*rel.begin() == "input" || *rel.begin() == "input-broken" || *rel.begin() == "pocl") continue;  // the studies themselves, and PoCL's kernel binaries
+    if (*rel.begin() == "input" || *rel.begin() == "input-broken" || *rel.begin() == "input-cut" || *rel.begin() == "pocl") continue;  // the studies themselves, and PoCL's kernel binaries
     const std::string content = bytesOf(e.path());
     ++files, bytes += content.size();
     for (const char* secret : kSecrets) {
