@@ -248,15 +248,21 @@ std::vector<std::string> builtInSceneNames() {
 Scene loadScene(const std::string& pathOrName) {
   if (auto text = resources::find("scenes/" + pathOrName + ".json"); text && !std::filesystem::exists(pathOrName))
     return parseScene(*text, "scenes/" + pathOrName + ".json");
-  std::ifstream in(pathOrName, std::ios::binary);
-  if (!in) {
+  std::error_code ec;
+  const auto status = std::filesystem::status(pathOrName, ec);
+  if (!std::filesystem::exists(status)) {
     std::string names;
     for (const auto& n : builtInSceneNames()) names += (names.empty() ? "" : ", ") + n;
     throw SceneError(pathOrName + ": no such scene file, and not a built-in scene (" + names + ").");
   }
-  std::error_code ec;
-  if (std::filesystem::file_size(pathOrName, ec) > (1u << 20))
-    throw SceneError(pathOrName + ": larger than 1 MiB, which no scene is; refused.");
+  // Only a regular file is read: a FIFO or a device would block or never end.
+  if (std::filesystem::is_directory(status)) throw SceneError(pathOrName + ": a folder, not a scene file (a scene is a JSON file); refused.");
+  if (!std::filesystem::is_regular_file(status))
+    throw SceneError(pathOrName + ": neither a folder nor a regular file (a FIFO, a device or a socket); refused.");
+  const auto size = std::filesystem::file_size(pathOrName, ec);
+  if (!ec && size > (1u << 20)) throw SceneError(pathOrName + ": larger than 1 MiB, which no scene is; refused.");
+  std::ifstream in(pathOrName, std::ios::binary);
+  if (!in || ec) throw SceneError(pathOrName + ": cannot be read.");
   std::stringstream ss;
   ss << in.rdbuf();
   return parseScene(ss.str(), pathOrName);

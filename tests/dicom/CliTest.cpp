@@ -14,6 +14,8 @@
 #include <fstream>
 #include <regex>
 
+#include <sys/stat.h>
+
 using namespace motiontf;
 using namespace motiontf::test;
 namespace fs = std::filesystem;
@@ -129,6 +131,26 @@ TEST(Cli, PhantomWritesSeriesAndTruthThatInfoReads) {
   EXPECT_EQ(rc4, 2);
   EXPECT_NE(bad.find("'anatomy.leftVentricle.ejectionFraction' must be a number"), std::string::npos) << bad;
   EXPECT_FALSE(fs::exists(dir.path / "x"));
+}
+
+// What is neither a folder nor a regular file (a FIFO would block the read
+// for ever, a device never end) is refused in one sentence, as is a folder
+// given where a scene file must be.
+TEST(Cli, AFifoADeviceOrAFolderForASceneIsRefused) {
+  ScratchDir dir;
+  const fs::path fifo = dir.path / "fifo";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  for (const std::string& args : {"render " + shellQuote(fifo.string()) + " --size 64 64 --out " + shellQuote((dir.path / "a.png").string()),
+                                  "export " + shellQuote(fifo.string()) + " --design fig3a-intensity --out " + shellQuote((dir.path / "a.mp4").string()),
+                                  std::string("render /dev/null --out ") + shellQuote((dir.path / "b.png").string())}) {
+    auto [rc, out] = runCommand("timeout 60 " + shellQuote(MOTIONTF_BINARY) + " " + args + " 2>&1");
+    EXPECT_EQ(rc, 2) << args << ": " << out;
+    EXPECT_NE(out.find("neither a folder nor a regular file"), std::string::npos) << out;
+    EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  }
+  auto [rc, out] = motiontfCli("phantom " + shellQuote(dir.path.string()) + " --out " + shellQuote((dir.path / "ph").string()));
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("a folder, not a scene file"), std::string::npos) << out;
 }
 
 // In a log (stderr not a terminal) progress comes as whole lines, a few a
