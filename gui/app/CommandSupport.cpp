@@ -106,9 +106,17 @@ int refusingBadInput(const std::function<int()>& body) {
 
 void requireNewFolder(const std::filesystem::path& out) {
   std::error_code ec;
+  if (std::filesystem::exists(out, ec) && !std::filesystem::is_directory(out, ec))
+    throw std::invalid_argument(out.string() + " is a file, not a folder; choose a new folder.");
   if (std::filesystem::exists(out, ec) && !std::filesystem::is_empty(out, ec))
     throw std::invalid_argument(out.string() + " already exists and is not empty; choose a new folder.");
   requireWritableFolderFor(out, true);
+}
+
+void requireNewFile(const std::filesystem::path& out) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(out, ec)) throw std::invalid_argument(out.string() + " is a folder; give the name of a file.");
+  requireWritableFolderFor(out);
 }
 
 void requireWritableFolderFor(const std::filesystem::path& outAsGiven, bool outIsFolder) {

@@ -32,6 +32,10 @@ void requireWritableFolderFor(const std::filesystem::path& out, bool outIsFolder
 // An output folder to be made whole: refused (std::invalid_argument) when it
 // exists and is not empty, or cannot be made (requireWritableFolderFor).
 void requireNewFolder(const std::filesystem::path& out);
+// An output file: refused (std::invalid_argument) when a folder has its
+// name, or its folder cannot take it (requireWritableFolderFor). A file of
+// that name is replaced whole.
+void requireNewFile(const std::filesystem::path& out);
 
 // Progress on stderr. On a terminal, one line that rewrites itself ("what
 // NN%"), `width` characters of `what` wide; elsewhere (a log, a pipe,

@@ -38,11 +38,8 @@ int runExport(const ExportArgs& a) {
     }
     o.validate();
     // An unknown format, or a folder that cannot take the loop, is refused before any work.
-    const bool frames = render::loopFormatFor(a.out) == render::LoopFormat::PngFrames;
-    requireWritableFolderFor(a.out, frames);
-    std::error_code ec;
-    if (frames && std::filesystem::exists(a.out, ec) && !std::filesystem::is_empty(a.out, ec))
-      throw std::invalid_argument(a.out.string() + " already exists and is not empty; choose a new folder for the frames.");
+    if (render::loopFormatFor(a.out) == render::LoopFormat::PngFrames) requireNewFolder(a.out);
+    else requireNewFile(a.out);
     Progress progress = progressLine();
     CancelOnSignals cancelOnSignals(progress);
     HeadlessGui headless;

@@ -270,6 +270,11 @@ int runProcess(const ProcessArgs& a) {
   try {
     const Request r = request(a);
     ext = r.ext, designs = r.designs, base = r.base;
+    // An input that names nothing (a mistyped folder) is such a request too.
+    const auto scenes = phantom::builtInSceneNames();
+    if (!fs::exists(a.input, ec) && std::find(scenes.begin(), scenes.end(), a.input) == scenes.end())
+      throw std::invalid_argument(a.input + ": no such folder or file");
+    requireWritableFolderFor(out, true);
   } catch (const std::exception& e) {
     std::cerr << "motiontf: " << e.what() << " (" << out.string() << " was left as it was)\n";
     return kProcessBadInput;

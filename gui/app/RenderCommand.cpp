@@ -35,12 +35,9 @@ int runRender(const RenderArgs& a) {
     if (a.width < 1 || a.height < 1 || a.width > 16384 || a.height > 16384) throw std::invalid_argument("--size must be 1 to 16384 pixels per side");
     if (a.out.empty() == a.cineOut.empty()) throw std::invalid_argument("give either --out FRAME.png or --cine FOLDER");
     if (!a.out.empty() && a.out.extension() != ".png") throw std::invalid_argument(a.out.string() + ": the image is written as PNG; name it *.png");
-    if (a.out.empty()) requireWritableFolderFor(a.cineOut, true);
-    else requireWritableFolderFor(a.out);
-    if (!a.motionOut.empty()) requireWritableFolderFor(a.motionOut);
-    std::error_code ec0;
-    if (!a.cineOut.empty() && fs::exists(a.cineOut, ec0) && !fs::is_empty(a.cineOut, ec0))
-      throw std::invalid_argument(a.cineOut.string() + " already exists and is not empty; choose a new folder");
+    if (a.out.empty()) requireNewFolder(a.cineOut);
+    else requireNewFile(a.out);
+    if (!a.motionOut.empty()) requireNewFile(a.motionOut);
     render::ComposeSettings cs;
     cs.history = a.history;
     cs.chain = !a.noChain;

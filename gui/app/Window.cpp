@@ -244,6 +244,12 @@ int runWindow(const WindowArgs& a) {
       return 2;
     }
     const std::filesystem::path out = a.demoImage.empty() ? std::filesystem::path("motiontf-demo.png") : a.demoImage;
+    try {
+      requireNewFile(out);  // before the phantom and its motion, not after
+    } catch (const std::invalid_argument& e) {
+      std::fprintf(stderr, "motiontf: %s\n", e.what());
+      return 2;
+    }
     return renderDemoHeadless(out);
   }
   askForShortTimeSlices();  // before Qt and the GL driver start their threads from this one

@@ -153,6 +153,43 @@ TEST(Cli, AFifoADeviceOrAFolderForASceneIsRefused) {
   EXPECT_NE(out.find("a folder, not a scene file"), std::string::npos) << out;
 }
 
+// An output that cannot be what it must (a folder where a file goes, a file
+// where a folder goes) is refused in one sentence, exit 2, before any work;
+// and an input that names nothing leaves a finished result as it was.
+TEST(Cli, OutputsOfTheWrongKindAreRefusedBeforeAnyWork) {
+  ScratchDir dir;
+  fs::create_directories(dir.path / "dir.mp4");
+  std::ofstream(dir.path / "empty");
+  const std::string d = shellQuote(dir.path.string()) + "/";
+  for (const auto& [args, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"export clean --design fig3a-intensity --size 64 64 --out " + d + "dir.mp4", "dir.mp4 is a folder; give the name of a file."},
+           {"render clean --size 64 64 --out " + d + "a.png --motion-out " + d + "dir.mp4", "dir.mp4 is a folder; give the name of a file."},
+           {"flow clean --out " + d + "empty", "empty is a file, not a folder; choose a new folder."},
+           {"phantom clean --out " + d + "empty", "empty is a file, not a folder; choose a new folder."},
+           {"batch " + d + "dir.mp4 --design fig3a-intensity --out " + d + "empty", "empty is a file, not a folder for the studies' results"},
+           {"render clean --size 64 64 --cine " + d + "empty", "empty is a file, not a folder; choose a new folder."}}) {
+    auto [rc, out] = motiontfCli(args);
+    EXPECT_EQ(rc, 2) << args << ": " << out;
+    EXPECT_NE(out.find(expected), std::string::npos) << args << ": " << out;
+    EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << args << ": " << out;  // no progress: refused before the work
+  }
+  auto [rcDemo, demo] = runCommand("env -u DISPLAY -u WAYLAND_DISPLAY " + shellQuote(MOTIONTF_BINARY) + " --demo --demo-image " + d + "no-such/demo.png 2>&1");
+  EXPECT_EQ(rcDemo, 2) << demo;
+  EXPECT_EQ(std::count(demo.begin(), demo.end(), '\n'), 1) << demo;
+
+  // A finished result, then the same --out with a mistyped input: left as it was.
+  const std::string scene = d + "small.json";
+  std::ofstream(dir.path / "small.json") << R"({"grid":{"size":[48,40,4],"spacingMm":[5,5,20],"phases":4}})";
+  auto [rc1, first] = motiontfCli("process " + scene + " --design fig3a-intensity --size 64 64 --out " + d + "result");
+  ASSERT_EQ(rc1, 0) << first;
+  const auto before = fs::last_write_time(dir.path / "result" / "summary.json");
+  auto [rc2, typo] = motiontfCli("process " + d + "smal.json --design fig3a-intensity --size 64 64 --out " + d + "result");
+  EXPECT_EQ(rc2, 2) << typo;
+  EXPECT_NE(typo.find("no such folder or file"), std::string::npos) << typo;
+  EXPECT_TRUE(fs::exists(dir.path / "result" / ".motiontf-done.json"));
+  EXPECT_EQ(fs::last_write_time(dir.path / "result" / "summary.json"), before);
+}
+
 // In a log (stderr not a terminal) progress comes as whole lines, a few a
 // stage, never as a line that rewrites itself with carriage returns.
 TEST(Cli, ProgressInALogIsWholeLines) {
