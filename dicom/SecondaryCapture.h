@@ -20,7 +20,7 @@ struct SecondaryCaptureInfo {
   std::string seriesDescription;         // e.g. the designs shown
   std::vector<double> frameTimesMs;      // per frame, from the start of the loop (ascending)
   bool burnedInAnnotation = true;
-  std::string deidentificationMethod = "motiontf export: rendered pixels only; PS3.15 E basic profile (no source attributes copied)";
+  std::string deidentificationMethod = "rendered pixels only; no source attributes (PS3.15 E basic)";  // LO: 64 characters at most
 };
 
 // frames: 3 bytes per pixel, top row first, width x height each.

@@ -27,7 +27,7 @@ void LoopOptions::validate() const {
   if (tiles.size() != 1 && tiles.size() != 2 && tiles.size() != 4) bad("give 1, 2 or 4 designs (side by side, or 2 x 2)");
   if (width < 16 || height < 16 || width > 7680 || height > 4320) bad("the size must be 16 x 16 to 7680 x 4320 pixels");
   if (beats < 1 || beats > 100) bad("beats must be 1 to 100");
-  if (!(fps >= 0 && fps <= 240)) bad("the frame rate must be up to 240 frames per second");
+  if (!(fps == 0 || (fps >= 0.1 && fps <= 240))) bad("the frame rate must be 0.1 to 240 frames per second (or 0, real time)");
   if (!(slowdown > 0 && slowdown <= 100)) bad("the slow-down factor must be in (0, 100]");
   compose.validate();
 }
@@ -131,6 +131,8 @@ void refuseLoopThatCannotFit(const LoopOptions& o, std::size_t phases, const fs:
   const double gib = double(std::uint64_t(1) << 30);
   const std::uint64_t sheet = 3ull * std::uint64_t(o.width) * std::uint64_t(o.height);
   const bool dicom = format == render::LoopFormat::DicomSecondaryCapture;
+  if (dicom && (o.fps > 0 || o.slowdown != 1))
+    throw std::invalid_argument(out.string() + ": a DICOM loop keeps the acquisition's own frame times; a frame rate or slow-down is for video and PNG loops");
   if (dicom && sheet * total > 0xFFFFFFF0ull) {
     char b[300];
     std::snprintf(b, sizeof b, "%s: %zu frames of %d x %d are %.1f GiB, too large for one DICOM object (4 GiB); use fewer beats or a smaller size",

@@ -7,6 +7,7 @@
 // intact; Ctrl-C leaves nothing behind.
 #include "FramePipeline.h"
 #include "MotionCache.h"
+#include "SecondaryCapture.h"
 #include "StudyInput.h"
 #include "TestData.h"
 
@@ -195,6 +196,8 @@ TEST(Export, TheDicomSecondaryCapturePassesDciodvfyAndCarriesNoIdentity) {
   EXPECT_NE(d.find("[RGB]"), std::string::npos) << d;
   const std::string all = runCommand(std::string(MOTIONTF_DCMDUMP) + " " + shellQuote(dcm.string()) + " 2>&1").second;
   for (const char* gone : {"(0010,0030) DA [", "(0008,0020) DA [", "(0008,0050) SH [", "(0008,0080)", "(0008,0090) PN ["}) EXPECT_EQ(all.find(gone), std::string::npos) << gone;
+  // The de-identification method whole (an LO holds 64 characters: a longer text was cut mid-word).
+  EXPECT_NE(all.find("[" + dicom::SecondaryCaptureInfo{}.deidentificationMethod + "]"), std::string::npos) << all;
 }
 
 TEST(Export, ARealSeriesIdentityLeavesNoByteInAnyFormat) {
@@ -322,6 +325,16 @@ TEST(Export, BadRequestsAreRefusedInOneSentence) {
     EXPECT_NE(out.find("not writable"), std::string::npos) << out;
   }
   fs::permissions(dir.path / "ro", fs::perms::owner_all);
+  // Frame rates: 0.1 to 240, or real time; none for DICOM, whose frame times are the acquisition's.
+  for (const char* fps : {"0.0001", "-2", "241"}) {
+    std::tie(rc, out) = runCommand(exportCmd(std::string("clean --design fig3a-intensity --no-chain --fps ") + fps + " --out " + shellQuote((dir.path / "r.mp4").string())));
+    EXPECT_EQ(rc, 2) << fps << ": " << out;
+    EXPECT_NE(out.find("the frame rate must be 0.1 to 240 frames per second"), std::string::npos) << fps << ": " << out;
+  }
+  std::tie(rc, out) = runCommand(exportCmd("clean --design fig3a-intensity --no-chain --fps 2 --out " + shellQuote((dir.path / "r.dcm").string())));
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("keeps the acquisition's own frame times"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(dir.path / "r.dcm"));
 }
 
 int main(int argc, char** argv) {
