@@ -190,6 +190,12 @@ public:
     return sheet;
   }
 
+  std::string fallbackReason() const {
+    for (const auto& p : pipelines_)
+      if (!p->fallbackReason().empty()) return p->fallbackReason();
+    return {};
+  }
+
 private:
   std::shared_ptr<render::StudyInputs> study_;
   const LoopOptions& o_;
@@ -264,6 +270,7 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   progress.report(1.0, "written");
   res.frames = total;
   res.castSeconds = castSeconds;
+  res.fallbackReason = sheets.fallbackReason();
   res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   return res;
 }

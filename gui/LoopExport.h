@@ -55,6 +55,7 @@ struct LoopResult {
   double fps = 0;               // as written
   int width = 0, height = 0;    // as encoded (video pads odd sizes)
   double seconds = 0, castSeconds = 0;  // all of it; the frame pipeline's share
+  std::string fallbackReason;           // why the CPU reference made frames instead of the OpenCL device, if it did
 };
 
 // Throws std::invalid_argument (bad options, unknown format), std::runtime_error

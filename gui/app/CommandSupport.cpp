@@ -80,6 +80,12 @@ Progress::Callback progressPrinter(int width) {
 
 Progress progressLine() { return Progress(progressPrinter()); }
 
+std::string fallbackSentence(const std::string& given) {
+  std::string reason = given;
+  while (!reason.empty() && (reason.back() == '.' || reason.back() == ' ')) reason.pop_back();
+  return "motiontf: " + reason + "; the CPU reference made the frames instead.";
+}
+
 void endProgressLine() {
   if (progressLineOpen.exchange(false)) std::fprintf(stderr, "\n");
 }

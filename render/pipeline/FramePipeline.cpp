@@ -90,7 +90,7 @@ std::string settingsKey(const RenderSettings& s) {
 } // namespace
 
 FramePipeline::FramePipeline(std::shared_ptr<StudyInputs> study, Backend backend, ComposeSettings compose)
-    : study_(std::move(study)), rayCast_(resolveRayCast(backend)), compose_(composeOnOpenCL(backend) ? Backend::OpenCL : Backend::Reference),
+    : study_(std::move(study)), automatic_(backend == Backend::Auto), rayCast_(resolveRayCast(backend)), compose_(composeOnOpenCL(backend) ? Backend::OpenCL : Backend::Reference),
       settings_(std::move(compose)) {
   if (!study_) throw std::invalid_argument("FramePipeline: no study");
   settings_.validate();
@@ -114,15 +114,36 @@ void FramePipeline::setComposeSettings(ComposeSettings s) {
   cycle_ = FrameCycle();
 }
 
+template <class OnDevice, class OnHost>
+auto FramePipeline::onDeviceOrReference(Backend& which, OnDevice onDevice, OnHost onHost) {
+  if (which == Backend::OpenCL) {
+    try {
+      return onDevice();
+    } catch (const ocl::OpenCLError& e) {
+      if (!automatic_) throw;
+      fellBack_ = e.what();
+      which = Backend::Reference;
+      caster_.reset(), volumeKey_.clear(), designKey_.clear();
+    }
+  }
+  return onHost();
+}
+
 FrameBuffers FramePipeline::raycast(const View& view, std::size_t phase) {
   const AttributeSet uses = view.design.attributes() | (view.settings.shading ? AttributeSet(tf::UsesI) : 0u);
   const auto motion = study_->motion();
   if ((uses & kMotionAttributes) && !motion)
     throw std::invalid_argument("the design '" + view.design.name + "' reads motion (mu, gmu or ev), but no motion was computed for this study; compute the flow first");
-  if (rayCast_ == Backend::Reference) {
-    const FrameVolumes fv = study_->volumes(phase, uses);
-    return raycastReference(view.design, fv.inputs(), view.camera, view.settings);
-  }
+  return onDeviceOrReference(
+      rayCast_, [&] { return raycastOnDevice(view, phase, uses); },
+      [&] {
+        const FrameVolumes fv = study_->volumes(phase, uses);
+        return raycastReference(view.design, fv.inputs(), view.camera, view.settings);
+      });
+}
+
+FrameBuffers FramePipeline::raycastOnDevice(const View& view, std::size_t phase, AttributeSet uses) {
+  const auto motion = study_->motion();
   // The volumes stay on the device while only the design changes and reads
   // the same attributes (curve, colour map and most expression edits).
   const std::string volumeKey =
@@ -183,6 +204,19 @@ void FramePipeline::castMissing(const View& view, std::size_t phase, int back) {
 ComposedFrame FramePipeline::frame(const View& view, std::size_t phase, bool castHistory) {
   selectCycle(view);
   if (!cycle_.cached(phase)) castMissing(view, phase, castHistory ? cycle_.fullHistory() - 1 : 0);
+  if (compose_ == Backend::OpenCL) {
+    try {
+      return *cycle_.compose(phase);
+    } catch (const ocl::OpenCLError& e) {
+      if (!automatic_) throw;
+      // The cycle again with the reference compose, its frames cast anew.
+      fellBack_ = e.what();
+      compose_ = Backend::Reference;
+      cycle_ = FrameCycle();
+      selectCycle(view);
+      castMissing(view, phase, castHistory ? cycle_.fullHistory() - 1 : 0);
+    }
+  }
   return *cycle_.compose(phase);
 }
 

@@ -78,6 +78,9 @@ public:
 
   StudyInputs& study() { return *study_; }
   std::string backendDescription() const;             // the device, or "double-precision reference"
+  // Why the CPU reference took over from the OpenCL device (Auto only),
+  // or empty while the device does the work it was given.
+  const std::string& fallbackReason() const { return fellBack_; }
   void setComposeSettings(ComposeSettings s);         // the cycle starts again
   // Interactive use (the viewer): a design whose kernel is not built yet is
   // cast by the ray caster's interpreter meanwhile (OpenCLRayCaster).
@@ -106,10 +109,19 @@ public:
 
 private:
   void selectCycle(const View& view);
+  FrameBuffers raycastOnDevice(const View& view, std::size_t phase, AttributeSet uses);
   // Casts the phases from `back` before `phase` up to it that the cycle lacks.
   void castMissing(const View& view, std::size_t phase, int back);
 
+  // On the device, else the reference: an OpenCL error the device gives
+  // (short of memory, a kernel that will not build) hands the pipeline over
+  // to the reference for good, where the backend was Auto.
+  template <class OnDevice, class OnHost>
+  auto onDeviceOrReference(Backend& which, OnDevice onDevice, OnHost onHost);
+
   std::shared_ptr<StudyInputs> study_;
+  bool automatic_;
+  std::string fellBack_;
   Backend rayCast_, compose_;
   ComposeSettings settings_;
   std::unique_ptr<OpenCLRayCaster> caster_;

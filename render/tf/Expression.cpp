@@ -118,6 +118,13 @@ Interval rangeOf(const Node& n, const std::array<Interval, kAttributeCount>& in,
   return out;
 }
 
+// The character at byte i: the whole of a UTF-8 sequence that starts there.
+std::string characterAt(const std::string& s, std::size_t i) {
+  std::size_t n = 1;
+  while (i + n < s.size() && n < 4 && (static_cast<unsigned char>(s[i + n]) & 0xC0) == 0x80) ++n;
+  return s.substr(i, n);
+}
+
 class Parser {
 public:
   explicit Parser(const std::string& t) : s_(t) {}
@@ -127,7 +134,7 @@ public:
     if (i_ >= s_.size()) throw ExpressionError(0, "the expression is empty");
     NodeP n = expr();
     skip();
-    if (i_ < s_.size()) throw ExpressionError(i_, std::string("unexpected '") + s_[i_] + "'");
+    if (i_ < s_.size()) throw ExpressionError(i_, "unexpected '" + characterAt(s_, i_) + "'");
     return n;
   }
 
@@ -250,7 +257,7 @@ private:
       }
       throw ExpressionError(p, "unknown name '" + name + "' (attributes: I, gI, mu, gmu, ev; functions: min, max, clamp, pow, lut)");
     }
-    throw ExpressionError(p, std::string("unexpected '") + c + "'");
+    throw ExpressionError(p, "unexpected '" + characterAt(s_, p) + "'");
   }
 
   const std::string& s_;

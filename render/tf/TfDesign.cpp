@@ -150,7 +150,9 @@ TfDesign parseDesign(const std::string& text, const std::string& source) {
     try {
       return Expression::parse(t);
     } catch (const ExpressionError& e) {
-      throw std::invalid_argument(source + ": " + what + " expression '" + t + "', " + e.what());
+      // A long expression is quoted by its start: the error says where.
+      const std::string quoted = t.size() > 80 ? t.substr(0, 77) + "..." : t;
+      throw std::invalid_argument(source + ": " + what + " expression '" + quoted + "', " + e.what());
     }
   };
   d.colour = expr("colour", "lut(I)", "colour");

@@ -48,8 +48,8 @@ grep -q "was left as it was" "$scratch/p6.log" || fail "the refusal did not say 
 touch "$scratch/a-file"
 "$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/a-file/out" > "$scratch/p5.log" 2>&1
 code=$?
-[ $code = 3 ] || fail "an output folder that cannot be made exited $code, not 3 (internal): $(cat "$scratch/p5.log")"
-grep -q "failed: internal" "$scratch/p5.log" || fail "the internal failure was not said: $(cat "$scratch/p5.log")"
+[ $code = 2 ] || fail "an output folder that cannot be made exited $code, not 2 (refused before any work): $(cat "$scratch/p5.log")"
+grep -q "a-file is a file, not a folder" "$scratch/p5.log" || fail "the refusal did not say why: $(cat "$scratch/p5.log")"
 mkdir -p "$scratch/foreign" && touch "$scratch/foreign/keep.txt"
 "$bin" process "$studies/heart-a/dicom" "${options[@]}" --out "$scratch/foreign" > /dev/null 2>&1
 [ $? = 2 ] && [ -f "$scratch/foreign/keep.txt" ] || fail "process replaced a folder it did not write"

@@ -175,9 +175,9 @@ TEST(RenderCli, WritesTheComposedCycle) {
 
 // A device forced small (MOTIONTF_OPENCL_MEMORY_MB) or unable to build kernels
 // (MOTIONTF_OPENCL_BUILD_OPTIONS makes every build fail in the compiler):
-// motion falls back to the CPU reference and says why; a render that needs
-// the device stops with one sentence and writes nothing. Never a crash.
-TEST(RenderCli, OpenCLAllocationAndBuildFailuresAreReportedNeverCrash) {
+// motion, frames and loops fall back to the CPU reference and say why.
+// Never a crash.
+TEST(RenderCli, OpenCLAllocationAndBuildFailuresFallBackToTheReference) {
   if (!motiontf::ocl::Context::shared()) GTEST_SKIP() << "no OpenCL device";
   ScratchDir dir;
   const auto scene = dir.path / "small.json";
@@ -197,11 +197,17 @@ TEST(RenderCli, OpenCLAllocationAndBuildFailuresAreReportedNeverCrash) {
     const auto png = dir.path / "frame.png";
     const auto [rrc, rout] = runCommand("MOTIONTF_CACHE_DIR=" + shellQuote((dir.path / "cache").string()) + " " + env + bin + " render " + in +
                                         " --size 64 64 --out " + shellQuote(png.string()) + " 2>&1");
-    EXPECT_EQ(rrc, 1) << rout;  // a failure, not a crash (that would be 128 + its signal)
-    std::string last = rout.substr(0, rout.find_last_not_of('\n') + 1);
-    last = last.substr(last.find_last_of('\n') + 1);
-    EXPECT_EQ(last.rfind("motiontf: the OpenCL ", 0), 0u) << rout;
-    EXPECT_EQ(last.back(), '.') << last;
-    EXPECT_FALSE(std::filesystem::exists(png));
+    // The frame is made all the same, by the CPU reference, and the reason is said.
+    EXPECT_EQ(rrc, 0) << rout;
+    EXPECT_NE(rout.find(env == small ? "the OpenCL device" : "could not be built"), std::string::npos) << rout;
+    EXPECT_NE(rout.find("; the CPU reference made the frames instead."), std::string::npos) << rout;
+    EXPECT_NE(rout.find("(double-precision reference)"), std::string::npos) << rout;
+    EXPECT_TRUE(std::filesystem::exists(png));
+    const auto loop = dir.path / ("loop-" + std::to_string(env.size()) + ".mp4");
+    const auto [erc, eout] = runCommand("MOTIONTF_CACHE_DIR=" + shellQuote((dir.path / "cache").string()) + " " + env + bin + " export " + in +
+                                        " --design fig3a-intensity --size 64 64 --out " + shellQuote(loop.string()) + " 2>&1");
+    EXPECT_EQ(erc, 0) << eout;
+    EXPECT_NE(eout.find("; the CPU reference made the frames instead."), std::string::npos) << eout;
+    EXPECT_TRUE(std::filesystem::exists(loop));
   }
 }

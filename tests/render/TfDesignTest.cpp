@@ -82,6 +82,9 @@ TEST(Expression, RefusesWithThePositionOfTheOffendingCharacter) {
   EXPECT_EQ(errorAt("   "), 0u);
   EXPECT_EQ(errorAt("lut(lut(I))"), 4u);  // lut takes a number
   EXPECT_EQ(errorAt("I / lut(I)"), 4u);   // no division by a colour
+  // A character past ASCII is named whole, not as its first byte.
+  EXPECT_NE(errorOf("I\u00d72").find("unexpected '\u00d7'"), std::string::npos) << errorOf("I\u00d72");
+  EXPECT_NE(errorOf("\u00b5").find("unexpected '\u00b5'"), std::string::npos) << errorOf("\u00b5");
 }
 
 TEST(Expression, RefusesDivisionsAndPowersThatCanBeInfinite) {
