@@ -86,7 +86,9 @@ void removeAbandonedTemporaries(const fs::path& targetAsGiven) {
 
 void writeFileAtomically(const fs::path& target, const std::function<bool(const fs::path&)>& write) {
   removeAbandonedTemporaries(target);
-  const fs::path tmp = temporaryBeside(target);
+  // Ending as the target does: writers that choose the format by the name (ITK's) write the right one.
+  fs::path tmp = temporaryBeside(target);
+  tmp += withoutTrailingSeparator(target).extension();
   std::error_code ec;
   bool ok = false;
   try {

@@ -18,7 +18,8 @@ std::filesystem::path temporaryBeside(const std::filesystem::path& target);
 // Both writers below call it first.
 void removeAbandonedTemporaries(const std::filesystem::path& target);
 
-// `write` fills the file at the path it is given and returns false (or
+// `write` fills the file at the path it is given (beside the target, ending
+// in its extension) and returns false (or
 // throws) on failure. Throws std::runtime_error "TARGET: could not be written ...".
 void writeFileAtomically(const std::filesystem::path& target, const std::function<bool(const std::filesystem::path&)>& write);
 

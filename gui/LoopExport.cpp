@@ -5,6 +5,7 @@
 #include "SecondaryCapture.h"
 
 #include <QFont>
+#include <QFontMetrics>
 #include <QImage>
 #include <QLinearGradient>
 #include <QPainter>
@@ -96,7 +97,29 @@ void annotate(QImage& tile, const LoopTile& t, const LoopAnnotations& a, const r
     p.drawText(QPoint(bar.left() - p.fontMetrics().horizontalAdvance("1") - margin / 2, bar.top() + px), "1");
     p.drawText(QPoint(bar.left() - p.fontMetrics().horizontalAdvance("0") - margin / 2, bar.bottom()), "0");
   }
-  const int lineY = tile.height() - margin;
+  // The footer: the label at the left, the note centred, the mark at the
+  // right, on one line where they fit side by side; where they would
+  // overlap (a narrow tile, a long note), the note and then the mark each
+  // take a line of their own above it, and the scale bar sits above those.
+  const QFontMetrics fm = p.fontMetrics();
+  const QString labelText = a.label ? QString::fromStdString(label) : QString(), note = QString::fromStdString(a.note).simplified(),
+                markText = a.researchMark ? QString("RESEARCH USE ONLY") : QString();
+  const int gap = px, width = area.width(), wl = fm.horizontalAdvance(labelText), wn = fm.horizontalAdvance(note), wm = fm.horizontalAdvance(markText);
+  const bool markBeside = markText.isEmpty() || labelText.isEmpty() || wl + gap + wm <= width;
+  const int halfFree = (width - wn) / 2;
+  const bool noteBeside = note.isEmpty() || (markBeside && halfFree >= (labelText.isEmpty() ? 0 : wl + gap) && halfFree >= (markText.isEmpty() ? 0 : wm + gap));
+  int rows = 0;
+  auto row = [&](int r) { return area.adjusted(0, 0, 0, -r * fm.lineSpacing()); };
+  if (!labelText.isEmpty()) p.drawText(row(0), Qt::AlignLeft | Qt::AlignBottom, labelText);
+  if (!markText.isEmpty()) {
+    const int r = markBeside ? 0 : ++rows;
+    p.drawText(row(r), Qt::AlignRight | Qt::AlignBottom, markText);
+  }
+  if (!note.isEmpty()) {
+    const int r = noteBeside ? 0 : ++rows;
+    p.drawText(row(r), Qt::AlignHCenter | Qt::AlignBottom, fm.elidedText(note, Qt::ElideRight, width));
+  }
+  const int lineY = tile.height() - margin - rows * fm.lineSpacing();
   if (a.scaleBar) {
     // A real ruler: its length is true at the focal plane (the grid's centre).
     const double ppm = render::pixelsPerMm(cam, render::gridCentre(grid));
@@ -109,9 +132,6 @@ void annotate(QImage& tile, const LoopTile& t, const LoopAnnotations& a, const r
       p.drawText(QPoint(margin, y - px / 2), QString("%1 mm").arg(mm, 0, 'g', 3));
     }
   }
-  if (a.label) p.drawText(area, Qt::AlignLeft | Qt::AlignBottom, QString::fromStdString(label));
-  if (!a.note.empty()) p.drawText(area, Qt::AlignHCenter | Qt::AlignBottom, QString::fromStdString(a.note));
-  if (a.researchMark) p.drawText(area, Qt::AlignRight | Qt::AlignBottom, "RESEARCH USE ONLY");
 }
 
 } // namespace

@@ -35,4 +35,19 @@ void writeDisplacementMha(const MotionField4D& f, std::size_t t, const std::file
   w->Update();
 }
 
+void writeScreenMotionMha(const float* xy, std::size_t width, std::size_t height, const std::filesystem::path& path) {
+  using Image = itk::Image<itk::Vector<float, 2>, 2>;
+  auto img = Image::New();
+  Image::SizeType size;
+  size[0] = width, size[1] = height;
+  img->SetRegions(Image::RegionType(size));
+  img->Allocate();
+  for (std::size_t i = 0; i < width * height; ++i)
+    for (unsigned k = 0; k < 2; ++k) img->GetBufferPointer()[i][k] = xy[2 * i + k];
+  auto w = itk::ImageFileWriter<Image>::New();
+  w->SetInput(img);
+  w->SetFileName(path.string());
+  w->Update();
+}
+
 } // namespace motiontf

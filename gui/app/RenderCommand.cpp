@@ -11,6 +11,7 @@
 #include "FramePipeline.h"
 #include "HeartModel.h"
 #include "MotionCache.h"
+#include "MotionFieldIO.h"
 #include "PhantomSimulator.h"
 
 #include <QImage>
@@ -98,11 +99,8 @@ int runRender(const RenderArgs& a) {
       if (!a.motionOut.empty()) {
         // Two float components per pixel (pixels per frame), MetaImage.
         writeFileAtomically(a.motionOut, [&](const fs::path& p) {
-          std::ofstream o(p, std::ios::binary);
-          o << "ObjectType = Image\nNDims = 2\nDimSize = " << a.width << " " << a.height
-            << "\nElementNumberOfChannels = 2\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n";
-          o.write(reinterpret_cast<const char*>(fb.motion.data()), std::streamsize(fb.motion.size() * sizeof(float)));
-          return bool(o.flush());
+          writeScreenMotionMha(fb.motion.data(), std::size_t(a.width), std::size_t(a.height), p);
+          return true;
         });
         std::printf("  motion buffer (pixels per frame, rows bottom-up): %s\n", a.motionOut.c_str());
       }
