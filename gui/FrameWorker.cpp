@@ -41,6 +41,7 @@ bool FrameWorker::start(FrameJob job) {
       } else {
         r.frame = p->frame(job.view, job.phase, job.kind == FrameJob::Kind::ShowWithHistory);
       }
+      r.fallback = p->fallbackReason();
       r.cycleComplete = p->cycle().complete();
       r.fullHistory = p->cycle().fullHistory();
     } catch (const std::exception& e) {

@@ -28,6 +28,7 @@ struct FrameResult {
   bool cycleComplete = false;
   int fullHistory = 1;
   std::string error;                           // one sentence when the frame could not be made
+  std::string fallback;                        // why the CPU reference makes the frames instead of the OpenCL device, if it does
   double ms = 0;                               // the job's time in the worker (cast, compose)
 };
 

@@ -226,7 +226,7 @@ void StudyViewer::setStudy(std::shared_ptr<const Cine4D> cine) {
   d.study = std::make_shared<render::StudyInputs>(*d.cine, d.cine);
   for (auto& vp : d.viewports) {
     vp->worker.setStudy(d.study, d.compose);  // waits for the frame in flight on the old study
-    vp->dirty = vp->showing = false;
+    vp->dirty = vp->showing = vp->fallbackSaid = false;
     vp->shown = {};
     vp->fullFrameMs = vp->onScreenMs = Viewport::kNotMeasured;  // on this study
     vp->scene->setStudy(d.study->grid());

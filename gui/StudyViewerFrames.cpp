@@ -188,6 +188,12 @@ void StudyViewer::pollFrames() {
       // the newest frame there is, and frames land in the order asked for).
       const bool reduced = r->frame && int(r->frame->width) < r->job.fullW;
       const bool stale = v.dirty && !reduced && r->job.view.design.key() != v.design.key();
+      if (!r->fallback.empty() && !v.fallbackSaid) {
+        v.fallbackSaid = true;
+        QString why = QString::fromStdString(r->fallback);
+        while (why.endsWith('.')) why.chop(1);
+        d.ui.status->setText(tr("%1; the CPU reference renders instead (slower).").arg(why));
+      }
       if (!r->error.empty()) {
         d.ui.status->setText(QString::fromStdString(r->error));
       } else if (wasShow && r->frame && i < d.visible && !stale) {

@@ -33,6 +33,7 @@ struct Viewport {
   int phaseOffset = 0;         // when phases are unlinked
   bool dirty = false;          // a frame was asked for while the worker was busy
   bool showing = false;        // the job in flight is one to show (not a background fill)
+  bool fallbackSaid = false;   // the status said the CPU reference took over from the device (once a study)
   // Its design was edited: the next frame is a preview at half the size (a
   // quarter while `dragging`: the edit came under kDragPause after the one
   // before), refined as soon as it lands with no newer edit waiting (in a
