@@ -695,14 +695,14 @@ private slots:
       QCOMPARE(int(f.width), 160);
       const QImage expected(f.rgb.data(), 160, 160, 3 * 160, QImage::Format_RGB888);
       int same = 0, lit = 0;
-      for (int y = 44; y < 110; ++y)  // below the design's lines, above the ruler's label
+      for (int y = 44; y < 100; ++y)  // below the design's lines, above the ruler's label (the footer takes two lines at this width)
         for (int x = 16; x < 136; ++x) {
           const QRgb a = sheet.pixel(160 * i + x, y), b = expected.pixel(x, y);
           lit += qGray(b) > 10;
           same += a == b;
         }
       QVERIFY2(lit > 100, qPrintable(QString("viewport %1's frame is dark there").arg(i)));
-      QVERIFY2(same == 120 * 66, qPrintable(QString("tile %1: %2 of %3 pixels as the pipeline makes them").arg(i).arg(same).arg(120 * 66)));
+      QVERIFY2(same == 120 * 56, qPrintable(QString("tile %1: %2 of %3 pixels as the pipeline makes them").arg(i).arg(same).arg(120 * 56)));
     }
     // Cancel: nothing under that name, nothing left beside it.
     const QString big = QString::fromStdString((dir.path / "long.webm").string());
