@@ -9,7 +9,8 @@
 namespace motiontf {
 
 // A unique name beside `target` for its temporary: hidden (folder scans skip
-// it), and naming the writing machine and process, ".NAME.partial-HOST-PID-RANDOM".
+// it), and naming the writing machine and process, ".NAME.partial-HOST-PID-RANDOM"
+// (writeFileAtomically adds NAME's extension to it).
 std::filesystem::path temporaryBeside(const std::filesystem::path& target);
 
 // Removes the temporaries of `target` written on this machine by a process

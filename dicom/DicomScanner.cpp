@@ -394,19 +394,26 @@ std::string withholdIdentityWithinOf(const fs::path& file, const std::string& se
 IdentityWithholder::IdentityWithholder(const ScanResult& scan) {
   auto add = [&](const fs::path& file) {
     Identity i;
-    if (!readIdentity(file, i.name, i.id, i.birthDate)) return;
+    if (!readIdentity(file, i.name, i.id, i.birthDate)) return false;
     if (std::none_of(identities_.begin(), identities_.end(),
                      [&](const Identity& o) { return o.name == i.name && o.id == i.id && o.birthDate == i.birthDate; }))
       identities_.push_back(std::move(i));
+    return true;
   };
   for (const auto& s : scan.series)
     if (!s.images.empty()) add(s.images.front().path);
   // Refused files, damaged past their patient module, may be of a patient
-  // no series holds (a study whose every file is cut short): the first of
-  // them in each folder.
-  std::set<fs::path> folders;
-  for (const auto& p : scan.problems)
-    if (folders.size() < 64 && folders.insert(p.path.parent_path()).second) add(p.path);
+  // no series holds (a study whose every file is cut short): in each folder,
+  // the first that still tells whose it is (a README or a thumbnail beside
+  // them tells nothing), up to 256 files read in all.
+  std::set<fs::path> told;
+  int reads = 0;
+  for (const auto& p : scan.problems) {
+    if (reads >= 256) break;
+    if (told.count(p.path.parent_path())) continue;
+    ++reads;
+    if (add(p.path)) told.insert(p.path.parent_path());
+  }
 }
 
 std::string IdentityWithholder::operator()(const std::string& sentence) const {

@@ -89,11 +89,12 @@ std::string identityNote(const SeriesScan& s, const std::string& remedy) {
 }
 
 std::string scanToText(const ScanResult& scan) {
+  const IdentityWithholder withheld(scan);
   std::ostringstream o;
   const SeriesScan* best = scan.bestCine();
   // The root is not echoed: folder names of real studies often repeat the
   // patient ID (Sunnybrook's do). Files are named relative to the root, and
-  // what repeats a series' patient identity below it is withheld.
+  // what names them withholds what repeats a series' patient identity.
   o << "Scanned " << scan.filesExamined << " files, " << scan.series.size() << " image series, "
     << scan.problems.size() << " refused, " << scan.skipped.size() << " skipped.\n";
   if (!scan.series.empty()) {
@@ -118,9 +119,9 @@ std::string scanToText(const ScanResult& scan) {
     bool footnote = false;
     for (const auto& s : scan.series) {
       if (!s.layout.usable)
-        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << " is not a cine: " << relativeText(scan, s.layout.problem) << "\n";
+        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << " is not a cine: " << withheld(relativeText(scan, s.layout.problem)) << "\n";
       for (const auto& w : s.layout.warnings)
-        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << ": " << relativeText(scan, w) << "\n";
+        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << ": " << withheld(relativeText(scan, w)) << "\n";
       footnote = footnote || (s.layout.usable && s.layout.sliceSpacingFromHeader);
     }
     for (const auto& s : scan.series)
@@ -132,18 +133,13 @@ std::string scanToText(const ScanResult& scan) {
   }
   if (!scan.problems.empty()) {
     o << "\nRefused files:\n";
-    for (const auto& p : scan.problems) o << "  " << relative(scan, p.path) << " " << relativeText(scan, p.reason) << "\n";
+    for (const auto& p : scan.problems) o << "  " << withheld(relative(scan, p.path) + " " + relativeText(scan, p.reason)) << "\n";
   }
   if (!scan.skipped.empty()) {
     o << "\nSkipped files:\n";
-    for (const auto& p : scan.skipped) o << "  " << relative(scan, p.path) << " " << relativeText(scan, p.reason) << "\n";
+    for (const auto& p : scan.skipped) o << "  " << withheld(relative(scan, p.path) + " " + relativeText(scan, p.reason)) << "\n";
   }
-  // Line by line: a date that spans words withholds its line, not the report.
-  const IdentityWithholder withheld(scan);
-  std::istringstream lines(o.str());
-  std::string report;
-  for (std::string line; std::getline(lines, line);) report += withheld(line) + "\n";
-  return report;
+  return o.str();
 }
 
 } // namespace motiontf::dicom

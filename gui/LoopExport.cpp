@@ -45,6 +45,11 @@ double realTimeFps(const Cine4D& cine) {
   return rr > 0 ? 1000.0 * T / rr : 25.0;
 }
 
+// The R-R interval in ms: the study's, else the cycle played in real time.
+double rrIntervalMs(const Cine4D& cine) {
+  return cine.rrIntervalMs > 0 ? cine.rrIntervalMs : 1000.0 * double(cine.geometry().size[3]) / realTimeFps(cine);
+}
+
 // A rate as a fraction (1/1000 frame per second is precise enough for any player).
 std::pair<int, int> rational(double fps) {
   int num = int(std::lround(fps * 1000)), den = 1000;
@@ -254,7 +259,7 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   if (res.format != render::LoopFormat::DicomSecondaryCapture) encoder = std::make_unique<render::LoopEncoder>(out, res.format, o.width, o.height, num, den);
   std::vector<std::vector<std::uint8_t>> kept;  // DICOM: the whole loop in one object
   std::vector<double> frameTimes;
-  const double rr = cine.rrIntervalMs > 0 ? cine.rrIntervalMs : 1000.0 * double(T) / realFps;
+  const double rr = rrIntervalMs(cine);
   double castSeconds = 0;
   for (std::size_t k = 0; k < total; ++k) {
     progress.checkCancelled();
@@ -295,16 +300,21 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
   return res;
 }
 
-double exportStill(std::shared_ptr<render::StudyInputs> study, const LoopOptions& o, std::size_t phase, const fs::path& out) {
+LoopResult exportStill(std::shared_ptr<render::StudyInputs> study, const LoopOptions& o, std::size_t phase, const fs::path& out) {
+  const auto t0 = Clock::now();
   o.validate();
   const std::size_t T = study->phases();
   if (phase >= T) throw std::invalid_argument("export: phase " + std::to_string(phase) + " is past the study's " + std::to_string(T) + " phases");
-  const double rr = study->cine().rrIntervalMs > 0 ? study->cine().rrIntervalMs : 1000.0 * double(T) / realTimeFps(study->cine());
-  double castSeconds = 0;
+  const double rr = rrIntervalMs(study->cine());
+  LoopResult res;
+  res.format = render::LoopFormat::PngFrames;
   Sheets sheets(std::move(study), o);
-  const QImage sheet = sheets.at(phase, rr, castSeconds);
+  const QImage sheet = sheets.at(phase, rr, res.castSeconds);
   writeFileAtomically(out, [&](const fs::path& p) { return sheet.save(QString::fromStdString(p.string()), "PNG"); });
-  return castSeconds;
+  res.frames = 1, res.width = o.width, res.height = o.height;
+  res.fallbackReason = sheets.fallbackReason();
+  res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return res;
 }
 
 } // namespace motiontf::gui

@@ -71,8 +71,8 @@ LoopResult exportLoop(std::shared_ptr<render::StudyInputs> study, const LoopOpti
                       Progress& progress = Progress::none());
 
 // One sheet of that loop, at `phase`, as a PNG (a still for a figure, or the
-// demo without a display): written whole or not at all. Returns the seconds
-// the frame pipelines took. Throws as exportLoop does.
-double exportStill(std::shared_ptr<render::StudyInputs> study, const LoopOptions& options, std::size_t phase, const std::filesystem::path& out);
+// demo without a display): written whole or not at all. The result counts
+// one frame, at the options' size. Throws as exportLoop does.
+LoopResult exportStill(std::shared_ptr<render::StudyInputs> study, const LoopOptions& options, std::size_t phase, const std::filesystem::path& out);
 
 } // namespace motiontf::gui

@@ -244,10 +244,11 @@ int runBatch(const BatchArgs& a) {
     ProcessArgs each;
     each.designs = a.designs, each.format = a.format, each.width = a.width, each.height = a.height, each.beats = a.beats, each.noChain = a.noChain;
     checkProcessRequest(each);
+    // The results go into --out, which may hold earlier runs' results.
     std::error_code ec;
-    if (fs::exists(a.out, ec) && !fs::is_directory(a.out, ec))
+    if (!fs::exists(a.out, ec)) requireWritableFolderFor(a.out, true);
+    else if (!fs::is_directory(a.out, ec))
       throw std::invalid_argument(a.out.string() + " is a file, not a folder for the studies' results; choose another --out.");
-    requireWritableFolderFor(a.out, true);
     fs::create_directories(a.out);
     const fs::path exe = selfExecutable();
 

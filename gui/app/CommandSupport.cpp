@@ -80,10 +80,11 @@ Progress::Callback progressPrinter(int width) {
 
 Progress progressLine() { return Progress(progressPrinter()); }
 
-std::string fallbackSentence(const std::string& given) {
+void sayFallback(const std::string& given) {
+  if (given.empty()) return;
   std::string reason = given;
   while (!reason.empty() && (reason.back() == '.' || reason.back() == ' ')) reason.pop_back();
-  return "motiontf: " + reason + "; the CPU reference made the frames instead.";
+  std::fprintf(stderr, "motiontf: %s; the CPU reference made the frames instead.\n", reason.c_str());
 }
 
 void endProgressLine() {

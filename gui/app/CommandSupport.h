@@ -43,9 +43,10 @@ void requireNewFile(const std::filesystem::path& out);
 // when a stage starts and then one every tenth of it. Reports may come from
 // any thread.
 Progress::Callback progressPrinter(int width = 28);
-// "motiontf: <reason>; the CPU reference made the frames instead." for a
-// frame pipeline that fell back from the OpenCL device.
-std::string fallbackSentence(const std::string& reason);
+// Says on stderr, where `reason` is not empty, "motiontf: <reason>; the CPU
+// reference made the frames instead." for a frame pipeline that fell back
+// from the OpenCL device.
+void sayFallback(const std::string& reason);
 Progress progressLine();
 // The end of a terminal's progress line: a newline where one is open, so that
 // what comes next (a result, or the sentence of a refusal or failure) starts

@@ -60,7 +60,7 @@ int runExport(const ExportArgs& a) {
       }
       const gui::LoopResult r = gui::exportLoop(study, o, a.out, progress);
       endProgressLine();
-      if (!r.fallbackReason.empty()) std::fprintf(stderr, "%s\n", fallbackSentence(r.fallbackReason).c_str());
+      sayFallback(r.fallbackReason);
       std::printf("Exported %zu frames (%d beat%s, %.3f frames/s, %dx%d, %s, chain of flow %s) in %.1f s (casting and composing %.1f s): %s\n", r.frames, o.beats,
                   o.beats == 1 ? "" : "s", r.fps, r.width, r.height, render::loopFormatName(r.format), o.compose.chain ? "on" : "off", r.seconds, r.castSeconds,
                   a.out.c_str());

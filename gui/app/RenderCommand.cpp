@@ -38,6 +38,8 @@ int runRender(const RenderArgs& a) {
     if (!a.out.empty() && a.out.extension() != ".png") throw std::invalid_argument(a.out.string() + ": the image is written as PNG; name it *.png");
     if (a.out.empty()) requireNewFolder(a.cineOut);
     else requireNewFile(a.out);
+    if (!a.motionOut.empty() && a.motionOut.extension() != ".mha")
+      throw std::invalid_argument(a.motionOut.string() + ": the motion buffer is written as MetaImage; name it *.mha");
     if (!a.motionOut.empty()) requireNewFile(a.motionOut);
     render::ComposeSettings cs;
     cs.history = a.history;
@@ -81,7 +83,7 @@ int runRender(const RenderArgs& a) {
           }
         });
         const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
-        if (!pipeline.fallbackReason().empty()) std::fprintf(stderr, "%s\n", fallbackSentence(pipeline.fallbackReason()).c_str());
+        sayFallback(pipeline.fallbackReason());
         std::printf("Rendered the cycle of '%s' (%zu phases, %dx%d, chain of flow %s, history %d, KDE window %.1f px) in %.0f ms per frame: %s\n", design.name.c_str(),
                     T, a.width, a.height, cs.chain ? "on" : "off", cs.history, pipeline.kdeRadius(view.camera), ms / double(T), a.cineOut.c_str());
         return 0;
@@ -91,7 +93,7 @@ int runRender(const RenderArgs& a) {
       const render::FrameBuffers fb = pipeline.raycast(view, a.phase);
       progress.checkCancelled();
       const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-      if (!pipeline.fallbackReason().empty()) std::fprintf(stderr, "%s\n", fallbackSentence(pipeline.fallbackReason()).c_str());
+      sayFallback(pipeline.fallbackReason());
       const QImage img = gui::frameToImage(fb.colour, a.width, a.height);
       writeFileAtomically(a.out, [&](const fs::path& p) { return img.save(QString::fromStdString(p.string()), "PNG"); });
       std::printf("Rendered '%s' (colour %s, opacity %s, %s map) at phase %zu, %dx%d, in %.0f ms (%s): %s\n", design.name.c_str(), design.colour.text().c_str(),

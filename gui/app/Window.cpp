@@ -225,7 +225,7 @@ int renderDemoHeadless(const std::filesystem::path& out) {
   o.width = o.height = 960;
   for (const char* preset : kDemoPresets) o.tiles.push_back({tf::preset(preset), 0, 20, std::nullopt, 0});
   try {
-    gui::exportStill(study, o, phase, out);
+    sayFallback(gui::exportStill(study, o, phase, out).fallbackReason);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "motiontf: %s\n", e.what());
     return 1;
@@ -245,7 +245,7 @@ int runWindow(const WindowArgs& a) {
     }
     const std::filesystem::path out = a.demoImage.empty() ? std::filesystem::path("motiontf-demo.png") : a.demoImage;
     try {
-      requireNewFile(out);  // before the phantom and its motion, not after
+      requireNewFile(out);  // before the phantom and its motion
     } catch (const std::invalid_argument& e) {
       std::fprintf(stderr, "motiontf: %s\n", e.what());
       return 2;

@@ -121,7 +121,7 @@ auto FramePipeline::onDeviceOrReference(Backend& which, OnDevice onDevice, OnHos
       return onDevice();
     } catch (const ocl::OpenCLError& e) {
       if (!automatic_) throw;
-      fellBack_ = e.what();
+      deviceFailed(e.what());
       which = Backend::Reference;
       caster_.reset(), volumeKey_.clear(), designKey_.clear();
     }
@@ -201,44 +201,56 @@ void FramePipeline::castMissing(const View& view, std::size_t phase, int back) {
   }
 }
 
-ComposedFrame FramePipeline::frame(const View& view, std::size_t phase, bool castHistory) {
+template <class Work>
+auto FramePipeline::composing(const View& view, Work work) {
   selectCycle(view);
-  if (!cycle_.cached(phase)) castMissing(view, phase, castHistory ? cycle_.fullHistory() - 1 : 0);
   if (compose_ == Backend::OpenCL) {
     try {
-      return *cycle_.compose(phase);
+      return work();
     } catch (const ocl::OpenCLError& e) {
       if (!automatic_) throw;
+      deviceFailed(e.what());
       // The cycle again with the reference compose, its frames cast anew.
-      fellBack_ = e.what();
       compose_ = Backend::Reference;
       cycle_ = FrameCycle();
       selectCycle(view);
-      castMissing(view, phase, castHistory ? cycle_.fullHistory() - 1 : 0);
     }
   }
-  return *cycle_.compose(phase);
+  return work();
+}
+
+void FramePipeline::deviceFailed(const std::string& why) {
+  if (fellBack_.empty()) fellBack_ = why;
+}
+
+ComposedFrame FramePipeline::frame(const View& view, std::size_t phase, bool castHistory) {
+  return composing(view, [&] {
+    if (!cycle_.cached(phase)) castMissing(view, phase, castHistory ? cycle_.fullHistory() - 1 : 0);
+    return *cycle_.compose(phase);
+  });
 }
 
 std::vector<float> FramePipeline::composedRgba(const View& view, std::size_t phase, int* history) {
-  selectCycle(view);
-  castMissing(view, phase, cycle_.fullHistory() - 1);
-  return cycle_.composeRgba(phase, history);
+  return composing(view, [&] {
+    castMissing(view, phase, cycle_.fullHistory() - 1);
+    return cycle_.composeRgba(phase, history);
+  });
 }
 
 bool FramePipeline::fillCycle(const View& view, std::size_t fromPhase) {
-  selectCycle(view);
-  const auto next = cycle_.nextToRender(fromPhase);
-  if (!next) return false;
-  cycle_.put(*next, raycast(view, *next));
-  cycle_.makeReverse(*next);  // one phase's share of the work, not the whole history's at once
-  // Compose what just got its full history, so that playback finds it ready.
-  const std::size_t T = study_->phases();
-  for (int j = 0; j < cycle_.fullHistory(); ++j) {
-    const std::size_t p = (*next + std::size_t(j)) % T;
-    if (!cycle_.cached(p) && cycle_.historyAvailable(p) == cycle_.fullHistory()) (void)cycle_.compose(p);
-  }
-  return true;
+  return composing(view, [&] {
+    const auto next = cycle_.nextToRender(fromPhase);
+    if (!next) return false;
+    cycle_.put(*next, raycast(view, *next));
+    cycle_.makeReverse(*next);  // one phase's share of the work, not the whole history's at once
+    // Compose what just got its full history, so that playback finds it ready.
+    const std::size_t T = study_->phases();
+    for (int j = 0; j < cycle_.fullHistory(); ++j) {
+      const std::size_t p = (*next + std::size_t(j)) % T;
+      if (!cycle_.cached(p) && cycle_.historyAvailable(p) == cycle_.fullHistory()) (void)cycle_.compose(p);
+    }
+    return true;
+  });
 }
 
 } // namespace motiontf::render

@@ -118,6 +118,11 @@ private:
   // to the reference for good, where the backend was Auto.
   template <class OnDevice, class OnHost>
   auto onDeviceOrReference(Backend& which, OnDevice onDevice, OnHost onHost);
+  // `work` on this view's cycle; where the OpenCL compose fails it, the
+  // cycle starts again with the reference compose and `work` runs again.
+  template <class Work>
+  auto composing(const View& view, Work work);
+  void deviceFailed(const std::string& why);  // the first failure is the one said
 
   std::shared_ptr<StudyInputs> study_;
   bool automatic_;

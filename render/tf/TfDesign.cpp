@@ -151,7 +151,9 @@ TfDesign parseDesign(const std::string& text, const std::string& source) {
       return Expression::parse(t);
     } catch (const ExpressionError& e) {
       // A long expression is quoted by its start: the error says where.
-      const std::string quoted = t.size() > 80 ? t.substr(0, 77) + "..." : t;
+      std::size_t cut = std::min<std::size_t>(t.size(), 77);
+      while (cut > 0 && cut < t.size() && (static_cast<unsigned char>(t[cut]) & 0xC0) == 0x80) --cut;  // not inside a UTF-8 character
+      const std::string quoted = t.size() > 80 ? t.substr(0, cut) + "..." : t;
       throw std::invalid_argument(source + ": " + what + " expression '" + quoted + "', " + e.what());
     }
   };

@@ -196,7 +196,7 @@ TEST(Export, TheDicomSecondaryCapturePassesDciodvfyAndCarriesNoIdentity) {
   EXPECT_NE(d.find("[RGB]"), std::string::npos) << d;
   const std::string all = runCommand(std::string(MOTIONTF_DCMDUMP) + " " + shellQuote(dcm.string()) + " 2>&1").second;
   for (const char* gone : {"(0010,0030) DA [", "(0008,0020) DA [", "(0008,0050) SH [", "(0008,0080)", "(0008,0090) PN ["}) EXPECT_EQ(all.find(gone), std::string::npos) << gone;
-  // The de-identification method whole (an LO holds 64 characters: a longer text was cut mid-word).
+  // The de-identification method whole: an LO holds 64 characters, and DCMTK cuts what is longer.
   EXPECT_NE(all.find("[" + dicom::SecondaryCaptureInfo{}.deidentificationMethod + "]"), std::string::npos) << all;
 }
 

@@ -100,9 +100,11 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   fs::resize_file(cut, fs::file_size(cut) / 2);
   const std::string brokenIn = quoted(broken.parent_path());
   // A study whose every file is cut short, in a folder named by the ID: no
-  // series is left to tell whose it is but the damaged files themselves.
+  // series is left to tell whose it is but the damaged files themselves,
+  // past a note that is refused first and tells nothing.
   const fs::path allCut = dir.path / "input-cut" / "QXID7731";
   fs::create_directories(allCut);
+  std::ofstream(allCut / "00README.txt") << "scanned on the old scanner\n";
   for (std::size_t i = 0; i < 3; ++i) {
     const fs::path f = allCut / written.files[i].filename();
     fs::copy_file(written.files[i], f);

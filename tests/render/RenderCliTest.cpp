@@ -168,6 +168,9 @@ TEST(RenderCli, WritesTheComposedCycle) {
     EXPECT_EQ(wrong, 0u) << name << " is not the pipeline's composed frame";
     EXPECT_GT(lit, 100) << name;
   }
+  auto [rcMha, outMha] = runCommand(base + "--out " + shellQuote((dir.path / "z.png").string()) + " --motion-out " + shellQuote((dir.path / "motion.raw").string()) + " 2>&1");
+  EXPECT_EQ(rcMha, 2) << outMha;
+  EXPECT_NE(outMha.find("name it *.mha"), std::string::npos) << outMha;
   auto [rc3, out3] = runCommand(base + "--cine " + shellQuote((dir.path / "x").string()) + " --out " + shellQuote((dir.path / "y.png").string()) + " 2>&1");
   EXPECT_EQ(rc3, 2);
   EXPECT_NE(out3.find("either --out"), std::string::npos) << out3;
