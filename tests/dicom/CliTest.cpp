@@ -159,11 +159,12 @@ TEST(Cli, AFifoADeviceOrAFolderForASceneIsRefused) {
 TEST(Cli, OutputsOfTheWrongKindAreRefusedBeforeAnyWork) {
   ScratchDir dir;
   fs::create_directories(dir.path / "dir.mp4");
+  fs::create_directories(dir.path / "dir.mha");
   std::ofstream(dir.path / "empty");
   const std::string d = shellQuote(dir.path.string()) + "/";
   for (const auto& [args, expected] : std::vector<std::pair<std::string, std::string>>{
            {"export clean --design fig3a-intensity --size 64 64 --out " + d + "dir.mp4", "dir.mp4 is a folder; give the name of a file."},
-           {"render clean --size 64 64 --out " + d + "a.png --motion-out " + d + "dir.mp4", "dir.mp4 is a folder; give the name of a file."},
+           {"render clean --size 64 64 --out " + d + "a.png --motion-out " + d + "dir.mha", "dir.mha is a folder; give the name of a file."},
            {"flow clean --out " + d + "empty", "empty is a file, not a folder; choose a new folder."},
            {"phantom clean --out " + d + "empty", "empty is a file, not a folder; choose a new folder."},
            {"batch " + d + "dir.mp4 --design fig3a-intensity --out " + d + "empty", "empty is a file, not a folder for the studies' results"},
