@@ -391,7 +391,9 @@ std::string withholdIdentityOf(const fs::path& file, const std::string& text) { 
 
 std::string withholdIdentityWithinOf(const fs::path& file, const std::string& sentence) { return withIdentityOf(file, sentence, withholdIdentityWithin); }
 
-IdentityWithholder::IdentityWithholder(const ScanResult& scan) {
+void IdentityWithholder::read() const {
+  read_ = true;
+  const ScanResult& scan = scan_;
   auto add = [&](const fs::path& file) {
     Identity i;
     if (!readIdentity(file, i.name, i.id, i.birthDate)) return false;
@@ -417,6 +419,7 @@ IdentityWithholder::IdentityWithholder(const ScanResult& scan) {
 }
 
 std::string IdentityWithholder::operator()(const std::string& sentence) const {
+  if (!read_) read();
   std::string s = sentence;
   for (const auto& i : identities_) s = withholdIdentityWithin(s, i.name, i.id, i.birthDate);
   return s;

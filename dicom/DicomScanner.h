@@ -70,16 +70,21 @@ std::string withholdIdentityWithinOf(const std::filesystem::path& file, const st
 // them. For what names the scan's files: their folders are often named by
 // the patient, and a refused file's folder by the patient of the series
 // beside it.
+// The files are read at the first sentence (a load with nothing to say reads
+// none); `scan` must outlive the object.
 class IdentityWithholder {
 public:
-  explicit IdentityWithholder(const ScanResult& scan);
+  explicit IdentityWithholder(const ScanResult& scan) : scan_(scan) {}
   std::string operator()(const std::string& sentence) const;
 
 private:
   struct Identity {
     std::string name, id, birthDate;
   };
-  std::vector<Identity> identities_;
+  void read() const;
+  const ScanResult& scan_;
+  mutable bool read_ = false;
+  mutable std::vector<Identity> identities_;
 };
 
 } // namespace motiontf::dicom

@@ -121,9 +121,8 @@ auto FramePipeline::onDeviceOrReference(Backend& which, OnDevice onDevice, OnHos
       return onDevice();
     } catch (const ocl::OpenCLError& e) {
       if (!automatic_) throw;
-      deviceFailed(e.what());
+      if (fellBack_.empty()) fellBack_ = e.what();  // the first failure is the one said
       which = Backend::Reference;
-      caster_.reset(), volumeKey_.clear(), designKey_.clear();
     }
   }
   return onHost();
@@ -137,6 +136,7 @@ FrameBuffers FramePipeline::raycast(const View& view, std::size_t phase) {
   return onDeviceOrReference(
       rayCast_, [&] { return raycastOnDevice(view, phase, uses); },
       [&] {
+        caster_.reset();  // after a fallback, the device's buffers go
         const FrameVolumes fv = study_->volumes(phase, uses);
         return raycastReference(view.design, fv.inputs(), view.camera, view.settings);
       });
@@ -183,7 +183,8 @@ void FramePipeline::selectCycle(const View& view) {
   const auto motion = study_->motion();
   std::ostringstream key;
   key << study_->cine().seriesInstanceUid << "|" << view.design.key() << "|" << settingsKey(view.settings) << "|" << cameraKey(view.camera) << "|"
-      << (motion ? "motion" : "no motion") << "|" << settings_.chain << "/" << settings_.history << "/" << settings_.holdEmpty << "/" << study_->heartLabel();
+      << (motion ? "motion" : "no motion") << "|" << settings_.chain << "/" << settings_.history << "/" << settings_.holdEmpty << "/" << study_->heartLabel()
+      << "|compose " << int(compose_);
   for (double w : settings_.weights) key << "," << w;
   if (key.str() == cycle_.key()) return;
   ComposeSettings s = settings_;
@@ -203,24 +204,13 @@ void FramePipeline::castMissing(const View& view, std::size_t phase, int back) {
 
 template <class Work>
 auto FramePipeline::composing(const View& view, Work work) {
-  selectCycle(view);
-  if (compose_ == Backend::OpenCL) {
-    try {
-      return work();
-    } catch (const ocl::OpenCLError& e) {
-      if (!automatic_) throw;
-      deviceFailed(e.what());
-      // The cycle again with the reference compose, its frames cast anew.
-      compose_ = Backend::Reference;
-      cycle_ = FrameCycle();
-      selectCycle(view);
-    }
-  }
-  return work();
-}
-
-void FramePipeline::deviceFailed(const std::string& why) {
-  if (fellBack_.empty()) fellBack_ = why;
+  // The compose backend is part of the cycle's key: after a fallback the
+  // cycle starts again, its frames cast anew.
+  const auto inCycle = [&] {
+    selectCycle(view);
+    return work();
+  };
+  return onDeviceOrReference(compose_, inCycle, inCycle);
 }
 
 ComposedFrame FramePipeline::frame(const View& view, std::size_t phase, bool castHistory) {

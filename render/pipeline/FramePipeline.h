@@ -122,7 +122,6 @@ private:
   // cycle starts again with the reference compose and `work` runs again.
   template <class Work>
   auto composing(const View& view, Work work);
-  void deviceFailed(const std::string& why);  // the first failure is the one said
 
   std::shared_ptr<StudyInputs> study_;
   bool automatic_;
