@@ -2,19 +2,26 @@
 # Real-series renders of the paper's designs at end-systole and end-diastole
 # (the phases the expert contours mark), beside plain intensity, as one grid
 # per patient: docs/render/real-<patient>-designs.png.
-# Usage: bench/real_series_figures.sh [BUILD_DIR]
+# Usage: bench/real_series_figures.sh [BUILD_DIR [FINAL_DATA [PATIENT:ES:ED ...]]]
+#   FINAL_DATA: a Sunnybrook final_data folder (default: the shared one);
+#   PATIENT:ES:ED: a patient folder under FINAL_DATA/dicoms with its
+#   end-systolic and end-diastolic phase indices (default: the shared two,
+#   phases from their SOURCE.md; contour_bench prints them for any patient).
 set -euo pipefail
 BUILD=${1:-build}
-DATA=${MOTIONTF_SHARED_DATA:-$(dirname "$0")/../../shared/data}
+DATA=${2:-${MOTIONTF_SHARED_DATA:-$(dirname "$0")/../../shared/data}/sunnybrook_scd_sax/final_data}
+shift $(($# < 2 ? $# : 2))
+SPECS=("$@")
+[ ${#SPECS[@]} -gt 0 ] || SPECS=(SCD0000101:7:18 SCD0000301:6:19)
 OUT=docs/render
 TMP=$(mktemp -d)
 trap 'rm -rf "$TMP"' EXIT
 DESIGNS=(fig3a-intensity fig3c-motion fig10-motion-red-green fig8c-motion-times-intensity)
-# patient, end-systolic phase, end-diastolic phase (SOURCE.md of the data)
-for spec in "SCD0000101 7 18" "SCD0000301 6 19"; do
-  read -r p es ed <<<"$spec"
-  d="$DATA/sunnybrook_scd_sax/final_data/dicoms/$p"
-  [ -d "$d" ] || { echo "($p not found under $DATA)"; continue; }
+for spec in "${SPECS[@]}"; do
+  IFS=: read -r p es ed <<<"$spec"
+  [[ -n "$p" && "$es" =~ ^[0-9]+$ && "$ed" =~ ^[0-9]+$ ]] || { echo "$spec: expected PATIENT:ES:ED, e.g. SCD0000101:7:18" >&2; exit 2; }
+  d="$DATA/dicoms/$p"
+  [ -d "$d" ] || { echo "($p not found under $DATA/dicoms)"; continue; }
   for phase in "$es" "$ed"; do
     for design in "${DESIGNS[@]}"; do
       "$BUILD/gui/motiontf" render "$d" --design "$design" --phase "$phase" --size 320 320 --out "$TMP/$p-$phase-$design.png" >/dev/null 2>&1
