@@ -34,8 +34,6 @@ Vec3 cross(const Vec3& a, const Vec3& b) {
 
 // Orientation cosines jitter in the 6th decimal inside one real series
 // (Sunnybrook SCD0000301): compare with a tolerance, never as strings.
-constexpr double kOrientationTolerance = 1e-3;
-constexpr double kPixelSpacingRelTolerance = 1e-4;
 // A pixel of a metre is no image of a body: larger spacings are damage.
 constexpr double kMaxPixelSpacingMm = 1000;
 

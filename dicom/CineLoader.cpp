@@ -7,6 +7,7 @@
 #include <dcmtk/dcmdata/dctk.h>
 
 #include <algorithm>
+#include <cctype>
 #include <atomic>
 #include <cmath>
 #include <map>
@@ -122,8 +123,11 @@ std::vector<float> readFrame(const ImageRecord& image) {
 Cine4D loadCine(const SeriesScan& series, Progress& progress, const LoadOptions& options) {
   ensureDicomCodecsRegistered();
   const CineLayout& L = series.layout;
-  if (!L.usable) throw ImportError("Series " + (series.seriesNumber ? std::to_string(*series.seriesNumber) + " " : std::string()) +
-                                   "is not a usable cine stack: " + L.problem);
+  if (!L.usable) {
+    std::string who = seriesName(series);
+    who[0] = char(std::toupper(static_cast<unsigned char>(who[0])));
+    throw ImportError(who + " is not a usable cine stack: " + L.problem);
+  }
 
   CineGeometry g;
   g.size = {size_t(L.columns), size_t(L.rows), size_t(L.slicePositions), size_t(L.phases)};
@@ -238,7 +242,7 @@ std::string explainNoCine(const ScanResult& scan) {
   }
   std::string s = scan.root.string() + " holds " + std::to_string(scan.series.size()) + " series and none is a usable cine stack";
   const auto& f = scan.series.front();
-  return withRefused(s + " (series " + (f.seriesNumber ? std::to_string(*f.seriesNumber) : f.seriesInstanceUid) + ": " + f.layout.problem + ")");
+  return withRefused(s + " (" + seriesName(f) + ": " + f.layout.problem + ")");
 }
 
 Cine4D loadCineFromPath(const fs::path& path, const std::string& seriesKey, Progress& progress, const LoadOptions& options) {

@@ -425,6 +425,26 @@ std::string IdentityWithholder::operator()(const std::string& sentence) const {
   return s;
 }
 
+bool SeriesScan::hasMember(const SeriesScan& s) const {
+  return std::find(stackOf.begin(), stackOf.end(), s.seriesInstanceUid) != stackOf.end();
+}
+
+std::string seriesLabel(const SeriesScan& s) {
+  if (!s.isStack()) return s.seriesNumber ? std::to_string(*s.seriesNumber) : "-";
+  std::vector<int> numbers;
+  for (const auto& n : s.stackNumbers)
+    if (n) numbers.push_back(*n);
+  if (numbers.size() != s.stackNumbers.size()) return "-";
+  std::sort(numbers.begin(), numbers.end());
+  return std::to_string(numbers.front()) + "-" + std::to_string(numbers.back());
+}
+
+std::string seriesName(const SeriesScan& s) {
+  if (!s.isStack()) return "series " + (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid);
+  const std::string label = seriesLabel(s);
+  return label == "-" ? "the stack of " + std::to_string(s.stackOf.size()) + " series" : "the stack of series " + label;
+}
+
 const SeriesScan* ScanResult::bestCine() const {
   const SeriesScan* best = nullptr;
   for (const auto& s : series) {
@@ -436,9 +456,97 @@ const SeriesScan* ScanResult::bestCine() const {
 
 const SeriesScan* ScanResult::find(const std::string& key) const {
   for (const auto& s : series)
-    if (s.seriesInstanceUid == key || (s.seriesNumber && std::to_string(*s.seriesNumber) == key)) return &s;
+    if (s.seriesInstanceUid == key || (s.seriesNumber && std::to_string(*s.seriesNumber) == key) || (s.isStack() && seriesLabel(s) == key)) return &s;
   return nullptr;
 }
+
+namespace {
+
+// Single-slice cine series of one study, in one orientation, with one matrix,
+// pixel spacing and phase count, at different positions: a short-axis stack
+// stored one series per slice (one breath-hold each), as many scanners do.
+// The Frame of Reference UID is not compared: real series carry one per
+// slice even inside one series (both shared Sunnybrook series do), and the
+// layout checks the geometry itself (slices stacked along the normal, evenly
+// spaced). Each such group of two or more is offered as
+// one more series, a stack, which the layout and the loader take as any
+// other series; its members stay in the scan. Two members at one position
+// (a slice acquired again): the later series number is taken, and the
+// stack says so.
+std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, const LayoutLimits& limits) {
+  auto candidate = [](const SeriesScan& s) { return s.layout.usable && s.layout.slicePositions == 1 && s.layout.phases >= 2 && !s.images.empty(); };
+  auto together = [](const SeriesScan& a, const SeriesScan& b) {
+    const ImageRecord &ra = a.images.front(), &rb = b.images.front();
+    const CineLayout &la = a.layout, &lb = b.layout;
+    if (ra.studyInstanceUid != rb.studyInstanceUid || a.modality != b.modality ||
+        la.rows != lb.rows || la.columns != lb.columns || la.phases != lb.phases)
+      return false;
+    for (int k = 0; k < 6; ++k)
+      if (std::abs(la.orientation[size_t(k)] - lb.orientation[size_t(k)]) > kOrientationTolerance) return false;
+    for (int k = 0; k < 2; ++k)
+      if (std::abs(la.pixelSpacingMm[size_t(k)] - lb.pixelSpacingMm[size_t(k)]) > kPixelSpacingRelTolerance * la.pixelSpacingMm[size_t(k)]) return false;
+    return true;
+  };
+  std::vector<std::vector<const SeriesScan*>> groups;
+  for (const auto& s : series) {
+    if (!candidate(s)) continue;
+    auto g = std::find_if(groups.begin(), groups.end(), [&](const auto& members) { return together(*members.front(), s); });
+    if (g == groups.end()) groups.push_back({&s});
+    else g->push_back(&s);
+  }
+  std::vector<SeriesScan> stacks;
+  for (auto& members : groups) {
+    if (members.size() < 2) continue;
+    // Positions along the first member's normal; at one position the later series first.
+    const auto& n = members.front()->layout.normal;
+    auto along = [&](const SeriesScan* s) {
+      const auto& p = *s->images.front().positionMm;
+      return p[0] * n[0] + p[1] * n[1] + p[2] * n[2];
+    };
+    std::stable_sort(members.begin(), members.end(), [&](const SeriesScan* a, const SeriesScan* b) {
+      const double pa = along(a), pb = along(b);
+      if (std::abs(pa - pb) > kSamePositionToleranceMm) return pa < pb;
+      return a->seriesNumber.value_or(-1) > b->seriesNumber.value_or(-1);
+    });
+    std::vector<const SeriesScan*> kept;
+    std::vector<std::string> notes;
+    for (const SeriesScan* m : members) {
+      if (!kept.empty() && std::abs(along(m) - along(kept.back())) <= kSamePositionToleranceMm) {
+        notes.push_back(seriesName(*m) + " is at the slice position of " + seriesName(*kept.back()) + ", a later acquisition, and was left out.");
+        continue;
+      }
+      kept.push_back(m);
+    }
+    if (kept.size() < 2) continue;
+    SeriesScan st;
+    const SeriesScan& first = *kept.front();
+    std::string key;
+    for (const SeriesScan* m : kept) {
+      st.stackOf.push_back(m->seriesInstanceUid);
+      st.stackNumbers.push_back(m->seriesNumber);
+      key += m->seriesInstanceUid + "\n";
+      for (const auto& f : m->folders)
+        if (std::find(st.folders.begin(), st.folders.end(), f) == st.folders.end()) st.folders.push_back(f);
+      st.images.insert(st.images.end(), m->images.begin(), m->images.end());
+      st.fileCount += m->fileCount;
+      st.carriesIdentity = st.carriesIdentity || m->carriesIdentity;
+    }
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(fnv1a(key)));
+    st.seriesInstanceUid = std::string("stack-") + hex;
+    st.studyLabel = first.studyLabel;
+    st.description = first.description;
+    st.modality = first.modality;
+    st.sopClassName = first.sopClassName;
+    st.transferSyntaxName = first.transferSyntaxName;
+    st.layout = analyseCine(st.images, limits);
+    for (auto& note : notes) st.layout.warnings.push_back(std::move(note));
+    stacks.push_back(std::move(st));
+  }
+  return stacks;
+}
+
+} // namespace
 
 ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions& options) {
   ScanResult result;
@@ -535,6 +643,7 @@ ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions&
   std::stable_sort(result.series.begin(), result.series.end(), [](const SeriesScan& a, const SeriesScan& b) {
     return a.seriesNumber.value_or(1 << 30) < b.seriesNumber.value_or(1 << 30);
   });
+  for (auto& st : gatherStacks(result.series, options.limits)) result.series.push_back(std::move(st));
   return result;
 }
 

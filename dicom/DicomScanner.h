@@ -1,6 +1,8 @@
 #pragma once
 // Recursive folder scan with DCMTK: every file is read header-only, grouped by
-// Series Instance UID, and each series is analysed as a cine stack. Files that
+// Series Instance UID, and each series is analysed as a cine stack. Single-slice
+// cine series that belong together (a short-axis stack stored one series per
+// slice, as many scanners do) are also offered as one stack. Files that
 // cannot be used are named with their reason; nothing here throws for bad input.
 #include "CineLayout.h"
 #include "ImageRecord.h"
@@ -14,7 +16,7 @@
 namespace motiontf::dicom {
 
 struct SeriesScan {
-  std::string seriesInstanceUid;
+  std::string seriesInstanceUid;   // a stack's: a key made from its members' UIDs, not a DICOM UID
   std::string studyLabel;          // pseudonym from the Study Instance UID (StudyLabel.h)
   std::string description;         // Series Description, withheld if it repeats patient identity
   std::string modality;
@@ -26,18 +28,33 @@ struct SeriesScan {
   size_t fileCount = 0;
   CineLayout layout;
   bool carriesIdentity = false;    // some file has a patient name or ID and is not marked de-identified
+  // A stack of single-slice cine series (gathered by the scanner): its
+  // members' Series Instance UIDs and numbers, in slice order. Empty for a
+  // series as it was stored. A member stays in the scan as a series too.
+  std::vector<std::string> stackOf;
+  std::vector<std::optional<int>> stackNumbers;
+
+  bool isStack() const { return !stackOf.empty(); }
+  bool hasMember(const SeriesScan& s) const;
 };
+
+// How sentences name a series: "series 7", "series <UID>" without a
+// number, "the stack of series 100-111" (or "of 12 series").
+std::string seriesName(const SeriesScan& s);
+// The table's short form: "7", "100-111", or "-".
+std::string seriesLabel(const SeriesScan& s);
 
 struct ScanResult {
   std::filesystem::path root;
   size_t filesExamined = 0;
-  std::vector<SeriesScan> series;       // ordered by series number, then UID
+  std::vector<SeriesScan> series;       // ordered by series number, then UID; stacks after them
   std::vector<FileProblem> problems;    // files that are not usable images, with the reason
   std::vector<FileProblem> skipped;     // files deliberately skipped (DICOMDIR, duplicates)
 
-  // The usable cine stack with the most images (ties: lowest series number), or nullptr.
+  // The usable cine stack with the most images (ties: lowest series number, a series as stored before a stack), or nullptr.
   const SeriesScan* bestCine() const;
-  const SeriesScan* find(const std::string& seriesUidOrNumber) const;
+  // By Series Instance UID or number, or a stack by its key or its range ("100-111").
+  const SeriesScan* find(const std::string& key) const;
 };
 
 struct ScanOptions {

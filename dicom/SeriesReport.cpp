@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <sstream>
 
@@ -43,6 +44,11 @@ nlohmann::json seriesJson(const ScanResult& scan, const SeriesScan& s, bool sele
   j["warnings"] = nlohmann::json::array();
   for (const auto& w : L.warnings) j["warnings"].push_back(withheld(relativeText(scan, w)));
   j["selected"] = selected;
+  // A stack gathered from single-slice series: its members, in slice order.
+  j["stackOf"] = nlohmann::json::array();
+  for (std::size_t k = 0; k < s.stackOf.size(); ++k)
+    j["stackOf"].push_back({{"seriesInstanceUid", s.stackOf[k]},
+                            {"seriesNumber", s.stackNumbers[k] ? nlohmann::json(*s.stackNumbers[k]) : nlohmann::json(nullptr)}});
   return j;
 }
 
@@ -84,8 +90,7 @@ nlohmann::json scanToJson(const ScanResult& scan) {
 }
 
 std::string identityNote(const SeriesScan& s, const std::string& remedy) {
-  return "note: series " + (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) +
-         " still carries a patient name or ID and is not marked de-identified; " + remedy + ".";
+  return "note: " + seriesName(s) + " still carries a patient name or ID and is not marked de-identified; " + remedy + ".";
 }
 
 std::string scanToText(const ScanResult& scan) {
@@ -95,8 +100,10 @@ std::string scanToText(const ScanResult& scan) {
   // The root is not echoed: folder names of real studies often repeat the
   // patient ID (Sunnybrook's do). Files are named relative to the root, and
   // what names them withholds what repeats a series' patient identity.
-  o << "Scanned " << scan.filesExamined << " files, " << scan.series.size() << " image series, "
-    << scan.problems.size() << " refused, " << scan.skipped.size() << " skipped.\n";
+  const auto stacks = std::count_if(scan.series.begin(), scan.series.end(), [](const SeriesScan& s) { return s.isStack(); });
+  o << "Scanned " << scan.filesExamined << " files, " << scan.series.size() - std::size_t(stacks) << " image series, ";
+  if (stacks) o << stacks << (stacks == 1 ? " stack" : " stacks") << " of single-slice series, ";
+  o << scan.problems.size() << " refused, " << scan.skipped.size() << " skipped.\n";
   if (!scan.series.empty()) {
     char line[512];
     std::snprintf(line, sizeof line, "\n  %-7s %-12s %-4s %-22s %-11s %6s %6s  %-15s %8s  %-17s %s\n", "Series", "Study", "Mod",
@@ -112,16 +119,16 @@ std::string scanToText(const ScanResult& scan) {
       std::string trig = L.triggerMinMs ? fixed(*L.triggerMinMs, 1) + " - " + fixed(*L.triggerMaxMs, 1) : "-";
       std::string cine = L.usable ? (&s == best ? "yes (selected)" : "yes") : "no";
       std::snprintf(line, sizeof line, "  %-7s %-12s %-4s %-22s %-11s %6d %6d  %-15s %8s  %-17s %s\n",
-                    s.seriesNumber ? std::to_string(*s.seriesNumber).c_str() : "-", s.studyLabel.c_str(), s.modality.c_str(),
+                    seriesLabel(s).c_str(), s.studyLabel.c_str(), s.modality.c_str(),
                     desc.c_str(), matrix.c_str(), L.slicePositions, L.phases, px.c_str(), gap.c_str(), trig.c_str(), cine.c_str());
       o << line;
     }
     bool footnote = false;
     for (const auto& s : scan.series) {
       if (!s.layout.usable)
-        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << " is not a cine: " << withheld(relativeText(scan, s.layout.problem)) << "\n";
+        o << "  " << seriesName(s) << (s.isStack() ? " does not make one stack: " : " is not a cine: ") << withheld(relativeText(scan, s.layout.problem)) << "\n";
       for (const auto& w : s.layout.warnings)
-        o << "  series " << (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) << ": " << withheld(relativeText(scan, w)) << "\n";
+        o << "  " << seriesName(s) << ": " << withheld(relativeText(scan, w)) << "\n";
       footnote = footnote || (s.layout.usable && s.layout.sliceSpacingFromHeader);
     }
     for (const auto& s : scan.series)

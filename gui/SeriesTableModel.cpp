@@ -28,15 +28,18 @@ QVariant SeriesTableModel::data(const QModelIndex& index, int role) const {
   const auto& s = scan_.series[size_t(index.row())];
   const auto& L = s.layout;
   if (role == Qt::ToolTipRole) {
-    if (!L.usable) return QString::fromStdString("Not a cine: " + L.problem);
+    if (!L.usable) return QString::fromStdString((s.isStack() ? "Not one stack: " : "Not a cine: ") + L.problem);
     QString tip = QStringLiteral("%1 images in %2 files").arg(s.images.size()).arg(s.fileCount);
+    if (s.isStack()) tip = QStringLiteral("A stack of %1 single-slice series: ").arg(s.stackOf.size()) + tip;
     for (const auto& w : L.warnings) tip += "\n" + QString::fromStdString(w);
     return tip;
   }
   if (role == Qt::ForegroundRole && !L.usable) return QBrush(QColor(128, 128, 128));
   if (role != Qt::DisplayRole) return {};
   switch (index.column()) {
-    case Series: return s.seriesNumber ? QVariant(*s.seriesNumber) : QVariant(QStringLiteral("-"));
+    case Series:
+      if (s.isStack()) return QString::fromStdString(dicom::seriesLabel(s));
+      return s.seriesNumber ? QVariant(*s.seriesNumber) : QVariant(QStringLiteral("-"));
     case Study: return QString::fromStdString(s.studyLabel);
     case Modality: return QString::fromStdString(s.modality);
     case Description: return s.description.empty() ? QStringLiteral("(none)") : QString::fromStdString(s.description);

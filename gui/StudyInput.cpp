@@ -80,10 +80,19 @@ std::string rememberedStudy(const std::string& source, const dicom::ScanResult* 
   const fs::path file = best->images.front().path;
   auto repeatsIdentity = [&](const std::string& s) { return dicom::withholdIdentityWithinOf(file, s) != s; };
   if (!repeatsIdentity(source)) return source;
-  fs::path anchor = fs::absolute(fs::path(source)).lexically_normal();
+  const fs::path study = fs::absolute(fs::path(source)).lexically_normal();
+  fs::path anchor = study;
   do anchor = anchor.parent_path();
   while (anchor.has_relative_path() && repeatsIdentity(anchor.string()));
-  return std::string(kStudyReference) + dicom::uidHash(best->seriesInstanceUid) + kStudyReferenceBelow + anchor.string();
+  if (!best->isStack()) return std::string(kStudyReference) + dicom::uidHash(best->seriesInstanceUid) + kStudyReferenceBelow + anchor.string();
+  // A stack is found by its first member (whose images come first), then
+  // as many folders up as the study lies above that member's folder.
+  int up = 0;
+  fs::path folder = fs::absolute(file).lexically_normal().parent_path();
+  while (folder != study && folder.has_relative_path()) folder = folder.parent_path(), ++up;
+  if (folder != study) up = 0;
+  return std::string(kStudyReference) + dicom::uidHash(best->stackOf.front()) + (up ? kStudyReferenceUp + std::to_string(up) : std::string()) +
+         kStudyReferenceBelow + anchor.string();
 }
 
 LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool keepTruth) {
@@ -99,7 +108,9 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
     if (!found && exhausted)
       throw dicom::ImportError("The study was not found in the first 20000 folders, six deep, below " + below.string() + "; open its folder instead.");
     if (!found) throw dicom::ImportError("The study is no longer below " + below.string() + " (it may have been moved, renamed or removed).");
-    input = found->string();
+    fs::path study = *found;
+    for (int up = studyReferenceUp(given); up > 0 && study.has_relative_path() && study != below; --up) study = study.parent_path();
+    input = study.string();
   }
   in.source = input;
   // A folder, or a file that looks like DICOM (the DICM marker at byte 128,
@@ -120,18 +131,24 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
     }
     // A folder that holds more than one cine (two patients, or two
     // acquisitions): the largest is used, and the others are said.
+    // A member of a stack that could be used is named as the stack, not alone.
+    auto inAStack = [&](const dicom::SeriesScan& s) {
+      return std::any_of(in.scan->series.begin(), in.scan->series.end(), [&](const dicom::SeriesScan& t) { return t.layout.usable && t.hasMember(s); });
+    };
     std::vector<std::string> others;
     for (const auto& s : in.scan->series)
-      if (&s != best && s.layout.usable)
-        others.push_back("series " + (s.seriesNumber ? std::to_string(*s.seriesNumber) : s.seriesInstanceUid) + " (" + std::to_string(s.images.size()) +
-                         " images, " + s.studyLabel + ")");
+      if (&s != best && s.layout.usable && !inAStack(s))
+        others.push_back(dicom::seriesName(s) + " (" + std::to_string(s.images.size()) + " images, " + s.studyLabel + ")");
     if (!others.empty()) {
-      std::string w = "the folder holds " + std::to_string(others.size() + 1) + " cine series; series " +
-                      (best->seriesNumber ? std::to_string(*best->seriesNumber) : best->seriesInstanceUid) + " (" + std::to_string(best->images.size()) +
-                      " images, " + best->studyLabel + ") was used, not ";
+      std::string w = "the folder holds " + std::to_string(others.size() + 1) + " cine series; " + dicom::seriesName(*best) + " (" +
+                      std::to_string(best->images.size()) + " images, " + best->studyLabel + ") was used, not ";
       for (std::size_t k = 0; k < others.size(); ++k) w += (k ? ", " : "") + others[k];
       in.cine.warnings.push_back(w + ".");
     }
+    // Single-slice series that seemed to belong together but do not make one stack: why.
+    for (const auto& s : in.scan->series)
+      if (s.isStack() && !s.layout.usable)
+        in.cine.warnings.push_back(dicom::seriesName(s) + " does not make one stack: " + s.layout.problem);
     for (auto& w : in.cine.warnings) w = withheld(w);
   } else {
     // A path that names nothing is a folder gone missing (moved, renamed,

@@ -11,6 +11,7 @@
 
 #include "AtomicFile.h"
 #include "DicomScanner.h"
+#include "ImportError.h"
 #include "StudyLabel.h"
 
 #include <nlohmann/json.hpp>
@@ -107,13 +108,9 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
     if (!fs::is_directory(root, ec)) throw std::invalid_argument(root.string() + " is not a folder.");
     std::vector<fs::path> folders;
     collectStudyFolders(root, folders, 0, exclude);
+    // The Study and Series Instance UIDs of each folder's first DICOM file that has a Study Instance UID.
+    std::vector<std::pair<std::string, std::string>> uids;
     for (const auto& f : folders) {
-      StudyFolder s;
-      s.folder = f;
-      const fs::path rel = f.lexically_relative(root);
-      s.name = (rel.empty() || rel == ".") ? fs::absolute(f).lexically_normal().filename().string() : rel.generic_string();
-      if (s.name.empty()) s.name = f.string();
-      // The label of the first DICOM file that has a Study Instance UID.
       std::string uid, series;
       for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator() && uid.empty(); it.increment(ec)) {
         if (isHidden(it->path()) || !it->is_regular_file(ec) || !looksLikeDicom(it->path())) continue;
@@ -121,9 +118,43 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
         if (!scan.images.empty() && !scan.images.front().studyInstanceUid.empty())
           uid = scan.images.front().studyInstanceUid, series = scan.images.front().seriesInstanceUid;
       }
+      uids.emplace_back(uid, series);
+    }
+    // A study store keeps each series in a folder of its own, so a short-axis
+    // stack stored one series per slice lies in sibling folders. Where every
+    // study folder below one parent belongs to one study, and their series
+    // make a stack across them, the parent is the study.
+    std::map<fs::path, std::vector<std::size_t>> byParent;
+    for (std::size_t k = 0; k < folders.size(); ++k) byParent[folders[k].parent_path()].push_back(k);
+    std::map<fs::path, std::string> stackParents;  // the parent, and its stack's key
+    for (const auto& [parent, members] : byParent) {
+      if (members.size() < 2 || uids[members.front()].first.empty()) continue;
+      if (!std::all_of(members.begin(), members.end(), [&](std::size_t k) { return uids[k].first == uids[members.front()].first; })) continue;
+      if (!exclude.empty() && fs::equivalent(parent, exclude, ec)) continue;
+      try {
+        const dicom::ScanResult scan = dicom::scanPath(parent);  // headers only
+        const dicom::SeriesScan* best = scan.bestCine();
+        if (best && best->isStack() && best->folders.size() > 1) stackParents[parent] = best->seriesInstanceUid;
+      } catch (const dicom::ImportError&) {
+        // too many files to scan: its folders stay studies of their own
+      }
+    }
+    auto add = [&](const fs::path& f, const std::string& uid, const std::string& series) {
+      StudyFolder s;
+      s.folder = f;
+      const fs::path rel = f.lexically_relative(root);
+      s.name = (rel.empty() || rel == ".") ? fs::absolute(f).lexically_normal().filename().string() : rel.generic_string();
+      if (s.name.empty()) s.name = f.string();
       s.label = uid.empty() ? "unread-" + hex8(fs::absolute(f).lexically_normal().string()) : dicom::studyLabelFromUid(uid);
       seriesOf.push_back(series.empty() ? fs::absolute(f).lexically_normal().string() : series);
       studies.push_back(std::move(s));
+    };
+    std::set<fs::path> added;
+    for (std::size_t k = 0; k < folders.size(); ++k) {
+      const fs::path parent = folders[k].parent_path();
+      const auto stack = stackParents.find(parent);
+      if (stack == stackParents.end()) add(folders[k], uids[k].first, uids[k].second);
+      else if (added.insert(parent).second) add(parent, uids[k].first, stack->second);
     }
   }
   // Folders of one study: each is named by its own series too, never by the

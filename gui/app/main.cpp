@@ -73,7 +73,7 @@ int main(int argc, char** argv) {
   infoCmd->add_flag("--device", device, "print the OpenCL device that computes motion (or why the CPU reference is used)");
   infoCmd->add_flag("--json", info.json, "print JSON instead of a table");
   infoCmd->add_flag("--load", info.load, "also load the selected cine stack and describe the 4D image");
-  infoCmd->add_option("--series", info.series, "series UID or number to load (default: the best cine stack)");
+  infoCmd->add_option("--series", info.series, "series UID or number to load, or a stack of single-slice series by its range (100-111) (default: the best cine stack)");
 
   motiontf::app::PhantomArgs phantom;
   auto* phantomCmd = app.add_subcommand("phantom", "Simulate a beating-heart phantom with known motion and write it as a DICOM cine plus truth (.mha)");

@@ -133,6 +133,17 @@ for entry in $before; do
   case " $after " in *" $entry "*) ;; *) fail "adding a series renamed $entry: $before -> $after" ;; esac
 done
 [ "$(echo "$after" | tr ' ' '\n' | cut -d= -f2 | sort -u | wc -l)" = 3 ] || fail "three series of one study share labels: $after"
+
+echo "== a stack stored one series per slice, in a folder each, is one study"
+# SCD0000101's files 1-20 are its first slice, 21-40 its second, and so on (SOURCE.md).
+for k in $(seq 0 11); do
+  folder="$scratch/stack/P/se$((100 + k))"
+  mkdir -p "$folder"
+  for n in $(seq $((k * 20 + 1)) $((k * 20 + 20))); do cp "$real/$n.dcm" "$folder/"; done
+  dcmodify -nb -m "SeriesInstanceUID=2.25.$RANDOM$RANDOM$k" -m "SeriesNumber=$((100 + k))" "$folder"/*.dcm > /dev/null 2>&1 || fail "dcmodify failed"
+done
+stack_list=$("$bin" batch "$scratch/stack" --list | /usr/bin/python3 -c 'import json, sys; print(" ".join(s["name"] + "=" + s["label"] for s in json.load(sys.stdin)))')
+[ "$stack_list" = "P=$real_label" ] || fail "the stack's twelve folders are not one study: $stack_list"
 echo "== Snakemake over the same folder"
 snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-work" \
   --config motiontf="$bin" studies="$studies" out="$scratch/out-snake" designs=fig8c-motion-times-intensity,fig3a-intensity size="128 128" \

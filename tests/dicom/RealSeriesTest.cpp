@@ -1,11 +1,18 @@
 // The real Sunnybrook cine stacks: counts and geometry confirmed by dcmdump
 // (a peer no one here wrote), and the traps listed in their SOURCE.md.
 #include "CineLoader.h"
+#include "SeriesReport.h"
+#include "SyntheticSeries.h"
 #include "TestData.h"
+
+#include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dctk.h>
 
 #include <gtest/gtest.h>
 #include <itkImage.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <regex>
@@ -138,4 +145,153 @@ TEST(RealSeriesTraps, BothPatientsInOneFolderAreTwoSeries) {
   ASSERT_EQ(scan.series.size(), 2u);  // Frame of Reference UID differs per file and must not split them
   for (const auto& s : scan.series) EXPECT_TRUE(s.layout.usable) << s.layout.problem;
   EXPECT_NE(scan.series[0].studyLabel, scan.series[1].studyLabel);
+}
+
+// A short-axis stack stored one series per slice, as many scanners write it
+// (one breath-hold each): made from SCD0000101 by giving each slice its own
+// Series Instance UID and number. It must load as the same 4D image.
+namespace {
+
+void expectSameCine(const Cine4D& a, const Cine4D& b) {
+  const auto &ga = a.geometry(), &gb = b.geometry();
+  ASSERT_EQ(ga.size, gb.size);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_DOUBLE_EQ(ga.spacingMm[size_t(k)], gb.spacingMm[size_t(k)]);
+    EXPECT_DOUBLE_EQ(ga.originMm[size_t(k)], gb.originMm[size_t(k)]);
+  }
+  for (int k = 0; k < 9; ++k) EXPECT_DOUBLE_EQ(ga.direction[size_t(k)], gb.direction[size_t(k)]);
+  EXPECT_EQ(a.triggerTimesMs, b.triggerTimesMs);
+  EXPECT_EQ(a.triggerTimesPerSliceMs, b.triggerTimesPerSliceMs);
+  EXPECT_DOUBLE_EQ(a.rrIntervalMs, b.rrIntervalMs);
+  const std::size_t n = ga.voxelsPerPhase() * ga.size[3];
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < n; ++i) differ += a.voxels()[i] != b.voxels()[i];
+  EXPECT_EQ(differ, 0u);
+}
+
+} // namespace
+
+TEST(RealSeriesTraps, ASlicePerSeriesIsReadAsOneStack) {
+  const fs::path src = sunnybrook("SCD0000101");
+  MOTIONTF_REQUIRE_PATH(src);
+  ScratchDir tmp;
+  const auto copies = copyAsSeriesPerSlice(src, tmp.path, true);
+  ASSERT_EQ(copies.size(), 12u);
+  const ScanResult original = scanPath(src), scan = scanPath(tmp.path);
+  ASSERT_EQ(scan.series.size(), 13u) << scanToText(scan);  // twelve as stored, and the stack
+  const SeriesScan* best = scan.bestCine();
+  ASSERT_TRUE(best && best->isStack());
+  EXPECT_TRUE(best->layout.usable) << best->layout.problem;
+  EXPECT_EQ(best->layout.slicePositions, 12);
+  EXPECT_EQ(best->layout.phases, 20);
+  EXPECT_EQ(best->stackOf.size(), 12u);
+  EXPECT_EQ(best->folders.size(), 12u);
+  EXPECT_EQ(seriesLabel(*best), "100-111");
+  EXPECT_EQ(seriesName(*best), "the stack of series 100-111");
+  EXPECT_EQ(scan.find("100-111"), best);
+  EXPECT_EQ(scan.find(best->seriesInstanceUid), best);
+  for (const auto& s : scan.series)
+    if (&s != best) EXPECT_TRUE(best->hasMember(s)) << seriesName(s);
+  const std::string text = scanToText(scan);
+  EXPECT_NE(text.find("Scanned 240 files, 12 image series, 1 stack of single-slice series"), std::string::npos) << text;
+  EXPECT_NE(text.find("100-111"), std::string::npos) << text;
+
+  const Cine4D stack = loadCine(*best), asStored = loadCine(*original.bestCine());
+  expectSameCine(stack, asStored);
+  EXPECT_NE(stack.seriesInstanceUid, asStored.seriesInstanceUid);  // its own cache key
+  EXPECT_EQ(stack.studyLabel, asStored.studyLabel);
+}
+
+TEST(RealSeriesTraps, AStackTakesARepeatedSliceAndLeavesOutWhatDoesNotFit) {
+  const fs::path src = sunnybrook("SCD0000101");
+  MOTIONTF_REQUIRE_PATH(src);
+  const ScanResult original = scanPath(src);
+  const Cine4D asStored = loadCine(*original.bestCine());
+
+  // Slice 5 acquired again later (series 200), its pixels one grey level brighter.
+  ScratchDir tmp;
+  const auto copies = copyAsSeriesPerSlice(src, tmp.path, false);
+  ASSERT_EQ(copies.size(), 12u);
+  const fs::path again = tmp.path / "again";
+  fs::create_directories(again);
+  char uid[100];
+  const std::string repeatUid = dcmGenerateUniqueIdentifier(uid, SITE_SERIES_UID_ROOT);
+  for (const auto& f : copies[5]) {
+    const fs::path copy = again / f.filename();
+    fs::copy_file(f, copy);
+    editDicomFile(copy, [&](DcmDataset& d) {
+      char sop[100];
+      d.putAndInsertString(DCM_SOPInstanceUID, dcmGenerateUniqueIdentifier(sop, SITE_INSTANCE_UID_ROOT));
+      d.putAndInsertString(DCM_SeriesInstanceUID, repeatUid.c_str());
+      d.putAndInsertString(DCM_SeriesNumber, "200");
+      const Uint16* px = nullptr;
+      unsigned long count = 0;
+      ASSERT_TRUE(d.findAndGetUint16Array(DCM_PixelData, px, &count).good());
+      std::vector<Uint16> brighter(px, px + count);
+      for (auto& v : brighter) v = Uint16(v + 1);
+      d.putAndInsertUint16Array(DCM_PixelData, brighter.data(), count);
+    });
+  }
+  {
+    const ScanResult scan = scanPath(tmp.path);
+    const SeriesScan* best = scan.bestCine();
+    ASSERT_TRUE(best && best->isStack() && best->layout.usable) << (best ? best->layout.problem : "no cine");
+    EXPECT_EQ(best->stackOf.size(), 12u);
+    EXPECT_NE(std::find(best->stackOf.begin(), best->stackOf.end(), repeatUid), best->stackOf.end());
+    ASSERT_EQ(best->layout.warnings.size(), 1u);
+    EXPECT_EQ(best->layout.warnings[0], "series 105 is at the slice position of series 200, a later acquisition, and was left out.");
+    // Exactly one slice differs from the series as stored, by one grey level, in every phase.
+    const Cine4D stack = loadCine(*best);
+    const auto& g = stack.geometry();
+    ASSERT_EQ(g.size, asStored.geometry().size);
+    std::set<std::size_t> slices;
+    std::size_t differ = 0, byOne = 0;
+    for (std::size_t i = 0; i < g.voxelsPerPhase() * g.size[3]; ++i)
+      if (stack.voxels()[i] != asStored.voxels()[i]) {
+        ++differ;
+        byOne += stack.voxels()[i] == asStored.voxels()[i] + 1;
+        slices.insert(i / (g.size[0] * g.size[1]) % g.size[2]);
+      }
+    EXPECT_EQ(slices.size(), 1u);
+    EXPECT_EQ(differ, byOne);
+    EXPECT_GT(differ, g.size[0] * g.size[1] * g.size[3] / 2);  // most of the slice (the masked background is 0 + 1 too)
+    fs::remove_all(again);
+  }
+
+  // An end slice tilted by 2 degrees is another plane: the stack leaves it out.
+  for (const auto& f : copies[11])
+    editDicomFile(f, [](DcmDataset& d) {
+      OFString iop;
+      d.findAndGetOFStringArray(DCM_ImageOrientationPatient, iop);
+      auto v = numbers(iop.c_str());
+      const double c = std::cos(2 * M_PI / 180), s = std::sin(2 * M_PI / 180);
+      // Rotate the row direction towards the column direction, in their plane.
+      std::array<double, 6> r{};
+      for (int k = 0; k < 3; ++k) r[size_t(k)] = c * v[size_t(k)] + s * v[size_t(k + 3)], r[size_t(k + 3)] = -s * v[size_t(k)] + c * v[size_t(k + 3)];
+      char text[256];
+      std::snprintf(text, sizeof text, "%.6f\\%.6f\\%.6f\\%.6f\\%.6f\\%.6f", r[0], r[1], r[2], r[3], r[4], r[5]);
+      d.putAndInsertString(DCM_ImageOrientationPatient, text);
+    });
+  {
+    const ScanResult scan = scanPath(tmp.path);
+    const SeriesScan* best = scan.bestCine();
+    ASSERT_TRUE(best && best->isStack() && best->layout.usable) << (best ? best->layout.problem : "no cine");
+    EXPECT_EQ(best->layout.slicePositions, 11);
+    EXPECT_EQ(seriesLabel(*best), "100-110");
+  }
+
+  // A slice missing in the middle: the stack is there, said not to be one, and why.
+  for (const auto& f : copies[5]) fs::remove(f);
+  {
+    const ScanResult scan = scanPath(tmp.path);
+    const auto stack = std::find_if(scan.series.begin(), scan.series.end(), [](const SeriesScan& s) { return s.isStack(); });
+    ASSERT_NE(stack, scan.series.end());
+    EXPECT_FALSE(stack->layout.usable);
+    EXPECT_NE(stack->layout.problem.find("unevenly spaced"), std::string::npos) << stack->layout.problem;
+    const SeriesScan* best = scan.bestCine();
+    ASSERT_TRUE(best);
+    EXPECT_FALSE(best->isStack());
+    const std::string text = scanToText(scan);
+    EXPECT_NE(text.find("the stack of series 100-110 does not make one stack: the slice positions are unevenly spaced"), std::string::npos) << text;
+  }
 }

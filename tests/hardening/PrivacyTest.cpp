@@ -4,6 +4,8 @@
 // Afterwards every byte written there - outputs, the motion cache, the
 // window's settings and recent list, the saved session, each command's
 // stdout and stderr - is read, and none of those strings may appear.
+#include "StudyInput.h"
+#include "StudyReference.h"
 #include "SyntheticSeries.h"
 #include "TestData.h"
 
@@ -157,4 +159,27 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   }
   EXPECT_GT(files, 40u);
   std::printf("swept %zu files, %zu bytes\n", files, bytes);
+}
+
+// A short-axis stack stored one series per slice, each series in a folder of
+// its own, under a folder named by the patient ID (SCD0000101's is): it
+// loads as one stack, and is remembered without the folder's name and found
+// again as the whole stack, not as the one slice whose series is named.
+TEST(Privacy, AStackInFoldersOfItsOwnIsRememberedWithoutThePatientsFolder) {
+  const fs::path src = motiontf::test::sunnybrook("SCD0000101");
+  MOTIONTF_REQUIRE_PATH(src);
+  ScratchDir tmp;
+  const fs::path study = tmp.path / "SCD0000101";
+  ASSERT_EQ(motiontf::test::copyAsSeriesPerSlice(src, study, true).size(), 12u);
+  const gui::LoadedInput in = gui::loadStudyOrScene(study.string());
+  EXPECT_EQ(in.cine.geometry().size[2], 12u);
+  for (const auto& w : in.cine.warnings) EXPECT_EQ(w.find("cine series"), std::string::npos) << w;  // its members are not others
+  ASSERT_TRUE(in.scan);
+  const std::string remembered = gui::rememberedStudy(study.string(), &*in.scan);
+  EXPECT_EQ(remembered.find("SCD0000101"), std::string::npos) << remembered;
+  EXPECT_NE(remembered.find(";up=1;"), std::string::npos) << remembered;
+  EXPECT_EQ(gui::studyReferenceFolder(remembered), tmp.path.string());
+  const gui::LoadedInput again = gui::loadStudyOrScene(remembered);
+  EXPECT_EQ(again.cine.geometry().size, in.cine.geometry().size);
+  EXPECT_TRUE(fs::equivalent(again.source, study)) << again.source;
 }

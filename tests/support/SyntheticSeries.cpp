@@ -49,8 +49,52 @@ Cine4D makeSyntheticCine(const SyntheticSpec& spec) {
 void editDicomFile(const std::filesystem::path& file, const std::function<void(DcmDataset&)>& edit) {
   DcmFileFormat ff;
   if (ff.loadFile(OFFilename(file.c_str())).bad()) throw std::runtime_error("cannot load " + file.string());
+  // Large values (pixel data) are read lazily from the file, which saving in place truncates first.
+  ff.loadAllDataIntoMemory();
   edit(*ff.getDataset());
   if (ff.saveFile(OFFilename(file.c_str()), EXS_LittleEndianExplicit).bad()) throw std::runtime_error("cannot save " + file.string());
+}
+
+std::vector<std::vector<std::filesystem::path>> copyAsSeriesPerSlice(const std::filesystem::path& from, const std::filesystem::path& to,
+                                                                     bool folderPerSeries) {
+  struct File {
+    std::filesystem::path path;
+    long instance;
+    std::string position;
+  };
+  std::vector<File> files;
+  for (const auto& e : std::filesystem::directory_iterator(from)) {
+    if (!e.is_regular_file()) continue;
+    DcmFileFormat ff;
+    if (ff.loadFile(OFFilename(e.path().c_str()), EXS_Unknown, EGL_noChange, 4096).bad()) continue;
+    Sint32 instance = 0;
+    OFString position;
+    ff.getDataset()->findAndGetSint32(DCM_InstanceNumber, instance);
+    ff.getDataset()->findAndGetOFStringArray(DCM_ImagePositionPatient, position);
+    files.push_back({e.path(), long(instance), position.c_str()});
+  }
+  std::sort(files.begin(), files.end(), [](const File& a, const File& b) { return a.instance < b.instance; });
+  std::vector<std::vector<std::filesystem::path>> out;
+  std::string seriesUid, position;
+  for (const File& f : files) {
+    if (out.empty() || f.position != position) {
+      position = f.position;
+      char uid[100];
+      seriesUid = dcmGenerateUniqueIdentifier(uid, SITE_SERIES_UID_ROOT);
+      out.emplace_back();
+    }
+    const int number = 100 + int(out.size()) - 1;
+    const auto folder = folderPerSeries ? to / ("se" + std::to_string(number)) : to;
+    std::filesystem::create_directories(folder);
+    const auto copy = folder / f.path.filename();
+    std::filesystem::copy_file(f.path, copy, std::filesystem::copy_options::overwrite_existing);
+    editDicomFile(copy, [&](DcmDataset& d) {
+      d.putAndInsertString(DCM_SeriesInstanceUID, seriesUid.c_str());
+      d.putAndInsertString(DCM_SeriesNumber, std::to_string(number).c_str());
+    });
+    out.back().push_back(copy);
+  }
+  return out;
 }
 
 std::vector<std::filesystem::path> shuffleNames(const std::vector<std::filesystem::path>& files, unsigned seed) {

@@ -26,6 +26,14 @@ Cine4D makeSyntheticCine(const SyntheticSpec& spec = {});
 // Loads a file, lets `edit` change its data set, saves it in place.
 void editDicomFile(const std::filesystem::path& file, const std::function<void(DcmDataset&)>& edit);
 
+// Copies a series as one series per slice position, the way many scanners
+// store a short-axis stack: each slice (its files in Instance Number order,
+// a new slice wherever Image Position changes) gets a new Series Instance
+// UID and Series Number 100 + its index; into a folder of its own
+// ("se100", ...) when `folderPerSeries`. Returns the new copies, per series.
+std::vector<std::vector<std::filesystem::path>> copyAsSeriesPerSlice(const std::filesystem::path& from, const std::filesystem::path& to,
+                                                                     bool folderPerSeries);
+
 // Renames files to random names (order on disk then says nothing).
 std::vector<std::filesystem::path> shuffleNames(const std::vector<std::filesystem::path>& files, unsigned seed);
 
