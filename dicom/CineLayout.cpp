@@ -32,8 +32,6 @@ Vec3 cross(const Vec3& a, const Vec3& b) {
   return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
 
-// Orientation cosines jitter in the 6th decimal inside one real series
-// (Sunnybrook SCD0000301): compare with a tolerance, never as strings.
 // A pixel of a metre is no image of a body: larger spacings are damage.
 constexpr double kMaxPixelSpacingMm = 1000;
 

@@ -62,7 +62,9 @@ CineLayout analyseCine(const std::vector<ImageRecord>& images, const LayoutLimit
 // The position tolerance used to put images on one slice position (mm along the normal).
 inline constexpr double kSamePositionToleranceMm = 0.05;
 // How far the direction cosines of one stack's images may differ, and their
-// pixel spacings (relative).
+// pixel spacings (relative). Orientation cosines jitter in the 6th decimal
+// inside one real series (Sunnybrook SCD0000301): compare with a tolerance,
+// never as strings.
 inline constexpr double kOrientationTolerance = 1e-3;
 inline constexpr double kPixelSpacingRelTolerance = 1e-4;
 

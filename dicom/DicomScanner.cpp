@@ -435,8 +435,16 @@ std::string seriesLabel(const SeriesScan& s) {
   for (const auto& n : s.stackNumbers)
     if (n) numbers.push_back(*n);
   if (numbers.size() != s.stackNumbers.size()) return "-";
+  // Runs of consecutive numbers: "100-111", or "100-104,106-111,200" when a slice was acquired again.
   std::sort(numbers.begin(), numbers.end());
-  return std::to_string(numbers.front()) + "-" + std::to_string(numbers.back());
+  std::string label;
+  for (std::size_t k = 0; k < numbers.size();) {
+    std::size_t end = k + 1;
+    while (end < numbers.size() && numbers[end] == numbers[end - 1] + 1) ++end;
+    label += (label.empty() ? "" : ",") + std::to_string(numbers[k]) + (end - k > 1 ? "-" + std::to_string(numbers[end - 1]) : "");
+    k = end;
+  }
+  return label;
 }
 
 std::string seriesName(const SeriesScan& s) {
@@ -456,30 +464,29 @@ const SeriesScan* ScanResult::bestCine() const {
 
 const SeriesScan* ScanResult::find(const std::string& key) const {
   for (const auto& s : series)
-    if (s.seriesInstanceUid == key || (s.seriesNumber && std::to_string(*s.seriesNumber) == key) || (s.isStack() && seriesLabel(s) == key)) return &s;
+    if (s.seriesInstanceUid == key || (s.seriesNumber && std::to_string(*s.seriesNumber) == key) || (s.isStack() && key != "-" && seriesLabel(s) == key))
+      return &s;
   return nullptr;
 }
 
-namespace {
-
 // Single-slice cine series of one study, in one orientation, with one matrix,
-// pixel spacing and phase count, at different positions: a short-axis stack
-// stored one series per slice (one breath-hold each), as many scanners do.
-// The Frame of Reference UID is not compared: real series carry one per
-// slice even inside one series (both shared Sunnybrook series do), and the
-// layout checks the geometry itself (slices stacked along the normal, evenly
-// spaced). Each such group of two or more is offered as
-// one more series, a stack, which the layout and the loader take as any
-// other series; its members stay in the scan. Two members at one position
-// (a slice acquired again): the later series number is taken, and the
-// stack says so.
+// pixel spacing and phase count, at three or more positions: a short-axis
+// stack stored one series per slice (one breath-hold each), as many scanners
+// do. (Two parallel single slices are as often a long-axis view taken again
+// as a stack.) The Frame of Reference UID is not compared: real series carry
+// one per slice even inside one series (both shared Sunnybrook series do),
+// and the layout checks the geometry itself (slices stacked along the
+// normal, evenly spaced). Two at one position (a slice acquired again): the
+// higher series number is taken, and the stack says so; without numbers to
+// tell which is later, the stack is not one, and says why.
 std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, const LayoutLimits& limits) {
-  auto candidate = [](const SeriesScan& s) { return s.layout.usable && s.layout.slicePositions == 1 && s.layout.phases >= 2 && !s.images.empty(); };
+  auto candidate = [](const SeriesScan& s) {
+    return s.layout.usable && s.layout.slicePositions == 1 && s.layout.phases >= 2 && !s.images.empty() && !s.images.front().studyInstanceUid.empty();
+  };
   auto together = [](const SeriesScan& a, const SeriesScan& b) {
-    const ImageRecord &ra = a.images.front(), &rb = b.images.front();
     const CineLayout &la = a.layout, &lb = b.layout;
-    if (ra.studyInstanceUid != rb.studyInstanceUid || a.modality != b.modality ||
-        la.rows != lb.rows || la.columns != lb.columns || la.phases != lb.phases)
+    if (a.images.front().studyInstanceUid != b.images.front().studyInstanceUid || a.modality != b.modality || la.rows != lb.rows ||
+        la.columns != lb.columns || la.phases != lb.phases)
       return false;
     for (int k = 0; k < 6; ++k)
       if (std::abs(la.orientation[size_t(k)] - lb.orientation[size_t(k)]) > kOrientationTolerance) return false;
@@ -496,28 +503,37 @@ std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, cons
   }
   std::vector<SeriesScan> stacks;
   for (auto& members : groups) {
-    if (members.size() < 2) continue;
-    // Positions along the first member's normal; at one position the later series first.
+    // Along the first member's normal; then runs of one position, as the layout forms them.
     const auto& n = members.front()->layout.normal;
     auto along = [&](const SeriesScan* s) {
       const auto& p = *s->images.front().positionMm;
       return p[0] * n[0] + p[1] * n[1] + p[2] * n[2];
     };
-    std::stable_sort(members.begin(), members.end(), [&](const SeriesScan* a, const SeriesScan* b) {
-      const double pa = along(a), pb = along(b);
-      if (std::abs(pa - pb) > kSamePositionToleranceMm) return pa < pb;
-      return a->seriesNumber.value_or(-1) > b->seriesNumber.value_or(-1);
-    });
+    std::stable_sort(members.begin(), members.end(), [&](const SeriesScan* a, const SeriesScan* b) { return along(a) < along(b); });
     std::vector<const SeriesScan*> kept;
     std::vector<std::string> notes;
-    for (const SeriesScan* m : members) {
-      if (!kept.empty() && std::abs(along(m) - along(kept.back())) <= kSamePositionToleranceMm) {
-        notes.push_back(seriesName(*m) + " is at the slice position of " + seriesName(*kept.back()) + ", a later acquisition, and was left out.");
-        continue;
+    std::string problem;
+    for (std::size_t k = 0; k < members.size();) {
+      std::size_t end = k + 1;
+      while (end < members.size() && along(members[end]) - along(members[end - 1]) <= kSamePositionToleranceMm) ++end;
+      // The highest series number of the run; a tie, or a member without one, leaves it undecided.
+      const SeriesScan* later = members[k];
+      bool decided = true;
+      for (std::size_t j = k + 1; j < end; ++j) {
+        const SeriesScan* m = members[j];
+        if (!m->seriesNumber || !later->seriesNumber || *m->seriesNumber == *later->seriesNumber) decided = false;
+        else if (*m->seriesNumber > *later->seriesNumber) later = m;
       }
-      kept.push_back(m);
+      if (end - k > 1 && !decided && problem.empty())
+        problem = seriesName(*members[k]) + " and " + seriesName(*members[k + 1]) +
+                  " are at one slice position, and their series numbers do not tell which was acquired later.";
+      for (std::size_t j = k; j < end; ++j)
+        if (members[j] != later && decided)
+          notes.push_back(seriesName(*members[j]) + " is at the slice position of " + seriesName(*later) + ", a later acquisition, and was left out.");
+      kept.push_back(later);
+      k = end;
     }
-    if (kept.size() < 2) continue;
+    if (kept.size() < 3) continue;
     SeriesScan st;
     const SeriesScan& first = *kept.front();
     std::string key;
@@ -540,13 +556,15 @@ std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, cons
     st.sopClassName = first.sopClassName;
     st.transferSyntaxName = first.transferSyntaxName;
     st.layout = analyseCine(st.images, limits);
+    if (!problem.empty()) {
+      st.layout.usable = false;
+      st.layout.problem = problem;
+    }
     for (auto& note : notes) st.layout.warnings.push_back(std::move(note));
     stacks.push_back(std::move(st));
   }
   return stacks;
 }
-
-} // namespace
 
 ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions& options) {
   ScanResult result;

@@ -1,5 +1,7 @@
 #include "SeriesTableModel.h"
 
+#include "SeriesReport.h"
+
 #include <QBrush>
 #include <QColor>
 
@@ -10,6 +12,7 @@ SeriesTableModel::SeriesTableModel(QObject* parent) : QAbstractTableModel(parent
 void SeriesTableModel::setScan(dicom::ScanResult scan) {
   beginResetModel();
   scan_ = std::move(scan);
+  withheld_ = std::make_unique<dicom::IdentityWithholder>(scan_);
   endResetModel();
 }
 
@@ -28,10 +31,11 @@ QVariant SeriesTableModel::data(const QModelIndex& index, int role) const {
   const auto& s = scan_.series[size_t(index.row())];
   const auto& L = s.layout;
   if (role == Qt::ToolTipRole) {
-    if (!L.usable) return QString::fromStdString((s.isStack() ? "Not one stack: " : "Not a cine: ") + L.problem);
+    auto said = [&](const std::string& text) { return QString::fromStdString(withheld_ ? (*withheld_)(dicom::relativeText(scan_, text)) : text); };
+    if (!L.usable) return (s.isStack() ? QStringLiteral("Not one stack: ") : QStringLiteral("Not a cine: ")) + said(L.problem);
     QString tip = QStringLiteral("%1 images in %2 files").arg(s.images.size()).arg(s.fileCount);
     if (s.isStack()) tip = QStringLiteral("A stack of %1 single-slice series: ").arg(s.stackOf.size()) + tip;
-    for (const auto& w : L.warnings) tip += "\n" + QString::fromStdString(w);
+    for (const auto& w : L.warnings) tip += "\n" + said(w);
     return tip;
   }
   if (role == Qt::ForegroundRole && !L.usable) return QBrush(QColor(128, 128, 128));

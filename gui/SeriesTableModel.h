@@ -5,6 +5,8 @@
 
 #include <QAbstractTableModel>
 
+#include <memory>
+
 namespace motiontf::gui {
 
 class SeriesTableModel : public QAbstractTableModel {
@@ -25,6 +27,8 @@ public:
 
 private:
   dicom::ScanResult scan_;
+  // Problems and warnings name files, whose folders are often named by the patient.
+  std::unique_ptr<dicom::IdentityWithholder> withheld_;
 };
 
 } // namespace motiontf::gui

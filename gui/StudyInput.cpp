@@ -9,6 +9,7 @@
 #include "StudyLabel.h"
 
 #include <algorithm>
+#include <iterator>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -29,12 +30,19 @@ bool looksLikeDicomFile(const fs::path& f) {
   return in.read(head, sizeof head) && std::string(head + 128, 4) == "DICM";
 }
 
+// An absolute, normal path without a trailing separator ("dir/" names dir).
+fs::path normalFolder(const fs::path& p) {
+  fs::path n = fs::absolute(p).lexically_normal();
+  return n.has_filename() || !n.has_relative_path() ? n : n.parent_path();
+}
+
 // The folder below `anchor` (itself included, breadth first, six deep, at
-// most 20000 folders) that holds a DICOM file of the series hashed `hash`
-// (up to sixteen of each folder's files read: the series is a cine, most of
-// the files of its folder, among a localiser's or two).
+// most 20000 folders) that holds a DICOM file of the series hashed `hash`,
+// or with `ofStudy` of the study hashed so (up to sixteen of each folder's
+// files read: the series is a cine, most of the files of its folder, among
+// a localiser's or two; any file of a study tells it).
 // `exhausted`: the search stopped at its bounds before it had looked everywhere.
-std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::string& hash, Progress& progress, bool& exhausted) {
+std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::string& hash, bool ofStudy, Progress& progress, bool& exhausted) {
   constexpr int kDepth = 6;
   constexpr std::size_t kFolders = 20000;
   std::vector<std::pair<fs::path, int>> queue = {{anchor, 0}};
@@ -58,7 +66,8 @@ std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::strin
         progress.checkCancelled();
         const auto scan = dicom::scanFile(it->path());
         if (scan.images.empty()) continue;
-        if (dicom::uidHash(scan.images.front().seriesInstanceUid) == hash) return dir;
+        const auto& r = scan.images.front();
+        if (dicom::uidHash(ofStudy ? r.studyInstanceUid : r.seriesInstanceUid) == hash) return dir;
         // The series sought is a cine, most of its folder's files: sixteen
         // headers of others, and the folder holds none of it.
         if (++read == 16) break;
@@ -80,19 +89,27 @@ std::string rememberedStudy(const std::string& source, const dicom::ScanResult* 
   const fs::path file = best->images.front().path;
   auto repeatsIdentity = [&](const std::string& s) { return dicom::withholdIdentityWithinOf(file, s) != s; };
   if (!repeatsIdentity(source)) return source;
-  const fs::path study = fs::absolute(fs::path(source)).lexically_normal();
+  const fs::path study = normalFolder(source);
   fs::path anchor = study;
   do anchor = anchor.parent_path();
   while (anchor.has_relative_path() && repeatsIdentity(anchor.string()));
   if (!best->isStack()) return std::string(kStudyReference) + dicom::uidHash(best->seriesInstanceUid) + kStudyReferenceBelow + anchor.string();
-  // A stack is found by its first member (whose images come first), then
-  // as many folders up as the study lies above that member's folder.
-  int up = 0;
-  fs::path folder = fs::absolute(file).lexically_normal().parent_path();
-  while (folder != study && folder.has_relative_path()) folder = folder.parent_path(), ++up;
-  if (folder != study) up = 0;
-  return std::string(kStudyReference) + dicom::uidHash(best->stackOf.front()) + (up ? kStudyReferenceUp + std::to_string(up) : std::string()) +
-         kStudyReferenceBelow + anchor.string();
+  // A stack's series may each have a folder of their own: it is found by its
+  // study's shallowest folder (the first a breadth-first search meets, and
+  // any file there tells the study), then as many folders up as the study
+  // lies above it.
+  const std::string& studyUid = best->images.front().studyInstanceUid;
+  int up = -1;
+  for (const auto& s : scan->series)
+    if (!s.images.empty() && s.images.front().studyInstanceUid == studyUid)
+      for (const auto& f : s.folders) {
+        const fs::path rel = normalFolder(f).lexically_relative(study);
+        if (rel.empty() || *rel.begin() == "..") continue;
+        const int depth = rel == "." ? 0 : int(std::distance(rel.begin(), rel.end()));
+        if (up < 0 || depth < up) up = depth;
+      }
+  return std::string(kStackReference) + dicom::uidHash(studyUid) + kStudyReferenceUp + std::to_string(std::max(up, 0)) + kStudyReferenceBelow +
+         anchor.string();
 }
 
 LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool keepTruth) {
@@ -100,16 +117,23 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
   std::error_code ec;
   std::string input = given;
   if (isStudyReference(given)) {
-    const std::string hash = studyReferenceSeries(given);
+    const std::string hash = studyReferenceHash(given);
     const fs::path below = studyReferenceFolder(given);
+    const int up = studyReferenceUp(given);
+    if (up < 0) throw dicom::ImportError("The study reference " + given + " is damaged (its up= is not a count of folders); open the study's folder instead.");
     progress.report(0, "finding the study");
     bool exhausted = false;
-    const auto found = findSeriesBelow(below, hash, progress, exhausted);
+    const auto found = findSeriesBelow(below, hash, isStackReference(given), progress, exhausted);
     if (!found && exhausted)
       throw dicom::ImportError("The study was not found in the first 20000 folders, six deep, below " + below.string() + "; open its folder instead.");
-    if (!found) throw dicom::ImportError("The study is no longer below " + below.string() + " (it may have been moved, renamed or removed).");
-    fs::path study = *found;
-    for (int up = studyReferenceUp(given); up > 0 && study.has_relative_path() && study != below; --up) study = study.parent_path();
+    const std::string gone = "The study is no longer below " + below.string() + " (it may have been moved, renamed or removed).";
+    if (!found) throw dicom::ImportError(gone);
+    // The study lies strictly below `below`: a walk that reaches it found another layout.
+    fs::path study = normalFolder(*found);
+    for (int k = 0; k < up; ++k) {
+      study = study.parent_path();
+      if (study == normalFolder(below) || !study.has_relative_path()) throw dicom::ImportError(gone);
+    }
     input = study.string();
   }
   in.source = input;

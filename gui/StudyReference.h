@@ -2,38 +2,41 @@
 // The text of a study reference (StudyInput.h, rememberedStudy): a study
 // remembered without the path that named it,
 //   motiontf-study:series=<hash of the Series Instance UID>;below=<folder>
-// or, for a stack of single-slice series in folders of their own, the hash
-// of its first member and how many folders the study lies above that
-// member's:
-//   motiontf-study:series=<hash>;up=<n>;below=<folder>
+// or, for a stack of single-slice series, by any file of its study and how
+// many folders the study lies above that file's folder (its series may each
+// have a folder of their own):
+//   motiontf-study:study=<hash of the Study Instance UID>;up=<n>;below=<folder>
 // Text only, so that sessions read and write it without the loader.
 #include <string>
 
 namespace motiontf::gui {
 
 inline constexpr const char* kStudyReference = "motiontf-study:series=";
-inline constexpr const char* kStudyReferenceBelow = ";below=";
+inline constexpr const char* kStackReference = "motiontf-study:study=";
 inline constexpr const char* kStudyReferenceUp = ";up=";
+inline constexpr const char* kStudyReferenceBelow = ";below=";
 
-inline bool isStudyReference(const std::string& s) { return s.rfind(kStudyReference, 0) == 0 && s.find(kStudyReferenceBelow) != std::string::npos; }
-// The series hash and the folder of a reference ("" for anything else).
-inline std::string studyReferenceSeries(const std::string& r) {
+inline bool isStackReference(const std::string& s) { return s.rfind(kStackReference, 0) == 0 && s.find(kStudyReferenceBelow) != std::string::npos; }
+inline bool isStudyReference(const std::string& s) {
+  return (s.rfind(kStudyReference, 0) == 0 && s.find(kStudyReferenceBelow) != std::string::npos) || isStackReference(s);
+}
+// The hash of a reference, of its series or (a stack's) of its study; "" for anything else.
+inline std::string studyReferenceHash(const std::string& r) {
   if (!isStudyReference(r)) return {};
-  const std::size_t from = std::string(kStudyReference).size();
+  const std::size_t from = std::string(isStackReference(r) ? kStackReference : kStudyReference).size();
   const std::size_t below = r.find(kStudyReferenceBelow), up = r.find(kStudyReferenceUp);
   return r.substr(from, (up < below ? up : below) - from);
 }
-// How many folders above the series' folder the study lies (0 when not said).
+// How many folders above the found file's folder the study lies: 0 when not
+// said, -1 when what is said is not a count from 0 to 64.
 inline int studyReferenceUp(const std::string& r) {
   if (!isStudyReference(r)) return 0;
   const std::size_t below = r.find(kStudyReferenceBelow), up = r.find(kStudyReferenceUp);
   if (up >= below) return 0;
-  int n = 0;
-  for (std::size_t k = up + std::string(kStudyReferenceUp).size(); k < below && n < 64; ++k) {
-    if (r[k] < '0' || r[k] > '9') return 0;
-    n = n * 10 + (r[k] - '0');
-  }
-  return n;
+  const std::string text = r.substr(up + std::string(kStudyReferenceUp).size(), below - up - std::string(kStudyReferenceUp).size());
+  if (text.empty() || text.size() > 2 || text.find_first_not_of("0123456789") != std::string::npos) return -1;
+  const int n = std::stoi(text);
+  return n <= 64 ? n : -1;
 }
 inline std::string studyReferenceFolder(const std::string& r) {
   return isStudyReference(r) ? r.substr(r.find(kStudyReferenceBelow) + std::string(kStudyReferenceBelow).size()) : std::string();

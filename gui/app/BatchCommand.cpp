@@ -24,6 +24,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -31,6 +32,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <set>
 
 extern char** environ;
@@ -98,6 +100,58 @@ fs::path selfExecutable() {
   return p;
 }
 
+// A study store keeps each series in a folder of its own, so a short-axis
+// stack stored one series per slice lies in sibling folders. Of the study
+// folders that share a parent and a study, those whose first images lie in
+// one plane orientation at three or more positions are read whole; where
+// their series make a stack, its folders are one study, their parent (the
+// others stay studies of their own). Where `exclude` (the output) lies
+// below such a parent, the study would hold what the batch writes: refused.
+// Returns each such folder with its stack's key.
+std::map<fs::path, std::string> foldersOfStacks(const std::vector<fs::path>& folders, const std::vector<std::optional<dicom::ImageRecord>>& firsts,
+                                                const fs::path& exclude) {
+  std::error_code ec;
+  std::map<fs::path, std::vector<std::size_t>> byParent;
+  for (std::size_t k = 0; k < folders.size(); ++k)
+    if (firsts[k] && firsts[k]->orientation && firsts[k]->positionMm && firsts[k]->format.numberOfFrames == 1)
+      byParent[folders[k].parent_path()].push_back(k);
+  std::map<fs::path, std::string> merged;
+  for (const auto& [parent, members] : byParent) {
+    if (members.size() < 3) continue;
+    // Members in one study and one orientation with the first's, one image size.
+    const dicom::ImageRecord& r0 = *firsts[members.front()];
+    std::vector<std::size_t> alike;
+    for (std::size_t k : members) {
+      const dicom::ImageRecord& r = *firsts[k];
+      bool same = r.studyInstanceUid == r0.studyInstanceUid && r.format.rows == r0.format.rows && r.format.columns == r0.format.columns;
+      for (int c = 0; c < 6 && same; ++c) same = std::abs((*r.orientation)[size_t(c)] - (*r0.orientation)[size_t(c)]) <= dicom::kOrientationTolerance;
+      if (same) alike.push_back(k);
+    }
+    if (alike.size() < 3) continue;
+    std::vector<dicom::SeriesScan> series;
+    try {
+      for (std::size_t k : alike)
+        for (auto& s : dicom::scanPath(folders[k]).series) series.push_back(std::move(s));
+    } catch (const dicom::ImportError&) {
+      continue;  // a folder too large to read whole: its folders stay studies of their own
+    }
+    const auto stacks = dicom::gatherStacks(series);
+    const dicom::SeriesScan* best = nullptr;
+    for (const auto& st : stacks)
+      if (st.layout.usable && st.folders.size() > 1 && (!best || st.images.size() > best->images.size())) best = &st;
+    if (!best) continue;
+    if (!exclude.empty()) {
+      const fs::path rel = fs::weakly_canonical(exclude, ec).lexically_relative(fs::weakly_canonical(parent, ec));
+      if (!rel.empty() && *rel.begin() != "..")
+        throw std::invalid_argument(dicom::withholdIdentityWithinOf(
+            r0.path, parent.string() + " is one study (its series folders hold a stack of single-slice series), and --out lies inside it; put --out outside the study."));
+    }
+    for (std::size_t k : alike)
+      if (std::find(best->folders.begin(), best->folders.end(), folders[k]) != best->folders.end()) merged[folders[k]] = best->seriesInstanceUid;
+  }
+  return merged;
+}
+
 } // namespace
 
 std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const fs::path& exclude) {
@@ -108,37 +162,20 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
     if (!fs::is_directory(root, ec)) throw std::invalid_argument(root.string() + " is not a folder.");
     std::vector<fs::path> folders;
     collectStudyFolders(root, folders, 0, exclude);
-    // The Study and Series Instance UIDs of each folder's first DICOM file that has a Study Instance UID.
-    std::vector<std::pair<std::string, std::string>> uids;
+    // Each folder's first DICOM file that has a Study Instance UID.
+    std::vector<std::optional<dicom::ImageRecord>> firsts;
     for (const auto& f : folders) {
-      std::string uid, series;
-      for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator() && uid.empty(); it.increment(ec)) {
+      std::optional<dicom::ImageRecord> first;
+      for (auto it = fs::directory_iterator(f, ec); !ec && it != fs::directory_iterator() && !first; it.increment(ec)) {
         if (isHidden(it->path()) || !it->is_regular_file(ec) || !looksLikeDicom(it->path())) continue;
-        const auto scan = dicom::scanFile(it->path());
-        if (!scan.images.empty() && !scan.images.front().studyInstanceUid.empty())
-          uid = scan.images.front().studyInstanceUid, series = scan.images.front().seriesInstanceUid;
+        auto scan = dicom::scanFile(it->path());
+        if (!scan.images.empty() && !scan.images.front().studyInstanceUid.empty()) first = std::move(scan.images.front());
       }
-      uids.emplace_back(uid, series);
+      firsts.push_back(std::move(first));
     }
-    // A study store keeps each series in a folder of its own, so a short-axis
-    // stack stored one series per slice lies in sibling folders. Where every
-    // study folder below one parent belongs to one study, and their series
-    // make a stack across them, the parent is the study.
-    std::map<fs::path, std::vector<std::size_t>> byParent;
-    for (std::size_t k = 0; k < folders.size(); ++k) byParent[folders[k].parent_path()].push_back(k);
-    std::map<fs::path, std::string> stackParents;  // the parent, and its stack's key
-    for (const auto& [parent, members] : byParent) {
-      if (members.size() < 2 || uids[members.front()].first.empty()) continue;
-      if (!std::all_of(members.begin(), members.end(), [&](std::size_t k) { return uids[k].first == uids[members.front()].first; })) continue;
-      if (!exclude.empty() && fs::equivalent(parent, exclude, ec)) continue;
-      try {
-        const dicom::ScanResult scan = dicom::scanPath(parent);  // headers only
-        const dicom::SeriesScan* best = scan.bestCine();
-        if (best && best->isStack() && best->folders.size() > 1) stackParents[parent] = best->seriesInstanceUid;
-      } catch (const dicom::ImportError&) {
-        // too many files to scan: its folders stay studies of their own
-      }
-    }
+    const auto stackParents = foldersOfStacks(folders, firsts, exclude);
+    auto uidOf = [&](std::size_t k) { return firsts[k] ? firsts[k]->studyInstanceUid : std::string(); };
+    auto seriesUidOf = [&](std::size_t k) { return firsts[k] ? firsts[k]->seriesInstanceUid : std::string(); };
     auto add = [&](const fs::path& f, const std::string& uid, const std::string& series) {
       StudyFolder s;
       s.folder = f;
@@ -151,10 +188,9 @@ std::vector<StudyFolder> findStudies(const std::vector<fs::path>& roots, const f
     };
     std::set<fs::path> added;
     for (std::size_t k = 0; k < folders.size(); ++k) {
-      const fs::path parent = folders[k].parent_path();
-      const auto stack = stackParents.find(parent);
-      if (stack == stackParents.end()) add(folders[k], uids[k].first, uids[k].second);
-      else if (added.insert(parent).second) add(parent, uids[k].first, stack->second);
+      const auto stack = stackParents.find(folders[k]);
+      if (stack == stackParents.end()) add(folders[k], uidOf(k), seriesUidOf(k));
+      else if (added.insert(folders[k].parent_path()).second) add(folders[k].parent_path(), uidOf(k), stack->second);
     }
   }
   // Folders of one study: each is named by its own series too, never by the

@@ -52,7 +52,7 @@ int runInfo(const InfoArgs& args) {
       const dicom::SeriesScan* s = args.series.empty() ? scan.bestCine() : scan.find(args.series);
       if (!s) {
         std::string why = args.series.empty() ? dicom::explainNoCine(scan)
-                                              : args.path.string() + " has no series with UID or number " + args.series + ".";
+                                              : args.path.string() + " has no series with UID or number " + args.series + ", nor a stack of series so numbered.";
         throw dicom::ImportError(dicom::IdentityWithholder(scan)(why));
       }
       // What names files is withheld where it repeats the patient's identity.

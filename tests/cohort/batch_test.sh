@@ -144,6 +144,13 @@ for k in $(seq 0 11); do
 done
 stack_list=$("$bin" batch "$scratch/stack" --list | /usr/bin/python3 -c 'import json, sys; print(" ".join(s["name"] + "=" + s["label"] for s in json.load(sys.stdin)))')
 [ "$stack_list" = "P=$real_label" ] || fail "the stack's twelve folders are not one study: $stack_list"
+"$bin" process "$scratch/stack/P" --design fig3a-intensity --size 64 64 --out "$scratch/stack-out" > "$scratch/stack.log" 2>&1 || fail "process of the stack exited $?: $(tail -n 3 "$scratch/stack.log")"
+slices=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["geometry"]["slices"])' "$scratch/stack-out/summary.json")
+[ "$slices" = 12 ] || fail "the stack was processed as $slices slices, not 12"
+"$bin" batch "$scratch/stack/P" --out "$scratch/stack/P/results" --list > "$scratch/stack-in.log" 2>&1
+rc=$?
+[ $rc = 2 ] || fail "--out inside a stack's study exited $rc, not 2: $(cat "$scratch/stack-in.log")"
+grep -q "put --out outside the study" "$scratch/stack-in.log" || fail "--out inside a stack's study was not refused in words: $(cat "$scratch/stack-in.log")"
 echo "== Snakemake over the same folder"
 snakemake -s "$source/workflow/Snakefile" --cores 2 --directory "$scratch/snake-work" \
   --config motiontf="$bin" studies="$studies" out="$scratch/out-snake" designs=fig8c-motion-times-intensity,fig3a-intensity size="128 128" \

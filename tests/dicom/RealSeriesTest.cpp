@@ -190,16 +190,25 @@ TEST(RealSeriesTraps, ASlicePerSeriesIsReadAsOneStack) {
   EXPECT_EQ(seriesName(*best), "the stack of series 100-111");
   EXPECT_EQ(scan.find("100-111"), best);
   EXPECT_EQ(scan.find(best->seriesInstanceUid), best);
-  for (const auto& s : scan.series)
-    if (&s != best) EXPECT_TRUE(best->hasMember(s)) << seriesName(s);
+  for (const auto& s : scan.series) {
+    if (&s == best) continue;
+    EXPECT_TRUE(best->hasMember(s)) << seriesName(s);
+  }
   const std::string text = scanToText(scan);
   EXPECT_NE(text.find("Scanned 240 files, 12 image series, 1 stack of single-slice series"), std::string::npos) << text;
   EXPECT_NE(text.find("100-111"), std::string::npos) << text;
 
   const Cine4D stack = loadCine(*best), asStored = loadCine(*original.bestCine());
   expectSameCine(stack, asStored);
-  EXPECT_NE(stack.seriesInstanceUid, asStored.seriesInstanceUid);  // its own cache key
   EXPECT_EQ(stack.studyLabel, asStored.studyLabel);
+
+  // Two parallel single slices are no stack (as often a view taken again).
+  ScratchDir two;
+  for (std::size_t k : {0u, 1u})
+    for (const auto& f : copies[k]) fs::copy_file(f, two.path / (std::to_string(k) + "-" + f.filename().string()));
+  const ScanResult pair = scanPath(two.path);
+  EXPECT_EQ(pair.series.size(), 2u);
+  for (const auto& s : pair.series) EXPECT_FALSE(s.isStack());
 }
 
 TEST(RealSeriesTraps, AStackTakesARepeatedSliceAndLeavesOutWhatDoesNotFit) {
@@ -240,6 +249,7 @@ TEST(RealSeriesTraps, AStackTakesARepeatedSliceAndLeavesOutWhatDoesNotFit) {
     EXPECT_NE(std::find(best->stackOf.begin(), best->stackOf.end(), repeatUid), best->stackOf.end());
     ASSERT_EQ(best->layout.warnings.size(), 1u);
     EXPECT_EQ(best->layout.warnings[0], "series 105 is at the slice position of series 200, a later acquisition, and was left out.");
+    EXPECT_EQ(seriesLabel(*best), "100-104,106-111,200");
     // Exactly one slice differs from the series as stored, by one grey level, in every phase.
     const Cine4D stack = loadCine(*best);
     const auto& g = stack.geometry();
@@ -255,6 +265,16 @@ TEST(RealSeriesTraps, AStackTakesARepeatedSliceAndLeavesOutWhatDoesNotFit) {
     EXPECT_EQ(slices.size(), 1u);
     EXPECT_EQ(differ, byOne);
     EXPECT_GT(differ, g.size[0] * g.size[1] * g.size[3] / 2);  // most of the slice (the masked background is 0 + 1 too)
+  }
+  // Without series numbers to tell which take is the later, the stack is not one.
+  for (const auto& f : fs::directory_iterator(again)) editDicomFile(f.path(), [](DcmDataset& d) { d.findAndDeleteElement(DCM_SeriesNumber); });
+  {
+    const ScanResult scan = scanPath(tmp.path);
+    const auto stack = std::find_if(scan.series.begin(), scan.series.end(), [](const SeriesScan& s) { return s.isStack(); });
+    ASSERT_NE(stack, scan.series.end());
+    EXPECT_FALSE(stack->layout.usable);
+    EXPECT_NE(stack->layout.problem.find("are at one slice position, and their series numbers do not tell which was acquired later"), std::string::npos)
+        << stack->layout.problem;
     fs::remove_all(again);
   }
 
@@ -265,9 +285,10 @@ TEST(RealSeriesTraps, AStackTakesARepeatedSliceAndLeavesOutWhatDoesNotFit) {
       d.findAndGetOFStringArray(DCM_ImageOrientationPatient, iop);
       auto v = numbers(iop.c_str());
       const double c = std::cos(2 * M_PI / 180), s = std::sin(2 * M_PI / 180);
-      // Rotate the row direction towards the column direction, in their plane.
+      // The column direction turned towards the normal (row x column): the plane tilts about its rows.
+      const std::array<double, 3> n{v[1] * v[5] - v[2] * v[4], v[2] * v[3] - v[0] * v[5], v[0] * v[4] - v[1] * v[3]};
       std::array<double, 6> r{};
-      for (int k = 0; k < 3; ++k) r[size_t(k)] = c * v[size_t(k)] + s * v[size_t(k + 3)], r[size_t(k + 3)] = -s * v[size_t(k)] + c * v[size_t(k + 3)];
+      for (int k = 0; k < 3; ++k) r[size_t(k)] = v[size_t(k)], r[size_t(k + 3)] = c * v[size_t(k + 3)] + s * n[size_t(k)];
       char text[256];
       std::snprintf(text, sizeof text, "%.6f\\%.6f\\%.6f\\%.6f\\%.6f\\%.6f", r[0], r[1], r[2], r[3], r[4], r[5]);
       d.putAndInsertString(DCM_ImageOrientationPatient, text);
@@ -292,6 +313,6 @@ TEST(RealSeriesTraps, AStackTakesARepeatedSliceAndLeavesOutWhatDoesNotFit) {
     ASSERT_TRUE(best);
     EXPECT_FALSE(best->isStack());
     const std::string text = scanToText(scan);
-    EXPECT_NE(text.find("the stack of series 100-110 does not make one stack: the slice positions are unevenly spaced"), std::string::npos) << text;
+    EXPECT_NE(text.find("the stack of series 100-104,106-110 does not make one stack: the slice positions are unevenly spaced"), std::string::npos) << text;
   }
 }

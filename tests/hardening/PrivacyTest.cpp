@@ -4,6 +4,7 @@
 // Afterwards every byte written there - outputs, the motion cache, the
 // window's settings and recent list, the saved session, each command's
 // stdout and stderr - is read, and none of those strings may appear.
+#include "ImportError.h"
 #include "StudyInput.h"
 #include "StudyReference.h"
 #include "SyntheticSeries.h"
@@ -161,25 +162,37 @@ TEST(Privacy, NoCommandWritesTheNameIdOrBirthDateAnywhere) {
   std::printf("swept %zu files, %zu bytes\n", files, bytes);
 }
 
-// A short-axis stack stored one series per slice, each series in a folder of
-// its own, under a folder named by the patient ID (SCD0000101's is): it
-// loads as one stack, and is remembered without the folder's name and found
-// again as the whole stack, not as the one slice whose series is named.
-TEST(Privacy, AStackInFoldersOfItsOwnIsRememberedWithoutThePatientsFolder) {
+// A short-axis stack stored one series per slice, its series in one folder
+// or each in a folder of its own, under a folder named by the patient ID
+// (SCD0000101's is), given with or without a trailing slash: it loads as one
+// stack, and is remembered without the folder's name and found again as the
+// whole stack, not as one slice.
+TEST(Privacy, AStackOfSeriesIsRememberedWithoutThePatientsFolder) {
   const fs::path src = motiontf::test::sunnybrook("SCD0000101");
   MOTIONTF_REQUIRE_PATH(src);
-  ScratchDir tmp;
-  const fs::path study = tmp.path / "SCD0000101";
-  ASSERT_EQ(motiontf::test::copyAsSeriesPerSlice(src, study, true).size(), 12u);
-  const gui::LoadedInput in = gui::loadStudyOrScene(study.string());
-  EXPECT_EQ(in.cine.geometry().size[2], 12u);
-  for (const auto& w : in.cine.warnings) EXPECT_EQ(w.find("cine series"), std::string::npos) << w;  // its members are not others
-  ASSERT_TRUE(in.scan);
-  const std::string remembered = gui::rememberedStudy(study.string(), &*in.scan);
-  EXPECT_EQ(remembered.find("SCD0000101"), std::string::npos) << remembered;
-  EXPECT_NE(remembered.find(";up=1;"), std::string::npos) << remembered;
-  EXPECT_EQ(gui::studyReferenceFolder(remembered), tmp.path.string());
-  const gui::LoadedInput again = gui::loadStudyOrScene(remembered);
-  EXPECT_EQ(again.cine.geometry().size, in.cine.geometry().size);
-  EXPECT_TRUE(fs::equivalent(again.source, study)) << again.source;
+  for (const bool folderPerSeries : {true, false})
+    for (const bool slash : {false, true}) {
+      SCOPED_TRACE(std::string(folderPerSeries ? "a folder per series" : "one folder") + (slash ? ", given with a trailing slash" : ""));
+      ScratchDir tmp;
+      const fs::path study = tmp.path / "SCD0000101";
+      ASSERT_EQ(motiontf::test::copyAsSeriesPerSlice(src, study, folderPerSeries).size(), 12u);
+      const std::string given = study.string() + (slash ? "/" : "");
+      const gui::LoadedInput in = gui::loadStudyOrScene(given);
+      EXPECT_EQ(in.cine.geometry().size[2], 12u);
+      for (const auto& w : in.cine.warnings) EXPECT_EQ(w.find("cine series"), std::string::npos) << w;  // its members are not others
+      ASSERT_TRUE(in.scan);
+      const std::string remembered = gui::rememberedStudy(given, &*in.scan);
+      EXPECT_EQ(remembered.find("SCD0000101"), std::string::npos) << remembered;
+      EXPECT_NE(remembered.find(folderPerSeries ? ";up=1;" : ";up=0;"), std::string::npos) << remembered;
+      EXPECT_EQ(gui::studyReferenceFolder(remembered), tmp.path.string());
+      // Found again every time (any file of the study tells it, however many series share the folder).
+      for (int k = 0; k < 3; ++k) {
+        const gui::LoadedInput again = gui::loadStudyOrScene(remembered);
+        EXPECT_EQ(again.cine.geometry().size, in.cine.geometry().size);
+        EXPECT_TRUE(fs::equivalent(again.source, study)) << again.source;
+      }
+    }
+  // A reference whose count of folders is damaged is refused, not followed.
+  EXPECT_THROW(gui::loadStudyOrScene("motiontf-study:study=0123456789abcdef;up=x;below=/tmp"), dicom::ImportError);
+  EXPECT_THROW(gui::loadStudyOrScene("motiontf-study:study=0123456789abcdef;up=999;below=/tmp"), dicom::ImportError);
 }
