@@ -516,19 +516,25 @@ std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, cons
     for (std::size_t k = 0; k < members.size();) {
       std::size_t end = k + 1;
       while (end < members.size() && along(members[end]) - along(members[end - 1]) <= kSamePositionToleranceMm) ++end;
-      // The highest series number of the run; a tie, or a member without one, leaves it undecided.
+      // The highest series number of the run is the later take; a member
+      // without a number, or the highest held twice, leaves it undecided.
       const SeriesScan* later = members[k];
-      bool decided = true;
-      for (std::size_t j = k + 1; j < end; ++j) {
-        const SeriesScan* m = members[j];
-        if (!m->seriesNumber || !later->seriesNumber || *m->seriesNumber == *later->seriesNumber) decided = false;
-        else if (*m->seriesNumber > *later->seriesNumber) later = m;
+      const SeriesScan* undecided = nullptr;  // the member that could be the later one too
+      for (std::size_t j = k; j < end && end - k > 1; ++j)
+        if (!members[j]->seriesNumber) undecided = members[j];
+      if (!undecided && end - k > 1) {
+        for (std::size_t j = k + 1; j < end; ++j)
+          if (*members[j]->seriesNumber > *later->seriesNumber) later = members[j];
+        for (std::size_t j = k; j < end; ++j)
+          if (members[j] != later && *members[j]->seriesNumber == *later->seriesNumber) undecided = members[j];
       }
-      if (end - k > 1 && !decided && problem.empty())
-        problem = seriesName(*members[k]) + " and " + seriesName(*members[k + 1]) +
+      if (undecided && problem.empty()) {
+        const SeriesScan* other = undecided != members[k] ? members[k] : members[k + 1];
+        problem = seriesName(*other) + " and " + seriesName(*undecided) +
                   " are at one slice position, and their series numbers do not tell which was acquired later.";
-      for (std::size_t j = k; j < end; ++j)
-        if (members[j] != later && decided)
+      }
+      for (std::size_t j = k; j < end && !undecided; ++j)
+        if (members[j] != later)
           notes.push_back(seriesName(*members[j]) + " is at the slice position of " + seriesName(*later) + ", a later acquisition, and was left out.");
       kept.push_back(later);
       k = end;

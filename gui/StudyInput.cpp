@@ -9,7 +9,9 @@
 #include "StudyLabel.h"
 
 #include <algorithm>
+#include <functional>
 #include <iterator>
+#include <set>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -32,17 +34,28 @@ bool looksLikeDicomFile(const fs::path& f) {
 
 // An absolute, normal path without a trailing separator ("dir/" names dir).
 fs::path normalFolder(const fs::path& p) {
-  fs::path n = fs::absolute(p).lexically_normal();
+  std::error_code ec;
+  fs::path n = fs::absolute(p, ec);
+  if (ec) n = p;
+  n = n.lexically_normal();
   return n.has_filename() || !n.has_relative_path() ? n : n.parent_path();
 }
 
-// The folder below `anchor` (itself included, breadth first, six deep, at
-// most 20000 folders) that holds a DICOM file of the series hashed `hash`,
-// or with `ofStudy` of the study hashed so (up to sixteen of each folder's
-// files read: the series is a cine, most of the files of its folder, among
-// a localiser's or two; any file of a study tells it).
-// `exhausted`: the search stopped at its bounds before it had looked everywhere.
-std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::string& hash, bool ofStudy, Progress& progress, bool& exhausted) {
+// Whether `p` lies strictly below the folder `below` (both normalFolder).
+bool strictlyBelow(const fs::path& p, const fs::path& below) {
+  const fs::path rel = p.lexically_relative(below);
+  return !rel.empty() && rel != "." && *rel.begin() != "..";
+}
+
+// Breadth first below `anchor` (itself included, six deep, at most 20000
+// folders): each folder that holds a DICOM file `matches` says yes to
+// (up to sixteen of a folder's files read: the series sought is a cine,
+// most of the files of its folder, among a localiser's or two) is offered
+// to `accept`, which gives the study's folder or declines; the first
+// accepted is returned. `exhausted`: the search stopped at its bounds before
+// it had looked everywhere.
+std::optional<fs::path> findBelow(const fs::path& anchor, const std::function<bool(const dicom::ImageRecord&)>& matches,
+                                  const std::function<std::optional<fs::path>(const fs::path&)>& accept, Progress& progress, bool& exhausted) {
   constexpr int kDepth = 6;
   constexpr std::size_t kFolders = 20000;
   std::vector<std::pair<fs::path, int>> queue = {{anchor, 0}};
@@ -57,22 +70,22 @@ std::optional<fs::path> findSeriesBelow(const fs::path& anchor, const std::strin
     std::error_code ec;
     std::vector<fs::path> subdirs;
     int read = 0;
+    bool found = false;
     for (auto it = fs::directory_iterator(dir, fs::directory_options::skip_permission_denied, ec); !ec && it != fs::directory_iterator(); it.increment(ec)) {
       const std::string name = it->path().filename().string();
       if (name.empty() || name[0] == '.') continue;
       if (it->is_directory(ec) && !it->is_symlink(ec)) {
         subdirs.push_back(it->path());
-      } else if (it->is_regular_file(ec) && looksLikeDicomFile(it->path())) {
+      } else if (!found && read < 16 && it->is_regular_file(ec) && looksLikeDicomFile(it->path())) {
+        // Sixteen headers of others, and the folder holds none of what is sought; its folders are still searched.
         progress.checkCancelled();
+        ++read;
         const auto scan = dicom::scanFile(it->path());
-        if (scan.images.empty()) continue;
-        const auto& r = scan.images.front();
-        if (dicom::uidHash(ofStudy ? r.studyInstanceUid : r.seriesInstanceUid) == hash) return dir;
-        // The series sought is a cine, most of its folder's files: sixteen
-        // headers of others, and the folder holds none of it.
-        if (++read == 16) break;
+        found = !scan.images.empty() && matches(scan.images.front());
       }
     }
+    if (found)
+      if (auto study = accept(dir)) return study;
     if (depth < kDepth) {
       std::sort(subdirs.begin(), subdirs.end());
       for (auto& s : subdirs) queue.emplace_back(std::move(s), depth + 1);
@@ -94,10 +107,10 @@ std::string rememberedStudy(const std::string& source, const dicom::ScanResult* 
   do anchor = anchor.parent_path();
   while (anchor.has_relative_path() && repeatsIdentity(anchor.string()));
   if (!best->isStack()) return std::string(kStudyReference) + dicom::uidHash(best->seriesInstanceUid) + kStudyReferenceBelow + anchor.string();
-  // A stack's series may each have a folder of their own: it is found by its
-  // study's shallowest folder (the first a breadth-first search meets, and
-  // any file there tells the study), then as many folders up as the study
-  // lies above it.
+  // A stack's series may each have a folder of their own: it is found by a
+  // folder of its study (any file there tells the study) at the depth of the
+  // study's shallowest, as many folders up as the study lies above those,
+  // where the stack is found again by its key.
   const std::string& studyUid = best->images.front().studyInstanceUid;
   int up = -1;
   for (const auto& s : scan->series)
@@ -108,8 +121,8 @@ std::string rememberedStudy(const std::string& source, const dicom::ScanResult* 
         const int depth = rel == "." ? 0 : int(std::distance(rel.begin(), rel.end()));
         if (up < 0 || depth < up) up = depth;
       }
-  return std::string(kStackReference) + dicom::uidHash(studyUid) + kStudyReferenceUp + std::to_string(std::max(up, 0)) + kStudyReferenceBelow +
-         anchor.string();
+  return std::string(kStackReference) + dicom::uidHash(studyUid) + kStudyReferenceStack + best->seriesInstanceUid + kStudyReferenceUp +
+         std::to_string(std::max(up, 0)) + kStudyReferenceBelow + anchor.string();
 }
 
 LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool keepTruth) {
@@ -118,22 +131,34 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
   std::string input = given;
   if (isStudyReference(given)) {
     const std::string hash = studyReferenceHash(given);
-    const fs::path below = studyReferenceFolder(given);
+    const fs::path below = normalFolder(studyReferenceFolder(given));
     const int up = studyReferenceUp(given);
-    if (up < 0) throw dicom::ImportError("The study reference " + given + " is damaged (its up= is not a count of folders); open the study's folder instead.");
+    if (up < 0) throw dicom::ImportError("A study reference is damaged (its up= is not a count of folders); open the study's folder instead.");
+    const std::string stack = studyReferenceStack(given);
     progress.report(0, "finding the study");
     bool exhausted = false;
-    const auto found = findSeriesBelow(below, hash, isStackReference(given), progress, exhausted);
+    std::set<fs::path> tried;
+    const auto found = findBelow(
+        below,
+        [&](const dicom::ImageRecord& r) { return dicom::uidHash(isStackReference(given) ? r.studyInstanceUid : r.seriesInstanceUid) == hash; },
+        [&](const fs::path& dir) -> std::optional<fs::path> {
+          fs::path study = normalFolder(dir);
+          for (int k = 0; k < up; ++k) study = study.parent_path();
+          if (!strictlyBelow(study, below) || !tried.insert(study).second) return std::nullopt;
+          if (stack.empty()) return study;
+          try {  // the folder of another series of the study, or a copy of it elsewhere: not this stack
+            const dicom::ScanResult scan = dicom::scanPath(study, progress);
+            const dicom::SeriesScan* s = scan.find(stack);
+            if (s && s->layout.usable) return study;
+          } catch (const dicom::ImportError&) {
+          }
+          return std::nullopt;
+        },
+        progress, exhausted);
     if (!found && exhausted)
       throw dicom::ImportError("The study was not found in the first 20000 folders, six deep, below " + below.string() + "; open its folder instead.");
-    const std::string gone = "The study is no longer below " + below.string() + " (it may have been moved, renamed or removed).";
-    if (!found) throw dicom::ImportError(gone);
-    // The study lies strictly below `below`: a walk that reaches it found another layout.
-    fs::path study = normalFolder(*found);
-    for (int k = 0; k < up; ++k) {
-      study = study.parent_path();
-      if (study == normalFolder(below) || !study.has_relative_path()) throw dicom::ImportError(gone);
-    }
+    if (!found) throw dicom::ImportError("The study is no longer below " + below.string() + " (it may have been moved, renamed or removed).");
+    const fs::path study = *found;
     input = study.string();
   }
   in.source = input;

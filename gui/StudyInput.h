@@ -29,11 +29,11 @@ LoadedInput loadStudyOrScene(const std::string& input, Progress& progress = Prog
 // repeats the name, ID or birth date of its first image (StudyLabel.h) is
 // remembered as a reference instead,
 //   motiontf-study:series=<hash of the Series Instance UID>;below=<folder>
-// <folder> being the nearest folder above it whose path repeats none of
-// them. Any other path, and a scene, is remembered as it is. loadStudyOrScene
-// takes a reference and finds the series below its folder again (at most
-// four folders deep).
-// (The reference's text: StudyReference.h.)
+// (a stack of single-slice series: by its study and its key), <folder>
+// being the nearest folder above it whose path repeats none of them. Any
+// other path, and a scene, is remembered as it is. loadStudyOrScene takes a
+// reference and finds the series below its folder again (at most six
+// folders deep). (The reference's text: StudyReference.h.)
 std::string rememberedStudy(const std::string& source, const dicom::ScanResult* scan);
 
 } // namespace motiontf::gui

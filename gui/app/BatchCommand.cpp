@@ -101,12 +101,13 @@ fs::path selfExecutable() {
 }
 
 // A study store keeps each series in a folder of its own, so a short-axis
-// stack stored one series per slice lies in sibling folders. Of the study
-// folders that share a parent and a study, those whose first images lie in
-// one plane orientation at three or more positions are read whole; where
-// their series make a stack, its folders are one study, their parent (the
-// others stay studies of their own). Where `exclude` (the output) lies
-// below such a parent, the study would hold what the batch writes: refused.
+// stack stored one series per slice lies in sibling folders. Sibling study
+// folders whose first images share a study, an image size and a plane
+// orientation, three or more of them, are read whole; where their series
+// make a stack that the parent, read whole, would show (its best cine), the
+// stack's folders are one study, their parent, and the other folders stay
+// studies of their own (as every series folder of a study store is). Where `exclude` (the output) lies below such a
+// parent, the study would hold what the batch writes: refused.
 // Returns each such folder with its stack's key.
 std::map<fs::path, std::string> foldersOfStacks(const std::vector<fs::path>& folders, const std::vector<std::optional<dicom::ImageRecord>>& firsts,
                                                 const fs::path& exclude) {
@@ -115,39 +116,47 @@ std::map<fs::path, std::string> foldersOfStacks(const std::vector<fs::path>& fol
   for (std::size_t k = 0; k < folders.size(); ++k)
     if (firsts[k] && firsts[k]->orientation && firsts[k]->positionMm && firsts[k]->format.numberOfFrames == 1)
       byParent[folders[k].parent_path()].push_back(k);
+  auto alike = [](const dicom::ImageRecord& a, const dicom::ImageRecord& b) {
+    bool same = a.studyInstanceUid == b.studyInstanceUid && a.format.rows == b.format.rows && a.format.columns == b.format.columns;
+    for (int c = 0; c < 6 && same; ++c) same = std::abs((*a.orientation)[size_t(c)] - (*b.orientation)[size_t(c)]) <= dicom::kOrientationTolerance;
+    return same;
+  };
   std::map<fs::path, std::string> merged;
   for (const auto& [parent, members] : byParent) {
-    if (members.size() < 3) continue;
-    // Members in one study and one orientation with the first's, one image size.
-    const dicom::ImageRecord& r0 = *firsts[members.front()];
-    std::vector<std::size_t> alike;
+    std::vector<std::vector<std::size_t>> clusters;
     for (std::size_t k : members) {
-      const dicom::ImageRecord& r = *firsts[k];
-      bool same = r.studyInstanceUid == r0.studyInstanceUid && r.format.rows == r0.format.rows && r.format.columns == r0.format.columns;
-      for (int c = 0; c < 6 && same; ++c) same = std::abs((*r.orientation)[size_t(c)] - (*r0.orientation)[size_t(c)]) <= dicom::kOrientationTolerance;
-      if (same) alike.push_back(k);
+      auto c = std::find_if(clusters.begin(), clusters.end(), [&](const auto& cl) { return alike(*firsts[cl.front()], *firsts[k]); });
+      if (c == clusters.end()) clusters.push_back({k});
+      else c->push_back(k);
     }
-    if (alike.size() < 3) continue;
-    std::vector<dicom::SeriesScan> series;
-    try {
-      for (std::size_t k : alike)
-        for (auto& s : dicom::scanPath(folders[k]).series) series.push_back(std::move(s));
-    } catch (const dicom::ImportError&) {
-      continue;  // a folder too large to read whole: its folders stay studies of their own
+    for (const auto& cluster : clusters) {
+      if (cluster.size() < 3) continue;
+      try {
+        std::vector<dicom::SeriesScan> series;
+        for (std::size_t k : cluster)
+          for (auto& s : dicom::scanPath(folders[k]).series) series.push_back(std::move(s));
+        const auto stacks = dicom::gatherStacks(series);
+        const dicom::SeriesScan* best = nullptr;
+        for (const auto& st : stacks)
+          if (st.layout.usable && st.folders.size() > 1 && (!best || st.images.size() > best->images.size())) best = &st;
+        if (!best) continue;
+        // `process` is given the parent and shows its best cine: this stack, or the folders stay as they are.
+        const dicom::ScanResult whole = dicom::scanPath(parent);
+        const dicom::SeriesScan* shown = whole.bestCine();
+        if (!shown || shown->seriesInstanceUid != best->seriesInstanceUid) continue;
+        if (!exclude.empty()) {
+          const fs::path rel = fs::weakly_canonical(exclude, ec).lexically_relative(fs::weakly_canonical(parent, ec));
+          if (!rel.empty() && *rel.begin() != "..")
+            throw std::invalid_argument(dicom::withholdIdentityWithinOf(
+                firsts[cluster.front()]->path,
+                parent.string() + " is one study (its series folders hold a stack of single-slice series), and --out lies inside it; put --out outside the study."));
+        }
+        for (std::size_t k : cluster)
+          if (std::find(best->folders.begin(), best->folders.end(), folders[k]) != best->folders.end()) merged[folders[k]] = best->seriesInstanceUid;
+      } catch (const dicom::ImportError&) {
+        // a folder too large to read whole: its folders stay studies of their own
+      }
     }
-    const auto stacks = dicom::gatherStacks(series);
-    const dicom::SeriesScan* best = nullptr;
-    for (const auto& st : stacks)
-      if (st.layout.usable && st.folders.size() > 1 && (!best || st.images.size() > best->images.size())) best = &st;
-    if (!best) continue;
-    if (!exclude.empty()) {
-      const fs::path rel = fs::weakly_canonical(exclude, ec).lexically_relative(fs::weakly_canonical(parent, ec));
-      if (!rel.empty() && *rel.begin() != "..")
-        throw std::invalid_argument(dicom::withholdIdentityWithinOf(
-            r0.path, parent.string() + " is one study (its series folders hold a stack of single-slice series), and --out lies inside it; put --out outside the study."));
-    }
-    for (std::size_t k : alike)
-      if (std::find(best->folders.begin(), best->folders.end(), folders[k]) != best->folders.end()) merged[folders[k]] = best->seriesInstanceUid;
   }
   return merged;
 }

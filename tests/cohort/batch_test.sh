@@ -142,8 +142,14 @@ for k in $(seq 0 11); do
   for n in $(seq $((k * 20 + 1)) $((k * 20 + 20))); do cp "$real/$n.dcm" "$folder/"; done
   dcmodify -nb -m "SeriesInstanceUID=2.25.$RANDOM$RANDOM$k" -m "SeriesNumber=$((100 + k))" "$folder"/*.dcm > /dev/null 2>&1 || fail "dcmodify failed"
 done
-stack_list=$("$bin" batch "$scratch/stack" --list | /usr/bin/python3 -c 'import json, sys; print(" ".join(s["name"] + "=" + s["label"] for s in json.load(sys.stdin)))')
-[ "$stack_list" = "P=$real_label" ] || fail "the stack's twelve folders are not one study: $stack_list"
+# A localiser of the same study in another plane, in the folder that sorts
+# first: it stays a study of its own, as every series folder of a store does.
+mkdir -p "$scratch/stack/P/se001"
+cp "$real/1.dcm" "$scratch/stack/P/se001/1.dcm"
+dcmodify -nb -m "SeriesInstanceUID=2.25.$RANDOM$RANDOM" -m "SOPInstanceUID=2.25.$RANDOM$RANDOM$RANDOM" -m "SeriesNumber=1" \
+  -m "ImageOrientationPatient=1\\0\\0\\0\\1\\0" "$scratch/stack/P/se001/1.dcm" > /dev/null 2>&1 || fail "dcmodify failed"
+stack_list=$("$bin" batch "$scratch/stack" --list | /usr/bin/python3 -c 'import json, sys; print(" ".join(sorted(s["name"] for s in json.load(sys.stdin))))')
+[ "$stack_list" = "P P/se001" ] || fail "the stack's twelve folders are not one study beside the localiser's: $stack_list"
 "$bin" process "$scratch/stack/P" --design fig3a-intensity --size 64 64 --out "$scratch/stack-out" > "$scratch/stack.log" 2>&1 || fail "process of the stack exited $?: $(tail -n 3 "$scratch/stack.log")"
 slices=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["geometry"]["slices"])' "$scratch/stack-out/summary.json")
 [ "$slices" = 12 ] || fail "the stack was processed as $slices slices, not 12"

@@ -266,7 +266,16 @@ TEST(RealSeriesTraps, AStackTakesARepeatedSliceAndLeavesOutWhatDoesNotFit) {
     EXPECT_EQ(differ, byOne);
     EXPECT_GT(differ, g.size[0] * g.size[1] * g.size[3] / 2);  // most of the slice (the masked background is 0 + 1 too)
   }
-  // Without series numbers to tell which take is the later, the stack is not one.
+  // Without series numbers to tell which take is the later (the same number,
+  // or none), the stack is not one.
+  for (const auto& f : fs::directory_iterator(again)) editDicomFile(f.path(), [](DcmDataset& d) { d.putAndInsertString(DCM_SeriesNumber, "105"); });
+  {
+    const ScanResult scan = scanPath(tmp.path);
+    const auto stack = std::find_if(scan.series.begin(), scan.series.end(), [](const SeriesScan& s) { return s.isStack(); });
+    ASSERT_NE(stack, scan.series.end());
+    EXPECT_FALSE(stack->layout.usable);
+    EXPECT_NE(stack->layout.problem.find("do not tell which was acquired later"), std::string::npos) << stack->layout.problem;
+  }
   for (const auto& f : fs::directory_iterator(again)) editDicomFile(f.path(), [](DcmDataset& d) { d.findAndDeleteElement(DCM_SeriesNumber); });
   {
     const ScanResult scan = scanPath(tmp.path);

@@ -185,14 +185,44 @@ TEST(Privacy, AStackOfSeriesIsRememberedWithoutThePatientsFolder) {
       EXPECT_EQ(remembered.find("SCD0000101"), std::string::npos) << remembered;
       EXPECT_NE(remembered.find(folderPerSeries ? ";up=1;" : ";up=0;"), std::string::npos) << remembered;
       EXPECT_EQ(gui::studyReferenceFolder(remembered), tmp.path.string());
-      // Found again every time (any file of the study tells it, however many series share the folder).
-      for (int k = 0; k < 3; ++k) {
+      {
+        const gui::LoadedInput again = gui::loadStudyOrScene(remembered);
+        EXPECT_EQ(again.cine.geometry().size, in.cine.geometry().size);
+        EXPECT_TRUE(fs::equivalent(again.source, study)) << again.source;
+      }
+      // Another series of the same study beside it, met first by the search
+      // ("0-lax" sorts before the patient's folder): the stack is still the
+      // one found.
+      const fs::path lax = tmp.path / "0-lax";
+      fs::create_directories(lax);
+      char uid[100];
+      const std::string laxSeries = dcmGenerateUniqueIdentifier(uid, SITE_SERIES_UID_ROOT);
+      for (const auto& e : fs::directory_iterator(src)) {
+        if (e.path().filename().string().size() > 5) continue;  // 1.dcm .. 20.dcm: one slice's phases
+        const int n = std::stoi(e.path().stem().string());
+        if (n < 1 || n > 20) continue;
+        fs::copy_file(e.path(), lax / e.path().filename());
+        motiontf::test::editDicomFile(lax / e.path().filename(), [&](DcmDataset& d) {
+          char sop[100];
+          d.putAndInsertString(DCM_SOPInstanceUID, dcmGenerateUniqueIdentifier(sop, SITE_INSTANCE_UID_ROOT));
+          d.putAndInsertString(DCM_SeriesInstanceUID, laxSeries.c_str());
+          d.putAndInsertString(DCM_SeriesNumber, "3");
+        });
+      }
+      {
         const gui::LoadedInput again = gui::loadStudyOrScene(remembered);
         EXPECT_EQ(again.cine.geometry().size, in.cine.geometry().size);
         EXPECT_TRUE(fs::equivalent(again.source, study)) << again.source;
       }
     }
   // A reference whose count of folders is damaged is refused, not followed.
-  EXPECT_THROW(gui::loadStudyOrScene("motiontf-study:study=0123456789abcdef;up=x;below=/tmp"), dicom::ImportError);
-  EXPECT_THROW(gui::loadStudyOrScene("motiontf-study:study=0123456789abcdef;up=999;below=/tmp"), dicom::ImportError);
+  for (const char* damaged : {"motiontf-study:study=0123456789abcdef;stack=stack-0;up=x;below=/tmp",
+                              "motiontf-study:study=0123456789abcdef;stack=stack-0;up=999;below=/tmp"}) {
+    try {
+      gui::loadStudyOrScene(damaged);
+      ADD_FAILURE() << damaged << " was followed";
+    } catch (const dicom::ImportError& e) {
+      EXPECT_NE(std::string(e.what()).find("is damaged"), std::string::npos) << e.what();
+    }
+  }
 }
