@@ -142,6 +142,7 @@ LoadedInput loadStudyOrScene(const std::string& given, Progress& progress, bool 
         below,
         [&](const dicom::ImageRecord& r) { return dicom::uidHash(isStackReference(given) ? r.studyInstanceUid : r.seriesInstanceUid) == hash; },
         [&](const fs::path& dir) -> std::optional<fs::path> {
+          if (stack.empty() && up == 0) return dir;  // a series: the folder that holds it
           fs::path study = normalFolder(dir);
           for (int k = 0; k < up; ++k) study = study.parent_path();
           if (!strictlyBelow(study, below) || !tried.insert(study).second) return std::nullopt;
