@@ -469,6 +469,8 @@ const SeriesScan* ScanResult::find(const std::string& key) const {
   return nullptr;
 }
 
+namespace {
+
 // Single-slice cine series of one study, in one orientation, with one matrix,
 // pixel spacing and phase count, at three or more positions: a short-axis
 // stack stored one series per slice (one breath-hold each), as many scanners
@@ -520,12 +522,12 @@ std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, cons
       // without a number, or the highest held twice, leaves it undecided.
       const SeriesScan* later = members[k];
       const SeriesScan* undecided = nullptr;  // the member that could be the later one too
-      for (std::size_t j = k; j < end && end - k > 1; ++j)
-        if (!members[j]->seriesNumber) undecided = members[j];
-      if (!undecided && end - k > 1) {
-        for (std::size_t j = k + 1; j < end; ++j)
-          if (*members[j]->seriesNumber > *later->seriesNumber) later = members[j];
+      if (end - k > 1) {
         for (std::size_t j = k; j < end; ++j)
+          if (!members[j]->seriesNumber) undecided = members[j];
+        for (std::size_t j = k + 1; j < end && !undecided; ++j)
+          if (*members[j]->seriesNumber > *later->seriesNumber) later = members[j];
+        for (std::size_t j = k; j < end && !undecided; ++j)
           if (members[j] != later && *members[j]->seriesNumber == *later->seriesNumber) undecided = members[j];
       }
       if (undecided && problem.empty()) {
@@ -571,6 +573,8 @@ std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, cons
   }
   return stacks;
 }
+
+} // namespace
 
 ScanResult scanPath(const fs::path& root, Progress& progress, const ScanOptions& options) {
   ScanResult result;

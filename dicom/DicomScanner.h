@@ -73,11 +73,6 @@ struct FileScan {
 };
 FileScan scanFile(const std::filesystem::path& file, const LayoutLimits& limits = {});
 
-// The stacks that single-slice cine series among `series` make (scanPath
-// adds them to its series): three or more of one study, orientation,
-// matrix, pixel spacing and phase count, at different positions.
-std::vector<SeriesScan> gatherStacks(const std::vector<SeriesScan>& series, const LayoutLimits& limits = {});
-
 // `text` unless it repeats the patient name, ID or birth date of `file`, then
 // "(withheld)" (StudyLabel.h): for text the user chose, such as a folder
 // name, before it goes into anything we write. A file that cannot be read

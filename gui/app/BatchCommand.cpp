@@ -101,14 +101,14 @@ fs::path selfExecutable() {
 }
 
 // A study store keeps each series in a folder of its own, so a short-axis
-// stack stored one series per slice lies in sibling folders. Sibling study
-// folders whose first images share a study, an image size and a plane
-// orientation, three or more of them, are read whole; where their series
-// make a stack that the parent, read whole, would show (its best cine), the
-// stack's folders are one study, their parent, and the other folders stay
-// studies of their own (as every series folder of a study store is). Where `exclude` (the output) lies below such a
-// parent, the study would hold what the batch writes: refused.
-// Returns each such folder with its stack's key.
+// stack stored one series per slice lies in sibling folders. Where three or
+// more sibling study folders' first images share a study, an image size and
+// a plane orientation, their parent is read whole; where its best cine (what
+// `process`, given the parent, shows) is a stack across those folders, they
+// are one study, their parent, and the other folders stay studies of their
+// own (as every series folder of a study store is). Where `exclude` (the
+// output) lies below such a parent, the study would hold what the batch
+// writes: refused. Returns each such folder with its stack's key.
 std::map<fs::path, std::string> foldersOfStacks(const std::vector<fs::path>& folders, const std::vector<std::optional<dicom::ImageRecord>>& firsts,
                                                 const fs::path& exclude) {
   std::error_code ec;
@@ -129,33 +129,22 @@ std::map<fs::path, std::string> foldersOfStacks(const std::vector<fs::path>& fol
       if (c == clusters.end()) clusters.push_back({k});
       else c->push_back(k);
     }
-    for (const auto& cluster : clusters) {
-      if (cluster.size() < 3) continue;
-      try {
-        std::vector<dicom::SeriesScan> series;
-        for (std::size_t k : cluster)
-          for (auto& s : dicom::scanPath(folders[k]).series) series.push_back(std::move(s));
-        const auto stacks = dicom::gatherStacks(series);
-        const dicom::SeriesScan* best = nullptr;
-        for (const auto& st : stacks)
-          if (st.layout.usable && st.folders.size() > 1 && (!best || st.images.size() > best->images.size())) best = &st;
-        if (!best) continue;
-        // `process` is given the parent and shows its best cine: this stack, or the folders stay as they are.
-        const dicom::ScanResult whole = dicom::scanPath(parent);
-        const dicom::SeriesScan* shown = whole.bestCine();
-        if (!shown || shown->seriesInstanceUid != best->seriesInstanceUid) continue;
-        if (!exclude.empty()) {
-          const fs::path rel = fs::weakly_canonical(exclude, ec).lexically_relative(fs::weakly_canonical(parent, ec));
-          if (!rel.empty() && *rel.begin() != "..")
-            throw std::invalid_argument(dicom::withholdIdentityWithinOf(
-                firsts[cluster.front()]->path,
-                parent.string() + " is one study (its series folders hold a stack of single-slice series), and --out lies inside it; put --out outside the study."));
-        }
-        for (std::size_t k : cluster)
-          if (std::find(best->folders.begin(), best->folders.end(), folders[k]) != best->folders.end()) merged[folders[k]] = best->seriesInstanceUid;
-      } catch (const dicom::ImportError&) {
-        // a folder too large to read whole: its folders stay studies of their own
+    if (std::none_of(clusters.begin(), clusters.end(), [](const auto& cl) { return cl.size() >= 3; })) continue;
+    try {
+      const dicom::ScanResult whole = dicom::scanPath(parent);
+      const dicom::SeriesScan* best = whole.bestCine();
+      if (!best || !best->isStack() || best->folders.size() < 2) continue;
+      if (!exclude.empty()) {
+        const fs::path rel = fs::weakly_canonical(exclude, ec).lexically_relative(fs::weakly_canonical(parent, ec));
+        if (!rel.empty() && *rel.begin() != "..")
+          throw std::invalid_argument(dicom::withholdIdentityWithinOf(
+              best->images.front().path,
+              parent.string() + " is one study (its series folders hold a stack of single-slice series), and --out lies inside it; put --out outside the study."));
       }
+      for (std::size_t k : members)
+        if (std::find(best->folders.begin(), best->folders.end(), folders[k]) != best->folders.end()) merged[folders[k]] = best->seriesInstanceUid;
+    } catch (const dicom::ImportError&) {
+      // too many files to read whole: its folders stay studies of their own
     }
   }
   return merged;
